@@ -1,0 +1,170 @@
+//! Command-line definitions (clap) and dispatch.
+use crate::{DriverError, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// ivr: the interleaved parallel volume renderer (Garcia & Shen 2002).
+#[derive(Parser, Debug)]
+#[command(name = "ivr", version = version_string(), about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Command,
+}
+
+fn version_string() -> &'static str {
+    static V: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    V.get_or_init(|| format!("{} (kernel isa: {})", env!("CARGO_PKG_VERSION"), kernel::isa::name()))
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render a volume to a PNG.
+    Render(RenderArgs),
+    /// Compare two PNG images: max_abs, mean_abs, psnr_db, ssim.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// Print one JSON object instead of key=value lines.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Where the volume comes from.
+#[derive(Args, Debug, Clone)]
+pub struct VolumeArgs {
+    /// Built-in dataset: hipip, head, ml, shockwave, skull, chest, brain.
+    #[arg(long, conflicts_with = "volume")]
+    pub dataset: Option<String>,
+    /// Raw u8 file (with --dims) or a .nhdr header.
+    #[arg(long)]
+    pub volume: Option<PathBuf>,
+    /// Dimensions X,Y,Z of a raw file.
+    #[arg(long)]
+    pub dims: Option<String>,
+    /// Voxel spacing sx,sy,sz (default 1,1,1).
+    #[arg(long)]
+    pub spacing: Option<String>,
+    /// Edge of a synthetic dataset (ml default 41, shockwave 128, skull 256).
+    #[arg(long)]
+    pub synth_size: Option<usize>,
+}
+
+/// Kernel paths.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KernelPath {
+    /// The fastest path this build has.
+    Fast,
+    /// The plain f64 reference renderer.
+    Reference,
+}
+
+/// On/off switch.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnOff {
+    On,
+    Off,
+}
+
+/// Projection.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Proj {
+    Ortho,
+    Persp,
+}
+
+/// `ivr render`.
+#[derive(Args, Debug, Clone)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub vol: VolumeArgs,
+    /// Transfer function: a preset name or a file of 256 rows r,g,b,a.
+    #[arg(long)]
+    pub tf: Option<String>,
+    /// Image size W,H.
+    #[arg(long, default_value = "512,512")]
+    pub size: String,
+    /// View direction AZ,EL in degrees.
+    #[arg(long, default_value = "30,20", allow_hyphen_values = true)]
+    pub view: String,
+    #[arg(long, value_enum, default_value = "ortho")]
+    pub projection: Proj,
+    /// Vertical field of view (perspective), degrees.
+    #[arg(long, default_value_t = 30.0)]
+    pub fov: f64,
+    /// Magnification.
+    #[arg(long, default_value_t = 1.0)]
+    pub zoom: f64,
+    /// Sample distance along rays, in voxels.
+    #[arg(long, default_value_t = 0.5)]
+    pub step: f64,
+    #[arg(long, value_enum, default_value = "on")]
+    pub shading: OnOff,
+    /// Early ray termination threshold (1 disables it).
+    #[arg(long, default_value_t = 0.99)]
+    pub ert: f64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Kernel path.
+    #[arg(long, value_enum, default_value = "fast")]
+    pub path: KernelPath,
+    /// Output PNG.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Write frame statistics as one JSON object.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// Render the frame this many times and report the median time.
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
+}
+
+/// Parses "a,b" or "a,b,c" lists of numbers.
+pub fn parse_list<T: std::str::FromStr>(what: &str, s: &str, n: usize) -> Result<Vec<T>> {
+    let parts: Vec<&str> = s.split(',').map(|p| p.trim()).collect();
+    if parts.len() != n {
+        return Err(DriverError::Usage(format!("{what} '{s}' must have {n} comma-separated values")));
+    }
+    parts
+        .iter()
+        .map(|p| p.parse::<T>().map_err(|_| DriverError::Usage(format!("{what} '{s}': '{p}' is not a valid number"))))
+        .collect()
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Command::Render(a) => crate::render::run(&a),
+        Command::Compare { a, b, json } => {
+            let (wa, ha, ia) = kernel::image::read_png(&a)?;
+            let (wb, hb, ib) = kernel::image::read_png(&b)?;
+            if (wa, ha) != (wb, hb) {
+                return Err(DriverError::Usage(format!(
+                    "{} is {wa}x{ha} but {} is {wb}x{hb}",
+                    a.display(),
+                    b.display()
+                )));
+            }
+            let m = kernel::image::compare(wa, ha, &ia, &ib);
+            if json {
+                println!(
+                    "{{\"max_abs\":{},\"max_at\":[{},{}],\"mean_abs\":{},\"psnr_db\":{},\"ssim\":{}}}",
+                    m.max_abs,
+                    m.max_at.0,
+                    m.max_at.1,
+                    m.mean_abs,
+                    if m.psnr_db.is_finite() { format!("{}", m.psnr_db) } else { "null".into() },
+                    m.ssim
+                );
+            } else {
+                println!("max_abs={} at {},{}", m.max_abs, m.max_at.0, m.max_at.1);
+                println!("mean_abs={:.6}", m.mean_abs);
+                println!("psnr_db={}", if m.psnr_db.is_finite() { format!("{:.3}", m.psnr_db) } else { "inf".into() });
+                println!("ssim={:.6}", m.ssim);
+            }
+            Ok(())
+        }
+    }
+}

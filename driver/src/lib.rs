@@ -1,0 +1,45 @@
+//! The `ivr` command line. Every failure becomes one message naming the
+//! file, parameter or rank that is wrong, and exit code 2; nothing panics on
+//! user input, and no output file is left half-written.
+pub mod cli;
+pub mod render;
+pub mod scene;
+
+use std::ffi::OsString;
+
+/// Exit code for every user-facing error.
+pub const EXIT_USAGE: i32 = 2;
+
+/// Driver errors: the kernel's, the communicator's, and the driver's own.
+#[derive(Debug, thiserror::Error)]
+pub enum DriverError {
+    #[error(transparent)]
+    Kernel(#[from] kernel::KernelError),
+    #[error(transparent)]
+    Comm(#[from] comm::CommError),
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// Result with [`DriverError`].
+pub type Result<T> = std::result::Result<T, DriverError>;
+
+/// Parses the arguments, runs the command, returns the process exit code.
+pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
+    use clap::Parser;
+    let cli = match cli::Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { EXIT_USAGE } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match cli::run(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("ivr: error: {e}");
+            EXIT_USAGE
+        }
+    }
+}

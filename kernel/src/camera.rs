@@ -1,0 +1,205 @@
+//! The camera and the global sample lattice along each ray.
+//!
+//! Scene model (VTK/ParaView defaults): the camera looks at the box centre C
+//! from direction d = (cos el·cos az, cos el·sin az, sin el); view-up +Z
+//! (+Y when |el| > 89.9°); R = ½·|box diagonal|. Orthographic: half image
+//! height = R/zoom world units, eye at C + 3R·d. Perspective: vertical field
+//! of view `fov`, eye at C + R/sin(fov/2)·d/zoom. Pixel centres at
+//! (i+½, j+½); row 0 is the top; screen right = forward × up.
+use crate::{KernelError, Result};
+use glam::DVec3;
+
+/// Largest accepted image edge (a 65536² RGBA f32 image is 64 GiB).
+pub const MAX_IMAGE_EDGE: u32 = 65536;
+
+/// Projection type.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Projection {
+    Ortho,
+    /// Vertical field of view in degrees.
+    Persp { fov_deg: f64 },
+}
+
+/// What the user asks for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraSpec {
+    pub az_deg: f64,
+    pub el_deg: f64,
+    pub projection: Projection,
+    pub width: u32,
+    pub height: u32,
+    /// Magnification (1 = the volume's bounding sphere fills the height).
+    pub zoom: f64,
+}
+
+/// A validated camera for one volume box.
+#[derive(Clone, Copy, Debug)]
+pub struct Camera {
+    pub spec: CameraSpec,
+    pub eye: DVec3,
+    pub forward: DVec3,
+    pub right: DVec3,
+    pub up: DVec3,
+    /// Ortho: half extents of the image plane in world units.
+    /// Persp: tangents of the half angles.
+    pub half_w: f64,
+    pub half_h: f64,
+}
+
+/// A ray in world space with a unit direction.
+#[derive(Clone, Copy, Debug)]
+pub struct Ray {
+    pub origin: DVec3,
+    pub dir: DVec3,
+}
+
+impl Camera {
+    /// Builds the camera for the world box [lo, hi].
+    pub fn new(spec: CameraSpec, lo: DVec3, hi: DVec3) -> Result<Self> {
+        let bad = |m: String| Err(KernelError::BadCamera(m));
+        if !(spec.az_deg.is_finite() && spec.el_deg.is_finite()) {
+            return bad(format!("view {},{} is not finite", spec.az_deg, spec.el_deg));
+        }
+        if spec.width == 0 || spec.height == 0 || spec.width > MAX_IMAGE_EDGE || spec.height > MAX_IMAGE_EDGE {
+            return bad(format!(
+                "image size {}x{}: each edge must be between 1 and {MAX_IMAGE_EDGE}",
+                spec.width, spec.height
+            ));
+        }
+        if !(spec.zoom.is_finite() && spec.zoom > 0.0 && spec.zoom < 1e6) {
+            return bad(format!("zoom {} must be finite and positive", spec.zoom));
+        }
+        if let Projection::Persp { fov_deg } = spec.projection {
+            if !(fov_deg.is_finite() && fov_deg > 0.01 && fov_deg < 179.0) {
+                return bad(format!("field of view {fov_deg}° must be in (0.01, 179)"));
+            }
+        }
+        let (az, el) = (spec.az_deg.to_radians(), spec.el_deg.to_radians());
+        let d = DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        let world_up = if spec.el_deg.abs() > 89.9 { DVec3::Y } else { DVec3::Z };
+        let forward = -d;
+        let right = forward.cross(world_up).normalize();
+        let up = right.cross(forward);
+        let c = 0.5 * (lo + hi);
+        let r = 0.5 * (hi - lo).length();
+        if !(r.is_finite() && r > 0.0) {
+            return bad("the volume box is empty".into());
+        }
+        let aspect = spec.width as f64 / spec.height as f64;
+        let (eye, half_h) = match spec.projection {
+            Projection::Ortho => (c + 3.0 * r * d, r / spec.zoom),
+            Projection::Persp { fov_deg } => {
+                let half = (fov_deg.to_radians() * 0.5).tan();
+                (c + r / (fov_deg.to_radians() * 0.5).sin() / spec.zoom * d, half)
+            }
+        };
+        Ok(Camera { spec, eye, forward, right, up, half_w: half_h * aspect, half_h })
+    }
+
+    /// Ray through the centre of pixel (i, j), row 0 at the top.
+    #[inline]
+    pub fn ray(&self, i: u32, j: u32) -> Ray {
+        let u = ((i as f64 + 0.5) / self.spec.width as f64 * 2.0 - 1.0) * self.half_w;
+        let v = (1.0 - (j as f64 + 0.5) / self.spec.height as f64 * 2.0) * self.half_h;
+        match self.spec.projection {
+            Projection::Ortho => Ray { origin: self.eye + u * self.right + v * self.up, dir: self.forward },
+            Projection::Persp { .. } => Ray {
+                origin: self.eye,
+                dir: (self.forward + u * self.right + v * self.up).normalize(),
+            },
+        }
+    }
+
+    /// Continuous pixel coordinates (x right, y down; pixel centres at +½)
+    /// of a world point, or None if it is behind a perspective eye.
+    pub fn project(&self, p: DVec3) -> Option<(f64, f64)> {
+        let q = p - self.eye;
+        let (u, v) = match self.spec.projection {
+            Projection::Ortho => (q.dot(self.right), q.dot(self.up)),
+            Projection::Persp { .. } => {
+                let z = q.dot(self.forward);
+                if z <= 1e-12 {
+                    return None;
+                }
+                (q.dot(self.right) / z, q.dot(self.up) / z)
+            }
+        };
+        let x = (u / self.half_w + 1.0) * 0.5 * self.spec.width as f64;
+        let y = (1.0 - v / self.half_h) * 0.5 * self.spec.height as f64;
+        Some((x, y))
+    }
+
+    /// Pixel rectangle [x0,x1)×[y0,y1) covering the projection of a world
+    /// box, clipped to the screen; the whole screen if any corner is behind
+    /// a perspective eye (the box then surrounds or straddles the eye).
+    pub fn project_box(&self, lo: DVec3, hi: DVec3) -> [u32; 4] {
+        let (w, h) = (self.spec.width as f64, self.spec.height as f64);
+        let mut r = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for c in 0..8 {
+            let p = DVec3::new(
+                if c & 1 == 0 { lo.x } else { hi.x },
+                if c & 2 == 0 { lo.y } else { hi.y },
+                if c & 4 == 0 { lo.z } else { hi.z },
+            );
+            match self.project(p) {
+                Some((x, y)) => {
+                    r = [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)];
+                }
+                None => return [0, 0, self.spec.width, self.spec.height],
+            }
+        }
+        // One pixel of margin: a pixel whose centre is outside the
+        // projected box can still be hit through its corner by rounding.
+        let x0 = (r[0] - 1.0).floor().clamp(0.0, w) as u32;
+        let y0 = (r[1] - 1.0).floor().clamp(0.0, h) as u32;
+        let x1 = (r[2] + 1.0).ceil().clamp(0.0, w) as u32;
+        let y1 = (r[3] + 1.0).ceil().clamp(0.0, h) as u32;
+        [x0, y0, x1.max(x0), y1.max(y0)]
+    }
+}
+
+/// Where a ray meets the whole volume, in voxel coordinates, and the global
+/// sample lattice along it: sample k sits at t_k = t_entry + (k+½)·step for
+/// k < count. Every rank derives it from the *whole* volume box, so a split
+/// render samples exactly the points of the whole render.
+#[derive(Clone, Copy, Debug)]
+pub struct RaySamples {
+    /// Entry point in global voxel coordinates (world / spacing).
+    pub g0: DVec3,
+    /// Direction in voxel coordinates per unit of world length.
+    pub gd: DVec3,
+    /// World length between samples.
+    pub step: f64,
+    /// Number of samples inside the volume.
+    pub count: u32,
+}
+
+/// Intersects a ray with the volume box [0, cells] (voxel coordinates).
+/// Returns None when the ray misses the box or the box is behind the eye.
+pub fn ray_samples(ray: &Ray, spacing: [f64; 3], cells: [i64; 3], step: f64) -> Option<RaySamples> {
+    let s = DVec3::from_array(spacing);
+    let go = ray.origin / s;
+    let gd = ray.dir / s;
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for a in 0..3 {
+        let hi = cells[a] as f64;
+        if gd[a] == 0.0 {
+            if go[a] < 0.0 || go[a] > hi {
+                return None;
+            }
+        } else {
+            let inv = 1.0 / gd[a];
+            let (ta, tb) = ((0.0 - go[a]) * inv, (hi - go[a]) * inv);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+    }
+    if !(t1 > t0) {
+        return None;
+    }
+    let n = ((t1 - t0) / step + 0.5).floor();
+    if n < 1.0 {
+        return None;
+    }
+    Some(RaySamples { g0: go + t0 * gd, gd, step, count: n.min(u32::MAX as f64) as u32 })
+}

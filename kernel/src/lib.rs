@@ -1,0 +1,35 @@
+//! The ivr ray-casting kernel.
+//!
+//! Layers, from the scene model up:
+//! - [`volume`]: whole 8-bit volumes and [`volume::Lattice`], the view every
+//!   renderer samples: a box of stored samples with an origin and a per-axis
+//!   stride in the *global* voxel grid, so interleaved subvolumes keep their
+//!   samples at their original world positions (Garcia & Shen 2002, 3.6).
+//! - [`transfer`]: transfer functions, presets and the step-corrected
+//!   ("classified") lookup table.
+//! - [`camera`]: the VTK-style orbit camera and the global sample lattice
+//!   along each ray.
+//! - [`domain`]: which part of the volume a rank integrates (Kd boxes).
+//! - [`reference`]: the plain f64 renderer every fast path is tested against.
+//! - [`march`]: the fast scalar f32 path and the rayon tile loop.
+//! - [`datasets`], [`io`], [`image`]: data in, pictures out.
+#![forbid(unsafe_op_in_unsafe_fn)]
+
+pub mod camera;
+pub mod datasets;
+pub mod domain;
+pub mod error;
+pub mod image;
+pub mod io;
+pub mod isa;
+pub mod march;
+pub mod reference;
+pub mod shade;
+pub mod transfer;
+pub mod volume;
+
+pub use error::{KernelError, Result};
+
+/// One premultiplied RGBA pixel of a partial image (colour already
+/// multiplied by opacity, as front-to-back compositing needs).
+pub type Rgba = [f32; 4];

@@ -1,0 +1,181 @@
+//! The fast scalar path: the reference's integrator in f32, with the
+//! lattice addressed directly (no clamping: lattices are padded, see
+//! [`crate::volume::PAD_LO`]) and a rayon loop over cache-friendly tiles.
+//!
+//! It is tested against [`crate::reference`] (tolerance in the tests); the
+//! SIMD path is tested against it.
+use crate::camera::ray_samples;
+use crate::domain::RaySamplesF32;
+use crate::reference::{PixelSet, Scene};
+use crate::shade::phong_f32;
+use crate::volume::locate_f32;
+use crate::Rgba;
+use rayon::prelude::*;
+
+/// Edge of the square pixel tiles the image loop hands to threads: 16×16
+/// rays stay close in the volume, so their voxels share cache lines.
+pub const TILE: u32 = 16;
+
+/// Per-ray setup shared by the fast paths: the ray's f32 sample lattice,
+/// the range [k0,k1) this scene owns, and the direction to the eye.
+#[derive(Clone, Copy, Debug)]
+pub struct RaySetup {
+    pub rs: RaySamplesF32,
+    pub k0: u32,
+    pub k1: u32,
+    pub to_eye: [f32; 3],
+}
+
+/// Sets up the ray through screen pixel (i, j), or None if it owns no
+/// sample.
+#[inline]
+pub fn setup_ray(scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
+    let ray = scene.camera.ray(i, j);
+    let rs = ray_samples(&ray, scene.spacing, scene.cells, scene.step_world)?;
+    let rs = RaySamplesF32::from(&rs);
+    let (k0, k1) = scene.domain.owned_range_f32(&rs);
+    if k0 >= k1 {
+        return None;
+    }
+    Some(RaySetup { rs, k0, k1, to_eye: (-ray.dir).to_array().map(|v| v as f32) })
+}
+
+/// Lattice constants hoisted out of the sample loop.
+#[derive(Clone, Copy, Debug)]
+pub struct LatticeConsts {
+    pub origin: [i32; 3],
+    pub stride: [i32; 3],
+    /// Index steps of one stored sample along x, y, z.
+    pub dy: usize,
+    pub dz: usize,
+    /// Clamp bounds of global positions (the whole volume box).
+    pub hi: [f32; 3],
+    /// Central-difference denominators 1/(2·stride·spacing).
+    pub gscale: [f32; 3],
+}
+
+impl LatticeConsts {
+    pub fn new(scene: &Scene) -> Self {
+        let d = &scene.lattice.desc;
+        LatticeConsts {
+            origin: d.origin.map(|v| v as i32),
+            stride: d.stride.map(|v| v as i32),
+            dy: d.dims[0],
+            dz: d.dims[0] * d.dims[1],
+            hi: scene.cells.map(|c| c as f32),
+            gscale: [0, 1, 2].map(|a| (1.0 / (2.0 * d.stride[a] as f64 * scene.spacing[a])) as f32),
+        }
+    }
+}
+
+#[inline(always)]
+fn lerp(a: f32, b: f32, t: f32) -> f32 {
+    a + t * (b - a)
+}
+
+/// Trilinear interpolation at stored index `base` with fractions f.
+#[inline(always)]
+fn tri(data: &[u8], base: usize, lc: &LatticeConsts, f: [f32; 3]) -> f32 {
+    let v = |o: usize| data[base + o] as f32;
+    let (dy, dz) = (lc.dy, lc.dz);
+    let x00 = lerp(v(0), v(1), f[0]);
+    let x10 = lerp(v(dy), v(dy + 1), f[0]);
+    let x01 = lerp(v(dz), v(dz + 1), f[0]);
+    let x11 = lerp(v(dz + dy), v(dz + dy + 1), f[0]);
+    lerp(lerp(x00, x10, f[1]), lerp(x01, x11, f[1]), f[2])
+}
+
+/// Integrates one ray over the scene's lattice (f32). Returns premultiplied
+/// RGBA and the samples evaluated.
+#[inline]
+pub fn march_ray(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64) {
+    let data = scene.lattice.data;
+    let tf = &scene.tf32;
+    let ert = scene.params.ert as f32;
+    let mut acc = [0.0f32; 4];
+    let mut k = r.k0;
+    while k < r.k1 {
+        let p = r.rs.pos(k);
+        k += 1;
+        // -- locate the cell (global cell first, then the lattice's index).
+        let mut n = [0i32; 3];
+        let mut f = [0f32; 3];
+        for a in 0..3 {
+            let (na, fa) = locate_f32(p[a].clamp(0.0, lc.hi[a]), lc.origin[a], lc.stride[a]);
+            n[a] = na;
+            f[a] = fa;
+        }
+        let base = n[0] as usize + lc.dy * n[1] as usize + lc.dz * n[2] as usize;
+        // -- classify: linear lookup in the corrected, premultiplied table.
+        let v = tri(data, base, lc, f);
+        let i0 = (v as usize).min(254);
+        let t = v - i0 as f32;
+        let (e0, e1) = (tf[i0], tf[i0 + 1]);
+        let mut c = [
+            lerp(e0[0], e1[0], t),
+            lerp(e0[1], e1[1], t),
+            lerp(e0[2], e1[2], t),
+            lerp(e0[3], e1[3], t),
+        ];
+        if c[3] <= 0.0 {
+            continue;
+        }
+        // -- shade: central differences one stored sample either side.
+        if scene.params.shading {
+            let g = [
+                (tri(data, base + 1, lc, f) - tri(data, base - 1, lc, f)) * lc.gscale[0],
+                (tri(data, base + lc.dy, lc, f) - tri(data, base - lc.dy, lc, f)) * lc.gscale[1],
+                (tri(data, base + lc.dz, lc, f) - tri(data, base - lc.dz, lc, f)) * lc.gscale[2],
+            ];
+            c = phong_f32(c, g, r.to_eye);
+        }
+        // -- composite front to back; terminate early.
+        let w = 1.0 - acc[3];
+        for ch in 0..4 {
+            acc[ch] += w * c[ch];
+        }
+        if acc[3] >= ert {
+            break;
+        }
+    }
+    (acc, (k - r.k0) as u64)
+}
+
+/// Renders a pixel set with the fast scalar path: bands of [`TILE`] rows
+/// over rayon, tiles of [`TILE`] columns inside a band. Deterministic for
+/// any thread count (each pixel is computed alone). Returns the samples
+/// evaluated.
+pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> u64 {
+    assert_eq!(out.len(), pixels.len());
+    if pixels.pw == 0 || pixels.ph == 0 {
+        return 0;
+    }
+    let lc = LatticeConsts::new(scene);
+    let pw = pixels.pw as usize;
+    let [a0, b0, a1, b1] = pixels.clip;
+    out.par_chunks_mut(pw * TILE as usize)
+        .enumerate()
+        .map(|(band, rows)| {
+            rows.fill([0.0; 4]);
+            let by0 = band as u32 * TILE;
+            let by1 = (by0 + TILE).min(pixels.ph);
+            let mut n = 0;
+            let mut tx = a0;
+            while tx < a1 {
+                let tx1 = (tx + TILE).min(a1);
+                for b in by0.max(b0)..by1.min(b1) {
+                    for a in tx..tx1 {
+                        let (i, j) = pixels.screen(a, b);
+                        if let Some(r) = setup_ray(scene, i, j) {
+                            let (c, k) = march_ray(scene, &lc, &r);
+                            rows[(b - by0) as usize * pw + a as usize] = c;
+                            n += k;
+                        }
+                    }
+                }
+                tx = tx1;
+            }
+            n
+        })
+        .sum()
+}

@@ -1,0 +1,205 @@
+//! Transfer functions.
+//!
+//! Scene model: 256 RGBA entries in [0,1] indexed by the (interpolated)
+//! voxel value; alpha is the opacity of a segment one voxel long. A step of
+//! length `s` voxels uses α_s = 1 − (1 − α)^s (opacity correction). The
+//! correction is applied to the 256 entries, which are then premultiplied
+//! (colour·α_s) and looked up linearly between entries: this
+//! "classified" table is what every renderer, reference included, uses, so
+//! the fast paths and the reference agree on the model and differ only in
+//! arithmetic. Interpolating premultiplied colour also avoids the colour
+//! bleeding of interpolating r,g,b and α separately.
+//!
+//! The same correction, with `s` = the ratio of a coarser lattice's step to
+//! the fine one, is the transfer-function correction of Garcia & Shen 2002,
+//! 3.6 (LaMar et al. 1999).
+use crate::{KernelError, Result};
+use std::path::Path;
+
+/// 256 RGBA entries, straight (not premultiplied) colour, alpha per voxel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TransferFunction {
+    pub table: Vec<[f32; 4]>,
+}
+
+/// Names of the built-in presets.
+pub const PRESETS: &[&str] = &["hipip", "ct-bone", "ct-skin", "ml", "shockwave", "skull", "mri", "gray", "opaque", "transparent"];
+
+impl TransferFunction {
+    /// Validates 256 finite entries in [0,1].
+    pub fn new(table: Vec<[f32; 4]>) -> Result<Self> {
+        if table.len() != 256 {
+            return Err(KernelError::BadTransfer(format!("needs 256 entries, got {}", table.len())));
+        }
+        for (i, e) in table.iter().enumerate() {
+            for (c, &v) in e.iter().enumerate() {
+                if !v.is_finite() || !(0.0..=1.0).contains(&v) {
+                    return Err(KernelError::BadTransfer(format!(
+                        "entry {i} channel {} is {v}; every value must be a finite number in [0,1]",
+                        ["r", "g", "b", "a"][c]
+                    )));
+                }
+            }
+        }
+        Ok(TransferFunction { table })
+    }
+
+    /// Piecewise-linear table from control points (value, r, g, b, a),
+    /// sorted by value; constant beyond the ends.
+    pub fn from_points(points: &[(f32, [f32; 4])]) -> Self {
+        let mut table = vec![[0.0; 4]; 256];
+        for (i, e) in table.iter_mut().enumerate() {
+            let x = i as f32;
+            *e = if x <= points[0].0 {
+                points[0].1
+            } else if x >= points[points.len() - 1].0 {
+                points[points.len() - 1].1
+            } else {
+                let j = points.iter().position(|p| p.0 > x).unwrap_or(points.len() - 1);
+                let (x0, c0) = points[j - 1];
+                let (x1, c1) = points[j];
+                let t = (x - x0) / (x1 - x0);
+                [0, 1, 2, 3].map(|c| c0[c] + t * (c1[c] - c0[c]))
+            };
+        }
+        TransferFunction { table }
+    }
+
+    /// A named preset.
+    pub fn preset(name: &str) -> Result<Self> {
+        let p = |v: f32, r: f32, g: f32, b: f32, a: f32| (v, [r, g, b, a]);
+        let pts: Vec<(f32, [f32; 4])> = match name {
+            // Electron density: a soft orange shell around the lobes, a
+            // dense white core.
+            "hipip" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(40.0, 0.9, 0.4, 0.1, 0.0),
+                p(60.0, 0.9, 0.5, 0.1, 0.08),
+                p(110.0, 0.3, 0.6, 1.0, 0.25),
+                p(180.0, 1.0, 1.0, 1.0, 0.6),
+                p(255.0, 1.0, 1.0, 1.0, 0.9),
+            ],
+            // CT rescaled to 0..255 (headsq, chest): faint skin, opaque bone.
+            "ct-bone" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(55.0, 0.0, 0.0, 0.0, 0.0),
+                p(70.0, 0.9, 0.6, 0.5, 0.03),
+                p(95.0, 0.9, 0.6, 0.5, 0.03),
+                p(120.0, 1.0, 0.95, 0.85, 0.5),
+                p(255.0, 1.0, 1.0, 1.0, 0.95),
+            ],
+            "ct-skin" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(50.0, 0.0, 0.0, 0.0, 0.0),
+                p(65.0, 0.95, 0.7, 0.6, 0.4),
+                p(255.0, 1.0, 1.0, 1.0, 0.9),
+            ],
+            // Marschner–Lobb: a sharp band around the 0.5 isovalue.
+            "ml" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(110.0, 0.2, 0.5, 1.0, 0.0),
+                p(128.0, 0.9, 0.9, 0.9, 0.6),
+                p(146.0, 1.0, 0.5, 0.2, 0.0),
+                p(255.0, 0.0, 0.0, 0.0, 0.0),
+            ],
+            "shockwave" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(30.0, 0.1, 0.2, 0.8, 0.0),
+                p(80.0, 0.1, 0.6, 0.9, 0.05),
+                p(160.0, 0.9, 0.8, 0.2, 0.2),
+                p(255.0, 1.0, 0.2, 0.1, 0.6),
+            ],
+            // Synthetic skull: soft tissue nearly clear, bone opaque.
+            "skull" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(40.0, 0.0, 0.0, 0.0, 0.0),
+                p(60.0, 0.8, 0.4, 0.3, 0.01),
+                p(110.0, 0.8, 0.5, 0.4, 0.02),
+                p(150.0, 1.0, 0.95, 0.85, 0.35),
+                p(255.0, 1.0, 1.0, 1.0, 0.9),
+            ],
+            "mri" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(40.0, 0.0, 0.0, 0.0, 0.0),
+                p(90.0, 0.8, 0.6, 0.5, 0.03),
+                p(160.0, 1.0, 0.9, 0.8, 0.2),
+                p(255.0, 1.0, 1.0, 1.0, 0.5),
+            ],
+            "gray" => vec![p(0.0, 0.0, 0.0, 0.0, 0.0), p(255.0, 1.0, 1.0, 1.0, 0.1)],
+            "opaque" => vec![p(0.0, 0.0, 0.0, 0.0, 0.0), p(20.0, 1.0, 1.0, 1.0, 1.0), p(255.0, 1.0, 1.0, 1.0, 1.0)],
+            "transparent" => vec![p(0.0, 1.0, 1.0, 1.0, 0.0), p(255.0, 1.0, 1.0, 1.0, 0.0)],
+            _ => {
+                return Err(KernelError::BadTransfer(format!(
+                    "unknown preset '{name}' (presets: {})",
+                    PRESETS.join(", ")
+                )))
+            }
+        };
+        Ok(Self::from_points(&pts))
+    }
+
+    /// Reads 256 rows `r,g,b,a` (commas or blanks; '#' starts a comment).
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| KernelError::io(path, e))?;
+        let mut table = Vec::with_capacity(256);
+        for (ln, line) in text.lines().enumerate() {
+            let line = line.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            let vals: Vec<&str> = line.split(|c: char| c == ',' || c.is_whitespace()).filter(|s| !s.is_empty()).collect();
+            if vals.len() != 4 {
+                return Err(KernelError::bad_file(path, format!("line {}: expected 4 values r,g,b,a, got {}", ln + 1, vals.len())));
+            }
+            let mut e = [0.0f32; 4];
+            for (c, v) in vals.iter().enumerate() {
+                e[c] = v
+                    .parse::<f32>()
+                    .map_err(|_| KernelError::bad_file(path, format!("line {}: '{v}' is not a number", ln + 1)))?;
+            }
+            table.push(e);
+        }
+        TransferFunction::new(table).map_err(|e| KernelError::bad_file(path, e.to_string()))
+    }
+
+    /// Preset name or file path.
+    pub fn from_arg(arg: &str) -> Result<Self> {
+        if PRESETS.contains(&arg) {
+            Self::preset(arg)
+        } else if Path::new(arg).exists() {
+            Self::load(Path::new(arg))
+        } else {
+            Err(KernelError::BadTransfer(format!(
+                "'{arg}' is neither a preset ({}) nor an existing file",
+                PRESETS.join(", ")
+            )))
+        }
+    }
+
+    /// The step-corrected, premultiplied table for a step of `s` voxels,
+    /// in f64 (reference) precision.
+    pub fn classify_f64(&self, s: f64) -> Vec<[f64; 4]> {
+        self.table
+            .iter()
+            .map(|e| {
+                let a = 1.0 - (1.0 - e[3] as f64).powf(s);
+                [e[0] as f64 * a, e[1] as f64 * a, e[2] as f64 * a, a]
+            })
+            .collect()
+    }
+
+    /// f32 copy of [`Self::classify_f64`] with one extra entry (a copy of
+    /// the last) so the fast paths can read entry i+1 for i = 255 without a
+    /// branch.
+    pub fn classify_f32(&self, s: f64) -> Vec<[f32; 4]> {
+        let mut t: Vec<[f32; 4]> = self.classify_f64(s).iter().map(|e| e.map(|v| v as f32)).collect();
+        t.push(t[255]);
+        t
+    }
+
+    /// Largest voxel value whose classified opacity is zero on both sides:
+    /// used to decide which value ranges are fully transparent.
+    pub fn transparent(&self, lo: u8, hi: u8) -> bool {
+        self.table[lo as usize..=hi as usize].iter().all(|e| e[3] == 0.0)
+    }
+}

@@ -1,0 +1,244 @@
+//! Volumes and lattices.
+//!
+//! Scene model: voxel (i,j,k) of a volume with dims X,Y,Z sits at world point
+//! (i,j,k)·spacing (vertex-centred, as VTK's image data); the volume box is
+//! [0,X−1]×[0,Y−1]×[0,Z−1]·spacing. Outside the box the field is extended by
+//! clamping indices to the edge (edge replication), so trilinear
+//! interpolation and central differences are defined everywhere.
+//!
+//! A [`Lattice`] is what renderers sample: stored samples that sit at global
+//! voxel indices `origin + n·stride` (per axis). The whole volume is the
+//! lattice with stride 1; a rank's interleaved subvolume (Garcia & Shen 2002,
+//! 3.4) has stride 2^b along the axes it interleaves and keeps its samples at
+//! their original positions (3.6, "volume samples must be rendered at their
+//! original positions"). Every lattice stores [`PAD_LO`] sample below and
+//! [`PAD_HI`] samples above the cells it may be asked about, so the kernel
+//! never clamps or bounds-checks in its hot loop.
+use crate::{KernelError, Result};
+
+/// Stored samples below the first cell a lattice serves: one for the
+/// central-difference gradient at the cell's lower corner.
+pub const PAD_LO: i64 = 1;
+/// Stored samples above the last cell: one for the cell's upper corner and
+/// one for the central difference there.
+pub const PAD_HI: i64 = 2;
+
+/// Largest accepted edge of a volume (a 65536³ u8 volume is 256 TiB:
+/// anything bigger is a typo in `--dims`).
+pub const MAX_DIM: usize = 65536;
+
+/// A whole volume in memory: 8-bit voxels, x fastest.
+#[derive(Clone, Debug)]
+pub struct Volume {
+    pub name: String,
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub data: Vec<u8>,
+}
+
+impl Volume {
+    /// Checks dims against the data length and spacing for sanity.
+    pub fn new(name: impl Into<String>, dims: [usize; 3], spacing: [f64; 3], data: Vec<u8>) -> Result<Self> {
+        check_dims(dims)?;
+        check_spacing(spacing)?;
+        let n = dims[0] * dims[1] * dims[2];
+        if data.len() != n {
+            return Err(KernelError::BadVolume(format!(
+                "dims {}x{}x{} need {n} voxels, got {}",
+                dims[0],
+                dims[1],
+                dims[2],
+                data.len()
+            )));
+        }
+        Ok(Volume { name: name.into(), dims, spacing, data })
+    }
+
+    /// Voxel count.
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    /// Never true for a validated volume; here for clippy's sake.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    /// Voxel at a global index, clamped to the edge.
+    #[inline]
+    pub fn get_clamped(&self, i: i64, j: i64, k: i64) -> u8 {
+        let c = |v: i64, n: usize| v.clamp(0, n as i64 - 1) as usize;
+        let (x, y, z) = (c(i, self.dims[0]), c(j, self.dims[1]), c(k, self.dims[2]));
+        self.data[x + self.dims[0] * (y + self.dims[1] * z)]
+    }
+
+    /// The whole volume as a padded stride-1 lattice (owned storage).
+    pub fn whole_lattice(&self) -> LatticeBuf {
+        let desc = LatticeDesc::covering([0; 3], [1; 3], [0; 3], self.cells());
+        let data = desc.extract(|i, j, k| self.get_clamped(i, j, k));
+        LatticeBuf { desc, data }
+    }
+
+    /// Number of cells (X−1 etc., at least 1 so a one-voxel-thick volume
+    /// still has a box to render).
+    pub fn cells(&self) -> [i64; 3] {
+        [0, 1, 2].map(|a| (self.dims[a] as i64 - 1).max(0))
+    }
+}
+
+pub(crate) fn check_dims(dims: [usize; 3]) -> Result<()> {
+    for (a, &d) in dims.iter().enumerate() {
+        if d < 2 || d > MAX_DIM {
+            return Err(KernelError::BadVolume(format!(
+                "dimension {} is {d}; each must be between 2 and {MAX_DIM}",
+                ["x", "y", "z"][a]
+            )));
+        }
+    }
+    let n = dims.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d));
+    match n {
+        Some(n) if n <= (1usize << 40) => Ok(()),
+        _ => Err(KernelError::BadVolume(format!(
+            "dims {}x{}x{} exceed 2^40 voxels",
+            dims[0], dims[1], dims[2]
+        ))),
+    }
+}
+
+pub(crate) fn check_spacing(s: [f64; 3]) -> Result<()> {
+    if s.iter().any(|&v| !v.is_finite() || v <= 0.0 || v > 1e6) {
+        return Err(KernelError::BadVolume(format!("spacing {s:?} must be finite and positive")));
+    }
+    Ok(())
+}
+
+/// Where a lattice's stored samples sit in the global voxel grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LatticeDesc {
+    /// Stored samples per axis, padding included.
+    pub dims: [usize; 3],
+    /// Global voxel index of stored sample (0,0,0).
+    pub origin: [i64; 3],
+    /// Global voxel step between neighbouring stored samples (1, 2, 4, ...).
+    pub stride: [i64; 3],
+}
+
+impl LatticeDesc {
+    /// The lattice `offset + n·stride` that can serve every global cell
+    /// position g with `lo ≤ g ≤ hi` (global voxel coordinates), with
+    /// [`PAD_LO`]/[`PAD_HI`] padding.
+    pub fn covering(offset: [i64; 3], stride: [i64; 3], lo: [i64; 3], hi: [i64; 3]) -> Self {
+        let mut dims = [0; 3];
+        let mut origin = [0; 3];
+        for a in 0..3 {
+            let n_lo = (lo[a] - offset[a]).div_euclid(stride[a]) - PAD_LO;
+            let n_hi = (hi[a] - offset[a]).div_euclid(stride[a]) + PAD_HI;
+            origin[a] = offset[a] + n_lo * stride[a];
+            dims[a] = (n_hi - n_lo + 1) as usize;
+        }
+        LatticeDesc { dims, origin, stride }
+    }
+
+    /// Stored sample count.
+    pub fn len(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+
+    /// Never true for a lattice built by [`LatticeDesc::covering`].
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Fills the stored samples from a global-index accessor.
+    pub fn extract(&self, f: impl Fn(i64, i64, i64) -> u8) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.len());
+        for c in 0..self.dims[2] as i64 {
+            let k = self.origin[2] + c * self.stride[2];
+            for b in 0..self.dims[1] as i64 {
+                let j = self.origin[1] + b * self.stride[1];
+                for a in 0..self.dims[0] as i64 {
+                    out.push(f(self.origin[0] + a * self.stride[0], j, k));
+                }
+            }
+        }
+        out
+    }
+
+    /// Global voxel index of stored sample (a,b,c).
+    pub fn global_of(&self, n: [i64; 3]) -> [i64; 3] {
+        [0, 1, 2].map(|a| self.origin[a] + n[a] * self.stride[a])
+    }
+}
+
+/// Lattice with owned storage.
+#[derive(Clone, Debug)]
+pub struct LatticeBuf {
+    pub desc: LatticeDesc,
+    pub data: Vec<u8>,
+}
+
+impl LatticeBuf {
+    /// Borrowed view.
+    pub fn view(&self) -> Lattice<'_> {
+        Lattice { desc: self.desc, data: &self.data }
+    }
+}
+
+/// A borrowed lattice: what every renderer samples.
+#[derive(Clone, Copy, Debug)]
+pub struct Lattice<'a> {
+    pub desc: LatticeDesc,
+    pub data: &'a [u8],
+}
+
+impl<'a> Lattice<'a> {
+    /// Wraps stored samples; checks the length.
+    pub fn new(desc: LatticeDesc, data: &'a [u8]) -> Result<Self> {
+        if desc.len() != data.len() || desc.dims.iter().any(|&d| d < 4) || desc.stride.iter().any(|&s| s < 1) {
+            return Err(KernelError::BadVolume(format!(
+                "lattice {:?} does not match {} stored samples",
+                desc,
+                data.len()
+            )));
+        }
+        Ok(Lattice { desc, data })
+    }
+
+    /// Stored sample (a,b,c), local indices.
+    #[inline]
+    pub fn at(&self, a: usize, b: usize, c: usize) -> u8 {
+        self.data[a + self.desc.dims[0] * (b + self.desc.dims[1] * c)]
+    }
+}
+
+/// Splits a global voxel coordinate into a stored-cell index along one axis
+/// and the fraction inside the cell, in f64.
+///
+/// The global cell is found first (`floor(g)`), and only integers are
+/// shifted by the origin: two lattices that hold the same samples with
+/// different origins (a whole volume and a Kd piece of it) get bit-identical
+/// fractions, which is what makes split renders match whole renders.
+#[inline]
+pub fn locate_f64(g: f64, origin: i64, stride: i64) -> (i64, f64) {
+    let gc = g.floor();
+    let gf = g - gc;
+    let d = gc as i64 - origin;
+    let n = d.div_euclid(stride);
+    let r = d.rem_euclid(stride);
+    (n, (r as f64 + gf) / stride as f64)
+}
+
+/// f32 twin of [`locate_f64`], used by the fast paths.
+#[inline(always)]
+pub fn locate_f32(g: f32, origin: i32, stride: i32) -> (i32, f32) {
+    let gc = g.floor();
+    let gf = g - gc;
+    let d = gc as i32 - origin;
+    if stride == 1 {
+        (d, gf)
+    } else {
+        let n = d.div_euclid(stride);
+        let r = d.rem_euclid(stride);
+        (n, (r as f32 + gf) / stride as f32)
+    }
+}
