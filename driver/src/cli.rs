@@ -13,7 +13,13 @@ pub struct Cli {
 
 fn version_string() -> &'static str {
     static V: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-    V.get_or_init(|| format!("{} (kernel isa: {})", env!("CARGO_PKG_VERSION"), kernel::isa::name()))
+    V.get_or_init(|| {
+        format!(
+            "{} (kernel isa: {})",
+            env!("CARGO_PKG_VERSION"),
+            kernel::isa::name()
+        )
+    })
 }
 
 /// Subcommands.
@@ -91,18 +97,18 @@ pub struct RenderArgs {
     #[arg(long, value_enum, default_value = "ortho")]
     pub projection: Proj,
     /// Vertical field of view (perspective), degrees.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 30.0)]
     pub fov: f64,
     /// Magnification.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
     pub zoom: f64,
     /// Sample distance along rays, in voxels.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
     pub step: f64,
     #[arg(long, value_enum, default_value = "on")]
     pub shading: OnOff,
     /// Early ray termination threshold (1 disables it).
-    #[arg(long, default_value_t = 0.99)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.99)]
     pub ert: f64,
     /// Worker threads (default: all cores).
     #[arg(long)]
@@ -125,11 +131,17 @@ pub struct RenderArgs {
 pub fn parse_list<T: std::str::FromStr>(what: &str, s: &str, n: usize) -> Result<Vec<T>> {
     let parts: Vec<&str> = s.split(',').map(|p| p.trim()).collect();
     if parts.len() != n {
-        return Err(DriverError::Usage(format!("{what} '{s}' must have {n} comma-separated values")));
+        return Err(DriverError::Usage(format!(
+            "{what} '{s}' must have {n} comma-separated values"
+        )));
     }
     parts
         .iter()
-        .map(|p| p.parse::<T>().map_err(|_| DriverError::Usage(format!("{what} '{s}': '{p}' is not a valid number"))))
+        .map(|p| {
+            p.parse::<T>().map_err(|_| {
+                DriverError::Usage(format!("{what} '{s}': '{p}' is not a valid number"))
+            })
+        })
         .collect()
 }
 
@@ -161,7 +173,14 @@ pub fn run(cli: Cli) -> Result<()> {
             } else {
                 println!("max_abs={} at {},{}", m.max_abs, m.max_at.0, m.max_at.1);
                 println!("mean_abs={:.6}", m.mean_abs);
-                println!("psnr_db={}", if m.psnr_db.is_finite() { format!("{:.3}", m.psnr_db) } else { "inf".into() });
+                println!(
+                    "psnr_db={}",
+                    if m.psnr_db.is_finite() {
+                        format!("{:.3}", m.psnr_db)
+                    } else {
+                        "inf".into()
+                    }
+                );
                 println!("ssim={:.6}", m.ssim);
             }
             Ok(())

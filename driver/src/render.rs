@@ -37,9 +37,15 @@ pub struct SingleStats {
 
 /// Builds a rayon pool with the requested thread count.
 pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let n = threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
     if n == 0 || n > 1024 {
-        return Err(DriverError::Usage(format!("--threads {n} must be between 1 and 1024")));
+        return Err(DriverError::Usage(format!(
+            "--threads {n} must be between 1 and 1024"
+        )));
     }
     rayon::ThreadPoolBuilder::new()
         .num_threads(n)
@@ -60,7 +66,16 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     let lat = vol.whole_lattice();
     let (lo, hi) = world_box(&vol);
     let cam = Camera::new(spec, lo, hi)?;
-    let sc = Scene::new(lat.view(), Domain::WHOLE, cam, vol.spacing, vol.cells(), &tf, params, 1.0)?;
+    let sc = Scene::new(
+        lat.view(),
+        Domain::WHOLE,
+        cam,
+        vol.spacing,
+        vol.cells(),
+        &tf,
+        params,
+        1.0,
+    )?;
     let pixels = PixelSet::full(spec.width, spec.height);
     let mut img: Vec<Rgba> = vec![[0.0; 4]; pixels.len()];
     let mut times = Vec::with_capacity(a.repeat);
@@ -69,7 +84,9 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         let t = Instant::now();
         samples = pool.install(|| match a.path {
             KernelPath::Fast => kernel::march::render(&sc, &pixels, &mut img),
-            KernelPath::Reference => kernel::reference::render(&sc, &LatticeField(sc.lattice), &pixels, &mut img),
+            KernelPath::Reference => {
+                kernel::reference::render(&sc, &LatticeField(sc.lattice), &pixels, &mut img)
+            }
         });
         times.push(t.elapsed().as_secs_f64());
     }
@@ -121,7 +138,11 @@ pub fn run(a: &RenderArgs) -> Result<()> {
 /// The world box of a volume.
 pub fn world_box(vol: &kernel::volume::Volume) -> (glam::DVec3, glam::DVec3) {
     let c = vol.cells();
-    let hi = glam::DVec3::new(c[0] as f64 * vol.spacing[0], c[1] as f64 * vol.spacing[1], c[2] as f64 * vol.spacing[2]);
+    let hi = glam::DVec3::new(
+        c[0] as f64 * vol.spacing[0],
+        c[1] as f64 * vol.spacing[1],
+        c[2] as f64 * vol.spacing[2],
+    );
     (glam::DVec3::ZERO, hi)
 }
 

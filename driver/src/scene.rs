@@ -16,21 +16,37 @@ pub fn load_volume(v: &VolumeArgs) -> Result<Volume> {
             let is_nhdr = path.extension().is_some_and(|e| e == "nhdr");
             if is_nhdr {
                 let (vol, r) = kernel::io::read_nhdr(path)?;
-                eprintln!("ivr: {}: value range [{}, {}] mapped to 0..255", path.display(), r.min, r.max);
+                eprintln!(
+                    "ivr: {}: value range [{}, {}] mapped to 0..255",
+                    path.display(),
+                    r.min,
+                    r.max
+                );
                 return Ok(vol);
             }
             let dims = v.dims.as_ref().ok_or_else(|| {
-                DriverError::Usage(format!("{}: a raw volume needs --dims X,Y,Z", path.display()))
+                DriverError::Usage(format!(
+                    "{}: a raw volume needs --dims X,Y,Z",
+                    path.display()
+                ))
             })?;
             let d: Vec<usize> = parse_list("--dims", dims, 3)?;
             let s: Vec<f64> = match &v.spacing {
                 Some(s) => parse_list("--spacing", s, 3)?,
                 None => vec![1.0; 3],
             };
-            Ok(kernel::io::read_raw(path, [d[0], d[1], d[2]], [s[0], s[1], s[2]])?)
+            Ok(kernel::io::read_raw(
+                path,
+                [d[0], d[1], d[2]],
+                [s[0], s[1], s[2]],
+            )?)
         }
-        (None, None) => Err(DriverError::Usage("give --dataset NAME or --volume FILE".into())),
-        (Some(_), Some(_)) => Err(DriverError::Usage("give either --dataset or --volume, not both".into())),
+        (None, None) => Err(DriverError::Usage(
+            "give --dataset NAME or --volume FILE".into(),
+        )),
+        (Some(_), Some(_)) => Err(DriverError::Usage(
+            "give either --dataset or --volume, not both".into(),
+        )),
     }
 }
 
@@ -60,7 +76,11 @@ pub fn camera_spec(a: &RenderArgs) -> Result<CameraSpec> {
 
 /// Render parameters from `--step --shading --ert`.
 pub fn params(a: &RenderArgs) -> Result<RenderParams> {
-    let p = RenderParams { step: a.step, shading: a.shading == OnOff::On, ert: a.ert };
+    let p = RenderParams {
+        step: a.step,
+        shading: a.shading == OnOff::On,
+        ert: a.ert,
+    };
     p.validate()?;
     Ok(p)
 }

@@ -17,7 +17,9 @@ pub const MAX_IMAGE_EDGE: u32 = 65536;
 pub enum Projection {
     Ortho,
     /// Vertical field of view in degrees.
-    Persp { fov_deg: f64 },
+    Persp {
+        fov_deg: f64,
+    },
 }
 
 /// What the user asks for.
@@ -58,9 +60,16 @@ impl Camera {
     pub fn new(spec: CameraSpec, lo: DVec3, hi: DVec3) -> Result<Self> {
         let bad = |m: String| Err(KernelError::BadCamera(m));
         if !(spec.az_deg.is_finite() && spec.el_deg.is_finite()) {
-            return bad(format!("view {},{} is not finite", spec.az_deg, spec.el_deg));
+            return bad(format!(
+                "view {},{} is not finite",
+                spec.az_deg, spec.el_deg
+            ));
         }
-        if spec.width == 0 || spec.height == 0 || spec.width > MAX_IMAGE_EDGE || spec.height > MAX_IMAGE_EDGE {
+        if spec.width == 0
+            || spec.height == 0
+            || spec.width > MAX_IMAGE_EDGE
+            || spec.height > MAX_IMAGE_EDGE
+        {
             return bad(format!(
                 "image size {}x{}: each edge must be between 1 and {MAX_IMAGE_EDGE}",
                 spec.width, spec.height
@@ -76,7 +85,11 @@ impl Camera {
         }
         let (az, el) = (spec.az_deg.to_radians(), spec.el_deg.to_radians());
         let d = DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
-        let world_up = if spec.el_deg.abs() > 89.9 { DVec3::Y } else { DVec3::Z };
+        let world_up = if spec.el_deg.abs() > 89.9 {
+            DVec3::Y
+        } else {
+            DVec3::Z
+        };
         let forward = -d;
         let right = forward.cross(world_up).normalize();
         let up = right.cross(forward);
@@ -90,10 +103,21 @@ impl Camera {
             Projection::Ortho => (c + 3.0 * r * d, r / spec.zoom),
             Projection::Persp { fov_deg } => {
                 let half = (fov_deg.to_radians() * 0.5).tan();
-                (c + r / (fov_deg.to_radians() * 0.5).sin() / spec.zoom * d, half)
+                (
+                    c + r / (fov_deg.to_radians() * 0.5).sin() / spec.zoom * d,
+                    half,
+                )
             }
         };
-        Ok(Camera { spec, eye, forward, right, up, half_w: half_h * aspect, half_h })
+        Ok(Camera {
+            spec,
+            eye,
+            forward,
+            right,
+            up,
+            half_w: half_h * aspect,
+            half_h,
+        })
     }
 
     /// Ray through the centre of pixel (i, j), row 0 at the top.
@@ -102,7 +126,10 @@ impl Camera {
         let u = ((i as f64 + 0.5) / self.spec.width as f64 * 2.0 - 1.0) * self.half_w;
         let v = (1.0 - (j as f64 + 0.5) / self.spec.height as f64 * 2.0) * self.half_h;
         match self.spec.projection {
-            Projection::Ortho => Ray { origin: self.eye + u * self.right + v * self.up, dir: self.forward },
+            Projection::Ortho => Ray {
+                origin: self.eye + u * self.right + v * self.up,
+                dir: self.forward,
+            },
             Projection::Persp { .. } => Ray {
                 origin: self.eye,
                 dir: (self.forward + u * self.right + v * self.up).normalize(),
@@ -134,7 +161,12 @@ impl Camera {
     /// a perspective eye (the box then surrounds or straddles the eye).
     pub fn project_box(&self, lo: DVec3, hi: DVec3) -> [u32; 4] {
         let (w, h) = (self.spec.width as f64, self.spec.height as f64);
-        let mut r = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let mut r = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
         for c in 0..8 {
             let p = DVec3::new(
                 if c & 1 == 0 { lo.x } else { hi.x },
@@ -194,12 +226,17 @@ pub fn ray_samples(ray: &Ray, spacing: [f64; 3], cells: [i64; 3], step: f64) -> 
             t1 = t1.min(ta.max(tb));
         }
     }
-    if !(t1 > t0) {
+    if t1.is_nan() || t1 <= t0 {
         return None;
     }
     let n = ((t1 - t0) / step + 0.5).floor();
     if n < 1.0 {
         return None;
     }
-    Some(RaySamples { g0: go + t0 * gd, gd, step, count: n.min(u32::MAX as f64) as u32 })
+    Some(RaySamples {
+        g0: go + t0 * gd,
+        gd,
+        step,
+        count: n.min(u32::MAX as f64) as u32,
+    })
 }

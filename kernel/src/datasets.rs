@@ -8,7 +8,15 @@ use rayon::prelude::*;
 use std::path::PathBuf;
 
 /// Names accepted by `--dataset`.
-pub const NAMES: &[&str] = &["hipip", "head", "ml", "shockwave", "skull", "chest", "brain"];
+pub const NAMES: &[&str] = &[
+    "hipip",
+    "head",
+    "ml",
+    "shockwave",
+    "skull",
+    "chest",
+    "brain",
+];
 
 static HIPIP: &[u8] = include_bytes!("../../data/hipip_68x68x68_uint8.raw");
 static HEADSQ: &[u8] = include_bytes!("../../data/headsq_64x64x93_uint8.raw");
@@ -43,13 +51,15 @@ pub fn default_tf(name: &str) -> &'static str {
 
 fn generate(dims: [usize; 3], f: impl Fn(usize, usize, usize) -> u8 + Sync) -> Vec<u8> {
     let mut data = vec![0u8; dims[0] * dims[1] * dims[2]];
-    data.par_chunks_mut(dims[0] * dims[1]).enumerate().for_each(|(k, slab)| {
-        for j in 0..dims[1] {
-            for i in 0..dims[0] {
-                slab[i + dims[0] * j] = f(i, j, k);
+    data.par_chunks_mut(dims[0] * dims[1])
+        .enumerate()
+        .for_each(|(k, slab)| {
+            for j in 0..dims[1] {
+                for i in 0..dims[0] {
+                    slab[i + dims[0] * j] = f(i, j, k);
+                }
             }
-        }
-    });
+        });
     data
 }
 
@@ -60,10 +70,17 @@ fn to_u8(v: f64) -> u8 {
 /// Marschner–Lobb sampled on an n³ lattice over [−1,1]³.
 pub fn ml(n: usize) -> Result<Volume> {
     if n < 2 {
-        return Err(KernelError::BadVolume(format!("Marschner-Lobb size {n} must be at least 2")));
+        return Err(KernelError::BadVolume(format!(
+            "Marschner-Lobb size {n} must be at least 2"
+        )));
     }
     let c = |i: usize| -1.0 + 2.0 * i as f64 / (n - 1) as f64;
-    Volume::new("ml", [n; 3], [1.0; 3], generate([n; 3], |i, j, k| to_u8(marschner_lobb(c(i), c(j), c(k)))))
+    Volume::new(
+        "ml",
+        [n; 3],
+        [1.0; 3],
+        generate([n; 3], |i, j, k| to_u8(marschner_lobb(c(i), c(j), c(k)))),
+    )
 }
 
 /// Stand-in for the paper's shockwave (128³): four concentric, slightly
@@ -97,7 +114,11 @@ pub fn shockwave(n: usize) -> Result<Volume> {
 pub fn skull(n: usize) -> Result<Volume> {
     let h = (n - 1) as f64;
     let data = generate([n; 3], |i, j, k| {
-        let (x, y, z) = (i as f64 / h * 2.0 - 1.0, j as f64 / h * 2.0 - 1.0, k as f64 / h * 2.0 - 1.0);
+        let (x, y, z) = (
+            i as f64 / h * 2.0 - 1.0,
+            j as f64 / h * 2.0 - 1.0,
+            k as f64 / h * 2.0 - 1.0,
+        );
         // Head ellipsoid radius (normalized) and shell.
         let e = ((x / 0.72).powi(2) + (y / 0.85).powi(2) + ((z - 0.05) / 0.8).powi(2)).sqrt();
         let mut v: f64 = 0.0;
@@ -169,8 +190,18 @@ pub fn load(name: &str, size: Option<usize>) -> Result<Volume> {
         "ml" => ml(size.unwrap_or(ML_DEFAULT_N)),
         "shockwave" => shockwave(size.unwrap_or(128).max(2)),
         "skull" => skull(size.unwrap_or(256).max(2)),
-        "chest" => from_data_dir("chest", "lidc2_chest_ct_256x256x133_uint8.raw", [256, 256, 133], [1.40625, 1.40625, 2.5]),
-        "brain" => from_data_dir("brain", "mni152_t1_2009a_197x233x189_uint8.raw", [197, 233, 189], [1.0; 3]),
+        "chest" => from_data_dir(
+            "chest",
+            "lidc2_chest_ct_256x256x133_uint8.raw",
+            [256, 256, 133],
+            [1.40625, 1.40625, 2.5],
+        ),
+        "brain" => from_data_dir(
+            "brain",
+            "mni152_t1_2009a_197x233x189_uint8.raw",
+            [197, 233, 189],
+            [1.0; 3],
+        ),
         _ => Err(KernelError::UnknownDataset(name.into())),
     }
 }

@@ -45,13 +45,20 @@ impl RaySamplesF32 {
     #[inline(always)]
     pub fn pos(&self, k: u32) -> [f32; 3] {
         let s = (k as f32 + 0.5) * self.step;
-        [self.g0[0] + s * self.gd[0], self.g0[1] + s * self.gd[1], self.g0[2] + s * self.gd[2]]
+        [
+            self.g0[0] + s * self.gd[0],
+            self.g0[1] + s * self.gd[1],
+            self.g0[2] + s * self.gd[2],
+        ]
     }
 }
 
 impl Domain {
     /// The whole volume: every face open.
-    pub const WHOLE: Domain = Domain { lo: [f64::NEG_INFINITY; 3], hi: [f64::INFINITY; 3] };
+    pub const WHOLE: Domain = Domain {
+        lo: [f64::NEG_INFINITY; 3],
+        hi: [f64::INFINITY; 3],
+    };
 
     /// Box with the given inner faces; faces at the volume's faces open.
     pub fn new(lo: [i64; 3], hi: [i64; 3], cells: [i64; 3]) -> Self {

@@ -30,9 +30,15 @@ pub type Result<T> = std::result::Result<T, KernelError>;
 
 impl KernelError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        KernelError::Io { path: path.into(), source }
+        KernelError::Io {
+            path: path.into(),
+            source,
+        }
     }
     pub(crate) fn bad_file(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {
-        KernelError::BadFile { path: path.into(), msg: msg.into() }
+        KernelError::BadFile {
+            path: path.into(),
+            msg: msg.into(),
+        }
     }
 }

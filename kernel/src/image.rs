@@ -19,10 +19,15 @@ pub fn rgba_to_rgb8(img: &[Rgba]) -> Vec<u8> {
 /// it, so a failed run never leaves a half-written image.
 pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
     assert_eq!(rgb.len(), w as usize * h as usize * 3);
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let tmp = dir.join(format!(
         ".{}.{}.tmp",
-        path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+        path.file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         std::process::id()
     ));
     let res = (|| -> std::result::Result<(), String> {
@@ -40,17 +45,25 @@ pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
     })();
     if let Err(e) = res {
         let _ = std::fs::remove_file(&tmp);
-        return Err(KernelError::bad_file(path, format!("cannot write PNG: {e}")));
+        return Err(KernelError::bad_file(
+            path,
+            format!("cannot write PNG: {e}"),
+        ));
     }
     Ok(())
 }
 
 /// Writes any bytes atomically (temp file + rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let tmp = dir.join(format!(
         ".{}.{}.tmp",
-        path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+        path.file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         std::process::id()
     ));
     std::fs::write(&tmp, bytes)
@@ -66,17 +79,29 @@ pub fn read_png(path: &Path) -> Result<(u32, u32, Vec<u8>)> {
     let f = std::fs::File::open(path).map_err(|e| KernelError::io(path, e))?;
     let mut dec = png::Decoder::new(std::io::BufReader::new(f));
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut rd = dec.read_info().map_err(|e| KernelError::bad_file(path, format!("not a PNG: {e}")))?;
+    let mut rd = dec
+        .read_info()
+        .map_err(|e| KernelError::bad_file(path, format!("not a PNG: {e}")))?;
     let mut buf = vec![0; rd.output_buffer_size()];
-    let info = rd.next_frame(&mut buf).map_err(|e| KernelError::bad_file(path, format!("bad PNG: {e}")))?;
+    let info = rd
+        .next_frame(&mut buf)
+        .map_err(|e| KernelError::bad_file(path, format!("bad PNG: {e}")))?;
     let (w, h) = (info.width, info.height);
     let n = (w * h) as usize;
     let rgb = match info.color_type {
         png::ColorType::Rgb => buf[..n * 3].to_vec(),
-        png::ColorType::Rgba => buf[..n * 4].chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+        png::ColorType::Rgba => buf[..n * 4]
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
         png::ColorType::Grayscale => buf[..n].iter().flat_map(|&g| [g, g, g]).collect(),
-        png::ColorType::GrayscaleAlpha => buf[..n * 2].chunks_exact(2).flat_map(|p| [p[0], p[0], p[0]]).collect(),
-        png::ColorType::Indexed => return Err(KernelError::bad_file(path, "indexed PNG after expansion")),
+        png::ColorType::GrayscaleAlpha => buf[..n * 2]
+            .chunks_exact(2)
+            .flat_map(|p| [p[0], p[0], p[0]])
+            .collect(),
+        png::ColorType::Indexed => {
+            return Err(KernelError::bad_file(path, "indexed PNG after expansion"))
+        }
     };
     Ok((w, h, rgb))
 }
@@ -118,9 +143,16 @@ pub fn compare(w: u32, h: u32, a: &[u8], b: &[u8]) -> Metrics {
     }
     let n = a.len().max(1) as f64;
     let mse = sq / n;
-    let psnr_db = if mse == 0.0 { f64::INFINITY } else { 10.0 * (255.0f64 * 255.0 / mse).log10() };
+    let psnr_db = if mse == 0.0 {
+        f64::INFINITY
+    } else {
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    };
     let px = max_i / 3;
-    let ssim = (0..3).map(|c| ssim_channel(w as usize, h as usize, a, b, c)).sum::<f64>() / 3.0;
+    let ssim = (0..3)
+        .map(|c| ssim_channel(w as usize, h as usize, a, b, c))
+        .sum::<f64>()
+        / 3.0;
     Metrics {
         max_abs,
         max_at: ((px % w as usize) as u32, (px / w as usize) as u32),
@@ -136,7 +168,9 @@ pub fn ssim_channel(w: usize, h: usize, a: &[u8], b: &[u8], c: usize) -> f64 {
     let (ww, wh) = (SSIM_WINDOW.min(w), SSIM_WINDOW.min(h));
     let gauss = |n: usize| -> Vec<f64> {
         let m = (n as f64 - 1.0) / 2.0;
-        let g: Vec<f64> = (0..n).map(|i| (-((i as f64 - m).powi(2)) / (2.0 * SSIM_SIGMA * SSIM_SIGMA)).exp()).collect();
+        let g: Vec<f64> = (0..n)
+            .map(|i| (-((i as f64 - m).powi(2)) / (2.0 * SSIM_SIGMA * SSIM_SIGMA)).exp())
+            .collect();
         let s: f64 = g.iter().sum();
         g.into_iter().map(|v| v / s).collect()
     };
@@ -161,7 +195,8 @@ pub fn ssim_channel(w: usize, h: usize, a: &[u8], b: &[u8], c: usize) -> f64 {
                 }
             }
             let (va, vb, cov) = (saa - ma * ma, sbb - mb * mb, sab - ma * mb);
-            total += ((2.0 * ma * mb + c1) * (2.0 * cov + c2)) / ((ma * ma + mb * mb + c1) * (va + vb + c2));
+            total += ((2.0 * ma * mb + c1) * (2.0 * cov + c2))
+                / ((ma * ma + mb * mb + c1) * (va + vb + c2));
             count += 1;
         }
     }

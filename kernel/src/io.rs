@@ -4,7 +4,9 @@ use crate::{KernelError, Result};
 use std::path::{Path, PathBuf};
 
 fn file_len(path: &Path) -> Result<u64> {
-    Ok(std::fs::metadata(path).map_err(|e| KernelError::io(path, e))?.len())
+    Ok(std::fs::metadata(path)
+        .map_err(|e| KernelError::io(path, e))?
+        .len())
 }
 
 /// Reads a raw u8 volume, x fastest; the file must hold exactly X·Y·Z bytes.
@@ -21,12 +23,19 @@ pub fn read_raw(path: &Path, dims: [usize; 3], spacing: [f64; 3]) -> Result<Volu
                 dims[0],
                 dims[1],
                 dims[2],
-                if have < want { "truncated or wrong dims" } else { "too long: wrong dims or not u8" }
+                if have < want {
+                    "truncated or wrong dims"
+                } else {
+                    "too long: wrong dims or not u8"
+                }
             ),
         ));
     }
     let data = std::fs::read(path).map_err(|e| KernelError::io(path, e))?;
-    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     Volume::new(name, dims, spacing, data).map_err(|e| KernelError::bad_file(path, e.to_string()))
 }
 
@@ -47,7 +56,11 @@ pub fn read_nhdr(path: &Path) -> Result<(Volume, Rescale)> {
     let mut lines = text.lines();
     match lines.next() {
         Some(l) if l.starts_with("NRRD") => {}
-        _ => return Err(bad("not an NRRD header (first line must start with NRRD)".into())),
+        _ => {
+            return Err(bad(
+                "not an NRRD header (first line must start with NRRD)".into()
+            ))
+        }
     }
     let (mut ty, mut sizes, mut spacings, mut enc, mut endian, mut file, mut dim) =
         (None, None, None, None, String::from("little"), None, None);
@@ -56,13 +69,29 @@ pub fn read_nhdr(path: &Path) -> Result<(Volume, Rescale)> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let Some((k, v)) = line.split_once(':') else { continue };
+        let Some((k, v)) = line.split_once(':') else {
+            continue;
+        };
         let v = v.trim_start_matches('=').trim();
         match k.trim() {
             "type" => ty = Some(v.to_string()),
             "dimension" => dim = v.parse::<usize>().ok(),
-            "sizes" => sizes = Some(v.split_whitespace().map(|s| s.parse::<usize>()).collect::<std::result::Result<Vec<_>, _>>().map_err(|_| bad(format!("bad sizes '{v}'")))?),
-            "spacings" => spacings = Some(v.split_whitespace().map(|s| s.parse::<f64>()).collect::<std::result::Result<Vec<_>, _>>().map_err(|_| bad(format!("bad spacings '{v}'")))?),
+            "sizes" => {
+                sizes = Some(
+                    v.split_whitespace()
+                        .map(|s| s.parse::<usize>())
+                        .collect::<std::result::Result<Vec<_>, _>>()
+                        .map_err(|_| bad(format!("bad sizes '{v}'")))?,
+                )
+            }
+            "spacings" => {
+                spacings = Some(
+                    v.split_whitespace()
+                        .map(|s| s.parse::<f64>())
+                        .collect::<std::result::Result<Vec<_>, _>>()
+                        .map_err(|_| bad(format!("bad spacings '{v}'")))?,
+                )
+            }
             "encoding" => enc = Some(v.to_string()),
             "endian" => endian = v.to_string(),
             "data file" | "datafile" => file = Some(v.to_string()),
@@ -74,13 +103,21 @@ pub fn read_nhdr(path: &Path) -> Result<(Volume, Rescale)> {
     }
     let sizes = sizes.ok_or_else(|| bad("no 'sizes' field".into()))?;
     if sizes.len() != 3 {
-        return Err(bad(format!("sizes must have 3 entries, got {}", sizes.len())));
+        return Err(bad(format!(
+            "sizes must have 3 entries, got {}",
+            sizes.len()
+        )));
     }
     let dims = [sizes[0], sizes[1], sizes[2]];
     check_dims(dims).map_err(|e| bad(e.to_string()))?;
     let spacing = match spacings {
         Some(s) if s.len() == 3 => [s[0], s[1], s[2]],
-        Some(s) => return Err(bad(format!("spacings must have 3 entries, got {}", s.len()))),
+        Some(s) => {
+            return Err(bad(format!(
+                "spacings must have 3 entries, got {}",
+                s.len()
+            )))
+        }
         None => [1.0; 3],
     };
     check_spacing(spacing).map_err(|e| bad(e.to_string()))?;
@@ -93,7 +130,11 @@ pub fn read_nhdr(path: &Path) -> Result<(Volume, Rescale)> {
         "ushort" | "unsigned short" | "uint16" | "uint16_t" | "unsigned short int" => (2, 1),
         "short" | "signed short" | "int16" | "int16_t" | "short int" | "signed short int" => (2, 2),
         "float" => (4, 3),
-        t => return Err(bad(format!("type '{t}' is not supported (u8, u16, i16, f32)"))),
+        t => {
+            return Err(bad(format!(
+                "type '{t}' is not supported (u8, u16, i16, f32)"
+            )))
+        }
     };
     let big = match endian.as_str() {
         "little" => false,
@@ -108,7 +149,13 @@ pub fn read_nhdr(path: &Path) -> Result<(Volume, Rescale)> {
     if have != want {
         return Err(KernelError::bad_file(
             &data_path,
-            format!("header {} says {}x{}x{} {ty} = {want} bytes, file has {have}", path.display(), dims[0], dims[1], dims[2]),
+            format!(
+                "header {} says {}x{}x{} {ty} = {want} bytes, file has {have}",
+                path.display(),
+                dims[0],
+                dims[1],
+                dims[2]
+            ),
         ));
     }
     let raw = std::fs::read(&data_path).map_err(|e| KernelError::io(&data_path, e))?;
@@ -127,16 +174,28 @@ pub fn read_nhdr(path: &Path) -> Result<(Volume, Rescale)> {
             .collect(),
     };
     if let Some(i) = vals.iter().position(|v| !v.is_finite()) {
-        return Err(KernelError::bad_file(&data_path, format!("voxel {i} is not finite")));
+        return Err(KernelError::bad_file(
+            &data_path,
+            format!("voxel {i} is not finite"),
+        ));
     }
-    let (min, max) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let (min, max) = vals
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
     let data = if kind == 0 {
         raw
     } else {
         let scale = if max > min { 255.0 / (max - min) } else { 0.0 };
-        vals.iter().map(|&v| ((v - min) * scale).round().clamp(0.0, 255.0) as u8).collect()
+        vals.iter()
+            .map(|&v| ((v - min) * scale).round().clamp(0.0, 255.0) as u8)
+            .collect()
     };
-    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let vol = Volume::new(name, dims, spacing, data).map_err(|e| bad(e.to_string()))?;
     Ok((vol, Rescale { min, max }))
 }

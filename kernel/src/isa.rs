@@ -6,7 +6,11 @@
 pub fn name() -> &'static str {
     if cfg!(all(target_arch = "x86_64", target_feature = "avx512f")) {
         "x86-64-avx512"
-    } else if cfg!(all(target_arch = "x86_64", target_feature = "avx2", target_feature = "fma")) {
+    } else if cfg!(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        target_feature = "fma"
+    )) {
         "x86-64-v3 (avx2+fma)"
     } else if cfg!(target_arch = "x86_64") {
         "x86-64 (sse2)"

@@ -37,7 +37,12 @@ pub fn setup_ray(scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
     if k0 >= k1 {
         return None;
     }
-    Some(RaySetup { rs, k0, k1, to_eye: (-ray.dir).to_array().map(|v| v as f32) })
+    Some(RaySetup {
+        rs,
+        k0,
+        k1,
+        to_eye: (-ray.dir).to_array().map(|v| v as f32),
+    })
 }
 
 /// Lattice constants hoisted out of the sample loop.

@@ -29,7 +29,11 @@ pub struct RenderParams {
 
 impl Default for RenderParams {
     fn default() -> Self {
-        RenderParams { step: 0.5, shading: true, ert: 0.99 }
+        RenderParams {
+            step: 0.5,
+            shading: true,
+            ert: 0.99,
+        }
     }
 }
 
@@ -37,10 +41,16 @@ impl RenderParams {
     /// Rejects steps and thresholds that cannot make an image.
     pub fn validate(&self) -> Result<()> {
         if !(self.step.is_finite() && (1e-3..=1e3).contains(&self.step)) {
-            return Err(KernelError::BadParam(format!("step {} must be in [0.001, 1000] voxels", self.step)));
+            return Err(KernelError::BadParam(format!(
+                "step {} must be in [0.001, 1000] voxels",
+                self.step
+            )));
         }
         if !(self.ert.is_finite() && self.ert > 0.0 && self.ert <= 1.0) {
-            return Err(KernelError::BadParam(format!("early-termination threshold {} must be in (0, 1]", self.ert)));
+            return Err(KernelError::BadParam(format!(
+                "early-termination threshold {} must be in (0, 1]",
+                self.ert
+            )));
         }
         Ok(())
     }
@@ -71,6 +81,7 @@ impl<'a> Scene<'a> {
     /// interleaved lattice (1 for the original resolution): rays step
     /// `params.step · lattice_step` voxels and opacity is corrected for that
     /// length (Garcia & Shen 2002, 3.6).
+    #[allow(clippy::too_many_arguments)] // every argument is a distinct part of the scene model
     pub fn new(
         lattice: Lattice<'a>,
         domain: Domain,
@@ -118,7 +129,15 @@ pub struct PixelSet {
 impl PixelSet {
     /// Every pixel of a w×h screen.
     pub fn full(w: u32, h: u32) -> Self {
-        PixelSet { ox: 0, oy: 0, sx: 1, sy: 1, pw: w, ph: h, clip: [0, 0, w, h] }
+        PixelSet {
+            ox: 0,
+            oy: 0,
+            sx: 1,
+            sy: 1,
+            pw: w,
+            ph: h,
+            clip: [0, 0, w, h],
+        }
     }
 
     /// Screen pixel of partial pixel (a, b).
@@ -164,7 +183,11 @@ impl LatticeField<'_> {
         }
         let at = |a: i64, b: i64, c: i64| {
             let cl = |v: i64, d: usize| v.clamp(0, d as i64 - 1) as usize;
-            l.at(cl(a, l.desc.dims[0]), cl(b, l.desc.dims[1]), cl(c, l.desc.dims[2])) as f64
+            l.at(
+                cl(a, l.desc.dims[0]),
+                cl(b, l.desc.dims[1]),
+                cl(c, l.desc.dims[2]),
+            ) as f64
         };
         let mut v = 0.0;
         for c in 0..2 {

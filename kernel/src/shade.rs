@@ -29,7 +29,12 @@ pub fn phong_f64(c: [f64; 4], grad: [f64; 3], to_eye: [f64; 3]) -> [f64; 4] {
         let ndl = ((grad[0] * to_eye[0] + grad[1] * to_eye[1] + grad[2] * to_eye[2]) / len).abs();
         (AMBIENT + DIFFUSE * ndl, SPECULAR * ndl.powi(SHININESS))
     };
-    [c[0] * factor + c[3] * spec, c[1] * factor + c[3] * spec, c[2] * factor + c[3] * spec, c[3]]
+    [
+        c[0] * factor + c[3] * spec,
+        c[1] * factor + c[3] * spec,
+        c[2] * factor + c[3] * spec,
+        c[3],
+    ]
 }
 
 /// f32 twin of [`phong_f64`], same operation order.
@@ -39,11 +44,20 @@ pub fn phong_f32(c: [f32; 4], grad: [f32; 3], to_eye: [f32; 3]) -> [f32; 4] {
     let (factor, spec) = if len2 < (GRAD_EPS * GRAD_EPS) as f32 {
         ((AMBIENT + DIFFUSE) as f32, 0.0)
     } else {
-        let ndl = ((grad[0] * to_eye[0] + grad[1] * to_eye[1] + grad[2] * to_eye[2]) / len2.sqrt()).abs();
+        let ndl =
+            ((grad[0] * to_eye[0] + grad[1] * to_eye[1] + grad[2] * to_eye[2]) / len2.sqrt()).abs();
         let n2 = ndl * ndl;
         let n4 = n2 * n2;
         let n8 = n4 * n4;
-        (AMBIENT as f32 + DIFFUSE as f32 * ndl, SPECULAR as f32 * (n8 * n2))
+        (
+            AMBIENT as f32 + DIFFUSE as f32 * ndl,
+            SPECULAR as f32 * (n8 * n2),
+        )
     };
-    [c[0] * factor + c[3] * spec, c[1] * factor + c[3] * spec, c[2] * factor + c[3] * spec, c[3]]
+    [
+        c[0] * factor + c[3] * spec,
+        c[1] * factor + c[3] * spec,
+        c[2] * factor + c[3] * spec,
+        c[3],
+    ]
 }

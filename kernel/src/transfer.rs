@@ -23,13 +23,27 @@ pub struct TransferFunction {
 }
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["hipip", "ct-bone", "ct-skin", "ml", "shockwave", "skull", "mri", "gray", "opaque", "transparent"];
+pub const PRESETS: &[&str] = &[
+    "hipip",
+    "ct-bone",
+    "ct-skin",
+    "ml",
+    "shockwave",
+    "skull",
+    "mri",
+    "gray",
+    "opaque",
+    "transparent",
+];
 
 impl TransferFunction {
     /// Validates 256 finite entries in [0,1].
     pub fn new(table: Vec<[f32; 4]>) -> Result<Self> {
         if table.len() != 256 {
-            return Err(KernelError::BadTransfer(format!("needs 256 entries, got {}", table.len())));
+            return Err(KernelError::BadTransfer(format!(
+                "needs 256 entries, got {}",
+                table.len()
+            )));
         }
         for (i, e) in table.iter().enumerate() {
             for (c, &v) in e.iter().enumerate() {
@@ -55,7 +69,10 @@ impl TransferFunction {
             } else if x >= points[points.len() - 1].0 {
                 points[points.len() - 1].1
             } else {
-                let j = points.iter().position(|p| p.0 > x).unwrap_or(points.len() - 1);
+                let j = points
+                    .iter()
+                    .position(|p| p.0 > x)
+                    .unwrap_or(points.len() - 1);
                 let (x0, c0) = points[j - 1];
                 let (x1, c1) = points[j];
                 let t = (x - x0) / (x1 - x0);
@@ -126,7 +143,11 @@ impl TransferFunction {
                 p(255.0, 1.0, 1.0, 1.0, 0.5),
             ],
             "gray" => vec![p(0.0, 0.0, 0.0, 0.0, 0.0), p(255.0, 1.0, 1.0, 1.0, 0.1)],
-            "opaque" => vec![p(0.0, 0.0, 0.0, 0.0, 0.0), p(20.0, 1.0, 1.0, 1.0, 1.0), p(255.0, 1.0, 1.0, 1.0, 1.0)],
+            "opaque" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(20.0, 1.0, 1.0, 1.0, 1.0),
+                p(255.0, 1.0, 1.0, 1.0, 1.0),
+            ],
             "transparent" => vec![p(0.0, 1.0, 1.0, 1.0, 0.0), p(255.0, 1.0, 1.0, 1.0, 0.0)],
             _ => {
                 return Err(KernelError::BadTransfer(format!(
@@ -147,15 +168,25 @@ impl TransferFunction {
             if line.is_empty() {
                 continue;
             }
-            let vals: Vec<&str> = line.split(|c: char| c == ',' || c.is_whitespace()).filter(|s| !s.is_empty()).collect();
+            let vals: Vec<&str> = line
+                .split(|c: char| c == ',' || c.is_whitespace())
+                .filter(|s| !s.is_empty())
+                .collect();
             if vals.len() != 4 {
-                return Err(KernelError::bad_file(path, format!("line {}: expected 4 values r,g,b,a, got {}", ln + 1, vals.len())));
+                return Err(KernelError::bad_file(
+                    path,
+                    format!(
+                        "line {}: expected 4 values r,g,b,a, got {}",
+                        ln + 1,
+                        vals.len()
+                    ),
+                ));
             }
             let mut e = [0.0f32; 4];
             for (c, v) in vals.iter().enumerate() {
-                e[c] = v
-                    .parse::<f32>()
-                    .map_err(|_| KernelError::bad_file(path, format!("line {}: '{v}' is not a number", ln + 1)))?;
+                e[c] = v.parse::<f32>().map_err(|_| {
+                    KernelError::bad_file(path, format!("line {}: '{v}' is not a number", ln + 1))
+                })?;
             }
             table.push(e);
         }
@@ -192,7 +223,11 @@ impl TransferFunction {
     /// the last) so the fast paths can read entry i+1 for i = 255 without a
     /// branch.
     pub fn classify_f32(&self, s: f64) -> Vec<[f32; 4]> {
-        let mut t: Vec<[f32; 4]> = self.classify_f64(s).iter().map(|e| e.map(|v| v as f32)).collect();
+        let mut t: Vec<[f32; 4]> = self
+            .classify_f64(s)
+            .iter()
+            .map(|e| e.map(|v| v as f32))
+            .collect();
         t.push(t[255]);
         t
     }
@@ -200,6 +235,8 @@ impl TransferFunction {
     /// Largest voxel value whose classified opacity is zero on both sides:
     /// used to decide which value ranges are fully transparent.
     pub fn transparent(&self, lo: u8, hi: u8) -> bool {
-        self.table[lo as usize..=hi as usize].iter().all(|e| e[3] == 0.0)
+        self.table[lo as usize..=hi as usize]
+            .iter()
+            .all(|e| e[3] == 0.0)
     }
 }

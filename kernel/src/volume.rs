@@ -38,7 +38,12 @@ pub struct Volume {
 
 impl Volume {
     /// Checks dims against the data length and spacing for sanity.
-    pub fn new(name: impl Into<String>, dims: [usize; 3], spacing: [f64; 3], data: Vec<u8>) -> Result<Self> {
+    pub fn new(
+        name: impl Into<String>,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        data: Vec<u8>,
+    ) -> Result<Self> {
         check_dims(dims)?;
         check_spacing(spacing)?;
         let n = dims[0] * dims[1] * dims[2];
@@ -51,7 +56,12 @@ impl Volume {
                 data.len()
             )));
         }
-        Ok(Volume { name: name.into(), dims, spacing, data })
+        Ok(Volume {
+            name: name.into(),
+            dims,
+            spacing,
+            data,
+        })
     }
 
     /// Voxel count.
@@ -88,7 +98,7 @@ impl Volume {
 
 pub(crate) fn check_dims(dims: [usize; 3]) -> Result<()> {
     for (a, &d) in dims.iter().enumerate() {
-        if d < 2 || d > MAX_DIM {
+        if !(2..=MAX_DIM).contains(&d) {
             return Err(KernelError::BadVolume(format!(
                 "dimension {} is {d}; each must be between 2 and {MAX_DIM}",
                 ["x", "y", "z"][a]
@@ -107,7 +117,9 @@ pub(crate) fn check_dims(dims: [usize; 3]) -> Result<()> {
 
 pub(crate) fn check_spacing(s: [f64; 3]) -> Result<()> {
     if s.iter().any(|&v| !v.is_finite() || v <= 0.0 || v > 1e6) {
-        return Err(KernelError::BadVolume(format!("spacing {s:?} must be finite and positive")));
+        return Err(KernelError::BadVolume(format!(
+            "spacing {s:?} must be finite and positive"
+        )));
     }
     Ok(())
 }
@@ -136,7 +148,11 @@ impl LatticeDesc {
             origin[a] = offset[a] + n_lo * stride[a];
             dims[a] = (n_hi - n_lo + 1) as usize;
         }
-        LatticeDesc { dims, origin, stride }
+        LatticeDesc {
+            dims,
+            origin,
+            stride,
+        }
     }
 
     /// Stored sample count.
@@ -180,7 +196,10 @@ pub struct LatticeBuf {
 impl LatticeBuf {
     /// Borrowed view.
     pub fn view(&self) -> Lattice<'_> {
-        Lattice { desc: self.desc, data: &self.data }
+        Lattice {
+            desc: self.desc,
+            data: &self.data,
+        }
     }
 }
 
@@ -194,7 +213,10 @@ pub struct Lattice<'a> {
 impl<'a> Lattice<'a> {
     /// Wraps stored samples; checks the length.
     pub fn new(desc: LatticeDesc, data: &'a [u8]) -> Result<Self> {
-        if desc.len() != data.len() || desc.dims.iter().any(|&d| d < 4) || desc.stride.iter().any(|&s| s < 1) {
+        if desc.len() != data.len()
+            || desc.dims.iter().any(|&d| d < 4)
+            || desc.stride.iter().any(|&s| s < 1)
+        {
             return Err(KernelError::BadVolume(format!(
                 "lattice {:?} does not match {} stored samples",
                 desc,

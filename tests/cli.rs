@@ -1,0 +1,331 @@
+//! The `ivr` binary end to end: determinism, bad input, atomic outputs.
+use std::path::Path;
+use std::process::Command;
+
+fn ivr() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ivr"))
+}
+
+fn run_ok(args: &[&str]) {
+    let o = ivr().args(args).output().unwrap();
+    assert!(
+        o.status.success(),
+        "ivr {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Runs ivr expecting exit code 2 and a message containing `needle`.
+fn run_err(args: &[&str], needle: &str) {
+    let o = ivr().args(args).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "ivr {args:?}: want exit 2, got {:?}; stderr: {err}",
+        o.status
+    );
+    assert!(
+        err.contains(needle),
+        "ivr {args:?}: stderr lacks '{needle}': {err}"
+    );
+    assert!(!err.contains("panicked"), "ivr {args:?} panicked: {err}");
+}
+
+#[test]
+fn same_command_gives_same_bytes_for_one_and_two_threads() {
+    let d = tempfile::tempdir().unwrap();
+    let mut imgs = Vec::new();
+    for (t, name) in [
+        ("1", "a.png"),
+        ("1", "b.png"),
+        ("2", "c.png"),
+        ("2", "d.png"),
+    ] {
+        let out = d.path().join(name);
+        run_ok(&[
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "96,80",
+            "--threads",
+            t,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        imgs.push(std::fs::read(&out).unwrap());
+    }
+    assert!(
+        imgs.windows(2).all(|w| w[0] == w[1]),
+        "PNG bytes differ between runs or thread counts"
+    );
+}
+
+#[test]
+fn stats_json_has_the_documented_fields() {
+    let d = tempfile::tempdir().unwrap();
+    let (out, st) = (d.path().join("h.png"), d.path().join("h.json"));
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "64,64",
+        "--out",
+        out.to_str().unwrap(),
+        "--stats",
+        st.to_str().unwrap(),
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&st).unwrap()).unwrap();
+    for k in [
+        "dataset",
+        "dims",
+        "width",
+        "height",
+        "step",
+        "shading",
+        "threads",
+        "samples_total",
+        "render_s",
+        "msamples_per_s",
+        "isa",
+    ] {
+        assert!(v.get(k).is_some(), "stats lack {k}: {v}");
+    }
+    assert!(v["samples_total"].as_u64().unwrap() > 1000);
+    assert_eq!(v["width"].as_u64(), Some(64));
+}
+
+#[test]
+fn compare_prints_metrics() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, b) = (d.path().join("a.png"), d.path().join("b.png"));
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "64,64",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "64,64",
+        "--step",
+        "1",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    let o = ivr()
+        .args(["compare", a.to_str().unwrap(), b.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success());
+    for k in ["max_abs=", "mean_abs=", "psnr_db=", "ssim="] {
+        assert!(s.contains(k), "compare output lacks {k}: {s}");
+    }
+    assert!(
+        !s.contains("psnr_db=inf"),
+        "different steps should differ: {s}"
+    );
+}
+
+#[test]
+fn bad_inputs_fail_cleanly_and_leave_no_output() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    std::fs::write(p("v.raw"), vec![7u8; 1000]).unwrap();
+    std::fs::write(p("nan.tf"), "0,0,0,nan\n".repeat(256)).unwrap();
+    std::fs::write(p("short.tf"), "0,0,0,0.5\n".repeat(10)).unwrap();
+    std::fs::write(
+        p("bad.nhdr"),
+        "NRRD0004\ntype: double\ndimension: 3\nsizes: 10 10 10\nencoding: raw\ndata file: v.raw\n",
+    )
+    .unwrap();
+    std::fs::write(
+        p("trunc.nhdr"),
+        "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 10 10\nencoding: raw\ndata file: v.raw\n",
+    )
+    .unwrap();
+    let out = p("out.png");
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "--volume".into(),
+                p("v.raw"),
+                "--dims".into(),
+                "10,10,11".into(),
+            ],
+            "1100 bytes",
+        ),
+        (
+            vec![
+                "--volume".into(),
+                p("v.raw"),
+                "--dims".into(),
+                "10,10,9".into(),
+            ],
+            "too long",
+        ),
+        (
+            vec![
+                "--volume".into(),
+                p("v.raw"),
+                "--dims".into(),
+                "0,10,10".into(),
+            ],
+            "dimension x is 0",
+        ),
+        (
+            vec![
+                "--volume".into(),
+                p("v.raw"),
+                "--dims".into(),
+                "100000,10,10".into(),
+            ],
+            "between 2 and",
+        ),
+        (vec!["--volume".into(), p("v.raw")], "needs --dims"),
+        (
+            vec![
+                "--volume".into(),
+                p("missing.raw"),
+                "--dims".into(),
+                "10,10,10".into(),
+            ],
+            "missing.raw",
+        ),
+        (vec!["--volume".into(), p("bad.nhdr")], "type 'double'"),
+        (vec!["--volume".into(), p("trunc.nhdr")], "2000 bytes"),
+        (vec!["--dataset".into(), "nope".into()], "unknown dataset"),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--tf".into(),
+                p("nan.tf"),
+            ],
+            "finite",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--tf".into(),
+                p("short.tf"),
+            ],
+            "256 entries",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--tf".into(),
+                "nosuch".into(),
+            ],
+            "neither a preset",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--view".into(),
+                "nan,0".into(),
+            ],
+            "not finite",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--size".into(),
+                "0,10".into(),
+            ],
+            "image size",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--size".into(),
+                "60000,60000".into(),
+            ],
+            "GiB",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--projection".into(),
+                "persp".into(),
+                "--fov".into(),
+                "0".into(),
+            ],
+            "field of view",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--step".into(),
+                "0".into(),
+            ],
+            "step",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--ert".into(),
+                "1.5".into(),
+            ],
+            "early-termination",
+        ),
+        (
+            vec![
+                "--dataset".into(),
+                "hipip".into(),
+                "--zoom".into(),
+                "-1".into(),
+            ],
+            "zoom",
+        ),
+    ];
+    for (args, needle) in cases {
+        let mut all: Vec<&str> = vec!["render"];
+        all.extend(args.iter().map(|s| s.as_str()));
+        all.extend(["--size", "32,32", "--out", &out]);
+        // A later --size overrides the earlier one; keep the case's own.
+        if args.iter().any(|a| a == "--size") {
+            all.truncate(all.len() - 4);
+            all.extend(["--out", &out]);
+        }
+        run_err(&all, needle);
+        assert!(!Path::new(&out).exists(), "{args:?} left {out}");
+    }
+    // Nothing but our inputs in the folder: no stray temp files.
+    let n = std::fs::read_dir(d.path()).unwrap().count();
+    assert_eq!(n, 5, "temporary files left behind");
+}
+
+#[test]
+fn unwritable_output_is_an_error() {
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "16,16",
+            "--out",
+            "/nonexistent-dir/x.png",
+        ],
+        "cannot write PNG",
+    );
+}

@@ -1,0 +1,109 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+use kernel::camera::{Camera, CameraSpec, Projection};
+use kernel::domain::Domain;
+use kernel::reference::{LatticeField, PixelSet, RenderParams, Scene};
+use kernel::transfer::TransferFunction;
+use kernel::volume::{LatticeBuf, Volume};
+use kernel::Rgba;
+
+pub fn spec(w: u32, h: u32, az: f64, el: f64, persp: bool) -> CameraSpec {
+    CameraSpec {
+        az_deg: az,
+        el_deg: el,
+        projection: if persp {
+            Projection::Persp { fov_deg: 30.0 }
+        } else {
+            Projection::Ortho
+        },
+        width: w,
+        height: h,
+        zoom: 1.0,
+    }
+}
+
+pub fn camera(vol: &Volume, s: CameraSpec) -> Camera {
+    let c = vol.cells();
+    let hi = glam::DVec3::new(
+        c[0] as f64 * vol.spacing[0],
+        c[1] as f64 * vol.spacing[1],
+        c[2] as f64 * vol.spacing[2],
+    );
+    Camera::new(s, glam::DVec3::ZERO, hi).unwrap()
+}
+
+pub fn scene<'a>(
+    vol: &Volume,
+    lat: &'a LatticeBuf,
+    tf: &TransferFunction,
+    s: CameraSpec,
+    p: RenderParams,
+) -> Scene<'a> {
+    Scene::new(
+        lat.view(),
+        Domain::WHOLE,
+        camera(vol, s),
+        vol.spacing,
+        vol.cells(),
+        tf,
+        p,
+        1.0,
+    )
+    .unwrap()
+}
+
+pub fn render_ref(sc: &Scene) -> Vec<Rgba> {
+    let px = PixelSet::full(sc.camera.spec.width, sc.camera.spec.height);
+    let mut out = vec![[0.0; 4]; px.len()];
+    kernel::reference::render(sc, &LatticeField(sc.lattice), &px, &mut out);
+    out
+}
+
+pub fn render_fast(sc: &Scene) -> Vec<Rgba> {
+    let px = PixelSet::full(sc.camera.spec.width, sc.camera.spec.height);
+    let mut out = vec![[0.0; 4]; px.len()];
+    kernel::march::render(sc, &px, &mut out);
+    out
+}
+
+/// Largest channel difference and where (pixel index, channel).
+pub fn worst(a: &[Rgba], b: &[Rgba]) -> (f32, usize, usize) {
+    let mut w = (0.0f32, 0, 0);
+    for (i, (p, q)) in a.iter().zip(b).enumerate() {
+        for c in 0..4 {
+            let d = (p[c] - q[c]).abs();
+            if d > w.0 || d.is_nan() {
+                w = (d, i, c);
+            }
+        }
+    }
+    w
+}
+
+/// Deterministic xorshift generator (fixed seeds, CONVENTIONS.md 7).
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+/// A random smooth-ish volume: random values blurred so gradients matter.
+pub fn random_volume(dims: [usize; 3], seed: u64) -> Volume {
+    let mut r = Rng(seed);
+    let n = dims[0] * dims[1] * dims[2];
+    let raw: Vec<u8> = (0..n).map(|_| r.below(256) as u8).collect();
+    let mut data = raw.clone();
+    for i in 0..n {
+        let x = i % dims[0];
+        let nb = if x + 1 < dims[0] { raw[i + 1] } else { raw[i] };
+        data[i] = ((raw[i] as u16 + nb as u16) / 2) as u8;
+    }
+    Volume::new("random", dims, [1.0; 3], data).unwrap()
+}

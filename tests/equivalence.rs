@@ -1,0 +1,89 @@
+//! Fast scalar path against the reference renderer (CONVENTIONS.md 2/3).
+mod common;
+use common::*;
+use kernel::reference::RenderParams;
+use kernel::transfer::TransferFunction;
+
+/// f32 vs f64 arithmetic, the same operation order otherwise: trilinear
+/// weights and lookups differ in the last bits, which can move a sample's
+/// colour by ~1e-6 and, near a transfer-function edge or the ERT
+/// threshold, let one path take one more sample than the other. One
+/// 8-bit level of the output.
+const FAST_VS_REFERENCE_MAX_ABS: f32 = 1.0 / 255.0;
+
+fn check(name: &str, vol: &kernel::volume::Volume, tf: &TransferFunction) {
+    let lat = vol.whole_lattice();
+    for persp in [false, true] {
+        for shading in [false, true] {
+            for (az, el) in [(30.0, 20.0), (0.0, 0.0), (90.0, 89.95)] {
+                let p = RenderParams {
+                    step: 0.5,
+                    shading,
+                    ert: 0.99,
+                };
+                let sc = scene(vol, &lat, tf, spec(48, 40, az, el, persp), p);
+                let r = render_ref(&sc);
+                let f = render_fast(&sc);
+                let (d, i, c) = worst(&r, &f);
+                assert!(
+                    d <= FAST_VS_REFERENCE_MAX_ABS,
+                    "{name} persp={persp} shading={shading} view {az},{el}: fast path differs by {d} at pixel ({}, {}) channel {c}",
+                    i % 48,
+                    i / 48
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn fast_matches_reference_on_builtins() {
+    for name in ["hipip", "head", "ml"] {
+        let vol = kernel::datasets::load(name, None).unwrap();
+        let tf = TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap();
+        check(name, &vol, &tf);
+    }
+    let vol = kernel::datasets::skull(61).unwrap();
+    check("skull61", &vol, &TransferFunction::preset("skull").unwrap());
+}
+
+#[test]
+fn fast_matches_reference_on_odd_random_volumes() {
+    for (seed, dims) in [(1u64, [7usize, 11, 5]), (2, [13, 3, 9]), (3, [33, 17, 2])] {
+        let vol = random_volume(dims, seed);
+        check(
+            &format!("random{dims:?}"),
+            &vol,
+            &TransferFunction::preset("gray").unwrap(),
+        );
+    }
+}
+
+#[test]
+fn thread_count_does_not_change_a_byte() {
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let lat = vol.whole_lattice();
+    let tf = TransferFunction::preset("hipip").unwrap();
+    let sc = scene(
+        &vol,
+        &lat,
+        &tf,
+        spec(100, 70, 10.0, 30.0, true),
+        RenderParams::default(),
+    );
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| render_fast(&sc));
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap()
+        .install(|| render_fast(&sc));
+    assert!(one
+        .iter()
+        .zip(&two)
+        .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits)));
+    assert!(one.iter().any(|p| p[3] > 0.5), "image is empty");
+}
