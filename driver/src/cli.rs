@@ -26,7 +26,10 @@ fn version_string() -> &'static str {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Render a volume to a PNG.
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
+    /// Off-line stage: Kd split, filter and interleave a volume into one
+    /// rank file per rank plus a manifest.
+    Prepare(PrepareArgs),
     /// Compare two PNG images: max_abs, mean_abs, psnr_db, ssim.
     Compare {
         a: PathBuf,
@@ -122,9 +125,40 @@ pub struct RenderArgs {
     /// Write frame statistics as one JSON object.
     #[arg(long)]
     pub stats: Option<PathBuf>,
+    /// Ranks N for the in-process backend (under mpirun: the world size).
+    #[arg(long)]
+    pub ranks: Option<usize>,
+    /// Interleaving factor i, 0 ≤ i ≤ log2 N.
+    #[arg(long, default_value_t = 0)]
+    pub interleave: u32,
+    /// Interleaving prefilter when preparing on the fly.
+    #[arg(long, default_value = "tent")]
+    pub filter: String,
+    /// A directory written by `ivr prepare` (instead of a volume).
+    #[arg(long)]
+    pub prepared: Option<PathBuf>,
     /// Render the frame this many times and report the median time.
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
+}
+
+/// `ivr prepare`.
+#[derive(Args, Debug, Clone)]
+pub struct PrepareArgs {
+    #[command(flatten)]
+    pub vol: VolumeArgs,
+    /// Number of ranks N (a power of two).
+    #[arg(long)]
+    pub ranks: usize,
+    /// Interleaving factor i, 0 ≤ i ≤ log2 N.
+    #[arg(long, default_value_t = 0)]
+    pub interleave: u32,
+    /// Interleaving prefilter: none, box or tent.
+    #[arg(long, default_value = "tent")]
+    pub filter: String,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// Parses "a,b" or "a,b,c" lists of numbers.
@@ -149,6 +183,7 @@ pub fn parse_list<T: std::str::FromStr>(what: &str, s: &str, n: usize) -> Result
 pub fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Command::Render(a) => crate::render::run(&a),
+        Command::Prepare(a) => crate::render::prepare(&a),
         Command::Compare { a, b, json } => {
             let (wa, ha, ia) = kernel::image::read_png(&a)?;
             let (wb, hb, ib) = kernel::image::read_png(&b)?;

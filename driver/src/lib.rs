@@ -2,6 +2,7 @@
 //! file, parameter or rank that is wrong, and exit code 2; nothing panics on
 //! user input, and no output file is left half-written.
 pub mod cli;
+pub mod pipeline;
 pub mod render;
 pub mod scene;
 

@@ -1,12 +1,13 @@
 //! `ivr render` on one rank.
 use crate::cli::{KernelPath, RenderArgs};
-use crate::scene;
+use crate::{pipeline, scene};
 use crate::{DriverError, Result};
 use kernel::camera::Camera;
 use kernel::domain::Domain;
 use kernel::reference::{LatticeField, PixelSet, Scene};
 use kernel::Rgba;
 use serde::Serialize;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Stats of a single-rank frame.
@@ -53,8 +54,296 @@ pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
         .map_err(|e| DriverError::Usage(format!("cannot start {n} threads: {e}")))
 }
 
-/// Runs `ivr render` for one rank.
+/// `ivr prepare`.
+pub fn prepare(a: &crate::cli::PrepareArgs) -> Result<()> {
+    let layout = comm::partition::Layout::new(a.ranks, a.interleave)?;
+    let filter = kernel::interleave::Filter::parse(&a.filter)?;
+    let vol = scene::load_volume(&a.vol)?;
+    let m = pipeline::prepare(&vol, layout, filter, &a.out)?;
+    println!("rank,group,local,voxels,box_lo,box_hi,stride");
+    for e in &m.entries {
+        println!(
+            "{},{},{},{},{:?},{:?},{:?}",
+            e.rank, e.group, e.local, e.voxels, e.box_lo, e.box_hi, e.stride
+        );
+    }
+    eprintln!(
+        "ivr: prepared {} for N={} i={} ({} groups of {}), filter {}, whole volume {} voxels -> {}",
+        vol.name,
+        layout.n,
+        layout.i,
+        layout.g(),
+        layout.m(),
+        filter.name(),
+        vol.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Stats of a multi-rank frame (from rank 0).
+#[derive(Serialize, Debug)]
+pub struct FrameStats {
+    pub dataset: String,
+    pub dims: [usize; 3],
+    pub ranks: usize,
+    pub interleave: u32,
+    pub groups: usize,
+    pub filter: String,
+    pub width: u32,
+    pub height: u32,
+    pub view: [f64; 2],
+    pub projection: String,
+    pub step: f64,
+    pub shading: bool,
+    pub ert: f64,
+    pub threads: usize,
+    pub isa: &'static str,
+    pub backend: &'static str,
+    pub compositor: &'static str,
+    pub render_s: Vec<f64>,
+    pub render_s_max: f64,
+    /// (max − mean)/max of the per-rank render times, in percent (the
+    /// measure of the paper's Figure 5).
+    pub load_imbalance_pct: f64,
+    pub composite_s: Vec<f64>,
+    pub composite_s_max: f64,
+    pub convert_s: Vec<f64>,
+    pub convert_s_max: f64,
+    pub gather_s: Vec<f64>,
+    pub gather_s_max: f64,
+    pub rearrange_s: f64,
+    /// Wall-clock time of the whole frame on rank 0.
+    pub frame_s: f64,
+    /// In-process only: render_s_max + the communication stages, i.e. the
+    /// frame time N nodes would see (in-process ranks render one after the
+    /// other on the shared cores).
+    pub frame_s_emulated: f64,
+    pub composite_stages: u32,
+    pub bytes_sent: Vec<u64>,
+    pub resident_voxels: Vec<u64>,
+    pub partial_pixels: Vec<u64>,
+    pub samples_total: u64,
+    pub msamples_per_s: f64,
+}
+
+/// Multi-rank `ivr render`: in-process with `--ranks`, or under mpirun.
+fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()> {
+    let spec = scene::camera_spec(a)?;
+    let params = scene::params(a)?;
+    let pool = pool(a.threads)?;
+    let backend = comm.map(|c| c.backend()).unwrap_or("local");
+    let rank = comm.map(|c| c.rank()).unwrap_or(0);
+    // Where the rank files are: --prepared, or prepared now (rank 0 only).
+    let mut _temp = None;
+    let dir = match &a.prepared {
+        Some(d) => d.clone(),
+        None => {
+            let n = match (comm, a.ranks) {
+                (Some(c), Some(r)) if r != c.size() => {
+                    return Err(DriverError::Usage(format!(
+                        "--ranks {r} does not match the MPI world size {}",
+                        c.size()
+                    )))
+                }
+                (Some(c), _) => c.size(),
+                (None, Some(r)) => r,
+                (None, None) => 1,
+            };
+            let layout = comm::partition::Layout::new(n, a.interleave)?;
+            let filter = kernel::interleave::Filter::parse(&a.filter)?;
+            if rank == 0 {
+                let vol = scene::load_volume(&a.vol)?;
+                let t = pipeline::prepare_temp(&vol, layout, filter)?;
+                let d = pipeline::dir_of(&t);
+                _temp = Some(t);
+                d
+            } else {
+                PathBuf::new()
+            }
+        }
+    };
+    let dir = share_dir(comm, dir)?;
+    let m = pipeline::read_manifest(&dir)?;
+    let n = comm.map(|c| c.size()).unwrap_or(m.ranks);
+    if n != m.ranks {
+        return Err(DriverError::Usage(format!(
+            "{} holds files for {} ranks but {n} ranks are running",
+            dir.display(),
+            m.ranks
+        )));
+    }
+    if let Some(r) = a.ranks {
+        if r != m.ranks {
+            return Err(DriverError::Usage(format!(
+                "--ranks {r} does not match the {} ranks of {}",
+                m.ranks,
+                dir.display()
+            )));
+        }
+    }
+    let tf = scene::load_tf(a.tf.as_deref(), &m.volume)?;
+    let frame = pipeline::FrameSpec {
+        camera: spec,
+        params,
+        tf,
+    };
+    let mut runs = Vec::with_capacity(a.repeat);
+    for _ in 0..a.repeat.max(1) {
+        let res = match comm {
+            None => Some(pipeline::render_local(&dir, &m, &frame, &pool)?),
+            Some(c) => {
+                let f = pipeline::open_rank(&dir, &m, c.rank())?;
+                pipeline::run_rank(c, &m, &f, &frame, None, &pool)?
+            }
+        };
+        if let Some(r) = res {
+            runs.push(r);
+        }
+    }
+    if rank != 0 {
+        return Ok(());
+    }
+    runs.sort_by(|x, y| x.frame_s.total_cmp(&y.frame_s));
+    let r = &runs[runs.len() / 2];
+    kernel::image::write_png(&a.out, spec.width, spec.height, &r.rgb)?;
+    let col =
+        |f: &dyn Fn(&pipeline::RankFigures) -> f64| r.figures.iter().map(f).collect::<Vec<f64>>();
+    let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
+    let render_s = col(&|f| f.render_s);
+    let rmax = max(&render_s);
+    let rmean = render_s.iter().sum::<f64>() / render_s.len() as f64;
+    let (composite_s, convert_s, gather_s) = (
+        col(&|f| f.composite_s),
+        col(&|f| f.convert_s),
+        col(&|f| f.gather_s),
+    );
+    let samples: u64 = r.figures.iter().map(|f| f.samples as u64).sum();
+    let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
+    let stats = FrameStats {
+        dataset: m.volume.clone(),
+        dims: m.dims,
+        ranks: m.ranks,
+        interleave: m.interleave,
+        groups: m.ranks >> m.interleave,
+        filter: m.filter.clone(),
+        width: spec.width,
+        height: spec.height,
+        view: [spec.az_deg, spec.el_deg],
+        projection: format!("{:?}", a.projection).to_lowercase(),
+        step: params.step,
+        shading: params.shading,
+        ert: params.ert,
+        threads: pool.current_num_threads(),
+        isa: kernel::isa::name(),
+        backend,
+        compositor: "binary-swap",
+        render_s_max: rmax,
+        load_imbalance_pct: if rmax > 0.0 {
+            100.0 * (rmax - rmean) / rmax
+        } else {
+            0.0
+        },
+        composite_s_max: max(&composite_s),
+        convert_s_max: max(&convert_s),
+        gather_s_max: max(&gather_s),
+        render_s,
+        composite_s,
+        convert_s,
+        gather_s,
+        rearrange_s: r.rearrange_s,
+        frame_s: r.frame_s,
+        frame_s_emulated: emulated,
+        composite_stages: r.stages,
+        bytes_sent: r.figures.iter().map(|f| f.bytes_sent as u64).collect(),
+        resident_voxels: r.figures.iter().map(|f| f.resident_voxels as u64).collect(),
+        partial_pixels: r.figures.iter().map(|f| f.partial_pixels as u64).collect(),
+        samples_total: samples,
+        msamples_per_s: samples as f64
+            / rmax.max(1e-12)
+            / 1e6
+            / if backend == "local" {
+                m.ranks as f64
+            } else {
+                1.0
+            },
+    };
+    eprintln!(
+        "ivr: {} N={} i={} {}x{} [{}]: frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}%, composite {:.4} s, gather {:.4} s -> {}",
+        m.volume,
+        m.ranks,
+        m.interleave,
+        spec.width,
+        spec.height,
+        backend,
+        stats.frame_s,
+        stats.frame_s_emulated,
+        rmax,
+        stats.load_imbalance_pct,
+        stats.composite_s_max,
+        stats.gather_s_max,
+        a.out.display()
+    );
+    if let Some(p) = &a.stats {
+        write_json(p, &stats)?;
+    }
+    Ok(())
+}
+
+/// Rank 0 tells every rank where the rank files are (an empty path means
+/// rank 0 failed, and the others stop too).
+fn share_dir(comm: Option<&dyn comm::Communicator>, dir: PathBuf) -> Result<PathBuf> {
+    let Some(c) = comm else { return Ok(dir) };
+    if c.size() == 1 {
+        return Ok(dir);
+    }
+    if c.rank() == 0 {
+        let bytes = dir.to_string_lossy().into_owned().into_bytes();
+        for r in 1..c.size() {
+            c.send(r, &(bytes.len() as u64).to_le_bytes())?;
+            c.send(r, &bytes)?;
+        }
+        Ok(dir)
+    } else {
+        let mut len = [0u8; 8];
+        c.recv(0, &mut len)?;
+        let mut b = vec![0u8; u64::from_le_bytes(len) as usize];
+        c.recv(0, &mut b)?;
+        Ok(PathBuf::from(String::from_utf8_lossy(&b).into_owned()))
+    }
+}
+
+/// Runs `ivr render`.
 pub fn run(a: &RenderArgs) -> Result<()> {
+    if a.repeat == 0 {
+        return Err(DriverError::Usage("--repeat must be at least 1".into()));
+    }
+    #[cfg(feature = "mpi")]
+    if comm::mpi_backend::launched_by_mpirun() {
+        return run_mpi(a);
+    }
+    if a.ranks.is_some() || a.prepared.is_some() || a.interleave > 0 {
+        return run_multi(a, None);
+    }
+    run_single(a)
+}
+
+/// Under mpirun: initialize MPI and run the frame; any error aborts the
+/// whole job with exit code 2 so no rank waits for a dead peer.
+#[cfg(feature = "mpi")]
+fn run_mpi(a: &RenderArgs) -> Result<()> {
+    let (_universe, c) = comm::mpi_backend::init()?;
+    match run_multi(a, Some(&c)) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            eprintln!("ivr: error: rank {}: {e}", comm::Communicator::rank(&c));
+            c.abort(crate::EXIT_USAGE)
+        }
+    }
+}
+
+/// Runs `ivr render` for one rank without any partitioning.
+fn run_single(a: &RenderArgs) -> Result<()> {
     if a.repeat == 0 {
         return Err(DriverError::Usage("--repeat must be at least 1".into()));
     }

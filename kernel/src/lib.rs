@@ -15,11 +15,13 @@
 //! - [`datasets`], [`io`], [`image`]: data in, pictures out.
 #![forbid(unsafe_op_in_unsafe_fn)]
 
+pub mod brick;
 pub mod camera;
 pub mod datasets;
 pub mod domain;
 pub mod error;
 pub mod image;
+pub mod interleave;
 pub mod io;
 pub mod isa;
 pub mod march;

@@ -1,0 +1,100 @@
+//! The in-process backend: ranks are threads, messages are byte vectors on
+//! channels. The default backend; needs no MPI.
+//!
+//! A rank whose thread fails drops its channel ends, so a peer waiting on
+//! it gets [`CommError::PeerGone`] instead of hanging; a receive also gives
+//! up after [`RECV_TIMEOUT`].
+use crate::{CommError, Communicator, Result};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::time::Duration;
+
+/// Longest a receive waits before reporting the peer as hung.
+pub const RECV_TIMEOUT: Duration = Duration::from_secs(600);
+
+/// One rank's end of the in-process network.
+pub struct LocalComm {
+    rank: usize,
+    to: Vec<Sender<Vec<u8>>>,
+    from: Vec<Receiver<Vec<u8>>>,
+}
+
+impl LocalComm {
+    /// Creates the communicators of an n-rank world, one per thread.
+    pub fn world(n: usize) -> Vec<LocalComm> {
+        // chans[from][to]
+        let mut senders: Vec<Vec<Option<Sender<Vec<u8>>>>> =
+            (0..n).map(|_| (0..n).map(|_| None).collect()).collect();
+        let mut receivers: Vec<Vec<Option<Receiver<Vec<u8>>>>> =
+            (0..n).map(|_| (0..n).map(|_| None).collect()).collect();
+        for (from, row) in senders.iter_mut().enumerate() {
+            for (to, slot) in row.iter_mut().enumerate() {
+                let (s, r) = channel();
+                *slot = Some(s);
+                receivers[to][from] = Some(r);
+            }
+        }
+        senders
+            .into_iter()
+            .zip(receivers)
+            .enumerate()
+            .map(|(rank, (s, r))| LocalComm {
+                rank,
+                to: s.into_iter().map(|x| x.expect("filled above")).collect(),
+                from: r.into_iter().map(|x| x.expect("filled above")).collect(),
+            })
+            .collect()
+    }
+}
+
+impl Communicator for LocalComm {
+    fn rank(&self) -> usize {
+        self.rank
+    }
+    fn size(&self) -> usize {
+        self.to.len()
+    }
+    fn send(&self, to: usize, data: &[u8]) -> Result<()> {
+        // The one copy of this backend: the bytes move to the peer's thread.
+        self.to[to]
+            .send(data.to_vec())
+            .map_err(|_| CommError::PeerGone {
+                rank: self.rank,
+                peer: to,
+            })
+    }
+    fn recv(&self, from: usize, buf: &mut [u8]) -> Result<()> {
+        let msg = match self.from[from].recv_timeout(RECV_TIMEOUT) {
+            Ok(m) => m,
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(CommError::PeerGone {
+                    rank: self.rank,
+                    peer: from,
+                })
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                return Err(CommError::Rank {
+                    rank: self.rank,
+                    msg: format!("no message from rank {from} in {RECV_TIMEOUT:?}"),
+                })
+            }
+        };
+        if msg.len() != buf.len() {
+            return Err(CommError::Size {
+                rank: self.rank,
+                from,
+                got: msg.len(),
+                want: buf.len(),
+            });
+        }
+        buf.copy_from_slice(&msg);
+        Ok(())
+    }
+    fn exchange(&self, peer: usize, send: &[u8], recv: &mut [u8]) -> Result<()> {
+        // Channels are unbounded: sending first cannot deadlock.
+        self.send(peer, send)?;
+        self.recv(peer, recv)
+    }
+    fn backend(&self) -> &'static str {
+        "local"
+    }
+}

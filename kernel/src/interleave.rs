@@ -1,0 +1,143 @@
+//! Volume interleaving (Garcia & Shen 2002, 3.4): the prefilter and the
+//! member lattices.
+//!
+//! Member l of a group with 2^i members takes every other sample along
+//! alternating axes, one axis per bit of l: bit b halves the samples along
+//! axis `order[b % 3]` and bit value 1 starts one (current) stride later
+//! (Figure 1). Strides are powers of two; samples stay at their original
+//! global positions (3.6). The axis order starts at the longest axis of
+//! group 0's box and is shared by every group, and lattices are aligned to
+//! the global grid (offset ≡ l's bits mod stride): the members with the
+//! same local id in different groups then form one coarse lattice, so Kd
+//! planes show no seam from misaligned lattices.
+//!
+//! Before subsampling, the volume is filtered along each interleaved axis
+//! with a kernel matched to that axis's stride s (separable; edges
+//! clamped):
+//! - `none`: plain subsampling;
+//! - `box`: mean of the s+1 samples within ±s/2 (the paper's box);
+//! - `tent`: triangle of half-width s, weights (s − |t|)/s² for
+//!   |t| < s (the paper's default, Turkowski 1990).
+use crate::volume::{LatticeBuf, LatticeDesc, Volume};
+use crate::{KernelError, Result};
+
+/// Interleaving prefilters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Filter {
+    None,
+    Box,
+    Tent,
+}
+
+impl Filter {
+    /// Parses none|box|tent.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "none" => Ok(Filter::None),
+            "box" => Ok(Filter::Box),
+            "tent" => Ok(Filter::Tent),
+            _ => Err(KernelError::BadParam(format!(
+                "filter '{s}' must be none, box or tent"
+            ))),
+        }
+    }
+    /// Name as parsed.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Filter::None => "none",
+            Filter::Box => "box",
+            Filter::Tent => "tent",
+        }
+    }
+    /// Taps (offset, weight) for stride s; weights sum to 1.
+    pub fn taps(&self, s: i64) -> Vec<(i64, f64)> {
+        if s <= 1 {
+            return vec![(0, 1.0)];
+        }
+        match self {
+            Filter::None => vec![(0, 1.0)],
+            Filter::Box => {
+                let h = s / 2;
+                (-h..=h).map(|t| (t, 1.0 / (2 * h + 1) as f64)).collect()
+            }
+            Filter::Tent => (-(s - 1)..s)
+                .map(|t| (t, (s - t.abs()) as f64 / (s * s) as f64))
+                .collect(),
+        }
+    }
+}
+
+/// Stride and offset of member `local` (of 2^i) per axis.
+pub fn member_lattice(local: usize, i: u32, order: [usize; 3]) -> ([i64; 3], [i64; 3]) {
+    let mut stride = [1i64; 3];
+    let mut offset = [0i64; 3];
+    for b in 0..i {
+        let a = order[(b % 3) as usize];
+        offset[a] += ((local >> b) & 1) as i64 * stride[a];
+        stride[a] *= 2;
+    }
+    (offset, stride)
+}
+
+/// Axis order starting from the longest axis of a box (ties: x, y, z).
+pub fn axis_order(lo: [i64; 3], hi: [i64; 3]) -> [usize; 3] {
+    let ext = [0, 1, 2].map(|a| hi[a] - lo[a]);
+    let a0 = (0..3).fold(0, |m, a| if ext[a] > ext[m] { a } else { m });
+    [a0, (a0 + 1) % 3, (a0 + 2) % 3]
+}
+
+/// The ray step factor of a lattice: the cube root of its stride product
+/// (a member holds 1/2^i of the samples; its mean sample distance grows by
+/// 2^(i/3)). Rays step this much farther and opacity is corrected for it
+/// (3.6; LaMar et al. 1999).
+pub fn lattice_step(stride: [i64; 3]) -> f64 {
+    ((stride[0] * stride[1] * stride[2]) as f64).cbrt()
+}
+
+/// Filters a volume along each axis whose stride is > 1.
+pub fn prefilter(vol: &Volume, filter: Filter, stride: [i64; 3]) -> Volume {
+    let mut cur: Vec<f32> = vol.data.iter().map(|&v| v as f32).collect();
+    let d = vol.dims;
+    let st = [1usize, d[0], d[0] * d[1]];
+    for a in 0..3 {
+        let taps = filter.taps(stride[a]);
+        if taps.len() == 1 {
+            continue;
+        }
+        let src = cur.clone();
+        let n = d[a] as i64;
+        use rayon::prelude::*;
+        cur.par_iter_mut().enumerate().for_each(|(idx, out)| {
+            let c = ((idx / st[a]) % d[a]) as i64;
+            let base = idx - c as usize * st[a];
+            *out = taps
+                .iter()
+                .map(|&(t, w)| w as f32 * src[base + (c + t).clamp(0, n - 1) as usize * st[a]])
+                .sum();
+        });
+    }
+    let data = cur
+        .iter()
+        .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+        .collect();
+    Volume {
+        name: vol.name.clone(),
+        dims: vol.dims,
+        spacing: vol.spacing,
+        data,
+    }
+}
+
+/// The stored lattice of a member: samples `offset + n·stride` of the
+/// (filtered) volume covering the box [lo, hi], with padding.
+pub fn extract(
+    filtered: &Volume,
+    offset: [i64; 3],
+    stride: [i64; 3],
+    lo: [i64; 3],
+    hi: [i64; 3],
+) -> LatticeBuf {
+    let desc = LatticeDesc::covering(offset, stride, lo, hi);
+    let data = desc.extract(|i, j, k| filtered.get_clamped(i, j, k));
+    LatticeBuf { desc, data }
+}
