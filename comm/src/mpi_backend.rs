@@ -2,9 +2,11 @@
 //! user operations). Pixel buffers are sent as the byte slices they are
 //! (bytemuck casts upstream): no packing, no copies.
 use crate::{CommError, Communicator, Result};
+use mpi::datatype::Equivalence as _;
 use mpi::point_to_point as p2p;
+use mpi::point_to_point::{Destination as _, Source as _};
+use mpi::topology::Communicator as _;
 use mpi::topology::SimpleCommunicator;
-use mpi::traits::*;
 
 /// A rank of `MPI_COMM_WORLD`.
 pub struct MpiComm {

@@ -72,6 +72,9 @@ pub struct KdBox {
     pub hi: [i64; 3],
 }
 
+/// Split planes keyed by (first group, group count) of the node they split.
+pub type Planes = Vec<(usize, usize, Plane)>;
+
 /// A split plane of the Kd tree: `axis` = `pos`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Plane {
@@ -84,7 +87,7 @@ fn split_rec(
     g0: usize,
     count: usize,
     boxes: &mut [KdBox],
-    planes: &mut Vec<(usize, usize, Plane)>,
+    planes: &mut Planes,
 ) -> Result<()> {
     if count == 1 {
         boxes[g0] = b;
@@ -112,7 +115,7 @@ fn split_rec(
 /// The Kd split of a volume with `cells` (dims − 1) into `groups` boxes,
 /// plus the split planes keyed by (first group, group count) of the node
 /// they split.
-pub fn kd_tree(cells: [i64; 3], groups: usize) -> Result<(Vec<KdBox>, Vec<(usize, usize, Plane)>)> {
+pub fn kd_tree(cells: [i64; 3], groups: usize) -> Result<(Vec<KdBox>, Planes)> {
     if groups == 0 || !groups.is_power_of_two() {
         return Err(CommError::Partition(format!(
             "{groups} groups: must be a power of two"
@@ -221,7 +224,7 @@ pub fn pixel_pattern(local: usize, i: u32, columns_first: bool) -> PixelPattern 
     };
     for b in 0..i {
         let bit = ((local >> b) & 1) as u32;
-        if (b % 2 == 0) == columns_first {
+        if b.is_multiple_of(2) == columns_first {
             p.ox += bit * p.sx;
             p.sx *= 2;
         } else {
@@ -257,7 +260,7 @@ impl Rect {
 /// volume, we start splitting either horizontally or vertically and
 /// alternate"). Returns (lower half, upper half).
 pub fn swap_halves(r: Rect, s: u32, x_first: bool) -> (Rect, Rect) {
-    if (s % 2 == 0) == x_first {
+    if s.is_multiple_of(2) == x_first {
         let mid = r.x0 + (r.x1 - r.x0) / 2;
         (Rect { x1: mid, ..r }, Rect { x0: mid, ..r })
     } else {

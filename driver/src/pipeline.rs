@@ -241,7 +241,7 @@ pub struct FramePlan {
     pub layout: Layout,
     pub camera: Camera,
     pub boxes: Vec<KdBox>,
-    pub planes: Vec<(usize, usize, Plane)>,
+    pub planes: partition::Planes,
     pub columns_first: bool,
     pub width: u32,
     pub height: u32,

@@ -183,7 +183,7 @@ impl BrickFile {
                 map.len() - HEADER_LEN
             )));
         }
-        if h.stride.iter().any(|&s| s < 1 || s > 1 << 20)
+        if h.stride.iter().any(|&s| !(1..=1 << 20).contains(&s))
             || h.dims.iter().any(|&d| d < 4)
             || !h.lattice_step.is_finite()
         {
