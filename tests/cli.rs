@@ -329,3 +329,110 @@ fn unwritable_output_is_an_error() {
         "cannot write PNG",
     );
 }
+
+#[test]
+fn pipeline_bad_inputs_fail_cleanly() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("o.png");
+    let o = out.to_str().unwrap();
+    run_err(
+        &["render", "--dataset", "hipip", "--ranks", "6", "--out", o],
+        "power of two",
+    );
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--ranks",
+            "4",
+            "--interleave",
+            "3",
+            "--out",
+            o,
+        ],
+        "between 0 and log2 N = 2",
+    );
+    run_err(
+        &[
+            "prepare",
+            "--dataset",
+            "hipip",
+            "--ranks",
+            "4",
+            "--filter",
+            "cubic",
+            "--out",
+            d.path().join("x").to_str().unwrap(),
+        ],
+        "filter 'cubic'",
+    );
+    let prep = d.path().join("prep");
+    let ps = prep.to_str().unwrap();
+    run_ok(&[
+        "prepare",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "4",
+        "--interleave",
+        "1",
+        "--out",
+        ps,
+    ]);
+    run_ok(&["render", "--prepared", ps, "--size", "32,32", "--out", o]);
+    assert!(out.exists());
+    std::fs::remove_file(&out).unwrap();
+    run_err(
+        &[
+            "render",
+            "--prepared",
+            ps,
+            "--ranks",
+            "8",
+            "--size",
+            "32,32",
+            "--out",
+            o,
+        ],
+        "does not match",
+    );
+    // Corrupt, truncate, remove rank files.
+    let f1 = prep.join("rank00001.ivrb");
+    let mut bytes = std::fs::read(&f1).unwrap();
+    bytes[40] ^= 0xff;
+    std::fs::write(&f1, &bytes).unwrap();
+    run_err(
+        &["render", "--prepared", ps, "--size", "32,32", "--out", o],
+        "header checksum",
+    );
+    bytes[40] ^= 0xff;
+    let n = bytes.len();
+    bytes[n - 7] ^= 0x5a;
+    std::fs::write(&f1, &bytes).unwrap();
+    run_err(
+        &["render", "--prepared", ps, "--size", "32,32", "--out", o],
+        "data checksum",
+    );
+    std::fs::write(&f1, &bytes[..n - 100]).unwrap();
+    run_err(
+        &["render", "--prepared", ps, "--size", "32,32", "--out", o],
+        "truncated",
+    );
+    std::fs::write(&f1, &bytes[..100]).unwrap();
+    run_err(
+        &["render", "--prepared", ps, "--size", "32,32", "--out", o],
+        "too short",
+    );
+    std::fs::remove_file(&f1).unwrap();
+    run_err(
+        &["render", "--prepared", ps, "--size", "32,32", "--out", o],
+        "rank 1: rank file",
+    );
+    std::fs::write(prep.join("manifest.json"), "{}").unwrap();
+    run_err(
+        &["render", "--prepared", ps, "--size", "32,32", "--out", o],
+        "not a valid manifest",
+    );
+    assert!(!out.exists(), "a failed render left {o}");
+}

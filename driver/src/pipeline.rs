@@ -366,6 +366,15 @@ pub fn run_rank(
 ) -> Result<Option<FrameResult>> {
     let t_frame = Instant::now();
     let rank = comm.rank();
+    // Test hook: the MPI tests make one rank fail on purpose to show the
+    // job ends instead of hanging.
+    if std::env::var("IVR_TEST_PANIC_RANK")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        == Some(rank)
+    {
+        panic!("rank {rank}: IVR_TEST_PANIC_RANK asked this rank to fail");
+    }
     let plan = FramePlan::new(m, frame.camera)?;
     let layout = plan.layout;
     let h = &file.header;
