@@ -1,6 +1,5 @@
 //! Images: RGBA→RGB8, PNG files written atomically, and image metrics.
 use crate::{KernelError, Result, Rgba};
-use std::io::Write;
 use std::path::Path;
 
 /// Premultiplied RGBA over a black background to 8-bit RGB (alpha dropped;
@@ -15,42 +14,22 @@ pub fn rgba_to_rgb8(img: &[Rgba]) -> Vec<u8> {
     img.iter().flat_map(|&p| to_rgb8(p)).collect()
 }
 
-/// Writes an 8-bit RGB PNG to a temporary file beside `path`, then renames
-/// it, so a failed run never leaves a half-written image.
+/// Writes an 8-bit RGB PNG: encoded in memory, then written to a
+/// temporary file beside `path` and renamed ([`write_atomic`]), so a failed
+/// run never leaves a half-written image.
 pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
     assert_eq!(rgb.len(), w as usize * h as usize * 3);
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let tmp = dir.join(format!(
-        ".{}.{}.tmp",
-        path.file_name()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-        std::process::id()
-    ));
-    let res = (|| -> std::result::Result<(), String> {
-        let f = std::fs::File::create(&tmp).map_err(|e| e.to_string())?;
-        let mut wbuf = std::io::BufWriter::new(f);
-        {
-            let mut enc = png::Encoder::new(&mut wbuf, w, h);
-            enc.set_color(png::ColorType::Rgb);
-            enc.set_depth(png::BitDepth::Eight);
-            let mut wr = enc.write_header().map_err(|e| e.to_string())?;
-            wr.write_image_data(rgb).map_err(|e| e.to_string())?;
-        }
-        wbuf.flush().map_err(|e| e.to_string())?;
-        std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+    let mut bytes = Vec::with_capacity(rgb.len() / 2 + 1024);
+    let enc = (|| -> std::result::Result<(), png::EncodingError> {
+        let mut enc = png::Encoder::new(&mut bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header()?;
+        wr.write_image_data(rgb)?;
+        wr.finish()
     })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(KernelError::bad_file(
-            path,
-            format!("cannot write PNG: {e}"),
-        ));
-    }
-    Ok(())
+    enc.map_err(|e| KernelError::bad_file(path, format!("cannot encode PNG: {e}")))?;
+    write_atomic(path, &bytes).map_err(|e| KernelError::bad_file(path, format!("cannot write PNG: {e}")))
 }
 
 /// Writes any bytes atomically (temp file + rename).
