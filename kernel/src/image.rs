@@ -29,7 +29,8 @@ pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
         wr.finish()
     })();
     enc.map_err(|e| KernelError::bad_file(path, format!("cannot encode PNG: {e}")))?;
-    write_atomic(path, &bytes).map_err(|e| KernelError::bad_file(path, format!("cannot write PNG: {e}")))
+    write_atomic(path, &bytes)
+        .map_err(|e| KernelError::bad_file(path, format!("cannot write PNG: {e}")))
 }
 
 /// Writes any bytes atomically (temp file + rename).
