@@ -231,12 +231,4 @@ impl TransferFunction {
         t.push(t[255]);
         t
     }
-
-    /// Largest voxel value whose classified opacity is zero on both sides:
-    /// used to decide which value ranges are fully transparent.
-    pub fn transparent(&self, lo: u8, hi: u8) -> bool {
-        self.table[lo as usize..=hi as usize]
-            .iter()
-            .all(|e| e[3] == 0.0)
-    }
 }
