@@ -4,6 +4,7 @@ use comm::partition::{self, Layout};
 use common::*;
 use driver::pipeline::{self, FramePlan, FrameSpec};
 use kernel::interleave::Filter;
+use kernel::paths::KernelOptions;
 use kernel::reference::{render_pixel, LatticeField, RenderParams, Scene};
 use kernel::transfer::TransferFunction;
 use kernel::volume::Volume;
@@ -24,13 +25,19 @@ fn frame(name: &str, w: u32, h: u32, az: f64, el: f64, persp: bool, ert: f64) ->
             ert,
         },
         tf: TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap(),
+        kernel: KernelOptions::default(),
     }
 }
+
+/// Rank files in the default bricked layout (what `ivr prepare` writes).
+const EDGE: usize = kernel::bricks::DEFAULT_EDGE;
 
 fn single(vol: &Volume, f: &FrameSpec) -> Vec<u8> {
     let lat = vol.whole_lattice();
     let sc = scene(vol, &lat, &f.tf, f.camera, f.params);
-    kernel::image::rgba_to_rgb8(&render_fast(&sc))
+    // The same path as the ranks (SIMD over bricks), so i = 0 can be
+    // compared byte for byte.
+    kernel::image::rgba_to_rgb8(&render_simd(&sc))
 }
 
 fn worst8(a: &[u8], b: &[u8], w: u32) -> (u8, (u32, u32)) {
@@ -70,8 +77,8 @@ fn interleave_0_equals_the_single_rank_render() {
     let p = pool();
     for (name, vol) in &vols {
         for n in [1usize, 2, 4, 8] {
-            let prep =
-                pipeline::prepare_temp(vol, Layout::new(n, 0).unwrap(), Filter::Tent).unwrap();
+            let prep = pipeline::prepare_temp(vol, Layout::new(n, 0).unwrap(), Filter::Tent, EDGE)
+                .unwrap();
             for &(az, el, persp) in &views {
                 for (ert, tol) in [(1.0, I0_MAX_ABS_NO_ERT), (0.99, I0_MAX_ABS_ERT)] {
                     let f = frame(name, 64, 56, az, el, persp, ert);
@@ -96,7 +103,7 @@ fn stage_counts_voxels_and_pixels_written_once() {
         let mut max_by_i = Vec::new();
         for i in 0..=n.trailing_zeros() {
             let layout = Layout::new(n, i).unwrap();
-            let prep = pipeline::prepare_temp(&vol, layout, Filter::Tent).unwrap();
+            let prep = pipeline::prepare_temp(&vol, layout, Filter::Tent, EDGE).unwrap();
             let f = frame("hipip", 40, 30, 30.0, 20.0, false, 0.99);
             let res = pipeline::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
             assert_eq!(res.stages, n.trailing_zeros() - i, "N={n} i={i}");
@@ -164,7 +171,7 @@ fn interleaved_frames_match_a_communication_free_oracle() {
         for i in 1..=n.trailing_zeros() {
             for filter in [Filter::Tent, Filter::None] {
                 let layout = Layout::new(n, i).unwrap();
-                let prep = pipeline::prepare_temp(&vol, layout, filter).unwrap();
+                let prep = pipeline::prepare_temp(&vol, layout, filter, EDGE).unwrap();
                 for (az, el, persp) in [(30.0, 20.0, false), (120.0, -40.0, true)] {
                     let f = frame("hipip", w, h, az, el, persp, 0.99);
                     let got =
@@ -175,11 +182,13 @@ fn interleaved_frames_match_a_communication_free_oracle() {
                     let files: Vec<_> = (0..n)
                         .map(|r| pipeline::open_rank(prep.dir.path(), &prep.manifest, r).unwrap())
                         .collect();
+                    let lins: Vec<_> = files.iter().map(|fl| fl.storage().to_linear()).collect();
                     let scenes: Vec<Scene> = files
                         .iter()
-                        .map(|fl| {
+                        .zip(&lins)
+                        .map(|(fl, lin)| {
                             Scene::new(
-                                fl.lattice(),
+                                lin.view(),
                                 fl.header.domain(),
                                 plan.camera,
                                 vol.spacing,
@@ -233,7 +242,8 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
     // compositing-order or sample-ownership error.
     let vol = Volume::new("slab", [33, 33, 33], [1.0; 3], vec![120; 33 * 33 * 33]).unwrap();
     let tf = TransferFunction::new(vec![[1.0, 0.8, 0.6, 0.05]; 256]).unwrap();
-    let prep = pipeline::prepare_temp(&vol, Layout::new(8, 0).unwrap(), Filter::Tent).unwrap();
+    let prep =
+        pipeline::prepare_temp(&vol, Layout::new(8, 0).unwrap(), Filter::Tent, EDGE).unwrap();
     let p = pool();
     let f = FrameSpec {
         camera: spec(64, 64, 0.0, 0.0, false),
@@ -243,6 +253,7 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
             ert: 1.0,
         },
         tf,
+        kernel: KernelOptions::default(),
     };
     let got = pipeline::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
     let want = single(&vol, &f);

@@ -63,10 +63,24 @@ pub struct VolumeArgs {
 /// Kernel paths.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum KernelPath {
-    /// The fastest path this build has.
-    Fast,
+    /// 8-ray SIMD packets over bricks (AVX2 gathers in x86-64-v3 builds).
+    #[value(alias = "fast")]
+    Simd,
+    /// The fast scalar f32 path, one ray at a time.
+    Scalar,
     /// The plain f64 reference renderer.
     Reference,
+}
+
+impl KernelPath {
+    /// The kernel's name for it.
+    pub fn kernel(self) -> kernel::paths::KernelPath {
+        match self {
+            KernelPath::Simd => kernel::paths::KernelPath::Simd,
+            KernelPath::Scalar => kernel::paths::KernelPath::Scalar,
+            KernelPath::Reference => kernel::paths::KernelPath::Reference,
+        }
+    }
 }
 
 /// On/off switch.
@@ -117,8 +131,16 @@ pub struct RenderArgs {
     #[arg(long)]
     pub threads: Option<usize>,
     /// Kernel path.
-    #[arg(long, value_enum, default_value = "fast")]
+    #[arg(long, value_enum, default_value = "simd")]
     pub path: KernelPath,
+    /// Empty-space skipping over transparent bricks (SIMD path; changes
+    /// no pixel). `off` is the paper's setting.
+    #[arg(long, value_enum, default_value = "on")]
+    pub skip: OnOff,
+    /// Brick edge (16, 32 or 64) for volumes bricked in memory and for
+    /// rank files prepared on the fly.
+    #[arg(long, default_value_t = kernel::bricks::DEFAULT_EDGE)]
+    pub brick: usize,
     /// Output PNG.
     #[arg(long)]
     pub out: PathBuf,
@@ -159,6 +181,10 @@ pub struct PrepareArgs {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
+    /// Brick edge of the rank files (16, 32 or 64), or 0 for the linear
+    /// layout.
+    #[arg(long, default_value_t = kernel::bricks::DEFAULT_EDGE)]
+    pub brick: usize,
 }
 
 /// Parses "a,b" or "a,b,c" lists of numbers.

@@ -16,6 +16,7 @@ use kernel::brick::{self, BrickFile};
 use kernel::camera::{Camera, CameraSpec, Projection};
 use kernel::domain::Domain;
 use kernel::interleave::{self, Filter};
+use kernel::paths::{self, KernelOptions, Samples};
 use kernel::reference::{PixelSet, RenderParams, Scene};
 use kernel::transfer::TransferFunction;
 use kernel::volume::Volume;
@@ -68,7 +69,19 @@ impl Manifest {
 }
 
 /// Prepares rank files for N ranks and interleaving factor i.
-pub fn prepare(vol: &Volume, layout: Layout, filter: Filter, dir: &Path) -> Result<Manifest> {
+pub fn prepare(
+    vol: &Volume,
+    layout: Layout,
+    filter: Filter,
+    edge: usize,
+    dir: &Path,
+) -> Result<Manifest> {
+    if edge != 0 && !kernel::bricks::EDGES.contains(&edge) {
+        return Err(DriverError::Usage(format!(
+            "--brick {edge} must be 0 (linear) or one of {:?}",
+            kernel::bricks::EDGES
+        )));
+    }
     std::fs::create_dir_all(dir)
         .map_err(|e| DriverError::Usage(format!("{}: cannot create: {e}", dir.display())))?;
     let cells = vol.cells();
@@ -98,6 +111,7 @@ pub fn prepare(vol: &Volume, layout: Layout, filter: Filter, dir: &Path) -> Resu
             &dom,
             interleave::lattice_step(stride),
             rank as u32,
+            edge,
         )?;
         entries.push(RankEntry {
             rank,
@@ -183,7 +197,11 @@ pub struct FrameSpec {
     pub camera: CameraSpec,
     pub params: RenderParams,
     pub tf: TransferFunction,
+    pub kernel: KernelOptions,
 }
+
+/// Number of f64 figures a rank sends to rank 0.
+const FIGURES: usize = 10;
 
 /// Per-rank figures, gathered to rank 0.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -196,10 +214,12 @@ pub struct RankFigures {
     pub resident_voxels: f64,
     pub samples: f64,
     pub partial_pixels: f64,
+    pub evaluated: f64,
+    pub resident_bytes: f64,
 }
 
 impl RankFigures {
-    fn to_array(self) -> [f64; 8] {
+    fn to_array(self) -> [f64; FIGURES] {
         [
             self.render_s,
             self.composite_s,
@@ -209,9 +229,11 @@ impl RankFigures {
             self.resident_voxels,
             self.samples,
             self.partial_pixels,
+            self.evaluated,
+            self.resident_bytes,
         ]
     }
-    fn from_array(a: [f64; 8]) -> Self {
+    fn from_array(a: [f64; FIGURES]) -> Self {
         RankFigures {
             render_s: a[0],
             composite_s: a[1],
@@ -221,6 +243,8 @@ impl RankFigures {
             resident_voxels: a[5],
             samples: a[6],
             partial_pixels: a[7],
+            evaluated: a[8],
+            resident_bytes: a[9],
         }
     }
 }
@@ -378,8 +402,9 @@ pub fn run_rank(
     let plan = FramePlan::new(m, frame.camera)?;
     let layout = plan.layout;
     let h = &file.header;
+    let samples = Samples::for_path(file.storage(), &frame.kernel)?;
     let scene = Scene::new(
-        file.lattice(),
+        samples.lattice(),
         h.domain(),
         plan.camera,
         m.spacing,
@@ -391,10 +416,10 @@ pub fn run_rank(
     let px = plan.pixel_set(rank, m.spacing);
     let mut img: Vec<Rgba> = vec![[0.0; 4]; px.len()];
     // -- render (3.6)
-    let (render_s, samples) = {
+    let (render_s, counts) = {
         let _guard = render_token.map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
         let t = Instant::now();
-        let n = pool.install(|| kernel::march::render(&scene, &px, &mut img));
+        let n = pool.install(|| paths::render(&frame.kernel, &scene, &samples, &px, &mut img))?;
         (t.elapsed().as_secs_f64(), n)
     };
     // Stage times must not include waiting for slower ranks to finish
@@ -436,9 +461,11 @@ pub fn run_rank(
         convert_s,
         gather_s,
         bytes_sent: (cs.bytes_sent + gathered) as f64,
-        resident_voxels: file.lattice().data.len() as f64,
-        samples: samples as f64,
+        resident_voxels: file.header.desc().len() as f64,
+        samples: counts.samples as f64,
         partial_pixels: px.len() as f64,
+        evaluated: counts.evaluated as f64,
+        resident_bytes: file.storage().resident_bytes() as f64,
     };
     // -- figures to rank 0
     if rank != 0 {
@@ -447,7 +474,7 @@ pub fn run_rank(
     }
     let mut figures = vec![fig];
     for r in 1..layout.n {
-        let mut a = [0f64; 8];
+        let mut a = [0f64; FIGURES];
         comm.recv(r, bytemuck::cast_slice_mut(&mut a))?;
         figures.push(RankFigures::from_array(a));
     }
@@ -540,12 +567,17 @@ pub struct TempPrepared {
 }
 
 /// Prepares into a fresh temporary directory.
-pub fn prepare_temp(vol: &Volume, layout: Layout, filter: Filter) -> Result<TempPrepared> {
+pub fn prepare_temp(
+    vol: &Volume,
+    layout: Layout,
+    filter: Filter,
+    edge: usize,
+) -> Result<TempPrepared> {
     let dir = tempfile::Builder::new()
         .prefix("ivr-prepared-")
         .tempdir()
         .map_err(|e| DriverError::Usage(format!("cannot create a temporary directory: {e}")))?;
-    let manifest = prepare(vol, layout, filter, dir.path())?;
+    let manifest = prepare(vol, layout, filter, edge, dir.path())?;
     Ok(TempPrepared { dir, manifest })
 }
 

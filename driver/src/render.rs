@@ -1,10 +1,11 @@
 //! `ivr render` on one rank.
-use crate::cli::{KernelPath, RenderArgs};
+use crate::cli::RenderArgs;
 use crate::{pipeline, scene};
 use crate::{DriverError, Result};
 use kernel::camera::Camera;
 use kernel::domain::Domain;
-use kernel::reference::{LatticeField, PixelSet, Scene};
+use kernel::paths::Samples;
+use kernel::reference::{PixelSet, Scene};
 use kernel::Rgba;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -23,10 +24,16 @@ pub struct SingleStats {
     pub shading: bool,
     pub ert: f64,
     pub threads: usize,
-    pub path: String,
+    pub path: &'static str,
     pub isa: &'static str,
+    /// Gathers of the SIMD path ("avx2" or "portable"), "none" otherwise.
+    pub gathers: &'static str,
+    pub skip: bool,
+    pub brick: usize,
     pub ranks: usize,
     pub samples_total: u64,
+    /// Samples interpolated (the rest were in skipped bricks).
+    pub samples_evaluated: u64,
     pub render_s: f64,
     pub render_s_min: f64,
     pub render_s_max: f64,
@@ -34,6 +41,15 @@ pub struct SingleStats {
     pub msamples_per_s: f64,
     pub msamples_per_s_per_thread: f64,
     pub backend: &'static str,
+}
+
+/// The gathers a frame uses.
+pub fn gathers(k: &kernel::paths::KernelOptions) -> &'static str {
+    match (k.path, k.isa) {
+        (kernel::paths::KernelPath::Simd, kernel::simd::Isa::Best) => kernel::simd::best(),
+        (kernel::paths::KernelPath::Simd, kernel::simd::Isa::Portable) => "portable",
+        _ => "none",
+    }
 }
 
 /// Builds a rayon pool with the requested thread count.
@@ -59,7 +75,7 @@ pub fn prepare(a: &crate::cli::PrepareArgs) -> Result<()> {
     let layout = comm::partition::Layout::new(a.ranks, a.interleave)?;
     let filter = kernel::interleave::Filter::parse(&a.filter)?;
     let vol = scene::load_volume(&a.vol)?;
-    let m = pipeline::prepare(&vol, layout, filter, &a.out)?;
+    let m = pipeline::prepare(&vol, layout, filter, a.brick, &a.out)?;
     println!("rank,group,local,voxels,box_lo,box_hi,stride");
     for e in &m.entries {
         println!(
@@ -154,7 +170,7 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
             let filter = kernel::interleave::Filter::parse(&a.filter)?;
             if rank == 0 {
                 let vol = scene::load_volume(&a.vol)?;
-                let t = pipeline::prepare_temp(&vol, layout, filter)?;
+                let t = pipeline::prepare_temp(&vol, layout, filter, a.brick)?;
                 let d = pipeline::dir_of(&t);
                 _temp = Some(t);
                 d
@@ -187,6 +203,7 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
         camera: spec,
         params,
         tf,
+        kernel: scene::kernel_options(a)?,
     };
     let mut runs = Vec::with_capacity(a.repeat);
     for _ in 0..a.repeat.max(1) {
@@ -352,11 +369,15 @@ fn run_single(a: &RenderArgs) -> Result<()> {
     let vol = scene::load_volume(&a.vol)?;
     let tf = scene::load_tf(a.tf.as_deref(), &vol.name)?;
     let pool = pool(a.threads)?;
+    let kopt = scene::kernel_options(a)?;
     let lat = vol.whole_lattice();
+    // Bricking (SIMD path) happens once, outside the timed frames, as the
+    // rank files of `ivr prepare` are bricked off line.
+    let samples = Samples::for_path(kernel::brick::Storage::Linear(lat.view()), &kopt)?;
     let (lo, hi) = world_box(&vol);
     let cam = Camera::new(spec, lo, hi)?;
     let sc = Scene::new(
-        lat.view(),
+        samples.lattice(),
         Domain::WHOLE,
         cam,
         vol.spacing,
@@ -368,15 +389,10 @@ fn run_single(a: &RenderArgs) -> Result<()> {
     let pixels = PixelSet::full(spec.width, spec.height);
     let mut img: Vec<Rgba> = vec![[0.0; 4]; pixels.len()];
     let mut times = Vec::with_capacity(a.repeat);
-    let mut samples = 0;
+    let mut counts = kernel::simd::Counts::default();
     for _ in 0..a.repeat {
         let t = Instant::now();
-        samples = pool.install(|| match a.path {
-            KernelPath::Fast => kernel::march::render(&sc, &pixels, &mut img),
-            KernelPath::Reference => {
-                kernel::reference::render(&sc, &LatticeField(sc.lattice), &pixels, &mut img)
-            }
-        });
+        counts = pool.install(|| kernel::paths::render(&kopt, &sc, &samples, &pixels, &mut img))?;
         times.push(t.elapsed().as_secs_f64());
     }
     times.sort_by(f64::total_cmp);
@@ -395,16 +411,20 @@ fn run_single(a: &RenderArgs) -> Result<()> {
         shading: params.shading,
         ert: params.ert,
         threads,
-        path: format!("{:?}", a.path).to_lowercase(),
+        path: kopt.path.name(),
         isa: kernel::isa::name(),
+        gathers: gathers(&kopt),
+        skip: kopt.skip,
+        brick: kopt.brick,
         ranks: 1,
-        samples_total: samples,
+        samples_total: counts.samples,
+        samples_evaluated: counts.evaluated,
         render_s: med,
         render_s_min: times[0],
         render_s_max: times[times.len() - 1],
         repeat: a.repeat,
-        msamples_per_s: samples as f64 / med / 1e6,
-        msamples_per_s_per_thread: samples as f64 / med / 1e6 / threads as f64,
+        msamples_per_s: counts.samples as f64 / med / 1e6,
+        msamples_per_s_per_thread: counts.samples as f64 / med / 1e6 / threads as f64,
         backend: "local",
     };
     eprintln!(

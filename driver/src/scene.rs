@@ -111,3 +111,20 @@ fn mem_available() -> Option<u64> {
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
 }
+
+/// Kernel path, skipping and brick edge from the command line.
+pub fn kernel_options(a: &RenderArgs) -> Result<kernel::paths::KernelOptions> {
+    if !kernel::bricks::EDGES.contains(&a.brick) {
+        return Err(DriverError::Usage(format!(
+            "--brick {} must be one of {:?}",
+            a.brick,
+            kernel::bricks::EDGES
+        )));
+    }
+    Ok(kernel::paths::KernelOptions {
+        path: a.path.kernel(),
+        skip: a.skip == crate::cli::OnOff::On,
+        brick: a.brick,
+        isa: kernel::simd::Isa::Best,
+    })
+}

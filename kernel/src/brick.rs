@@ -1,13 +1,18 @@
 //! Rank files: one lattice per file, a small versioned header followed by
 //! the samples, memory-mapped at render time with no copy.
 //!
-//! Layout 0 is linear (x fastest, padding included). The header carries
+//! Layout 0 is linear (x fastest, padding included). Layout 1 is bricked
+//! ([`crate::bricks`]): `brick` holds the edge E, and the data is the
+//! per-brick (min, max) table, zero padding to a multiple of 64 bytes, then
+//! the bricks, each (E+3)³ samples. The SIMD kernel samples layout 1
+//! straight from the mapping. The header carries
 //! the lattice's origin and per-axis stride in the global voxel grid, the
 //! whole volume's dims and spacing, the box the rank owns and the ray-step
 //! factor of its lattice, so a file is a self-describing piece of a scene.
 //! Everything is checked before a byte of voxel data is trusted: magic,
 //! version, header checksum, sizes against the file length, and a data
 //! checksum.
+use crate::bricks::{BrickGeom, Bricks, BricksBuf};
 use crate::domain::Domain;
 use crate::volume::{Lattice, LatticeDesc};
 use crate::{KernelError, Result};
@@ -20,6 +25,48 @@ pub const MAGIC: [u8; 8] = *b"IVRBRICK";
 pub const VERSION: u32 = 1;
 /// Linear layout.
 pub const LAYOUT_LINEAR: u32 = 0;
+/// Bricked layout.
+pub const LAYOUT_BRICKED: u32 = 1;
+
+/// Bytes of the (min, max) table of `count` bricks, padded so the bricks
+/// start 64-byte aligned in the file.
+pub fn minmax_len(count: usize) -> usize {
+    (2 * count).div_ceil(64) * 64
+}
+
+/// What a rank file holds, borrowed from its mapping.
+#[derive(Clone, Copy, Debug)]
+pub enum Storage<'a> {
+    Linear(Lattice<'a>),
+    Bricked(Bricks<'a>),
+}
+
+impl Storage<'_> {
+    /// The lattice stored.
+    pub fn desc(&self) -> LatticeDesc {
+        match self {
+            Storage::Linear(l) => l.desc,
+            Storage::Bricked(b) => b.geom.desc,
+        }
+    }
+    /// A linear copy of the samples.
+    pub fn to_linear(&self) -> crate::volume::LatticeBuf {
+        match self {
+            Storage::Linear(l) => crate::volume::LatticeBuf {
+                desc: l.desc,
+                data: l.data.to_vec(),
+            },
+            Storage::Bricked(b) => b.to_linear(),
+        }
+    }
+    /// Bytes held in memory for the samples (apron included).
+    pub fn resident_bytes(&self) -> usize {
+        match self {
+            Storage::Linear(l) => l.data.len(),
+            Storage::Bricked(b) => b.data.len() + 2 * b.minmax.len(),
+        }
+    }
+}
 
 /// The on-disk header (little-endian, 208 bytes, no implicit padding).
 #[repr(C)]
@@ -99,8 +146,22 @@ pub fn write(
     domain: &Domain,
     lattice_step: f64,
     rank: u32,
+    edge: usize,
 ) -> Result<()> {
     assert_eq!(desc.len(), data.len());
+    let payload: Vec<u8>;
+    let (layout, body): (u32, &[u8]) = if edge == 0 {
+        (LAYOUT_LINEAR, data)
+    } else {
+        let b = BricksBuf::from_lattice(&Lattice::new(*desc, data)?, edge)?;
+        let mm = minmax_len(b.geom.count());
+        let mut p = Vec::with_capacity(mm + b.data.len());
+        p.extend(b.minmax.iter().flatten());
+        p.resize(mm, 0);
+        p.extend_from_slice(&b.data);
+        payload = p;
+        (LAYOUT_BRICKED, &payload)
+    };
     let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
     let (mn, mx) = data
         .iter()
@@ -108,9 +169,9 @@ pub fn write(
     let mut h = BrickHeader {
         magic: MAGIC,
         version: VERSION,
-        layout: LAYOUT_LINEAR,
+        layout,
         dims: desc.dims.map(|v| v as u32),
-        brick: 0,
+        brick: edge as u32,
         origin: desc.origin,
         stride: desc.stride,
         volume_dims: volume_dims.map(|v| v as u32),
@@ -122,14 +183,14 @@ pub fn write(
         value_min: mn,
         value_max: mx,
         _pad: [0; 6],
-        data_len: data.len() as u64,
-        data_checksum: fnv1a(data),
+        data_len: body.len() as u64,
+        data_checksum: fnv1a(body),
         header_checksum: 0,
     };
     h.header_checksum = h.checksum();
-    let mut bytes = Vec::with_capacity(HEADER_LEN + data.len());
+    let mut bytes = Vec::with_capacity(HEADER_LEN + body.len());
     bytes.extend_from_slice(bytemuck::bytes_of(&h));
-    bytes.extend_from_slice(data);
+    bytes.extend_from_slice(body);
     crate::image::write_atomic(path, &bytes)
 }
 
@@ -169,25 +230,37 @@ impl BrickFile {
                 "header checksum mismatch: the header is corrupted".into()
             ));
         }
-        if h.layout != LAYOUT_LINEAR {
-            return Err(bad(format!("unknown layout {}", h.layout)));
+        if h.stride.iter().any(|&s| !(1..=1 << 20).contains(&s))
+            || h.dims.iter().any(|&d| !(4..=1 << 24).contains(&d))
+            || !h.lattice_step.is_finite()
+        {
+            return Err(bad("header has impossible strides, dims or step".into()));
         }
         let n = h.dims.iter().map(|&d| d as u64).product::<u64>();
-        if n != h.data_len || h.data_len != (map.len() - HEADER_LEN) as u64 {
+        let expect = match h.layout {
+            LAYOUT_LINEAR if h.brick == 0 => n,
+            LAYOUT_BRICKED => {
+                let g =
+                    BrickGeom::new(h.desc(), h.brick as usize).map_err(|e| bad(e.to_string()))?;
+                (minmax_len(g.count()) + g.data_len()) as u64
+            }
+            _ => {
+                return Err(bad(format!(
+                    "unknown layout {} (brick {})",
+                    h.layout, h.brick
+                )))
+            }
+        };
+        if expect != h.data_len || h.data_len != (map.len() - HEADER_LEN) as u64 {
             return Err(bad(format!(
-                "header says {} samples ({}x{}x{}) but the file holds {} bytes after the header (truncated?)",
+                "header says {} data bytes for {}x{}x{} samples (layout {}, expected {expect}) but the file holds {} bytes after the header (truncated?)",
                 h.data_len,
                 h.dims[0],
                 h.dims[1],
                 h.dims[2],
+                h.layout,
                 map.len() - HEADER_LEN
             )));
-        }
-        if h.stride.iter().any(|&s| !(1..=1 << 20).contains(&s))
-            || h.dims.iter().any(|&d| d < 4)
-            || !h.lattice_step.is_finite()
-        {
-            return Err(bad("header has impossible strides, dims or step".into()));
         }
         if fnv1a(&map[HEADER_LEN..]) != h.data_checksum {
             return Err(bad(
@@ -197,11 +270,19 @@ impl BrickFile {
         Ok(BrickFile { header: h, map })
     }
 
-    /// The samples as a lattice (borrowed from the mapping).
-    pub fn lattice(&self) -> Lattice<'_> {
-        Lattice {
-            desc: self.header.desc(),
-            data: &self.map[HEADER_LEN..],
+    /// The samples, borrowed from the mapping (validated in `open`).
+    pub fn storage(&self) -> Storage<'_> {
+        let body = &self.map[HEADER_LEN..];
+        let desc = self.header.desc();
+        if self.header.layout == LAYOUT_LINEAR {
+            return Storage::Linear(Lattice { desc, data: body });
         }
+        let geom = BrickGeom::new(desc, self.header.brick as usize).expect("checked in open");
+        let mm = minmax_len(geom.count());
+        Storage::Bricked(Bricks {
+            geom,
+            minmax: bytemuck::cast_slice(&body[..2 * geom.count()]),
+            data: &body[mm..],
+        })
     }
 }

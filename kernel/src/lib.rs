@@ -12,10 +12,15 @@
 //! - [`domain`]: which part of the volume a rank integrates (Kd boxes).
 //! - [`reference`]: the plain f64 renderer every fast path is tested against.
 //! - [`march`]: the fast scalar f32 path and the rayon tile loop.
+//! - [`simd`]: the SIMD path, 8-ray packets over [`bricks`], one file of
+//!   gathers per instruction set; [`paths`] puts the three paths behind
+//!   one entry point.
+//! - [`brick`]: rank files (linear or bricked), memory-mapped.
 //! - [`datasets`], [`io`], [`image`]: data in, pictures out.
 #![forbid(unsafe_op_in_unsafe_fn)]
 
 pub mod brick;
+pub mod bricks;
 pub mod camera;
 pub mod datasets;
 pub mod domain;
@@ -25,8 +30,10 @@ pub mod interleave;
 pub mod io;
 pub mod isa;
 pub mod march;
+pub mod paths;
 pub mod reference;
 pub mod shade;
+pub mod simd;
 pub mod transfer;
 pub mod volume;
 

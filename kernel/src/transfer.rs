@@ -232,3 +232,14 @@ impl TransferFunction {
         t
     }
 }
+
+/// Is every entry of a classified opacity table that a sample with value
+/// in [mn, mx] can touch exactly zero? The fast paths look up linearly
+/// between entries i0 = min(floor(v), 254) and i0 + 1, so the entries
+/// min(mn, 254) ..= min(mx, 254) + 1 are the ones in play. Used by
+/// empty-space skipping ([`crate::bricks::Bricks::offsets`]).
+pub fn classified_alpha_zero(alpha: &[f32], mn: u8, mx: u8) -> bool {
+    let lo = (mn as usize).min(254);
+    let hi = (mx as usize).min(254) + 1;
+    alpha[lo..=hi].iter().all(|&a| a <= 0.0)
+}

@@ -226,6 +226,13 @@ impl<'a> Lattice<'a> {
         Ok(Lattice { desc, data })
     }
 
+    /// A description with no samples attached: the scene of a frame the
+    /// SIMD path renders from bricks says where samples sit, and the
+    /// bricks hold them ([`crate::paths::Samples::lattice`]).
+    pub fn descriptor(desc: LatticeDesc) -> Lattice<'static> {
+        Lattice { desc, data: &[] }
+    }
+
     /// Stored sample (a,b,c), local indices.
     #[inline]
     pub fn at(&self, a: usize, b: usize, c: usize) -> u8 {

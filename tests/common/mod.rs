@@ -66,6 +66,25 @@ pub fn render_fast(sc: &Scene) -> Vec<Rgba> {
     out
 }
 
+/// SIMD path over the scene's lattice, bricked in memory (skipping on).
+pub fn render_simd(sc: &Scene) -> Vec<Rgba> {
+    render_simd_with(
+        sc,
+        true,
+        kernel::simd::Isa::Best,
+        kernel::bricks::DEFAULT_EDGE,
+    )
+}
+
+/// SIMD path with explicit skipping, gathers and brick edge.
+pub fn render_simd_with(sc: &Scene, skip: bool, isa: kernel::simd::Isa, edge: usize) -> Vec<Rgba> {
+    let px = PixelSet::full(sc.camera.spec.width, sc.camera.spec.height);
+    let mut out = vec![[0.0; 4]; px.len()];
+    let b = kernel::bricks::BricksBuf::from_lattice(&sc.lattice, edge).unwrap();
+    kernel::simd::render(sc, &b.view(), skip, isa, &px, &mut out).unwrap();
+    out
+}
+
 /// Largest channel difference and where (pixel index, channel).
 pub fn worst(a: &[Rgba], b: &[Rgba]) -> (f32, usize, usize) {
     let mut w = (0.0f32, 0, 0);

@@ -1,0 +1,231 @@
+//! Bricked storage of a lattice: what the SIMD kernel samples.
+//!
+//! A lattice's stored samples (local indices n in [0, dims)) are cut into
+//! cubes of E³ *cells* (E = 16, 32 or 64). Brick b serves the cells with
+//! b·E ≤ n < (b+1)·E along each axis and stores the samples
+//! b·E − [`APRON_LO`] ..< (b+1)·E + [`APRON_HI`]: the one sample below and
+//! two above are the apron that trilinear interpolation (n, n+1) and the
+//! central-difference gradient (n−1 … n+2) need, so a sample never reads
+//! outside its own brick and the kernel addresses a brick with local
+//! offsets only. Samples beyond the lattice's edge (in the last brick's
+//! apron) replicate the edge; the kernel never reads them, because the
+//! lattice is itself padded (see [`crate::volume::PAD_LO`]).
+//!
+//! Each brick also carries its min and max sample (apron included), which
+//! is all empty-space skipping needs: a brick whose value range maps to
+//! zero opacity cannot contribute to any pixel (see
+//! [`Bricks::offsets`]).
+//!
+//! The cost of the apron is (E+3)³/E³: 1.31× at E = 32, 1.15× at E = 64.
+//! It is reported as `resident_bytes` in the stats, next to the voxel
+//! count, so the "no more than the scene needs" budget stays visible.
+use crate::transfer::classified_alpha_zero;
+use crate::volume::{Lattice, LatticeBuf, LatticeDesc};
+use crate::{KernelError, Result};
+
+/// Samples of apron below a brick's cells.
+pub const APRON_LO: usize = 1;
+/// Samples of apron above a brick's cells.
+pub const APRON_HI: usize = 2;
+/// Brick edges (in cells) the format accepts.
+pub const EDGES: [usize; 3] = [16, 32, 64];
+/// Default brick edge: 35³ = 42 875 bytes per brick fits a 48 KiB L1d
+/// with room for the transfer function, and the apron costs 31 %.
+pub const DEFAULT_EDGE: usize = 32;
+/// Largest bricked payload the SIMD kernel addresses: AVX2 gathers take
+/// signed 32-bit byte offsets.
+pub const MAX_BYTES: usize = i32::MAX as usize - 4096;
+
+/// Where every brick of a lattice sits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BrickGeom {
+    /// The lattice the bricks store.
+    pub desc: LatticeDesc,
+    /// Cells per brick edge (a power of two).
+    pub edge: usize,
+    /// Bricks per axis.
+    pub nb: [usize; 3],
+}
+
+impl BrickGeom {
+    /// Geometry for a lattice and a brick edge from [`EDGES`].
+    pub fn new(desc: LatticeDesc, edge: usize) -> Result<Self> {
+        if !EDGES.contains(&edge) {
+            return Err(KernelError::BadParam(format!(
+                "brick edge {edge} must be one of {EDGES:?}"
+            )));
+        }
+        let nb = desc.dims.map(|d| d.div_ceil(edge));
+        let g = BrickGeom { desc, edge, nb };
+        if g.data_len() > MAX_BYTES {
+            return Err(KernelError::BadVolume(format!(
+                "bricked lattice {}x{}x{} needs {} bytes; one rank can hold at most {MAX_BYTES} \
+                 (32-bit gather offsets): use more ranks",
+                desc.dims[0],
+                desc.dims[1],
+                desc.dims[2],
+                g.data_len()
+            )));
+        }
+        Ok(g)
+    }
+    /// Stored samples per brick edge, apron included.
+    pub fn side(&self) -> usize {
+        self.edge + APRON_LO + APRON_HI
+    }
+    /// Bytes of one brick.
+    pub fn brick_len(&self) -> usize {
+        self.side().pow(3)
+    }
+    /// Number of bricks.
+    pub fn count(&self) -> usize {
+        self.nb[0] * self.nb[1] * self.nb[2]
+    }
+    /// Bytes of all bricks.
+    pub fn data_len(&self) -> usize {
+        self.count() * self.brick_len()
+    }
+    /// log2 of the edge.
+    pub fn shift(&self) -> u32 {
+        self.edge.trailing_zeros()
+    }
+    /// Index of brick (bx, by, bz).
+    pub fn index(&self, b: [usize; 3]) -> usize {
+        b[0] + self.nb[0] * (b[1] + self.nb[1] * b[2])
+    }
+    /// Brick and byte offset inside it of stored sample n, as the kernel
+    /// finds them for a cell whose lower corner is n.
+    pub fn locate(&self, n: [usize; 3]) -> (usize, usize) {
+        let s = self.side();
+        let b = [0, 1, 2].map(|a| (n[a] / self.edge).min(self.nb[a] - 1));
+        let l = [0, 1, 2].map(|a| n[a] - b[a] * self.edge + APRON_LO);
+        (self.index(b), l[0] + s * (l[1] + s * l[2]))
+    }
+}
+
+/// Bricks borrowed from a mapping or a buffer.
+#[derive(Clone, Copy, Debug)]
+pub struct Bricks<'a> {
+    pub geom: BrickGeom,
+    /// (min, max) per brick, apron included.
+    pub minmax: &'a [[u8; 2]],
+    /// The bricks, brick after brick, each x fastest.
+    pub data: &'a [u8],
+}
+
+/// Bricks with owned storage.
+#[derive(Clone, Debug)]
+pub struct BricksBuf {
+    pub geom: BrickGeom,
+    pub minmax: Vec<[u8; 2]>,
+    pub data: Vec<u8>,
+}
+
+impl BricksBuf {
+    /// Bricks a linear lattice.
+    pub fn from_lattice(lat: &Lattice, edge: usize) -> Result<Self> {
+        let geom = BrickGeom::new(lat.desc, edge)?;
+        let (s, e) = (geom.side(), edge as i64);
+        let d = lat.desc.dims.map(|v| v as i64);
+        let mut data = vec![0u8; geom.data_len()];
+        let mut minmax = vec![[255u8, 0u8]; geom.count()];
+        for bz in 0..geom.nb[2] {
+            for by in 0..geom.nb[1] {
+                for bx in 0..geom.nb[0] {
+                    let b = geom.index([bx, by, bz]);
+                    let out = &mut data[b * geom.brick_len()..(b + 1) * geom.brick_len()];
+                    let lo = [bx, by, bz].map(|v| v as i64 * e - APRON_LO as i64);
+                    let mut mm = [255u8, 0u8];
+                    let c = |v: i64, a: usize| v.clamp(0, d[a] - 1) as usize;
+                    for k in 0..s {
+                        let z = c(lo[2] + k as i64, 2);
+                        for j in 0..s {
+                            let y = c(lo[1] + j as i64, 1);
+                            let row = &mut out[s * (j + s * k)..s * (j + s * k) + s];
+                            for (i, o) in row.iter_mut().enumerate() {
+                                let v = lat.at(c(lo[0] + i as i64, 0), y, z);
+                                *o = v;
+                                mm = [mm[0].min(v), mm[1].max(v)];
+                            }
+                        }
+                    }
+                    minmax[b] = mm;
+                }
+            }
+        }
+        Ok(BricksBuf { geom, minmax, data })
+    }
+
+    /// Borrowed view.
+    pub fn view(&self) -> Bricks<'_> {
+        Bricks {
+            geom: self.geom,
+            minmax: &self.minmax,
+            data: &self.data,
+        }
+    }
+}
+
+impl<'a> Bricks<'a> {
+    /// Wraps bricks; checks every length against the geometry.
+    pub fn new(geom: BrickGeom, minmax: &'a [[u8; 2]], data: &'a [u8]) -> Result<Self> {
+        if minmax.len() != geom.count() || data.len() != geom.data_len() {
+            return Err(KernelError::BadVolume(format!(
+                "{} bricks of {} bytes need {} bytes and {} ranges, got {} and {}",
+                geom.count(),
+                geom.brick_len(),
+                geom.data_len(),
+                geom.count(),
+                data.len(),
+                minmax.len()
+            )));
+        }
+        Ok(Bricks { geom, minmax, data })
+    }
+
+    /// Stored sample n (local lattice indices), read through its brick.
+    pub fn at(&self, n: [usize; 3]) -> u8 {
+        let (b, o) = self.geom.locate(n);
+        self.data[b * self.geom.brick_len() + o]
+    }
+
+    /// The linear lattice (a copy: for the scalar and reference paths).
+    pub fn to_linear(&self) -> LatticeBuf {
+        let d = self.geom.desc.dims;
+        let mut data = Vec::with_capacity(self.geom.desc.len());
+        for z in 0..d[2] {
+            for y in 0..d[1] {
+                for x in 0..d[0] {
+                    data.push(self.at([x, y, z]));
+                }
+            }
+        }
+        LatticeBuf {
+            desc: self.geom.desc,
+            data,
+        }
+    }
+
+    /// Byte offset of every brick, or −1 for a brick that empty-space
+    /// skipping may pass over: one whose value range [min, max] maps to
+    /// zero opacity everywhere in the classified table `alpha` (linear
+    /// lookup, so the entries floor(min) … floor(max)+1 are the ones a
+    /// sample can touch). Trilinear interpolation stays inside the range
+    /// of the eight corners, and every corner of every cell a brick serves
+    /// is stored in that brick, so a skipped sample would have had α = 0
+    /// exactly and contributed nothing: skipping changes no pixel.
+    pub fn offsets(&self, alpha: &[f32], skip: bool) -> Vec<i32> {
+        let bl = self.geom.brick_len();
+        self.minmax
+            .iter()
+            .enumerate()
+            .map(|(b, &[mn, mx])| {
+                if skip && classified_alpha_zero(alpha, mn, mx) {
+                    -1
+                } else {
+                    (b * bl) as i32
+                }
+            })
+            .collect()
+    }
+}
