@@ -137,9 +137,10 @@ pub struct RenderArgs {
     /// no pixel). `off` is the paper's setting.
     #[arg(long, value_enum, default_value = "on")]
     pub skip: OnOff,
-    /// Brick edge (16, 32 or 64) for volumes bricked in memory and for
-    /// rank files prepared on the fly.
-    #[arg(long, default_value_t = kernel::bricks::DEFAULT_EDGE)]
+    /// Layout the SIMD path reads: 0 = the linear lattice (no copy; blocks
+    /// of 16 cells for skipping), or a brick edge 16, 32, 64 (volumes
+    /// bricked in memory, rank files prepared on the fly).
+    #[arg(long, default_value_t = 0)]
     pub brick: usize,
     /// Output PNG.
     #[arg(long)]
@@ -181,9 +182,9 @@ pub struct PrepareArgs {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
-    /// Brick edge of the rank files (16, 32 or 64), or 0 for the linear
-    /// layout.
-    #[arg(long, default_value_t = kernel::bricks::DEFAULT_EDGE)]
+    /// Rank-file layout: 0 = linear (the default: exactly the rank's
+    /// share), or bricked with edge 16, 32 or 64 (apron included).
+    #[arg(long, default_value_t = 0)]
     pub brick: usize,
 }
 

@@ -115,6 +115,9 @@ pub struct FrameStats {
     pub ert: f64,
     pub threads: usize,
     pub isa: &'static str,
+    pub path: &'static str,
+    pub gathers: &'static str,
+    pub skip: bool,
     pub backend: &'static str,
     pub compositor: &'static str,
     pub render_s: Vec<f64>,
@@ -139,8 +142,15 @@ pub struct FrameStats {
     pub bytes_sent: Vec<u64>,
     pub resident_voxels: Vec<u64>,
     pub partial_pixels: Vec<u64>,
+    /// Bytes each rank holds for its samples (bricks with apron, or the
+    /// linear lattice).
+    pub resident_bytes: Vec<u64>,
     pub samples_total: u64,
+    pub samples_evaluated: u64,
+    /// Samples per second of one rank's render, averaged over ranks: the
+    /// kernel's speed as one node would see it.
     pub msamples_per_s: f64,
+    pub msamples_per_s_per_thread: f64,
 }
 
 /// Multi-rank `ivr render`: in-process with `--ranks`, or under mpirun.
@@ -236,6 +246,16 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
         col(&|f| f.gather_s),
     );
     let samples: u64 = r.figures.iter().map(|f| f.samples as u64).sum();
+    let evaluated: u64 = r.figures.iter().map(|f| f.evaluated as u64).sum();
+    // Each rank's own rate, averaged: in-process ranks render one after
+    // another on the whole machine, MPI ranks on their own cores.
+    let rate = r
+        .figures
+        .iter()
+        .map(|f| f.samples / f.render_s.max(1e-12) / 1e6)
+        .sum::<f64>()
+        / r.figures.len() as f64;
+    let threads = pool.current_num_threads();
     let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
     let stats = FrameStats {
         dataset: m.volume.clone(),
@@ -251,8 +271,11 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
         step: params.step,
         shading: params.shading,
         ert: params.ert,
-        threads: pool.current_num_threads(),
+        threads,
         isa: kernel::isa::name(),
+        path: frame.kernel.path.name(),
+        gathers: gathers(&frame.kernel),
+        skip: frame.kernel.skip,
         backend,
         compositor: "binary-swap",
         render_s_max: rmax,
@@ -275,15 +298,11 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
         bytes_sent: r.figures.iter().map(|f| f.bytes_sent as u64).collect(),
         resident_voxels: r.figures.iter().map(|f| f.resident_voxels as u64).collect(),
         partial_pixels: r.figures.iter().map(|f| f.partial_pixels as u64).collect(),
+        resident_bytes: r.figures.iter().map(|f| f.resident_bytes as u64).collect(),
         samples_total: samples,
-        msamples_per_s: samples as f64
-            / rmax.max(1e-12)
-            / 1e6
-            / if backend == "local" {
-                m.ranks as f64
-            } else {
-                1.0
-            },
+        samples_evaluated: evaluated,
+        msamples_per_s: rate,
+        msamples_per_s_per_thread: rate / threads as f64,
     };
     eprintln!(
         "ivr: {} N={} i={} {}x{} [{}]: frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}%, composite {:.4} s, gather {:.4} s -> {}",

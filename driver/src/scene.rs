@@ -114,9 +114,9 @@ fn mem_available() -> Option<u64> {
 
 /// Kernel path, skipping and brick edge from the command line.
 pub fn kernel_options(a: &RenderArgs) -> Result<kernel::paths::KernelOptions> {
-    if !kernel::bricks::EDGES.contains(&a.brick) {
+    if a.brick != 0 && !kernel::bricks::EDGES.contains(&a.brick) {
         return Err(DriverError::Usage(format!(
-            "--brick {} must be one of {:?}",
+            "--brick {} must be 0 (linear) or one of {:?}",
             a.brick,
             kernel::bricks::EDGES
         )));

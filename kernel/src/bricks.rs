@@ -29,8 +29,10 @@ pub const APRON_LO: usize = 1;
 pub const APRON_HI: usize = 2;
 /// Brick edges (in cells) the format accepts.
 pub const EDGES: [usize; 3] = [16, 32, 64];
-/// Default brick edge: 35³ = 42 875 bytes per brick fits a 48 KiB L1d
-/// with room for the transfer function, and the apron costs 31 %.
+/// Brick edge when bricks are asked for without one: 35³ = 42 875 bytes
+/// per brick fits a 48 KiB L1d with room for the transfer function, and
+/// the apron costs 31 %. (The default layout is linear: on this machine
+/// bricks measured no faster, README "Kernel speed".)
 pub const DEFAULT_EDGE: usize = 32;
 /// Largest bricked payload the SIMD kernel addresses: AVX2 gathers take
 /// signed 32-bit byte offsets.
@@ -68,6 +70,27 @@ impl BrickGeom {
             )));
         }
         Ok(g)
+    }
+    /// Block geometry over a linear lattice ([`Blocks`]): no bricked
+    /// payload, so only the linear length is limited.
+    pub fn blocks(desc: LatticeDesc, edge: usize) -> Result<Self> {
+        if !EDGES.contains(&edge) {
+            return Err(KernelError::BadParam(format!(
+                "block edge {edge} must be one of {EDGES:?}"
+            )));
+        }
+        if desc.len() > MAX_BYTES {
+            return Err(KernelError::BadVolume(format!(
+                "lattice of {} samples exceeds the {MAX_BYTES} one rank can hold \
+                 (32-bit gather offsets): use more ranks",
+                desc.len()
+            )));
+        }
+        Ok(BrickGeom {
+            desc,
+            edge,
+            nb: desc.dims.map(|d| d.div_ceil(edge)),
+        })
     }
     /// Stored samples per brick edge, apron included.
     pub fn side(&self) -> usize {
@@ -227,5 +250,70 @@ impl<'a> Bricks<'a> {
                 }
             })
             .collect()
+    }
+}
+
+/// A linear lattice seen as blocks of E³ cells, for the SIMD path: the
+/// same block table as [`Bricks`] (offset per block, −1 when skipped) with
+/// offsets into the linear samples, and each block's (min, max) over the
+/// samples its cells read (one below, two above, as a brick's apron). No
+/// copy of the samples: this is how a rank holds exactly its share.
+#[derive(Clone, Debug)]
+pub struct Blocks<'a> {
+    pub lat: Lattice<'a>,
+    pub geom: BrickGeom,
+    pub minmax: Vec<[u8; 2]>,
+}
+
+impl<'a> Blocks<'a> {
+    /// Blocks of `edge` cells over a lattice (one pass over the samples).
+    pub fn new(lat: Lattice<'a>, edge: usize) -> Result<Self> {
+        let geom = BrickGeom::blocks(lat.desc, edge)?;
+        let d = lat.desc.dims;
+        let mut minmax = vec![[255u8, 0u8]; geom.count()];
+        for bz in 0..geom.nb[2] {
+            for by in 0..geom.nb[1] {
+                for bx in 0..geom.nb[0] {
+                    let r = |b: usize, a: usize| {
+                        (b * edge).saturating_sub(APRON_LO)..((b + 1) * edge + APRON_HI).min(d[a])
+                    };
+                    let mut mm = [255u8, 0u8];
+                    for z in r(bz, 2) {
+                        for y in r(by, 1) {
+                            let row = d[0] * (y + d[1] * z);
+                            for &v in &lat.data[row + r(bx, 0).start..row + r(bx, 0).end] {
+                                mm = [mm[0].min(v), mm[1].max(v)];
+                            }
+                        }
+                    }
+                    minmax[geom.index([bx, by, bz])] = mm;
+                }
+            }
+        }
+        Ok(Blocks { lat, geom, minmax })
+    }
+
+    /// Offset of each block's first sample in the linear data, or −1 for
+    /// a block skipping may pass over (as [`Bricks::offsets`]).
+    pub fn offsets(&self, alpha: &[f32], skip: bool) -> Vec<i32> {
+        let e = self.geom.edge;
+        let (dy, dz) = (
+            self.lat.desc.dims[0],
+            self.lat.desc.dims[0] * self.lat.desc.dims[1],
+        );
+        let mut out = Vec::with_capacity(self.geom.count());
+        for bz in 0..self.geom.nb[2] {
+            for by in 0..self.geom.nb[1] {
+                for bx in 0..self.geom.nb[0] {
+                    let [mn, mx] = self.minmax[self.geom.index([bx, by, bz])];
+                    out.push(if skip && classified_alpha_zero(alpha, mn, mx) {
+                        -1
+                    } else {
+                        (bx * e + by * e * dy + bz * e * dz) as i32
+                    });
+                }
+            }
+        }
+        out
     }
 }

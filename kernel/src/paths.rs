@@ -11,9 +11,9 @@
 //! the SIMD path, or unbricking for the scalar and reference paths, which
 //! exist to check the fast one and so may pay for a copy).
 use crate::brick::Storage;
-use crate::bricks::{Bricks, BricksBuf};
+use crate::bricks::{Blocks, Bricks, BricksBuf};
 use crate::reference::{LatticeField, PixelSet, Scene};
-use crate::simd::{Counts, Isa};
+use crate::simd::{Counts, Isa, Source};
 use crate::volume::{Lattice, LatticeBuf};
 use crate::{Result, Rgba};
 
@@ -42,7 +42,8 @@ pub struct KernelOptions {
     pub path: KernelPath,
     /// Empty-space skipping (SIMD path only; changes no pixel).
     pub skip: bool,
-    /// Brick edge when a linear lattice is bricked in memory.
+    /// Brick edge when a linear lattice is bricked in memory; 0 keeps it
+    /// linear (blocks of [`LINEAR_BLOCK`] cells for skipping).
     pub brick: usize,
     /// Gathers of the SIMD path.
     pub isa: Isa,
@@ -53,16 +54,21 @@ impl Default for KernelOptions {
         KernelOptions {
             path: KernelPath::Simd,
             skip: true,
-            brick: crate::bricks::DEFAULT_EDGE,
+            brick: 0,
             isa: Isa::Best,
         }
     }
 }
 
+/// Block edge of a linear lattice on the SIMD path: the granularity of
+/// empty-space skipping (README, "Kernel speed", for the measurement).
+pub const LINEAR_BLOCK: usize = 16;
+
 /// Samples in the layout a path reads.
 pub enum Samples<'a> {
     Linear(Lattice<'a>),
     LinearOwned(LatticeBuf),
+    LinearBlocks(Blocks<'a>),
     Bricked(Bricks<'a>),
     BrickedOwned(BricksBuf),
 }
@@ -72,6 +78,9 @@ impl<'a> Samples<'a> {
     pub fn for_path(s: Storage<'a>, o: &KernelOptions) -> Result<Self> {
         Ok(match (s, o.path) {
             (Storage::Bricked(b), KernelPath::Simd) => Samples::Bricked(b),
+            (Storage::Linear(l), KernelPath::Simd) if o.brick == 0 => {
+                Samples::LinearBlocks(Blocks::new(l, LINEAR_BLOCK)?)
+            }
             (Storage::Linear(l), KernelPath::Simd) => {
                 Samples::BrickedOwned(BricksBuf::from_lattice(&l, o.brick)?)
             }
@@ -86,15 +95,17 @@ impl<'a> Samples<'a> {
         match self {
             Samples::Linear(l) => *l,
             Samples::LinearOwned(l) => l.view(),
+            Samples::LinearBlocks(b) => b.lat,
             Samples::Bricked(b) => Lattice::descriptor(b.geom.desc),
             Samples::BrickedOwned(b) => Lattice::descriptor(b.geom.desc),
         }
     }
 
-    fn bricks(&self) -> Option<Bricks<'_>> {
+    fn source(&self) -> Option<Source<'_>> {
         match self {
-            Samples::Bricked(b) => Some(*b),
-            Samples::BrickedOwned(b) => Some(b.view()),
+            Samples::Bricked(b) => Some(Source::Bricks(*b)),
+            Samples::BrickedOwned(b) => Some(Source::Bricks(b.view())),
+            Samples::LinearBlocks(b) => Some(Source::Linear(b)),
             _ => None,
         }
     }
@@ -109,8 +120,8 @@ pub fn render(
     pixels: &PixelSet,
     out: &mut [Rgba],
 ) -> Result<Counts> {
-    if let Some(b) = samples.bricks() {
-        return crate::simd::render(scene, &b, o.skip, o.isa, pixels, out);
+    if let Some(src) = samples.source() {
+        return crate::simd::render(scene, &src, o.skip, o.isa, pixels, out);
     }
     let lat = samples.lattice();
     let n = match o.path {

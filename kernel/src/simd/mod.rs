@@ -31,7 +31,7 @@
 pub mod avx2;
 pub mod portable;
 
-use crate::bricks::{Bricks, APRON_LO};
+use crate::bricks::{Blocks, BrickGeom, Bricks, APRON_LO};
 use crate::march::{setup_ray, RaySetup, TILE};
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
@@ -105,6 +105,25 @@ impl std::ops::Add for Counts {
     }
 }
 
+/// What the SIMD path samples: bricks (layout 1 rank files, or a volume
+/// bricked in memory) or a linear lattice seen as blocks. The kernel is
+/// the same; only the block table, the row and plane strides and the
+/// offset of a cell inside its block differ.
+#[derive(Clone, Copy, Debug)]
+pub enum Source<'a> {
+    Bricks(Bricks<'a>),
+    Linear(&'a Blocks<'a>),
+}
+
+impl Source<'_> {
+    fn geom(&self) -> BrickGeom {
+        match self {
+            Source::Bricks(b) => b.geom,
+            Source::Linear(b) => b.geom,
+        }
+    }
+}
+
 /// Frame constants of the SIMD path.
 struct Ctx<'a> {
     data: &'a [u8],
@@ -123,17 +142,24 @@ struct Ctx<'a> {
     nb: [i32; 3],
     sy: i32,
     sz: i32,
+    /// Offset of cell (0,0,0) of a block from the block's offset.
+    c0: i32,
+    /// Bounds that keep every gather inside `data` whatever the lanes
+    /// compute (memory safety does not rest on the geometry being right).
+    base_lo: i32,
+    base_hi: i32,
     ert: f32,
     shading: bool,
 }
 
 impl<'a> Ctx<'a> {
-    fn new(scene: &Scene, bricks: &Bricks<'a>, skip: bool) -> Result<Self> {
+    fn new(scene: &Scene, src: &Source<'a>, skip: bool) -> Result<Self> {
         let d = &scene.lattice.desc;
-        if bricks.geom.desc != *d {
+        let g = src.geom();
+        if g.desc != *d {
             return Err(KernelError::BadParam(format!(
-                "bricks {:?} do not store the scene's lattice {:?}",
-                bricks.geom.desc, d
+                "samples {:?} are not the scene's lattice {:?}",
+                g.desc, d
             )));
         }
         if d.stride.iter().any(|&s| s.count_ones() != 1 || s > 1 << 20) {
@@ -143,12 +169,31 @@ impl<'a> Ctx<'a> {
             )));
         }
         let tf: [Vec<f32>; 4] = [0, 1, 2, 3].map(|c| scene.tf32.iter().map(|e| e[c]).collect());
-        let g = &bricks.geom;
-        let s = g.side() as i32;
+        let (data, offsets, sy, sz, c0) = match src {
+            Source::Bricks(b) => {
+                let s = g.side() as i32;
+                (b.data, b.offsets(&tf[3], skip), s, s * s, 1 + s + s * s)
+            }
+            Source::Linear(b) => {
+                let (dy, dz) = (d.dims[0] as i32, (d.dims[0] * d.dims[1]) as i32);
+                (b.lat.data, b.offsets(&tf[3], skip), dy, dz, 0)
+            }
+        };
+        let base_lo = 1 + sz;
+        let base_hi = data.len() as i32 - 3 - sy - 2 * sz;
+        if base_hi < base_lo {
+            return Err(KernelError::BadParam(format!(
+                "lattice {:?} is too small for the SIMD path",
+                d.dims
+            )));
+        }
         Ok(Ctx {
-            data: bricks.data,
-            offsets: bricks.offsets(&tf[3], skip),
+            data,
+            offsets,
             tf,
+            c0,
+            base_lo,
+            base_hi,
             origin: d.origin.map(|v| v as i32),
             shift: d.stride.map(|v| v.trailing_zeros() as i32),
             rmask: d.stride.map(|v| v as i32 - 1),
@@ -159,8 +204,8 @@ impl<'a> Ctx<'a> {
             emask: g.edge as i32 - 1,
             nbm1: g.nb.map(|v| v as i32 - 1),
             nb: g.nb.map(|v| v as i32),
-            sy: s,
-            sz: s * s,
+            sy,
+            sz,
             ert: scene.params.ert as f32,
             shading: scene.params.shading,
         })
@@ -270,7 +315,7 @@ fn march_packet<G: Gather, const UNIT: bool>(
     let mut evaluated = 0u64;
     let (zero, one, half) = (f32x8::ZERO, f32x8::ONE, f32x8::splat(0.5));
     let ert = f32x8::splat(c.ert);
-    let c0 = 1 + c.sy + c.sz;
+    let c0 = c.c0;
     let (sy, sz) = (c.sy, c.sz);
     let eps2 = f32x8::splat((GRAD_EPS * GRAD_EPS) as f32);
     let (amb, dif, spc) = (
@@ -323,12 +368,15 @@ fn march_packet<G: Gather, const UNIT: bool>(
             evaluated += live_bits.count_ones() as u64;
             let em = i32x8::splat(c.emask);
             let local = (n[0] & em) + (n[1] & em) * sy + (n[2] & em) * sz;
-            // Dead lanes read brick 0's first cell (always stored).
-            let base = live.blend(off + local + i32x8::splat(c0), i32x8::splat(c0));
-            // Safety (all gathers below): base − 1 − sy − sz ≥ brick start
-            // and base + 2 + 2·sy + 2·sz < brick end, because the cell's
-            // local index is in [0, E) and the brick stores E + 3 samples
-            // per axis from local −1 (bricks.rs).
+            // Dead lanes read a valid cell; the clamp is a no-op for live
+            // lanes (their cell is inside the padded lattice or brick).
+            let base = live
+                .blend(off + local + i32x8::splat(c0), i32x8::splat(c.base_lo))
+                .max(i32x8::splat(c.base_lo))
+                .min(i32x8::splat(c.base_hi));
+            // Safety (all gathers below): the lowest byte read is
+            // base − 1 − sz ≥ 0 and the highest base + 2 + sy + 2·sz
+            // < data.len(), by the clamp above.
             let r0 = base - i32x8::splat(1);
             let (w00, w10, w01, w11) = unsafe {
                 (
@@ -441,14 +489,13 @@ fn march_packet<G: Gather, const UNIT: bool>(
     )
 }
 
-/// Renders a pixel set with the SIMD path over bricks. `skip` turns
-/// empty-space skipping on (it changes no pixel, see
-/// [`Bricks::offsets`]). Bands of [`TILE`] rows go to rayon; inside a band,
+/// Renders a pixel set with the SIMD path. `skip` turns empty-space
+/// skipping on (it changes no pixel, see [`Bricks::offsets`]). Bands of [`TILE`] rows go to rayon; inside a band,
 /// [`TILE`]-wide tiles are walked in 4×2 packets. Deterministic for any
 /// thread count.
 pub fn render(
     scene: &Scene,
-    bricks: &Bricks,
+    src: &Source,
     skip: bool,
     isa: Isa,
     pixels: &PixelSet,
@@ -458,7 +505,7 @@ pub fn render(
     if pixels.pw == 0 || pixels.ph == 0 {
         return Ok(Counts::default());
     }
-    let ctx = Ctx::new(scene, bricks, skip)?;
+    let ctx = Ctx::new(scene, src, skip)?;
     let unit = scene.lattice.desc.stride == [1; 3];
     Ok(match (isa, unit) {
         #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]

@@ -1,0 +1,343 @@
+//! The SIMD path against the fast scalar path and the reference
+//! (CONVENTIONS.md, "three levels of truth"), empty-space skipping on vs
+//! off, and the bricked storage it reads.
+mod common;
+use common::*;
+use kernel::bricks::{BricksBuf, EDGES};
+use kernel::domain::Domain;
+use kernel::interleave;
+use kernel::reference::{RenderParams, Scene};
+use kernel::simd::Isa;
+use kernel::transfer::TransferFunction;
+use kernel::volume::{LatticeBuf, Volume};
+
+/// SIMD vs scalar: the same sample positions and cell fractions (same
+/// operations), but interpolation, lookup, gradient and compositing use
+/// fused multiply-adds and the gradient is the trilinear interpolation of
+/// corner differences instead of a difference of two trilinear values.
+/// Each sample's colour moves by ~1e-6; near a transfer-function edge or
+/// the ERT threshold one lane may take one sample more than the scalar
+/// path. One 8-bit level of the output.
+const SIMD_VS_SCALAR_MAX_ABS: f32 = 1.0 / 255.0;
+/// SIMD vs the f64 reference: the same budget (each fast path is within
+/// one level of the reference; the sum is not needed in practice because
+/// both round towards the same f64 value).
+const SIMD_VS_REFERENCE_MAX_ABS: f32 = 1.0 / 255.0;
+
+/// With early termination on, accumulated opacity can land within
+/// rounding of the threshold: one path stops, the other takes one more
+/// sample, which adds at most (1 − acc)·c ≤ 1 − ert per channel (seen:
+/// 0.009 at ert 0.99 on hipip's stride-2 lattice). Added to the budgets
+/// above when ert < 1; with ert = 1 the budgets hold alone.
+fn ert_straddle(ert: f64) -> f32 {
+    (1.0 - ert) as f32
+}
+
+fn assert_close(what: &str, a: &[kernel::Rgba], b: &[kernel::Rgba], w: u32, tol: f32) {
+    let (d, i, c) = worst(a, b);
+    assert!(
+        d <= tol,
+        "{what}: differs by {d} (> {tol}) at pixel ({}, {}) channel {c}",
+        i as u32 % w,
+        i as u32 / w
+    );
+}
+
+fn bits(v: &[kernel::Rgba]) -> Vec<[u32; 4]> {
+    v.iter().map(|p| p.map(f32::to_bits)).collect()
+}
+
+/// Every check on one scene: SIMD vs scalar vs reference, skip on vs off
+/// (identical), portable vs best gathers (identical), all brick edges
+/// (identical).
+fn check_scene(what: &str, sc: &Scene) {
+    let w = sc.camera.spec.width;
+    let simd = render_simd(sc);
+    assert_close(
+        &format!("{what} simd vs scalar"),
+        &simd,
+        &render_fast(sc),
+        w,
+        SIMD_VS_SCALAR_MAX_ABS + ert_straddle(sc.params.ert),
+    );
+    assert_close(
+        &format!("{what} simd vs reference"),
+        &simd,
+        &render_ref(sc),
+        w,
+        SIMD_VS_REFERENCE_MAX_ABS + ert_straddle(sc.params.ert),
+    );
+    let ref_bits = bits(&simd);
+    for (skip, isa, edge) in [
+        (false, Isa::Best, 0),
+        (true, Isa::Portable, 0),
+        (true, Isa::Best, 32),
+        (false, Isa::Best, 32),
+        (true, Isa::Portable, 32),
+        (false, Isa::Portable, 16),
+        (true, Isa::Best, 16),
+        (true, Isa::Best, 64),
+    ] {
+        assert!(
+            bits(&render_simd_with(sc, skip, isa, edge)) == ref_bits,
+            "{what}: skip={skip} isa={isa:?} edge={edge} changed a pixel"
+        );
+    }
+}
+
+fn sweep(name: &str, vol: &Volume, tf: &TransferFunction) {
+    let lat = vol.whole_lattice();
+    for persp in [false, true] {
+        for shading in [false, true] {
+            for (az, el, ert) in [
+                (30.0, 20.0, 1.0),
+                (0.0, 0.0, 0.99),
+                (90.0, 89.95, 1.0),
+                (200.0, -35.0, 0.99),
+            ] {
+                let p = RenderParams {
+                    step: 0.5,
+                    shading,
+                    ert,
+                };
+                // 45×37: not a multiple of the 4×2 packet or 16×16 tile.
+                let sc = scene(vol, &lat, tf, spec(45, 37, az, el, persp), p);
+                check_scene(
+                    &format!("{name} persp={persp} shading={shading} view {az},{el} ert {ert}"),
+                    &sc,
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn simd_matches_scalar_and_reference_on_builtins() {
+    for name in ["hipip", "head", "ml"] {
+        let vol = kernel::datasets::load(name, None).unwrap();
+        let tf = TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap();
+        sweep(name, &vol, &tf);
+    }
+    // 70³: bricks of 32 leave a partial last brick on every axis.
+    let vol = kernel::datasets::skull(70).unwrap();
+    sweep("skull70", &vol, &TransferFunction::preset("skull").unwrap());
+}
+
+#[test]
+fn simd_matches_on_odd_random_volumes() {
+    for (seed, dims) in [
+        (1u64, [7usize, 11, 5]),
+        (2, [13, 3, 9]),
+        (3, [33, 17, 2]),
+        (4, [37, 23, 41]),
+    ] {
+        let vol = random_volume(dims, seed);
+        sweep(
+            &format!("random{dims:?}"),
+            &vol,
+            &TransferFunction::preset("gray").unwrap(),
+        );
+    }
+}
+
+/// The interleaved lattices of the pipeline (stride 2 and 4 along some
+/// axes, samples at their original positions, a Kd piece's domain).
+#[test]
+fn simd_matches_on_interleaved_lattices() {
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let tf = TransferFunction::preset("hipip").unwrap();
+    let cells = vol.cells();
+    let order = interleave::axis_order([0; 3], cells);
+    for i in 1..=3u32 {
+        let (_, max_stride) = interleave::member_lattice(0, i, order);
+        let f = interleave::prefilter(&vol, interleave::Filter::Tent, max_stride);
+        for local in [0usize, (1 << i) - 1] {
+            let (offset, stride) = interleave::member_lattice(local, i, order);
+            // The lower half along x, as a Kd split would give one group.
+            let (lo, hi) = ([0, 0, 0], [cells[0] / 2, cells[1], cells[2]]);
+            let lat: LatticeBuf = interleave::extract(&f, offset, stride, lo, hi);
+            for (persp, ert) in [(false, 1.0), (true, 1.0), (false, 0.99), (true, 0.99)] {
+                let sc = Scene::new(
+                    lat.view(),
+                    Domain::new(lo, hi, cells),
+                    camera(&vol, spec(41, 33, 30.0, 20.0, persp)),
+                    vol.spacing,
+                    cells,
+                    &tf,
+                    RenderParams {
+                        ert,
+                        ..RenderParams::default()
+                    },
+                    interleave::lattice_step(stride),
+                )
+                .unwrap();
+                check_scene(
+                    &format!(
+                        "hipip i={i} member {local} stride {stride:?} persp={persp} ert={ert}"
+                    ),
+                    &sc,
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn skipping_skips_and_counts_the_same_samples() {
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let lat = vol.whole_lattice();
+    let tf = TransferFunction::preset("hipip").unwrap();
+    let sc = scene(
+        &vol,
+        &lat,
+        &tf,
+        spec(96, 96, 30.0, 20.0, false),
+        RenderParams::default(),
+    );
+    let b = BricksBuf::from_lattice(&lat.view(), 16).unwrap();
+    let px = kernel::reference::PixelSet::full(96, 96);
+    let mut o = vec![[0.0; 4]; px.len()];
+    let src = kernel::simd::Source::Bricks(b.view());
+    let on = kernel::simd::render(&sc, &src, true, Isa::Best, &px, &mut o).unwrap();
+    let off = kernel::simd::render(&sc, &src, false, Isa::Best, &px, &mut o).unwrap();
+    let blocks = kernel::bricks::Blocks::new(lat.view(), 16).unwrap();
+    let lin = kernel::simd::render(
+        &sc,
+        &kernel::simd::Source::Linear(&blocks),
+        true,
+        Isa::Best,
+        &px,
+        &mut o,
+    )
+    .unwrap();
+    assert_eq!(
+        lin, on,
+        "linear blocks of 16 skip exactly what bricks of 16 skip"
+    );
+    assert_eq!(
+        on.samples, off.samples,
+        "skipping changed the samples walked"
+    );
+    assert_eq!(off.evaluated, off.samples);
+    assert!(
+        on.evaluated < off.evaluated * 9 / 10,
+        "hipip's transparent background should be skipped: {on:?}"
+    );
+    // The scalar path walks the same samples.
+    let scalar = kernel::march::render(&sc, &px, &mut o);
+    assert_eq!(scalar, on.samples);
+}
+
+#[test]
+fn all_transparent_is_black_and_all_skipped() {
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let lat = vol.whole_lattice();
+    let tf = TransferFunction::preset("transparent").unwrap();
+    let sc = scene(
+        &vol,
+        &lat,
+        &tf,
+        spec(32, 32, 30.0, 20.0, true),
+        RenderParams::default(),
+    );
+    let img = render_simd(&sc);
+    assert!(img.iter().all(|p| *p == [0.0; 4]));
+    let b = BricksBuf::from_lattice(&lat.view(), 32).unwrap();
+    assert!(b
+        .view()
+        .offsets(&vec![0.0; 257], true)
+        .iter()
+        .all(|&o| o == -1));
+}
+
+#[test]
+fn bricks_round_trip_every_sample() {
+    for (seed, dims) in [(5u64, [37usize, 23, 41]), (6, [5, 70, 9])] {
+        let vol = random_volume(dims, seed);
+        let lat = vol.whole_lattice();
+        for edge in EDGES {
+            let b = BricksBuf::from_lattice(&lat.view(), edge).unwrap();
+            let v = b.view();
+            let d = lat.desc.dims;
+            for z in 0..d[2] {
+                for y in 0..d[1] {
+                    for x in 0..d[0] {
+                        assert_eq!(v.at([x, y, z]), lat.view().at(x, y, z), "{dims:?} e={edge}");
+                    }
+                }
+            }
+            assert_eq!(v.to_linear().data, lat.data);
+            // Every brick's range covers its samples.
+            let bl = b.geom.brick_len();
+            for (i, mm) in b.minmax.iter().enumerate() {
+                let s = &b.data[i * bl..(i + 1) * bl];
+                assert_eq!(*mm, [*s.iter().min().unwrap(), *s.iter().max().unwrap()]);
+            }
+        }
+    }
+    assert!(
+        BricksBuf::from_lattice(&random_volume([9, 9, 9], 1).whole_lattice().view(), 24).is_err()
+    );
+}
+
+#[test]
+fn bricked_rank_file_round_trips_and_rejects_damage() {
+    use kernel::brick::{self, BrickFile, BrickHeader, Storage, HEADER_LEN};
+    let vol = random_volume([37, 23, 41], 9);
+    let lat = vol.whole_lattice();
+    let d = tempfile::tempdir().unwrap();
+    let write = |name: &str, edge: usize| {
+        let p = d.path().join(name);
+        brick::write(
+            &p,
+            &lat.desc,
+            &lat.data,
+            vol.dims,
+            vol.spacing,
+            &Domain::WHOLE,
+            1.0,
+            0,
+            edge,
+        )
+        .unwrap();
+        p
+    };
+    for edge in [0, 16, 32, 64] {
+        let p = write(&format!("r{edge}.ivrb"), edge);
+        let f = BrickFile::open(&p).unwrap();
+        match (edge, f.storage()) {
+            (0, Storage::Linear(l)) => assert_eq!(l.data, &lat.data[..]),
+            (e, Storage::Bricked(b)) if e > 0 => {
+                assert_eq!(b.geom.edge, e);
+                assert_eq!(b.to_linear().data, lat.data);
+            }
+            (e, _) => panic!("edge {e}: wrong layout read back"),
+        }
+    }
+    let good = std::fs::read(write("g.ivrb", 32)).unwrap();
+    let fail = |name: &str, bytes: &[u8], needle: &str| {
+        let p = d.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        let e = BrickFile::open(&p).err().expect(name).to_string();
+        assert!(e.contains(needle), "{name}: '{e}' does not say '{needle}'");
+    };
+    fail("trunc.ivrb", &good[..good.len() - 1], "truncated");
+    fail("short.ivrb", &good[..100], "too short");
+    let mut b = good.clone();
+    b[20] ^= 1;
+    fail("hdr.ivrb", &b, "header checksum");
+    let mut b = good.clone();
+    let n = b.len();
+    b[n - 7] ^= 0x40;
+    fail("data.ivrb", &b, "data checksum");
+    // A brick edge the format does not know, with a valid checksum.
+    let mut h: BrickHeader = bytemuck::pod_read_unaligned(&good[..HEADER_LEN]);
+    h.brick = 24;
+    h.header_checksum = kernel::brick::fnv1a(&bytemuck::bytes_of(&h)[..HEADER_LEN - 8]);
+    let mut b = good.clone();
+    b[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
+    fail("edge.ivrb", &b, "brick edge 24");
+    let mut b = good.clone();
+    b[..8].copy_from_slice(b"NOTIVRBR");
+    fail("magic.ivrb", &b, "bad magic");
+}
