@@ -1,10 +1,13 @@
-//! Shaded ray casting throughput of the fast path, one thread and all
-//! threads: `cargo bench --bench kernel_raycast`. Throughput is in
-//! samples (criterion prints samples/s).
+//! Shaded ray casting throughput of the SIMD path (skipping on and off)
+//! and the scalar path, one thread and all threads:
+//! `cargo bench --bench kernel_raycast` (portable build), and with
+//! `RUSTFLAGS="-C target-cpu=x86-64-v3"` for the AVX2 build. Throughput is
+//! in ray samples walked (criterion prints samples/s; the frame time is
+//! the time per iteration).
+mod common;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use kernel::camera::{Camera, CameraSpec, Projection};
-use kernel::domain::Domain;
-use kernel::reference::{PixelSet, RenderParams, Scene};
+use kernel::brick::Storage;
+use kernel::paths::Samples;
 use kernel::transfer::TransferFunction;
 
 fn bench(c: &mut Criterion) {
@@ -14,49 +17,29 @@ fn bench(c: &mut Criterion) {
         let vol = kernel::datasets::load(name, size).unwrap();
         let lat = vol.whole_lattice();
         let tf = TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap();
-        let cl = vol.cells();
-        let hi = glam::DVec3::new(cl[0] as f64, cl[1] as f64, cl[2] as f64);
         for shading in [true, false] {
-            let spec = CameraSpec {
-                az_deg: 30.0,
-                el_deg: 20.0,
-                projection: Projection::Ortho,
-                width: px,
-                height: px,
-                zoom: 1.0,
-            };
-            let cam = Camera::new(spec, glam::DVec3::ZERO, hi).unwrap();
-            let sc = Scene::new(
-                lat.view(),
-                Domain::WHOLE,
-                cam,
-                vol.spacing,
-                cl,
-                &tf,
-                RenderParams {
-                    step: 0.5,
-                    shading,
-                    ert: 0.99,
-                },
-                1.0,
-            )
-            .unwrap();
-            let pixels = PixelSet::full(px, px);
-            let mut out = vec![[0.0f32; 4]; pixels.len()];
-            let samples = kernel::march::render(&sc, &pixels, &mut out);
-            g.throughput(Throughput::Elements(samples));
-            for threads in [1usize, 2] {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .unwrap();
-                let id = BenchmarkId::new(
-                    format!("{name}{px}/shading={shading}"),
-                    format!("{threads}t"),
-                );
-                g.bench_function(id, |b| {
-                    b.iter(|| pool.install(|| kernel::march::render(&sc, &pixels, &mut out)))
-                });
+            let sc = common::scene(&vol, &lat, &tf, px, shading, 0.99);
+            let mut out = vec![[0.0f32; 4]; (px * px) as usize];
+            for path in ["simd", "simd-noskip", "scalar"] {
+                let o = common::options(path);
+                let s = Samples::for_path(Storage::Linear(lat.view()), &o).unwrap();
+                let samples = common::render(&o, &sc, &s, &mut out);
+                g.throughput(Throughput::Elements(samples));
+                for threads in [1usize, 2] {
+                    // The scalar path at 1024² takes seconds per frame:
+                    // one thread count is enough to compare against.
+                    if path == "scalar" && px > 512 && threads == 1 {
+                        continue;
+                    }
+                    let pool = common::pool(threads);
+                    let id = BenchmarkId::new(
+                        format!("{name}{px}/shading={shading}/{path}"),
+                        format!("{threads}t"),
+                    );
+                    g.bench_function(id, |b| {
+                        b.iter(|| pool.install(|| common::render(&o, &sc, &s, &mut out)))
+                    });
+                }
             }
         }
     }

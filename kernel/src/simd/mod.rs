@@ -324,6 +324,7 @@ fn march_packet<G: Gather, const UNIT: bool>(
         f32x8::splat(SPECULAR as f32),
     );
     debug_assert_eq!(APRON_LO, 1);
+    let (mut prev_bidx, mut prev_off) = (i32x8::splat(-1), i32x8::ZERO);
     while active.any() {
         // -- position: the scalar path's expression, operation for
         //    operation (RaySamplesF32::pos), so ownership agrees.
@@ -354,8 +355,14 @@ fn march_packet<G: Gather, const UNIT: bool>(
                 .min(i32x8::splat(c.nbm1[a]))
         });
         let bidx = b[0] + (b[1] + b[2] * c.nb[1]) * c.nb[0];
-        // Safety: each b[a] is clamped to [0, nb[a]), so bidx < count.
-        let off = unsafe { G::i32s(&c.offsets, bidx) };
+        // Consecutive samples mostly stay in their block (16-64 cells):
+        // gather the table only when some lane moved to another block.
+        if bidx.cmp_eq(prev_bidx).move_mask() != 0xff {
+            // Safety: each b[a] is clamped to [0, nb[a]), so bidx < count.
+            prev_off = unsafe { G::i32s(&c.offsets, bidx) };
+            prev_bidx = bidx;
+        }
+        let off = prev_off;
         let live = active & off.cmp_gt(i32x8::splat(-1));
         let live_bits = live.move_mask();
         // Lanes in skipped bricks jump to just before the brick's exit.

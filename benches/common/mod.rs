@@ -1,0 +1,72 @@
+//! Scene setup shared by the benches.
+#![allow(dead_code)]
+use kernel::camera::{Camera, CameraSpec, Projection};
+use kernel::domain::Domain;
+use kernel::paths::{KernelOptions, KernelPath, Samples};
+use kernel::reference::{PixelSet, RenderParams, Scene};
+use kernel::transfer::TransferFunction;
+use kernel::volume::{LatticeBuf, Volume};
+
+/// A whole-volume scene at the default view (30, 20), ortho, step 0.5.
+pub fn scene<'a>(
+    vol: &Volume,
+    lat: &'a LatticeBuf,
+    tf: &TransferFunction,
+    px: u32,
+    shading: bool,
+    ert: f64,
+) -> Scene<'a> {
+    let cl = vol.cells();
+    let hi = glam::DVec3::new(cl[0] as f64, cl[1] as f64, cl[2] as f64);
+    let spec = CameraSpec {
+        az_deg: 30.0,
+        el_deg: 20.0,
+        projection: Projection::Ortho,
+        width: px,
+        height: px,
+        zoom: 1.0,
+    };
+    let cam = Camera::new(spec, glam::DVec3::ZERO, hi).unwrap();
+    Scene::new(
+        lat.view(),
+        Domain::WHOLE,
+        cam,
+        vol.spacing,
+        cl,
+        tf,
+        RenderParams {
+            step: 0.5,
+            shading,
+            ert,
+        },
+        1.0,
+    )
+    .unwrap()
+}
+
+/// Kernel options for a path name: "simd" (skipping on), "simd-noskip"
+/// (the paper's setting), "scalar".
+pub fn options(name: &str) -> KernelOptions {
+    let mut o = KernelOptions::default();
+    match name {
+        "simd" => {}
+        "simd-noskip" => o.skip = false,
+        "scalar" => o.path = KernelPath::Scalar,
+        _ => panic!("unknown path {name}"),
+    }
+    o
+}
+
+/// Renders once; returns the samples walked.
+pub fn render(o: &KernelOptions, sc: &Scene, s: &Samples, out: &mut [kernel::Rgba]) -> u64 {
+    let px = PixelSet::full(sc.camera.spec.width, sc.camera.spec.height);
+    kernel::paths::render(o, sc, s, &px, out).unwrap().samples
+}
+
+/// A rayon pool of n threads.
+pub fn pool(n: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .unwrap()
+}
