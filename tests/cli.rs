@@ -89,11 +89,18 @@ fn stats_json_has_the_documented_fields() {
         "samples_total",
         "render_s",
         "msamples_per_s",
+        "msamples_per_s_per_thread",
+        "samples_evaluated",
         "isa",
+        "gathers",
+        "path",
+        "skip",
     ] {
         assert!(v.get(k).is_some(), "stats lack {k}: {v}");
     }
     assert!(v["samples_total"].as_u64().unwrap() > 1000);
+    assert_eq!(v["path"].as_str(), Some("simd"));
+    assert!(v["samples_evaluated"].as_u64() < v["samples_total"].as_u64());
     assert_eq!(v["width"].as_u64(), Some(64));
 }
 

@@ -15,9 +15,10 @@ fn version_string() -> &'static str {
     static V: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     V.get_or_init(|| {
         format!(
-            "{} (kernel isa: {})",
+            "{} (kernel isa: {}, simd gathers: {})",
             env!("CARGO_PKG_VERSION"),
-            kernel::isa::name()
+            kernel::isa::name(),
+            kernel::simd::best()
         )
     })
 }
