@@ -26,6 +26,8 @@ fn frame(name: &str, w: u32, h: u32, az: f64, el: f64, persp: bool, ert: f64) ->
         },
         tf: TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap(),
         kernel: KernelOptions::default(),
+        precision: pipeline::Precision::F32,
+        opacity_correction: true,
     }
 }
 
@@ -254,6 +256,8 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
         },
         tf,
         kernel: KernelOptions::default(),
+        precision: pipeline::Precision::F32,
+        opacity_correction: true,
     };
     let got = pipeline::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
     let want = single(&vol, &f);

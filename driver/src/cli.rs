@@ -155,9 +155,17 @@ pub struct RenderArgs {
     /// Interleaving factor i, 0 ≤ i ≤ log2 N.
     #[arg(long, default_value_t = 0)]
     pub interleave: u32,
-    /// Interleaving prefilter when preparing on the fly.
+    /// Interleaving prefilter when preparing on the fly: none, box, tent,
+    /// gauss, bspline, lanczos.
     #[arg(long, default_value = "tent")]
     pub filter: String,
+    /// Opacity correction for the step length and the interleaved
+    /// lattice (off only to measure what it buys).
+    #[arg(long, value_enum, default_value = "on")]
+    pub opacity_correction: OnOff,
+    /// Partial-image precision on the wire while compositing: f32, u16, u8.
+    #[arg(long, default_value = "f32")]
+    pub precision: String,
     /// A directory written by `ivr prepare` (instead of a volume).
     #[arg(long)]
     pub prepared: Option<PathBuf>,
@@ -177,7 +185,7 @@ pub struct PrepareArgs {
     /// Interleaving factor i, 0 ≤ i ≤ log2 N.
     #[arg(long, default_value_t = 0)]
     pub interleave: u32,
-    /// Interleaving prefilter: none, box or tent.
+    /// Interleaving prefilter: none, box, tent, gauss, bspline, lanczos.
     #[arg(long, default_value = "tent")]
     pub filter: String,
     /// Output directory.
@@ -223,29 +231,32 @@ pub fn run(cli: Cli) -> Result<()> {
                 )));
             }
             let m = kernel::image::compare(wa, ha, &ia, &ib);
-            if json {
-                println!(
-                    "{{\"max_abs\":{},\"max_at\":[{},{}],\"mean_abs\":{},\"psnr_db\":{},\"ssim\":{}}}",
+            let psnr = if m.psnr_db.is_finite() {
+                format!("{}", m.psnr_db)
+            } else {
+                "null".into()
+            };
+            let text = if json {
+                format!(
+                    "{{\"max_abs\":{},\"max_at\":[{},{}],\"mean_abs\":{},\"psnr_db\":{psnr},\"ssim\":{}}}\n",
+                    m.max_abs, m.max_at.0, m.max_at.1, m.mean_abs, m.ssim
+                )
+            } else {
+                format!(
+                    "max_abs={} at {},{}\nmean_abs={:.6}\npsnr_db={}\nssim={:.6}\n",
                     m.max_abs,
                     m.max_at.0,
                     m.max_at.1,
                     m.mean_abs,
-                    if m.psnr_db.is_finite() { format!("{}", m.psnr_db) } else { "null".into() },
-                    m.ssim
-                );
-            } else {
-                println!("max_abs={} at {},{}", m.max_abs, m.max_at.0, m.max_at.1);
-                println!("mean_abs={:.6}", m.mean_abs);
-                println!(
-                    "psnr_db={}",
                     if m.psnr_db.is_finite() {
                         format!("{:.3}", m.psnr_db)
                     } else {
                         "inf".into()
-                    }
-                );
-                println!("ssim={:.6}", m.ssim);
-            }
+                    },
+                    m.ssim
+                )
+            };
+            crate::emit(&text)?;
             Ok(())
         }
     }

@@ -25,6 +25,18 @@ pub enum DriverError {
 /// Result with [`DriverError`].
 pub type Result<T> = std::result::Result<T, DriverError>;
 
+/// Writes text to stdout. A closed pipe (`ivr compare ... | head`) ends
+/// the output quietly instead of panicking, as Unix tools do.
+pub fn emit(text: &str) -> Result<()> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(DriverError::Usage(format!("cannot write to stdout: {e}")))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Parses the arguments, runs the command, returns the process exit code.
 pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
     use clap::Parser;

@@ -10,6 +10,7 @@
 use crate::{DriverError, Result};
 use comm::gather::{self, TileMap};
 use comm::partition::{self, KdBox, Layout, PixelPattern, Plane, Rect};
+pub use comm::strategy::Precision;
 use comm::strategy::{binary_swap::BinarySwap, CompositePlan, Compositor};
 use comm::Communicator;
 use kernel::brick::{self, BrickFile};
@@ -198,6 +199,11 @@ pub struct FrameSpec {
     pub params: RenderParams,
     pub tf: TransferFunction,
     pub kernel: KernelOptions,
+    /// Partial-image precision on the wire during compositing.
+    pub precision: Precision,
+    /// Opacity correction for the step and the lattice (3.6); off only to
+    /// measure what it buys.
+    pub opacity_correction: bool,
 }
 
 /// Number of f64 figures a rank sends to rank 0.
@@ -413,6 +419,11 @@ pub fn run_rank(
         frame.params,
         h.lattice_step,
     )?;
+    let scene = if frame.opacity_correction {
+        scene
+    } else {
+        scene.without_opacity_correction(&frame.tf)
+    };
     let px = plan.pixel_set(rank, m.spacing);
     let mut img: Vec<Rgba> = vec![[0.0; 4]; px.len()];
     // -- render (3.6)
@@ -442,6 +453,7 @@ pub fn run_rank(
         ph: px.ph,
         x_first: plan.x_first(),
         in_front,
+        precision: frame.precision,
     };
     let (region, cs) = BinarySwap.composite(comm, &cplan, &mut img)?;
     debug_assert_eq!(region, plan.region(rank));

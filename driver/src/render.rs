@@ -1,5 +1,5 @@
 //! `ivr render` on one rank.
-use crate::cli::RenderArgs;
+use crate::cli::{OnOff, RenderArgs};
 use crate::{pipeline, scene};
 use crate::{DriverError, Result};
 use kernel::camera::Camera;
@@ -76,13 +76,14 @@ pub fn prepare(a: &crate::cli::PrepareArgs) -> Result<()> {
     let filter = kernel::interleave::Filter::parse(&a.filter)?;
     let vol = scene::load_volume(&a.vol)?;
     let m = pipeline::prepare(&vol, layout, filter, a.brick, &a.out)?;
-    println!("rank,group,local,voxels,box_lo,box_hi,stride");
+    let mut csv = String::from("rank,group,local,voxels,box_lo,box_hi,stride\n");
     for e in &m.entries {
-        println!(
-            "{},{},{},{},{:?},{:?},{:?}",
+        csv += &format!(
+            "{},{},{},{},{:?},{:?},{:?}\n",
             e.rank, e.group, e.local, e.voxels, e.box_lo, e.box_hi, e.stride
         );
     }
+    crate::emit(&csv)?;
     eprintln!(
         "ivr: prepared {} for N={} i={} ({} groups of {}), filter {}, whole volume {} voxels -> {}",
         vol.name,
@@ -120,6 +121,7 @@ pub struct FrameStats {
     pub skip: bool,
     pub backend: &'static str,
     pub compositor: &'static str,
+    pub precision: &'static str,
     pub render_s: Vec<f64>,
     pub render_s_max: f64,
     /// (max − mean)/max of the per-rank render times, in percent (the
@@ -214,6 +216,13 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
         params,
         tf,
         kernel: scene::kernel_options(a)?,
+        precision: pipeline::Precision::parse(&a.precision).ok_or_else(|| {
+            DriverError::Usage(format!(
+                "--precision '{}' must be f32, u16 or u8",
+                a.precision
+            ))
+        })?,
+        opacity_correction: a.opacity_correction == OnOff::On,
     };
     let mut runs = Vec::with_capacity(a.repeat);
     for _ in 0..a.repeat.max(1) {
@@ -278,6 +287,7 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
         skip: frame.kernel.skip,
         backend,
         compositor: "binary-swap",
+        precision: frame.precision.name(),
         render_s_max: rmax,
         load_imbalance_pct: if rmax > 0.0 {
             100.0 * (rmax - rmean) / rmax
@@ -405,6 +415,11 @@ fn run_single(a: &RenderArgs) -> Result<()> {
         params,
         1.0,
     )?;
+    let sc = if a.opacity_correction == OnOff::On {
+        sc
+    } else {
+        sc.without_opacity_correction(&tf)
+    };
     let pixels = PixelSet::full(spec.width, spec.height);
     let mut img: Vec<Rgba> = vec![[0.0; 4]; pixels.len()];
     let mut times = Vec::with_capacity(a.repeat);

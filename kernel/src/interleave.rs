@@ -18,6 +18,20 @@
 //! - `box`: mean of the s+1 samples within ±s/2 (the paper's box);
 //! - `tent`: triangle of half-width s, weights (s − |t|)/s² for
 //!   |t| < s (the paper's default, Turkowski 1990).
+//!
+//! Section 5 leaves "better approximations" open; the study (issue #5,
+//! docs/results.md) compares these against the paper's three:
+//! - `gauss`: Gaussian with σ = s/2, truncated at 3σ — the classic
+//!   decimation prefilter, smoother than the tent;
+//! - `bspline`: the cubic B-spline scaled to the stride, B₃(t/s)/s,
+//!   support |t| < 2s (the approximating spline of Unser et al.);
+//! - `lanczos`: Lanczos-2 scaled to the stride,
+//!   sinc(t/s)·sinc(t/2s) for |t| < 2s — closest to the ideal low-pass,
+//!   so it keeps edges sharper than the tent at the cost of ringing.
+//!
+//! Every kernel is symmetric about the sample it produces, so each member
+//! gets a filter centred on its own sample positions; weights are
+//! normalised to sum to 1.
 use crate::volume::{LatticeBuf, LatticeDesc, Volume};
 use crate::{KernelError, Result};
 
@@ -27,19 +41,34 @@ pub enum Filter {
     None,
     Box,
     Tent,
+    Gauss,
+    BSpline,
+    Lanczos,
 }
 
+/// Every filter, in the order the study reports them.
+pub const FILTERS: [Filter; 6] = [
+    Filter::None,
+    Filter::Box,
+    Filter::Tent,
+    Filter::Gauss,
+    Filter::BSpline,
+    Filter::Lanczos,
+];
+
 impl Filter {
-    /// Parses none|box|tent.
+    /// Parses a filter name (see [`FILTERS`]).
     pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "none" => Ok(Filter::None),
-            "box" => Ok(Filter::Box),
-            "tent" => Ok(Filter::Tent),
-            _ => Err(KernelError::BadParam(format!(
-                "filter '{s}' must be none, box or tent"
-            ))),
-        }
+        FILTERS
+            .iter()
+            .copied()
+            .find(|f| f.name() == s)
+            .ok_or_else(|| {
+                KernelError::BadParam(format!(
+                    "filter '{s}' must be one of {}",
+                    FILTERS.map(|f| f.name()).join(", ")
+                ))
+            })
     }
     /// Name as parsed.
     pub fn name(&self) -> &'static str {
@@ -47,6 +76,9 @@ impl Filter {
             Filter::None => "none",
             Filter::Box => "box",
             Filter::Tent => "tent",
+            Filter::Gauss => "gauss",
+            Filter::BSpline => "bspline",
+            Filter::Lanczos => "lanczos",
         }
     }
     /// Taps (offset, weight) for stride s; weights sum to 1.
@@ -63,8 +95,43 @@ impl Filter {
             Filter::Tent => (-(s - 1)..s)
                 .map(|t| (t, (s - t.abs()) as f64 / (s * s) as f64))
                 .collect(),
+            Filter::Gauss => {
+                let sigma = s as f64 / 2.0;
+                let r = (3.0 * sigma).ceil() as i64;
+                normalised((-r..=r).map(|t| (t, (-(t * t) as f64 / (2.0 * sigma * sigma)).exp())))
+            }
+            Filter::BSpline => normalised((-(2 * s - 1)..2 * s).map(|t| {
+                let x = (t as f64 / s as f64).abs();
+                let w = if x < 1.0 {
+                    2.0 / 3.0 - x * x + x * x * x / 2.0
+                } else {
+                    (2.0 - x).powi(3) / 6.0
+                };
+                (t, w)
+            })),
+            Filter::Lanczos => {
+                let sinc = |x: f64| {
+                    if x == 0.0 {
+                        1.0
+                    } else {
+                        let p = std::f64::consts::PI * x;
+                        p.sin() / p
+                    }
+                };
+                normalised((-(2 * s - 1)..2 * s).map(|t| {
+                    let x = t as f64 / s as f64;
+                    (t, sinc(x) * sinc(x / 2.0))
+                }))
+            }
         }
     }
+}
+
+/// Scales tap weights to sum to 1.
+fn normalised(taps: impl Iterator<Item = (i64, f64)>) -> Vec<(i64, f64)> {
+    let v: Vec<(i64, f64)> = taps.collect();
+    let sum: f64 = v.iter().map(|t| t.1).sum();
+    v.into_iter().map(|(t, w)| (t, w / sum)).collect()
 }
 
 /// Stride and offset of member `local` (of 2^i) per axis.

@@ -109,6 +109,18 @@ impl<'a> Scene<'a> {
     }
 }
 
+impl Scene<'_> {
+    /// The same scene with opacity correction turned off: every sample
+    /// uses the per-voxel opacity of the table whatever the step (and the
+    /// interleaved lattice's coarsening). Wrong on purpose: the study
+    /// (issue #5) measures what the correction buys at large steps.
+    pub fn without_opacity_correction(mut self, tf: &TransferFunction) -> Self {
+        self.tf64 = tf.classify_f64(1.0);
+        self.tf32 = tf.classify_f32(1.0);
+        self
+    }
+}
+
 /// Which pixels a renderer computes: the screen pixels
 /// (ox + a·sx, oy + b·sy) for 0 ≤ a < pw, 0 ≤ b < ph (pixel interleaving,
 /// Garcia & Shen 2002, 3.5), restricted to a clip rectangle in partial-image

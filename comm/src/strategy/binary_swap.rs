@@ -4,7 +4,7 @@
 //! # References
 //! K.-L. Ma, J. S. Painter, C. D. Hansen, M. F. Krogh. Parallel volume
 //! rendering using binary-swap image composition. IEEE CG&A 14(4), 1994.
-use super::{over, CompositePlan, CompositeStats, Compositor};
+use super::{over, CompositePlan, CompositeStats, Compositor, Precision};
 use crate::partition::{swap_halves, Rect};
 use crate::{Communicator, Result};
 use kernel::Rgba;
@@ -46,6 +46,13 @@ impl Compositor for BinarySwap {
         let cap = region.area() / 2 + plan.pw.max(plan.ph) as usize;
         let mut send: Vec<Rgba> = Vec::with_capacity(cap);
         let mut recv: Vec<Rgba> = Vec::with_capacity(cap);
+        let bpp = plan.precision.bytes_per_pixel();
+        let quantized = plan.precision != Precision::F32;
+        let (mut wire_out, mut wire_in) = if quantized {
+            (Vec::with_capacity(cap * bpp), Vec::with_capacity(cap * bpp))
+        } else {
+            (Vec::new(), Vec::new())
+        };
         let mut bytes = 0u64;
         for s in 0..stages {
             let bit = (plan.group >> s) & 1;
@@ -55,13 +62,21 @@ impl Compositor for BinarySwap {
             pack(img, plan.pw, give, &mut send);
             recv.clear();
             recv.resize(keep.area(), [0.0; 4]);
-            // Zero copy on the wire: the f32 pixels go out as their bytes.
-            comm.exchange(
-                peer,
-                bytemuck::cast_slice(&send),
-                bytemuck::cast_slice_mut(&mut recv),
-            )?;
-            bytes += (send.len() * std::mem::size_of::<Rgba>()) as u64;
+            if quantized {
+                plan.precision.encode(&send, &mut wire_out);
+                wire_in.clear();
+                wire_in.resize(keep.area() * bpp, 0);
+                comm.exchange(peer, &wire_out, &mut wire_in)?;
+                plan.precision.decode(&wire_in, &mut recv);
+            } else {
+                // Zero copy on the wire: the f32 pixels go out as their bytes.
+                comm.exchange(
+                    peer,
+                    bytemuck::cast_slice(&send),
+                    bytemuck::cast_slice_mut(&mut recv),
+                )?;
+            }
+            bytes += (send.len() * bpp) as u64;
             let front = plan.in_front[s as usize];
             let w = keep.w() as usize;
             for (k, y) in (keep.y0..keep.y1).enumerate() {
