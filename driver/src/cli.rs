@@ -39,6 +39,96 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The study: run every valid configuration, score each image against
+    /// a fine-step reference, write results.csv, images and charts.
+    Sweep(Box<SweepArgs>),
+    /// The cost model: predicted stage times as CSV.
+    Model(ModelArgs),
+    /// Regenerate the charts from a sweep's results.csv and write the
+    /// study's Markdown report.
+    Report(ReportArgs),
+}
+
+/// `ivr sweep`.
+#[derive(Args, Debug, Clone)]
+pub struct SweepArgs {
+    /// quick (≤ 10 min on 2 cores: sizes 256,512) or full (adds 1024,
+    /// more steps and ERTs, knob series at 512).
+    #[arg(long, default_value = "quick")]
+    pub preset: String,
+    /// Datasets (default hipip,shockwave,skull).
+    #[arg(long)]
+    pub datasets: Option<String>,
+    /// Rank counts (default 1,2,4,8).
+    #[arg(long)]
+    pub ranks: Option<String>,
+    /// Interleaving factors: all, or a list.
+    #[arg(long)]
+    pub interleave: Option<String>,
+    /// Image sizes (square).
+    #[arg(long)]
+    pub sizes: Option<String>,
+    /// Image size of the knob series (default 256 quick, 512 full).
+    #[arg(long)]
+    pub knob_size: Option<u32>,
+    /// Interleaving filters of the filter series.
+    #[arg(long)]
+    pub filters: Option<String>,
+    /// Steps of the step series.
+    #[arg(long)]
+    pub steps: Option<String>,
+    /// Early-termination thresholds of the ERT series.
+    #[arg(long)]
+    pub erts: Option<String>,
+    /// Compositing precisions of the precision series.
+    #[arg(long)]
+    pub precisions: Option<String>,
+    /// Frames per run; rows keep the median and the min/max.
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Run every frame through MPI, e.g. "mpirun -np {n} --oversubscribe"
+    /// (needs a build with --features mpi).
+    #[arg(long)]
+    pub mpi_launcher: Option<String>,
+    /// Leave out the "where methods break" rows.
+    #[arg(long)]
+    pub no_breaks: bool,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `ivr model`.
+#[derive(Args, Debug, Clone)]
+pub struct ModelArgs {
+    /// Calibrate from this results.csv (default: built-in figures of the
+    /// development machine).
+    #[arg(long)]
+    pub results: Option<PathBuf>,
+    /// Networks: fast-ethernet, gige, 10gige, 100gige, infiniband, local.
+    #[arg(long, default_value = "fast-ethernet,gige,10gige,100gige,infiniband")]
+    pub networks: String,
+    #[arg(long, default_value = "hipip,shockwave,skull")]
+    pub datasets: String,
+    #[arg(long, default_value = "1024,4096")]
+    pub sizes: String,
+    /// Largest N (a power of two).
+    #[arg(long, default_value_t = 4096)]
+    pub max_ranks: usize,
+}
+
+/// `ivr report`.
+#[derive(Args, Debug, Clone)]
+pub struct ReportArgs {
+    /// A sweep's output directory (holds results.csv).
+    #[arg(long)]
+    pub dir: PathBuf,
+    /// The Markdown file to write (default DIR/results.md).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 /// Where the volume comes from.
@@ -220,6 +310,9 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Command::Render(a) => crate::render::run(&a),
         Command::Prepare(a) => crate::render::prepare(&a),
+        Command::Sweep(a) => crate::sweep::run(&a),
+        Command::Model(a) => crate::model::run(&a),
+        Command::Report(a) => crate::report::run(&a),
         Command::Compare { a, b, json } => {
             let (wa, ha, ia) = kernel::image::read_png(&a)?;
             let (wb, hb, ib) = kernel::image::read_png(&b)?;

@@ -1,10 +1,14 @@
 //! The `ivr` command line. Every failure becomes one message naming the
 //! file, parameter or rank that is wrong, and exit code 2; nothing panics on
 //! user input, and no output file is left half-written.
+pub mod charts;
 pub mod cli;
+pub mod model;
 pub mod pipeline;
 pub mod render;
+pub mod report;
 pub mod scene;
+pub mod sweep;
 
 use std::ffi::OsString;
 

@@ -7,7 +7,7 @@ use kernel::domain::Domain;
 use kernel::paths::Samples;
 use kernel::reference::{PixelSet, Scene};
 use kernel::Rgba;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -99,7 +99,7 @@ pub fn prepare(a: &crate::cli::PrepareArgs) -> Result<()> {
 }
 
 /// Stats of a multi-rank frame (from rank 0).
-#[derive(Serialize, Debug)]
+#[derive(Serialize, Deserialize, Debug, Clone)]
 pub struct FrameStats {
     pub dataset: String,
     pub dims: [usize; 3],
@@ -115,13 +115,13 @@ pub struct FrameStats {
     pub shading: bool,
     pub ert: f64,
     pub threads: usize,
-    pub isa: &'static str,
-    pub path: &'static str,
-    pub gathers: &'static str,
+    pub isa: String,
+    pub path: String,
+    pub gathers: String,
     pub skip: bool,
-    pub backend: &'static str,
-    pub compositor: &'static str,
-    pub precision: &'static str,
+    pub backend: String,
+    pub compositor: String,
+    pub precision: String,
     pub render_s: Vec<f64>,
     pub render_s_max: f64,
     /// (max − mean)/max of the per-rank render times, in percent (the
@@ -243,6 +243,53 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
     runs.sort_by(|x, y| x.frame_s.total_cmp(&y.frame_s));
     let r = &runs[runs.len() / 2];
     kernel::image::write_png(&a.out, spec.width, spec.height, &r.rgb)?;
+    let stats = frame_stats(
+        &m,
+        &frame,
+        r,
+        pool.current_num_threads(),
+        backend,
+        &format!("{:?}", a.projection).to_lowercase(),
+    );
+    eprintln!(
+        "ivr: {} N={} i={} {}x{} [{}]: frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}%, composite {:.4} s, gather {:.4} s -> {}",
+        m.volume,
+        m.ranks,
+        m.interleave,
+        spec.width,
+        spec.height,
+        backend,
+        stats.frame_s,
+        stats.frame_s_emulated,
+        stats.render_s_max,
+        stats.load_imbalance_pct,
+        stats.composite_s_max,
+        stats.gather_s_max,
+        a.out.display()
+    );
+    if let Some(p) = &a.stats {
+        write_json(p, &stats)?;
+    }
+    Ok(())
+}
+
+impl FrameStats {
+    /// Parses the stats JSON `ivr render --stats` wrote.
+    pub fn from_json(v: &serde_json::Value) -> Result<Self> {
+        serde_json::from_value(v.clone())
+            .map_err(|e| DriverError::Usage(format!("not an ivr multi-rank stats object: {e}")))
+    }
+}
+
+/// The stats of one multi-rank frame, from rank 0's figures.
+pub fn frame_stats(
+    m: &pipeline::Manifest,
+    frame: &pipeline::FrameSpec,
+    r: &pipeline::FrameResult,
+    threads: usize,
+    backend: &'static str,
+    projection: &str,
+) -> FrameStats {
     let col =
         |f: &dyn Fn(&pipeline::RankFigures) -> f64| r.figures.iter().map(f).collect::<Vec<f64>>();
     let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
@@ -264,30 +311,29 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
         .map(|f| f.samples / f.render_s.max(1e-12) / 1e6)
         .sum::<f64>()
         / r.figures.len() as f64;
-    let threads = pool.current_num_threads();
     let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
-    let stats = FrameStats {
+    FrameStats {
         dataset: m.volume.clone(),
         dims: m.dims,
         ranks: m.ranks,
         interleave: m.interleave,
         groups: m.ranks >> m.interleave,
         filter: m.filter.clone(),
-        width: spec.width,
-        height: spec.height,
-        view: [spec.az_deg, spec.el_deg],
-        projection: format!("{:?}", a.projection).to_lowercase(),
-        step: params.step,
-        shading: params.shading,
-        ert: params.ert,
+        width: frame.camera.width,
+        height: frame.camera.height,
+        view: [frame.camera.az_deg, frame.camera.el_deg],
+        projection: projection.to_string(),
+        step: frame.params.step,
+        shading: frame.params.shading,
+        ert: frame.params.ert,
         threads,
-        isa: kernel::isa::name(),
-        path: frame.kernel.path.name(),
-        gathers: gathers(&frame.kernel),
+        isa: kernel::isa::name().into(),
+        path: frame.kernel.path.name().into(),
+        gathers: gathers(&frame.kernel).into(),
         skip: frame.kernel.skip,
-        backend,
-        compositor: "binary-swap",
-        precision: frame.precision.name(),
+        backend: backend.into(),
+        compositor: "binary-swap".into(),
+        precision: frame.precision.name().into(),
         render_s_max: rmax,
         load_imbalance_pct: if rmax > 0.0 {
             100.0 * (rmax - rmean) / rmax
@@ -313,27 +359,7 @@ fn run_multi(a: &RenderArgs, comm: Option<&dyn comm::Communicator>) -> Result<()
         samples_evaluated: evaluated,
         msamples_per_s: rate,
         msamples_per_s_per_thread: rate / threads as f64,
-    };
-    eprintln!(
-        "ivr: {} N={} i={} {}x{} [{}]: frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}%, composite {:.4} s, gather {:.4} s -> {}",
-        m.volume,
-        m.ranks,
-        m.interleave,
-        spec.width,
-        spec.height,
-        backend,
-        stats.frame_s,
-        stats.frame_s_emulated,
-        rmax,
-        stats.load_imbalance_pct,
-        stats.composite_s_max,
-        stats.gather_s_max,
-        a.out.display()
-    );
-    if let Some(p) = &a.stats {
-        write_json(p, &stats)?;
     }
-    Ok(())
 }
 
 /// Rank 0 tells every rank where the rank files are (an empty path means

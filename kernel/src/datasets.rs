@@ -14,6 +14,7 @@ pub const NAMES: &[&str] = &[
     "ml",
     "shockwave",
     "skull",
+    "shell",
     "chest",
     "brain",
 ];
@@ -45,6 +46,7 @@ pub fn default_tf(name: &str) -> &'static str {
         "shockwave" => "shockwave",
         "skull" => "skull",
         "brain" => "mri",
+        "shell" => "shell",
         _ => "gray",
     }
 }
@@ -181,6 +183,29 @@ fn from_data_dir(name: &str, file: &str, dims: [usize; 3], spacing: [f64; 3]) ->
     Ok(v)
 }
 
+/// Thickness of the [`shell`]'s wall and radius of its wires, in voxels.
+pub const SHELL_THICKNESS: f64 = 1.2;
+
+/// A thin-feature test case (issue #5, "where methods break"): a
+/// spherical shell of radius 0.35·n whose wall is [`SHELL_THICKNESS`]
+/// voxels thick, and three wires of that radius along the coordinate
+/// axes through the centre. Interleaving with stride 2^(i/3) and more
+/// can step over features this thin; the study measures when they fade.
+/// Values: 220 on the features (antialiased over one voxel), 0 elsewhere.
+pub fn shell(n: usize) -> Result<Volume> {
+    let c = (n - 1) as f64 / 2.0;
+    let r0 = 0.35 * n as f64;
+    let data = generate([n; 3], |i, j, k| {
+        let p = [i as f64 - c, j as f64 - c, k as f64 - c];
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        let wall = (r - r0).abs() - SHELL_THICKNESS / 2.0;
+        let wire = |a: usize, b: usize| (p[a] * p[a] + p[b] * p[b]).sqrt() - SHELL_THICKNESS;
+        let d = wall.min(wire(1, 2)).min(wire(0, 2)).min(wire(0, 1));
+        to_u8((0.5 - d).clamp(0.0, 1.0) * 220.0 / 255.0)
+    });
+    Volume::new("shell", [n; 3], [1.0; 3], data)
+}
+
 /// Loads a built-in dataset by name; `size` overrides the edge of the
 /// synthetic ones.
 pub fn load(name: &str, size: Option<usize>) -> Result<Volume> {
@@ -190,6 +215,7 @@ pub fn load(name: &str, size: Option<usize>) -> Result<Volume> {
         "ml" => ml(size.unwrap_or(ML_DEFAULT_N)),
         "shockwave" => shockwave(size.unwrap_or(128).max(2)),
         "skull" => skull(size.unwrap_or(256).max(2)),
+        "shell" => shell(size.unwrap_or(96).max(8)),
         "chest" => from_data_dir(
             "chest",
             "lidc2_chest_ct_256x256x133_uint8.raw",

@@ -31,6 +31,7 @@ pub const PRESETS: &[&str] = &[
     "shockwave",
     "skull",
     "mri",
+    "shell",
     "gray",
     "opaque",
     "transparent",
@@ -134,6 +135,14 @@ impl TransferFunction {
                 p(110.0, 0.8, 0.5, 0.4, 0.02),
                 p(150.0, 1.0, 0.95, 0.85, 0.35),
                 p(255.0, 1.0, 1.0, 1.0, 0.9),
+            ],
+            // Thin shell and wires: anything above the faint antialiasing
+            // ramp is a bright, fairly opaque surface.
+            "shell" => vec![
+                p(0.0, 0.0, 0.0, 0.0, 0.0),
+                p(60.0, 0.0, 0.0, 0.0, 0.0),
+                p(120.0, 0.3, 0.9, 0.5, 0.5),
+                p(255.0, 0.9, 1.0, 0.6, 0.9),
             ],
             "mri" => vec![
                 p(0.0, 0.0, 0.0, 0.0, 0.0),

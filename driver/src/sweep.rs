@@ -1,0 +1,871 @@
+//! `ivr sweep`: the study's runner (issue #5). Every valid combination of
+//! dataset × N × i × size (the paper's section 4 grid), plus one series
+//! per method knob (interleaving filter, step, early-termination
+//! threshold, compositing precision, opacity correction) and the "where
+//! methods break" cases, each rendered through the real pipeline
+//! (in-process, or under an MPI launcher), timed (median of R repeats),
+//! and scored against a reference image: the single-rank, i = 0 render of
+//! the same view at a quarter of the step with early termination off.
+//!
+//! Output: `DIR/results.csv` (one row per run; failed runs are rows with
+//! their error), `DIR/images/*.png`, and the charts of [`crate::charts`].
+use crate::cli::SweepArgs;
+use crate::pipeline::{self, FrameSpec, Precision, TempPrepared};
+use crate::render::{frame_stats, FrameStats};
+use crate::{DriverError, Result};
+use comm::partition::Layout;
+use kernel::brick::Storage;
+use kernel::camera::{Camera, CameraSpec, Projection};
+use kernel::domain::Domain;
+use kernel::interleave::Filter;
+use kernel::paths::{KernelOptions, Samples};
+use kernel::reference::{PixelSet, RenderParams, Scene};
+use kernel::transfer::TransferFunction;
+use kernel::volume::Volume;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Step of every run unless a series varies it (voxels).
+pub const BASE_STEP: f64 = 0.5;
+/// Early-termination threshold unless a series varies it.
+pub const BASE_ERT: f64 = 0.99;
+/// The reference renders at this fraction of the run's step, ERT off.
+pub const REFERENCE_STEP_FACTOR: f64 = 0.25;
+/// Default view (azimuth, elevation), as `ivr render`.
+pub const BASE_VIEW: [f64; 2] = [30.0, 20.0];
+
+/// One row of results.csv.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct Row {
+    pub id: String,
+    /// "grid" (the paper's N × i × size grid) or the knob the row varies:
+    /// filter, step, ert, precision, opacity, or "break".
+    pub series: String,
+    /// What the row varies, e.g. "step=2" or "view inside".
+    pub label: String,
+    pub status: String,
+    pub error: String,
+    pub dataset: String,
+    pub dims: String,
+    pub ranks: usize,
+    pub interleave: u32,
+    pub groups: usize,
+    pub width: u32,
+    pub height: u32,
+    pub filter: String,
+    pub step: f64,
+    pub ert: f64,
+    pub precision: String,
+    pub opacity_correction: bool,
+    pub skip: bool,
+    pub tf: String,
+    pub view: String,
+    pub backend: String,
+    pub isa: String,
+    pub threads: usize,
+    pub repeat: usize,
+    pub render_s_max: f64,
+    pub load_imbalance_pct: f64,
+    pub composite_s: f64,
+    pub convert_s: f64,
+    pub gather_s: f64,
+    pub rearrange_s: f64,
+    pub frame_s: f64,
+    /// render_s_max + the communication stages: what N nodes would see.
+    pub frame_s_emulated: f64,
+    pub frame_s_emulated_min: f64,
+    pub frame_s_emulated_max: f64,
+    pub composite_stages: u32,
+    pub bytes_sent: u64,
+    pub resident_voxels_max: u64,
+    pub resident_bytes_max: u64,
+    pub samples_total: u64,
+    pub samples_evaluated: u64,
+    pub msamples_per_s: f64,
+    pub max_abs: Option<u8>,
+    pub mean_abs: Option<f64>,
+    /// Empty when the image equals the reference (PSNR = ∞) or failed.
+    pub psnr_db: Option<f64>,
+    pub ssim: Option<f64>,
+    pub image: String,
+    /// The reference image the row is scored against.
+    pub reference: String,
+}
+
+/// One run to do.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Job {
+    pub series: &'static str,
+    pub label: String,
+    pub dataset: String,
+    pub n: usize,
+    pub i: u32,
+    pub size: u32,
+    pub filter: Filter,
+    pub step: f64,
+    pub ert: f64,
+    pub precision: Precision,
+    pub opacity_correction: bool,
+    pub tf: Option<String>,
+    pub view: [f64; 2],
+    pub projection: Projection,
+    pub zoom: f64,
+}
+
+impl Job {
+    fn base(dataset: &str, n: usize, i: u32, size: u32) -> Job {
+        Job {
+            series: "grid",
+            label: format!("N={n} i={i}"),
+            dataset: dataset.into(),
+            n,
+            i,
+            size,
+            filter: Filter::Tent,
+            step: BASE_STEP,
+            ert: BASE_ERT,
+            precision: Precision::F32,
+            opacity_correction: true,
+            tf: None,
+            view: BASE_VIEW,
+            projection: Projection::Ortho,
+            zoom: 1.0,
+        }
+    }
+
+    /// File-name-safe identity.
+    pub fn id(&self) -> String {
+        let mut s = format!(
+            "{}_{}_n{}_i{}_{}_{}_s{}_e{}_{}",
+            self.series,
+            self.dataset,
+            self.n,
+            self.i,
+            self.size,
+            self.filter.name(),
+            self.step,
+            self.ert,
+            self.precision.name()
+        );
+        if !self.opacity_correction {
+            s += "_nocorr";
+        }
+        if self.series == "break" {
+            s += &format!("_{}", self.label);
+        }
+        s.chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '.' || c == '_' {
+                    c
+                } else {
+                    '-'
+                }
+            })
+            .collect()
+    }
+
+    fn spec(&self) -> CameraSpec {
+        CameraSpec {
+            az_deg: self.view[0],
+            el_deg: self.view[1],
+            projection: self.projection,
+            width: self.size,
+            height: self.size,
+            zoom: self.zoom,
+        }
+    }
+
+    /// The reference image this run is scored against.
+    fn reference_key(&self) -> String {
+        format!(
+            "{}_{}_{:?}_{:?}_{}_{}_{}",
+            self.dataset,
+            self.size,
+            self.view,
+            self.projection,
+            self.zoom,
+            self.tf.as_deref().unwrap_or("default"),
+            self.step.min(BASE_STEP)
+        )
+    }
+}
+
+/// The runs a sweep does, in an order that reuses prepared rank files.
+pub fn plan(a: &SweepArgs) -> Result<Vec<Job>> {
+    let p = Preset::of(a)?;
+    let mut jobs = Vec::new();
+    let valid = |n: usize, i: u32| Layout::new(n, i).is_ok();
+    let is = |n: usize| -> Vec<u32> {
+        (0..=n.trailing_zeros())
+            .filter(|i| p.interleave.as_ref().is_none_or(|l| l.contains(i)))
+            .collect()
+    };
+    for d in &p.datasets {
+        for &size in &p.sizes {
+            for &n in &p.ranks {
+                for i in is(n) {
+                    if valid(n, i) {
+                        jobs.push(Job::base(d, n, i, size));
+                    }
+                }
+            }
+        }
+        // Knob series at the largest N and the knob size, every i where
+        // the knob acts.
+        let n = *p.ranks.iter().max().unwrap_or(&1);
+        let size = p.knob_size;
+        for i in is(n) {
+            let b = Job::base(d, n, i, size);
+            if i > 0 {
+                for &f in &p.filters {
+                    jobs.push(Job {
+                        series: "filter",
+                        label: format!("filter={}", f.name()),
+                        filter: f,
+                        ..b.clone()
+                    });
+                }
+            }
+            for &s in &p.steps {
+                jobs.push(Job {
+                    series: "step",
+                    label: format!("step={s}"),
+                    step: s,
+                    ..b.clone()
+                });
+            }
+            for &e in &p.erts {
+                jobs.push(Job {
+                    series: "ert",
+                    label: format!("ert={e}"),
+                    ert: e,
+                    ..b.clone()
+                });
+            }
+            if i < n.trailing_zeros() {
+                for &pr in &p.precisions {
+                    jobs.push(Job {
+                        series: "precision",
+                        label: format!("precision={}", pr.name()),
+                        precision: pr,
+                        ..b.clone()
+                    });
+                }
+            }
+        }
+        // Opacity correction off at large steps (it is what keeps the
+        // image's opacity independent of the step).
+        if p.breaks {
+            for &s in &[2.0, 4.0] {
+                for oc in [true, false] {
+                    jobs.push(Job {
+                        series: "opacity",
+                        label: format!("step={s} correction={}", if oc { "on" } else { "off" }),
+                        step: s,
+                        opacity_correction: oc,
+                        ..Job::base(d, n, 0, size)
+                    });
+                }
+            }
+        }
+    }
+    if p.breaks {
+        jobs.extend(break_jobs(*p.ranks.iter().max().unwrap_or(&1), p.knob_size));
+    }
+    // Group by prepared directory (dataset, N, i, filter) so each is
+    // prepared once; keep the order stable otherwise.
+    let mut seen = Vec::new();
+    jobs.retain(|j| {
+        let id = j.id();
+        let fresh = !seen.contains(&id);
+        seen.push(id);
+        fresh
+    });
+    jobs.sort_by_key(|j| (j.dataset.clone(), j.n, j.i, j.filter.name()));
+    Ok(jobs)
+}
+
+/// "Where methods break": thin features at high i, near-opaque and
+/// all-transparent transfer functions, and the hard views.
+fn break_jobs(n: usize, size: u32) -> Vec<Job> {
+    let mut v = Vec::new();
+    let lmax = n.trailing_zeros();
+    for i in 0..=lmax {
+        v.push(Job {
+            series: "break",
+            label: format!("thin shell i={i}"),
+            ..Job::base("shell", n, i, size)
+        });
+    }
+    for i in [0, lmax] {
+        for tf in ["opaque", "transparent"] {
+            v.push(Job {
+                series: "break",
+                label: format!("tf {tf} i={i}"),
+                tf: Some(tf.into()),
+                ..Job::base("hipip", n, i, size)
+            });
+        }
+    }
+    let hard: [(&str, [f64; 2], Projection, f64); 6] = [
+        ("axis-aligned", [0.0, 0.0], Projection::Ortho, 1.0),
+        ("grazing", [45.0, 89.9], Projection::Ortho, 1.0),
+        (
+            "inside",
+            [30.0, 20.0],
+            Projection::Persp { fov_deg: 60.0 },
+            8.0,
+        ),
+        ("one-pixel", [30.0, 20.0], Projection::Ortho, 0.004),
+        ("far-exceeds-screen", [30.0, 20.0], Projection::Ortho, 40.0),
+        (
+            "invalid-zoom",
+            [30.0, 20.0],
+            Projection::Persp { fov_deg: 30.0 },
+            -1.0,
+        ),
+    ];
+    for (name, view, projection, zoom) in hard {
+        v.push(Job {
+            series: "break",
+            label: format!("view {name}"),
+            view,
+            projection,
+            zoom,
+            ..Job::base("hipip", n, lmax.min(2), size)
+        });
+    }
+    v
+}
+
+/// Lists of a sweep, after the preset fills what the flags leave out.
+struct Preset {
+    datasets: Vec<String>,
+    ranks: Vec<usize>,
+    interleave: Option<Vec<u32>>,
+    sizes: Vec<u32>,
+    knob_size: u32,
+    filters: Vec<Filter>,
+    steps: Vec<f64>,
+    erts: Vec<f64>,
+    precisions: Vec<Precision>,
+    breaks: bool,
+}
+
+fn list<T: std::str::FromStr>(what: &str, s: &str) -> Result<Vec<T>> {
+    s.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            p.trim()
+                .parse::<T>()
+                .map_err(|_| DriverError::Usage(format!("{what} '{s}': '{p}' is not valid")))
+        })
+        .collect()
+}
+
+impl Preset {
+    fn of(a: &SweepArgs) -> Result<Self> {
+        let full = match a.preset.as_str() {
+            "quick" => false,
+            "full" => true,
+            p => {
+                return Err(DriverError::Usage(format!(
+                    "--preset '{p}' must be quick or full"
+                )))
+            }
+        };
+        let pick = |flag: &Option<String>, quick: &str, fullv: &str| -> String {
+            flag.clone()
+                .unwrap_or_else(|| if full { fullv } else { quick }.to_string())
+        };
+        let datasets: Vec<String> = pick(
+            &a.datasets,
+            "hipip,shockwave,skull",
+            "hipip,shockwave,skull",
+        )
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .collect();
+        for d in &datasets {
+            if !kernel::datasets::NAMES.contains(&d.as_str()) {
+                return Err(DriverError::Kernel(kernel::KernelError::UnknownDataset(
+                    d.clone(),
+                )));
+            }
+        }
+        let ranks: Vec<usize> = list("--ranks", &pick(&a.ranks, "1,2,4,8", "1,2,4,8"))?;
+        for &n in &ranks {
+            Layout::new(n, 0)?;
+        }
+        let inter = pick(&a.interleave, "all", "all");
+        let interleave = if inter == "all" {
+            None
+        } else {
+            Some(list("--interleave", &inter)?)
+        };
+        let sizes: Vec<u32> = list("--sizes", &pick(&a.sizes, "256,512", "256,512,1024"))?;
+        if sizes.is_empty() || ranks.is_empty() || datasets.is_empty() {
+            return Err(DriverError::Usage(
+                "--datasets, --ranks and --sizes need at least one value each".into(),
+            ));
+        }
+        for &s in &sizes {
+            if !(16..=8192).contains(&s) {
+                return Err(DriverError::Usage(format!(
+                    "--sizes: {s} must be in 16..=8192"
+                )));
+            }
+            crate::scene::check_image_memory(s, s)?;
+        }
+        let knob_size = a.knob_size.unwrap_or(if full { 512 } else { 256 });
+        let filters = pick(
+            &a.filters,
+            "none,box,tent,gauss,bspline,lanczos",
+            "none,box,tent,gauss,bspline,lanczos",
+        )
+        .split(',')
+        .map(|f| Filter::parse(f.trim()).map_err(DriverError::from))
+        .collect::<Result<Vec<_>>>()?;
+        let steps: Vec<f64> = list("--steps", &pick(&a.steps, "0.25,0.5,1,2", "0.25,0.5,1,2,4"))?;
+        let erts: Vec<f64> = list("--erts", &pick(&a.erts, "0.9,0.99,1", "0.9,0.95,0.99,1"))?;
+        for &s in &steps {
+            RenderParams {
+                step: s,
+                ..Default::default()
+            }
+            .validate()?;
+        }
+        for &e in &erts {
+            RenderParams {
+                ert: e,
+                ..Default::default()
+            }
+            .validate()?;
+        }
+        let precisions = pick(&a.precisions, "f32,u16,u8", "f32,u16,u8")
+            .split(',')
+            .map(|p| {
+                Precision::parse(p.trim()).ok_or_else(|| {
+                    DriverError::Usage(format!("--precisions: '{p}' must be f32, u16 or u8"))
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Preset {
+            datasets,
+            ranks,
+            interleave,
+            sizes,
+            knob_size,
+            filters,
+            steps,
+            erts,
+            precisions,
+            breaks: !a.no_breaks,
+        })
+    }
+}
+
+/// Renders a whole volume on one rank with the SIMD path; returns RGB8.
+pub fn render_whole(
+    vol: &Volume,
+    tf: &TransferFunction,
+    spec: CameraSpec,
+    params: RenderParams,
+    pool: &rayon::ThreadPool,
+) -> Result<Vec<u8>> {
+    let lat = vol.whole_lattice();
+    let opts = KernelOptions::default();
+    let samples = Samples::for_path(Storage::Linear(lat.view()), &opts)?;
+    let (lo, hi) = crate::render::world_box(vol);
+    let cam = Camera::new(spec, lo, hi)?;
+    let sc = Scene::new(
+        samples.lattice(),
+        Domain::WHOLE,
+        cam,
+        vol.spacing,
+        vol.cells(),
+        tf,
+        params,
+        1.0,
+    )?;
+    let px = PixelSet::full(spec.width, spec.height);
+    let mut img = vec![[0.0f32; 4]; px.len()];
+    pool.install(|| kernel::paths::render(&opts, &sc, &samples, &px, &mut img))?;
+    Ok(kernel::image::rgba_to_rgb8(&img))
+}
+
+/// Runs a sweep.
+pub fn run(a: &SweepArgs) -> Result<()> {
+    let jobs = plan(a)?;
+    if a.repeat == 0 {
+        return Err(DriverError::Usage("--repeat must be at least 1".into()));
+    }
+    let out = a.out.clone();
+    let images = out.join("images");
+    std::fs::create_dir_all(&images)
+        .map_err(|e| DriverError::Usage(format!("{}: cannot create: {e}", images.display())))?;
+    let pool = crate::render::pool(a.threads)?;
+    eprintln!(
+        "ivr sweep: {} runs ({} preset, repeat {}) -> {}",
+        jobs.len(),
+        a.preset,
+        a.repeat,
+        out.display()
+    );
+    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let mut volumes: BTreeMap<String, Volume> = BTreeMap::new();
+    let mut references: BTreeMap<String, Vec<u8>> = BTreeMap::new();
+    let mut prepared: Option<((String, usize, u32, &'static str), TempPrepared)> = None;
+    let mut rows = Vec::with_capacity(jobs.len());
+    for job in &jobs {
+        bar.set_message(job.id());
+        let row = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            run_job(
+                a,
+                job,
+                &pool,
+                &images,
+                &mut volumes,
+                &mut references,
+                &mut prepared,
+            )
+        }))
+        .unwrap_or_else(|_| Err(DriverError::Usage("the run panicked".into())));
+        rows.push(match row {
+            Ok(r) => r,
+            Err(e) => failed_row(job, &e.to_string()),
+        });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let csv = out.join("results.csv");
+    write_csv(&csv, &rows)?;
+    let failed = rows.iter().filter(|r| r.status != "ok").count();
+    eprintln!(
+        "ivr sweep: {} rows ({} failed, each with its error) -> {}",
+        rows.len(),
+        failed,
+        csv.display()
+    );
+    let charts = crate::charts::all(&csv, &out)?;
+    eprintln!("ivr sweep: {} charts -> {}", charts.len(), out.display());
+    Ok(())
+}
+
+fn failed_row(job: &Job, err: &str) -> Row {
+    Row {
+        id: job.id(),
+        series: job.series.into(),
+        label: job.label.clone(),
+        status: "failed".into(),
+        error: err.into(),
+        dataset: job.dataset.clone(),
+        ranks: job.n,
+        interleave: job.i,
+        width: job.size,
+        height: job.size,
+        filter: job.filter.name().into(),
+        step: job.step,
+        ert: job.ert,
+        precision: job.precision.name().into(),
+        opacity_correction: job.opacity_correction,
+        tf: job.tf.clone().unwrap_or_default(),
+        view: format!("{},{}", job.view[0], job.view[1]),
+        ..Default::default()
+    }
+}
+
+/// Writes rows atomically.
+pub fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)
+            .map_err(|e| DriverError::Usage(format!("{}: {e}", path.display())))?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| DriverError::Usage(format!("{}: {e}", path.display())))?;
+    Ok(kernel::image::write_atomic(path, &bytes)?)
+}
+
+/// Reads results.csv.
+pub fn read_csv(path: &Path) -> Result<Vec<Row>> {
+    let mut r = csv::Reader::from_path(path)
+        .map_err(|e| DriverError::Usage(format!("{}: {e}", path.display())))?;
+    r.deserialize()
+        .map(|x| x.map_err(|e| DriverError::Usage(format!("{}: {e}", path.display()))))
+        .collect()
+}
+
+type PreparedSlot = Option<((String, usize, u32, &'static str), TempPrepared)>;
+
+#[allow(clippy::too_many_arguments)] // the runner's caches, passed explicitly
+fn run_job(
+    a: &SweepArgs,
+    job: &Job,
+    pool: &rayon::ThreadPool,
+    images: &Path,
+    volumes: &mut BTreeMap<String, Volume>,
+    references: &mut BTreeMap<String, Vec<u8>>,
+    prepared: &mut PreparedSlot,
+) -> Result<Row> {
+    if !volumes.contains_key(&job.dataset) {
+        let v = kernel::datasets::load(&job.dataset, None)?;
+        volumes.insert(job.dataset.clone(), v);
+    }
+    let vol = &volumes[&job.dataset];
+    let tf_name = job
+        .tf
+        .clone()
+        .unwrap_or_else(|| kernel::datasets::default_tf(&job.dataset).to_string());
+    let tf = TransferFunction::preset(&tf_name)?;
+    let spec = job.spec();
+    let params = RenderParams {
+        step: job.step,
+        shading: true,
+        ert: job.ert,
+    };
+    // -- the reference: one rank, i = 0, a quarter of the step, no ERT.
+    let rkey = job.reference_key();
+    let ref_name = format!("ref_{}.png", safe(&rkey));
+    if !references.contains_key(&rkey) {
+        let rp = RenderParams {
+            step: job.step.min(BASE_STEP) * REFERENCE_STEP_FACTOR,
+            shading: true,
+            ert: 1.0,
+        };
+        let img = render_whole(vol, &tf, spec, rp, pool)?;
+        kernel::image::write_png(&images.join(&ref_name), spec.width, spec.height, &img)?;
+        references.insert(rkey.clone(), img);
+    }
+    // -- rank files, shared by every job with the same key.
+    let key = (job.dataset.clone(), job.n, job.i, job.filter.name());
+    if prepared.as_ref().map(|p| &p.0) != Some(&key) {
+        *prepared = None; // remove the previous directory first
+        let layout = Layout::new(job.n, job.i)?;
+        let t = pipeline::prepare_temp(vol, layout, job.filter, 0)?;
+        *prepared = Some((key, t));
+    }
+    let prep = &prepared.as_ref().expect("just prepared").1;
+    let frame = FrameSpec {
+        camera: spec,
+        params,
+        tf: tf.clone(),
+        kernel: KernelOptions::default(),
+        precision: job.precision,
+        opacity_correction: job.opacity_correction,
+    };
+    let image = format!("{}.png", job.id());
+    let (stats, rgb, spread) = match &a.mpi_launcher {
+        None => run_local(prep, &frame, pool, a.repeat, &job.projection)?,
+        Some(l) => run_mpi(l, prep, job, &images.join(&image), a.repeat)?,
+    };
+    kernel::image::write_png(&images.join(&image), spec.width, spec.height, &rgb)?;
+    let m = kernel::image::compare(spec.width, spec.height, &references[&rkey], &rgb);
+    let mut row = row_of(job, &stats, spread, a.repeat);
+    row.image = format!("images/{image}");
+    row.reference = format!("images/{ref_name}");
+    row.max_abs = Some(m.max_abs);
+    row.mean_abs = Some(m.mean_abs);
+    row.psnr_db = m.psnr_db.is_finite().then_some(m.psnr_db);
+    row.ssim = Some(m.ssim);
+    Ok(row)
+}
+
+fn safe(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// R frames in process; the stats of the median one and the spread of
+/// the emulated frame time.
+fn run_local(
+    prep: &TempPrepared,
+    frame: &FrameSpec,
+    pool: &rayon::ThreadPool,
+    repeat: usize,
+    projection: &Projection,
+) -> Result<(FrameStats, Vec<u8>, (f64, f64))> {
+    let mut runs = Vec::with_capacity(repeat);
+    for _ in 0..repeat {
+        let r = pipeline::render_local(prep.dir.path(), &prep.manifest, frame, pool)?;
+        let st = frame_stats(
+            &prep.manifest,
+            frame,
+            &r,
+            pool.current_num_threads(),
+            "local",
+            match projection {
+                Projection::Ortho => "ortho",
+                Projection::Persp { .. } => "persp",
+            },
+        );
+        runs.push((st, r.rgb));
+    }
+    runs.sort_by(|x, y| x.0.frame_s_emulated.total_cmp(&y.0.frame_s_emulated));
+    let spread = (
+        runs[0].0.frame_s_emulated,
+        runs[runs.len() - 1].0.frame_s_emulated,
+    );
+    let mid = runs.swap_remove(runs.len() / 2);
+    Ok((mid.0, mid.1, spread))
+}
+
+/// R frames through an MPI launcher ("mpirun -np {n} --oversubscribe"),
+/// each a fresh `ivr render --prepared` job writing its stats JSON.
+fn run_mpi(
+    launcher: &str,
+    prep: &TempPrepared,
+    job: &Job,
+    image: &Path,
+    repeat: usize,
+) -> Result<(FrameStats, Vec<u8>, (f64, f64))> {
+    let exe = std::env::current_exe()
+        .map_err(|e| DriverError::Usage(format!("cannot find the ivr executable: {e}")))?;
+    let stats_path = image.with_extension("json");
+    let mut words: Vec<String> = launcher
+        .split_whitespace()
+        .map(|w| w.replace("{n}", &job.n.to_string()))
+        .collect();
+    if words.is_empty() {
+        return Err(DriverError::Usage("--mpi-launcher is empty".into()));
+    }
+    let prog = words.remove(0);
+    let (az, el) = (job.view[0], job.view[1]);
+    let mut args: Vec<String> = words;
+    args.push(exe.display().to_string());
+    args.extend(
+        [
+            "render",
+            "--prepared",
+            &prep.dir.path().display().to_string(),
+            "--size",
+            &format!("{},{}", job.size, job.size),
+            "--view",
+            &format!("{az},{el}"),
+            "--step",
+            &job.step.to_string(),
+            "--ert",
+            &job.ert.to_string(),
+            "--precision",
+            job.precision.name(),
+            "--opacity-correction",
+            if job.opacity_correction { "on" } else { "off" },
+            "--threads",
+            "1",
+            "--repeat",
+            &repeat.to_string(),
+            "--out",
+            &image.display().to_string(),
+            "--stats",
+            &stats_path.display().to_string(),
+        ]
+        .map(String::from),
+    );
+    if let Some(tf) = &job.tf {
+        args.extend(["--tf".into(), tf.clone()]);
+    }
+    if job.projection != Projection::Ortho || job.zoom != 1.0 {
+        return Err(DriverError::Usage(
+            "the MPI launcher runs the default projection and zoom only".into(),
+        ));
+    }
+    let out = std::process::Command::new(&prog)
+        .args(&args)
+        .output()
+        .map_err(|e| DriverError::Usage(format!("cannot run '{prog}': {e}")))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("");
+        return Err(DriverError::Usage(format!(
+            "'{launcher}' failed ({}): {last}",
+            out.status
+        )));
+    }
+    let text = std::fs::read_to_string(&stats_path)
+        .map_err(|e| DriverError::Usage(format!("{}: {e}", stats_path.display())))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| DriverError::Usage(format!("{}: {e}", stats_path.display())))?;
+    let (w, h, rgb) = kernel::image::read_png(image)?;
+    if (w, h) != (job.size, job.size) {
+        return Err(DriverError::Usage(format!(
+            "{}: wrong size",
+            image.display()
+        )));
+    }
+    let st = FrameStats::from_json(&v)?;
+    let e = st.frame_s_emulated;
+    Ok((st, rgb, (e, e)))
+}
+
+fn row_of(job: &Job, s: &FrameStats, spread: (f64, f64), repeat: usize) -> Row {
+    Row {
+        id: job.id(),
+        series: job.series.into(),
+        label: job.label.clone(),
+        status: "ok".into(),
+        error: String::new(),
+        dataset: s.dataset.clone(),
+        dims: format!("{}x{}x{}", s.dims[0], s.dims[1], s.dims[2]),
+        ranks: s.ranks,
+        interleave: s.interleave,
+        groups: s.groups,
+        width: s.width,
+        height: s.height,
+        filter: s.filter.clone(),
+        step: job.step,
+        ert: job.ert,
+        precision: job.precision.name().into(),
+        opacity_correction: job.opacity_correction,
+        skip: s.skip,
+        tf: job
+            .tf
+            .clone()
+            .unwrap_or_else(|| kernel::datasets::default_tf(&job.dataset).into()),
+        view: format!("{},{}", job.view[0], job.view[1]),
+        backend: s.backend.clone(),
+        isa: s.isa.clone(),
+        threads: s.threads,
+        repeat,
+        render_s_max: s.render_s_max,
+        load_imbalance_pct: s.load_imbalance_pct,
+        composite_s: s.composite_s_max,
+        convert_s: s.convert_s_max,
+        gather_s: s.gather_s_max,
+        rearrange_s: s.rearrange_s,
+        frame_s: s.frame_s,
+        frame_s_emulated: s.frame_s_emulated,
+        frame_s_emulated_min: spread.0,
+        frame_s_emulated_max: spread.1,
+        composite_stages: s.composite_stages,
+        bytes_sent: s.bytes_sent.iter().sum(),
+        resident_voxels_max: s.resident_voxels.iter().copied().max().unwrap_or(0),
+        resident_bytes_max: s.resident_bytes.iter().copied().max().unwrap_or(0),
+        samples_total: s.samples_total,
+        samples_evaluated: s.samples_evaluated,
+        msamples_per_s: s.msamples_per_s,
+        ..Default::default()
+    }
+}
+
+/// Where a sweep's outputs go by default.
+pub fn default_out() -> PathBuf {
+    PathBuf::from("study")
+}
