@@ -83,9 +83,10 @@ pub struct SweepArgs {
     /// Compositing precisions of the precision series.
     #[arg(long)]
     pub precisions: Option<String>,
-    /// Frames per run; rows keep the median and the min/max.
-    #[arg(long, default_value_t = 1)]
-    pub repeat: usize,
+    /// Frames per run (default 1 quick, 3 full); rows keep the median
+    /// and the min/max.
+    #[arg(long)]
+    pub repeat: Option<usize>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,

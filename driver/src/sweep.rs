@@ -298,6 +298,14 @@ fn break_jobs(n: usize, size: u32) -> Vec<Job> {
             ..Job::base("shell", n, i, size)
         });
     }
+    for f in [Filter::None, Filter::Lanczos] {
+        v.push(Job {
+            series: "break",
+            label: format!("thin shell i={lmax} filter={}", f.name()),
+            filter: f,
+            ..Job::base("shell", n, lmax, size)
+        });
+    }
     for i in [0, lmax] {
         for tf in ["opaque", "transparent"] {
             v.push(Job {
@@ -498,9 +506,14 @@ pub fn render_whole(
 /// Runs a sweep.
 pub fn run(a: &SweepArgs) -> Result<()> {
     let jobs = plan(a)?;
-    if a.repeat == 0 {
+    let repeat = a.repeat.unwrap_or(if a.preset == "full" { 3 } else { 1 });
+    if repeat == 0 {
         return Err(DriverError::Usage("--repeat must be at least 1".into()));
     }
+    let a = &SweepArgs {
+        repeat: Some(repeat),
+        ..a.clone()
+    };
     let out = a.out.clone();
     let images = out.join("images");
     std::fs::create_dir_all(&images)
@@ -510,7 +523,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         "ivr sweep: {} runs ({} preset, repeat {}) -> {}",
         jobs.len(),
         a.preset,
-        a.repeat,
+        repeat,
         out.display()
     );
     let bar = indicatif::ProgressBar::new(jobs.len() as u64);
@@ -521,7 +534,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     );
     let mut volumes: BTreeMap<String, Volume> = BTreeMap::new();
     let mut references: BTreeMap<String, Vec<u8>> = BTreeMap::new();
-    let mut prepared: Option<((String, usize, u32, &'static str), TempPrepared)> = None;
+    let mut prepared: PreparedSlot = None;
     let mut rows = Vec::with_capacity(jobs.len());
     for job in &jobs {
         bar.set_message(job.id());
@@ -662,13 +675,14 @@ fn run_job(
         opacity_correction: job.opacity_correction,
     };
     let image = format!("{}.png", job.id());
+    let repeat = a.repeat.unwrap_or(1);
     let (stats, rgb, spread) = match &a.mpi_launcher {
-        None => run_local(prep, &frame, pool, a.repeat, &job.projection)?,
-        Some(l) => run_mpi(l, prep, job, &images.join(&image), a.repeat)?,
+        None => run_local(prep, &frame, pool, repeat, &job.projection)?,
+        Some(l) => run_mpi(l, prep, job, &images.join(&image), repeat)?,
     };
     kernel::image::write_png(&images.join(&image), spec.width, spec.height, &rgb)?;
     let m = kernel::image::compare(spec.width, spec.height, &references[&rkey], &rgb);
-    let mut row = row_of(job, &stats, spread, a.repeat);
+    let mut row = row_of(job, &stats, spread, repeat);
     row.image = format!("images/{image}");
     row.reference = format!("images/{ref_name}");
     row.max_abs = Some(m.max_abs);
