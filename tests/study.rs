@@ -1,0 +1,254 @@
+//! The study's machinery (issue #5): `ivr sweep`, `ivr report`, `ivr
+//! model`, the filters, compositing precision and the Pareto front.
+use comm::strategy::Precision;
+use driver::charts::pareto;
+use driver::model::{self, Calibration, Network};
+use kernel::interleave::{Filter, FILTERS};
+use std::process::Command;
+
+fn ivr() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ivr"))
+}
+
+fn run(args: &[&str]) -> std::process::Output {
+    ivr().args(args).output().unwrap()
+}
+
+#[test]
+fn sweep_writes_rows_images_charts_and_a_report() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("s");
+    let o = run(&[
+        "sweep",
+        "--datasets",
+        "hipip",
+        "--ranks",
+        "1,2",
+        "--sizes",
+        "48",
+        "--knob-size",
+        "48",
+        "--filters",
+        "tent,lanczos",
+        "--steps",
+        "0.5,2",
+        "--erts",
+        "0.99",
+        "--precisions",
+        "f32,u8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "sweep failed: {err}");
+    let rows = driver::sweep::read_csv(&out.join("results.csv")).unwrap();
+    // Grid: N=1 i=0, N=2 i=0,1.
+    let grid: Vec<_> = rows.iter().filter(|r| r.series == "grid").collect();
+    assert_eq!(grid.len(), 3, "{grid:?}");
+    // Every row but the deliberately invalid camera succeeded.
+    let failed: Vec<_> = rows.iter().filter(|r| r.status != "ok").collect();
+    assert_eq!(failed.len(), 1, "{failed:?}");
+    assert!(failed[0].error.contains("zoom"), "{:?}", failed[0]);
+    for r in rows.iter().filter(|r| r.status == "ok") {
+        assert!(out.join(&r.image).exists(), "{} has no image", r.id);
+        assert!(out.join(&r.reference).exists(), "{} has no reference", r.id);
+        assert!(r.frame_s_emulated > 0.0 && r.ssim.is_some(), "{r:?}");
+    }
+    // The single-rank, coarse-step run is close to its fine-step reference;
+    // interleaving costs quality.
+    let one = grid.iter().find(|r| r.ranks == 1).unwrap();
+    let il = grid.iter().find(|r| r.interleave == 1).unwrap();
+    assert!(one.psnr_db.unwrap() > 40.0, "{one:?}");
+    assert!(il.psnr_db.unwrap() < one.psnr_db.unwrap(), "{il:?}");
+    // Knob series exist.
+    for s in ["filter", "step", "ert", "precision", "opacity", "break"] {
+        assert!(rows.iter().any(|r| r.series == s), "no {s} rows");
+    }
+    for c in [
+        "fig4_speedup_hipip",
+        "fig5_imbalance",
+        "fig7_breakdown",
+        "table3_composite",
+        "speed_accuracy_hipip",
+        "model_frame_time",
+        "model_validation",
+    ] {
+        for ext in ["svg", "png"] {
+            let p = out.join(format!("{c}.{ext}"));
+            assert!(
+                std::fs::metadata(&p)
+                    .map(|m| m.len() > 500)
+                    .unwrap_or(false),
+                "{p:?}"
+            );
+        }
+    }
+    assert!(out.join("fig8_images.png").exists());
+    // The report regenerates the charts and has every section.
+    let md = d.path().join("r.md");
+    let o = run(&[
+        "report",
+        "--dir",
+        out.to_str().unwrap(),
+        "--out",
+        md.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&md).unwrap();
+    for h in 1..=10 {
+        assert!(
+            text.contains(&format!("## {h}.")),
+            "report lacks section {h}"
+        );
+    }
+    assert!(
+        text.contains("](s/fig4_speedup_hipip.svg)"),
+        "links are relative to the report"
+    );
+}
+
+#[test]
+fn sweep_and_model_reject_bad_input() {
+    let d = tempfile::tempdir().unwrap();
+    let o = d.path().join("x");
+    let o = o.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["sweep", "--preset", "huge", "--out", o], "--preset"),
+        (vec!["sweep", "--ranks", "3", "--out", o], "power of two"),
+        (vec!["sweep", "--sizes", "0", "--out", o], "--sizes"),
+        (
+            vec!["sweep", "--datasets", "nope", "--out", o],
+            "unknown dataset",
+        ),
+        (
+            vec!["sweep", "--filters", "sinc", "--out", o],
+            "filter 'sinc'",
+        ),
+        (vec!["sweep", "--steps", "nan", "--out", o], "step"),
+        (
+            vec!["model", "--networks", "carrier-pigeon"],
+            "network 'carrier-pigeon'",
+        ),
+        (vec!["model", "--max-ranks", "12"], "power of two"),
+        (vec!["report", "--dir", o], "results.csv"),
+    ] {
+        let r = run(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: '{err}' lacks '{needle}'");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    assert!(!d.path().join("x").join("results.csv").exists());
+}
+
+#[test]
+fn model_has_the_papers_shape() {
+    let c = Calibration::default();
+    let fe = Network::preset("fast-ethernet").unwrap();
+    let ib = Network::preset("infiniband").unwrap();
+    for n in [2usize, 8, 64, 1024] {
+        let l = n.trailing_zeros();
+        let comp: Vec<f64> = (0..=l)
+            .map(|i| model::predict(&c, &fe, "skull", [256; 3], 1024, n, i).composite_s)
+            .collect();
+        // Compositing falls with i and vanishes at i = log2 N (Table 3).
+        assert!(comp.windows(2).all(|w| w[1] < w[0]), "N={n}: {comp:?}");
+        assert_eq!(comp[l as usize], 0.0);
+        let f = model::predict(&c, &fe, "skull", [256; 3], 1024, n, 0).frame_s();
+        let g = model::predict(&c, &ib, "skull", [256; 3], 1024, n, 0).frame_s();
+        assert!(f > g, "Fast Ethernet must be slower than InfiniBand");
+    }
+    // Rendering scales with N and shrinks with i (coarser lattices).
+    let r = |n, i| model::predict(&c, &ib, "skull", [256; 3], 1024, n, i).render_s;
+    assert!(r(8, 0) < r(4, 0) && r(8, 3) < r(8, 0));
+    // 8-bit partial images move a quarter of the f32 bytes.
+    let b = |bpp| {
+        model::predict_with(&c, &fe, "skull", [256; 3], 1024, 8, 0, bpp).composite_bytes_per_rank
+    };
+    assert!((b(16.0) / b(4.0) - 4.0).abs() < 1e-9);
+    // `ivr model` prints one row per (network, dataset, size, N, i).
+    let o = run(&[
+        "model",
+        "--networks",
+        "gige,infiniband",
+        "--datasets",
+        "skull",
+        "--sizes",
+        "256,1024",
+        "--max-ranks",
+        "16",
+    ]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    // Σ over N = 1..16 of (log2 N + 1) = 1+2+3+4+5 = 15 per size.
+    assert_eq!(text.lines().count(), 1 + 2 * 2 * 15, "{text}");
+    assert!(text.starts_with("network,dataset,size,ranks,interleave,"));
+}
+
+#[test]
+fn filter_taps_are_normalised_and_symmetric() {
+    for f in FILTERS {
+        for s in [1i64, 2, 4, 8] {
+            let t = f.taps(s);
+            let sum: f64 = t.iter().map(|x| x.1).sum();
+            assert!((sum - 1.0).abs() < 1e-12, "{f:?} s={s}: sum {sum}");
+            for &(o, w) in &t {
+                let m = t.iter().find(|x| x.0 == -o).map(|x| x.1);
+                assert_eq!(m, Some(w), "{f:?} s={s}: not symmetric at {o}");
+            }
+            if s == 1 {
+                assert_eq!(t, vec![(0, 1.0)], "stride 1 must not filter");
+            }
+        }
+    }
+    // Lanczos has negative lobes (it sharpens); the B-spline never does.
+    assert!(Filter::Lanczos.taps(4).iter().any(|x| x.1 < 0.0));
+    assert!(Filter::BSpline.taps(4).iter().all(|x| x.1 >= 0.0));
+    assert_eq!(Filter::parse("gauss").unwrap(), Filter::Gauss);
+    assert!(Filter::parse("sinc").is_err());
+}
+
+#[test]
+fn precision_round_trips_within_half_a_step() {
+    let px: Vec<kernel::Rgba> = (0..1000)
+        .map(|k| {
+            let v = k as f32 / 999.0;
+            [v, 1.0 - v, (v * 7.3).fract(), v * 0.5]
+        })
+        .collect();
+    for (p, step) in [
+        (Precision::F32, 0.0f32),
+        (Precision::U16, 1.0 / 65535.0),
+        (Precision::U8, 1.0 / 255.0),
+    ] {
+        let mut bytes = Vec::new();
+        p.encode(&px, &mut bytes);
+        assert_eq!(bytes.len(), px.len() * p.bytes_per_pixel());
+        let mut back = vec![[0.0f32; 4]; px.len()];
+        p.decode(&bytes, &mut back);
+        for (a, b) in px.iter().zip(&back) {
+            for c in 0..4 {
+                assert!(
+                    (a[c] - b[c]).abs() <= step / 2.0 + 1e-7,
+                    "{p:?}: {} -> {}",
+                    a[c],
+                    b[c]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn pareto_front_keeps_only_undominated_points() {
+    let pts = [
+        (1.0, 30.0),
+        (2.0, 29.0),
+        (2.0, 35.0),
+        (3.0, 34.0),
+        (4.0, 40.0),
+        (0.5, f64::NAN),
+    ];
+    assert_eq!(pareto(&pts), vec![(1.0, 30.0), (2.0, 35.0), (4.0, 40.0)]);
+    assert!(pareto(&[]).is_empty());
+}
