@@ -248,9 +248,9 @@ fn hard_views_render_or_fail_clearly() {
         ..f0.clone()
     };
     let prep = pipeline::prepare_temp(&vol, Layout::new(2, 1).unwrap(), Filter::Tent, 0).unwrap();
-    let e = pipeline::render_local(prep.dir.path(), &prep.manifest, &bad, &pool())
-        .err()
-        .expect("zoom -1 must fail")
-        .to_string();
+    let e = match pipeline::render_local(prep.dir.path(), &prep.manifest, &bad, &pool()) {
+        Ok(_) => panic!("zoom -1 must fail"),
+        Err(e) => e.to_string(),
+    };
     assert!(e.contains("zoom"), "{e}");
 }
