@@ -328,6 +328,30 @@ impl Chart for LogLines {
     }
 }
 
+/// Bars grouped by interleaving factor 0..=imax, one bar per key, each
+/// bar the segments `value(i, key)` (NaN where there is no run).
+fn by_i<K>(
+    title: String,
+    y_desc: &str,
+    imax: u32,
+    keys: &[K],
+    label: impl Fn(&K) -> String,
+    segments: &[&str],
+    value: impl Fn(u32, &K) -> Vec<f64>,
+) -> Bars {
+    Bars {
+        title,
+        x_desc: "interleaving factor i".into(),
+        y_desc: y_desc.into(),
+        groups: (0..=imax).map(|i| format!("i = {i}")).collect(),
+        bars: keys.iter().map(label).collect(),
+        segments: segments.iter().map(|s| s.to_string()).collect(),
+        values: (0..=imax)
+            .map(|i| keys.iter().map(|k| value(i, k)).collect())
+            .collect(),
+    }
+}
+
 /// Successful rows of the N × i grid.
 pub fn grid(rows: &[Row]) -> Vec<&Row> {
     rows.iter()
@@ -426,6 +450,7 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let ns = rank_counts(&g);
     let nmax = *ns.last().unwrap_or(&1);
     let imax = nmax.trailing_zeros();
+    let seg = |r: Option<&Row>, f: fn(&Row) -> f64| vec![r.map(f).unwrap_or(f64::NAN)];
     // 1. speedup per dataset
     for d in &ds {
         let Some(size) = largest_size(&g, d) else {
@@ -435,58 +460,38 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
             continue;
         };
         let bars: Vec<usize> = ns.iter().copied().filter(|&n| n > 1).collect();
-        let values = (0..=imax)
-            .map(|i| {
-                bars.iter()
-                    .map(|&n| {
-                        vec![find(&g, d, size, n, i)
-                            .map(|r| t1 / r.frame_s_emulated)
-                            .unwrap_or(f64::NAN)]
-                    })
-                    .collect()
-            })
-            .collect();
-        save(
-            &Bars {
-                title: format!("Speedup vs interleaving factor: {d} at {size}²"),
-                x_desc: "interleaving factor i".into(),
-                y_desc: "speedup (T1 / emulated frame time)".into(),
-                groups: (0..=imax).map(|i| format!("i = {i}")).collect(),
-                bars: bars.iter().map(|n| format!("N = {n}")).collect(),
-                segments: vec!["speedup".into()],
-                values,
+        let c = by_i(
+            format!("Speedup vs interleaving factor: {d} at {size}²"),
+            "speedup (T1 / emulated frame time)",
+            imax,
+            &bars,
+            |n| format!("N = {n}"),
+            &["speedup"],
+            |i, &n| {
+                vec![find(&g, d, size, n, i)
+                    .map(|r| t1 / r.frame_s_emulated)
+                    .unwrap_or(f64::NAN)]
             },
-            &out.join(format!("fig4_speedup_{d}")),
-            &mut made,
-        )?;
+        );
+        save(&c, &out.join(format!("fig4_speedup_{d}")), &mut made)?;
     }
     // 2. load imbalance at N max
     if nmax > 1 {
-        let values = (0..=imax)
-            .map(|i| {
-                ds.iter()
-                    .map(|d| {
-                        let s = largest_size(&g, d).unwrap_or(0);
-                        vec![find(&g, d, s, nmax, i)
-                            .map(|r| r.load_imbalance_pct)
-                            .unwrap_or(f64::NAN)]
-                    })
-                    .collect()
-            })
-            .collect();
-        save(
-            &Bars {
-                title: format!("Load imbalance at N = {nmax} (largest size per dataset)"),
-                x_desc: "interleaving factor i".into(),
-                y_desc: "load imbalance % (max − mean)/max".into(),
-                groups: (0..=imax).map(|i| format!("i = {i}")).collect(),
-                bars: ds.clone(),
-                segments: vec!["imbalance".into()],
-                values,
+        let c = by_i(
+            format!("Load imbalance at N = {nmax} (largest size per dataset)"),
+            "load imbalance % (max − mean)/max",
+            imax,
+            &ds,
+            |d| d.clone(),
+            &["imbalance"],
+            |i, d| {
+                seg(
+                    find(&g, d, largest_size(&g, d).unwrap_or(0), nmax, i),
+                    |r| r.load_imbalance_pct,
+                )
             },
-            &out.join("fig5_imbalance"),
-            &mut made,
-        )?;
+        );
+        save(&c, &out.join("fig5_imbalance"), &mut made)?;
     }
     // 3. and 4. compositing-stage breakdown and Table 3, for hipip (the
     //    paper's Figure 7 dataset) or the first dataset.
@@ -496,55 +501,29 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         ds.first().cloned().unwrap_or_default()
     };
     if let Some(size) = largest_size(&g, &d7) {
-        let values = (0..=imax)
-            .map(|i| {
-                ns.iter()
-                    .map(|&n| match find(&g, &d7, size, n, i) {
-                        Some(r) => vec![r.composite_s, r.convert_s, r.gather_s, r.rearrange_s],
-                        None => vec![f64::NAN; 4],
-                    })
-                    .collect()
-            })
-            .collect();
-        save(
-            &Bars {
-                title: format!("Time breakdown after rendering: {d7} at {size}²"),
-                x_desc: "interleaving factor i (one stack per N)".into(),
-                y_desc: "seconds (slowest rank)".into(),
-                groups: (0..=imax).map(|i| format!("i = {i}")).collect(),
-                bars: ns.iter().map(|n| format!("N={n}")).collect(),
-                segments: ["compositing", "conversion", "gathering", "rearranging"]
-                    .map(String::from)
-                    .to_vec(),
-                values,
+        let c = by_i(
+            format!("Time breakdown after rendering, one stack per N: {d7} at {size}²"),
+            "seconds (slowest rank)",
+            imax,
+            &ns,
+            |n| format!("N={n}"),
+            &["compositing", "conversion", "gathering", "rearranging"],
+            |i, &n| match find(&g, &d7, size, n, i) {
+                Some(r) => vec![r.composite_s, r.convert_s, r.gather_s, r.rearrange_s],
+                None => vec![f64::NAN; 4],
             },
-            &out.join("fig7_breakdown"),
-            &mut made,
-        )?;
-        let values = (0..=imax)
-            .map(|i| {
-                ns.iter()
-                    .map(|&n| {
-                        vec![find(&g, &d7, size, n, i)
-                            .map(|r| r.composite_s)
-                            .unwrap_or(f64::NAN)]
-                    })
-                    .collect()
-            })
-            .collect();
-        save(
-            &Bars {
-                title: format!("Compositing time (Table 3): {d7} at {size}²"),
-                x_desc: "interleaving factor i".into(),
-                y_desc: "compositing seconds (slowest rank)".into(),
-                groups: (0..=imax).map(|i| format!("i = {i}")).collect(),
-                bars: ns.iter().map(|n| format!("N = {n}")).collect(),
-                segments: vec!["compositing".into()],
-                values,
-            },
-            &out.join("table3_composite"),
-            &mut made,
-        )?;
+        );
+        save(&c, &out.join("fig7_breakdown"), &mut made)?;
+        let c = by_i(
+            format!("Compositing time (Table 3): {d7} at {size}²"),
+            "compositing seconds (slowest rank)",
+            imax,
+            &ns,
+            |n| format!("N = {n}"),
+            &["compositing"],
+            |i, &n| seg(find(&g, &d7, size, n, i), |r| r.composite_s),
+        );
+        save(&c, &out.join("table3_composite"), &mut made)?;
     }
     // 5. image grid
     if let Some(p) = image_grid(&g, &ds, nmax, out)? {

@@ -146,16 +146,20 @@ pub fn march_ray(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64)
     (acc, (k - r.k0) as u64)
 }
 
-/// Renders a pixel set with the fast scalar path: bands of [`TILE`] rows
-/// over rayon, tiles of [`TILE`] columns inside a band. Deterministic for
-/// any thread count (each pixel is computed alone). Returns the samples
-/// evaluated.
-pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> u64 {
-    assert_eq!(out.len(), pixels.len());
-    if pixels.pw == 0 || pixels.ph == 0 {
-        return 0;
-    }
-    let lc = LatticeConsts::new(scene);
+/// The tile loop every fast path shares: bands of [`TILE`] rows go to
+/// rayon (each band's rows zeroed first), and [`TILE`]-wide tiles inside a
+/// band, clipped to the pixel set's clip rectangle, go to `tile(rows, by0,
+/// [x0, y0, x1, y1])`, which renders partial pixel (a, b) into
+/// `rows[(b − by0)·pw + a]`. Results are summed. Deterministic for any
+/// thread count as long as `tile` computes each pixel alone.
+pub fn for_each_tile<R>(
+    pixels: &PixelSet,
+    out: &mut [Rgba],
+    tile: impl Fn(&mut [Rgba], u32, [u32; 4]) -> R + Sync,
+) -> R
+where
+    R: Send + Default + std::ops::Add<Output = R>,
+{
     let pw = pixels.pw as usize;
     let [a0, b0, a1, b1] = pixels.clip;
     out.par_chunks_mut(pw * TILE as usize)
@@ -163,24 +167,42 @@ pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> u64 {
         .map(|(band, rows)| {
             rows.fill([0.0; 4]);
             let by0 = band as u32 * TILE;
-            let by1 = (by0 + TILE).min(pixels.ph);
-            let mut n = 0;
+            let (ya, yb) = (by0.max(b0), (by0 + TILE).min(pixels.ph).min(b1));
+            let mut acc = R::default();
             let mut tx = a0;
-            while tx < a1 {
+            while tx < a1 && ya < yb {
                 let tx1 = (tx + TILE).min(a1);
-                for b in by0.max(b0)..by1.min(b1) {
-                    for a in tx..tx1 {
-                        let (i, j) = pixels.screen(a, b);
-                        if let Some(r) = setup_ray(scene, i, j) {
-                            let (c, k) = march_ray(scene, &lc, &r);
-                            rows[(b - by0) as usize * pw + a as usize] = c;
-                            n += k;
-                        }
-                    }
-                }
+                acc = acc + tile(rows, by0, [tx, ya, tx1, yb]);
                 tx = tx1;
             }
-            n
+            acc
         })
-        .sum()
+        .reduce(R::default, |x, y| x + y)
+}
+
+/// Renders a pixel set with the fast scalar path: bands of [`TILE`] rows
+/// over rayon, tiles of [`TILE`] columns inside a band ([`for_each_tile`]).
+/// Deterministic for any thread count (each pixel is computed alone).
+/// Returns the samples evaluated.
+pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> u64 {
+    assert_eq!(out.len(), pixels.len());
+    if pixels.pw == 0 || pixels.ph == 0 {
+        return 0;
+    }
+    let lc = LatticeConsts::new(scene);
+    let pw = pixels.pw as usize;
+    for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
+        let mut n = 0;
+        for b in y0..y1 {
+            for a in x0..x1 {
+                let (i, j) = pixels.screen(a, b);
+                if let Some(r) = setup_ray(scene, i, j) {
+                    let (c, k) = march_ray(scene, &lc, &r);
+                    rows[(b - by0) as usize * pw + a as usize] = c;
+                    n += k;
+                }
+            }
+        }
+        n
+    })
 }

@@ -32,11 +32,10 @@ pub mod avx2;
 pub mod portable;
 
 use crate::bricks::{Blocks, BrickGeom, Bricks, APRON_LO};
-use crate::march::{setup_ray, RaySetup, TILE};
+use crate::march::{setup_ray, RaySetup};
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
 use crate::{KernelError, Result, Rgba};
-use rayon::prelude::*;
 use wide::{f32x8, i32x8, CmpEq, CmpGe, CmpGt, CmpLt};
 
 /// Lanes per packet.
@@ -497,8 +496,9 @@ fn march_packet<G: Gather, const UNIT: bool>(
 }
 
 /// Renders a pixel set with the SIMD path. `skip` turns empty-space
-/// skipping on (it changes no pixel, see [`Bricks::offsets`]). Bands of [`TILE`] rows go to rayon; inside a band,
-/// [`TILE`]-wide tiles are walked in 4×2 packets. Deterministic for any
+/// skipping on (it changes no pixel, see [`Bricks::offsets`]). The tile loop is
+/// [`crate::march::for_each_tile`]; inside a tile,
+/// rays go in 4×2 packets. Deterministic for any
 /// thread count.
 pub fn render(
     scene: &Scene,
@@ -531,47 +531,31 @@ fn tiles<G: Gather, const UNIT: bool>(
     out: &mut [Rgba],
 ) -> Counts {
     let pw = pixels.pw as usize;
-    let [a0, b0, a1, b1] = pixels.clip;
-    out.par_chunks_mut(pw * TILE as usize)
-        .enumerate()
-        .map(|(band, rows)| {
-            rows.fill([0.0; 4]);
-            let by0 = band as u32 * TILE;
-            let (ya, yb) = (by0.max(b0), (by0 + TILE).min(pixels.ph).min(b1));
-            let mut n = Counts::default();
-            let mut tx = a0;
-            while tx < a1 {
-                let tx1 = (tx + TILE).min(a1);
-                let mut b = ya;
-                while b < yb {
-                    let mut a = tx;
-                    while a < tx1 {
-                        let mut rays = [None; LANES];
-                        let mut at = [usize::MAX; LANES];
-                        for l in 0..LANES as u32 {
-                            let (pa, pb) = (a + l % PACKET_W, b + l / PACKET_W);
-                            if pa < tx1 && pb < yb {
-                                let (i, j) = pixels.screen(pa, pb);
-                                rays[l as usize] = setup_ray(scene, i, j);
-                                at[l as usize] = (pb - by0) as usize * pw + pa as usize;
-                            }
-                        }
-                        if rays.iter().any(|r| r.is_some()) {
-                            let (c, k) = march_packet::<G, UNIT>(ctx, &rays);
-                            for l in 0..LANES {
-                                if rays[l].is_some() {
-                                    rows[at[l]] = c[l];
-                                }
-                            }
-                            n = n + k;
-                        }
-                        a += PACKET_W;
+    crate::march::for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
+        let mut n = Counts::default();
+        for b in (y0..y1).step_by(PACKET_H as usize) {
+            for a in (x0..x1).step_by(PACKET_W as usize) {
+                let mut rays = [None; LANES];
+                let mut at = [usize::MAX; LANES];
+                for l in 0..LANES as u32 {
+                    let (pa, pb) = (a + l % PACKET_W, b + l / PACKET_W);
+                    if pa < x1 && pb < y1 {
+                        let (i, j) = pixels.screen(pa, pb);
+                        rays[l as usize] = setup_ray(scene, i, j);
+                        at[l as usize] = (pb - by0) as usize * pw + pa as usize;
                     }
-                    b += PACKET_H;
                 }
-                tx = tx1;
+                if rays.iter().any(|r| r.is_some()) {
+                    let (c, k) = march_packet::<G, UNIT>(ctx, &rays);
+                    for l in 0..LANES {
+                        if rays[l].is_some() {
+                            rows[at[l]] = c[l];
+                        }
+                    }
+                    n = n + k;
+                }
             }
-            n
-        })
-        .reduce(Counts::default, |x, y| x + y)
+        }
+        n
+    })
 }
