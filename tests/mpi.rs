@@ -160,3 +160,60 @@ fn world_size_must_match_the_manifest() {
     assert!(text.contains("4 ranks but 2 ranks are running"), "{text}");
     assert!(!out.exists());
 }
+
+/// `ivr sweep --mpi-launcher`: every frame is a real MPI job; its rows say
+/// so and score like the in-process rows (the images are byte-identical,
+/// see above, so PSNR must match exactly).
+#[test]
+fn sweep_through_the_mpi_launcher() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |out: &str, mpi: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_ivr"));
+        c.args([
+            "sweep",
+            "--datasets",
+            "hipip",
+            "--ranks",
+            "2,4",
+            "--sizes",
+            "64",
+            "--knob-size",
+            "64",
+            "--filters",
+            "tent",
+            "--steps",
+            "0.5",
+            "--erts",
+            "0.99",
+            "--precisions",
+            "f32",
+            "--no-breaks",
+            "--out",
+            out,
+        ])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
+        if mpi {
+            c.args(["--mpi-launcher", "mpirun -np {n} --oversubscribe"]);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        driver::sweep::read_csv(&std::path::Path::new(out).join("results.csv")).unwrap()
+    };
+    let m = d.path().join("m");
+    let l = d.path().join("l");
+    let mpi = run(m.to_str().unwrap(), true);
+    let local = run(l.to_str().unwrap(), false);
+    assert_eq!(mpi.len(), local.len());
+    for (a, b) in mpi.iter().zip(&local) {
+        assert_eq!(a.status, "ok", "{a:?}");
+        assert_eq!(a.backend, "mpi");
+        assert_eq!(b.backend, "local");
+        assert_eq!(a.id, b.id);
+        assert_eq!(
+            a.psnr_db, b.psnr_db,
+            "{}: MPI and in-process images differ",
+            a.id
+        );
+    }
+}
