@@ -38,13 +38,9 @@ fn check(name: &str, vol: &kernel::volume::Volume, tf: &TransferFunction) {
 
 #[test]
 fn fast_matches_reference_on_builtins() {
-    for name in ["hipip", "head", "ml"] {
-        let vol = kernel::datasets::load(name, None).unwrap();
-        let tf = TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap();
-        check(name, &vol, &tf);
+    for (name, vol, tf) in builtins(61) {
+        check(&name, &vol, &tf);
     }
-    let vol = kernel::datasets::skull(61).unwrap();
-    check("skull61", &vol, &TransferFunction::preset("skull").unwrap());
 }
 
 #[test]

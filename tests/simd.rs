@@ -113,14 +113,10 @@ fn sweep(name: &str, vol: &Volume, tf: &TransferFunction) {
 
 #[test]
 fn simd_matches_scalar_and_reference_on_builtins() {
-    for name in ["hipip", "head", "ml"] {
-        let vol = kernel::datasets::load(name, None).unwrap();
-        let tf = TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap();
-        sweep(name, &vol, &tf);
-    }
     // 70³: bricks of 32 leave a partial last brick on every axis.
-    let vol = kernel::datasets::skull(70).unwrap();
-    sweep("skull70", &vol, &TransferFunction::preset("skull").unwrap());
+    for (name, vol, tf) in builtins(70) {
+        sweep(&name, &vol, &tf);
+    }
 }
 
 #[test]

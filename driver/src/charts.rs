@@ -78,6 +78,21 @@ fn save<C: Chart>(c: &C, stem: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
+/// The legend box every chart draws.
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    ch: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+    size: u32,
+) -> Result<()> {
+    ch.configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", size))
+        .draw()
+        .map_err(|x| DriverError::Usage(format!("chart legend: {x:?}")))
+}
+
 /// Grouped (and optionally stacked) bars: values[group][bar][segment].
 struct Bars {
     title: String,
@@ -166,13 +181,7 @@ impl Chart for Bars {
                 ch.draw_series(labels).map_err(e)?;
             }
         }
-        ch.configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(e)?;
+        legend(&mut ch, SeriesLabelPosition::UpperRight, 14)?;
         Ok(())
     }
 }
@@ -246,13 +255,7 @@ impl Chart for Scatter {
                 .label("Pareto front")
                 .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], BLACK.stroke_width(2)));
         }
-        ch.configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(e)?;
+        legend(&mut ch, SeriesLabelPosition::LowerRight, 14)?;
         Ok(())
     }
 }
@@ -317,13 +320,7 @@ impl Chart for LogLines {
                 .label(name.clone())
                 .legend(move |(x, y)| Cross::new((x + 6, y), 5, c.stroke_width(2)));
         }
-        ch.configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(e)?;
+        legend(&mut ch, SeriesLabelPosition::UpperLeft, 13)?;
         Ok(())
     }
 }

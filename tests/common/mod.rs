@@ -134,3 +134,23 @@ pub fn random_volume(dims: [usize; 3], seed: u64) -> Volume {
     }
     Volume::new("random", dims, [1.0; 3], data).unwrap()
 }
+
+/// The built-in datasets every fast path is checked on, with their
+/// default transfer functions; the skull at an odd edge (`skull_edge`) so
+/// blocks and bricks leave partial ones.
+pub fn builtins(skull_edge: usize) -> Vec<(String, Volume, TransferFunction)> {
+    let mut v: Vec<(String, Volume, TransferFunction)> = ["hipip", "head", "ml"]
+        .iter()
+        .map(|&n| {
+            let vol = kernel::datasets::load(n, None).unwrap();
+            let tf = TransferFunction::preset(kernel::datasets::default_tf(n)).unwrap();
+            (n.to_string(), vol, tf)
+        })
+        .collect();
+    v.push((
+        format!("skull{skull_edge}"),
+        kernel::datasets::skull(skull_edge).unwrap(),
+        TransferFunction::preset("skull").unwrap(),
+    ));
+    v
+}
