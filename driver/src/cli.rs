@@ -97,6 +97,9 @@ pub struct SweepArgs {
     /// Leave out the "where methods break" rows.
     #[arg(long)]
     pub no_breaks: bool,
+    /// Only the N × i × size grid: no knob series, no break rows.
+    #[arg(long)]
+    pub grid_only: bool,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -130,6 +133,10 @@ pub struct ReportArgs {
     /// The Markdown file to write (default DIR/results.md).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// A second sweep run through `--mpi-launcher` (its grid rows are
+    /// compared with the in-process ones and the model).
+    #[arg(long)]
+    pub mpi_dir: Option<PathBuf>,
 }
 
 /// Where the volume comes from.

@@ -37,7 +37,11 @@ pub fn run(a: &ReportArgs) -> Result<()> {
         a.dir.display(),
         out.display()
     );
-    let md = markdown(&rows, &a.dir, &rel, &cmd);
+    let mut md = markdown(&rows, &a.dir, &rel, &cmd);
+    if let Some(d) = &a.mpi_dir {
+        let mpi = read_csv(&d.join("results.csv"))?;
+        mpi_section(&mut md, &mpi, &rows, &d.display().to_string());
+    }
     kernel::image::write_atomic(&out, md.as_bytes())?;
     eprintln!(
         "ivr report: {} charts, {} rows -> {}",
@@ -787,4 +791,82 @@ fn breaks(m: &mut String, rows: &[Row]) {
          invalid camera is a clear error.\n",
         kernel::datasets::SHELL_THICKNESS
     );
+}
+
+/// Section 11: the same grid through `mpirun`, against the in-process
+/// rows and the model.
+fn mpi_section(m: &mut String, mpi: &[Row], rows: &[Row], dir: &str) {
+    let g = grid(rows);
+    let gm = grid(mpi);
+    if gm.is_empty() {
+        return;
+    }
+    let cal = Calibration::from_rows(rows);
+    let local = Network::preset("local").expect("preset");
+    let _ = writeln!(
+        m,
+        "## 11. The same grid through MPI\n\n\
+         `{dir}/results.csv` holds the grid run with `--mpi-launcher \"mpirun -np {{n}} \
+         --oversubscribe\"`: every frame a real MPI job (rsmpi, OpenMPI shared memory), one \
+         thread per rank. Its N ranks share this machine's 2 cores, so for N > 2 each \
+         rank renders on a fraction of a core and MPI's render times grow with N where a \
+         cluster's would shrink; the communication stages are real MPI messages. Emulated \
+         frame times in seconds:\n\n\
+         | dataset | size | N | i | MPI | in process | model (in process) | MPI composite | in-process composite |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    for r in &gm {
+        let l = find(&g, &r.dataset, r.width, r.ranks, r.interleave);
+        let p = model::predict(
+            &cal,
+            &local,
+            &r.dataset,
+            model::parse_dims(&r.dims),
+            r.width,
+            r.ranks,
+            r.interleave,
+        );
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {} | {:.4} | {} | {:.4} | {} | {} |",
+            r.dataset,
+            r.width,
+            r.ranks,
+            r.interleave,
+            r.frame_s_emulated,
+            l.map(|l| format!("{:.4}", l.frame_s_emulated))
+                .unwrap_or("–".into()),
+            p.frame_s(),
+            ms(r.composite_s),
+            l.map(|l| ms(l.composite_s)).unwrap_or("–".into()),
+        );
+    }
+    // Compositing through MPI vs in process, where both exist.
+    let pairs: Vec<(f64, f64)> = gm
+        .iter()
+        .filter(|r| r.composite_stages > 0)
+        .filter_map(|r| {
+            find(&g, &r.dataset, r.width, r.ranks, r.interleave)
+                .map(|l| (r.composite_s, l.composite_s))
+        })
+        .collect();
+    if !pairs.is_empty() {
+        let ratio: Vec<f64> = pairs.iter().map(|p| p.0 / p.1.max(1e-9)).collect();
+        let mean = ratio.iter().sum::<f64>() / ratio.len() as f64;
+        let both: Vec<(Option<f64>, Option<f64>)> = gm
+            .iter()
+            .filter_map(|r| {
+                find(&g, &r.dataset, r.width, r.ranks, r.interleave).map(|l| (r.psnr_db, l.psnr_db))
+            })
+            .collect();
+        let same = both.iter().filter(|(a, b)| a == b).count();
+        let _ = writeln!(
+            m,
+            "\nCompositing (milliseconds, slowest rank) through MPI takes {mean:.2}× the \
+             in-process time on average over {} runs with compositing. The MPI image's PSNR \
+             equals the in-process one in {same} of {} runs (the backends produce identical \
+             bytes, `tests/mpi.rs`).\n",
+            pairs.len(),
+            both.len()
+        );
+    }
 }

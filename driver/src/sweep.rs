@@ -211,6 +211,9 @@ pub fn plan(a: &SweepArgs) -> Result<Vec<Job>> {
                 }
             }
         }
+        if p.grid_only {
+            continue;
+        }
         // Knob series at the largest N and the knob size, every i where
         // the knob acts.
         let n = *p.ranks.iter().max().unwrap_or(&1);
@@ -270,7 +273,7 @@ pub fn plan(a: &SweepArgs) -> Result<Vec<Job>> {
             }
         }
     }
-    if p.breaks {
+    if p.breaks && !p.grid_only {
         jobs.extend(break_jobs(*p.ranks.iter().max().unwrap_or(&1), p.knob_size));
     }
     // Group by prepared directory (dataset, N, i, filter) so each is
@@ -359,6 +362,7 @@ struct Preset {
     erts: Vec<f64>,
     precisions: Vec<Precision>,
     breaks: bool,
+    grid_only: bool,
 }
 
 fn list<T: std::str::FromStr>(what: &str, s: &str) -> Result<Vec<T>> {
@@ -470,6 +474,7 @@ impl Preset {
             erts,
             precisions,
             breaks: !a.no_breaks,
+            grid_only: a.grid_only,
         })
     }
 }
