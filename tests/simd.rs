@@ -337,3 +337,68 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
     b[..8].copy_from_slice(b"NOTIVRBR");
     fail("magic.ivrb", &b, "bad magic");
 }
+
+/// Precomputed gradients halve and round each central difference to an
+/// i8, so shading moves by a few levels where gradients are small (worst
+/// seen at 45×37: hipip 1.4, ml 3.1, skull70 4.2, head 6.7 levels — head's
+/// anisotropic spacing scales the z error up); values, opacity and
+/// termination are those of the on-the-fly path exactly. Part of why
+/// gradients are computed on the fly (ARCHITECTURE.md).
+const PRECOMPUTED_GRADIENT_MAX_ABS: f32 = 8.0 / 255.0;
+
+#[test]
+fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
+    for (name, vol, tf) in builtins(70) {
+        let lat = vol.whole_lattice();
+        for persp in [false, true] {
+            let sc = scene(
+                &vol,
+                &lat,
+                &tf,
+                spec(45, 37, 30.0, 20.0, persp),
+                RenderParams::default(),
+            );
+            let px = kernel::reference::PixelSet::full(45, 37);
+            let (mut a, mut b) = (vec![[0.0; 4]; px.len()], vec![[0.0; 4]; px.len()]);
+            let blocks = kernel::bricks::Blocks::new(lat.view(), 16).unwrap();
+            let grads = kernel::bricks::Gradients::new(&lat.view(), 16).unwrap();
+            assert_eq!(grads.packed.len(), lat.data.len(), "one word per sample");
+            let ca = kernel::simd::render(
+                &sc,
+                &kernel::simd::Source::Linear(&blocks),
+                true,
+                Isa::Best,
+                &px,
+                &mut a,
+            )
+            .unwrap();
+            let cb = kernel::simd::render(
+                &sc,
+                &kernel::simd::Source::Precomputed(&grads),
+                true,
+                Isa::Best,
+                &px,
+                &mut b,
+            )
+            .unwrap();
+            assert_eq!(
+                ca, cb,
+                "{name}: the same samples must be walked and evaluated"
+            );
+            for (p, q) in a.iter().zip(&b) {
+                assert_eq!(
+                    p[3].to_bits(),
+                    q[3].to_bits(),
+                    "{name}: opacity must not change"
+                );
+            }
+            assert_close(
+                &format!("{name} persp={persp} precomputed"),
+                &a,
+                &b,
+                45,
+                PRECOMPUTED_GRADIENT_MAX_ABS,
+            );
+        }
+    }
+}

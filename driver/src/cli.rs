@@ -182,6 +182,13 @@ impl KernelPath {
     }
 }
 
+/// Gradient source.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GradientArg {
+    OnTheFly,
+    Precomputed,
+}
+
 /// On/off switch.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OnOff {
@@ -236,6 +243,10 @@ pub struct RenderArgs {
     /// no pixel). `off` is the paper's setting.
     #[arg(long, value_enum, default_value = "on")]
     pub skip: OnOff,
+    /// Gradients of the SIMD path: on the fly (central differences of the
+    /// trilinear field) or precomputed per voxel (4× the memory).
+    #[arg(long, value_enum, default_value = "on-the-fly")]
+    pub gradient: GradientArg,
     /// Layout the SIMD path reads: 0 = the linear lattice (no copy; blocks
     /// of 16 cells for skipping), or a brick edge 16, 32, 64 (volumes
     /// bricked in memory, rank files prepared on the fly).

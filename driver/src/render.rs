@@ -30,6 +30,10 @@ pub struct SingleStats {
     pub gathers: &'static str,
     pub skip: bool,
     pub brick: usize,
+    /// "on-the-fly" or "precomputed".
+    pub gradient: &'static str,
+    /// Bytes held for the samples in the layout the path read.
+    pub resident_bytes: usize,
     pub ranks: usize,
     pub samples_total: u64,
     /// Samples interpolated (the rest were in skipped bricks).
@@ -476,6 +480,12 @@ fn run_single(a: &RenderArgs) -> Result<()> {
         gathers: gathers(&kopt),
         skip: kopt.skip,
         brick: kopt.brick,
+        gradient: if kopt.precomputed_gradients {
+            "precomputed"
+        } else {
+            "on-the-fly"
+        },
+        resident_bytes: samples.resident_bytes(),
         ranks: 1,
         samples_total: counts.samples,
         samples_evaluated: counts.evaluated,

@@ -126,5 +126,6 @@ pub fn kernel_options(a: &RenderArgs) -> Result<kernel::paths::KernelOptions> {
         skip: a.skip == crate::cli::OnOff::On,
         brick: a.brick,
         isa: kernel::simd::Isa::Best,
+        precomputed_gradients: a.gradient == crate::cli::GradientArg::Precomputed,
     })
 }

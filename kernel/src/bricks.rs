@@ -296,24 +296,75 @@ impl<'a> Blocks<'a> {
     /// Offset of each block's first sample in the linear data, or −1 for
     /// a block skipping may pass over (as [`Bricks::offsets`]).
     pub fn offsets(&self, alpha: &[f32], skip: bool) -> Vec<i32> {
-        let e = self.geom.edge;
-        let (dy, dz) = (
-            self.lat.desc.dims[0],
-            self.lat.desc.dims[0] * self.lat.desc.dims[1],
-        );
-        let mut out = Vec::with_capacity(self.geom.count());
-        for bz in 0..self.geom.nb[2] {
-            for by in 0..self.geom.nb[1] {
-                for bx in 0..self.geom.nb[0] {
-                    let [mn, mx] = self.minmax[self.geom.index([bx, by, bz])];
-                    out.push(if skip && classified_alpha_zero(alpha, mn, mx) {
-                        -1
-                    } else {
-                        (bx * e + by * e * dy + bz * e * dz) as i32
-                    });
+        linear_offsets(&self.geom, &self.minmax, alpha, skip)
+    }
+}
+
+fn linear_offsets(geom: &BrickGeom, minmax: &[[u8; 2]], alpha: &[f32], skip: bool) -> Vec<i32> {
+    let e = geom.edge;
+    let (dy, dz) = (geom.desc.dims[0], geom.desc.dims[0] * geom.desc.dims[1]);
+    let mut out = Vec::with_capacity(geom.count());
+    for bz in 0..geom.nb[2] {
+        for by in 0..geom.nb[1] {
+            for bx in 0..geom.nb[0] {
+                let [mn, mx] = minmax[geom.index([bx, by, bz])];
+                out.push(if skip && classified_alpha_zero(alpha, mn, mx) {
+                    -1
+                } else {
+                    (bx * e + by * e * dy + bz * e * dz) as i32
+                });
+            }
+        }
+    }
+    out
+}
+
+/// A precomputed-gradient lattice for the SIMD path's measurement of
+/// on-the-fly vs precomputed gradients (ARCHITECTURE.md, "Gradients"):
+/// one u32 per stored sample, the value in byte 0 and the central
+/// differences v[n+1] − v[n−1] along x, y, z, halved and rounded to i8,
+/// in bytes 1–3. Four times the memory of the lattice; the differences
+/// lose their lowest bit.
+#[derive(Clone, Debug)]
+pub struct Gradients {
+    pub geom: BrickGeom,
+    pub minmax: Vec<[u8; 2]>,
+    pub packed: Vec<i32>,
+}
+
+impl Gradients {
+    /// Packs a lattice (blocks of `edge` cells for skipping).
+    pub fn new(lat: &Lattice, edge: usize) -> Result<Self> {
+        let b = Blocks::new(*lat, edge)?;
+        let d = lat.desc.dims;
+        let mut packed = Vec::with_capacity(lat.desc.len());
+        let q = |a: u8, b: u8| (((a as i32 - b as i32) as f32 / 2.0).round() as i8) as u8;
+        for z in 0..d[2] {
+            for y in 0..d[1] {
+                for x in 0..d[0] {
+                    let at = |x: usize, y: usize, z: usize| lat.at(x, y, z);
+                    let (xm, xp) = (x.saturating_sub(1), (x + 1).min(d[0] - 1));
+                    let (ym, yp) = (y.saturating_sub(1), (y + 1).min(d[1] - 1));
+                    let (zm, zp) = (z.saturating_sub(1), (z + 1).min(d[2] - 1));
+                    let w = u32::from_le_bytes([
+                        at(x, y, z),
+                        q(at(xp, y, z), at(xm, y, z)),
+                        q(at(x, yp, z), at(x, ym, z)),
+                        q(at(x, y, zp), at(x, y, zm)),
+                    ]);
+                    packed.push(w as i32);
                 }
             }
         }
-        out
+        Ok(Gradients {
+            geom: b.geom,
+            minmax: b.minmax,
+            packed,
+        })
+    }
+
+    /// Offsets as [`Blocks::offsets`].
+    pub fn offsets(&self, alpha: &[f32], skip: bool) -> Vec<i32> {
+        linear_offsets(&self.geom, &self.minmax, alpha, skip)
     }
 }

@@ -11,7 +11,7 @@
 //! the SIMD path, or unbricking for the scalar and reference paths, which
 //! exist to check the fast one and so may pay for a copy).
 use crate::brick::Storage;
-use crate::bricks::{Blocks, Bricks, BricksBuf};
+use crate::bricks::{Blocks, Bricks, BricksBuf, Gradients};
 use crate::reference::{LatticeField, PixelSet, Scene};
 use crate::simd::{Counts, Isa, Source};
 use crate::volume::{Lattice, LatticeBuf};
@@ -47,6 +47,10 @@ pub struct KernelOptions {
     pub brick: usize,
     /// Gathers of the SIMD path.
     pub isa: Isa,
+    /// SIMD path: read a precomputed gradient per sample (4× the memory)
+    /// instead of central differences on the fly. Off by default; it is
+    /// there to measure the trade-off (ARCHITECTURE.md, "Gradients").
+    pub precomputed_gradients: bool,
 }
 
 impl Default for KernelOptions {
@@ -56,6 +60,7 @@ impl Default for KernelOptions {
             skip: true,
             brick: 0,
             isa: Isa::Best,
+            precomputed_gradients: false,
         }
     }
 }
@@ -71,11 +76,19 @@ pub enum Samples<'a> {
     LinearBlocks(Blocks<'a>),
     Bricked(Bricks<'a>),
     BrickedOwned(BricksBuf),
+    Precomputed(Gradients),
 }
 
 impl<'a> Samples<'a> {
     /// Storage as `path` needs it (borrowed when it already is).
     pub fn for_path(s: Storage<'a>, o: &KernelOptions) -> Result<Self> {
+        if o.path == KernelPath::Simd && o.precomputed_gradients {
+            let g = match s {
+                Storage::Linear(l) => Gradients::new(&l, LINEAR_BLOCK)?,
+                Storage::Bricked(b) => Gradients::new(&b.to_linear().view(), LINEAR_BLOCK)?,
+            };
+            return Ok(Samples::Precomputed(g));
+        }
         Ok(match (s, o.path) {
             (Storage::Bricked(b), KernelPath::Simd) => Samples::Bricked(b),
             (Storage::Linear(l), KernelPath::Simd) if o.brick == 0 => {
@@ -98,6 +111,19 @@ impl<'a> Samples<'a> {
             Samples::LinearBlocks(b) => b.lat,
             Samples::Bricked(b) => Lattice::descriptor(b.geom.desc),
             Samples::BrickedOwned(b) => Lattice::descriptor(b.geom.desc),
+            Samples::Precomputed(b) => Lattice::descriptor(b.geom.desc),
+        }
+    }
+
+    /// Bytes held for the samples in this layout.
+    pub fn resident_bytes(&self) -> usize {
+        match self {
+            Samples::Linear(l) => l.data.len(),
+            Samples::LinearOwned(l) => l.data.len(),
+            Samples::LinearBlocks(b) => b.lat.data.len() + 2 * b.minmax.len(),
+            Samples::Bricked(b) => b.data.len() + 2 * b.minmax.len(),
+            Samples::BrickedOwned(b) => b.data.len() + 2 * b.minmax.len(),
+            Samples::Precomputed(b) => 4 * b.packed.len() + 2 * b.minmax.len(),
         }
     }
 
@@ -106,6 +132,7 @@ impl<'a> Samples<'a> {
             Samples::Bricked(b) => Some(Source::Bricks(*b)),
             Samples::BrickedOwned(b) => Some(Source::Bricks(b.view())),
             Samples::LinearBlocks(b) => Some(Source::Linear(b)),
+            Samples::Precomputed(b) => Some(Source::Precomputed(b)),
             _ => None,
         }
     }

@@ -31,7 +31,7 @@
 pub mod avx2;
 pub mod portable;
 
-use crate::bricks::{Blocks, BrickGeom, Bricks, APRON_LO};
+use crate::bricks::{Blocks, BrickGeom, Bricks, Gradients, APRON_LO};
 use crate::march::{setup_ray, RaySetup};
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
@@ -112,6 +112,9 @@ impl std::ops::Add for Counts {
 pub enum Source<'a> {
     Bricks(Bricks<'a>),
     Linear(&'a Blocks<'a>),
+    /// Value and precomputed gradient packed per sample (4× the memory):
+    /// the measured alternative to on-the-fly gradients.
+    Precomputed(&'a Gradients),
 }
 
 impl Source<'_> {
@@ -119,6 +122,7 @@ impl Source<'_> {
         match self {
             Source::Bricks(b) => b.geom,
             Source::Linear(b) => b.geom,
+            Source::Precomputed(b) => b.geom,
         }
     }
 }
@@ -126,6 +130,8 @@ impl Source<'_> {
 /// Frame constants of the SIMD path.
 struct Ctx<'a> {
     data: &'a [u8],
+    /// Packed value + gradient words ([`Source::Precomputed`] only).
+    packed: &'a [i32],
     offsets: Vec<i32>,
     /// Planar classified table: r, g, b, a, 257 entries each.
     tf: [Vec<f32>; 4],
@@ -168,18 +174,25 @@ impl<'a> Ctx<'a> {
             )));
         }
         let tf: [Vec<f32>; 4] = [0, 1, 2, 3].map(|c| scene.tf32.iter().map(|e| e[c]).collect());
-        let (data, offsets, sy, sz, c0) = match src {
+        let (dy, dz) = (d.dims[0] as i32, (d.dims[0] * d.dims[1]) as i32);
+        let (data, packed, offsets, sy, sz, c0): (&[u8], &[i32], _, _, _, _) = match src {
             Source::Bricks(b) => {
                 let s = g.side() as i32;
-                (b.data, b.offsets(&tf[3], skip), s, s * s, 1 + s + s * s)
+                (
+                    b.data,
+                    &[],
+                    b.offsets(&tf[3], skip),
+                    s,
+                    s * s,
+                    1 + s + s * s,
+                )
             }
-            Source::Linear(b) => {
-                let (dy, dz) = (d.dims[0] as i32, (d.dims[0] * d.dims[1]) as i32);
-                (b.lat.data, b.offsets(&tf[3], skip), dy, dz, 0)
-            }
+            Source::Linear(b) => (b.lat.data, &[], b.offsets(&tf[3], skip), dy, dz, 0),
+            Source::Precomputed(b) => (&[], &b.packed, b.offsets(&tf[3], skip), dy, dz, 0),
         };
+        let len = data.len().max(packed.len()) as i32;
         let base_lo = 1 + sz;
-        let base_hi = data.len() as i32 - 3 - sy - 2 * sz;
+        let base_hi = len - 3 - sy - 2 * sz;
         if base_hi < base_lo {
             return Err(KernelError::BadParam(format!(
                 "lattice {:?} is too small for the SIMD path",
@@ -188,6 +201,7 @@ impl<'a> Ctx<'a> {
         }
         Ok(Ctx {
             data,
+            packed,
             offsets,
             tf,
             c0,
@@ -275,10 +289,21 @@ fn brick_jump(
     m.max(i32x8::splat(1))
 }
 
+/// Trilinear interpolation of 8 corner values (x fastest), the same
+/// operation order as the row-based path.
+#[inline(always)]
+fn tri8(v: [f32x8; 8], f: &[f32x8; 3]) -> f32x8 {
+    lerp(
+        lerp(lerp(v[0], v[1], f[0]), lerp(v[2], v[3], f[0]), f[1]),
+        lerp(lerp(v[4], v[5], f[0]), lerp(v[6], v[7], f[0]), f[1]),
+        f[2],
+    )
+}
+
 /// Marches one packet. `UNIT` is true when every stride is 1 (whole
 /// volumes, i = 0), which drops the lattice arithmetic.
 #[inline(always)]
-fn march_packet<G: Gather, const UNIT: bool>(
+fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
     c: &Ctx,
     rays: &[Option<RaySetup>; LANES],
 ) -> ([Rgba; LANES], Counts) {
@@ -384,19 +409,29 @@ fn march_packet<G: Gather, const UNIT: bool>(
             // base − 1 − sz ≥ 0 and the highest base + 2 + sy + 2·sz
             // < data.len(), by the clamp above.
             let r0 = base - i32x8::splat(1);
-            let (w00, w10, w01, w11) = unsafe {
-                (
-                    G::bytes4(c.data, r0),
-                    G::bytes4(c.data, r0 + i32x8::splat(sy)),
-                    G::bytes4(c.data, r0 + i32x8::splat(sz)),
-                    G::bytes4(c.data, r0 + i32x8::splat(sy + sz)),
+            // PRE: the 8 corners' packed words (value + gradient); else
+            // the 4 rows x−1 … x+2 at (y, y+1) × (z, z+1).
+            let mut corners = [i32x8::ZERO; 8];
+            let (mut w00, mut w10, mut w01, mut w11) =
+                (i32x8::ZERO, i32x8::ZERO, i32x8::ZERO, i32x8::ZERO);
+            let v = if PRE {
+                let offs = [0, 1, sy, sy + 1, sz, sz + 1, sy + sz, sy + sz + 1];
+                // Safety: base + sy + sz + 1 < packed.len() by the clamp.
+                corners = offs.map(|o| unsafe { G::i32s(c.packed, base + i32x8::splat(o)) });
+                tri8(corners.map(|w| (w & i32x8::splat(0xff)).round_float()), &f)
+            } else {
+                unsafe {
+                    w00 = G::bytes4(c.data, r0);
+                    w10 = G::bytes4(c.data, r0 + i32x8::splat(sy));
+                    w01 = G::bytes4(c.data, r0 + i32x8::splat(sz));
+                    w11 = G::bytes4(c.data, r0 + i32x8::splat(sy + sz));
+                }
+                lerp(
+                    lerp(row(w00, f[0]), row(w10, f[0]), f[1]),
+                    lerp(row(w01, f[0]), row(w11, f[0]), f[1]),
+                    f[2],
                 )
             };
-            let v = lerp(
-                lerp(row(w00, f[0]), row(w10, f[0]), f[1]),
-                lerp(row(w01, f[0]), row(w11, f[0]), f[1]),
-                f[2],
-            );
             // -- classify: linear lookup, as the scalar path.
             let i0 = v.fast_trunc_int().max(i32x8::ZERO).min(i32x8::splat(254));
             let t = v - i0.round_float();
@@ -409,41 +444,56 @@ fn march_packet<G: Gather, const UNIT: bool>(
                     [0, 1, 2].map(|ch| lerp(G::f32s(&c.tf[ch], i0), G::f32s(&c.tf[ch], i1), t))
                 };
                 if c.shading {
-                    let (wm0, wm1, wp0, wp1, zm0, zm1, zp0, zp1) = unsafe {
-                        (
-                            G::bytes4(c.data, r0 - i32x8::splat(sy)),
-                            G::bytes4(c.data, r0 + i32x8::splat(sz - sy)),
-                            G::bytes4(c.data, r0 + i32x8::splat(2 * sy)),
-                            G::bytes4(c.data, r0 + i32x8::splat(2 * sy + sz)),
-                            G::bytes4(c.data, r0 - i32x8::splat(sz)),
-                            G::bytes4(c.data, r0 + i32x8::splat(sy - sz)),
-                            G::bytes4(c.data, r0 + i32x8::splat(2 * sz)),
-                            G::bytes4(c.data, r0 + i32x8::splat(sy + 2 * sz)),
-                        )
+                    let (gx, gy, gz) = if PRE {
+                        // Signed bytes 1..3, stored halved.
+                        let ch = |k: i32| {
+                            tri8(
+                                corners.map(|w: i32x8| {
+                                    ((w << (24 - 8 * k)) >> 24_i32).round_float()
+                                        * f32x8::splat(2.0)
+                                }),
+                                &f,
+                            )
+                        };
+                        (ch(1), ch(2), ch(3))
+                    } else {
+                        let (wm0, wm1, wp0, wp1, zm0, zm1, zp0, zp1) = unsafe {
+                            (
+                                G::bytes4(c.data, r0 - i32x8::splat(sy)),
+                                G::bytes4(c.data, r0 + i32x8::splat(sz - sy)),
+                                G::bytes4(c.data, r0 + i32x8::splat(2 * sy)),
+                                G::bytes4(c.data, r0 + i32x8::splat(2 * sy + sz)),
+                                G::bytes4(c.data, r0 - i32x8::splat(sz)),
+                                G::bytes4(c.data, r0 + i32x8::splat(sy - sz)),
+                                G::bytes4(c.data, r0 + i32x8::splat(2 * sz)),
+                                G::bytes4(c.data, r0 + i32x8::splat(sy + 2 * sz)),
+                            )
+                        };
+                        // x: samples x+1 − x−1 and x+2 − x from the value rows.
+                        let dx = |w: i32x8| {
+                            lerp(
+                                byte::<2>(w) - byte::<0>(w),
+                                byte::<3>(w) - byte::<1>(w),
+                                f[0],
+                            )
+                        };
+                        let gx = lerp(
+                            lerp(dx(w00), dx(w10), f[1]),
+                            lerp(dx(w01), dx(w11), f[1]),
+                            f[2],
+                        );
+                        let gy = lerp(
+                            lerp(row_diff(w10, wm0, f[0]), row_diff(wp0, w00, f[0]), f[1]),
+                            lerp(row_diff(w11, wm1, f[0]), row_diff(wp1, w01, f[0]), f[1]),
+                            f[2],
+                        );
+                        let gz = lerp(
+                            lerp(row_diff(w01, zm0, f[0]), row_diff(w11, zm1, f[0]), f[1]),
+                            lerp(row_diff(zp0, w00, f[0]), row_diff(zp1, w10, f[0]), f[1]),
+                            f[2],
+                        );
+                        (gx, gy, gz)
                     };
-                    // x: samples x+1 − x−1 and x+2 − x from the value rows.
-                    let dx = |w: i32x8| {
-                        lerp(
-                            byte::<2>(w) - byte::<0>(w),
-                            byte::<3>(w) - byte::<1>(w),
-                            f[0],
-                        )
-                    };
-                    let gx = lerp(
-                        lerp(dx(w00), dx(w10), f[1]),
-                        lerp(dx(w01), dx(w11), f[1]),
-                        f[2],
-                    );
-                    let gy = lerp(
-                        lerp(row_diff(w10, wm0, f[0]), row_diff(wp0, w00, f[0]), f[1]),
-                        lerp(row_diff(w11, wm1, f[0]), row_diff(wp1, w01, f[0]), f[1]),
-                        f[2],
-                    );
-                    let gz = lerp(
-                        lerp(row_diff(w01, zm0, f[0]), row_diff(w11, zm1, f[0]), f[1]),
-                        lerp(row_diff(zp0, w00, f[0]), row_diff(zp1, w10, f[0]), f[1]),
-                        f[2],
-                    );
                     let g = [
                         gx * f32x8::splat(c.gscale[0]),
                         gy * f32x8::splat(c.gscale[1]),
@@ -514,17 +564,24 @@ pub fn render(
     }
     let ctx = Ctx::new(scene, src, skip)?;
     let unit = scene.lattice.desc.stride == [1; 3];
-    Ok(match (isa, unit) {
+    let pre = matches!(src, Source::Precomputed(_));
+    Ok(match (isa, unit, pre) {
         #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        (Isa::Best, true) => tiles::<avx2::Avx2, true>(scene, &ctx, pixels, out),
+        (Isa::Best, true, false) => tiles::<avx2::Avx2, true, false>(scene, &ctx, pixels, out),
         #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        (Isa::Best, false) => tiles::<avx2::Avx2, false>(scene, &ctx, pixels, out),
-        (_, true) => tiles::<portable::Portable, true>(scene, &ctx, pixels, out),
-        (_, false) => tiles::<portable::Portable, false>(scene, &ctx, pixels, out),
+        (Isa::Best, false, false) => tiles::<avx2::Avx2, false, false>(scene, &ctx, pixels, out),
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        (Isa::Best, true, true) => tiles::<avx2::Avx2, true, true>(scene, &ctx, pixels, out),
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        (Isa::Best, false, true) => tiles::<avx2::Avx2, false, true>(scene, &ctx, pixels, out),
+        (_, true, false) => tiles::<portable::Portable, true, false>(scene, &ctx, pixels, out),
+        (_, false, false) => tiles::<portable::Portable, false, false>(scene, &ctx, pixels, out),
+        (_, true, true) => tiles::<portable::Portable, true, true>(scene, &ctx, pixels, out),
+        (_, false, true) => tiles::<portable::Portable, false, true>(scene, &ctx, pixels, out),
     })
 }
 
-fn tiles<G: Gather, const UNIT: bool>(
+fn tiles<G: Gather, const UNIT: bool, const PRE: bool>(
     scene: &Scene,
     ctx: &Ctx,
     pixels: &PixelSet,
@@ -546,7 +603,7 @@ fn tiles<G: Gather, const UNIT: bool>(
                     }
                 }
                 if rays.iter().any(|r| r.is_some()) {
-                    let (c, k) = march_packet::<G, UNIT>(ctx, &rays);
+                    let (c, k) = march_packet::<G, UNIT, PRE>(ctx, &rays);
                     for l in 0..LANES {
                         if rays[l].is_some() {
                             rows[at[l]] = c[l];
