@@ -1,7 +1,8 @@
-//! Portable gathers: one bounds-checked scalar load per lane. This is what
-//! a baseline x86-64 (SSE2) build uses; `wide` still does the arithmetic in
-//! SSE2 registers. Safe even if a caller broke the index contract (it
-//! panics instead of reading out of bounds).
+//! Portable gathers: one scalar load per lane. This is what a baseline
+//! x86-64 (SSE2) build uses; `wide` still does the arithmetic in SSE2
+//! registers. The loads are unchecked, under the same index contract as
+//! the AVX2 gathers (the kernel clamps every index, `simd::Ctx::base_lo`
+//! and `base_hi`); debug builds check it.
 use super::Gather;
 use wide::{f32x8, i32x8};
 
@@ -16,17 +17,27 @@ impl Gather for Portable {
     unsafe fn bytes4(data: &[u8], idx: i32x8) -> i32x8 {
         i32x8::new(idx.to_array().map(|i| {
             let i = i as usize;
-            i32::from_le_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]])
+            debug_assert!(i + 4 <= data.len());
+            // Safety: the caller guarantees i + 4 ≤ data.len().
+            unsafe { (data.as_ptr().add(i) as *const i32).read_unaligned() }
         }))
     }
 
     #[inline(always)]
     unsafe fn f32s(table: &[f32], idx: i32x8) -> f32x8 {
-        f32x8::new(idx.to_array().map(|i| table[i as usize]))
+        f32x8::new(idx.to_array().map(|i| {
+            debug_assert!((i as usize) < table.len());
+            // Safety: the caller guarantees 0 ≤ i < table.len().
+            unsafe { *table.get_unchecked(i as usize) }
+        }))
     }
 
     #[inline(always)]
     unsafe fn i32s(table: &[i32], idx: i32x8) -> i32x8 {
-        i32x8::new(idx.to_array().map(|i| table[i as usize]))
+        i32x8::new(idx.to_array().map(|i| {
+            debug_assert!((i as usize) < table.len());
+            // Safety: the caller guarantees 0 ≤ i < table.len().
+            unsafe { *table.get_unchecked(i as usize) }
+        }))
     }
 }
