@@ -45,13 +45,8 @@ fn fast_matches_reference_on_builtins() {
 
 #[test]
 fn fast_matches_reference_on_odd_random_volumes() {
-    for (seed, dims) in [(1u64, [7usize, 11, 5]), (2, [13, 3, 9]), (3, [33, 17, 2])] {
-        let vol = random_volume(dims, seed);
-        check(
-            &format!("random{dims:?}"),
-            &vol,
-            &TransferFunction::preset("gray").unwrap(),
-        );
+    for (name, vol, tf) in odd_random_volumes() {
+        check(&name, &vol, &tf);
     }
 }
 

@@ -121,18 +121,8 @@ fn simd_matches_scalar_and_reference_on_builtins() {
 
 #[test]
 fn simd_matches_on_odd_random_volumes() {
-    for (seed, dims) in [
-        (1u64, [7usize, 11, 5]),
-        (2, [13, 3, 9]),
-        (3, [33, 17, 2]),
-        (4, [37, 23, 41]),
-    ] {
-        let vol = random_volume(dims, seed);
-        sweep(
-            &format!("random{dims:?}"),
-            &vol,
-            &TransferFunction::preset("gray").unwrap(),
-        );
+    for (name, vol, tf) in odd_random_volumes() {
+        sweep(&name, &vol, &tf);
     }
 }
 

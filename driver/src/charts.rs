@@ -78,6 +78,24 @@ fn save<C: Chart>(c: &C, stem: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
+/// (x min, x max, y min, y max) of points; infinite when there are none.
+fn extent(p: &[(f64, f64)]) -> (f64, f64, f64, f64) {
+    p.iter().fold(
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |a, p| (a.0.min(p.0), a.1.max(p.0), a.2.min(p.1), a.3.max(p.1)),
+    )
+}
+
+/// A drawing error as a driver error.
+fn chart_err<DB: DrawingBackend>(x: DrawingAreaErrorKind<DB::ErrorType>) -> DriverError {
+    DriverError::Usage(format!("chart: {x:?}"))
+}
+
 /// The legend box every chart draws.
 fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     ch: &mut ChartContext<'a, DB, CT>,
@@ -106,8 +124,7 @@ struct Bars {
 
 impl Chart for Bars {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let e =
-            |x: DrawingAreaErrorKind<DB::ErrorType>| DriverError::Usage(format!("chart: {x:?}"));
+        let e = chart_err::<DB>;
         let ymax = self
             .values
             .iter()
@@ -198,22 +215,13 @@ struct Scatter {
 
 impl Chart for Scatter {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let e =
-            |x: DrawingAreaErrorKind<DB::ErrorType>| DriverError::Usage(format!("chart: {x:?}"));
+        let e = chart_err::<DB>;
         let pts: Vec<(f64, f64)> = self
             .series
             .iter()
             .flat_map(|s| s.1.iter().copied())
             .collect();
-        let (mut x0, mut x1, mut y0, mut y1) = pts.iter().fold(
-            (
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-            ),
-            |a, p| (a.0.min(p.0), a.1.max(p.0), a.2.min(p.1), a.3.max(p.1)),
-        );
+        let (mut x0, mut x1, mut y0, mut y1) = extent(&pts);
         if !x0.is_finite() {
             (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
         }
@@ -271,8 +279,7 @@ struct LogLines {
 
 impl Chart for LogLines {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let e =
-            |x: DrawingAreaErrorKind<DB::ErrorType>| DriverError::Usage(format!("chart: {x:?}"));
+        let e = chart_err::<DB>;
         let all: Vec<(f64, f64)> = self
             .series
             .iter()
@@ -280,15 +287,7 @@ impl Chart for LogLines {
             .flat_map(|s| s.1.iter().copied())
             .filter(|p| p.0 > 0.0 && p.1 > 0.0)
             .collect();
-        let (x0, x1, y0, y1) = all.iter().fold(
-            (
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-            ),
-            |a, p| (a.0.min(p.0), a.1.max(p.0), a.2.min(p.1), a.3.max(p.1)),
-        );
+        let (x0, x1, y0, y1) = extent(&all);
         let (x0, x1, y0, y1) = if x0.is_finite() {
             (x0, x1 * 1.2, y0 / 1.5, y1 * 1.5)
         } else {

@@ -154,3 +154,23 @@ pub fn builtins(skull_edge: usize) -> Vec<(String, Volume, TransferFunction)> {
     ));
     v
 }
+
+/// Random volumes whose sizes fit no tile, packet or block (one edge of
+/// 2 or 3 included), each with the gray transfer function.
+pub fn odd_random_volumes() -> Vec<(String, Volume, TransferFunction)> {
+    [
+        (1u64, [7usize, 11, 5]),
+        (2, [13, 3, 9]),
+        (3, [33, 17, 2]),
+        (4, [37, 23, 41]),
+    ]
+    .into_iter()
+    .map(|(seed, dims)| {
+        (
+            format!("random{dims:?}"),
+            random_volume(dims, seed),
+            TransferFunction::preset("gray").unwrap(),
+        )
+    })
+    .collect()
+}
