@@ -477,7 +477,7 @@ pub fn run_rank(
         samples: counts.samples as f64,
         partial_pixels: px.len() as f64,
         evaluated: counts.evaluated as f64,
-        resident_bytes: file.storage().resident_bytes() as f64,
+        resident_bytes: samples.resident_bytes() as f64,
     };
     // -- figures to rank 0
     if rank != 0 {

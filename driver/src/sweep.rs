@@ -24,7 +24,7 @@ use kernel::transfer::TransferFunction;
 use kernel::volume::Volume;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Step of every run unless a series varies it (voxels).
 pub const BASE_STEP: f64 = 0.5;
@@ -797,10 +797,14 @@ fn run_mpi(
     if let Some(tf) = &job.tf {
         args.extend(["--tf".into(), tf.clone()]);
     }
-    if job.projection != Projection::Ortho || job.zoom != 1.0 {
-        return Err(DriverError::Usage(
-            "the MPI launcher runs the default projection and zoom only".into(),
-        ));
+    args.extend(["--zoom".into(), job.zoom.to_string()]);
+    if let Projection::Persp { fov_deg } = job.projection {
+        args.extend([
+            "--projection".into(),
+            "persp".into(),
+            "--fov".into(),
+            fov_deg.to_string(),
+        ]);
     }
     let out = std::process::Command::new(&prog)
         .args(&args)
@@ -882,9 +886,4 @@ fn row_of(job: &Job, s: &FrameStats, spread: (f64, f64), repeat: usize) -> Row {
         msamples_per_s: s.msamples_per_s,
         ..Default::default()
     }
-}
-
-/// Where a sweep's outputs go by default.
-pub fn default_out() -> PathBuf {
-    PathBuf::from("study")
 }

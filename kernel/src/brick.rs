@@ -42,13 +42,6 @@ pub enum Storage<'a> {
 }
 
 impl Storage<'_> {
-    /// The lattice stored.
-    pub fn desc(&self) -> LatticeDesc {
-        match self {
-            Storage::Linear(l) => l.desc,
-            Storage::Bricked(b) => b.geom.desc,
-        }
-    }
     /// A linear copy of the samples.
     pub fn to_linear(&self) -> crate::volume::LatticeBuf {
         match self {
@@ -57,13 +50,6 @@ impl Storage<'_> {
                 data: l.data.to_vec(),
             },
             Storage::Bricked(b) => b.to_linear(),
-        }
-    }
-    /// Bytes held in memory for the samples (apron included).
-    pub fn resident_bytes(&self) -> usize {
-        match self {
-            Storage::Linear(l) => l.data.len(),
-            Storage::Bricked(b) => b.data.len() + 2 * b.minmax.len(),
         }
     }
 }
