@@ -6,8 +6,8 @@
 //! the time per iteration).
 mod common;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use kernel::brick::Storage;
 use kernel::paths::Samples;
+use kernel::rankfile::Storage;
 use kernel::transfer::TransferFunction;
 
 fn bench(c: &mut Criterion) {

@@ -6,8 +6,8 @@
 //! `RUSTFLAGS="-C target-cpu=x86-64-v3"` for AVX2 gathers).
 mod common;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use kernel::brick::Storage;
 use kernel::paths::Samples;
+use kernel::rankfile::Storage;
 use kernel::simd::Isa;
 use kernel::transfer::TransferFunction;
 

@@ -240,10 +240,7 @@ fn marschner_lobb_lattice_error_is_known() {
     let mut b = vec![[0.0; 4]; px.len()];
     kernel::reference::render(&sc, &MlField(n), &px, &mut a);
     kernel::reference::render(&sc, &LatticeField(sc.lattice), &px, &mut b);
-    let (ia, ib) = (
-        kernel::image::rgba_to_rgb8(&a),
-        kernel::image::rgba_to_rgb8(&b),
-    );
+    let (ia, ib) = (comm::pixel::rgba_to_rgb8(&a), comm::pixel::rgba_to_rgb8(&b));
     let m = kernel::image::compare(128, 128, &ia, &ib);
     eprintln!("Marschner-Lobb 41^3 vs analytic: {m:?}");
     assert!(

@@ -5,7 +5,7 @@
 mod common;
 use comm::partition::Layout;
 use common::*;
-use driver::pipeline::{self, FrameSpec, Precision};
+use driver::frame::{self, FrameSpec, Precision};
 use kernel::camera::{CameraSpec, Projection};
 use kernel::interleave::Filter;
 use kernel::paths::KernelOptions;
@@ -37,9 +37,9 @@ fn frame(spec: CameraSpec, tf: &str, step: f64, ert: f64, correct: bool) -> Fram
 
 /// Renders through the pipeline (in process); RGB8 and total samples.
 fn pipe(vol: &Volume, n: usize, i: u32, filter: Filter, f: &FrameSpec) -> (Vec<u8>, f64) {
-    let prep = pipeline::prepare_temp(vol, Layout::new(n, i).unwrap(), filter, 0).unwrap();
-    let r = pipeline::render_local(prep.dir.path(), &prep.manifest, f, &pool()).unwrap();
-    (r.rgb, r.figures.iter().map(|x| x.samples).sum())
+    let prep = driver::prepare::prepare_temp(vol, Layout::new(n, i).unwrap(), filter, 0).unwrap();
+    let r = frame::render_local(prep.dir.path(), &prep.manifest, f, &pool()).unwrap();
+    (r.rgb, r.figures.iter().map(|x| x.samples as f64).sum())
 }
 
 fn reference(vol: &Volume, f: &FrameSpec) -> Vec<u8> {
@@ -48,7 +48,7 @@ fn reference(vol: &Volume, f: &FrameSpec) -> Vec<u8> {
         shading: true,
         ert: 1.0,
     };
-    driver::sweep::render_whole(vol, &f.tf, f.camera, p, &pool()).unwrap()
+    driver::frame::raycast::render_whole(vol, &f.tf, f.camera, p, &pool()).unwrap()
 }
 
 fn psnr(spec: &CameraSpec, a: &[u8], b: &[u8]) -> f64 {
@@ -247,8 +247,9 @@ fn hard_views_render_or_fail_clearly() {
         camera: CameraSpec { zoom: -1.0, ..base },
         ..f0.clone()
     };
-    let prep = pipeline::prepare_temp(&vol, Layout::new(2, 1).unwrap(), Filter::Tent, 0).unwrap();
-    let e = match pipeline::render_local(prep.dir.path(), &prep.manifest, &bad, &pool()) {
+    let prep =
+        driver::prepare::prepare_temp(&vol, Layout::new(2, 1).unwrap(), Filter::Tent, 0).unwrap();
+    let e = match frame::render_local(prep.dir.path(), &prep.manifest, &bad, &pool()) {
         Ok(_) => panic!("zoom -1 must fail"),
         Err(e) => e.to_string(),
     };

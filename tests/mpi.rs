@@ -198,7 +198,7 @@ fn sweep_through_the_mpi_launcher() {
         }
         let o = c.output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        driver::sweep::read_csv(&std::path::Path::new(out).join("results.csv")).unwrap()
+        driver::study::results::read_csv(&std::path::Path::new(out).join("results.csv")).unwrap()
     };
     let m = d.path().join("m");
     let l = d.path().join("l");

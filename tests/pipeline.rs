@@ -2,7 +2,7 @@
 mod common;
 use comm::partition::{self, Layout};
 use common::*;
-use driver::pipeline::{self, FramePlan, FrameSpec};
+use driver::frame::{self, FramePlan, FrameSpec};
 use kernel::interleave::Filter;
 use kernel::paths::KernelOptions;
 use kernel::reference::{render_pixel, LatticeField, RenderParams, Scene};
@@ -26,7 +26,7 @@ fn frame(name: &str, w: u32, h: u32, az: f64, el: f64, persp: bool, ert: f64) ->
         },
         tf: TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap(),
         kernel: KernelOptions::default(),
-        precision: pipeline::Precision::F32,
+        precision: frame::Precision::F32,
         opacity_correction: true,
     }
 }
@@ -39,7 +39,7 @@ fn single(vol: &Volume, f: &FrameSpec) -> Vec<u8> {
     let sc = scene(vol, &lat, &f.tf, f.camera, f.params);
     // The same path as the ranks (SIMD over bricks), so i = 0 can be
     // compared byte for byte.
-    kernel::image::rgba_to_rgb8(&render_simd(&sc))
+    comm::pixel::rgba_to_rgb8(&render_simd(&sc))
 }
 
 fn worst8(a: &[u8], b: &[u8], w: u32) -> (u8, (u32, u32)) {
@@ -79,14 +79,14 @@ fn interleave_0_equals_the_single_rank_render() {
     let p = pool();
     for (name, vol) in &vols {
         for n in [1usize, 2, 4, 8] {
-            let prep = pipeline::prepare_temp(vol, Layout::new(n, 0).unwrap(), Filter::Tent, EDGE)
-                .unwrap();
+            let prep =
+                driver::prepare::prepare_temp(vol, Layout::new(n, 0).unwrap(), Filter::Tent, EDGE)
+                    .unwrap();
             for &(az, el, persp) in &views {
                 for (ert, tol) in [(1.0, I0_MAX_ABS_NO_ERT), (0.99, I0_MAX_ABS_ERT)] {
                     let f = frame(name, 64, 56, az, el, persp, ert);
                     let want = single(vol, &f);
-                    let got =
-                        pipeline::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
+                    let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
                     let (d, at) = worst8(&want, &got.rgb, 64);
                     assert!(d <= tol, "{name} N={n} view {az},{el} persp={persp} ert={ert}: differs by {d} at {at:?}");
                     assert_eq!(got.stages, n.trailing_zeros());
@@ -105,12 +105,16 @@ fn stage_counts_voxels_and_pixels_written_once() {
         let mut max_by_i = Vec::new();
         for i in 0..=n.trailing_zeros() {
             let layout = Layout::new(n, i).unwrap();
-            let prep = pipeline::prepare_temp(&vol, layout, Filter::Tent, EDGE).unwrap();
+            let prep = driver::prepare::prepare_temp(&vol, layout, Filter::Tent, EDGE).unwrap();
             let f = frame("hipip", 40, 30, 30.0, 20.0, false, 0.99);
-            let res = pipeline::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
+            let res = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
             assert_eq!(res.stages, n.trailing_zeros() - i, "N={n} i={i}");
             // Resident voxels: S³/N plus ghosts, whatever i is.
-            let vox: Vec<f64> = res.figures.iter().map(|f| f.resident_voxels).collect();
+            let vox: Vec<f64> = res
+                .figures
+                .iter()
+                .map(|f| f.resident_voxels as f64)
+                .collect();
             let mx = vox.iter().cloned().fold(0.0, f64::max);
             let mn = vox.iter().cloned().fold(f64::INFINITY, f64::min);
             assert!(mn >= s3 / n as f64, "N={n} i={i}: a rank holds {mn} < S³/N");
@@ -145,7 +149,7 @@ fn stage_counts_voxels_and_pixels_written_once() {
             let bound = part(i.div_ceil(2), i / 2).max(part(i / 2, i.div_ceil(2)));
             for fg in &res.figures {
                 assert!(
-                    fg.partial_pixels <= bound,
+                    fg.partial_pixels as f64 <= bound,
                     "N={n} i={i}: partial image of {} pixels > {bound}",
                     fg.partial_pixels
                 );
@@ -173,16 +177,15 @@ fn interleaved_frames_match_a_communication_free_oracle() {
         for i in 1..=n.trailing_zeros() {
             for filter in [Filter::Tent, Filter::None] {
                 let layout = Layout::new(n, i).unwrap();
-                let prep = pipeline::prepare_temp(&vol, layout, filter, EDGE).unwrap();
+                let prep = driver::prepare::prepare_temp(&vol, layout, filter, EDGE).unwrap();
                 for (az, el, persp) in [(30.0, 20.0, false), (120.0, -40.0, true)] {
                     let f = frame("hipip", w, h, az, el, persp, 0.99);
-                    let got =
-                        pipeline::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
+                    let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
                     // The oracle: for each pixel, the reference renders of
                     // the owning ranks, composited front to back.
                     let plan = FramePlan::new(&prep.manifest, f.camera).unwrap();
                     let files: Vec<_> = (0..n)
-                        .map(|r| pipeline::open_rank(prep.dir.path(), &prep.manifest, r).unwrap())
+                        .map(|r| frame::open_rank(prep.dir.path(), &prep.manifest, r).unwrap())
                         .collect();
                     let lins: Vec<_> = files.iter().map(|fl| fl.storage().to_linear()).collect();
                     let scenes: Vec<Scene> = files
@@ -222,10 +225,10 @@ fn interleaved_frames_match_a_communication_free_oracle() {
                                     x,
                                     y,
                                 );
-                                acc = comm::strategy::over(acc, c.map(|v| v as f32));
+                                acc = comm::pixel::over(acc, c.map(|v| v as f32));
                             }
                             let o = ((y * w + x) * 3) as usize;
-                            want[o..o + 3].copy_from_slice(&kernel::image::to_rgb8(acc));
+                            want[o..o + 3].copy_from_slice(&comm::pixel::to_rgb8(acc));
                         }
                     }
                     let (d, at) = worst8(&want, &got.rgb, w);
@@ -244,8 +247,8 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
     // compositing-order or sample-ownership error.
     let vol = Volume::new("slab", [33, 33, 33], [1.0; 3], vec![120; 33 * 33 * 33]).unwrap();
     let tf = TransferFunction::new(vec![[1.0, 0.8, 0.6, 0.05]; 256]).unwrap();
-    let prep =
-        pipeline::prepare_temp(&vol, Layout::new(8, 0).unwrap(), Filter::Tent, EDGE).unwrap();
+    let prep = driver::prepare::prepare_temp(&vol, Layout::new(8, 0).unwrap(), Filter::Tent, EDGE)
+        .unwrap();
     let p = pool();
     let f = FrameSpec {
         camera: spec(64, 64, 0.0, 0.0, false),
@@ -256,10 +259,10 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
         },
         tf,
         kernel: KernelOptions::default(),
-        precision: pipeline::Precision::F32,
+        precision: frame::Precision::F32,
         opacity_correction: true,
     };
-    let got = pipeline::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
+    let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
     let want = single(&vol, &f);
     let (d, at) = worst8(&want, &got.rgb, 64);
     assert!(

@@ -268,13 +268,13 @@ fn bricks_round_trip_every_sample() {
 
 #[test]
 fn bricked_rank_file_round_trips_and_rejects_damage() {
-    use kernel::brick::{self, BrickFile, BrickHeader, Storage, HEADER_LEN};
+    use kernel::rankfile::{self, RankFile, RankHeader, Storage, HEADER_LEN};
     let vol = random_volume([37, 23, 41], 9);
     let lat = vol.whole_lattice();
     let d = tempfile::tempdir().unwrap();
     let write = |name: &str, edge: usize| {
         let p = d.path().join(name);
-        brick::write(
+        rankfile::write(
             &p,
             &lat.desc,
             &lat.data,
@@ -290,7 +290,7 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
     };
     for edge in [0, 16, 32, 64] {
         let p = write(&format!("r{edge}.ivrb"), edge);
-        let f = BrickFile::open(&p).unwrap();
+        let f = RankFile::open(&p).unwrap();
         match (edge, f.storage()) {
             (0, Storage::Linear(l)) => assert_eq!(l.data, &lat.data[..]),
             (e, Storage::Bricked(b)) if e > 0 => {
@@ -304,7 +304,7 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
     let fail = |name: &str, bytes: &[u8], needle: &str| {
         let p = d.path().join(name);
         std::fs::write(&p, bytes).unwrap();
-        let e = BrickFile::open(&p).err().expect(name).to_string();
+        let e = RankFile::open(&p).err().expect(name).to_string();
         assert!(e.contains(needle), "{name}: '{e}' does not say '{needle}'");
     };
     fail("trunc.ivrb", &good[..good.len() - 1], "truncated");
@@ -317,9 +317,9 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
     b[n - 7] ^= 0x40;
     fail("data.ivrb", &b, "data checksum");
     // A brick edge the format does not know, with a valid checksum.
-    let mut h: BrickHeader = bytemuck::pod_read_unaligned(&good[..HEADER_LEN]);
+    let mut h: RankHeader = bytemuck::pod_read_unaligned(&good[..HEADER_LEN]);
     h.brick = 24;
-    h.header_checksum = kernel::brick::fnv1a(&bytemuck::bytes_of(&h)[..HEADER_LEN - 8]);
+    h.header_checksum = kernel::rankfile::fnv1a(&bytemuck::bytes_of(&h)[..HEADER_LEN - 8]);
     let mut b = good.clone();
     b[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
     fail("edge.ivrb", &b, "brick edge 24");

@@ -1,8 +1,8 @@
 //! The study's machinery (issue #5): `ivr sweep`, `ivr report`, `ivr
 //! model`, the filters, compositing precision and the Pareto front.
 use comm::strategy::Precision;
-use driver::charts::pareto;
-use driver::model::{self, Calibration, Network};
+use driver::study::charts::pareto;
+use driver::study::model::{self, Calibration, Network};
 use kernel::interleave::{Filter, FILTERS};
 use std::process::Command;
 
@@ -41,7 +41,7 @@ fn sweep_writes_rows_images_charts_and_a_report() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "sweep failed: {err}");
-    let rows = driver::sweep::read_csv(&out.join("results.csv")).unwrap();
+    let rows = driver::study::results::read_csv(&out.join("results.csv")).unwrap();
     // Grid: N=1 i=0, N=2 i=0,1.
     let grid: Vec<_> = rows.iter().filter(|r| r.series == "grid").collect();
     assert_eq!(grid.len(), 3, "{grid:?}");

@@ -5,8 +5,8 @@
 use crate::partition::{
     gather_role, gather_steps, gather_tiles, GatherRole, Layout, PixelPattern, Rect,
 };
+use crate::pixel::{to_rgb8, Rgba};
 use crate::{Communicator, Result};
-use kernel::Rgba;
 
 /// RGBA → RGB of a region of a partial image, into `out` (cleared).
 pub fn convert(img: &[Rgba], pw: u32, r: Rect, out: &mut Vec<u8>) {
@@ -15,7 +15,7 @@ pub fn convert(img: &[Rgba], pw: u32, r: Rect, out: &mut Vec<u8>) {
     for y in r.y0..r.y1 {
         let row = (y * pw) as usize;
         for p in &img[row + r.x0 as usize..row + r.x1 as usize] {
-            out.extend_from_slice(&kernel::image::to_rgb8(*p));
+            out.extend_from_slice(&to_rgb8(*p));
         }
     }
 }
@@ -29,13 +29,13 @@ pub trait TileMap {
 
 /// Gathers the RGB tiles to rank 0. `buf` holds this rank's tile on entry
 /// and, on rank 0, every tile in [`gather_tiles`] order on return.
-/// Returns the bytes this rank sent.
+/// Traffic is counted by the caller ([`crate::counting::Counting`]).
 pub fn gather(
     comm: &dyn Communicator,
     layout: &Layout,
     map: &dyn TileMap,
     buf: &mut Vec<u8>,
-) -> Result<u64> {
+) -> Result<()> {
     let steps = gather_steps(layout);
     let rank = comm.rank();
     let bytes_of = |ranks: &[usize]| {
@@ -46,13 +46,11 @@ pub fn gather(
     };
     let total = bytes_of(&gather_tiles(&steps, rank, steps.len()));
     buf.reserve(total.saturating_sub(buf.len()));
-    let mut sent = 0;
     for t in 0..steps.len() {
         match gather_role(&steps, rank, t) {
             GatherRole::Idle => {}
             GatherRole::Send { peer } => {
                 comm.send(peer, buf)?;
-                sent += buf.len() as u64;
             }
             GatherRole::Recv { peer } => {
                 let n = bytes_of(&gather_tiles(&steps, peer, t));
@@ -62,7 +60,7 @@ pub fn gather(
             }
         }
     }
-    Ok(sent)
+    Ok(())
 }
 
 /// Rank 0: places the gathered tiles into a w×h RGB image. Returns the

@@ -6,11 +6,13 @@
 //! Strategies talk only to [`Communicator`], never to MPI directly (the
 //! IceT convention), so the same code runs in-process and under `mpirun`
 //! and gives the same bytes.
+pub mod counting;
 pub mod gather;
 pub mod local;
 #[cfg(feature = "mpi")]
 pub mod mpi_backend;
 pub mod partition;
+pub mod pixel;
 pub mod strategy;
 
 /// Errors of the communication layer.

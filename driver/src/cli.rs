@@ -1,6 +1,20 @@
-//! Command-line definitions (clap) and dispatch.
+//! The command line: clap definitions, their conversion into the plain
+//! jobs the rest of the driver runs ([`RenderJob`], [`PrepareJob`],
+//! [`SweepJob`], [`ModelJob`], [`ReportJob`]), and dispatch. Nothing
+//! below this module sees a clap type.
+use crate::prepare::PrepareJob;
+use crate::render::{Input, RenderJob};
+use crate::scene::VolumeSource;
+use crate::study::model::{ModelJob, Network};
+use crate::study::report::ReportJob;
+use crate::study::sweep::{PresetName, SweepJob};
 use crate::{DriverError, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use comm::partition::Layout;
+use comm::strategy::Precision;
+use kernel::camera::{CameraSpec, Projection};
+use kernel::interleave::Filter;
+use kernel::reference::RenderParams;
 use std::path::PathBuf;
 
 /// ivr: the interleaved parallel volume renderer (Garcia & Shen 2002).
@@ -172,8 +186,7 @@ pub enum KernelPath {
 }
 
 impl KernelPath {
-    /// The kernel's name for it.
-    pub fn kernel(self) -> kernel::paths::KernelPath {
+    fn kernel(self) -> kernel::paths::KernelPath {
         match self {
             KernelPath::Simd => kernel::paths::KernelPath::Simd,
             KernelPath::Scalar => kernel::paths::KernelPath::Scalar,
@@ -324,52 +337,246 @@ pub fn parse_list<T: std::str::FromStr>(what: &str, s: &str, n: usize) -> Result
         .collect()
 }
 
+fn list<T: std::str::FromStr>(what: &str, s: &str) -> Result<Vec<T>> {
+    s.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            p.trim()
+                .parse::<T>()
+                .map_err(|_| DriverError::Usage(format!("{what} '{s}': '{p}' is not valid")))
+        })
+        .collect()
+}
+
+impl VolumeArgs {
+    fn source(&self) -> Result<VolumeSource> {
+        match (&self.dataset, &self.volume) {
+            (Some(name), None) => Ok(VolumeSource::Dataset {
+                name: name.clone(),
+                size: self.synth_size,
+            }),
+            (None, Some(path)) if path.extension().is_some_and(|e| e == "nhdr") => {
+                Ok(VolumeSource::Nhdr { path: path.clone() })
+            }
+            (None, Some(path)) => {
+                let dims = self.dims.as_ref().ok_or_else(|| {
+                    DriverError::Usage(format!(
+                        "{}: a raw volume needs --dims X,Y,Z",
+                        path.display()
+                    ))
+                })?;
+                let d: Vec<usize> = parse_list("--dims", dims, 3)?;
+                let s: Vec<f64> = match &self.spacing {
+                    Some(s) => parse_list("--spacing", s, 3)?,
+                    None => vec![1.0; 3],
+                };
+                Ok(VolumeSource::Raw {
+                    path: path.clone(),
+                    dims: [d[0], d[1], d[2]],
+                    spacing: [s[0], s[1], s[2]],
+                })
+            }
+            (None, None) => Err(DriverError::Usage(
+                "give --dataset NAME or --volume FILE".into(),
+            )),
+            (Some(_), Some(_)) => Err(DriverError::Usage(
+                "give either --dataset or --volume, not both".into(),
+            )),
+        }
+    }
+}
+
+impl RenderArgs {
+    /// The render job these arguments describe (validated).
+    pub fn job(&self) -> Result<RenderJob> {
+        let size: Vec<u32> = parse_list("--size", &self.size, 2)?;
+        let view: Vec<f64> = parse_list("--view", &self.view, 2)?;
+        crate::scene::check_image_memory(size[0], size[1])?;
+        let camera = CameraSpec {
+            az_deg: view[0],
+            el_deg: view[1],
+            projection: match self.projection {
+                Proj::Ortho => Projection::Ortho,
+                Proj::Persp => Projection::Persp { fov_deg: self.fov },
+            },
+            width: size[0],
+            height: size[1],
+            zoom: self.zoom,
+        };
+        let params = RenderParams {
+            step: self.step,
+            shading: self.shading == OnOff::On,
+            ert: self.ert,
+        };
+        params.validate()?;
+        if self.brick != 0 && !kernel::bricks::EDGES.contains(&self.brick) {
+            return Err(DriverError::Usage(format!(
+                "--brick {} must be 0 (linear) or one of {:?}",
+                self.brick,
+                kernel::bricks::EDGES
+            )));
+        }
+        let kernel = kernel::paths::KernelOptions {
+            path: self.path.kernel(),
+            skip: self.skip == OnOff::On,
+            brick: self.brick,
+            isa: kernel::simd::Isa::Best,
+            precomputed_gradients: self.gradient == GradientArg::Precomputed,
+        };
+        let input = match &self.prepared {
+            Some(d) => Input::Prepared(d.clone()),
+            None => Input::Volume(self.vol.source()?),
+        };
+        Ok(RenderJob {
+            input,
+            tf: self.tf.clone(),
+            camera,
+            params,
+            kernel,
+            threads: self.threads,
+            ranks: self.ranks,
+            interleave: self.interleave,
+            filter: Filter::parse(&self.filter)?,
+            precision: Precision::parse(&self.precision).ok_or_else(|| {
+                DriverError::Usage(format!(
+                    "--precision '{}' must be f32, u16 or u8",
+                    self.precision
+                ))
+            })?,
+            opacity_correction: self.opacity_correction == OnOff::On,
+            repeat: self.repeat,
+            out: self.out.clone(),
+            stats: self.stats.clone(),
+        })
+    }
+}
+
+impl PrepareArgs {
+    /// The prepare job these arguments describe (validated).
+    pub fn job(&self) -> Result<PrepareJob> {
+        let layout = Layout::new(self.ranks, self.interleave)?;
+        let filter = Filter::parse(&self.filter)?;
+        Ok(PrepareJob {
+            source: self.vol.source()?,
+            layout,
+            filter,
+            brick: self.brick,
+            out: self.out.clone(),
+        })
+    }
+}
+
+impl SweepArgs {
+    /// The sweep job these arguments describe (lists parsed; the preset
+    /// fills the rest when the sweep is planned).
+    pub fn job(&self) -> Result<SweepJob> {
+        let preset = match self.preset.as_str() {
+            "quick" => PresetName::Quick,
+            "full" => PresetName::Full,
+            p => {
+                return Err(DriverError::Usage(format!(
+                    "--preset '{p}' must be quick or full"
+                )))
+            }
+        };
+        let strings = |v: &Option<String>| {
+            v.as_ref()
+                .map(|s| s.split(',').map(|p| p.trim().to_string()).collect())
+        };
+        let opt = |what: &str, v: &Option<String>| -> Result<Option<Vec<f64>>> {
+            v.as_deref().map(|s| list(what, s)).transpose()
+        };
+        Ok(SweepJob {
+            preset,
+            datasets: strings(&self.datasets),
+            ranks: self
+                .ranks
+                .as_deref()
+                .map(|s| list("--ranks", s))
+                .transpose()?,
+            interleave: match self.interleave.as_deref() {
+                None | Some("all") => None,
+                Some(s) => Some(list("--interleave", s)?),
+            },
+            sizes: self
+                .sizes
+                .as_deref()
+                .map(|s| list("--sizes", s))
+                .transpose()?,
+            knob_size: self.knob_size,
+            filters: self
+                .filters
+                .as_deref()
+                .map(|s| {
+                    s.split(',')
+                        .map(|f| Filter::parse(f.trim()).map_err(DriverError::from))
+                        .collect::<Result<Vec<_>>>()
+                })
+                .transpose()?,
+            steps: opt("--steps", &self.steps)?,
+            erts: opt("--erts", &self.erts)?,
+            precisions: self
+                .precisions
+                .as_deref()
+                .map(|s| {
+                    s.split(',')
+                        .map(|p| {
+                            Precision::parse(p.trim()).ok_or_else(|| {
+                                DriverError::Usage(format!(
+                                    "--precisions: '{p}' must be f32, u16 or u8"
+                                ))
+                            })
+                        })
+                        .collect::<Result<Vec<_>>>()
+                })
+                .transpose()?,
+            repeat: self.repeat,
+            threads: self.threads,
+            mpi_launcher: self.mpi_launcher.clone(),
+            no_breaks: self.no_breaks,
+            grid_only: self.grid_only,
+            out: self.out.clone(),
+        })
+    }
+}
+
+impl ModelArgs {
+    /// The model job these arguments describe.
+    pub fn job(&self) -> Result<ModelJob> {
+        Ok(ModelJob {
+            results: self.results.clone(),
+            networks: self
+                .networks
+                .split(',')
+                .map(|s| Network::preset(s.trim()))
+                .collect::<Result<_>>()?,
+            datasets: self.datasets.split(',').map(|s| s.trim().into()).collect(),
+            sizes: self
+                .sizes
+                .split(',')
+                .map(|s| {
+                    s.trim()
+                        .parse()
+                        .map_err(|_| DriverError::Usage(format!("--sizes: '{s}' is not a number")))
+                })
+                .collect::<Result<_>>()?,
+            max_ranks: self.max_ranks,
+        })
+    }
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
-        Command::Render(a) => crate::render::run(&a),
-        Command::Prepare(a) => crate::render::prepare(&a),
-        Command::Sweep(a) => crate::sweep::run(&a),
-        Command::Model(a) => crate::model::run(&a),
-        Command::Report(a) => crate::report::run(&a),
-        Command::Compare { a, b, json } => {
-            let (wa, ha, ia) = kernel::image::read_png(&a)?;
-            let (wb, hb, ib) = kernel::image::read_png(&b)?;
-            if (wa, ha) != (wb, hb) {
-                return Err(DriverError::Usage(format!(
-                    "{} is {wa}x{ha} but {} is {wb}x{hb}",
-                    a.display(),
-                    b.display()
-                )));
-            }
-            let m = kernel::image::compare(wa, ha, &ia, &ib);
-            let psnr = if m.psnr_db.is_finite() {
-                format!("{}", m.psnr_db)
-            } else {
-                "null".into()
-            };
-            let text = if json {
-                format!(
-                    "{{\"max_abs\":{},\"max_at\":[{},{}],\"mean_abs\":{},\"psnr_db\":{psnr},\"ssim\":{}}}\n",
-                    m.max_abs, m.max_at.0, m.max_at.1, m.mean_abs, m.ssim
-                )
-            } else {
-                format!(
-                    "max_abs={} at {},{}\nmean_abs={:.6}\npsnr_db={}\nssim={:.6}\n",
-                    m.max_abs,
-                    m.max_at.0,
-                    m.max_at.1,
-                    m.mean_abs,
-                    if m.psnr_db.is_finite() {
-                        format!("{:.3}", m.psnr_db)
-                    } else {
-                        "inf".into()
-                    },
-                    m.ssim
-                )
-            };
-            crate::emit(&text)?;
-            Ok(())
-        }
+        Command::Render(a) => crate::render::run(&a.job()?),
+        Command::Prepare(a) => crate::prepare::run(&a.job()?),
+        Command::Sweep(a) => crate::study::sweep::run(&a.job()?),
+        Command::Model(a) => crate::study::model::run(&a.job()?),
+        Command::Report(a) => crate::study::report::run(&ReportJob {
+            dir: a.dir,
+            out: a.out,
+            mpi_dir: a.mpi_dir,
+        }),
+        Command::Compare { a, b, json } => crate::compare::run(&a, &b, json),
     }
 }

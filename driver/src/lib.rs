@@ -1,14 +1,21 @@
 //! The `ivr` command line. Every failure becomes one message naming the
 //! file, parameter or rank that is wrong, and exit code 2; nothing panics on
 //! user input, and no output file is left half-written.
-pub mod charts;
+//!
+//! Layout, top down: [`cli`] parses and builds plain jobs; [`render`],
+//! [`prepare`], [`compare`] and [`study`] run them; [`frame`] is the
+//! on-line stage of one frame (load, render, composite, convert, gather,
+//! rearrange), [`prepare`] the off-line one; [`scene`] and [`stats`] are
+//! the plain data both share.
 pub mod cli;
-pub mod model;
-pub mod pipeline;
+pub mod compare;
+pub mod frame;
+pub mod output;
+pub mod prepare;
 pub mod render;
-pub mod report;
 pub mod scene;
-pub mod sweep;
+pub mod stats;
+pub mod study;
 
 use std::ffi::OsString;
 
@@ -39,6 +46,25 @@ pub fn emit(text: &str) -> Result<()> {
         }
         _ => Ok(()),
     }
+}
+
+/// Builds a rayon pool with the requested thread count (default: all
+/// cores).
+pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let n = threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if n == 0 || n > 1024 {
+        return Err(DriverError::Usage(format!(
+            "--threads {n} must be between 1 and 1024"
+        )));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .map_err(|e| DriverError::Usage(format!("cannot start {n} threads: {e}")))
 }
 
 /// Parses the arguments, runs the command, returns the process exit code.

@@ -1,18 +1,7 @@
-//! Images: RGBA→RGB8, PNG files written atomically, and image metrics.
-use crate::{KernelError, Result, Rgba};
+//! Images: PNG files written atomically, and image metrics. (RGBA→RGB
+//! conversion belongs to compositing: `comm::pixel`.)
+use crate::{KernelError, Result};
 use std::path::Path;
-
-/// Premultiplied RGBA over a black background to 8-bit RGB (alpha dropped;
-/// Garcia & Shen 2002, 4.2 "conversion").
-#[inline]
-pub fn to_rgb8(p: Rgba) -> [u8; 3] {
-    [0, 1, 2].map(|c| (p[c].clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
-}
-
-/// Converts a whole image.
-pub fn rgba_to_rgb8(img: &[Rgba]) -> Vec<u8> {
-    img.iter().flat_map(|&p| to_rgb8(p)).collect()
-}
 
 /// Writes an 8-bit RGB PNG: encoded in memory, then written to a
 /// temporary file beside `path` and renamed ([`write_atomic`]), so a failed

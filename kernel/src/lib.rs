@@ -15,11 +15,11 @@
 //! - [`simd`]: the SIMD path, 8-ray packets over [`bricks`], one file of
 //!   gathers per instruction set; [`paths`] puts the three paths behind
 //!   one entry point.
-//! - [`brick`]: rank files (linear or bricked), memory-mapped.
+//! - [`rankfile`]: rank files (linear or bricked), memory-mapped; the
+//!   bricked storage they may hold is [`bricks`].
 //! - [`datasets`], [`io`], [`image`]: data in, pictures out.
 #![forbid(unsafe_op_in_unsafe_fn)]
 
-pub mod brick;
 pub mod bricks;
 pub mod camera;
 pub mod datasets;
@@ -31,6 +31,7 @@ pub mod io;
 pub mod isa;
 pub mod march;
 pub mod paths;
+pub mod rankfile;
 pub mod reference;
 pub mod shade;
 pub mod simd;
@@ -40,5 +41,7 @@ pub mod volume;
 pub use error::{KernelError, Result};
 
 /// One premultiplied RGBA pixel of a partial image (colour already
-/// multiplied by opacity, as front-to-back compositing needs).
+/// multiplied by opacity, as front-to-back compositing needs). The same
+/// `[f32; 4]` as `comm::pixel::Rgba`: the kernel renders straight into the
+/// buffers compositing works on, and neither crate depends on the other.
 pub type Rgba = [f32; 4];

@@ -10,8 +10,8 @@
 //! frame when the path needs the other one (bricking a linear lattice for
 //! the SIMD path, or unbricking for the scalar and reference paths, which
 //! exist to check the fast one and so may pay for a copy).
-use crate::brick::Storage;
 use crate::bricks::{Blocks, Bricks, BricksBuf, Gradients};
+use crate::rankfile::Storage;
 use crate::reference::{LatticeField, PixelSet, Scene};
 use crate::simd::{Counts, Isa, Source};
 use crate::volume::{Lattice, LatticeBuf};

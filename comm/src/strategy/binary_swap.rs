@@ -4,11 +4,10 @@
 //! # References
 //! K.-L. Ma, J. S. Painter, C. D. Hansen, M. F. Krogh. Parallel volume
 //! rendering using binary-swap image composition. IEEE CG&A 14(4), 1994.
-use super::{over, CompositePlan, CompositeStats, Compositor, Precision};
+use super::{CompositePlan, Compositor, Precision};
 use crate::partition::{swap_halves, Rect};
+use crate::pixel::{over, Rgba};
 use crate::{Communicator, Result};
-use kernel::Rgba;
-use std::time::Instant;
 
 /// The binary-swap strategy.
 pub struct BinarySwap;
@@ -31,8 +30,7 @@ impl Compositor for BinarySwap {
         comm: &dyn Communicator,
         plan: &CompositePlan,
         img: &mut [Rgba],
-    ) -> Result<(Rect, CompositeStats)> {
-        let t0 = Instant::now();
+    ) -> Result<Rect> {
         let l = &plan.layout;
         let mut region = Rect {
             x0: 0,
@@ -53,7 +51,6 @@ impl Compositor for BinarySwap {
         } else {
             (Vec::new(), Vec::new())
         };
-        let mut bytes = 0u64;
         for s in 0..stages {
             let bit = (plan.group >> s) & 1;
             let peer = l.rank(plan.group ^ (1 << s), plan.local);
@@ -76,7 +73,6 @@ impl Compositor for BinarySwap {
                     bytemuck::cast_slice_mut(&mut recv),
                 )?;
             }
-            bytes += (send.len() * bpp) as u64;
             let front = plan.in_front[s as usize];
             let w = keep.w() as usize;
             for (k, y) in (keep.y0..keep.y1).enumerate() {
@@ -92,13 +88,6 @@ impl Compositor for BinarySwap {
             }
             region = keep;
         }
-        Ok((
-            region,
-            CompositeStats {
-                stages,
-                bytes_sent: bytes,
-                seconds: t0.elapsed().as_secs_f64(),
-            },
-        ))
+        Ok(region)
     }
 }

@@ -12,13 +12,13 @@
 //! 6. `speed_accuracy_<dataset>`: frame time vs PSNR for every run, one
 //!    series per method knob, Pareto front marked;
 //! 7. `model_frame_time`, `model_validation`: the cost model (model.rs).
-use crate::sweep::{read_csv, Row};
+use super::results::{read_csv, Row};
 use crate::{DriverError, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
 
 fn init_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
@@ -546,15 +546,15 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         )?;
     }
     // 7. the cost model
-    let cal = crate::model::Calibration::from_rows(&rows);
-    let net = crate::model::Network::preset("gige").expect("preset exists");
+    let cal = super::model::Calibration::from_rows(&rows);
+    let net = super::model::Network::preset("gige").expect("preset exists");
     let mut series = Vec::new();
     for i in [0u32, 2, 4, 6] {
         let pts: Vec<(f64, f64)> = (0..=12)
             .map(|k| 1usize << k)
             .filter(|&n| n.trailing_zeros() >= i)
             .map(|n| {
-                let p = crate::model::predict(&cal, &net, "skull", [256; 3], 4096, n, i);
+                let p = super::model::predict(&cal, &net, "skull", [256; 3], 4096, n, i);
                 (n as f64, p.frame_s())
             })
             .collect();
@@ -571,7 +571,7 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         &out.join("model_frame_time"),
         &mut made,
     )?;
-    let local = crate::model::Network::preset("local").expect("preset exists");
+    let local = super::model::Network::preset("local").expect("preset exists");
     let pts: Vec<(String, Vec<(f64, f64)>)> = ds
         .iter()
         .map(|d| {
@@ -579,8 +579,8 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
                 .iter()
                 .filter(|r| &r.dataset == d && r.ranks > 1)
                 .map(|r| {
-                    let dims = crate::model::parse_dims(&r.dims);
-                    let p = crate::model::predict(
+                    let dims = super::model::parse_dims(&r.dims);
+                    let p = super::model::predict(
                         &cal,
                         &local,
                         d,

@@ -8,23 +8,21 @@
 //! the same view at a quarter of the step with early termination off.
 //!
 //! Output: `DIR/results.csv` (one row per run; failed runs are rows with
-//! their error), `DIR/images/*.png`, and the charts of [`crate::charts`].
-use crate::cli::SweepArgs;
-use crate::pipeline::{self, FrameSpec, Precision, TempPrepared};
-use crate::render::{frame_stats, FrameStats};
+//! their error), `DIR/images/*.png`, and the charts of [`super::charts`].
+use super::results::{write_csv, Row};
+use crate::frame::{self, raycast, FrameSpec, Precision};
+use crate::prepare::{self, TempPrepared};
+use crate::stats::{frame_stats, FrameStats};
 use crate::{DriverError, Result};
 use comm::partition::Layout;
-use kernel::brick::Storage;
-use kernel::camera::{Camera, CameraSpec, Projection};
-use kernel::domain::Domain;
+use kernel::camera::{CameraSpec, Projection};
 use kernel::interleave::Filter;
-use kernel::paths::{KernelOptions, Samples};
-use kernel::reference::{PixelSet, RenderParams, Scene};
+use kernel::paths::KernelOptions;
+use kernel::reference::RenderParams;
 use kernel::transfer::TransferFunction;
 use kernel::volume::Volume;
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Step of every run unless a series varies it (voxels).
 pub const BASE_STEP: f64 = 0.5;
@@ -34,64 +32,6 @@ pub const BASE_ERT: f64 = 0.99;
 pub const REFERENCE_STEP_FACTOR: f64 = 0.25;
 /// Default view (azimuth, elevation), as `ivr render`.
 pub const BASE_VIEW: [f64; 2] = [30.0, 20.0];
-
-/// One row of results.csv.
-#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
-pub struct Row {
-    pub id: String,
-    /// "grid" (the paper's N × i × size grid) or the knob the row varies:
-    /// filter, step, ert, precision, opacity, or "break".
-    pub series: String,
-    /// What the row varies, e.g. "step=2" or "view inside".
-    pub label: String,
-    pub status: String,
-    pub error: String,
-    pub dataset: String,
-    pub dims: String,
-    pub ranks: usize,
-    pub interleave: u32,
-    pub groups: usize,
-    pub width: u32,
-    pub height: u32,
-    pub filter: String,
-    pub step: f64,
-    pub ert: f64,
-    pub precision: String,
-    pub opacity_correction: bool,
-    pub skip: bool,
-    pub tf: String,
-    pub view: String,
-    pub backend: String,
-    pub isa: String,
-    pub threads: usize,
-    pub repeat: usize,
-    pub render_s_max: f64,
-    pub load_imbalance_pct: f64,
-    pub composite_s: f64,
-    pub convert_s: f64,
-    pub gather_s: f64,
-    pub rearrange_s: f64,
-    pub frame_s: f64,
-    /// render_s_max + the communication stages: what N nodes would see.
-    pub frame_s_emulated: f64,
-    pub frame_s_emulated_min: f64,
-    pub frame_s_emulated_max: f64,
-    pub composite_stages: u32,
-    pub bytes_sent: u64,
-    pub resident_voxels_max: u64,
-    pub resident_bytes_max: u64,
-    pub samples_total: u64,
-    pub samples_evaluated: u64,
-    pub msamples_per_s: f64,
-    pub max_abs: Option<u8>,
-    pub mean_abs: Option<f64>,
-    /// Empty when the image equals the reference (PSNR = ∞) or failed.
-    pub psnr_db: Option<f64>,
-    pub ssim: Option<f64>,
-    pub image: String,
-    /// The reference image the row is scored against.
-    pub reference: String,
-}
 
 /// One run to do.
 #[derive(Clone, Debug, PartialEq)]
@@ -192,7 +132,7 @@ impl Job {
 }
 
 /// The runs a sweep does, in an order that reuses prepared rank files.
-pub fn plan(a: &SweepArgs) -> Result<Vec<Job>> {
+pub fn plan(a: &SweepJob) -> Result<Vec<Job>> {
     let p = Preset::of(a)?;
     let mut jobs = Vec::new();
     let valid = |n: usize, i: u32| Layout::new(n, i).is_ok();
@@ -350,7 +290,50 @@ fn break_jobs(n: usize, size: u32) -> Vec<Job> {
     v
 }
 
-/// Lists of a sweep, after the preset fills what the flags leave out.
+/// The two presets of `ivr sweep`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PresetName {
+    /// ≤ 10 min on 2 cores: sizes 256, 512.
+    Quick,
+    /// Adds 1024, more steps and ERTs, knob series at 512, 3 repeats.
+    Full,
+}
+
+impl PresetName {
+    /// "quick" or "full".
+    pub fn name(self) -> &'static str {
+        match self {
+            PresetName::Quick => "quick",
+            PresetName::Full => "full",
+        }
+    }
+}
+
+/// `ivr sweep`: the lists a user gave (None: the preset's), and where
+/// to write.
+#[derive(Clone, Debug)]
+pub struct SweepJob {
+    pub preset: PresetName,
+    pub datasets: Option<Vec<String>>,
+    pub ranks: Option<Vec<usize>>,
+    /// None: every valid i.
+    pub interleave: Option<Vec<u32>>,
+    pub sizes: Option<Vec<u32>>,
+    pub knob_size: Option<u32>,
+    pub filters: Option<Vec<Filter>>,
+    pub steps: Option<Vec<f64>>,
+    pub erts: Option<Vec<f64>>,
+    pub precisions: Option<Vec<Precision>>,
+    pub repeat: Option<usize>,
+    pub threads: Option<usize>,
+    /// Run every frame through MPI, e.g. "mpirun -np {n} --oversubscribe".
+    pub mpi_launcher: Option<String>,
+    pub no_breaks: bool,
+    pub grid_only: bool,
+    pub out: PathBuf,
+}
+
+/// Lists of a sweep, after the preset fills what the job leaves out.
 struct Preset {
     datasets: Vec<String>,
     ranks: Vec<usize>,
@@ -365,40 +348,15 @@ struct Preset {
     grid_only: bool,
 }
 
-fn list<T: std::str::FromStr>(what: &str, s: &str) -> Result<Vec<T>> {
-    s.split(',')
-        .filter(|p| !p.trim().is_empty())
-        .map(|p| {
-            p.trim()
-                .parse::<T>()
-                .map_err(|_| DriverError::Usage(format!("{what} '{s}': '{p}' is not valid")))
-        })
-        .collect()
-}
-
 impl Preset {
-    fn of(a: &SweepArgs) -> Result<Self> {
-        let full = match a.preset.as_str() {
-            "quick" => false,
-            "full" => true,
-            p => {
-                return Err(DriverError::Usage(format!(
-                    "--preset '{p}' must be quick or full"
-                )))
-            }
-        };
-        let pick = |flag: &Option<String>, quick: &str, fullv: &str| -> String {
-            flag.clone()
-                .unwrap_or_else(|| if full { fullv } else { quick }.to_string())
-        };
-        let datasets: Vec<String> = pick(
-            &a.datasets,
-            "hipip,shockwave,skull",
-            "hipip,shockwave,skull",
-        )
-        .split(',')
-        .map(|s| s.trim().to_string())
-        .collect();
+    fn of(a: &SweepJob) -> Result<Self> {
+        let full = a.preset == PresetName::Full;
+        fn pick<T: Clone>(v: &Option<Vec<T>>, quick: &[T], fullv: &[T], full: bool) -> Vec<T> {
+            v.clone()
+                .unwrap_or_else(|| if full { fullv } else { quick }.to_vec())
+        }
+        let names = ["hipip", "shockwave", "skull"].map(String::from);
+        let datasets = pick(&a.datasets, &names, &names, full);
         for d in &datasets {
             if !kernel::datasets::NAMES.contains(&d.as_str()) {
                 return Err(DriverError::Kernel(kernel::KernelError::UnknownDataset(
@@ -406,17 +364,11 @@ impl Preset {
                 )));
             }
         }
-        let ranks: Vec<usize> = list("--ranks", &pick(&a.ranks, "1,2,4,8", "1,2,4,8"))?;
+        let ranks = pick(&a.ranks, &[1, 2, 4, 8], &[1, 2, 4, 8], full);
         for &n in &ranks {
             Layout::new(n, 0)?;
         }
-        let inter = pick(&a.interleave, "all", "all");
-        let interleave = if inter == "all" {
-            None
-        } else {
-            Some(list("--interleave", &inter)?)
-        };
-        let sizes: Vec<u32> = list("--sizes", &pick(&a.sizes, "256,512", "256,512,1024"))?;
+        let sizes = pick(&a.sizes, &[256, 512], &[256, 512, 1024], full);
         if sizes.is_empty() || ranks.is_empty() || datasets.is_empty() {
             return Err(DriverError::Usage(
                 "--datasets, --ranks and --sizes need at least one value each".into(),
@@ -433,14 +385,17 @@ impl Preset {
         let knob_size = a.knob_size.unwrap_or(if full { 512 } else { 256 });
         let filters = pick(
             &a.filters,
-            "none,box,tent,gauss,bspline,lanczos",
-            "none,box,tent,gauss,bspline,lanczos",
-        )
-        .split(',')
-        .map(|f| Filter::parse(f.trim()).map_err(DriverError::from))
-        .collect::<Result<Vec<_>>>()?;
-        let steps: Vec<f64> = list("--steps", &pick(&a.steps, "0.25,0.5,1,2", "0.25,0.5,1,2,4"))?;
-        let erts: Vec<f64> = list("--erts", &pick(&a.erts, "0.9,0.99,1", "0.9,0.95,0.99,1"))?;
+            &kernel::interleave::FILTERS,
+            &kernel::interleave::FILTERS,
+            full,
+        );
+        let steps = pick(
+            &a.steps,
+            &[0.25, 0.5, 1.0, 2.0],
+            &[0.25, 0.5, 1.0, 2.0, 4.0],
+            full,
+        );
+        let erts = pick(&a.erts, &[0.9, 0.99, 1.0], &[0.9, 0.95, 0.99, 1.0], full);
         for &s in &steps {
             RenderParams {
                 step: s,
@@ -455,18 +410,11 @@ impl Preset {
             }
             .validate()?;
         }
-        let precisions = pick(&a.precisions, "f32,u16,u8", "f32,u16,u8")
-            .split(',')
-            .map(|p| {
-                Precision::parse(p.trim()).ok_or_else(|| {
-                    DriverError::Usage(format!("--precisions: '{p}' must be f32, u16 or u8"))
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let precisions = pick(&a.precisions, &Precision::ALL, &Precision::ALL, full);
         Ok(Preset {
             datasets,
             ranks,
-            interleave,
+            interleave: a.interleave.clone(),
             sizes,
             knob_size,
             filters,
@@ -479,43 +427,16 @@ impl Preset {
     }
 }
 
-/// Renders a whole volume on one rank with the SIMD path; returns RGB8.
-pub fn render_whole(
-    vol: &Volume,
-    tf: &TransferFunction,
-    spec: CameraSpec,
-    params: RenderParams,
-    pool: &rayon::ThreadPool,
-) -> Result<Vec<u8>> {
-    let lat = vol.whole_lattice();
-    let opts = KernelOptions::default();
-    let samples = Samples::for_path(Storage::Linear(lat.view()), &opts)?;
-    let (lo, hi) = crate::render::world_box(vol);
-    let cam = Camera::new(spec, lo, hi)?;
-    let sc = Scene::new(
-        samples.lattice(),
-        Domain::WHOLE,
-        cam,
-        vol.spacing,
-        vol.cells(),
-        tf,
-        params,
-        1.0,
-    )?;
-    let px = PixelSet::full(spec.width, spec.height);
-    let mut img = vec![[0.0f32; 4]; px.len()];
-    pool.install(|| kernel::paths::render(&opts, &sc, &samples, &px, &mut img))?;
-    Ok(kernel::image::rgba_to_rgb8(&img))
-}
-
 /// Runs a sweep.
-pub fn run(a: &SweepArgs) -> Result<()> {
+pub fn run(a: &SweepJob) -> Result<()> {
     let jobs = plan(a)?;
-    let repeat = a.repeat.unwrap_or(if a.preset == "full" { 3 } else { 1 });
+    let repeat = a
+        .repeat
+        .unwrap_or(if a.preset == PresetName::Full { 3 } else { 1 });
     if repeat == 0 {
         return Err(DriverError::Usage("--repeat must be at least 1".into()));
     }
-    let a = &SweepArgs {
+    let a = &SweepJob {
         repeat: Some(repeat),
         ..a.clone()
     };
@@ -523,11 +444,11 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     let images = out.join("images");
     std::fs::create_dir_all(&images)
         .map_err(|e| DriverError::Usage(format!("{}: cannot create: {e}", images.display())))?;
-    let pool = crate::render::pool(a.threads)?;
+    let pool = crate::pool(a.threads)?;
     eprintln!(
         "ivr sweep: {} runs ({} preset, repeat {}) -> {}",
         jobs.len(),
-        a.preset,
+        a.preset.name(),
         repeat,
         out.display()
     );
@@ -571,7 +492,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         failed,
         csv.display()
     );
-    let charts = crate::charts::all(&csv, &out)?;
+    let charts = super::charts::all(&csv, &out)?;
     eprintln!("ivr sweep: {} charts -> {}", charts.len(), out.display());
     Ok(())
 }
@@ -599,33 +520,11 @@ fn failed_row(job: &Job, err: &str) -> Row {
     }
 }
 
-/// Writes rows atomically.
-pub fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for r in rows {
-        w.serialize(r)
-            .map_err(|e| DriverError::Usage(format!("{}: {e}", path.display())))?;
-    }
-    let bytes = w
-        .into_inner()
-        .map_err(|e| DriverError::Usage(format!("{}: {e}", path.display())))?;
-    Ok(kernel::image::write_atomic(path, &bytes)?)
-}
-
-/// Reads results.csv.
-pub fn read_csv(path: &Path) -> Result<Vec<Row>> {
-    let mut r = csv::Reader::from_path(path)
-        .map_err(|e| DriverError::Usage(format!("{}: {e}", path.display())))?;
-    r.deserialize()
-        .map(|x| x.map_err(|e| DriverError::Usage(format!("{}: {e}", path.display()))))
-        .collect()
-}
-
 type PreparedSlot = Option<((String, usize, u32, &'static str), TempPrepared)>;
 
 #[allow(clippy::too_many_arguments)] // the runner's caches, passed explicitly
 fn run_job(
-    a: &SweepArgs,
+    a: &SweepJob,
     job: &Job,
     pool: &rayon::ThreadPool,
     images: &Path,
@@ -658,7 +557,7 @@ fn run_job(
             shading: true,
             ert: 1.0,
         };
-        let img = render_whole(vol, &tf, spec, rp, pool)?;
+        let img = raycast::render_whole(vol, &tf, spec, rp, pool)?;
         kernel::image::write_png(&images.join(&ref_name), spec.width, spec.height, &img)?;
         references.insert(rkey.clone(), img);
     }
@@ -667,7 +566,7 @@ fn run_job(
     if prepared.as_ref().map(|p| &p.0) != Some(&key) {
         *prepared = None; // remove the previous directory first
         let layout = Layout::new(job.n, job.i)?;
-        let t = pipeline::prepare_temp(vol, layout, job.filter, 0)?;
+        let t = prepare::prepare_temp(vol, layout, job.filter, 0)?;
         *prepared = Some((key, t));
     }
     let prep = &prepared.as_ref().expect("just prepared").1;
@@ -682,7 +581,7 @@ fn run_job(
     let image = format!("{}.png", job.id());
     let repeat = a.repeat.unwrap_or(1);
     let (stats, rgb, spread) = match &a.mpi_launcher {
-        None => run_local(prep, &frame, pool, repeat, &job.projection)?,
+        None => run_local(prep, &frame, pool, repeat)?,
         Some(l) => run_mpi(l, prep, job, &images.join(&image), repeat)?,
     };
     kernel::image::write_png(&images.join(&image), spec.width, spec.height, &rgb)?;
@@ -716,21 +615,16 @@ fn run_local(
     frame: &FrameSpec,
     pool: &rayon::ThreadPool,
     repeat: usize,
-    projection: &Projection,
 ) -> Result<(FrameStats, Vec<u8>, (f64, f64))> {
     let mut runs = Vec::with_capacity(repeat);
     for _ in 0..repeat {
-        let r = pipeline::render_local(prep.dir.path(), &prep.manifest, frame, pool)?;
+        let r = frame::render_local(prep.path(), &prep.manifest, frame, pool)?;
         let st = frame_stats(
             &prep.manifest,
             frame,
             &r,
             pool.current_num_threads(),
             "local",
-            match projection {
-                Projection::Ortho => "ortho",
-                Projection::Persp { .. } => "persp",
-            },
         );
         runs.push((st, r.rgb));
     }
@@ -770,7 +664,7 @@ fn run_mpi(
         [
             "render",
             "--prepared",
-            &prep.dir.path().display().to_string(),
+            &prep.path().display().to_string(),
             "--size",
             &format!("{},{}", job.size, job.size),
             "--view",

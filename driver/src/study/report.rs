@@ -1,13 +1,12 @@
 //! `ivr report`: regenerates the charts from a sweep's results.csv and
 //! writes the study's Markdown (tables and readings computed from the
 //! rows, so the text never drifts from the data).
-use crate::charts::{datasets, find, grid, knob_points, largest_size, pareto, rank_counts};
-use crate::cli::ReportArgs;
-use crate::model::{self, Calibration, Network};
-use crate::sweep::{read_csv, Row};
+use super::charts::{datasets, find, grid, knob_points, largest_size, pareto, rank_counts};
+use super::model::{self, Calibration, Network};
+use super::results::{read_csv, Row};
 use crate::Result;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The paper's Table 3 (compositing seconds, Fast Ethernet, 8 nodes):
 /// (N, i, seconds).
@@ -24,10 +23,21 @@ pub const PAPER_TABLE3: [(usize, u32, f64); 10] = [
     (8, 3, 0.000003),
 ];
 
+/// `ivr report`: which sweep to read and where to write.
+#[derive(Clone, Debug)]
+pub struct ReportJob {
+    /// A sweep's output directory (holds results.csv).
+    pub dir: PathBuf,
+    /// The Markdown file (default DIR/results.md).
+    pub out: Option<PathBuf>,
+    /// A second sweep run through `--mpi-launcher`.
+    pub mpi_dir: Option<PathBuf>,
+}
+
 /// Runs `ivr report`.
-pub fn run(a: &ReportArgs) -> Result<()> {
+pub fn run(a: &ReportJob) -> Result<()> {
     let csv = a.dir.join("results.csv");
-    let made = crate::charts::all(&csv, &a.dir)?;
+    let made = super::charts::all(&csv, &a.dir)?;
     let rows = read_csv(&csv)?;
     let out = a.out.clone().unwrap_or_else(|| a.dir.join("results.md"));
     // Links are relative to the Markdown file.

@@ -57,7 +57,7 @@ impl Storage<'_> {
 /// The on-disk header (little-endian, 208 bytes, no implicit padding).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct BrickHeader {
+pub struct RankHeader {
     pub magic: [u8; 8],
     pub version: u32,
     pub layout: u32,
@@ -82,7 +82,7 @@ pub struct BrickHeader {
 }
 
 /// Header size in bytes.
-pub const HEADER_LEN: usize = std::mem::size_of::<BrickHeader>();
+pub const HEADER_LEN: usize = std::mem::size_of::<RankHeader>();
 
 /// FNV-1a, 64 bit: cheap and enough to catch truncation and corruption.
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -94,7 +94,7 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
     h
 }
 
-impl BrickHeader {
+impl RankHeader {
     /// The rank's domain.
     pub fn domain(&self) -> Domain {
         let mut d = Domain::WHOLE;
@@ -152,7 +152,7 @@ pub fn write(
     let (mn, mx) = data
         .iter()
         .fold((255u8, 0u8), |(a, b), &v| (a.min(v), b.max(v)));
-    let mut h = BrickHeader {
+    let mut h = RankHeader {
         magic: MAGIC,
         version: VERSION,
         layout,
@@ -181,12 +181,12 @@ pub fn write(
 }
 
 /// A memory-mapped lattice file.
-pub struct BrickFile {
-    pub header: BrickHeader,
+pub struct RankFile {
+    pub header: RankHeader,
     map: memmap2::Mmap,
 }
 
-impl BrickFile {
+impl RankFile {
     /// Maps and validates a file.
     pub fn open(path: &Path) -> Result<Self> {
         let bad = |m: String| KernelError::bad_file(path, m);
@@ -201,7 +201,7 @@ impl BrickFile {
                 map.len()
             )));
         }
-        let h: BrickHeader = bytemuck::pod_read_unaligned(&map[..HEADER_LEN]);
+        let h: RankHeader = bytemuck::pod_read_unaligned(&map[..HEADER_LEN]);
         if h.magic != MAGIC {
             return Err(bad("not an ivr rank file (bad magic)".into()));
         }
@@ -253,7 +253,7 @@ impl BrickFile {
                 "data checksum mismatch: the voxel data is corrupted".into()
             ));
         }
-        Ok(BrickFile { header: h, map })
+        Ok(RankFile { header: h, map })
     }
 
     /// The samples, borrowed from the mapping (validated in `open`).

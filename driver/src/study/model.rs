@@ -24,8 +24,9 @@
 //!
 //! `ivr model` prints predictions as CSV; the charts compare them with the
 //! measured runs (N ≤ 8) and with the shape of the paper's Table 3.
-use crate::sweep::Row;
+use super::results::Row;
 use crate::{DriverError, Result};
+use std::path::PathBuf;
 
 /// A network: per-message latency and sustained bandwidth.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -315,44 +316,42 @@ pub fn predict_with(
     }
 }
 
+/// `ivr model`: the calibration source and the grid to predict.
+#[derive(Clone, Debug)]
+pub struct ModelJob {
+    /// Calibrate from this results.csv (None: built-in figures).
+    pub results: Option<PathBuf>,
+    pub networks: Vec<Network>,
+    pub datasets: Vec<String>,
+    pub sizes: Vec<u32>,
+    /// Largest N (a power of two).
+    pub max_ranks: usize,
+}
+
 /// `ivr model`: predictions as CSV.
-pub fn run(a: &crate::cli::ModelArgs) -> Result<()> {
+pub fn run(a: &ModelJob) -> Result<()> {
     let cal = match &a.results {
-        Some(p) => Calibration::from_rows(&crate::sweep::read_csv(p)?),
+        Some(p) => Calibration::from_rows(&super::results::read_csv(p)?),
         None => Calibration::default(),
     };
-    let nets: Vec<Network> = a
-        .networks
-        .split(',')
-        .map(|s| Network::preset(s.trim()))
-        .collect::<Result<_>>()?;
-    let datasets: Vec<&str> = a.datasets.split(',').map(|s| s.trim()).collect();
-    let sizes: Vec<u32> = a
-        .sizes
-        .split(',')
-        .map(|s| {
-            s.trim()
-                .parse()
-                .map_err(|_| DriverError::Usage(format!("--sizes: '{s}' is not a number")))
-        })
-        .collect::<Result<_>>()?;
     if a.max_ranks == 0 || !a.max_ranks.is_power_of_two() || a.max_ranks > 1 << 20 {
         return Err(DriverError::Usage(format!(
             "--max-ranks {} must be a power of two up to 2^20",
             a.max_ranks
         )));
     }
+    let (nets, datasets, sizes) = (&a.networks, &a.datasets, &a.sizes);
     let mut out = String::from(
         "network,dataset,size,ranks,interleave,render_s,composite_s,convert_s,gather_s,rearrange_s,frame_s,composite_bytes_per_rank\n",
     );
-    for net in &nets {
-        for d in &datasets {
-            let dims = match *d {
+    for net in nets {
+        for d in datasets {
+            let dims = match d.as_str() {
                 "hipip" => [68; 3],
                 "shockwave" => [128; 3],
                 _ => [256; 3],
             };
-            for &p in &sizes {
+            for &p in sizes {
                 let mut n = 1;
                 while n <= a.max_ranks {
                     for i in 0..=n.trailing_zeros() {

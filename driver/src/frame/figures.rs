@@ -1,0 +1,43 @@
+//! Per-rank figures of one frame: one plain-data struct that travels to
+//! rank 0 as its bytes (bytemuck), so adding a figure is adding a field.
+use crate::Result;
+use bytemuck::{Pod, Zeroable};
+use comm::Communicator;
+
+/// What one rank measured in one frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct RankFigures {
+    pub render_s: f64,
+    pub composite_s: f64,
+    pub convert_s: f64,
+    pub gather_s: f64,
+    /// Bytes and messages this rank sent while compositing and gathering
+    /// (counted by `comm::counting`, not by the strategies).
+    pub bytes_sent: u64,
+    pub messages_sent: u64,
+    pub resident_voxels: u64,
+    /// Ray samples walked.
+    pub samples: u64,
+    /// Samples interpolated (the rest were in skipped blocks).
+    pub evaluated: u64,
+    pub partial_pixels: u64,
+    /// Bytes held for the samples in the layout the kernel read.
+    pub resident_bytes: u64,
+}
+
+/// Sends every rank's figures to rank 0; rank 0 gets them all, in rank
+/// order, the others None.
+pub fn to_root(comm: &dyn Communicator, mine: RankFigures) -> Result<Option<Vec<RankFigures>>> {
+    if comm.rank() != 0 {
+        comm.send(0, bytemuck::bytes_of(&mine))?;
+        return Ok(None);
+    }
+    let mut all = vec![mine];
+    for r in 1..comm.size() {
+        let mut f = RankFigures::zeroed();
+        comm.recv(r, bytemuck::bytes_of_mut(&mut f))?;
+        all.push(f);
+    }
+    Ok(Some(all))
+}

@@ -1,0 +1,127 @@
+//! The view-dependent partition of one frame (Garcia & Shen 2002, 3.3,
+//! 3.5, 3.7): pure functions of the manifest and the camera, computed the
+//! same way on every rank, so no rank ever has to ask another where its
+//! pixels are.
+use crate::prepare::Manifest;
+use crate::Result;
+use comm::gather::TileMap;
+use comm::partition::{self, KdBox, Layout, PixelPattern, Plane, Rect};
+use kernel::camera::{Camera, CameraSpec, Projection};
+use kernel::reference::PixelSet;
+
+/// View-dependent partition of one frame.
+pub struct FramePlan {
+    pub layout: Layout,
+    pub camera: Camera,
+    pub boxes: Vec<KdBox>,
+    pub planes: partition::Planes,
+    pub columns_first: bool,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl FramePlan {
+    /// Builds the plan.
+    pub fn new(m: &Manifest, spec: CameraSpec) -> Result<Self> {
+        let layout = m.layout()?;
+        let cells = m.cells();
+        let (boxes, planes) = partition::kd_tree(cells, layout.g())?;
+        let hi = glam::DVec3::new(
+            cells[0] as f64 * m.spacing[0],
+            cells[1] as f64 * m.spacing[1],
+            cells[2] as f64 * m.spacing[2],
+        );
+        let camera = Camera::new(spec, glam::DVec3::ZERO, hi)?;
+        let r = camera.project_box(glam::DVec3::ZERO, hi);
+        // 3.5: the longer side of the projected box is interleaved first.
+        let columns_first = (r[2] - r[0]) >= (r[3] - r[1]);
+        Ok(FramePlan {
+            layout,
+            camera,
+            boxes,
+            planes,
+            columns_first,
+            width: spec.width,
+            height: spec.height,
+        })
+    }
+
+    /// Pixel pattern of a rank.
+    pub fn pattern(&self, rank: usize) -> PixelPattern {
+        partition::pixel_pattern(self.layout.local(rank), self.layout.i, self.columns_first)
+    }
+
+    /// Is the lower side of a Kd plane nearer the eye?
+    pub fn lower_first(&self, p: Plane, spacing: [f64; 3]) -> bool {
+        match self.camera.spec.projection {
+            // Parallel rays travel along `forward`: they meet the lower
+            // side first when forward points up the axis.
+            Projection::Ortho => self.camera.forward[p.axis] > 0.0,
+            Projection::Persp { .. } => self.camera.eye[p.axis] / spacing[p.axis] < p.pos as f64,
+        }
+    }
+
+    /// The pixel set of a rank: its pattern, clipped to the projection of
+    /// its group's box (3.5: P²/2^i pixels is an upper bound).
+    pub fn pixel_set(&self, rank: usize, spacing: [f64; 3]) -> PixelSet {
+        let p = self.pattern(rank);
+        let (pw, ph) = p.partial_size(self.width, self.height);
+        let b = self.boxes[self.layout.group(rank)];
+        let w = |v: [i64; 3]| {
+            glam::DVec3::new(
+                v[0] as f64 * spacing[0],
+                v[1] as f64 * spacing[1],
+                v[2] as f64 * spacing[2],
+            )
+        };
+        let [x0, y0, x1, y1] = self.camera.project_box(w(b.lo), w(b.hi));
+        let lo = |v: u32, o: u32, s: u32| if v <= o { 0 } else { (v - o).div_ceil(s) };
+        let clip = [
+            lo(x0, p.ox, p.sx).min(pw),
+            lo(y0, p.oy, p.sy).min(ph),
+            lo(x1, p.ox, p.sx).min(pw),
+            lo(y1, p.oy, p.sy).min(ph),
+        ];
+        PixelSet {
+            ox: p.ox,
+            oy: p.oy,
+            sx: p.sx,
+            sy: p.sy,
+            pw,
+            ph,
+            clip,
+        }
+    }
+
+    /// Final binary-swap region of a rank.
+    pub fn region(&self, rank: usize) -> Rect {
+        let p = self.pattern(rank);
+        let (pw, ph) = p.partial_size(self.width, self.height);
+        partition::swap_region(
+            Rect {
+                x0: 0,
+                y0: 0,
+                x1: pw,
+                y1: ph,
+            },
+            self.layout.group(rank),
+            self.layout.stages(),
+            self.x_first(),
+        )
+    }
+
+    /// 3.7: binary swap starts with the longer side of the full volume's
+    /// projected box, like pixel interleaving.
+    pub fn x_first(&self) -> bool {
+        self.columns_first
+    }
+}
+
+impl TileMap for FramePlan {
+    fn region(&self, rank: usize) -> Rect {
+        FramePlan::region(self, rank)
+    }
+    fn pattern(&self, rank: usize) -> PixelPattern {
+        FramePlan::pattern(self, rank)
+    }
+}

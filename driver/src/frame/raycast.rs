@@ -1,0 +1,161 @@
+//! The render stage (Garcia & Shen 2002, 3.5–3.6): ray casting of a
+//! rank's pixel set through its lattice. Rays step `step · lattice_step`
+//! voxels through a member's coarser lattice and opacity is corrected for
+//! that length (3.6), which [`Scene::new`] does from the rank file's
+//! lattice step. The same code renders a whole volume on one rank.
+use crate::Result;
+use comm::pixel::Rgba;
+use kernel::camera::{Camera, CameraSpec};
+use kernel::domain::Domain;
+use kernel::paths::{self, KernelOptions, Samples};
+use kernel::rankfile::{RankFile, Storage};
+use kernel::reference::{PixelSet, RenderParams, Scene};
+use kernel::simd::Counts;
+use kernel::transfer::TransferFunction;
+use kernel::volume::Volume;
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// What the render stage hands on: the partial image and its figures.
+pub struct Rendered {
+    pub img: Vec<Rgba>,
+    pub seconds: f64,
+    pub counts: Counts,
+    pub resident_bytes: usize,
+}
+
+/// Renders one rank's pixel set from its rank file. `render_token`
+/// serializes the render stage of in-process ranks so each rank's render
+/// time is measured on the whole machine, as on its own node; MPI ranks
+/// pass None.
+#[allow(clippy::too_many_arguments)] // one argument per part of the frame
+pub fn render_rank(
+    file: &RankFile,
+    camera: Camera,
+    spacing: [f64; 3],
+    cells: [i64; 3],
+    frame: &super::FrameSpec,
+    px: &PixelSet,
+    render_token: Option<&Mutex<()>>,
+    pool: &rayon::ThreadPool,
+) -> Result<Rendered> {
+    let h = &file.header;
+    let samples = Samples::for_path(file.storage(), &frame.kernel)?;
+    let scene = Scene::new(
+        samples.lattice(),
+        h.domain(),
+        camera,
+        spacing,
+        cells,
+        &frame.tf,
+        frame.params,
+        h.lattice_step,
+    )?;
+    let scene = if frame.opacity_correction {
+        scene
+    } else {
+        scene.without_opacity_correction(&frame.tf)
+    };
+    let mut img: Vec<Rgba> = vec![[0.0; 4]; px.len()];
+    let _guard = render_token.map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
+    let t = Instant::now();
+    let counts = pool.install(|| paths::render(&frame.kernel, &scene, &samples, px, &mut img))?;
+    Ok(Rendered {
+        img,
+        seconds: t.elapsed().as_secs_f64(),
+        counts,
+        resident_bytes: samples.resident_bytes(),
+    })
+}
+
+/// The world box of a volume.
+pub fn world_box(vol: &Volume) -> (glam::DVec3, glam::DVec3) {
+    let c = vol.cells();
+    let hi = glam::DVec3::new(
+        c[0] as f64 * vol.spacing[0],
+        c[1] as f64 * vol.spacing[1],
+        c[2] as f64 * vol.spacing[2],
+    );
+    (glam::DVec3::ZERO, hi)
+}
+
+/// A whole volume rendered on one rank, `repeat` times.
+pub struct WholeFrames {
+    pub img: Vec<Rgba>,
+    /// Seconds of each frame, in the order rendered.
+    pub seconds: Vec<f64>,
+    pub counts: Counts,
+    pub resident_bytes: usize,
+}
+
+/// Renders a whole volume on one rank (no partition), `repeat` times.
+/// Bricking for the SIMD path happens once, outside the timed frames, as
+/// the rank files of `ivr prepare` are bricked off line.
+#[allow(clippy::too_many_arguments)] // one argument per part of the frame
+pub fn render_volume(
+    vol: &Volume,
+    tf: &TransferFunction,
+    spec: CameraSpec,
+    params: RenderParams,
+    kernel: &KernelOptions,
+    opacity_correction: bool,
+    repeat: usize,
+    pool: &rayon::ThreadPool,
+) -> Result<WholeFrames> {
+    let lat = vol.whole_lattice();
+    let samples = Samples::for_path(Storage::Linear(lat.view()), kernel)?;
+    let (lo, hi) = world_box(vol);
+    let cam = Camera::new(spec, lo, hi)?;
+    let sc = Scene::new(
+        samples.lattice(),
+        Domain::WHOLE,
+        cam,
+        vol.spacing,
+        vol.cells(),
+        tf,
+        params,
+        1.0,
+    )?;
+    let sc = if opacity_correction {
+        sc
+    } else {
+        sc.without_opacity_correction(tf)
+    };
+    let pixels = PixelSet::full(spec.width, spec.height);
+    let mut img: Vec<Rgba> = vec![[0.0; 4]; pixels.len()];
+    let mut seconds = Vec::with_capacity(repeat);
+    let mut counts = Counts::default();
+    for _ in 0..repeat.max(1) {
+        let t = Instant::now();
+        counts = pool.install(|| paths::render(kernel, &sc, &samples, &pixels, &mut img))?;
+        seconds.push(t.elapsed().as_secs_f64());
+    }
+    Ok(WholeFrames {
+        img,
+        seconds,
+        counts,
+        resident_bytes: samples.resident_bytes(),
+    })
+}
+
+/// Renders a whole volume once with the default kernel; returns RGB8.
+/// The study's references and the tests' single-rank images use it.
+pub fn render_whole(
+    vol: &Volume,
+    tf: &TransferFunction,
+    spec: CameraSpec,
+    params: RenderParams,
+    pool: &rayon::ThreadPool,
+) -> Result<Vec<u8>> {
+    let f = render_volume(
+        vol,
+        tf,
+        spec,
+        params,
+        &KernelOptions::default(),
+        true,
+        1,
+        pool,
+    )?;
+    Ok(comm::pixel::rgba_to_rgb8(&f.img))
+}

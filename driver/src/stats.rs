@@ -1,0 +1,206 @@
+//! Frame statistics: what `ivr render --stats` writes, computed from the
+//! per-rank figures rank 0 gathered.
+use crate::frame::{FrameResult, FrameSpec};
+use crate::prepare::Manifest;
+use crate::{DriverError, Result};
+use kernel::camera::Projection;
+use serde::{Deserialize, Serialize};
+
+/// Stats of a single-rank frame.
+#[derive(Serialize, Debug)]
+pub struct SingleStats {
+    pub dataset: String,
+    pub dims: [usize; 3],
+    pub width: u32,
+    pub height: u32,
+    pub view: [f64; 2],
+    pub projection: String,
+    pub step: f64,
+    pub shading: bool,
+    pub ert: f64,
+    pub threads: usize,
+    pub path: &'static str,
+    pub isa: &'static str,
+    /// Gathers of the SIMD path ("avx2" or "portable"), "none" otherwise.
+    pub gathers: &'static str,
+    pub skip: bool,
+    pub brick: usize,
+    /// "on-the-fly" or "precomputed".
+    pub gradient: &'static str,
+    /// Bytes held for the samples in the layout the path read.
+    pub resident_bytes: usize,
+    pub ranks: usize,
+    pub samples_total: u64,
+    /// Samples interpolated (the rest were in skipped bricks).
+    pub samples_evaluated: u64,
+    pub render_s: f64,
+    pub render_s_min: f64,
+    pub render_s_max: f64,
+    pub repeat: usize,
+    pub msamples_per_s: f64,
+    pub msamples_per_s_per_thread: f64,
+    pub backend: &'static str,
+}
+
+/// Stats of a multi-rank frame (from rank 0).
+#[derive(Serialize, Deserialize, Debug, Clone)]
+pub struct FrameStats {
+    pub dataset: String,
+    pub dims: [usize; 3],
+    pub ranks: usize,
+    pub interleave: u32,
+    pub groups: usize,
+    pub filter: String,
+    pub width: u32,
+    pub height: u32,
+    pub view: [f64; 2],
+    pub projection: String,
+    pub step: f64,
+    pub shading: bool,
+    pub ert: f64,
+    pub threads: usize,
+    pub isa: String,
+    pub path: String,
+    pub gathers: String,
+    pub skip: bool,
+    pub backend: String,
+    pub compositor: String,
+    pub precision: String,
+    pub render_s: Vec<f64>,
+    pub render_s_max: f64,
+    /// (max − mean)/max of the per-rank render times, in percent (the
+    /// measure of the paper's Figure 5).
+    pub load_imbalance_pct: f64,
+    pub composite_s: Vec<f64>,
+    pub composite_s_max: f64,
+    pub convert_s: Vec<f64>,
+    pub convert_s_max: f64,
+    pub gather_s: Vec<f64>,
+    pub gather_s_max: f64,
+    pub rearrange_s: f64,
+    /// Wall-clock time of the whole frame on rank 0.
+    pub frame_s: f64,
+    /// In-process only: render_s_max + the communication stages, i.e. the
+    /// frame time N nodes would see (in-process ranks render one after the
+    /// other on the shared cores).
+    pub frame_s_emulated: f64,
+    pub composite_stages: u32,
+    pub bytes_sent: Vec<u64>,
+    pub resident_voxels: Vec<u64>,
+    pub partial_pixels: Vec<u64>,
+    /// Bytes each rank holds for its samples (bricks with apron, or the
+    /// linear lattice).
+    pub resident_bytes: Vec<u64>,
+    pub samples_total: u64,
+    pub samples_evaluated: u64,
+    /// Samples per second of one rank's render, averaged over ranks: the
+    /// kernel's speed as one node would see it.
+    pub msamples_per_s: f64,
+    pub msamples_per_s_per_thread: f64,
+}
+
+/// The gathers a frame uses.
+pub fn gathers(k: &kernel::paths::KernelOptions) -> &'static str {
+    match (k.path, k.isa) {
+        (kernel::paths::KernelPath::Simd, kernel::simd::Isa::Best) => kernel::simd::best(),
+        (kernel::paths::KernelPath::Simd, kernel::simd::Isa::Portable) => "portable",
+        _ => "none",
+    }
+}
+
+/// "ortho" or "persp".
+pub fn projection_name(p: &Projection) -> &'static str {
+    match p {
+        Projection::Ortho => "ortho",
+        Projection::Persp { .. } => "persp",
+    }
+}
+
+impl FrameStats {
+    /// Parses the stats JSON `ivr render --stats` wrote.
+    pub fn from_json(v: &serde_json::Value) -> Result<Self> {
+        serde_json::from_value(v.clone())
+            .map_err(|e| DriverError::Usage(format!("not an ivr multi-rank stats object: {e}")))
+    }
+}
+
+/// The stats of one multi-rank frame, from rank 0's figures.
+pub fn frame_stats(
+    m: &Manifest,
+    frame: &FrameSpec,
+    r: &FrameResult,
+    threads: usize,
+    backend: &'static str,
+) -> FrameStats {
+    let col = |f: &dyn Fn(&crate::frame::RankFigures) -> f64| {
+        r.figures.iter().map(f).collect::<Vec<f64>>()
+    };
+    let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
+    let render_s = col(&|f| f.render_s);
+    let rmax = max(&render_s);
+    let rmean = render_s.iter().sum::<f64>() / render_s.len() as f64;
+    let (composite_s, convert_s, gather_s) = (
+        col(&|f| f.composite_s),
+        col(&|f| f.convert_s),
+        col(&|f| f.gather_s),
+    );
+    let samples: u64 = r.figures.iter().map(|f| f.samples).sum();
+    let evaluated: u64 = r.figures.iter().map(|f| f.evaluated).sum();
+    // Each rank's own rate, averaged: in-process ranks render one after
+    // another on the whole machine, MPI ranks on their own cores.
+    let rate = r
+        .figures
+        .iter()
+        .map(|f| f.samples as f64 / f.render_s.max(1e-12) / 1e6)
+        .sum::<f64>()
+        / r.figures.len() as f64;
+    let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
+    FrameStats {
+        dataset: m.volume.clone(),
+        dims: m.dims,
+        ranks: m.ranks,
+        interleave: m.interleave,
+        groups: m.ranks >> m.interleave,
+        filter: m.filter.clone(),
+        width: frame.camera.width,
+        height: frame.camera.height,
+        view: [frame.camera.az_deg, frame.camera.el_deg],
+        projection: projection_name(&frame.camera.projection).into(),
+        step: frame.params.step,
+        shading: frame.params.shading,
+        ert: frame.params.ert,
+        threads,
+        isa: kernel::isa::name().into(),
+        path: frame.kernel.path.name().into(),
+        gathers: gathers(&frame.kernel).into(),
+        skip: frame.kernel.skip,
+        backend: backend.into(),
+        compositor: "binary-swap".into(),
+        precision: frame.precision.name().into(),
+        render_s_max: rmax,
+        load_imbalance_pct: if rmax > 0.0 {
+            100.0 * (rmax - rmean) / rmax
+        } else {
+            0.0
+        },
+        composite_s_max: max(&composite_s),
+        convert_s_max: max(&convert_s),
+        gather_s_max: max(&gather_s),
+        render_s,
+        composite_s,
+        convert_s,
+        gather_s,
+        rearrange_s: r.rearrange_s,
+        frame_s: r.frame_s,
+        frame_s_emulated: emulated,
+        composite_stages: r.stages,
+        bytes_sent: r.figures.iter().map(|f| f.bytes_sent).collect(),
+        resident_voxels: r.figures.iter().map(|f| f.resident_voxels).collect(),
+        partial_pixels: r.figures.iter().map(|f| f.partial_pixels).collect(),
+        resident_bytes: r.figures.iter().map(|f| f.resident_bytes).collect(),
+        samples_total: samples,
+        samples_evaluated: evaluated,
+        msamples_per_s: rate,
+        msamples_per_s_per_thread: rate / threads as f64,
+    }
+}
