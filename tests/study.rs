@@ -252,3 +252,113 @@ fn pareto_front_keeps_only_undominated_points() {
     assert_eq!(pareto(&pts), vec![(1.0, 30.0), (2.0, 35.0), (4.0, 40.0)]);
     assert!(pareto(&[]).is_empty());
 }
+
+/// The cost model, calibrated on part of a fixed sweep (the full preset
+/// of docs/study, grid rows, committed as tests/data/study_grid.csv) and
+/// asked to predict the rest.
+#[test]
+fn cost_model_predicts_held_out_rows() {
+    let rows = driver::study::results::read_csv(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/study_grid.csv"
+    )))
+    .unwrap();
+    for h in [model::Holdout::LargestSize, model::Holdout::EachDataset] {
+        let checks = model::validate(&rows, h);
+        assert!(!checks.is_empty(), "{h:?}: nothing predicted");
+        for (stage, err, low, n) in model::stage_errors(&checks) {
+            eprintln!("{h:?} {stage}: median error {err:?}, {low} of {n} too low");
+            let err = err.unwrap_or_else(|| panic!("{h:?} {stage}: no measurable row"));
+            // Measured on this CSV: frame 0.20/0.19, render 0.26/0.25,
+            // the worst stage (gather, a few ms) 0.58/0.43. The bounds
+            // leave room for a different but sane calibration and fail
+            // if the model regresses to the in-sample fit it replaced
+            // (26 % with 25 of 27 predictions too low) or worse.
+            let bound = match stage {
+                "frame" => MODEL_FRAME_ERROR,
+                "render" => MODEL_RENDER_ERROR,
+                _ => MODEL_STAGE_ERROR,
+            };
+            assert!(
+                err < bound,
+                "{h:?} {stage}: median error {err:.3} ≥ {bound}"
+            );
+            if stage == "frame" {
+                // Not biased to one side: a calibration fitted on the
+                // wrong rows predicts nearly every frame too fast.
+                assert!(
+                    (low as f64) < MODEL_MAX_LOW_SHARE * n as f64,
+                    "{h:?}: {low} of {n} frames predicted too fast"
+                );
+            }
+        }
+    }
+}
+
+/// Out-of-sample median relative error allowed for the whole frame.
+const MODEL_FRAME_ERROR: f64 = 0.30;
+/// ... for the render stage (the term that dominates the frame).
+const MODEL_RENDER_ERROR: f64 = 0.35;
+/// ... for the small stages (milliseconds, so noise is a large share).
+const MODEL_STAGE_ERROR: f64 = 0.75;
+/// Largest share of frames the model may predict too fast.
+const MODEL_MAX_LOW_SHARE: f64 = 0.75;
+
+/// Verification by discretization error analysis (Etiene et al. 2014):
+/// the observed convergence orders of the reference integrator on the
+/// analytic Marschner–Lobb field (driver/src/study/verify.rs says what to
+/// expect and why).
+#[test]
+fn renderer_converges_at_its_order() {
+    use driver::study::verify;
+    let v = verify::standard(verify::View::default()).unwrap();
+    for c in &v {
+        eprintln!(
+            "{}: h {:?}\n  error {:?}\n  order {:?}",
+            c.what, c.h, c.error, c.order
+        );
+    }
+    let (step, f64_grid, u8_grid) = (&v[0], &v[1], &v[2]);
+    // Step (measured: orders 1.22 1.39 1.61 1.41 1.37, fit over the
+    // finest four levels 1.46; one more halving gave 0.74): every halving
+    // must gain (a wrong opacity correction stalls the error: order 0),
+    // and the order lies between the end segment's 1 and the midpoint
+    // interior's 2.
+    for &p in &step.order {
+        assert!(
+            p > STEP_ORDER_MIN,
+            "step order {p} stalls: {:?}",
+            step.order
+        );
+    }
+    let fit = step.fitted_order(4);
+    assert!(
+        (STEP_FIT.0..STEP_FIT.1).contains(&fit),
+        "step order {fit} outside {STEP_FIT:?}: {:?}",
+        step.error
+    );
+    // Grid, f64 nodes (measured: 0.20 0.74 1.47 1.69 1.77): climbing
+    // towards trilinear's 2 at the finest grids.
+    let p = f64_grid.finest_order();
+    assert!(
+        (GRID_ORDER.0..GRID_ORDER.1).contains(&p),
+        "f64 grid order {p} outside {GRID_ORDER:?}: {:?}",
+        f64_grid.order
+    );
+    // u8 nodes (measured: 0.20 0.75 1.47 1.63 1.45): the quantization
+    // floor shows at 513³ as a lower order and a larger error.
+    assert!(
+        u8_grid.finest_order() < p,
+        "no 8-bit plateau: {:?}",
+        u8_grid.order
+    );
+    assert!(u8_grid.error.last() > f64_grid.error.last());
+}
+
+/// Smallest order a step halving may show (0 is a stalled error).
+const STEP_ORDER_MIN: f64 = 0.5;
+/// Fitted step order over the finest levels: above first order, which
+/// the end segment guarantees, below the interior's second order.
+const STEP_FIT: (f64, f64) = (0.9, 1.8);
+/// Finest-pair grid order with exact (f64) nodes: towards 2, not there.
+const GRID_ORDER: (f64, f64) = (1.5, 2.3);

@@ -48,14 +48,31 @@ pub fn emit(text: &str) -> Result<()> {
     }
 }
 
+/// Logical cores of this machine.
+pub fn cores() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+/// This machine's CPU model ("model name" of /proc/cpuinfo), or "unknown":
+/// every figure is reported with the CPU it was measured on.
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
 /// Builds a rayon pool with the requested thread count (default: all
 /// cores).
 pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    let n = threads.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let n = threads.unwrap_or_else(cores);
     if n == 0 || n > 1024 {
         return Err(DriverError::Usage(format!(
             "--threads {n} must be between 1 and 1024"

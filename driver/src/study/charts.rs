@@ -571,33 +571,24 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         &out.join("model_frame_time"),
         &mut made,
     )?;
-    let local = super::model::Network::preset("local").expect("preset exists");
+    // Out of sample: each dataset predicted from a calibration on the
+    // others (the reading of report section 9).
+    let checks = super::model::validate(&rows, super::model::Holdout::EachDataset);
+    let frame = super::model::STAGES.len() - 1;
     let pts: Vec<(String, Vec<(f64, f64)>)> = ds
         .iter()
         .map(|d| {
-            let p = g
+            let p = checks
                 .iter()
-                .filter(|r| &r.dataset == d && r.ranks > 1)
-                .map(|r| {
-                    let dims = super::model::parse_dims(&r.dims);
-                    let p = super::model::predict(
-                        &cal,
-                        &local,
-                        d,
-                        dims,
-                        r.width,
-                        r.ranks,
-                        r.interleave,
-                    );
-                    (r.frame_s_emulated, p.frame_s())
-                })
+                .filter(|c| &c.dataset == d)
+                .map(|c| (c.measured[frame], c.predicted[frame]))
                 .collect();
             (d.clone(), p)
         })
         .collect();
     save(
         &Scatter {
-            title: "Cost model validation: in-process runs, N ≥ 2".into(),
+            title: "Cost model, out of sample: each dataset from the others, N ≥ 2".into(),
             x_desc: "measured emulated frame time (s)".into(),
             y_desc: "predicted (s)".into(),
             series: pts,
@@ -672,6 +663,11 @@ fn image_grid(g: &[&Row], ds: &[String], nmax: usize, out: &Path) -> Result<Opti
         }
     }
     let path = out.join("fig8_images.png");
+    if labels.is_empty() {
+        // The run images are not there (a results.csv copied without
+        // them): keep whatever figure exists rather than draw a blank one.
+        return Ok(path.exists().then_some(path));
+    }
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         for (x, y, t) in &labels {

@@ -6,9 +6,11 @@
 //! - [`results`]: results.csv, the one file everything else reads;
 //! - [`charts`]: every chart from results.csv;
 //! - [`model`]: the cost model, its calibration and validation;
-//! - [`report`]: the Markdown report, every reading computed from the data.
+//! - [`report`]: the Markdown report, every reading computed from the data;
+//! - [`verify`]: the renderer's own convergence orders on an analytic field.
 pub mod charts;
 pub mod model;
 pub mod report;
 pub mod results;
 pub mod sweep;
+pub mod verify;

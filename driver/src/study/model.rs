@@ -96,12 +96,19 @@ impl Network {
 /// Per-unit costs measured on this machine.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Calibration {
-    /// Seconds per ray sample of one rank (all its threads).
+    /// Seconds per ray sample of one rank (all its threads), at N = 1.
     pub t_sample: f64,
+    /// Seconds per ray sample of the mean rank by group count G: smaller
+    /// pieces cost more per sample (more rays per sample, less reuse).
+    pub t_sample_by_groups: Vec<(usize, f64)>,
     /// Ray samples per pixel at i = 0, per dataset (measured at N = 1).
     pub samples_per_pixel: Vec<(String, f64)>,
-    /// Load imbalance ρ (fraction) by dataset and G.
-    pub imbalance: Vec<(String, usize, f64)>,
+    /// Samples walked at (N, i) over spp·P²·2^(−i/3), by dataset and G:
+    /// each rank terminates its own rays early, so a split walks more
+    /// samples than the whole (per-rank early termination).
+    pub sample_growth: Vec<(String, usize, f64)>,
+    /// Load imbalance ρ (fraction) by dataset, N and i.
+    pub imbalance: Vec<(String, usize, u32, f64)>,
     pub t_over: f64,
     pub t_convert: f64,
     pub t_gather: f64,
@@ -114,11 +121,13 @@ impl Default for Calibration {
     fn default() -> Self {
         Calibration {
             t_sample: 1.0 / 200e6,
+            t_sample_by_groups: Vec::new(),
             samples_per_pixel: vec![
                 ("hipip".into(), 40.0),
                 ("shockwave".into(), 60.0),
                 ("skull".into(), 110.0),
             ],
+            sample_growth: Vec::new(),
             imbalance: Vec::new(),
             t_over: 10e-9,
             t_convert: 3e-9,
@@ -147,6 +156,17 @@ pub fn parse_dims(s: &str) -> [usize; 3] {
     }
 }
 
+/// The value of the entry whose key is nearest below `g` (else the
+/// smallest key): how a table measured at G ≤ 8 extrapolates to G = 1024.
+fn nearest_below<T: Copy>(entries: impl Iterator<Item = (usize, T)>, g: usize) -> Option<T> {
+    let v: Vec<(usize, T)> = entries.collect();
+    v.iter()
+        .filter(|e| e.0 <= g)
+        .max_by_key(|e| e.0)
+        .or_else(|| v.iter().min_by_key(|e| e.0))
+        .map(|e| e.1)
+}
+
 impl Calibration {
     /// Calibrates from the grid rows of a sweep (defaults where a figure
     /// is missing).
@@ -164,28 +184,72 @@ impl Calibration {
                 .collect(),
         )
         .unwrap_or(d.t_sample);
-        let mut spp: Vec<(String, f64)> = Vec::new();
+        let px = |r: &Row| r.width as f64 * r.height as f64;
+        // Samples per pixel from each dataset's largest single-rank image
+        // (closest to what is extrapolated).
+        let mut spp: Vec<(String, f64, f64)> = Vec::new();
         for r in &singles {
-            let px = (r.width as f64) * (r.height as f64);
-            let v = r.samples_total as f64 / px;
+            let v = r.samples_total as f64 / px(r);
             match spp.iter_mut().find(|e| e.0 == r.dataset) {
-                // Keep the largest size's figure (closest to what is
-                // extrapolated).
-                Some(e) if r.width as f64 * r.width as f64 >= px => e.1 = v,
+                Some(e) if px(r) >= e.2 => (e.1, e.2) = (v, px(r)),
                 Some(_) => {}
-                None => spp.push((r.dataset.clone(), v)),
+                None => spp.push((r.dataset.clone(), v, px(r))),
             }
         }
+        let mut samples_per_pixel: Vec<(String, f64)> =
+            spp.into_iter().map(|(d, v, _)| (d, v)).collect();
         for e in d.samples_per_pixel {
-            if !spp.iter().any(|s| s.0 == e.0) {
-                spp.push(e);
+            if !samples_per_pixel.iter().any(|s| s.0 == e.0) {
+                samples_per_pixel.push(e);
             }
         }
-        let mut imbalance = Vec::new();
-        for r in g.iter().filter(|r| r.ranks > 1) {
-            let gcount = r.ranks >> r.interleave;
-            let rho = (r.load_imbalance_pct / 100.0).clamp(0.0, 0.95);
-            imbalance.push((r.dataset.clone(), gcount, rho));
+        let multi: Vec<&&Row> = g.iter().filter(|r| r.ranks > 1).collect();
+        let groups = |r: &Row| r.ranks >> r.interleave;
+        let imbalance = multi
+            .iter()
+            .map(|r| {
+                let rho = (r.load_imbalance_pct / 100.0).clamp(0.0, 0.95);
+                (r.dataset.clone(), r.ranks, r.interleave, rho)
+            })
+            .collect();
+        let mut gs: Vec<usize> = multi.iter().map(|r| groups(r)).collect();
+        gs.sort_unstable();
+        gs.dedup();
+        // Mean rank's seconds per sample: (1 − ρ)·max is the mean render.
+        let t_sample_by_groups = gs
+            .iter()
+            .filter_map(|&gc| {
+                median(
+                    multi
+                        .iter()
+                        .filter(|r| groups(r) == gc)
+                        .map(|r| {
+                            let rho = (r.load_imbalance_pct / 100.0).clamp(0.0, 0.95);
+                            r.render_s_max * (1.0 - rho) / (r.samples_total as f64 / r.ranks as f64)
+                        })
+                        .collect(),
+                )
+                .map(|t| (gc, t))
+            })
+            .collect();
+        let base = |r: &Row| -> Option<f64> {
+            let s = samples_per_pixel.iter().find(|e| e.0 == r.dataset)?.1;
+            Some(s * px(r) * 2f64.powf(-(r.interleave as f64) / 3.0))
+        };
+        let mut sample_growth = Vec::new();
+        for dname in samples_per_pixel.iter().map(|e| e.0.clone()) {
+            for &gc in &gs {
+                let v = median(
+                    multi
+                        .iter()
+                        .filter(|r| r.dataset == dname && groups(r) == gc)
+                        .filter_map(|r| Some(r.samples_total as f64 / base(r)?))
+                        .collect(),
+                );
+                if let Some(v) = v {
+                    sample_growth.push((dname.clone(), gc, v));
+                }
+            }
         }
         let per = |f: &dyn Fn(&Row) -> Option<f64>| -> Vec<f64> {
             g.iter().filter_map(|r| f(r)).collect()
@@ -194,12 +258,11 @@ impl Calibration {
             let m = (1usize << r.interleave) as f64;
             let stages = r.composite_stages as i32;
             (stages > 0).then(|| {
-                let px = r.width as f64 * r.height as f64 / m * (1.0 - 0.5f64.powi(stages));
+                let px = px(r) / m * (1.0 - 0.5f64.powi(stages));
                 r.composite_s / px
             })
         }))
         .unwrap_or(d.t_over);
-        let px = |r: &Row| r.width as f64 * r.height as f64;
         let t_convert =
             median(per(&|r| Some(r.convert_s / (px(r) / r.ranks as f64)))).unwrap_or(d.t_convert);
         let t_gather =
@@ -207,7 +270,9 @@ impl Calibration {
         let t_rearrange = median(per(&|r| Some(r.rearrange_s / px(r)))).unwrap_or(d.t_rearrange);
         Calibration {
             t_sample,
-            samples_per_pixel: spp,
+            t_sample_by_groups,
+            samples_per_pixel,
+            sample_growth,
             imbalance,
             t_over,
             t_convert,
@@ -221,24 +286,78 @@ impl Calibration {
             .iter()
             .find(|e| e.0 == dataset)
             .map(|e| e.1)
-            // Unknown data: half the diagonal at step 0.5 voxels.
-            .unwrap_or_else(|| {
-                let diag = dims.iter().map(|&d| (d * d) as f64).sum::<f64>().sqrt();
-                diag
-            })
+            // Unknown data: the diagonal in voxels at step 0.5 is twice
+            // the longest ray; half of it is a mean ray through a box.
+            .unwrap_or_else(|| dims.iter().map(|&d| (d * d) as f64).sum::<f64>().sqrt())
     }
 
-    fn rho(&self, dataset: &str, g: usize) -> f64 {
-        let same: Vec<&(String, usize, f64)> =
-            self.imbalance.iter().filter(|e| e.0 == dataset).collect();
-        if let Some(e) = same.iter().find(|e| e.1 == g) {
-            return e.2;
+    fn growth(&self, dataset: &str, g: usize) -> f64 {
+        if g <= 1 {
+            return 1.0;
         }
-        same.iter()
-            .filter(|e| e.1 <= g)
-            .max_by_key(|e| e.1)
-            .map(|e| e.2)
-            .unwrap_or(0.0)
+        // This dataset's growth at the nearest G below, else the median
+        // of the other datasets' (data never measured split).
+        nearest_below(
+            self.sample_growth
+                .iter()
+                .filter(|e| e.0 == dataset)
+                .map(|e| (e.1, e.2)),
+            g,
+        )
+        .or_else(|| {
+            let gg = nearest_below(self.sample_growth.iter().map(|e| (e.1, e.1)), g)?;
+            median(
+                self.sample_growth
+                    .iter()
+                    .filter(|e| e.1 == gg)
+                    .map(|e| e.2)
+                    .collect(),
+            )
+        })
+        .unwrap_or(1.0)
+    }
+
+    fn t_sample_at(&self, g: usize) -> f64 {
+        if g <= 1 {
+            return self.t_sample;
+        }
+        nearest_below(self.t_sample_by_groups.iter().copied(), g).unwrap_or(self.t_sample)
+    }
+
+    fn rho(&self, dataset: &str, n: usize, i: u32) -> f64 {
+        let same: Vec<&(String, usize, u32, f64)> =
+            self.imbalance.iter().filter(|e| e.0 == dataset).collect();
+        if let Some(e) = same.iter().find(|e| e.1 == n && e.2 == i) {
+            return e.3;
+        }
+        // The same group count G = N/2^i at the nearest N below.
+        let g = n >> i;
+        nearest_below(
+            same.iter().filter(|e| e.1 >> e.2 == g).map(|e| (e.1, e.3)),
+            n,
+        )
+        .or_else(|| nearest_below(same.iter().map(|e| (e.1 >> e.2, e.3)), g))
+        // Data never measured split: the other datasets' median at this
+        // (N, i), else at this G.
+        .or_else(|| {
+            median(
+                self.imbalance
+                    .iter()
+                    .filter(|e| e.1 == n && e.2 == i)
+                    .map(|e| e.3)
+                    .collect(),
+            )
+        })
+        .or_else(|| {
+            median(
+                self.imbalance
+                    .iter()
+                    .filter(|e| e.1 >> e.2 == g)
+                    .map(|e| e.3)
+                    .collect(),
+            )
+        })
+        .unwrap_or(0.0)
     }
 }
 
@@ -289,9 +408,9 @@ pub fn predict_with(
     let m = (1usize << i) as f64;
     let g = (n >> i).max(1);
     let nf = n as f64;
-    let samples = c.spp(dataset, dims) * px * 2f64.powf(-(i as f64) / 3.0);
-    let rho = c.rho(dataset, g);
-    let render_s = samples / nf / (1.0 - rho) * c.t_sample;
+    let samples = c.spp(dataset, dims) * px * 2f64.powf(-(i as f64) / 3.0) * c.growth(dataset, g);
+    let rho = c.rho(dataset, n, i);
+    let render_s = samples / nf / (1.0 - rho) * c.t_sample_at(g);
     let stages = g.trailing_zeros();
     let (mut composite_s, mut bytes) = (0.0, 0.0);
     for s in 0..stages {
@@ -314,6 +433,155 @@ pub fn predict_with(
         rearrange_s: px * c.t_rearrange,
         composite_bytes_per_rank: bytes,
     }
+}
+
+/// Dims of a built-in dataset (for predictions without a row to read
+/// them from).
+pub fn dataset_dims(d: &str) -> [usize; 3] {
+    match d {
+        "hipip" => [68; 3],
+        "shockwave" => [128; 3],
+        _ => [256; 3],
+    }
+}
+
+/// How the model is validated out of sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Holdout {
+    /// Calibrate on every size but the largest, predict the largest.
+    LargestSize,
+    /// For each dataset, calibrate on the others (plus its own N = 1
+    /// frames, which a user always has) and predict its N > 1 rows.
+    EachDataset,
+}
+
+/// One out-of-sample prediction of a measured row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Check {
+    pub dataset: String,
+    pub size: u32,
+    pub ranks: usize,
+    pub interleave: u32,
+    pub measured: [f64; 6],
+    pub predicted: [f64; 6],
+}
+
+/// Stage names of [`Check`]'s arrays.
+pub const STAGES: [&str; 6] = [
+    "render",
+    "composite",
+    "convert",
+    "gather",
+    "rearrange",
+    "frame",
+];
+
+fn stages_of_row(r: &Row) -> [f64; 6] {
+    [
+        r.render_s_max,
+        r.composite_s,
+        r.convert_s,
+        r.gather_s,
+        r.rearrange_s,
+        r.frame_s_emulated,
+    ]
+}
+
+fn stages_of(p: &Prediction) -> [f64; 6] {
+    [
+        p.render_s,
+        p.composite_s,
+        p.convert_s,
+        p.gather_s,
+        p.rearrange_s,
+        p.frame_s(),
+    ]
+}
+
+/// Predicts held-out grid rows (N > 1, in process) from a calibration on
+/// the others.
+pub fn validate(rows: &[Row], holdout: Holdout) -> Vec<Check> {
+    let g: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.status == "ok" && r.series == "grid")
+        .collect();
+    let local = Network::preset("local").expect("preset exists");
+    let check = |cal: &Calibration, r: &Row| Check {
+        dataset: r.dataset.clone(),
+        size: r.width,
+        ranks: r.ranks,
+        interleave: r.interleave,
+        measured: stages_of_row(r),
+        predicted: stages_of(&predict(
+            cal,
+            &local,
+            &r.dataset,
+            parse_dims(&r.dims),
+            r.width,
+            r.ranks,
+            r.interleave,
+        )),
+    };
+    let mut out = Vec::new();
+    match holdout {
+        Holdout::LargestSize => {
+            let Some(big) = g.iter().map(|r| r.width).max() else {
+                return out;
+            };
+            let train: Vec<Row> = g
+                .iter()
+                .filter(|r| r.width < big)
+                .map(|r| (*r).clone())
+                .collect();
+            if train.is_empty() {
+                return out;
+            }
+            let cal = Calibration::from_rows(&train);
+            for r in g.iter().filter(|r| r.width == big && r.ranks > 1) {
+                out.push(check(&cal, r));
+            }
+        }
+        Holdout::EachDataset => {
+            let mut ds: Vec<&str> = g.iter().map(|r| r.dataset.as_str()).collect();
+            ds.sort_unstable();
+            ds.dedup();
+            if ds.len() < 2 {
+                return out;
+            }
+            for d in ds {
+                let train: Vec<Row> = g
+                    .iter()
+                    .filter(|r| r.dataset != d || r.ranks == 1)
+                    .map(|r| (*r).clone())
+                    .collect();
+                let cal = Calibration::from_rows(&train);
+                for r in g.iter().filter(|r| r.dataset == d && r.ranks > 1) {
+                    out.push(check(&cal, r));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Per stage: the median relative error |predicted − measured| /
+/// measured over the checks where the stage took measurable time
+/// (≥ 0.5 ms), and how many predictions were too low.
+pub fn stage_errors(checks: &[Check]) -> Vec<(&'static str, Option<f64>, usize, usize)> {
+    (0..STAGES.len())
+        .map(|k| {
+            let pairs: Vec<(f64, f64)> = checks
+                .iter()
+                .map(|c| (c.measured[k], c.predicted[k]))
+                .filter(|p| p.0 >= 5e-4)
+                .collect();
+            let errs: Vec<f64> = pairs.iter().map(|p| (p.1 - p.0).abs() / p.0).collect();
+            let low = pairs.iter().filter(|p| p.1 < p.0).count();
+            let mut e = errs.clone();
+            e.sort_by(f64::total_cmp);
+            (STAGES[k], e.get(e.len() / 2).copied(), low, pairs.len())
+        })
+        .collect()
 }
 
 /// `ivr model`: the calibration source and the grid to predict.
@@ -346,11 +614,7 @@ pub fn run(a: &ModelJob) -> Result<()> {
     );
     for net in nets {
         for d in datasets {
-            let dims = match d.as_str() {
-                "hipip" => [68; 3],
-                "shockwave" => [128; 3],
-                _ => [256; 3],
-            };
+            let dims = dataset_dims(d);
             for &p in sizes {
                 let mut n = 1;
                 while n <= a.max_ranks {

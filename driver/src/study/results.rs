@@ -61,6 +61,13 @@ pub struct Row {
     pub image: String,
     /// The reference image the row is scored against.
     pub reference: String,
+    /// Logical cores of the machine that ran the row (0: not recorded,
+    /// a CSV from before the column existed).
+    #[serde(default)]
+    pub cores: usize,
+    /// Its CPU model, as /proc/cpuinfo names it.
+    #[serde(default)]
+    pub cpu: String,
 }
 
 /// Writes rows atomically.

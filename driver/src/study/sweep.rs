@@ -778,6 +778,8 @@ fn row_of(job: &Job, s: &FrameStats, spread: (f64, f64), repeat: usize) -> Row {
         samples_total: s.samples_total,
         samples_evaluated: s.samples_evaluated,
         msamples_per_s: s.msamples_per_s,
+        cores: crate::cores(),
+        cpu: crate::cpu_model(),
         ..Default::default()
     }
 }
