@@ -1,4 +1,4 @@
-//! The reference renderer against analytic truth (CONVENTIONS.md 2), and
+//! The reference renderer against analytic truth (CONTRIBUTING.md 2), and
 //! the scene model's conventions (orientation, opacity correction, early
 //! termination).
 mod common;

@@ -1,4 +1,4 @@
-//! Fast scalar path against the reference renderer (CONVENTIONS.md 2/3).
+//! Fast scalar path against the reference renderer (CONTRIBUTING.md 2).
 mod common;
 use common::*;
 use kernel::reference::RenderParams;

@@ -1,5 +1,5 @@
 //! The SIMD path against the fast scalar path and the reference
-//! (CONVENTIONS.md, "three levels of truth"), empty-space skipping on vs
+//! (CONTRIBUTING.md 2, "three levels of truth"), empty-space skipping on vs
 //! off, and the bricked storage it reads.
 mod common;
 use common::*;

@@ -1,6 +1,6 @@
 //! The reference renderer: plain, obviously correct, f64 where it matters.
 //!
-//! Every fast path is tested against it (CONVENTIONS.md, "three levels of
+//! Every fast path is tested against it (CONTRIBUTING.md 2, "three levels of
 //! truth"); it is in turn tested against analytic fields. It walks every
 //! sample of the global ray lattice, keeps those its [`Domain`] owns,
 //! interpolates trilinearly, takes central-difference gradients, shades

@@ -107,7 +107,7 @@ pub fn worst(a: &[Rgba], b: &[Rgba]) -> (f32, usize, usize) {
     w
 }
 
-/// Deterministic xorshift generator (fixed seeds, CONVENTIONS.md 7).
+/// Deterministic xorshift generator (fixed seeds, CONTRIBUTING.md 6).
 pub struct Rng(pub u64);
 impl Rng {
     pub fn next(&mut self) -> u64 {
