@@ -171,6 +171,10 @@ pub struct VolumeArgs {
     /// Edge of a synthetic dataset (ml default 41, shockwave 128, skull 256).
     #[arg(long)]
     pub synth_size: Option<usize>,
+    /// Value range lo,hi of u16/i16/f32 data mapped onto 0..255 (default:
+    /// the data's min and max, found in one streaming pass).
+    #[arg(long)]
+    pub range: Option<String>,
 }
 
 /// Kernel paths.
@@ -350,13 +354,37 @@ fn list<T: std::str::FromStr>(what: &str, s: &str) -> Result<Vec<T>> {
 
 impl VolumeArgs {
     fn source(&self) -> Result<VolumeSource> {
+        let range = match &self.range {
+            Some(r) => {
+                let v: Vec<f64> = parse_list("--range", r, 2)?;
+                if !(v[0].is_finite() && v[1].is_finite() && v[0] < v[1]) {
+                    return Err(DriverError::Usage(format!(
+                        "--range '{r}' must be two finite values lo,hi with lo < hi"
+                    )));
+                }
+                Some((v[0], v[1]))
+            }
+            None => None,
+        };
+        let is_nhdr = self
+            .volume
+            .as_ref()
+            .is_some_and(|p| p.extension().is_some_and(|e| e == "nhdr"));
+        if range.is_some() && !is_nhdr {
+            return Err(DriverError::Usage(
+                "--range applies to u16/i16/f32 data described by a .nhdr header".into(),
+            ));
+        }
         match (&self.dataset, &self.volume) {
             (Some(name), None) => Ok(VolumeSource::Dataset {
                 name: name.clone(),
                 size: self.synth_size,
             }),
             (None, Some(path)) if path.extension().is_some_and(|e| e == "nhdr") => {
-                Ok(VolumeSource::Nhdr { path: path.clone() })
+                Ok(VolumeSource::Nhdr {
+                    path: path.clone(),
+                    range,
+                })
             }
             (None, Some(path)) => {
                 let dims = self.dims.as_ref().ok_or_else(|| {

@@ -2,7 +2,7 @@
 //! ranks, or as one rank of an MPI job. The job is plain data (the
 //! command line builds it; the study and tests can too).
 use crate::frame::{self, raycast, FrameSpec};
-use crate::prepare::{self, TempPrepared};
+use crate::prepare;
 use crate::scene::{self, VolumeSource};
 use crate::stats::{self, SingleStats};
 use crate::{DriverError, Result};
@@ -72,14 +72,46 @@ fn run_mpi(job: &RenderJob) -> Result<()> {
 }
 
 /// Multi-rank `ivr render`: in-process with `--ranks`, or under mpirun.
+/// Every rank gets its share itself: from `--prepared` rank files, or
+/// built straight from the volume (each MPI rank reads only its part of
+/// the input; nothing is written, so nodes need share no folder but the
+/// input's).
 fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<()> {
     let pool = crate::pool(job.threads)?;
     let backend = comm.map(|c| c.backend()).unwrap_or("local");
     let rank = comm.map(|c| c.rank()).unwrap_or(0);
-    // Where the rank files are: --prepared, or prepared now (rank 0 only).
-    let mut _temp: Option<TempPrepared> = None;
-    let dir = match &job.input {
-        Input::Prepared(d) => d.clone(),
+    // The ranks this process holds: all of them in process, its own
+    // under MPI.
+    let (m, files) = match &job.input {
+        Input::Prepared(dir) => {
+            let m = prepare::read_manifest(dir)?;
+            let n = comm.map(|c| c.size()).unwrap_or(m.ranks);
+            if n != m.ranks {
+                return Err(DriverError::Usage(format!(
+                    "{} holds files for {} ranks but {n} ranks are running",
+                    dir.display(),
+                    m.ranks
+                )));
+            }
+            if let Some(r) = job.ranks {
+                if r != m.ranks {
+                    return Err(DriverError::Usage(format!(
+                        "--ranks {r} does not match the {} ranks of {}",
+                        m.ranks,
+                        dir.display()
+                    )));
+                }
+            }
+            let mine: Vec<usize> = match comm {
+                Some(_) => vec![rank],
+                None => (0..m.ranks).collect(),
+            };
+            let files = mine
+                .iter()
+                .map(|&r| frame::open_rank(dir, &m, r))
+                .collect::<Result<Vec<_>>>()?;
+            (m, files)
+        }
         Input::Volume(src) => {
             let n = match (comm, job.ranks) {
                 (Some(c), Some(r)) if r != c.size() => {
@@ -93,36 +125,20 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 (None, None) => 1,
             };
             let layout = comm::partition::Layout::new(n, job.interleave)?;
-            if rank == 0 {
-                let vol = scene::load_volume(src)?;
-                let t = prepare::prepare_temp(&vol, layout, job.filter, job.kernel.brick)?;
-                let d = t.path().to_path_buf();
-                _temp = Some(t);
-                d
-            } else {
-                PathBuf::new()
-            }
+            prepare::check_edge(job.kernel.brick)?;
+            let src = scene::open_source(src)?;
+            let m = prepare::plan(src.name(), src.dims(), src.spacing(), layout, job.filter)?;
+            let mine: Vec<usize> = match comm {
+                Some(_) => vec![rank],
+                None => (0..n).collect(),
+            };
+            let files = mine
+                .iter()
+                .map(|&r| frame::share(src.as_ref(), &m, r, job.kernel.brick))
+                .collect::<Result<Vec<_>>>()?;
+            (m, files)
         }
     };
-    let dir = share_dir(comm, dir)?;
-    let m = prepare::read_manifest(&dir)?;
-    let n = comm.map(|c| c.size()).unwrap_or(m.ranks);
-    if n != m.ranks {
-        return Err(DriverError::Usage(format!(
-            "{} holds files for {} ranks but {n} ranks are running",
-            dir.display(),
-            m.ranks
-        )));
-    }
-    if let Some(r) = job.ranks {
-        if r != m.ranks {
-            return Err(DriverError::Usage(format!(
-                "--ranks {r} does not match the {} ranks of {}",
-                m.ranks,
-                dir.display()
-            )));
-        }
-    }
     let tf = scene::load_tf(job.tf.as_deref(), &m.volume)?;
     let frame = FrameSpec {
         camera: job.camera,
@@ -135,11 +151,8 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     let mut runs = Vec::with_capacity(job.repeat);
     for _ in 0..job.repeat.max(1) {
         let res = match comm {
-            None => Some(frame::render_local(&dir, &m, &frame, &pool)?),
-            Some(c) => {
-                let f = frame::open_rank(&dir, &m, c.rank())?;
-                frame::run_rank(c, &m, &f, &frame, None, &pool)?
-            }
+            None => Some(frame::render_local_files(&m, &files, &frame, &pool)?),
+            Some(c) => frame::run_rank(c, &m, &files[0], &frame, None, &pool)?,
         };
         if let Some(r) = res {
             runs.push(r);
@@ -173,29 +186,6 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         crate::output::write_json(p, &st)?;
     }
     Ok(())
-}
-
-/// Rank 0 tells every rank where the rank files are (an empty path means
-/// rank 0 failed, and the others stop too).
-fn share_dir(comm: Option<&dyn comm::Communicator>, dir: PathBuf) -> Result<PathBuf> {
-    let Some(c) = comm else { return Ok(dir) };
-    if c.size() == 1 {
-        return Ok(dir);
-    }
-    if c.rank() == 0 {
-        let bytes = dir.to_string_lossy().into_owned().into_bytes();
-        for r in 1..c.size() {
-            c.send(r, &(bytes.len() as u64).to_le_bytes())?;
-            c.send(r, &bytes)?;
-        }
-        Ok(dir)
-    } else {
-        let mut len = [0u8; 8];
-        c.recv(0, &mut len)?;
-        let mut b = vec![0u8; u64::from_le_bytes(len) as usize];
-        c.recv(0, &mut b)?;
-        Ok(PathBuf::from(String::from_utf8_lossy(&b).into_owned()))
-    }
 }
 
 /// `ivr render` of a whole volume on one rank, without any partitioning.
@@ -254,6 +244,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         msamples_per_s: counts.samples as f64 / med / 1e6,
         msamples_per_s_per_thread: counts.samples as f64 / med / 1e6 / threads as f64,
         backend: "local",
+        peak_rss_bytes: stats::peak_rss_bytes().unwrap_or(0),
     };
     eprintln!(
         "ivr: {} {}x{} in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",

@@ -4,6 +4,7 @@
 //! constructors, before any rendering starts; nothing here knows the
 //! command line.
 use crate::{DriverError, Result};
+use kernel::source::{RawFile, Sample, VoxelSource};
 use kernel::transfer::TransferFunction;
 use kernel::volume::Volume;
 use std::path::PathBuf;
@@ -19,11 +20,14 @@ pub enum VolumeSource {
         dims: [usize; 3],
         spacing: [f64; 3],
     },
-    /// A detached NRRD header.
-    Nhdr { path: PathBuf },
+    /// A detached NRRD header; `range` maps non-8-bit data onto 0..255.
+    Nhdr {
+        path: PathBuf,
+        range: Option<(f64, f64)>,
+    },
 }
 
-/// Loads the volume a source names.
+/// Loads the whole volume a source names (one rank rendering it all).
 pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
     match src {
         VolumeSource::Dataset { name, size } => Ok(kernel::datasets::load(name, *size)?),
@@ -32,17 +36,38 @@ pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
             dims,
             spacing,
         } => Ok(kernel::io::read_raw(path, *dims, *spacing)?),
-        VolumeSource::Nhdr { path } => {
-            let (vol, r) = kernel::io::read_nhdr(path)?;
-            eprintln!(
-                "ivr: {}: value range [{}, {}] mapped to 0..255",
-                path.display(),
-                r.min,
-                r.max
-            );
-            Ok(vol)
-        }
+        VolumeSource::Nhdr { path, range } => Ok(open_nhdr(path, *range)?.read_all()?),
     }
+}
+
+/// Opens a source for reading in place: files are read by positioned
+/// reads, so a rank touches only its share (`kernel::source`). Built-in
+/// datasets are generated whole in memory: they are test data (≤ 256³
+/// unless `--synth-size` asks for more), and big data come from files.
+pub fn open_source(src: &VolumeSource) -> Result<Box<dyn VoxelSource>> {
+    Ok(match src {
+        VolumeSource::Dataset { .. } => Box::new(load_volume(src)?),
+        VolumeSource::Raw {
+            path,
+            dims,
+            spacing,
+        } => Box::new(RawFile::open(path, *dims, *spacing, Sample::U8, false, 0)?),
+        VolumeSource::Nhdr { path, range } => Box::new(open_nhdr(path, *range)?),
+    })
+}
+
+fn open_nhdr(path: &std::path::Path, range: Option<(f64, f64)>) -> Result<RawFile> {
+    let f = kernel::io::open_nhdr(path, range)?;
+    if let Some(r) = f.rescale {
+        eprintln!(
+            "ivr: {}: {} value range [{}, {}] mapped to 0..255",
+            path.display(),
+            f.sample.name(),
+            r.min,
+            r.max
+        );
+    }
+    Ok(f)
 }
 
 /// The transfer function: a preset or file, else the dataset's default

@@ -40,6 +40,8 @@ pub struct SingleStats {
     pub msamples_per_s: f64,
     pub msamples_per_s_per_thread: f64,
     pub backend: &'static str,
+    /// Peak resident set of the process (VmHWM), bytes.
+    pub peak_rss_bytes: u64,
 }
 
 /// Stats of a multi-rank frame (from rank 0).
@@ -97,6 +99,18 @@ pub struct FrameStats {
     /// kernel's speed as one node would see it.
     pub msamples_per_s: f64,
     pub msamples_per_s_per_thread: f64,
+    /// Peak resident set per rank (VmHWM), bytes; in process all ranks
+    /// are one process and report its peak. Absent in older stats.
+    #[serde(default)]
+    pub peak_rss_bytes: Vec<u64>,
+}
+
+/// Peak resident set of this process (VmHWM of /proc/self/status), bytes.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let l = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = l.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// The gathers a frame uses.
@@ -202,5 +216,6 @@ pub fn frame_stats(
         samples_evaluated: evaluated,
         msamples_per_s: rate,
         msamples_per_s_per_thread: rate / threads as f64,
+        peak_rss_bytes: r.figures.iter().map(|f| f.peak_rss_bytes).collect(),
     }
 }

@@ -32,8 +32,10 @@
 //! Every kernel is symmetric about the sample it produces, so each member
 //! gets a filter centred on its own sample positions; weights are
 //! normalised to sum to 1.
+use crate::source::VoxelSource;
 use crate::volume::{LatticeBuf, LatticeDesc, Volume};
 use crate::{KernelError, Result};
+use std::ops::Range;
 
 /// Interleaving prefilters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -207,4 +209,145 @@ pub fn extract(
     let desc = LatticeDesc::covering(offset, stride, lo, hi);
     let data = desc.extract(|i, j, k| filtered.get_clamped(i, j, k));
     LatticeBuf { desc, data }
+}
+
+/// The stored lattice of a member read straight from a [`VoxelSource`]:
+/// the same bytes as [`extract`] of [`prefilter`] (with `stride_max` the
+/// group's strides; all ones at i = 0, which filters nothing), appended
+/// to `out`, without ever holding the filtered volume.
+///
+/// It streams plane by plane along z: for each source plane the member
+/// needs, the x pass runs only at the member's x positions and the y pass
+/// only at its y positions (each on the source rows its taps reach); a
+/// window of those small planes, as deep as the z taps, feeds the z pass.
+/// Memory is the window plus one block of source rows, a few per cent of
+/// the member's share; reads touch the member's box plus the filter's
+/// support. Every value is computed with exactly the operations of
+/// [`prefilter`] (the same f32 products summed in the same tap order, one
+/// rounding at the end), which is why the bytes match.
+#[allow(clippy::too_many_arguments)] // one member of one group: each is distinct
+pub fn member_from_source(
+    src: &dyn VoxelSource,
+    filter: Filter,
+    stride_max: [i64; 3],
+    offset: [i64; 3],
+    stride: [i64; 3],
+    lo: [i64; 3],
+    hi: [i64; 3],
+    out: &mut Vec<u8>,
+) -> Result<LatticeDesc> {
+    use rayon::prelude::*;
+    let d = src.dims();
+    let desc = LatticeDesc::covering(offset, stride, lo, hi);
+    let cl = |a: usize, v: i64| v.clamp(0, d[a] as i64 - 1) as usize;
+    // Global (clamped) positions of the stored samples, per axis: what
+    // `Volume::get_clamped` reads.
+    let pos: [Vec<usize>; 3] = [0, 1, 2].map(|a| {
+        (0..desc.dims[a] as i64)
+            .map(|n| cl(a, desc.origin[a] + n * desc.stride[a]))
+            .collect()
+    });
+    // An axis whose taps are one (0, 1) is skipped, as in `prefilter`.
+    let taps: [Option<Vec<(i64, f64)>>; 3] = [0, 1, 2].map(|a| {
+        let t = filter.taps(stride_max[a]);
+        (t.len() > 1).then_some(t)
+    });
+    let reach = |a: usize, p: usize| -> Vec<usize> {
+        match &taps[a] {
+            Some(t) => t.iter().map(|&(o, _)| cl(a, p as i64 + o)).collect(),
+            None => vec![p],
+        }
+    };
+    let span = |a: usize| -> Range<usize> {
+        let r: Vec<usize> = pos[a].iter().flat_map(|&p| reach(a, p)).collect();
+        let (mn, mx) = (r.iter().min(), r.iter().max());
+        *mn.unwrap_or(&0)..mx.map(|m| m + 1).unwrap_or(0)
+    };
+    let (xr, yr) = (span(0), span(1));
+    let (nx, ny) = (pos[0].len(), pos[1].len());
+    // Source rows the y pass reads (others in the span are not decoded).
+    let mut need_y = vec![false; yr.len()];
+    for &p in &pos[1] {
+        for q in reach(1, p) {
+            need_y[q - yr.start] = true;
+        }
+    }
+    // Source planes in ascending order, and for each output plane the
+    // planes its z taps read.
+    let zreach: Vec<Vec<usize>> = pos[2].iter().map(|&p| reach(2, p)).collect();
+    let mut planes: Vec<usize> = zreach.iter().flatten().copied().collect();
+    planes.sort_unstable();
+    planes.dedup();
+    let w = xr.len();
+    let mut block = vec![0u8; w * yr.len()];
+    let mut row0 = vec![0f32; nx * yr.len()];
+    let mut window: std::collections::VecDeque<(usize, Vec<f32>)> = Default::default();
+    out.reserve(desc.len());
+    let mut next = 0; // next output plane
+    for &z in &planes {
+        src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
+        // x pass at the member's x positions, on the rows the y pass reads.
+        row0.par_chunks_mut(nx)
+            .zip(block.par_chunks(w))
+            .zip(need_y.par_iter())
+            .filter(|(_, &need)| need)
+            .for_each(|((r0, row), _)| {
+                for (o, &p) in r0.iter_mut().zip(&pos[0]) {
+                    *o = match &taps[0] {
+                        None => row[p - xr.start] as f32,
+                        Some(t) => t
+                            .iter()
+                            .map(|&(k, wt)| wt as f32 * row[cl(0, p as i64 + k) - xr.start] as f32)
+                            .sum(),
+                    };
+                }
+            });
+        // y pass at the member's y positions.
+        let mut p1 = vec![0f32; nx * ny];
+        p1.par_chunks_mut(nx)
+            .zip(&pos[1])
+            .for_each(|(o, &p)| match &taps[1] {
+                None => o.copy_from_slice(&row0[(p - yr.start) * nx..][..nx]),
+                Some(t) => {
+                    for (ix, v) in o.iter_mut().enumerate() {
+                        *v = t
+                            .iter()
+                            .map(|&(k, wt)| {
+                                wt as f32 * row0[(cl(1, p as i64 + k) - yr.start) * nx + ix]
+                            })
+                            .sum();
+                    }
+                }
+            });
+        window.push_back((z, p1));
+        // z pass for every output plane whose taps are all in the window.
+        while next < zreach.len() && zreach[next].iter().all(|&q| q <= z) {
+            let get = |q: usize| -> &[f32] {
+                &window.iter().find(|e| e.0 == q).expect("plane in window").1
+            };
+            let vals: Vec<f32> = match &taps[2] {
+                None => get(pos[2][next]).to_vec(),
+                Some(t) => {
+                    let rows: Vec<(&[f32], f32)> = t
+                        .iter()
+                        .map(|&(k, wt)| (get(cl(2, pos[2][next] as i64 + k)), wt as f32))
+                        .collect();
+                    (0..nx * ny)
+                        .into_par_iter()
+                        .map(|i| rows.iter().map(|&(r, wt)| wt * r[i]).sum())
+                        .collect()
+                }
+            };
+            out.extend(vals.iter().map(|&v| v.round().clamp(0.0, 255.0) as u8));
+            next += 1;
+            // Planes no later output plane reads leave the window.
+            if let Some(keep) = zreach.get(next).and_then(|r| r.iter().min().copied()) {
+                while window.front().is_some_and(|e| e.0 < keep) {
+                    window.pop_front();
+                }
+            }
+        }
+    }
+    debug_assert_eq!(next, zreach.len());
+    Ok(desc)
 }

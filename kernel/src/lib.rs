@@ -35,6 +35,7 @@ pub mod rankfile;
 pub mod reference;
 pub mod shade;
 pub mod simd;
+pub mod source;
 pub mod transfer;
 pub mod volume;
 

@@ -134,24 +134,56 @@ pub fn write(
     rank: u32,
     edge: usize,
 ) -> Result<()> {
-    assert_eq!(desc.len(), data.len());
-    let payload: Vec<u8>;
-    let (layout, body): (u32, &[u8]) = if edge == 0 {
-        (LAYOUT_LINEAR, data)
-    } else {
-        let b = BricksBuf::from_lattice(&Lattice::new(*desc, data)?, edge)?;
-        let mm = minmax_len(b.geom.count());
-        let mut p = Vec::with_capacity(mm + b.data.len());
-        p.extend(b.minmax.iter().flatten());
-        p.resize(mm, 0);
-        p.extend_from_slice(&b.data);
-        payload = p;
-        (LAYOUT_BRICKED, &payload)
-    };
-    let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
-    let (mn, mx) = data
+    let mut buf = Vec::with_capacity(HEADER_LEN + data.len());
+    buf.resize(HEADER_LEN, 0);
+    buf.extend_from_slice(data);
+    let bytes = encode(
+        buf,
+        desc,
+        volume_dims,
+        spacing,
+        domain,
+        lattice_step,
+        rank,
+        edge,
+    )?;
+    crate::image::write_atomic(path, &bytes)
+}
+
+/// The bytes of a rank file. `buf` holds [`HEADER_LEN`] placeholder bytes
+/// followed by the lattice's samples, linear, so a linear file is built
+/// in place without a second copy of the share (the bricked layout is a
+/// new buffer).
+#[allow(clippy::too_many_arguments)] // each is one header field group
+pub fn encode(
+    mut buf: Vec<u8>,
+    desc: &LatticeDesc,
+    volume_dims: [usize; 3],
+    spacing: [f64; 3],
+    domain: &Domain,
+    lattice_step: f64,
+    rank: u32,
+    edge: usize,
+) -> Result<Vec<u8>> {
+    assert_eq!(desc.len() + HEADER_LEN, buf.len());
+    let (mn, mx) = buf[HEADER_LEN..]
         .iter()
         .fold((255u8, 0u8), |(a, b), &v| (a.min(v), b.max(v)));
+    let layout = if edge == 0 {
+        LAYOUT_LINEAR
+    } else {
+        let b = BricksBuf::from_lattice(&Lattice::new(*desc, &buf[HEADER_LEN..])?, edge)?;
+        let mm = minmax_len(b.geom.count());
+        let mut p = Vec::with_capacity(HEADER_LEN + mm + b.data.len());
+        p.resize(HEADER_LEN, 0);
+        p.extend(b.minmax.iter().flatten());
+        p.resize(HEADER_LEN + mm, 0);
+        p.extend_from_slice(&b.data);
+        buf = p;
+        LAYOUT_BRICKED
+    };
+    let body = &buf[HEADER_LEN..];
+    let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
     let mut h = RankHeader {
         magic: MAGIC,
         version: VERSION,
@@ -174,91 +206,64 @@ pub fn write(
         header_checksum: 0,
     };
     h.header_checksum = h.checksum();
-    let mut bytes = Vec::with_capacity(HEADER_LEN + body.len());
-    bytes.extend_from_slice(bytemuck::bytes_of(&h));
-    bytes.extend_from_slice(body);
-    crate::image::write_atomic(path, &bytes)
+    buf[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
+    Ok(buf)
 }
 
-/// A memory-mapped lattice file.
+/// What holds a rank file's bytes: its mapping, or memory when a rank
+/// built its share itself (`ivr render --volume` on many ranks).
+enum Backing {
+    Mapped(memmap2::Mmap),
+    Owned(Vec<u8>),
+}
+
+impl Backing {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            Backing::Mapped(m) => m,
+            Backing::Owned(v) => v,
+        }
+    }
+}
+
+/// A lattice file, memory-mapped or in memory.
 pub struct RankFile {
     pub header: RankHeader,
-    map: memmap2::Mmap,
+    backing: Backing,
 }
 
 impl RankFile {
     /// Maps and validates a file.
     pub fn open(path: &Path) -> Result<Self> {
-        let bad = |m: String| KernelError::bad_file(path, m);
         let f = std::fs::File::open(path).map_err(|e| KernelError::io(path, e))?;
         // Safety: the file is opened read-only and ivr never writes a rank
         // file in place (writes go to a temporary name and are renamed),
         // so the mapping does not change under us during a frame.
         let map = unsafe { memmap2::Mmap::map(&f) }.map_err(|e| KernelError::io(path, e))?;
-        if map.len() < HEADER_LEN {
-            return Err(bad(format!(
-                "{} bytes is too short for a rank file header ({HEADER_LEN} bytes)",
-                map.len()
-            )));
-        }
-        let h: RankHeader = bytemuck::pod_read_unaligned(&map[..HEADER_LEN]);
-        if h.magic != MAGIC {
-            return Err(bad("not an ivr rank file (bad magic)".into()));
-        }
-        if h.version != VERSION {
-            return Err(bad(format!(
-                "rank file version {} is not supported (this ivr reads version {VERSION})",
-                h.version
-            )));
-        }
-        if h.header_checksum != h.checksum() {
-            return Err(bad(
-                "header checksum mismatch: the header is corrupted".into()
-            ));
-        }
-        if h.stride.iter().any(|&s| !(1..=1 << 20).contains(&s))
-            || h.dims.iter().any(|&d| !(4..=1 << 24).contains(&d))
-            || !h.lattice_step.is_finite()
-        {
-            return Err(bad("header has impossible strides, dims or step".into()));
-        }
-        let n = h.dims.iter().map(|&d| d as u64).product::<u64>();
-        let expect = match h.layout {
-            LAYOUT_LINEAR if h.brick == 0 => n,
-            LAYOUT_BRICKED => {
-                let g =
-                    BrickGeom::new(h.desc(), h.brick as usize).map_err(|e| bad(e.to_string()))?;
-                (minmax_len(g.count()) + g.data_len()) as u64
-            }
-            _ => {
-                return Err(bad(format!(
-                    "unknown layout {} (brick {})",
-                    h.layout, h.brick
-                )))
-            }
-        };
-        if expect != h.data_len || h.data_len != (map.len() - HEADER_LEN) as u64 {
-            return Err(bad(format!(
-                "header says {} data bytes for {}x{}x{} samples (layout {}, expected {expect}) but the file holds {} bytes after the header (truncated?)",
-                h.data_len,
-                h.dims[0],
-                h.dims[1],
-                h.dims[2],
-                h.layout,
-                map.len() - HEADER_LEN
-            )));
-        }
-        if fnv1a(&map[HEADER_LEN..]) != h.data_checksum {
-            return Err(bad(
-                "data checksum mismatch: the voxel data is corrupted".into()
-            ));
-        }
-        Ok(RankFile { header: h, map })
+        let header = validate(&map, path)?;
+        Ok(RankFile {
+            header,
+            backing: Backing::Mapped(map),
+        })
+    }
+
+    /// Validates the bytes [`encode`] made; `what` names them in errors.
+    pub fn from_bytes(bytes: Vec<u8>, what: &Path) -> Result<Self> {
+        let header = validate(&bytes, what)?;
+        Ok(RankFile {
+            header,
+            backing: Backing::Owned(bytes),
+        })
+    }
+
+    /// The whole file: header and samples.
+    pub fn bytes(&self) -> &[u8] {
+        self.backing.bytes()
     }
 
     /// The samples, borrowed from the mapping (validated in `open`).
     pub fn storage(&self) -> Storage<'_> {
-        let body = &self.map[HEADER_LEN..];
+        let body = &self.bytes()[HEADER_LEN..];
         let desc = self.header.desc();
         if self.header.layout == LAYOUT_LINEAR {
             return Storage::Linear(Lattice { desc, data: body });
@@ -271,4 +276,67 @@ impl RankFile {
             data: &body[mm..],
         })
     }
+}
+
+/// Checks a rank file's header, sizes and checksums.
+fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
+    let bad = |m: String| KernelError::bad_file(path, m);
+    if map.len() < HEADER_LEN {
+        return Err(bad(format!(
+            "{} bytes is too short for a rank file header ({HEADER_LEN} bytes)",
+            map.len()
+        )));
+    }
+    let h: RankHeader = bytemuck::pod_read_unaligned(&map[..HEADER_LEN]);
+    if h.magic != MAGIC {
+        return Err(bad("not an ivr rank file (bad magic)".into()));
+    }
+    if h.version != VERSION {
+        return Err(bad(format!(
+            "rank file version {} is not supported (this ivr reads version {VERSION})",
+            h.version
+        )));
+    }
+    if h.header_checksum != h.checksum() {
+        return Err(bad(
+            "header checksum mismatch: the header is corrupted".into()
+        ));
+    }
+    if h.stride.iter().any(|&s| !(1..=1 << 20).contains(&s))
+        || h.dims.iter().any(|&d| !(4..=1 << 24).contains(&d))
+        || !h.lattice_step.is_finite()
+    {
+        return Err(bad("header has impossible strides, dims or step".into()));
+    }
+    let n = h.dims.iter().map(|&d| d as u64).product::<u64>();
+    let expect = match h.layout {
+        LAYOUT_LINEAR if h.brick == 0 => n,
+        LAYOUT_BRICKED => {
+            let g = BrickGeom::new(h.desc(), h.brick as usize).map_err(|e| bad(e.to_string()))?;
+            (minmax_len(g.count()) + g.data_len()) as u64
+        }
+        _ => {
+            return Err(bad(format!(
+                "unknown layout {} (brick {})",
+                h.layout, h.brick
+            )))
+        }
+    };
+    if expect != h.data_len || h.data_len != (map.len() - HEADER_LEN) as u64 {
+        return Err(bad(format!(
+            "header says {} data bytes for {}x{}x{} samples (layout {}, expected {expect}) but the file holds {} bytes after the header (truncated?)",
+            h.data_len,
+            h.dims[0],
+            h.dims[1],
+            h.dims[2],
+            h.layout,
+            map.len() - HEADER_LEN
+        )));
+    }
+    if fnv1a(&map[HEADER_LEN..]) != h.data_checksum {
+        return Err(bad(
+            "data checksum mismatch: the voxel data is corrupted".into()
+        ));
+    }
+    Ok(h)
 }

@@ -24,6 +24,9 @@ pub struct RankFigures {
     pub partial_pixels: u64,
     /// Bytes held for the samples in the layout the kernel read.
     pub resident_bytes: u64,
+    /// Peak resident set of this rank's process so far (VmHWM; in process
+    /// every rank reports the one shared process), 0 where unknown.
+    pub peak_rss_bytes: u64,
 }
 
 /// Sends every rank's figures to rank 0; rank 0 gets them all, in rank

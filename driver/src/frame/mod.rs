@@ -27,7 +27,7 @@ use kernel::paths::KernelOptions;
 use kernel::rankfile::RankFile;
 use kernel::reference::RenderParams;
 use kernel::transfer::TransferFunction;
-pub use load::open_rank;
+pub use load::{open_rank, share};
 pub use plan::FramePlan;
 use std::path::Path;
 use std::sync::Mutex;
@@ -116,6 +116,7 @@ pub fn run_rank(
         evaluated: r.counts.evaluated,
         partial_pixels: px.len() as u64,
         resident_bytes: r.resident_bytes as u64,
+        peak_rss_bytes: crate::stats::peak_rss_bytes().unwrap_or(0),
     };
     // -- figures to rank 0
     let Some(figures) = figures::to_root(comm, mine)? else {
@@ -145,12 +146,31 @@ pub fn render_local(
     let files: Vec<RankFile> = (0..layout.n)
         .map(|r| open_rank(dir, m, r))
         .collect::<Result<_>>()?;
+    render_local_files(m, &files, frame, pool)
+}
+
+/// Runs a frame with N threads as ranks over rank files already open (or
+/// built in memory), one per rank.
+pub fn render_local_files(
+    m: &Manifest,
+    files: &[RankFile],
+    frame: &FrameSpec,
+    pool: &rayon::ThreadPool,
+) -> Result<FrameResult> {
+    let layout = m.layout()?;
+    if files.len() != layout.n {
+        return Err(DriverError::Usage(format!(
+            "{} rank files for {} ranks",
+            files.len(),
+            layout.n
+        )));
+    }
     let token = Mutex::new(());
     let comms = comm::local::LocalComm::world(layout.n);
     let results: Vec<Result<Option<FrameResult>>> = std::thread::scope(|s| {
         let handles: Vec<_> = comms
             .into_iter()
-            .zip(&files)
+            .zip(files)
             .map(|(c, f)| {
                 let token = &token;
                 s.spawn(move || run_rank(&c, m, f, frame, Some(token), pool))

@@ -1,8 +1,9 @@
 //! The off-line stage (Garcia & Shen 2002, 3.1–3.4): split the volume
 //! into G = N/2^i Kd boxes (3.3), prefilter it and take each member's
 //! interleaved lattice (3.4), and write one rank file per rank plus a
-//! [`manifest`]. `ivr prepare` runs it on its own; `ivr render` of a
-//! volume runs it on the fly.
+//! [`manifest`]. `ivr prepare` runs it on its own; under `ivr render` of
+//! a volume on many ranks, every rank runs [`plan`] and builds its own
+//! [`share_bytes`] in memory instead (nothing is written).
 pub mod manifest;
 
 use crate::scene::{self, VolumeSource};
@@ -11,7 +12,8 @@ use comm::partition::{self, Layout};
 use kernel::domain::Domain;
 use kernel::interleave::{self, Filter};
 use kernel::rankfile;
-use kernel::volume::Volume;
+use kernel::source::VoxelSource;
+use kernel::volume::LatticeDesc;
 pub use manifest::{read_manifest, Manifest, RankEntry, MANIFEST};
 use std::path::{Path, PathBuf};
 
@@ -29,8 +31,8 @@ pub struct PrepareJob {
 /// Runs `ivr prepare`: prepares the rank files and prints one CSV row per
 /// rank.
 pub fn run(job: &PrepareJob) -> Result<()> {
-    let vol = scene::load_volume(&job.source)?;
-    let m = prepare(&vol, job.layout, job.filter, job.brick, &job.out)?;
+    let src = scene::open_source(&job.source)?;
+    let m = prepare(src.as_ref(), job.layout, job.filter, job.brick, &job.out)?;
     let mut csv = String::from("rank,group,local,voxels,box_lo,box_hi,stride\n");
     for e in &m.entries {
         csv += &format!(
@@ -39,90 +41,131 @@ pub fn run(job: &PrepareJob) -> Result<()> {
         );
     }
     crate::emit(&csv)?;
+    let d = src.dims();
     eprintln!(
-        "ivr: prepared {} for N={} i={} ({} groups of {}), filter {}, whole volume {} voxels -> {}",
-        vol.name,
+        "ivr: prepared {} for N={} i={} ({} groups of {}), filter {}, whole volume {} voxels, peak RSS {} -> {}",
+        src.name(),
         job.layout.n,
         job.layout.i,
         job.layout.g(),
         job.layout.m(),
         job.filter.name(),
-        vol.len(),
+        d[0] as u64 * d[1] as u64 * d[2] as u64,
+        crate::stats::peak_rss_bytes()
+            .map(|b| format!("{:.1} MB", b as f64 / 1e6))
+            .unwrap_or_else(|| "unknown".into()),
         job.out.display()
     );
     Ok(())
 }
 
-/// Prepares rank files for N ranks and interleaving factor i.
-pub fn prepare(
-    vol: &Volume,
+/// The partition of a volume among N ranks at factor i, as a manifest:
+/// which Kd box (3.3), member offset and stride (3.4) each rank holds.
+/// Pure: every rank computes the same one from the volume's dims alone, so
+/// no rank waits for another to tell it its share.
+pub fn plan(
+    name: &str,
+    dims: [usize; 3],
+    spacing: [f64; 3],
     layout: Layout,
     filter: Filter,
-    edge: usize,
-    dir: &Path,
 ) -> Result<Manifest> {
+    let cells = dims.map(|d| d as i64 - 1);
+    // 3.3: the Kd split of the volume among the groups.
+    let boxes = partition::kd_split(cells, layout.g())?;
+    // 3.4: every member of every group uses the same axis order and
+    // strides (and so the same prefilter).
+    let order = interleave::axis_order(boxes[0].lo, boxes[0].hi);
+    let entries = (0..layout.n)
+        .map(|rank| {
+            let (g, l) = (layout.group(rank), layout.local(rank));
+            let b = boxes[g];
+            let (offset, stride) = interleave::member_lattice(l, layout.i, order);
+            RankEntry {
+                rank,
+                group: g,
+                local: l,
+                file: format!("rank{rank:05}.ivrb"),
+                box_lo: b.lo,
+                box_hi: b.hi,
+                offset,
+                stride,
+                voxels: LatticeDesc::covering(offset, stride, b.lo, b.hi).len(),
+            }
+        })
+        .collect();
+    Ok(Manifest {
+        format: "ivr-prepared".into(),
+        version: 1,
+        ranks: layout.n,
+        interleave: layout.i,
+        filter: filter.name().into(),
+        volume: name.into(),
+        dims,
+        spacing,
+        entries,
+    })
+}
+
+/// One rank's share, read from the source, prefiltered and interleaved
+/// (3.4), as the bytes of its rank file: what `prepare` writes and what a
+/// rank of `ivr render --volume` builds for itself.
+pub fn share_bytes(
+    src: &dyn VoxelSource,
+    m: &Manifest,
+    rank: usize,
+    edge: usize,
+) -> Result<Vec<u8>> {
+    let e = &m.entries[rank];
+    let filter = Filter::parse(&m.filter)?;
+    let mut buf = Vec::with_capacity(rankfile::HEADER_LEN + e.voxels);
+    buf.resize(rankfile::HEADER_LEN, 0);
+    // All members share one stride, so it is the prefilter's too.
+    let desc = interleave::member_from_source(
+        src, filter, e.stride, e.offset, e.stride, e.box_lo, e.box_hi, &mut buf,
+    )?;
+    let dom = Domain::new(e.box_lo, e.box_hi, m.cells());
+    Ok(rankfile::encode(
+        buf,
+        &desc,
+        m.dims,
+        m.spacing,
+        &dom,
+        interleave::lattice_step(e.stride),
+        rank as u32,
+        edge,
+    )?)
+}
+
+/// Checks a rank-file brick edge.
+pub fn check_edge(edge: usize) -> Result<()> {
     if edge != 0 && !kernel::bricks::EDGES.contains(&edge) {
         return Err(DriverError::Usage(format!(
             "--brick {edge} must be 0 (linear) or one of {:?}",
             kernel::bricks::EDGES
         )));
     }
+    Ok(())
+}
+
+/// Prepares rank files for N ranks and interleaving factor i, one rank at
+/// a time straight from the source: memory stays at one rank's share (plus
+/// the prefilter's small window), never the volume.
+pub fn prepare(
+    src: &dyn VoxelSource,
+    layout: Layout,
+    filter: Filter,
+    edge: usize,
+    dir: &Path,
+) -> Result<Manifest> {
+    check_edge(edge)?;
+    let m = plan(src.name(), src.dims(), src.spacing(), layout, filter)?;
     std::fs::create_dir_all(dir)
         .map_err(|e| DriverError::Usage(format!("{}: cannot create: {e}", dir.display())))?;
-    let cells = vol.cells();
-    // 3.3: the Kd split of the volume among the groups.
-    let boxes = partition::kd_split(cells, layout.g())?;
-    // 3.4: every member of every group uses the same strides, so the
-    // volume is filtered once.
-    let order = interleave::axis_order(boxes[0].lo, boxes[0].hi);
-    let (_, max_stride) = interleave::member_lattice(0, layout.i, order);
-    let filtered = if layout.i > 0 {
-        interleave::prefilter(vol, filter, max_stride)
-    } else {
-        vol.clone()
-    };
-    let mut entries = Vec::with_capacity(layout.n);
     for rank in 0..layout.n {
-        let (g, l) = (layout.group(rank), layout.local(rank));
-        let b = boxes[g];
-        let (offset, stride) = interleave::member_lattice(l, layout.i, order);
-        let lat = interleave::extract(&filtered, offset, stride, b.lo, b.hi);
-        let file = format!("rank{rank:05}.ivrb");
-        let dom = Domain::new(b.lo, b.hi, cells);
-        rankfile::write(
-            &dir.join(&file),
-            &lat.desc,
-            &lat.data,
-            vol.dims,
-            vol.spacing,
-            &dom,
-            interleave::lattice_step(stride),
-            rank as u32,
-            edge,
-        )?;
-        entries.push(RankEntry {
-            rank,
-            group: g,
-            local: l,
-            file,
-            box_lo: b.lo,
-            box_hi: b.hi,
-            offset,
-            stride,
-            voxels: lat.data.len(),
-        });
+        let bytes = share_bytes(src, &m, rank, edge)?;
+        kernel::image::write_atomic(&dir.join(&m.entries[rank].file), &bytes)?;
     }
-    let m = Manifest {
-        format: "ivr-prepared".into(),
-        version: 1,
-        ranks: layout.n,
-        interleave: layout.i,
-        filter: filter.name().into(),
-        volume: vol.name.clone(),
-        dims: vol.dims,
-        spacing: vol.spacing,
-        entries,
-    };
     crate::output::write_json(&dir.join(MANIFEST), &m)?;
     Ok(m)
 }
@@ -142,7 +185,7 @@ impl TempPrepared {
 
 /// Prepares into a fresh temporary directory.
 pub fn prepare_temp(
-    vol: &Volume,
+    vol: &dyn VoxelSource,
     layout: Layout,
     filter: Filter,
     edge: usize,

@@ -1,0 +1,333 @@
+//! Where voxels come from when no one may hold the whole volume (Garcia &
+//! Shen 2002, 3.2: "each node loads only its own subvolume").
+//!
+//! A [`VoxelSource`] hands out blocks of rows of one z-plane as 8-bit
+//! voxels. A [`Volume`] in memory is one; a [`RawFile`] is another: it
+//! reads with positioned reads (`pread`), so a rank touches only the bytes
+//! of its share plus the prefilter's support, its resident memory holds
+//! none of the rest (page cache is not resident set), and no rank needs a
+//! folder shared with any other except the input's own.
+//!
+//! Non-8-bit data (u16, i16, f32) are rescaled linearly to 0..255 with a
+//! range every rank agrees on: given (`--range lo,hi`), else the data's
+//! min and max found by one streaming pass over the file (every rank makes
+//! the same pass over the same bytes, so they agree without talking). A
+//! NaN or infinite voxel is an error that names it: a volume with holes is
+//! more often a broken export than an intent, and mapping it to
+//! transparent would hide that.
+use crate::volume::{check_dims, check_spacing, Volume};
+use crate::{KernelError, Result};
+use std::fs::File;
+use std::ops::Range;
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+
+/// 8-bit voxels by blocks of rows, x fastest.
+pub trait VoxelSource: Sync {
+    /// Name of the volume (file stem or dataset).
+    fn name(&self) -> &str;
+    /// Voxels per axis.
+    fn dims(&self) -> [usize; 3];
+    /// World size of a voxel.
+    fn spacing(&self) -> [f64; 3];
+    /// Copies voxels `x` of rows `y` of plane `z`, row after row, into
+    /// `out` (length `x.len() · y.len()`).
+    fn read_block(&self, z: usize, y: Range<usize>, x: Range<usize>, out: &mut [u8]) -> Result<()>;
+}
+
+impl VoxelSource for Volume {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+    fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+    fn read_block(&self, z: usize, y: Range<usize>, x: Range<usize>, out: &mut [u8]) -> Result<()> {
+        let d = self.dims;
+        let w = x.len();
+        for (r, yy) in y.enumerate() {
+            let s = (z * d[1] + yy) * d[0] + x.start;
+            out[r * w..(r + 1) * w].copy_from_slice(&self.data[s..s + w]);
+        }
+        Ok(())
+    }
+}
+
+/// Sample type of a raw file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sample {
+    U8,
+    U16,
+    I16,
+    F32,
+}
+
+impl Sample {
+    /// Bytes per voxel.
+    pub fn bytes(self) -> usize {
+        match self {
+            Sample::U8 => 1,
+            Sample::U16 | Sample::I16 => 2,
+            Sample::F32 => 4,
+        }
+    }
+    /// Name as NRRD spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Sample::U8 => "uint8",
+            Sample::U16 => "uint16",
+            Sample::I16 => "int16",
+            Sample::F32 => "float",
+        }
+    }
+    fn decode(self, c: &[u8], big: bool) -> f64 {
+        match (self, big) {
+            (Sample::U8, _) => c[0] as f64,
+            (Sample::U16, false) => u16::from_le_bytes([c[0], c[1]]) as f64,
+            (Sample::U16, true) => u16::from_be_bytes([c[0], c[1]]) as f64,
+            (Sample::I16, false) => i16::from_le_bytes([c[0], c[1]]) as f64,
+            (Sample::I16, true) => i16::from_be_bytes([c[0], c[1]]) as f64,
+            (Sample::F32, false) => f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64,
+            (Sample::F32, true) => f32::from_be_bytes([c[0], c[1], c[2], c[3]]) as f64,
+        }
+    }
+}
+
+/// The value range mapped linearly onto 0..255.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rescale {
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Rescale {
+    /// The 8-bit voxel of value v (min → 0, max → 255; a flat range → 0).
+    #[inline]
+    pub fn to_u8(&self, v: f64) -> u8 {
+        let scale = if self.max > self.min {
+            255.0 / (self.max - self.min)
+        } else {
+            0.0
+        };
+        ((v - self.min) * scale).round().clamp(0.0, 255.0) as u8
+    }
+}
+
+/// Bytes a streaming pass or a block read asks for at once: large enough
+/// to amortise the system call, small enough to keep resident memory flat.
+const CHUNK_BYTES: usize = 8 << 20;
+
+/// A raw voxel file read in place with positioned reads.
+#[derive(Debug)]
+pub struct RawFile {
+    pub path: PathBuf,
+    name: String,
+    file: File,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    pub sample: Sample,
+    pub big_endian: bool,
+    /// Byte offset of voxel (0,0,0) (a header before the data).
+    pub offset: u64,
+    /// For non-8-bit samples: the range mapped onto 0..255.
+    pub rescale: Option<Rescale>,
+}
+
+/// `a·b·…` in u64, or an error naming what overflowed.
+pub fn checked_bytes(dims: [usize; 3], bytes_per: usize, what: &str) -> Result<u64> {
+    dims.iter()
+        .try_fold(bytes_per as u64, |a, &d| a.checked_mul(d as u64))
+        .ok_or_else(|| {
+            KernelError::BadVolume(format!(
+                "{what}: {}x{}x{} voxels of {bytes_per} bytes overflow 64 bits",
+                dims[0], dims[1], dims[2]
+            ))
+        })
+}
+
+impl RawFile {
+    /// Opens a raw file of `dims` samples at `offset` and checks its
+    /// length. The name is the file stem.
+    pub fn open(
+        path: &Path,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        sample: Sample,
+        big_endian: bool,
+        offset: u64,
+    ) -> Result<Self> {
+        check_dims(dims).map_err(|e| KernelError::bad_file(path, e.to_string()))?;
+        check_spacing(spacing).map_err(|e| KernelError::bad_file(path, e.to_string()))?;
+        let want = checked_bytes(dims, sample.bytes(), &path.display().to_string())?;
+        let file = File::open(path).map_err(|e| KernelError::io(path, e))?;
+        let have = file
+            .metadata()
+            .map_err(|e| KernelError::io(path, e))?
+            .len()
+            .saturating_sub(offset);
+        if have != want {
+            return Err(KernelError::bad_file(
+                path,
+                format!(
+                    "dims {}x{}x{} need {want} bytes of {} voxels, but the file has {have} bytes{} ({})",
+                    dims[0],
+                    dims[1],
+                    dims[2],
+                    sample.name(),
+                    if offset > 0 {
+                        format!(" after its {offset}-byte header")
+                    } else {
+                        String::new()
+                    },
+                    if have < want {
+                        "truncated or wrong dims"
+                    } else {
+                        "too long: wrong dims or type"
+                    }
+                ),
+            ));
+        }
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Ok(RawFile {
+            path: path.to_path_buf(),
+            name,
+            file,
+            dims,
+            spacing,
+            sample,
+            big_endian,
+            offset,
+            rescale: None,
+        })
+    }
+
+    /// Uses this name instead of the file stem (a header's name).
+    pub fn named(mut self, name: impl Into<String>) -> Self {
+        self.name = name.into();
+        self
+    }
+
+    /// Fixes the range of non-8-bit samples: the given one (checked), else
+    /// the data's min and max from one streaming pass. 8-bit data keep
+    /// their values and ignore it.
+    pub fn with_range(mut self, range: Option<(f64, f64)>) -> Result<Self> {
+        if self.sample == Sample::U8 {
+            return Ok(self);
+        }
+        self.rescale = Some(match range {
+            Some((lo, hi)) => {
+                if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                    return Err(KernelError::BadParam(format!(
+                        "--range {lo},{hi} must be two finite values with lo < hi"
+                    )));
+                }
+                Rescale { min: lo, max: hi }
+            }
+            None => self.scan_range()?,
+        });
+        Ok(self)
+    }
+
+    /// Min and max of every voxel, streaming (bounded memory); a voxel
+    /// that is not finite is an error naming its index.
+    pub fn scan_range(&self) -> Result<Rescale> {
+        let b = self.sample.bytes();
+        let total = checked_bytes(self.dims, b, "volume")?;
+        let mut buf = vec![0u8; CHUNK_BYTES - CHUNK_BYTES % b];
+        let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut at = 0u64;
+        while at < total {
+            let n = ((total - at) as usize).min(buf.len());
+            self.file
+                .read_exact_at(&mut buf[..n], self.offset + at)
+                .map_err(|e| KernelError::io(&self.path, e))?;
+            for (k, c) in buf[..n].chunks_exact(b).enumerate() {
+                let v = self.sample.decode(c, self.big_endian);
+                if !v.is_finite() {
+                    return Err(KernelError::bad_file(
+                        &self.path,
+                        format!("voxel {} is not finite", at / b as u64 + k as u64),
+                    ));
+                }
+                min = min.min(v);
+                max = max.max(v);
+            }
+            at += n as u64;
+        }
+        Ok(Rescale { min, max })
+    }
+
+    /// Reads the whole volume into memory (the single-machine path).
+    pub fn read_all(&self) -> Result<Volume> {
+        let d = self.dims;
+        let mut data = vec![0u8; d[0] * d[1] * d[2]];
+        let plane = d[0] * d[1];
+        for z in 0..d[2] {
+            self.read_block(z, 0..d[1], 0..d[0], &mut data[z * plane..(z + 1) * plane])?;
+        }
+        Volume::new(self.name.clone(), d, self.spacing, data)
+            .map_err(|e| KernelError::bad_file(&self.path, e.to_string()))
+    }
+}
+
+impl VoxelSource for RawFile {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+    fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+    fn read_block(&self, z: usize, y: Range<usize>, x: Range<usize>, out: &mut [u8]) -> Result<()> {
+        let d = self.dims;
+        let b = self.sample.bytes();
+        let w = x.len();
+        let at = |yy: usize, xx: usize| self.offset + (((z * d[1] + yy) * d[0] + xx) * b) as u64;
+        let io = |e| KernelError::io(&self.path, e);
+        if b == 1 {
+            if w == d[0] {
+                // Whole rows are contiguous: one read for the block.
+                return self.file.read_exact_at(out, at(y.start, 0)).map_err(io);
+            }
+            for (r, yy) in y.enumerate() {
+                self.file
+                    .read_exact_at(&mut out[r * w..(r + 1) * w], at(yy, x.start))
+                    .map_err(io)?;
+            }
+            return Ok(());
+        }
+        let rs = self.rescale.ok_or_else(|| {
+            KernelError::BadParam(format!(
+                "{}: {} data need a value range before they are read",
+                self.path.display(),
+                self.sample.name()
+            ))
+        })?;
+        let mut raw = vec![0u8; w * b];
+        for (r, yy) in y.enumerate() {
+            self.file
+                .read_exact_at(&mut raw, at(yy, x.start))
+                .map_err(io)?;
+            let row = out[r * w..(r + 1) * w].iter_mut().zip(raw.chunks_exact(b));
+            for (k, (o, c)) in row.enumerate() {
+                let v = self.sample.decode(c, self.big_endian);
+                if !v.is_finite() {
+                    return Err(KernelError::bad_file(
+                        &self.path,
+                        format!("voxel ({}, {yy}, {z}) is not finite", x.start + k),
+                    ));
+                }
+                *o = rs.to_u8(v);
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,260 @@
+//! Data at scale (issue #9): a rank's share read straight from the input
+//! equals what the in-memory prepare produces, byte for byte, for every
+//! filter and interleaving factor on odd dims; raw files read in place
+//! equal volumes in memory; rank files built in memory equal the files
+//! `ivr prepare` writes; NRRD u16/f32 inputs map their range as stated.
+mod common;
+use comm::partition::Layout;
+use common::Rng;
+use kernel::interleave::{self, Filter, FILTERS};
+use kernel::source::{RawFile, Sample, VoxelSource};
+use kernel::volume::Volume;
+use std::process::Command;
+
+/// Random voxels with some smooth structure (so filters have something
+/// to round), from a fixed seed.
+fn volume(dims: [usize; 3], seed: u64) -> Volume {
+    let mut r = Rng(seed);
+    let data = (0..dims[0] * dims[1] * dims[2])
+        .map(|i| {
+            let x = (i % dims[0]) as f64;
+            ((x * 7.3).sin() * 60.0 + 120.0 + (r.next() % 64) as f64) as u8
+        })
+        .collect();
+    Volume::new("t", dims, [1.0; 3], data).unwrap()
+}
+
+/// The in-memory path the streamed one must equal: prefilter the whole
+/// volume (none at i = 0), then extract the member's lattice.
+fn in_memory(vol: &Volume, m: &driver::prepare::Manifest, rank: usize) -> Vec<u8> {
+    let e = &m.entries[rank];
+    let f = Filter::parse(&m.filter).unwrap();
+    let filtered = if m.interleave > 0 {
+        interleave::prefilter(vol, f, e.stride)
+    } else {
+        vol.clone()
+    };
+    interleave::extract(&filtered, e.offset, e.stride, e.box_lo, e.box_hi).data
+}
+
+fn streamed(src: &dyn VoxelSource, m: &driver::prepare::Manifest, rank: usize) -> Vec<u8> {
+    let e = &m.entries[rank];
+    let f = Filter::parse(&m.filter).unwrap();
+    let mut out = Vec::new();
+    interleave::member_from_source(
+        src, f, e.stride, e.offset, e.stride, e.box_lo, e.box_hi, &mut out,
+    )
+    .unwrap();
+    out
+}
+
+fn check_all_ranks(vol: &Volume, src: &dyn VoxelSource, n: usize, i: u32, f: Filter) {
+    let m =
+        driver::prepare::plan("t", vol.dims, vol.spacing, Layout::new(n, i).unwrap(), f).unwrap();
+    for rank in 0..n {
+        let (a, b) = (in_memory(vol, &m, rank), streamed(src, &m, rank));
+        assert_eq!(a.len(), m.entries[rank].voxels);
+        if let Some(k) = (0..a.len()).find(|&k| a[k] != b[k]) {
+            panic!(
+                "{:?} N={n} i={i} {f:?} rank {rank}: sample {k} streamed {} in memory {}",
+                vol.dims, b[k], a[k]
+            );
+        }
+        assert_eq!(a.len(), b.len());
+    }
+}
+
+#[test]
+fn streamed_share_equals_in_memory_prepare_for_every_filter_and_i() {
+    let vol = volume([37, 23, 41], 9);
+    for f in FILTERS {
+        for i in 0..=3 {
+            check_all_ranks(&vol, &vol, 8, i, f);
+        }
+    }
+}
+
+#[test]
+fn streamed_share_equals_in_memory_prepare_on_a_larger_odd_volume() {
+    let vol = volume([181, 217, 181], 5);
+    for f in [Filter::Tent, Filter::Lanczos] {
+        for i in [1, 3] {
+            check_all_ranks(&vol, &vol, 8, i, f);
+        }
+    }
+    check_all_ranks(&vol, &vol, 4, 0, Filter::Tent);
+}
+
+#[test]
+fn raw_file_read_in_place_equals_the_volume_in_memory() {
+    let vol = volume([37, 23, 41], 3);
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("v.raw");
+    std::fs::write(&p, &vol.data).unwrap();
+    let raw = RawFile::open(&p, vol.dims, vol.spacing, Sample::U8, false, 0).unwrap();
+    assert_eq!(raw.read_all().unwrap().data, vol.data);
+    // N = 8 splits x too (rows read one by one) and i = 3 reads whole rows.
+    for (n, i) in [(8, 0), (8, 1), (8, 3), (2, 0)] {
+        check_all_ranks(&vol, &raw, n, i, Filter::Tent);
+    }
+}
+
+#[test]
+fn rank_files_built_in_memory_equal_the_prepared_files() {
+    let vol = volume([37, 23, 41], 4);
+    let d = tempfile::tempdir().unwrap();
+    for (i, edge) in [(0u32, 0usize), (2, 0), (3, 16)] {
+        let out = d.path().join(format!("p{i}"));
+        let layout = Layout::new(8, i).unwrap();
+        let m = driver::prepare::prepare(&vol, layout, Filter::Tent, edge, &out).unwrap();
+        for rank in 0..8 {
+            let file = std::fs::read(out.join(&m.entries[rank].file)).unwrap();
+            let mem = driver::prepare::share_bytes(&vol, &m, rank, edge).unwrap();
+            assert!(file == mem, "i={i} edge={edge} rank {rank}: bytes differ");
+            // And the prepared file holds the in-memory prepare's samples.
+            if edge == 0 {
+                assert_eq!(
+                    file[kernel::rankfile::HEADER_LEN..],
+                    in_memory(&vol, &m, rank)
+                );
+            }
+        }
+    }
+}
+
+fn write_nhdr(
+    dir: &std::path::Path,
+    ty: &str,
+    dims: [usize; 3],
+    data: &[u8],
+) -> std::path::PathBuf {
+    std::fs::write(dir.join("v.raw"), data).unwrap();
+    let h = dir.join("v.nhdr");
+    std::fs::write(
+        &h,
+        format!(
+            "NRRD0004\ntype: {ty}\ndimension: 3\nsizes: {} {} {}\nencoding: raw\nendian: little\ndata file: v.raw\n",
+            dims[0], dims[1], dims[2]
+        ),
+    )
+    .unwrap();
+    h
+}
+
+#[test]
+fn u16_nrrd_maps_its_range_streaming_or_given() {
+    let dims = [9, 7, 5];
+    let vals: Vec<u16> = (0..9 * 7 * 5).map(|k| 1000 + 10 * k as u16).collect();
+    let bytes: Vec<u8> = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let d = tempfile::tempdir().unwrap();
+    let h = write_nhdr(d.path(), "uint16", dims, &bytes);
+    // Streaming range: min → 0, max → 255.
+    let f = kernel::io::open_nhdr(&h, None).unwrap();
+    let r = f.rescale.unwrap();
+    assert_eq!((r.min, r.max), (1000.0, 1000.0 + 10.0 * 314.0));
+    let v = f.read_all().unwrap();
+    assert_eq!((v.data[0], v.data[314]), (0, 255));
+    // The value halfway maps to 128 (127.5 rounds away from zero).
+    assert_eq!(v.data[157], ((157.0f64 * 255.0 / 314.0).round()) as u8);
+    // A given range clamps outside it.
+    let g = kernel::io::open_nhdr(&h, Some((1000.0, 2000.0))).unwrap();
+    let v = g.read_all().unwrap();
+    assert_eq!(v.data[0], 0);
+    assert_eq!(v.data[50], 128); // 1500 → 127.5 → 128
+    assert_eq!(v.data[314], 255); // 4140 clamps
+                                  // The whole-volume reader agrees with the in-place reader.
+    let (w, _) = kernel::io::read_nhdr(&h).unwrap();
+    assert_eq!(w.data, f.read_all().unwrap().data);
+}
+
+fn ivr(args: &[&str]) -> (i32, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_ivr"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn bad_big_data_input_is_one_clear_error() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |s: &str| d.path().join(s).to_string_lossy().into_owned();
+    std::fs::write(d.path().join("short.raw"), vec![0u8; 100]).unwrap();
+    let f32s: Vec<u8> = [1.0f32, f32::NAN, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let sub = tempfile::tempdir().unwrap();
+    let nan = write_nhdr(sub.path(), "float", [2, 2, 2], &f32s);
+    let sub2 = tempfile::tempdir().unwrap();
+    let dbl = write_nhdr(sub2.path(), "double", [2, 2, 2], &[0u8; 64]);
+    let (nan, dbl) = (nan.to_string_lossy(), dbl.to_string_lossy());
+    let out = p("o.png");
+    for (args, needle) in [
+        (
+            vec![
+                "render",
+                "--volume",
+                &p("short.raw"),
+                "--dims",
+                "8,8,8",
+                "--ranks",
+                "2",
+            ],
+            "truncated",
+        ),
+        (
+            vec![
+                "prepare",
+                "--volume",
+                &p("short.raw"),
+                "--dims",
+                "8,8,8",
+                "--ranks",
+                "2",
+                "--out",
+                &p("pp"),
+            ],
+            "truncated",
+        ),
+        (
+            vec![
+                "render",
+                "--volume",
+                &p("short.raw"),
+                "--dims",
+                "65536,65536,65536",
+            ],
+            "",
+        ),
+        (
+            vec!["render", "--volume", &nan, "--ranks", "2"],
+            "not finite",
+        ),
+        (
+            vec!["render", "--volume", &nan, "--range", "5,1"],
+            "--range",
+        ),
+        (vec!["render", "--volume", &dbl], "double"),
+        (
+            vec!["render", "--dataset", "hipip", "--range", "0,1"],
+            "--range",
+        ),
+    ] {
+        let mut a = args.clone();
+        a.extend(["--out", &out, "--size", "16,16"]);
+        if a[0] == "prepare" {
+            a.truncate(a.len() - 4);
+        }
+        let (code, err) = ivr(&a);
+        assert_eq!(code, 2, "{a:?}: {err}");
+        assert!(err.starts_with("ivr: error: "), "{a:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{a:?}: {err}");
+        assert!(err.contains(needle), "{a:?}: '{needle}' not in {err}");
+        assert!(!d.path().join("o.png").exists(), "{a:?} left an output");
+        assert!(!d.path().join("pp").join("manifest.json").exists());
+    }
+}
