@@ -217,3 +217,179 @@ fn sweep_through_the_mpi_launcher() {
         );
     }
 }
+
+/// Runs `mpirun -np n` with every rank in its own private scratch folder
+/// (TMPDIR = <base>/node<rank>, made by a shell wrapper around ivr), as on
+/// separate nodes whose /tmp only they see; the input stays on a path all
+/// ranks share.
+fn mpirun_private_tmp(n: usize, base: &std::path::Path, args: &[&str]) -> (Option<i32>, String) {
+    for r in 0..n {
+        std::fs::create_dir_all(base.join(format!("node{r}"))).unwrap();
+    }
+    let wrapper = format!(
+        "TMPDIR={}/node$OMPI_COMM_WORLD_RANK exec \"$0\" \"$@\"",
+        base.display()
+    );
+    let o = Command::new("mpirun")
+        .args([
+            "--oversubscribe",
+            "-np",
+            &n.to_string(),
+            "sh",
+            "-c",
+            &wrapper,
+        ])
+        .arg(env!("CARGO_BIN_EXE_ivr"))
+        .args(args)
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .stdin(Stdio::null())
+        .output()
+        .expect("mpirun not found: install openmpi-bin");
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout),
+    )
+}
+
+/// A raw u8 volume with structure at every scale, written to `path`.
+fn write_raw(path: &std::path::Path, n: usize) {
+    let mut data = vec![0u8; n * n * n];
+    for (k, plane) in data.chunks_mut(n * n).enumerate() {
+        for (j, row) in plane.chunks_mut(n).enumerate() {
+            for (i, v) in row.iter_mut().enumerate() {
+                let (x, y, z) = (
+                    i as f64 / n as f64,
+                    j as f64 / n as f64,
+                    k as f64 / n as f64,
+                );
+                let r = ((x - 0.5).powi(2) + (y - 0.5).powi(2) + (z - 0.5).powi(2)).sqrt();
+                *v = if r < 0.45 {
+                    (120.0 + 100.0 * (12.0 * r).sin() * (9.0 * x).cos()) as u8
+                } else {
+                    0
+                };
+            }
+        }
+    }
+    std::fs::write(path, data).unwrap();
+}
+
+#[test]
+fn ranks_with_private_scratch_read_their_share_from_a_shared_input() {
+    let d = tempfile::tempdir().unwrap();
+    let raw = d.path().join("vol.raw");
+    write_raw(&raw, 61);
+    let raw_s = raw.to_string_lossy().into_owned();
+    for (n, i) in [(4usize, 0u32), (4, 2), (8, 1), (8, 3)] {
+        let (m, l) = (
+            d.path().join(format!("m{n}{i}.png")),
+            d.path().join(format!("l{n}{i}.png")),
+        );
+        let common = [
+            "render",
+            "--volume",
+            &raw_s,
+            "--dims",
+            "61,61,61",
+            "--tf",
+            "ct-bone",
+            "--size",
+            "64,64",
+            "--view",
+            "30,20",
+            "--threads",
+            "1",
+            "--interleave",
+        ];
+        let (is, ns) = (i.to_string(), n.to_string());
+        let mut a: Vec<&str> = common.to_vec();
+        a.extend([is.as_str(), "--out", m.to_str().unwrap()]);
+        let base = d.path().join(format!("scratch{n}{i}"));
+        let (code, out) = mpirun_private_tmp(n, &base, &a);
+        assert_eq!(code, Some(0), "N={n} i={i}: {out}");
+        // Nothing was written to any rank's scratch.
+        for r in 0..n {
+            let left: Vec<_> = std::fs::read_dir(base.join(format!("node{r}")))
+                .unwrap()
+                .collect();
+            assert!(left.is_empty(), "rank {r} wrote {left:?} to its scratch");
+        }
+        let mut b: Vec<&str> = common.to_vec();
+        b.extend([
+            is.as_str(),
+            "--ranks",
+            ns.as_str(),
+            "--out",
+            l.to_str().unwrap(),
+        ]);
+        local(&b);
+        assert!(
+            std::fs::read(&m).unwrap() == std::fs::read(&l).unwrap(),
+            "N={n} i={i}: MPI and in-process PNGs differ"
+        );
+    }
+}
+
+/// Slack on a rank's peak RSS beyond twice its share: the executable,
+/// MPI's libraries and shared-memory transport, frame buffers (measured:
+/// peak RSS = share + 19 MB per rank, 704³, N = 4, i = 0 and 2).
+const RSS_SLACK_BYTES: u64 = 100 << 20;
+
+#[test]
+fn no_rank_holds_more_than_twice_its_share() {
+    // 704³ = 349 MB: one rank loading it all would break the bound.
+    let n = 704usize;
+    let d = tempfile::tempdir().unwrap();
+    let raw = d.path().join("big.raw");
+    write_raw(&raw, n);
+    let dims = format!("{n},{n},{n}");
+    for i in ["0", "2"] {
+        let stats = d.path().join(format!("s{i}.json"));
+        let out = d.path().join(format!("o{i}.png"));
+        let (code, text, _) = mpirun(
+            4,
+            &[
+                "render",
+                "--volume",
+                raw.to_str().unwrap(),
+                "--dims",
+                &dims,
+                "--size",
+                "128,128",
+                "--threads",
+                "1",
+                "--interleave",
+                i,
+                "--out",
+                out.to_str().unwrap(),
+                "--stats",
+                stats.to_str().unwrap(),
+            ],
+            &[],
+        );
+        assert_eq!(code, Some(0), "{text}");
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        let rss: Vec<u64> = serde_json::from_value(v["peak_rss_bytes"].clone()).unwrap();
+        let share: Vec<u64> = serde_json::from_value(v["resident_bytes"].clone()).unwrap();
+        assert_eq!(rss.len(), 4);
+        for (r, (&p, &s)) in rss.iter().zip(&share).enumerate() {
+            let bound = 2 * s + RSS_SLACK_BYTES;
+            assert!(
+                bound < (n * n * n) as u64,
+                "the volume is too small to tell"
+            );
+            assert!(p > s, "rank {r}: peak RSS {p} below its share {s}?");
+            assert!(
+                p <= bound,
+                "i={i} rank {r}: peak RSS {p} > 2 × share {s} + slack"
+            );
+            eprintln!(
+                "i={i} rank {r}: peak RSS {:.1} MB, share {:.1} MB",
+                p as f64 / 1e6,
+                s as f64 / 1e6
+            );
+        }
+    }
+}

@@ -265,6 +265,25 @@ pub fn member_from_source(
     };
     let (xr, yr) = (span(0), span(1));
     let (nx, ny) = (pos[0].len(), pos[1].len());
+    if taps.iter().all(|t| t.is_none()) {
+        // Unfiltered (i = 0, or `none`): `prefilter` leaves every value as
+        // it is (an integer in f32 rounds back to itself), so copy bytes.
+        out.reserve(desc.len());
+        let w = xr.len();
+        let mut block = vec![0u8; w * yr.len()];
+        let mut last = None;
+        for &z in &pos[2] {
+            if last != Some(z) {
+                src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
+                last = Some(z);
+            }
+            for &y in &pos[1] {
+                let row = &block[(y - yr.start) * w..][..w];
+                out.extend(pos[0].iter().map(|&x| row[x - xr.start]));
+            }
+        }
+        return Ok(desc);
+    }
     // Source rows the y pass reads (others in the span are not decoded).
     let mut need_y = vec![false; yr.len()];
     for &p in &pos[1] {
@@ -272,6 +291,49 @@ pub fn member_from_source(
             need_y[q - yr.start] = true;
         }
     }
+    // Index tables, so the hot loops never clamp: per output position,
+    // the source index of each tap (relative to the block), and the tap
+    // weights in f32 (None: the axis is not filtered).
+    let weights = |a: usize| -> Option<Vec<f32>> {
+        taps[a]
+            .as_ref()
+            .map(|t| t.iter().map(|&(_, w)| w as f32).collect())
+    };
+    let (xw, yw, zw) = (weights(0), weights(1), weights(2));
+    // The x pass's pad: source index (in the block) of every x from the
+    // first position plus the lowest tap to the last plus the highest,
+    // clamped; tap t reads it shifted by xshift[t].
+    let (x0, x1) = (pos[0][0] as i64, pos[0][nx - 1] as i64);
+    let offs: Vec<i64> = taps[0]
+        .as_ref()
+        .map_or(vec![0], |t| t.iter().map(|e| e.0).collect());
+    let (omin, omax) = (
+        *offs.iter().min().unwrap_or(&0),
+        *offs.iter().max().unwrap_or(&0),
+    );
+    let xpad: Vec<usize> = (x0 + omin..=x1 + omax)
+        .map(|x| cl(0, x) - xr.start)
+        .collect();
+    let xshift: Vec<usize> = offs.iter().map(|&o| (o - omin) as usize).collect();
+    // The pad entries that are not clamped (consecutive source indices).
+    let xmid = {
+        let inside = |x: i64| (0..d[0] as i64).contains(&x);
+        let xs: Vec<i64> = (x0 + omin..=x1 + omax).collect();
+        let a = xs.iter().position(|&x| inside(x)).unwrap_or(0);
+        let b = xs.iter().rposition(|&x| inside(x)).map_or(a, |b| b + 1);
+        a..b
+    };
+    let xfull = (x1 - x0 + 1) as usize;
+    let xi: Vec<usize> = pos[0]
+        .iter()
+        .flat_map(|&p| reach(0, p))
+        .map(|q| q - xr.start)
+        .collect();
+    let yi: Vec<usize> = pos[1]
+        .iter()
+        .flat_map(|&p| reach(1, p))
+        .map(|q| q - yr.start)
+        .collect();
     // Source planes in ascending order, and for each output plane the
     // planes its z taps read.
     let zreach: Vec<Vec<usize>> = pos[2].iter().map(|&p| reach(2, p)).collect();
@@ -287,57 +349,57 @@ pub fn member_from_source(
     for &z in &planes {
         src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
         // x pass at the member's x positions, on the rows the y pass reads.
+        // Filtered, it runs at every x between the first and last position
+        // as whole shifted rows (vectorisable; the edge clamping is an
+        // edge-replicated pad), then keeps the member's positions.
         row0.par_chunks_mut(nx)
             .zip(block.par_chunks(w))
             .zip(need_y.par_iter())
             .filter(|(_, &need)| need)
-            .for_each(|((r0, row), _)| {
-                for (o, &p) in r0.iter_mut().zip(&pos[0]) {
-                    *o = match &taps[0] {
-                        None => row[p - xr.start] as f32,
-                        Some(t) => t
-                            .iter()
-                            .map(|&(k, wt)| wt as f32 * row[cl(0, p as i64 + k) - xr.start] as f32)
-                            .sum(),
-                    };
-                }
-            });
-        // y pass at the member's y positions.
+            .for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(pad, full): &mut (Vec<f32>, Vec<f32>), ((r0, row), _)| match &xw {
+                    None => {
+                        for (o, &i) in r0.iter_mut().zip(&xi) {
+                            *o = row[i] as f32;
+                        }
+                    }
+                    Some(wt) => {
+                        // Edge-replicated left, the contiguous middle
+                        // converted as one run, edge-replicated right.
+                        pad.clear();
+                        pad.extend(xpad[..xmid.start].iter().map(|&i| row[i] as f32));
+                        let m0 = xpad[xmid.start];
+                        pad.extend(row[m0..m0 + xmid.len()].iter().map(|&v| v as f32));
+                        pad.extend(xpad[xmid.end..].iter().map(|&i| row[i] as f32));
+                        full.resize(xfull, 0.0);
+                        let rows: Vec<&[f32]> =
+                            xshift.iter().map(|&k| &pad[k..k + xfull]).collect();
+                        combine_rows(full, &rows, Some(wt));
+                        for (o, &p) in r0.iter_mut().zip(&pos[0]) {
+                            *o = full[p - pos[0][0]];
+                        }
+                    }
+                },
+            );
+        // y pass at the member's y positions: whole rows at a time, each
+        // element summing its taps in order.
         let mut p1 = vec![0f32; nx * ny];
         p1.par_chunks_mut(nx)
-            .zip(&pos[1])
-            .for_each(|(o, &p)| match &taps[1] {
-                None => o.copy_from_slice(&row0[(p - yr.start) * nx..][..nx]),
-                Some(t) => {
-                    for (ix, v) in o.iter_mut().enumerate() {
-                        *v = t
-                            .iter()
-                            .map(|&(k, wt)| {
-                                wt as f32 * row0[(cl(1, p as i64 + k) - yr.start) * nx + ix]
-                            })
-                            .sum();
-                    }
-                }
-            });
+            .zip(yi.par_chunks(yw.as_ref().map_or(1, |w| w.len())))
+            .for_each(|(o, idx)| combine(o, &row0, nx, idx, yw.as_deref()));
         window.push_back((z, p1));
         // z pass for every output plane whose taps are all in the window.
         while next < zreach.len() && zreach[next].iter().all(|&q| q <= z) {
             let get = |q: usize| -> &[f32] {
                 &window.iter().find(|e| e.0 == q).expect("plane in window").1
             };
-            let vals: Vec<f32> = match &taps[2] {
-                None => get(pos[2][next]).to_vec(),
-                Some(t) => {
-                    let rows: Vec<(&[f32], f32)> = t
-                        .iter()
-                        .map(|&(k, wt)| (get(cl(2, pos[2][next] as i64 + k)), wt as f32))
-                        .collect();
-                    (0..nx * ny)
-                        .into_par_iter()
-                        .map(|i| rows.iter().map(|&(r, wt)| wt * r[i]).sum())
-                        .collect()
-                }
-            };
+            let planes_of: Vec<&[f32]> = zreach[next].iter().map(|&q| get(q)).collect();
+            let mut vals = vec![0f32; nx * ny];
+            vals.par_chunks_mut(nx).enumerate().for_each(|(iy, o)| {
+                let rows: Vec<&[f32]> = planes_of.iter().map(|p| &p[iy * nx..][..nx]).collect();
+                combine_rows(o, &rows, zw.as_deref());
+            });
             out.extend(vals.iter().map(|&v| v.round().clamp(0.0, 255.0) as u8));
             next += 1;
             // Planes no later output plane reads leave the window.
@@ -350,4 +412,31 @@ pub fn member_from_source(
     }
     debug_assert_eq!(next, zreach.len());
     Ok(desc)
+}
+
+/// One output row of the y pass: row `idx[t]` of `src` (rows of `nx`)
+/// weighted by tap t, summed in tap order (or copied when unfiltered).
+fn combine(out: &mut [f32], src: &[f32], nx: usize, idx: &[usize], w: Option<&[f32]>) {
+    let rows: Vec<&[f32]> = idx.iter().map(|&i| &src[i * nx..][..nx]).collect();
+    combine_rows(out, &rows, w);
+}
+
+/// out[x] = Σ_t w[t]·rows[t][x], the sum taken in tap order starting from
+/// the first product — the same float operations, in the same order, as
+/// `prefilter`'s per-voxel iterator sum (so the bytes match); without
+/// weights, a copy of the one row.
+fn combine_rows(out: &mut [f32], rows: &[&[f32]], w: Option<&[f32]>) {
+    match w {
+        None => out.copy_from_slice(rows[0]),
+        Some(w) => {
+            for (o, &r) in out.iter_mut().zip(rows[0]) {
+                *o = w[0] * r;
+            }
+            for (&wt, row) in w[1..].iter().zip(&rows[1..]) {
+                for (o, &r) in out.iter_mut().zip(*row) {
+                    *o += wt * r;
+                }
+            }
+        }
+    }
 }

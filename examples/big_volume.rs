@@ -1,0 +1,58 @@
+//! Writes a procedural u8 raw volume of any size, slab by slab (bounded
+//! memory), for the big-data measurements of issue #9. Never commit its
+//! output. Run through `scripts/big_volume.sh EDGE OUT.raw`.
+//!
+//! The field: a sphere of radius 0.45 filled with concentric shells whose
+//! density varies along x, with a sparse grid of small dense blobs, so
+//! early termination, skipping and the Kd split all have work to do.
+use rayon::prelude::*;
+use std::io::Write;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let (edge, out) = match (
+        args.get(1).and_then(|s| s.parse::<usize>().ok()),
+        args.get(2),
+    ) {
+        (Some(e), Some(o)) if e >= 4 => (e, o.clone()),
+        _ => {
+            eprintln!("usage: big_volume EDGE OUT.raw   (EDGE ≥ 4 voxels per axis)");
+            std::process::exit(2);
+        }
+    };
+    let tmp = format!("{out}.partial");
+    let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).unwrap_or_else(|e| {
+        eprintln!("big_volume: {tmp}: {e}");
+        std::process::exit(2)
+    }));
+    let n = edge as f64;
+    let mut slab = vec![0u8; edge * edge];
+    for k in 0..edge {
+        let z = (k as f64 + 0.5) / n - 0.5;
+        slab.par_chunks_mut(edge).enumerate().for_each(|(j, row)| {
+            let y = (j as f64 + 0.5) / n - 0.5;
+            for (i, v) in row.iter_mut().enumerate() {
+                let x = (i as f64 + 0.5) / n - 0.5;
+                let r = (x * x + y * y + z * z).sqrt();
+                let blob = ((x * 16.0).fract().abs() - 0.5).abs() < 0.08
+                    && ((y * 16.0).fract().abs() - 0.5).abs() < 0.08
+                    && ((z * 16.0).fract().abs() - 0.5).abs() < 0.08;
+                *v = if r >= 0.45 {
+                    0
+                } else if blob {
+                    240
+                } else {
+                    (110.0 + 90.0 * (40.0 * r).sin() * (1.0 + 0.5 * (6.0 * x).cos()) / 1.5) as u8
+                };
+            }
+        });
+        f.write_all(&slab).expect("write");
+    }
+    f.flush().expect("flush");
+    drop(f);
+    std::fs::rename(&tmp, &out).expect("rename");
+    eprintln!(
+        "big_volume: {edge}³ = {} bytes -> {out}",
+        edge * edge * edge
+    );
+}
