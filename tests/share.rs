@@ -85,6 +85,38 @@ fn streamed_share_equals_in_memory_prepare_on_a_larger_odd_volume() {
     check_all_ranks(&vol, &vol, 4, 0, Filter::Tent);
 }
 
+/// `ivr prepare` writes filtered linear files group by group in one
+/// streaming pass; they must hold the in-memory prepare's samples.
+#[test]
+fn group_pass_prepare_equals_in_memory_prepare_for_every_filter() {
+    let vol = volume([37, 23, 41], 6);
+    let d = tempfile::tempdir().unwrap();
+    for f in FILTERS {
+        for i in 1..=3 {
+            let out = d.path().join(format!("{}{i}", f.name()));
+            let m = driver::prepare::prepare(&vol, Layout::new(8, i).unwrap(), f, 0, &out).unwrap();
+            for rank in 0..8 {
+                let file = kernel::rankfile::RankFile::open(&out.join(&m.entries[rank].file))
+                    .unwrap_or_else(|e| panic!("{f:?} i={i} rank {rank}: {e}"));
+                assert_eq!(
+                    file.bytes()[kernel::rankfile::HEADER_LEN..],
+                    in_memory(&vol, &m, rank),
+                    "{f:?} i={i} rank {rank}"
+                );
+                // And the header equals the one built in memory.
+                let mem = driver::prepare::share_bytes(&vol, &m, rank, 0).unwrap();
+                assert!(file.bytes() == mem, "{f:?} i={i} rank {rank}: file differs");
+            }
+            let left: Vec<_> = std::fs::read_dir(&out)
+                .unwrap()
+                .filter_map(|e| e.ok())
+                .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+                .collect();
+            assert!(left.is_empty(), "temporary files left: {left:?}");
+        }
+    }
+}
+
 #[test]
 fn raw_file_read_in_place_equals_the_volume_in_memory() {
     let vol = volume([37, 23, 41], 3);

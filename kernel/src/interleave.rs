@@ -216,15 +216,9 @@ pub fn extract(
 /// group's strides; all ones at i = 0, which filters nothing), appended
 /// to `out`, without ever holding the filtered volume.
 ///
-/// It streams plane by plane along z: for each source plane the member
-/// needs, the x pass runs only at the member's x positions and the y pass
-/// only at its y positions (each on the source rows its taps reach); a
-/// window of those small planes, as deep as the z taps, feeds the z pass.
-/// Memory is the window plus one block of source rows, a few per cent of
-/// the member's share; reads touch the member's box plus the filter's
-/// support. Every value is computed with exactly the operations of
-/// [`prefilter`] (the same f32 products summed in the same tap order, one
-/// rounding at the end), which is why the bytes match.
+/// It streams plane by plane along z ([`stream_planes`]): memory is a few
+/// planes of the member's lattice plus one block of source rows; reads
+/// touch the member's box plus the filter's support.
 #[allow(clippy::too_many_arguments)] // one member of one group: each is distinct
 pub fn member_from_source(
     src: &dyn VoxelSource,
@@ -236,17 +230,145 @@ pub fn member_from_source(
     hi: [i64; 3],
     out: &mut Vec<u8>,
 ) -> Result<LatticeDesc> {
+    let desc = LatticeDesc::covering(offset, stride, lo, hi);
+    let pos = positions(&desc, src.dims());
+    out.reserve(desc.len());
+    if !filters_anything(filter, stride_max) {
+        // Unfiltered (i = 0, or `none`): `prefilter` leaves every value as
+        // it is (an integer in f32 rounds back to itself), so copy bytes.
+        let span = |a: usize| pos[a][0]..pos[a][pos[a].len() - 1] + 1;
+        let (xr, yr) = (span(0), span(1));
+        let w = xr.len();
+        let mut block = vec![0u8; w * yr.len()];
+        let mut last = None;
+        for &z in &pos[2] {
+            if last != Some(z) {
+                src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
+                last = Some(z);
+            }
+            for &y in &pos[1] {
+                let row = &block[(y - yr.start) * w..][..w];
+                out.extend(pos[0].iter().map(|&x| row[x - xr.start]));
+            }
+        }
+        return Ok(desc);
+    }
+    stream_planes(src, filter, stride_max, &pos, &mut |_, plane| {
+        out.extend(plane.iter().map(|&v| to_u8(v)));
+        Ok(())
+    })?;
+    Ok(desc)
+}
+
+/// Whether a filter at these strides changes any value (false at i = 0
+/// and for `none`: the members are plain subsamples).
+pub fn filters_anything(filter: Filter, stride_max: [i64; 3]) -> bool {
+    (0..3).any(|a| filter.taps(stride_max[a]).len() > 1)
+}
+
+/// Every member of one group (one Kd box) in a single pass over the
+/// source, for `ivr prepare`: the prefiltered volume is computed once,
+/// full resolution, plane by plane over the union of the members'
+/// samples, and each plane's samples go to `sink(bytes)`, one buffer per
+/// member in the member's storage order (empty where a member does not
+/// store that plane) — the same bytes as
+/// [`member_from_source`] member by member, with the x and y passes and
+/// the reads done once instead of 2^i times.
+#[allow(clippy::too_many_arguments)] // one group: each is distinct
+pub fn group_from_source(
+    src: &dyn VoxelSource,
+    filter: Filter,
+    stride_max: [i64; 3],
+    members: &[([i64; 3], [i64; 3])],
+    lo: [i64; 3],
+    hi: [i64; 3],
+    sink: &mut dyn FnMut(&[Vec<u8>]) -> Result<()>,
+) -> Result<Vec<LatticeDesc>> {
+    let d = src.dims();
+    let descs: Vec<LatticeDesc> = members
+        .iter()
+        .map(|&(o, s)| LatticeDesc::covering(o, s, lo, hi))
+        .collect();
+    let mpos: Vec<[Vec<usize>; 3]> = descs.iter().map(|de| positions(de, d)).collect();
+    // The union: every x and y between the lowest and highest member
+    // position, every z any member stores.
+    let range = |a: usize| -> Vec<usize> {
+        let lo = mpos.iter().map(|p| p[a][0]).min().unwrap_or(0);
+        let hi = mpos
+            .iter()
+            .map(|p| *p[a].last().unwrap_or(&0))
+            .max()
+            .unwrap_or(0);
+        (lo..=hi).collect()
+    };
+    let mut zs: Vec<usize> = mpos.iter().flat_map(|p| p[2].iter().copied()).collect();
+    zs.sort_unstable();
+    zs.dedup();
+    let upos = [range(0), range(1), zs];
+    let (ux0, uy0, unx) = (upos[0][0], upos[1][0], upos[0].len());
+    let mut rounded = Vec::new();
+    let mut bytes: Vec<Vec<u8>> = vec![Vec::new(); members.len()];
+    stream_planes(src, filter, stride_max, &upos, &mut |c, plane| {
+        use rayon::prelude::*;
+        let z = upos[2][c];
+        // Round the plane once, in parallel; members then copy bytes.
+        rounded.resize(plane.len(), 0u8);
+        rounded
+            .par_chunks_mut(unx)
+            .zip(plane.par_chunks(unx))
+            .for_each(|(o, v)| o.iter_mut().zip(v).for_each(|(o, &v)| *o = to_u8(v)));
+        bytes.par_iter_mut().zip(&mpos).for_each(|(b, p)| {
+            b.clear();
+            // A member may store one plane twice (its clamped padding).
+            for _ in p[2].iter().filter(|&&q| q == z) {
+                for &y in &p[1] {
+                    let row = &rounded[(y - uy0) * unx..][..unx];
+                    b.extend(p[0].iter().map(|&x| row[x - ux0]));
+                }
+            }
+        });
+        sink(&bytes)
+    })?;
+    Ok(descs)
+}
+
+/// The one rounding of [`prefilter`].
+#[inline]
+fn to_u8(v: f32) -> u8 {
+    v.round().clamp(0.0, 255.0) as u8
+}
+
+/// Global (clamped) positions of a lattice's stored samples, per axis:
+/// what [`Volume::get_clamped`] reads for [`extract`].
+fn positions(desc: &LatticeDesc, d: [usize; 3]) -> [Vec<usize>; 3] {
+    [0, 1, 2].map(|a| {
+        (0..desc.dims[a] as i64)
+            .map(|n| (desc.origin[a] + n * desc.stride[a]).clamp(0, d[a] as i64 - 1) as usize)
+            .collect()
+    })
+}
+
+/// The streaming core: the [`prefilter`]ed volume at the positions
+/// `pos[0] × pos[1]` (ascending) of every plane `pos[2][c]` (ascending),
+/// handed to `emit(c, plane)` as f32 rows of `pos[0].len()` values.
+///
+/// For each source plane needed, the x pass runs on the rows the y pass
+/// reads (as whole shifted rows over an edge-replicated pad, which is
+/// `prefilter`'s clamping), then the y pass at `pos[1]`; a window of those
+/// planes, as deep as the z taps, feeds the z pass. Every value is
+/// computed with exactly `prefilter`'s operations: the same f32 products,
+/// summed in the same tap order from the first product (its iterator sum
+/// starts at −0.0, and −0.0 + x = x), so the bytes match.
+fn stream_planes(
+    src: &dyn VoxelSource,
+    filter: Filter,
+    stride_max: [i64; 3],
+    pos: &[Vec<usize>; 3],
+    emit: &mut dyn FnMut(usize, &[f32]) -> Result<()>,
+) -> Result<()> {
     use rayon::prelude::*;
     let d = src.dims();
-    let desc = LatticeDesc::covering(offset, stride, lo, hi);
     let cl = |a: usize, v: i64| v.clamp(0, d[a] as i64 - 1) as usize;
-    // Global (clamped) positions of the stored samples, per axis: what
-    // `Volume::get_clamped` reads.
-    let pos: [Vec<usize>; 3] = [0, 1, 2].map(|a| {
-        (0..desc.dims[a] as i64)
-            .map(|n| cl(a, desc.origin[a] + n * desc.stride[a]))
-            .collect()
-    });
     // An axis whose taps are one (0, 1) is skipped, as in `prefilter`.
     let taps: [Option<Vec<(i64, f64)>>; 3] = [0, 1, 2].map(|a| {
         let t = filter.taps(stride_max[a]);
@@ -265,24 +387,27 @@ pub fn member_from_source(
     };
     let (xr, yr) = (span(0), span(1));
     let (nx, ny) = (pos[0].len(), pos[1].len());
+    let w = xr.len();
+    let mut block = vec![0u8; w * yr.len()];
     if taps.iter().all(|t| t.is_none()) {
         // Unfiltered (i = 0, or `none`): `prefilter` leaves every value as
-        // it is (an integer in f32 rounds back to itself), so copy bytes.
-        out.reserve(desc.len());
-        let w = xr.len();
-        let mut block = vec![0u8; w * yr.len()];
+        // it is, so no window and no passes.
+        let mut plane = vec![0f32; nx * ny];
         let mut last = None;
-        for &z in &pos[2] {
+        for (c, &z) in pos[2].iter().enumerate() {
             if last != Some(z) {
                 src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
                 last = Some(z);
+                for (o, &y) in plane.chunks_mut(nx).zip(&pos[1]) {
+                    let row = &block[(y - yr.start) * w..][..w];
+                    for (v, &x) in o.iter_mut().zip(&pos[0]) {
+                        *v = row[x - xr.start] as f32;
+                    }
+                }
             }
-            for &y in &pos[1] {
-                let row = &block[(y - yr.start) * w..][..w];
-                out.extend(pos[0].iter().map(|&x| row[x - xr.start]));
-            }
+            emit(c, &plane)?;
         }
-        return Ok(desc);
+        return Ok(());
     }
     // Source rows the y pass reads (others in the span are not decoded).
     let mut need_y = vec![false; yr.len()];
@@ -291,9 +416,6 @@ pub fn member_from_source(
             need_y[q - yr.start] = true;
         }
     }
-    // Index tables, so the hot loops never clamp: per output position,
-    // the source index of each tap (relative to the block), and the tap
-    // weights in f32 (None: the axis is not filtered).
     let weights = |a: usize| -> Option<Vec<f32>> {
         taps[a]
             .as_ref()
@@ -324,11 +446,6 @@ pub fn member_from_source(
         a..b
     };
     let xfull = (x1 - x0 + 1) as usize;
-    let xi: Vec<usize> = pos[0]
-        .iter()
-        .flat_map(|&p| reach(0, p))
-        .map(|q| q - xr.start)
-        .collect();
     let yi: Vec<usize> = pos[1]
         .iter()
         .flat_map(|&p| reach(1, p))
@@ -340,18 +457,15 @@ pub fn member_from_source(
     let mut planes: Vec<usize> = zreach.iter().flatten().copied().collect();
     planes.sort_unstable();
     planes.dedup();
-    let w = xr.len();
-    let mut block = vec![0u8; w * yr.len()];
     let mut row0 = vec![0f32; nx * yr.len()];
     let mut window: std::collections::VecDeque<(usize, Vec<f32>)> = Default::default();
-    out.reserve(desc.len());
+    let mut vals = vec![0f32; nx * ny];
     let mut next = 0; // next output plane
     for &z in &planes {
         src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
-        // x pass at the member's x positions, on the rows the y pass reads.
-        // Filtered, it runs at every x between the first and last position
-        // as whole shifted rows (vectorisable; the edge clamping is an
-        // edge-replicated pad), then keeps the member's positions.
+        // x pass on the rows the y pass reads: filtered, at every x
+        // between the first and last position as whole shifted rows
+        // (vectorisable), then the positions are kept.
         row0.par_chunks_mut(nx)
             .zip(block.par_chunks(w))
             .zip(need_y.par_iter())
@@ -360,8 +474,8 @@ pub fn member_from_source(
                 || (Vec::new(), Vec::new()),
                 |(pad, full): &mut (Vec<f32>, Vec<f32>), ((r0, row), _)| match &xw {
                     None => {
-                        for (o, &i) in r0.iter_mut().zip(&xi) {
-                            *o = row[i] as f32;
+                        for (o, &p) in r0.iter_mut().zip(&pos[0]) {
+                            *o = row[p - xr.start] as f32;
                         }
                     }
                     Some(wt) => {
@@ -382,8 +496,7 @@ pub fn member_from_source(
                     }
                 },
             );
-        // y pass at the member's y positions: whole rows at a time, each
-        // element summing its taps in order.
+        // y pass at the y positions: whole rows at a time.
         let mut p1 = vec![0f32; nx * ny];
         p1.par_chunks_mut(nx)
             .zip(yi.par_chunks(yw.as_ref().map_or(1, |w| w.len())))
@@ -395,12 +508,11 @@ pub fn member_from_source(
                 &window.iter().find(|e| e.0 == q).expect("plane in window").1
             };
             let planes_of: Vec<&[f32]> = zreach[next].iter().map(|&q| get(q)).collect();
-            let mut vals = vec![0f32; nx * ny];
             vals.par_chunks_mut(nx).enumerate().for_each(|(iy, o)| {
                 let rows: Vec<&[f32]> = planes_of.iter().map(|p| &p[iy * nx..][..nx]).collect();
                 combine_rows(o, &rows, zw.as_deref());
             });
-            out.extend(vals.iter().map(|&v| v.round().clamp(0.0, 255.0) as u8));
+            emit(next, &vals)?;
             next += 1;
             // Planes no later output plane reads leave the window.
             if let Some(keep) = zreach.get(next).and_then(|r| r.iter().min().copied()) {
@@ -411,7 +523,7 @@ pub fn member_from_source(
         }
     }
     debug_assert_eq!(next, zreach.len());
-    Ok(desc)
+    Ok(())
 }
 
 /// One output row of the y pass: row `idx[t]` of `src` (rows of `nx`)

@@ -86,7 +86,14 @@ pub const HEADER_LEN: usize = std::mem::size_of::<RankHeader>();
 
 /// FNV-1a, 64 bit: cheap and enough to catch truncation and corruption.
 pub fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf29ce484222325;
+    fnv1a_update(FNV_OFFSET, bytes)
+}
+
+const FNV_OFFSET: u64 = 0xcbf29ce484222325;
+
+/// FNV-1a continued over more bytes (so a file can be hashed as it is
+/// written).
+pub fn fnv1a_update(mut h: u64, bytes: &[u8]) -> u64 {
     for &b in bytes {
         h ^= b as u64;
         h = h.wrapping_mul(0x100000001b3);
@@ -183,6 +190,34 @@ pub fn encode(
         LAYOUT_BRICKED
     };
     let body = &buf[HEADER_LEN..];
+    let h = header(
+        desc,
+        volume_dims,
+        spacing,
+        domain,
+        lattice_step,
+        rank,
+        (layout, edge),
+        (body.len() as u64, fnv1a(body)),
+        (mn, mx),
+    );
+    buf[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
+    Ok(buf)
+}
+
+/// A header over a body of `len` bytes with checksum `sum`.
+#[allow(clippy::too_many_arguments)] // each is one header field group
+fn header(
+    desc: &LatticeDesc,
+    volume_dims: [usize; 3],
+    spacing: [f64; 3],
+    domain: &Domain,
+    lattice_step: f64,
+    rank: u32,
+    (layout, edge): (u32, usize),
+    (len, sum): (u64, u64),
+    (mn, mx): (u8, u8),
+) -> RankHeader {
     let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
     let mut h = RankHeader {
         magic: MAGIC,
@@ -201,13 +236,129 @@ pub fn encode(
         value_min: mn,
         value_max: mx,
         _pad: [0; 6],
-        data_len: body.len() as u64,
-        data_checksum: fnv1a(body),
+        data_len: len,
+        data_checksum: sum,
         header_checksum: 0,
     };
     h.header_checksum = h.checksum();
-    buf[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
-    Ok(buf)
+    h
+}
+
+/// Writes a linear rank file as its samples arrive (the streaming
+/// prepare): the samples go to a temporary file beside the destination,
+/// the header — whose checksum and value range are known only at the end
+/// — is written last, then the file is renamed into place. Dropped
+/// unfinished (an error), it removes the temporary file.
+pub struct LinearWriter {
+    path: std::path::PathBuf,
+    tmp: std::path::PathBuf,
+    file: Option<std::io::BufWriter<std::fs::File>>,
+    desc: LatticeDesc,
+    volume_dims: [usize; 3],
+    spacing: [f64; 3],
+    domain: Domain,
+    lattice_step: f64,
+    rank: u32,
+    hash: u64,
+    len: u64,
+    range: (u8, u8),
+}
+
+impl LinearWriter {
+    /// Starts the file of one rank.
+    pub fn create(
+        path: &Path,
+        desc: LatticeDesc,
+        volume_dims: [usize; 3],
+        spacing: [f64; 3],
+        domain: Domain,
+        lattice_step: f64,
+        rank: u32,
+    ) -> Result<Self> {
+        use std::io::Write;
+        let tmp = crate::image::temp_beside(path);
+        let f = std::fs::File::create(&tmp).map_err(|e| KernelError::io(&tmp, e))?;
+        let mut w = LinearWriter {
+            path: path.to_path_buf(),
+            tmp,
+            file: Some(std::io::BufWriter::with_capacity(1 << 20, f)),
+            desc,
+            volume_dims,
+            spacing,
+            domain,
+            lattice_step,
+            rank,
+            hash: FNV_OFFSET,
+            len: 0,
+            range: (255, 0),
+        };
+        let placeholder = [0u8; HEADER_LEN];
+        w.file
+            .as_mut()
+            .expect("open")
+            .write_all(&placeholder)
+            .map_err(|e| KernelError::io(&w.tmp, e))?;
+        Ok(w)
+    }
+
+    /// Appends samples in storage order.
+    pub fn write(&mut self, bytes: &[u8]) -> Result<()> {
+        use std::io::Write;
+        self.hash = fnv1a_update(self.hash, bytes);
+        self.len += bytes.len() as u64;
+        self.range = bytes
+            .iter()
+            .fold(self.range, |(a, b), &v| (a.min(v), b.max(v)));
+        let tmp = &self.tmp;
+        self.file
+            .as_mut()
+            .expect("open until finish")
+            .write_all(bytes)
+            .map_err(|e| KernelError::io(tmp, e))
+    }
+
+    /// Writes the header and renames the file into place.
+    pub fn finish(mut self) -> Result<()> {
+        use std::io::{Seek, SeekFrom, Write};
+        if self.len != self.desc.len() as u64 {
+            return Err(KernelError::BadVolume(format!(
+                "rank {}: {} samples written for a lattice of {}",
+                self.rank,
+                self.len,
+                self.desc.len()
+            )));
+        }
+        let h = header(
+            &self.desc,
+            self.volume_dims,
+            self.spacing,
+            &self.domain,
+            self.lattice_step,
+            self.rank,
+            (LAYOUT_LINEAR, 0),
+            (self.len, self.hash),
+            self.range,
+        );
+        let tmp = self.tmp.clone();
+        let io = |e| KernelError::io(&tmp, e);
+        let mut f = self
+            .file
+            .take()
+            .expect("open until finish")
+            .into_inner()
+            .map_err(|e| io(e.into_error()))?;
+        f.seek(SeekFrom::Start(0)).map_err(io)?;
+        f.write_all(bytemuck::bytes_of(&h)).map_err(io)?;
+        drop(f);
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| KernelError::io(&self.path, e))
+    }
+}
+
+impl Drop for LinearWriter {
+    fn drop(&mut self) {
+        // After a successful finish the temporary name is gone already.
+        let _ = std::fs::remove_file(&self.tmp);
+    }
 }
 
 /// What holds a rank file's bytes: its mapping, or memory when a rank

@@ -148,9 +148,11 @@ pub fn check_edge(edge: usize) -> Result<()> {
     Ok(())
 }
 
-/// Prepares rank files for N ranks and interleaving factor i, one rank at
-/// a time straight from the source: memory stays at one rank's share (plus
-/// the prefilter's small window), never the volume.
+/// Prepares rank files for N ranks and interleaving factor i straight
+/// from the source, never holding the volume: filtered linear files are
+/// written group by group in one streaming pass each (memory: a few
+/// full-resolution planes of the group's box), the others one rank at a
+/// time (memory: one share).
 pub fn prepare(
     src: &dyn VoxelSource,
     layout: Layout,
@@ -162,9 +164,46 @@ pub fn prepare(
     let m = plan(src.name(), src.dims(), src.spacing(), layout, filter)?;
     std::fs::create_dir_all(dir)
         .map_err(|e| DriverError::Usage(format!("{}: cannot create: {e}", dir.display())))?;
-    for rank in 0..layout.n {
-        let bytes = share_bytes(src, &m, rank, edge)?;
-        kernel::image::write_atomic(&dir.join(&m.entries[rank].file), &bytes)?;
+    let stride = m.entries[0].stride;
+    if edge == 0 && interleave::filters_anything(filter, stride) {
+        // Filtered and linear: one pass per group writes all its members'
+        // files as their samples stream out.
+        for g in 0..layout.g() {
+            let ranks: Vec<&RankEntry> = m.entries.iter().filter(|e| e.group == g).collect();
+            let members: Vec<([i64; 3], [i64; 3])> =
+                ranks.iter().map(|e| (e.offset, e.stride)).collect();
+            let mut writers = ranks
+                .iter()
+                .map(|e| {
+                    Ok(rankfile::LinearWriter::create(
+                        &dir.join(&e.file),
+                        LatticeDesc::covering(e.offset, e.stride, e.box_lo, e.box_hi),
+                        m.dims,
+                        m.spacing,
+                        Domain::new(e.box_lo, e.box_hi, m.cells()),
+                        interleave::lattice_step(e.stride),
+                        e.rank as u32,
+                    )?)
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let (lo, hi) = (ranks[0].box_lo, ranks[0].box_hi);
+            interleave::group_from_source(src, filter, stride, &members, lo, hi, &mut |bytes| {
+                use rayon::prelude::*;
+                // Each member's file is hashed and written on its own.
+                writers
+                    .par_iter_mut()
+                    .zip(bytes)
+                    .try_for_each(|(w, b)| w.write(b))
+            })?;
+            for w in writers {
+                w.finish()?;
+            }
+        }
+    } else {
+        for rank in 0..layout.n {
+            let bytes = share_bytes(src, &m, rank, edge)?;
+            kernel::image::write_atomic(&dir.join(&m.entries[rank].file), &bytes)?;
+        }
     }
     crate::output::write_json(&dir.join(MANIFEST), &m)?;
     Ok(m)
