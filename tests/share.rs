@@ -290,3 +290,144 @@ fn bad_big_data_input_is_one_clear_error() {
         assert!(!d.path().join("pp").join("manifest.json").exists());
     }
 }
+
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    e.write_all(bytes).unwrap();
+    e.finish().unwrap()
+}
+
+#[test]
+fn gzip_and_attached_nrrd_read_like_raw() {
+    let vol = volume([19, 13, 11], 8);
+    let d = tempfile::tempdir().unwrap();
+    let hdr = |extra: &str| {
+        format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: 19 13 11\nspacings: 1 2 3\n{extra}")
+    };
+    // Detached gzip.
+    std::fs::write(d.path().join("v.raw.gz"), gzip(&vol.data)).unwrap();
+    std::fs::write(
+        d.path().join("g.nhdr"),
+        hdr("encoding: gzip\ndata file: v.raw.gz\n"),
+    )
+    .unwrap();
+    // Attached raw and attached gzip.
+    let mut a = hdr("encoding: raw\n\n").into_bytes();
+    a.extend_from_slice(&vol.data);
+    std::fs::write(d.path().join("a.nrrd"), a).unwrap();
+    let mut z = hdr("encoding: gzip\n\n").into_bytes();
+    z.extend(gzip(&vol.data));
+    std::fs::write(d.path().join("z.nrrd"), z).unwrap();
+    for f in ["g.nhdr", "a.nrrd", "z.nrrd"] {
+        let r = kernel::io::open_nhdr(&d.path().join(f), None).unwrap();
+        assert_eq!(r.spacing(), [1.0, 2.0, 3.0], "{f}");
+        assert!(r.read_all().unwrap().data == vol.data, "{f}: voxels differ");
+        // And a share read in place from it equals the in-memory prepare.
+        check_all_ranks(&vol, &r, 8, 2, Filter::Tent);
+    }
+    // The gzip inputs were decompressed once, into a cache beside them.
+    assert!(d.path().join("v.raw.gz.ivr-cache").exists());
+    assert!(d.path().join("z.nrrd.ivr-cache").exists());
+    // Corrupt gzip: a clear error, no cache left.
+    std::fs::write(d.path().join("bad.raw.gz"), b"not gzip at all").unwrap();
+    std::fs::write(
+        d.path().join("bad.nhdr"),
+        hdr("encoding: gzip\ndata file: bad.raw.gz\n"),
+    )
+    .unwrap();
+    let e = kernel::io::open_nhdr(&d.path().join("bad.nhdr"), None).unwrap_err();
+    assert!(e.to_string().contains("gzip"), "{e}");
+    assert!(!d.path().join("bad.raw.gz.ivr-cache").exists());
+}
+
+/// A NIfTI-1 single file: header fields at their offsets of the standard.
+fn nifti(
+    dims: [i16; 3],
+    datatype: i16,
+    bitpix: i16,
+    pixdim: [f32; 3],
+    slope: f32,
+    inter: f32,
+    data: &[u8],
+) -> Vec<u8> {
+    let mut h = vec![0u8; 352];
+    h[0..4].copy_from_slice(&348i32.to_le_bytes());
+    for (k, v) in [3i16, dims[0], dims[1], dims[2], 1, 1, 1, 1]
+        .iter()
+        .enumerate()
+    {
+        h[40 + 2 * k..42 + 2 * k].copy_from_slice(&v.to_le_bytes());
+    }
+    h[70..72].copy_from_slice(&datatype.to_le_bytes());
+    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
+    for (k, v) in [1.0f32, pixdim[0], pixdim[1], pixdim[2]].iter().enumerate() {
+        h[76 + 4 * k..80 + 4 * k].copy_from_slice(&v.to_le_bytes());
+    }
+    h[108..112].copy_from_slice(&352f32.to_le_bytes());
+    h[112..116].copy_from_slice(&slope.to_le_bytes());
+    h[116..120].copy_from_slice(&inter.to_le_bytes());
+    h[344..348].copy_from_slice(b"n+1\0");
+    h.extend_from_slice(data);
+    h
+}
+
+#[test]
+fn nifti_u8_i16_and_gzip_with_scaling() {
+    let d = tempfile::tempdir().unwrap();
+    let vol = volume([11, 7, 5], 2);
+    std::fs::write(
+        d.path().join("u8.nii"),
+        nifti([11, 7, 5], 2, 8, [0.5, 0.75, 2.0], 0.0, 0.0, &vol.data),
+    )
+    .unwrap();
+    let f = kernel::io::open_nifti(&d.path().join("u8.nii"), None).unwrap();
+    assert_eq!(f.spacing(), [0.5, 0.75, 2.0]);
+    assert!(f.rescale.is_none(), "8-bit without scaling keeps its bytes");
+    assert!(f.read_all().unwrap().data == vol.data);
+    // int16 with slope 2, intercept −100: values −100 + 2·(−50 … 334).
+    let raw: Vec<i16> = (0..11 * 7 * 5).map(|k| k as i16 - 50).collect();
+    let bytes: Vec<u8> = raw.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let n = nifti([11, 7, 5], 4, 16, [1.0; 3], 2.0, -100.0, &bytes);
+    std::fs::write(d.path().join("s.nii.gz"), gzip(&n)).unwrap();
+    let f = kernel::io::open_nifti(&d.path().join("s.nii.gz"), None).unwrap();
+    let r = f.rescale.unwrap();
+    assert_eq!((r.min, r.max), (-200.0, -100.0 + 2.0 * 334.0));
+    let v = f.read_all().unwrap();
+    assert_eq!((v.data[0], v.data[384]), (0, 255));
+    // Unsupported datatype (64 = float64): one clear error.
+    std::fs::write(
+        d.path().join("f64.nii"),
+        nifti([2, 2, 2], 64, 64, [1.0; 3], 0.0, 0.0, &[0u8; 64]),
+    )
+    .unwrap();
+    let (code, err) = ivr(&[
+        "render",
+        "--volume",
+        d.path().join("f64.nii").to_str().unwrap(),
+        "--out",
+        d.path().join("o.png").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.starts_with("ivr: error: ") && err.contains("datatype 64"),
+        "{err}"
+    );
+    assert!(!d.path().join("o.png").exists());
+    // And it renders through the command line on several ranks.
+    let (code, err) = ivr(&[
+        "render",
+        "--volume",
+        d.path().join("s.nii.gz").to_str().unwrap(),
+        "--ranks",
+        "4",
+        "--interleave",
+        "1",
+        "--size",
+        "32,32",
+        "--out",
+        d.path().join("s.png").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("int16 value range [-200, 568]"), "{err}");
+}

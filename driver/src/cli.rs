@@ -159,7 +159,8 @@ pub struct VolumeArgs {
     /// Built-in dataset: hipip, head, ml, shockwave, skull, chest, brain.
     #[arg(long, conflicts_with = "volume")]
     pub dataset: Option<String>,
-    /// Raw u8 file (with --dims) or a .nhdr header.
+    /// Raw u8 file (with --dims), NRRD (.nhdr/.nrrd, raw or gzip) or
+    /// NIfTI-1 (.nii/.nii.gz).
     #[arg(long)]
     pub volume: Option<PathBuf>,
     /// Dimensions X,Y,Z of a raw file.
@@ -366,13 +367,19 @@ impl VolumeArgs {
             }
             None => None,
         };
-        let is_nhdr = self
-            .volume
-            .as_ref()
-            .is_some_and(|p| p.extension().is_some_and(|e| e == "nhdr"));
-        if range.is_some() && !is_nhdr {
+        let kind = self.volume.as_ref().map(|p| {
+            let n = p.to_string_lossy().to_lowercase();
+            if n.ends_with(".nhdr") || n.ends_with(".nrrd") {
+                "nrrd"
+            } else if n.ends_with(".nii") || n.ends_with(".nii.gz") {
+                "nifti"
+            } else {
+                "raw"
+            }
+        });
+        if range.is_some() && !matches!(kind, Some("nrrd") | Some("nifti")) {
             return Err(DriverError::Usage(
-                "--range applies to u16/i16/f32 data described by a .nhdr header".into(),
+                "--range applies to u16/i16/f32 data of an NRRD or NIfTI file".into(),
             ));
         }
         match (&self.dataset, &self.volume) {
@@ -380,12 +387,14 @@ impl VolumeArgs {
                 name: name.clone(),
                 size: self.synth_size,
             }),
-            (None, Some(path)) if path.extension().is_some_and(|e| e == "nhdr") => {
-                Ok(VolumeSource::Nhdr {
-                    path: path.clone(),
-                    range,
-                })
-            }
+            (None, Some(path)) if kind == Some("nrrd") => Ok(VolumeSource::Nhdr {
+                path: path.clone(),
+                range,
+            }),
+            (None, Some(path)) if kind == Some("nifti") => Ok(VolumeSource::Nifti {
+                path: path.clone(),
+                range,
+            }),
             (None, Some(path)) => {
                 let dims = self.dims.as_ref().ok_or_else(|| {
                     DriverError::Usage(format!(

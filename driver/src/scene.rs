@@ -20,8 +20,14 @@ pub enum VolumeSource {
         dims: [usize; 3],
         spacing: [f64; 3],
     },
-    /// A detached NRRD header; `range` maps non-8-bit data onto 0..255.
+    /// An NRRD header (`.nhdr` detached or `.nrrd` attached, raw or
+    /// gzip); `range` maps non-8-bit data onto 0..255.
     Nhdr {
+        path: PathBuf,
+        range: Option<(f64, f64)>,
+    },
+    /// A NIfTI-1 file (`.nii` or `.nii.gz`).
+    Nifti {
         path: PathBuf,
         range: Option<(f64, f64)>,
     },
@@ -37,6 +43,7 @@ pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
             spacing,
         } => Ok(kernel::io::read_raw(path, *dims, *spacing)?),
         VolumeSource::Nhdr { path, range } => Ok(open_nhdr(path, *range)?.read_all()?),
+        VolumeSource::Nifti { path, range } => Ok(open_nifti(path, *range)?.read_all()?),
     }
 }
 
@@ -53,11 +60,20 @@ pub fn open_source(src: &VolumeSource) -> Result<Box<dyn VoxelSource>> {
             spacing,
         } => Box::new(RawFile::open(path, *dims, *spacing, Sample::U8, false, 0)?),
         VolumeSource::Nhdr { path, range } => Box::new(open_nhdr(path, *range)?),
+        VolumeSource::Nifti { path, range } => Box::new(open_nifti(path, *range)?),
     })
 }
 
 fn open_nhdr(path: &std::path::Path, range: Option<(f64, f64)>) -> Result<RawFile> {
-    let f = kernel::io::open_nhdr(path, range)?;
+    report_range(path, kernel::io::open_nhdr(path, range)?)
+}
+
+fn open_nifti(path: &std::path::Path, range: Option<(f64, f64)>) -> Result<RawFile> {
+    report_range(path, kernel::io::open_nifti(path, range)?)
+}
+
+/// Says which range of the stored values becomes 0..255.
+fn report_range(path: &std::path::Path, f: RawFile) -> Result<RawFile> {
     if let Some(r) = f.rescale {
         eprintln!(
             "ivr: {}: {} value range [{}, {}] mapped to 0..255",

@@ -6,7 +6,7 @@ pub use crate::source::Rescale;
 use crate::source::{RawFile, Sample};
 use crate::volume::{check_dims, check_spacing, Volume};
 use crate::{KernelError, Result};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Reads a raw u8 volume, x fastest; the file must hold exactly X·Y·Z bytes.
 pub fn read_raw(path: &Path, dims: [usize; 3], spacing: [f64; 3]) -> Result<Volume> {
@@ -29,7 +29,9 @@ pub fn read_nhdr(path: &Path) -> Result<(Volume, Rescale)> {
 /// non-8-bit data get `range`, else the range of one streaming pass.
 pub fn open_nhdr(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
     let bad = |m: String| KernelError::bad_file(path, m);
-    let text = std::fs::read_to_string(path).map_err(|e| KernelError::io(path, e))?;
+    // The header ends at the first empty line; an attached `.nrrd` has its
+    // data right after it. Read only that much (the data may be huge).
+    let (text, data_at) = read_header(path)?;
     let mut lines = text.lines();
     match lines.next() {
         Some(l) if l.starts_with("NRRD") => {}
@@ -98,8 +100,13 @@ pub fn open_nhdr(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
         None => [1.0; 3],
     };
     check_spacing(spacing).map_err(|e| bad(e.to_string()))?;
-    if enc.as_deref() != Some("raw") {
-        return Err(bad(format!("encoding {enc:?} is not supported (only raw)")));
+    let gzip = enc.as_deref() != Some("raw");
+    if gzip {
+        if !matches!(enc.as_deref(), Some("gzip") | Some("gz")) {
+            return Err(bad(format!(
+                "encoding {enc:?} is not supported (raw or gzip)"
+            )));
+        }
     }
     let ty = ty.ok_or_else(|| bad("no 'type' field".into()))?;
     let sample = match ty.as_str() {
@@ -120,13 +127,152 @@ pub fn open_nhdr(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
         "big" => true,
         e => return Err(bad(format!("endian '{e}' must be little or big"))),
     };
-    let file = file.ok_or_else(|| bad("no 'data file' field".into()))?;
-    let data_path: PathBuf = path.parent().unwrap_or(Path::new(".")).join(&file);
+    // Detached data (`data file:`), else attached after the header.
+    let (data_path, offset) = match file {
+        Some(f) => (path.parent().unwrap_or(Path::new(".")).join(f), 0),
+        None => (
+            path.to_path_buf(),
+            data_at
+                .ok_or_else(|| bad("no 'data file' field and no data after the header".into()))?,
+        ),
+    };
+    let (data_path, offset) = if gzip {
+        (crate::source::decompressed(&data_path, offset)?, 0)
+    } else {
+        (data_path, offset)
+    };
     let name = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    RawFile::open(&data_path, dims, spacing, sample, big, 0)?
+    RawFile::open(&data_path, dims, spacing, sample, big, offset)?
         .named(name)
         .with_range(range)
+}
+
+/// The text of a header up to its first empty line, and the byte offset
+/// after that line (where attached data begin), reading at most 64 KiB.
+fn read_header(path: &Path) -> Result<(String, Option<u64>)> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).map_err(|e| KernelError::io(path, e))?;
+    let mut buf = Vec::new();
+    f.by_ref()
+        .take(64 << 10)
+        .read_to_end(&mut buf)
+        .map_err(|e| KernelError::io(path, e))?;
+    let end = buf
+        .windows(2)
+        .position(|w| w == b"\n\n")
+        .map(|p| (p + 1, p + 2))
+        .or_else(|| {
+            buf.windows(4)
+                .position(|w| w == b"\r\n\r\n")
+                .map(|p| (p + 2, p + 4))
+        });
+    let (text_end, data) = match end {
+        Some((t, d)) => (t, Some(d as u64)),
+        None => (buf.len(), None),
+    };
+    let text = String::from_utf8_lossy(&buf[..text_end]).into_owned();
+    Ok((text, data))
+}
+
+/// NIfTI-1 (`.nii`, `.nii.gz`): the 348-byte header (either byte order),
+/// datatype u8/i16/u16/f32, voxel size from pixdim, scl_slope/scl_inter
+/// applied before the range. A `.nii.gz` is decompressed once into a
+/// cache (`source::decompressed`).
+pub fn open_nifti(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
+    use std::io::Read;
+    let bad = |m: String| KernelError::bad_file(path, m);
+    let gz = path.to_string_lossy().ends_with(".gz");
+    let data_path = if gz {
+        crate::source::decompressed(path, 0)?
+    } else {
+        path.to_path_buf()
+    };
+    let mut h = [0u8; 348];
+    std::fs::File::open(&data_path)
+        .and_then(|mut f| f.read_exact(&mut h))
+        .map_err(|e| bad(format!("too short for a NIfTI-1 header (348 bytes): {e}")))?;
+    let big = match (
+        i32::from_le_bytes([h[0], h[1], h[2], h[3]]),
+        i32::from_be_bytes([h[0], h[1], h[2], h[3]]),
+    ) {
+        (348, _) => false,
+        (_, 348) => true,
+        _ => return Err(bad("not a NIfTI-1 file (sizeof_hdr is not 348)".into())),
+    };
+    if &h[344..347] != b"n+1" {
+        return Err(bad(format!(
+            "magic {:?} is not a single-file NIfTI-1 (n+1); .hdr/.img pairs are not read",
+            String::from_utf8_lossy(&h[344..348])
+        )));
+    }
+    let i16_at = |o: usize| {
+        let b = [h[o], h[o + 1]];
+        if big {
+            i16::from_be_bytes(b)
+        } else {
+            i16::from_le_bytes(b)
+        }
+    };
+    let f32_at = |o: usize| {
+        let b = [h[o], h[o + 1], h[o + 2], h[o + 3]];
+        (if big {
+            f32::from_be_bytes(b)
+        } else {
+            f32::from_le_bytes(b)
+        }) as f64
+    };
+    let dim: Vec<i16> = (0..8).map(|k| i16_at(40 + 2 * k)).collect();
+    let extra_ok = (4..=dim[0].clamp(3, 7) as usize).all(|k| dim[k] <= 1);
+    if !(3..=7).contains(&dim[0]) || !extra_ok || dim[1..4].iter().any(|&v| v < 1) {
+        return Err(bad(format!(
+            "dim {:?} is not a 3D volume (a 4D series must have one time point)",
+            &dim[..=dim[0].clamp(0, 7) as usize]
+        )));
+    }
+    let dims = [dim[1] as usize, dim[2] as usize, dim[3] as usize];
+    let sample = match i16_at(70) {
+        2 => Sample::U8,
+        4 => Sample::I16,
+        512 => Sample::U16,
+        16 => Sample::F32,
+        t => {
+            return Err(bad(format!(
+                "NIfTI datatype {t} is not supported (2 uint8, 4 int16, 512 uint16, 16 float32)"
+            )))
+        }
+    };
+    let sp = [f32_at(80), f32_at(84), f32_at(88)];
+    // pixdim may be 0 or negative in careless writers: use |x|, else 1.
+    let spacing = sp.map(|v| {
+        if v.is_finite() && v != 0.0 {
+            v.abs()
+        } else {
+            1.0
+        }
+    });
+    let vox_offset = f32_at(108);
+    if !(vox_offset.is_finite() && vox_offset >= 348.0) {
+        return Err(bad(format!("vox_offset {vox_offset} must be at least 348")));
+    }
+    let (slope, inter) = (f32_at(112), f32_at(116));
+    let name = path
+        .file_name()
+        .map(|s| {
+            s.to_string_lossy()
+                .trim_end_matches(".gz")
+                .trim_end_matches(".nii")
+                .to_string()
+        })
+        .unwrap_or_default();
+    let f = RawFile::open(&data_path, dims, spacing, sample, big, vox_offset as u64)?.named(name);
+    // scl_slope 0 means "no scaling" (NIfTI-1).
+    let f = if slope != 0.0 && slope.is_finite() && (slope, inter) != (1.0, 0.0) {
+        f.scaled(slope, if inter.is_finite() { inter } else { 0.0 })?
+    } else {
+        f
+    };
+    f.with_range(range)
 }

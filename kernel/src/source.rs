@@ -132,7 +132,10 @@ pub struct RawFile {
     pub big_endian: bool,
     /// Byte offset of voxel (0,0,0) (a header before the data).
     pub offset: u64,
-    /// For non-8-bit samples: the range mapped onto 0..255.
+    /// Value = slope·stored + intercept (NIfTI's scl_slope/scl_inter;
+    /// (1, 0) elsewhere), before the range is applied.
+    pub scale: (f64, f64),
+    /// For non-8-bit (or scaled) samples: the range mapped onto 0..255.
     pub rescale: Option<Rescale>,
 }
 
@@ -203,8 +206,36 @@ impl RawFile {
             sample,
             big_endian,
             offset,
+            scale: (1.0, 0.0),
             rescale: None,
         })
+    }
+
+    /// Applies a slope and intercept to the stored values (then they
+    /// need a range, even if 8-bit).
+    pub fn scaled(mut self, slope: f64, intercept: f64) -> Result<Self> {
+        if !(slope.is_finite() && intercept.is_finite() && slope != 0.0) {
+            return Err(KernelError::bad_file(
+                &self.path,
+                format!("scaling slope {slope} and intercept {intercept} must be finite, slope non-zero"),
+            ));
+        }
+        self.scale = (slope, intercept);
+        Ok(self)
+    }
+
+    /// True when the stored bytes are the 8-bit voxels themselves.
+    fn plain_bytes(&self) -> bool {
+        self.sample == Sample::U8 && self.scale == (1.0, 0.0)
+    }
+
+    fn value(&self, c: &[u8]) -> f64 {
+        let v = self.sample.decode(c, self.big_endian);
+        if self.scale == (1.0, 0.0) {
+            v
+        } else {
+            self.scale.0 * v + self.scale.1
+        }
     }
 
     /// Uses this name instead of the file stem (a header's name).
@@ -217,7 +248,7 @@ impl RawFile {
     /// the data's min and max from one streaming pass. 8-bit data keep
     /// their values and ignore it.
     pub fn with_range(mut self, range: Option<(f64, f64)>) -> Result<Self> {
-        if self.sample == Sample::U8 {
+        if self.plain_bytes() {
             return Ok(self);
         }
         self.rescale = Some(match range {
@@ -248,7 +279,7 @@ impl RawFile {
                 .read_exact_at(&mut buf[..n], self.offset + at)
                 .map_err(|e| KernelError::io(&self.path, e))?;
             for (k, c) in buf[..n].chunks_exact(b).enumerate() {
-                let v = self.sample.decode(c, self.big_endian);
+                let v = self.value(c);
                 if !v.is_finite() {
                     return Err(KernelError::bad_file(
                         &self.path,
@@ -292,7 +323,7 @@ impl VoxelSource for RawFile {
         let w = x.len();
         let at = |yy: usize, xx: usize| self.offset + (((z * d[1] + yy) * d[0] + xx) * b) as u64;
         let io = |e| KernelError::io(&self.path, e);
-        if b == 1 {
+        if self.plain_bytes() {
             if w == d[0] {
                 // Whole rows are contiguous: one read for the block.
                 return self.file.read_exact_at(out, at(y.start, 0)).map_err(io);
@@ -318,7 +349,7 @@ impl VoxelSource for RawFile {
                 .map_err(io)?;
             let row = out[r * w..(r + 1) * w].iter_mut().zip(raw.chunks_exact(b));
             for (k, (o, c)) in row.enumerate() {
-                let v = self.sample.decode(c, self.big_endian);
+                let v = self.value(c);
                 if !v.is_finite() {
                     return Err(KernelError::bad_file(
                         &self.path,
@@ -331,3 +362,99 @@ impl VoxelSource for RawFile {
         Ok(())
     }
 }
+
+/// The decompressed bytes of a gzip file (from byte `offset` of it), as a
+/// raw file that can be read in place: compressed data cannot be seeked,
+/// so they are decompressed once, streaming, into a cache and every later
+/// read — by any rank, in any run — uses the cache. The cache sits in
+/// `IVR_CACHE_DIR` if set, else beside the input (`<input>.ivr-cache`);
+/// it is rebuilt when the input is newer. Ranks that start together agree
+/// through a lock file: one decompresses, the others wait for the rename.
+pub fn decompressed(path: &Path, offset: u64) -> Result<PathBuf> {
+    use std::io::{Read, Seek, SeekFrom, Write};
+    let io = |e| KernelError::io(path, e);
+    let meta = std::fs::metadata(path).map_err(io)?;
+    let name = path
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let cache = match std::env::var_os("IVR_CACHE_DIR") {
+        Some(d) => PathBuf::from(d).join(format!("{name}.{}.ivr-cache", meta.len())),
+        None => path.with_file_name(format!("{name}.ivr-cache")),
+    };
+    let fresh = |c: &Path| {
+        std::fs::metadata(c)
+            .and_then(|m| Ok(m.modified()? >= meta.modified()?))
+            .unwrap_or(false)
+    };
+    if fresh(&cache) {
+        return Ok(cache);
+    }
+    let lock = cache.with_extension("ivr-cache.lock");
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&lock)
+    {
+        Ok(_) => {
+            let result = (|| -> Result<()> {
+                let mut f = File::open(path).map_err(io)?;
+                f.seek(SeekFrom::Start(offset)).map_err(io)?;
+                let mut gz = flate2::read::MultiGzDecoder::new(std::io::BufReader::new(f));
+                let tmp = crate::image::temp_beside(&cache);
+                let out = File::create(&tmp).map_err(|e| KernelError::io(&tmp, e))?;
+                let mut out = std::io::BufWriter::with_capacity(CHUNK_BYTES, out);
+                let mut buf = vec![0u8; CHUNK_BYTES];
+                loop {
+                    let n = gz.read(&mut buf).map_err(|e| {
+                        let _ = std::fs::remove_file(&tmp);
+                        KernelError::bad_file(path, format!("not valid gzip data: {e}"))
+                    })?;
+                    if n == 0 {
+                        break;
+                    }
+                    out.write_all(&buf[..n]).map_err(|e| {
+                        let _ = std::fs::remove_file(&tmp);
+                        KernelError::io(&tmp, e)
+                    })?;
+                }
+                out.flush().map_err(|e| KernelError::io(&tmp, e))?;
+                drop(out);
+                std::fs::rename(&tmp, &cache).map_err(|e| KernelError::io(&cache, e))
+            })();
+            let _ = std::fs::remove_file(&lock);
+            result?;
+            Ok(cache)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            // Another rank is decompressing: wait for it.
+            let t = std::time::Instant::now();
+            while lock.exists() {
+                if t.elapsed() > CACHE_WAIT {
+                    return Err(KernelError::bad_file(
+                        &lock,
+                        format!(
+                            "waited {} s for another process to decompress {}; remove the lock if none is running",
+                            CACHE_WAIT.as_secs(),
+                            path.display()
+                        ),
+                    ));
+                }
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+            if fresh(&cache) {
+                Ok(cache)
+            } else {
+                Err(KernelError::bad_file(
+                    path,
+                    "the process decompressing it failed (see its error)".to_string(),
+                ))
+            }
+        }
+        Err(e) => Err(KernelError::io(&lock, e)),
+    }
+}
+
+/// How long a rank waits for another to decompress an input (a 8 GiB
+/// gzip takes about a minute).
+const CACHE_WAIT: std::time::Duration = std::time::Duration::from_secs(1800);
