@@ -101,12 +101,10 @@ pub fn open_nhdr(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
     };
     check_spacing(spacing).map_err(|e| bad(e.to_string()))?;
     let gzip = enc.as_deref() != Some("raw");
-    if gzip {
-        if !matches!(enc.as_deref(), Some("gzip") | Some("gz")) {
-            return Err(bad(format!(
-                "encoding {enc:?} is not supported (raw or gzip)"
-            )));
-        }
+    if gzip && !matches!(enc.as_deref(), Some("gzip") | Some("gz")) {
+        return Err(bad(format!(
+            "encoding {enc:?} is not supported (raw or gzip)"
+        )));
     }
     let ty = ty.ok_or_else(|| bad("no 'type' field".into()))?;
     let sample = match ty.as_str() {
