@@ -224,8 +224,21 @@ fn bad_big_data_input_is_one_clear_error() {
     let sub2 = tempfile::tempdir().unwrap();
     let dbl = write_nhdr(sub2.path(), "double", [2, 2, 2], &[0u8; 64]);
     let (nan, dbl) = (nan.to_string_lossy(), dbl.to_string_lossy());
+    // A sparse 1 TiB file: valid dims and length, more than any memory.
+    std::fs::File::create(d.path().join("huge.raw"))
+        .unwrap()
+        .set_len(1 << 40)
+        .unwrap();
     let out = p("o.png");
     for (args, needle) in [
+        (
+            vec!["render", "--volume", &p("huge.raw"), "--dims", "16384,16384,4096"],
+            "of memory are available",
+        ),
+        (
+            vec!["render", "--volume", &p("huge.raw"), "--dims", "16384,16384,4096", "--ranks", "2"],
+            "share needs",
+        ),
         (
             vec![
                 "render",

@@ -33,8 +33,27 @@ pub enum VolumeSource {
     },
 }
 
+/// Refuses to allocate `bytes` for `what` when the machine does not have
+/// them available now (MemAvailable), instead of dying in the allocator.
+pub fn check_memory(what: &str, bytes: u64) -> Result<()> {
+    if let Some(avail) = mem_available() {
+        if bytes > avail {
+            return Err(DriverError::Usage(format!(
+                "{what} needs {bytes} bytes ({:.1} GiB) but only {avail} bytes ({:.1} GiB) of memory are available; render it on more ranks (each reads only its share)",
+                bytes as f64 / 1073741824.0,
+                avail as f64 / 1073741824.0
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Loads the whole volume a source names (one rank rendering it all).
 pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
+    if let VolumeSource::Raw { path, dims, .. } = src {
+        let n = kernel::source::checked_bytes(*dims, 1, &path.display().to_string())?;
+        check_memory(&format!("the whole volume {}", path.display()), n)?;
+    }
     match src {
         VolumeSource::Dataset { name, size } => Ok(kernel::datasets::load(name, *size)?),
         VolumeSource::Raw {
@@ -42,8 +61,8 @@ pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
             dims,
             spacing,
         } => Ok(kernel::io::read_raw(path, *dims, *spacing)?),
-        VolumeSource::Nhdr { path, range } => Ok(open_nhdr(path, *range)?.read_all()?),
-        VolumeSource::Nifti { path, range } => Ok(open_nifti(path, *range)?.read_all()?),
+        VolumeSource::Nhdr { path, range } => whole(open_nhdr(path, *range)?),
+        VolumeSource::Nifti { path, range } => whole(open_nifti(path, *range)?),
     }
 }
 
@@ -62,6 +81,13 @@ pub fn open_source(src: &VolumeSource) -> Result<Box<dyn VoxelSource>> {
         VolumeSource::Nhdr { path, range } => Box::new(open_nhdr(path, *range)?),
         VolumeSource::Nifti { path, range } => Box::new(open_nifti(path, *range)?),
     })
+}
+
+/// Reads all of a file source, if memory allows.
+fn whole(f: RawFile) -> Result<Volume> {
+    let n = kernel::source::checked_bytes(f.dims(), 1, &f.path.display().to_string())?;
+    check_memory(&format!("the whole volume {}", f.path.display()), n)?;
+    Ok(f.read_all()?)
 }
 
 fn open_nhdr(path: &std::path::Path, range: Option<(f64, f64)>) -> Result<RawFile> {

@@ -118,6 +118,7 @@ pub fn share_bytes(
 ) -> Result<Vec<u8>> {
     let e = &m.entries[rank];
     let filter = Filter::parse(&m.filter)?;
+    scene::check_memory(&format!("rank {rank}'s share"), e.voxels as u64)?;
     let mut buf = Vec::with_capacity(rankfile::HEADER_LEN + e.voxels);
     buf.resize(rankfile::HEADER_LEN, 0);
     // All members share one stride, so it is the prefilter's too.
