@@ -393,3 +393,42 @@ fn no_rank_holds_more_than_twice_its_share() {
         }
     }
 }
+
+#[test]
+fn prepare_under_mpirun_writes_the_same_files() {
+    let d = tempfile::tempdir().unwrap();
+    let raw = d.path().join("vol.raw");
+    write_raw(&raw, 45);
+    let (a, b) = (d.path().join("mpi"), d.path().join("one"));
+    let args = |out: &std::path::Path| {
+        vec![
+            "prepare".to_string(),
+            "--volume".into(),
+            raw.to_string_lossy().into_owned(),
+            "--dims".into(),
+            "45,45,45".into(),
+            "--ranks".into(),
+            "8".into(),
+            "--interleave".into(),
+            "2".into(),
+            "--out".into(),
+            out.to_string_lossy().into_owned(),
+        ]
+    };
+    let am = args(&a);
+    let (code, out, _) = mpirun(3, &am.iter().map(|s| s.as_str()).collect::<Vec<_>>(), &[]);
+    assert_eq!(code, Some(0), "{out}");
+    let bm = args(&b);
+    local(&bm.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    for r in 0..8 {
+        let f = format!("rank{r:05}.ivrb");
+        assert!(
+            std::fs::read(a.join(&f)).unwrap() == std::fs::read(b.join(&f)).unwrap(),
+            "{f} differs between 3 MPI processes and one"
+        );
+    }
+    assert_eq!(
+        std::fs::read(a.join("manifest.json")).unwrap(),
+        std::fs::read(b.join("manifest.json")).unwrap()
+    );
+}

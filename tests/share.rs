@@ -232,11 +232,25 @@ fn bad_big_data_input_is_one_clear_error() {
     let out = p("o.png");
     for (args, needle) in [
         (
-            vec!["render", "--volume", &p("huge.raw"), "--dims", "16384,16384,4096"],
+            vec![
+                "render",
+                "--volume",
+                &p("huge.raw"),
+                "--dims",
+                "16384,16384,4096",
+            ],
             "of memory are available",
         ),
         (
-            vec!["render", "--volume", &p("huge.raw"), "--dims", "16384,16384,4096", "--ranks", "2"],
+            vec![
+                "render",
+                "--volume",
+                &p("huge.raw"),
+                "--dims",
+                "16384,16384,4096",
+                "--ranks",
+                "2",
+            ],
             "share needs",
         ),
         (

@@ -31,6 +31,10 @@ pub struct PrepareJob {
 /// Runs `ivr prepare`: prepares the rank files and prints one CSV row per
 /// rank.
 pub fn run(job: &PrepareJob) -> Result<()> {
+    #[cfg(feature = "mpi")]
+    if comm::mpi_backend::launched_by_mpirun() {
+        return run_mpi(job);
+    }
     let src = scene::open_source(&job.source)?;
     let m = prepare(src.as_ref(), job.layout, job.filter, job.brick, &job.out)?;
     let mut csv = String::from("rank,group,local,voxels,box_lo,box_hi,stride\n");
@@ -57,6 +61,54 @@ pub fn run(job: &PrepareJob) -> Result<()> {
         job.out.display()
     );
     Ok(())
+}
+
+/// `ivr prepare` under mpirun: process p of W writes the rank files of
+/// ranks p, p + W, p + 2W, … from the shared input (each reading only
+/// those shares), and process 0 writes the manifest once all are done.
+/// Any W works: it need not equal N.
+#[cfg(feature = "mpi")]
+fn run_mpi(job: &PrepareJob) -> Result<()> {
+    use comm::Communicator;
+    let (_universe, c) = comm::mpi_backend::init()?;
+    let go = || -> Result<()> {
+        check_edge(job.brick)?;
+        let src = scene::open_source(&job.source)?;
+        let m = plan(
+            src.name(),
+            src.dims(),
+            src.spacing(),
+            job.layout,
+            job.filter,
+        )?;
+        std::fs::create_dir_all(&job.out).map_err(|e| {
+            DriverError::Usage(format!("{}: cannot create: {e}", job.out.display()))
+        })?;
+        for rank in (c.rank()..job.layout.n).step_by(c.size()) {
+            let bytes = share_bytes(src.as_ref(), &m, rank, job.brick)?;
+            kernel::image::write_atomic(&job.out.join(&m.entries[rank].file), &bytes)?;
+        }
+        c.barrier()?;
+        if c.rank() == 0 {
+            crate::output::write_json(&job.out.join(MANIFEST), &m)?;
+            eprintln!(
+                "ivr: prepared {} for N={} i={} on {} MPI processes -> {}",
+                src.name(),
+                job.layout.n,
+                job.layout.i,
+                c.size(),
+                job.out.display()
+            );
+        }
+        Ok(())
+    };
+    match go() {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            eprintln!("ivr: error: rank {}: {e}", c.rank());
+            c.abort(crate::EXIT_USAGE)
+        }
+    }
 }
 
 /// The partition of a volume among N ranks at factor i, as a manifest:
