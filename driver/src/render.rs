@@ -82,7 +82,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     let rank = comm.map(|c| c.rank()).unwrap_or(0);
     // The ranks this process holds: all of them in process, its own
     // under MPI.
-    let (m, files) = match &job.input {
+    let (m, loaded) = match &job.input {
         Input::Prepared(dir) => {
             let m = prepare::read_manifest(dir)?;
             let n = comm.map(|c| c.size()).unwrap_or(m.ranks);
@@ -108,7 +108,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             };
             let files = mine
                 .iter()
-                .map(|&r| frame::open_rank(dir, &m, r))
+                .map(|&r| timed(|| frame::open_rank(dir, &m, r)))
                 .collect::<Result<Vec<_>>>()?;
             (m, files)
         }
@@ -134,11 +134,12 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             };
             let files = mine
                 .iter()
-                .map(|&r| frame::share(src.as_ref(), &m, r, job.kernel.brick))
+                .map(|&r| timed(|| frame::share(src.as_ref(), &m, r, job.kernel.brick)))
                 .collect::<Result<Vec<_>>>()?;
             (m, files)
         }
     };
+    let (files, load_s): (Vec<_>, Vec<f64>) = loaded.into_iter().unzip();
     let tf = scene::load_tf(job.tf.as_deref(), &m.volume)?;
     let frame = FrameSpec {
         camera: job.camera,
@@ -151,8 +152,10 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     let mut runs = Vec::with_capacity(job.repeat);
     for _ in 0..job.repeat.max(1) {
         let res = match comm {
-            None => Some(frame::render_local_files(&m, &files, &frame, &pool)?),
-            Some(c) => frame::run_rank(c, &m, &files[0], &frame, None, &pool)?,
+            None => Some(frame::render_local_files(
+                &m, &files, &load_s, &frame, &pool,
+            )?),
+            Some(c) => frame::run_rank(c, &m, &files[0], load_s[0], &frame, None, &pool)?,
         };
         if let Some(r) = res {
             runs.push(r);
@@ -167,13 +170,14 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     kernel::image::write_png(&job.out, spec.width, spec.height, &r.rgb)?;
     let st = stats::frame_stats(&m, &frame, r, pool.current_num_threads(), backend);
     eprintln!(
-        "ivr: {} N={} i={} {}x{} [{}]: frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}%, composite {:.4} s, gather {:.4} s -> {}",
+        "ivr: {} N={} i={} {}x{} [{}]: load max {:.3} s; frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}%, composite {:.4} s, gather {:.4} s -> {}",
         m.volume,
         m.ranks,
         m.interleave,
         spec.width,
         spec.height,
         backend,
+        st.load_s.iter().cloned().fold(0.0, f64::max),
         st.frame_s,
         st.frame_s_emulated,
         st.render_s_max,
@@ -186,6 +190,13 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         crate::output::write_json(p, &st)?;
     }
     Ok(())
+}
+
+/// Runs `f` and returns its value with the seconds it took.
+fn timed<T>(f: impl FnOnce() -> Result<T>) -> Result<(T, f64)> {
+    let t = std::time::Instant::now();
+    let v = f()?;
+    Ok((v, t.elapsed().as_secs_f64()))
 }
 
 /// `ivr render` of a whole volume on one rank, without any partitioning.

@@ -68,6 +68,10 @@ pub struct FrameStats {
     pub backend: String,
     pub compositor: String,
     pub precision: String,
+    /// Seconds each rank took to get its share (map its rank file, or
+    /// read and interleave it from the input). Absent in older stats.
+    #[serde(default)]
+    pub load_s: Vec<f64>,
     pub render_s: Vec<f64>,
     pub render_s_max: f64,
     /// (max − mean)/max of the per-rank render times, in percent (the
@@ -191,6 +195,7 @@ pub fn frame_stats(
         backend: backend.into(),
         compositor: "binary-swap".into(),
         precision: frame.precision.name().into(),
+        load_s: col(&|f| f.load_s),
         render_s_max: rmax,
         load_imbalance_pct: if rmax > 0.0 {
             100.0 * (rmax - rmean) / rmax

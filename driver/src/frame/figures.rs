@@ -8,6 +8,9 @@ use comm::Communicator;
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct RankFigures {
+    /// Seconds to get the share: map the rank file, or read, prefilter and
+    /// interleave it from the input (`load::share`).
+    pub load_s: f64,
     pub render_s: f64,
     pub composite_s: f64,
     pub convert_s: f64,

@@ -60,10 +60,12 @@ pub struct FrameResult {
 /// One rank's frame; rank 0 returns the image and every rank's figures.
 /// `render_token` serializes the render stage of in-process ranks (see
 /// [`raycast::render_rank`]); MPI ranks pass None.
+#[allow(clippy::too_many_arguments)] // the rank's world, share and frame
 pub fn run_rank(
     comm: &dyn Communicator,
     m: &Manifest,
     file: &RankFile,
+    load_s: f64,
     frame: &FrameSpec,
     render_token: Option<&Mutex<()>>,
     pool: &rayon::ThreadPool,
@@ -105,6 +107,7 @@ pub fn run_rank(
     let (gather_s, gathered) = gather::gather(comm, &plan, &mut buf)?;
     let traffic = c.traffic + gathered;
     let mine = RankFigures {
+        load_s,
         render_s: r.seconds,
         composite_s: c.seconds,
         convert_s,
@@ -143,10 +146,16 @@ pub fn render_local(
     let layout = m.layout()?;
     // Open every file first: a missing or bad rank file is reported before
     // any thread starts.
+    let mut load_s = Vec::with_capacity(layout.n);
     let files: Vec<RankFile> = (0..layout.n)
-        .map(|r| open_rank(dir, m, r))
+        .map(|r| {
+            let t = Instant::now();
+            let f = open_rank(dir, m, r);
+            load_s.push(t.elapsed().as_secs_f64());
+            f
+        })
         .collect::<Result<_>>()?;
-    render_local_files(m, &files, frame, pool)
+    render_local_files(m, &files, &load_s, frame, pool)
 }
 
 /// Runs a frame with N threads as ranks over rank files already open (or
@@ -154,11 +163,12 @@ pub fn render_local(
 pub fn render_local_files(
     m: &Manifest,
     files: &[RankFile],
+    load_s: &[f64],
     frame: &FrameSpec,
     pool: &rayon::ThreadPool,
 ) -> Result<FrameResult> {
     let layout = m.layout()?;
-    if files.len() != layout.n {
+    if files.len() != layout.n || load_s.len() != layout.n {
         return Err(DriverError::Usage(format!(
             "{} rank files for {} ranks",
             files.len(),
@@ -170,10 +180,10 @@ pub fn render_local_files(
     let results: Vec<Result<Option<FrameResult>>> = std::thread::scope(|s| {
         let handles: Vec<_> = comms
             .into_iter()
-            .zip(files)
-            .map(|(c, f)| {
+            .zip(files.iter().zip(load_s))
+            .map(|(c, (f, &l))| {
                 let token = &token;
-                s.spawn(move || run_rank(&c, m, f, frame, Some(token), pool))
+                s.spawn(move || run_rank(&c, m, f, l, frame, Some(token), pool))
             })
             .collect();
         handles
