@@ -322,6 +322,10 @@ pub struct PrepareArgs {
     /// share), or bricked with edge 16, 32 or 64 (apron included).
     #[arg(long, default_value_t = 0)]
     pub brick: usize,
+    /// Write the prepare's figures (time, bytes, peak RSS per process) as
+    /// JSON.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
 }
 
 /// Parses "a,b" or "a,b,c" lists of numbers.
@@ -499,6 +503,7 @@ impl PrepareArgs {
             filter,
             brick: self.brick,
             out: self.out.clone(),
+            stats: self.stats.clone(),
         })
     }
 }

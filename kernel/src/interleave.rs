@@ -332,10 +332,19 @@ pub fn group_from_source(
     Ok(descs)
 }
 
-/// The one rounding of [`prefilter`].
+/// The one rounding of [`prefilter`] (`v.round().clamp(0, 255) as u8`:
+/// half away from zero, NaN → 0), without a libm call so it vectorises:
+/// below 0.5 is 0; else the truncation plus one where the (exact)
+/// fraction is at least one half.
 #[inline]
 fn to_u8(v: f32) -> u8 {
-    v.round().clamp(0.0, 255.0) as u8
+    if v >= 0.5 {
+        let t = v.min(256.0) as i32;
+        let r = t + (v - t as f32 >= 0.5) as i32;
+        r.min(255) as u8
+    } else {
+        0
+    }
 }
 
 /// Global (clamped) positions of a lattice's stored samples, per axis:
@@ -549,6 +558,42 @@ fn combine_rows(out: &mut [f32], rows: &[&[f32]], w: Option<&[f32]>) {
                     *o += wt * r;
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::to_u8;
+
+    /// The vectorisable rounding equals `prefilter`'s on every value that
+    /// matters: halves, their f32 neighbours, the ends, NaN and infinities.
+    #[test]
+    fn to_u8_rounds_like_round_clamp() {
+        let mut vs = vec![
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -0.0,
+            0.0,
+            1e9,
+            -1e9,
+        ];
+        for k in -4..=1040 {
+            let h = k as f32 * 0.25;
+            vs.extend([
+                h,
+                f32::from_bits(h.to_bits() + 1),
+                f32::from_bits(h.to_bits().max(1) - 1),
+            ]);
+        }
+        for v in vs {
+            assert_eq!(
+                to_u8(v),
+                v.round().clamp(0.0, 255.0) as u8,
+                "v = {v:e} ({:#x})",
+                v.to_bits()
+            );
         }
     }
 }

@@ -26,6 +26,45 @@ pub struct PrepareJob {
     /// Rank-file layout: 0 linear, else the brick edge.
     pub brick: usize,
     pub out: PathBuf,
+    /// Where to write [`PrepareStats`].
+    pub stats: Option<PathBuf>,
+}
+
+/// What `ivr prepare --stats` writes.
+#[derive(serde::Serialize, Debug)]
+pub struct PrepareStats {
+    pub volume: String,
+    pub dims: [usize; 3],
+    pub ranks: usize,
+    pub interleave: u32,
+    pub filter: String,
+    pub brick: usize,
+    /// Voxels of the input (one byte each once converted).
+    pub input_voxels: u64,
+    pub seconds: f64,
+    pub input_mb_per_s: f64,
+    /// Peak resident set per process (one entry, or one per MPI process).
+    pub peak_rss_bytes: Vec<u64>,
+    pub processes: usize,
+}
+
+impl PrepareStats {
+    fn new(m: &Manifest, brick: usize, seconds: f64, peak_rss_bytes: Vec<u64>) -> Self {
+        let input_voxels = m.dims.iter().map(|&d| d as u64).product::<u64>();
+        PrepareStats {
+            volume: m.volume.clone(),
+            dims: m.dims,
+            ranks: m.ranks,
+            interleave: m.interleave,
+            filter: m.filter.clone(),
+            brick,
+            input_voxels,
+            seconds,
+            input_mb_per_s: input_voxels as f64 / seconds.max(1e-9) / 1e6,
+            processes: peak_rss_bytes.len(),
+            peak_rss_bytes,
+        }
+    }
 }
 
 /// Runs `ivr prepare`: prepares the rank files and prints one CSV row per
@@ -35,8 +74,14 @@ pub fn run(job: &PrepareJob) -> Result<()> {
     if comm::mpi_backend::launched_by_mpirun() {
         return run_mpi(job);
     }
+    let t = std::time::Instant::now();
     let src = scene::open_source(&job.source)?;
     let m = prepare(src.as_ref(), job.layout, job.filter, job.brick, &job.out)?;
+    let seconds = t.elapsed().as_secs_f64();
+    if let Some(p) = &job.stats {
+        let rss = crate::stats::peak_rss_bytes().unwrap_or(0);
+        crate::output::write_json(p, &PrepareStats::new(&m, job.brick, seconds, vec![rss]))?;
+    }
     let mut csv = String::from("rank,group,local,voxels,box_lo,box_hi,stride\n");
     for e in &m.entries {
         csv += &format!(
@@ -70,6 +115,7 @@ pub fn run(job: &PrepareJob) -> Result<()> {
 #[cfg(feature = "mpi")]
 fn run_mpi(job: &PrepareJob) -> Result<()> {
     use comm::Communicator;
+    let t = std::time::Instant::now();
     let (_universe, c) = comm::mpi_backend::init()?;
     let go = || -> Result<()> {
         check_edge(job.brick)?;
@@ -89,8 +135,24 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
             kernel::image::write_atomic(&job.out.join(&m.entries[rank].file), &bytes)?;
         }
         c.barrier()?;
+        // Every process's peak to process 0, for --stats.
+        let rss = crate::stats::peak_rss_bytes().unwrap_or(0);
+        let mut all = vec![rss];
+        if c.rank() == 0 {
+            for r in 1..c.size() {
+                let mut b = [0u8; 8];
+                c.recv(r, &mut b)?;
+                all.push(u64::from_le_bytes(b));
+            }
+        } else {
+            c.send(0, &rss.to_le_bytes())?;
+        }
         if c.rank() == 0 {
             crate::output::write_json(&job.out.join(MANIFEST), &m)?;
+            if let Some(p) = &job.stats {
+                let s = PrepareStats::new(&m, job.brick, t.elapsed().as_secs_f64(), all);
+                crate::output::write_json(p, &s)?;
+            }
             eprintln!(
                 "ivr: prepared {} for N={} i={} on {} MPI processes -> {}",
                 src.name(),
