@@ -253,9 +253,10 @@ fn pareto_front_keeps_only_undominated_points() {
     assert!(pareto(&[]).is_empty());
 }
 
-/// The cost model, calibrated on part of a fixed sweep (the full preset
-/// of docs/study, grid rows, committed as tests/data/study_grid.csv) and
-/// asked to predict the rest.
+/// The cost model, calibrated on part of a fixed sweep (the grid rows of
+/// the full preset in docs/study, copied to tests/data/study_grid.csv so
+/// the test does not move when the study is re-run) and asked to predict
+/// the rest.
 #[test]
 fn cost_model_predicts_held_out_rows() {
     let rows = driver::study::results::read_csv(std::path::Path::new(concat!(
@@ -269,8 +270,9 @@ fn cost_model_predicts_held_out_rows() {
         for (stage, err, low, n) in model::stage_errors(&checks) {
             eprintln!("{h:?} {stage}: median error {err:?}, {low} of {n} too low");
             let err = err.unwrap_or_else(|| panic!("{h:?} {stage}: no measurable row"));
-            // Measured on this CSV: frame 0.20/0.19, render 0.26/0.25,
-            // the worst stage (gather, a few ms) 0.58/0.43. The bounds
+            // Measured on this CSV (LargestSize/EachDataset): frame
+            // 0.22/0.20, render 0.24/0.20, the worst stage (convert, a few
+            // ms) 0.61/0.42. The bounds
             // leave room for a different but sane calibration and fail
             // if the model regresses to the in-sample fit it replaced
             // (26 % with 25 of 27 predictions too low) or worse.
@@ -320,10 +322,9 @@ fn renderer_converges_at_its_order() {
     }
     let (step, f64_grid, u8_grid) = (&v[0], &v[1], &v[2]);
     // Step (measured: orders 1.22 1.39 1.61 1.41 1.37, fit over the
-    // finest four levels 1.46; one more halving gave 0.74): every halving
-    // must gain (a wrong opacity correction stalls the error: order 0),
-    // and the order lies between the end segment's 1 and the midpoint
-    // interior's 2.
+    // finest four levels 1.46): every halving must gain (a wrong opacity
+    // correction stalls the error: order 0), and the order lies between
+    // the end segment's 1 and the midpoint interior's 2.
     for &p in &step.order {
         assert!(
             p > STEP_ORDER_MIN,

@@ -97,3 +97,19 @@ pub fn rearrange(
     }
     debug_assert_eq!(at, buf.len());
 }
+
+/// Any plain-data value of every rank to rank 0, as its bytes: rank 0 gets
+/// them in rank order, the others None (per-rank figures, peak memory).
+pub fn gather_pod<T: bytemuck::Pod>(comm: &dyn Communicator, mine: T) -> Result<Option<Vec<T>>> {
+    if comm.rank() != 0 {
+        comm.send(0, bytemuck::bytes_of(&mine))?;
+        return Ok(None);
+    }
+    let mut all = vec![mine];
+    for r in 1..comm.size() {
+        let mut f = T::zeroed();
+        comm.recv(r, bytemuck::bytes_of_mut(&mut f))?;
+        all.push(f);
+    }
+    Ok(Some(all))
+}

@@ -23,12 +23,22 @@ pub struct Layout {
     pub i: u32,
 }
 
+/// Largest rank count: 2^20 ranks already gives a 256³ volume boxes of
+/// one voxel per axis; more can only be a typo (and would allocate a box
+/// per group before anything else is checked).
+pub const MAX_RANKS: usize = 1 << 20;
+
 impl Layout {
     /// Checks that N is a power of two and 0 ≤ i ≤ log2 N.
     pub fn new(n: usize, i: u32) -> Result<Self> {
         if n == 0 || !n.is_power_of_two() {
             return Err(CommError::Partition(format!(
                 "{n} ranks: the rank count must be a power of two (1, 2, 4, 8, ...)"
+            )));
+        }
+        if n > MAX_RANKS {
+            return Err(CommError::Partition(format!(
+                "{n} ranks: at most {MAX_RANKS} are supported"
             )));
         }
         let max = n.trailing_zeros();

@@ -69,6 +69,14 @@ pub fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
+/// Peak resident set of this process (VmHWM of /proc/self/status), bytes.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let l = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = l.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
 /// Builds a rayon pool with the requested thread count (default: all
 /// cores).
 pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {

@@ -140,6 +140,17 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         }
     };
     let (files, load_s): (Vec<_>, Vec<f64>) = loaded.into_iter().unzip();
+    if comm.is_none() {
+        // In process every rank holds its own partial image and scratch.
+        let px = job.camera.width as u64 * job.camera.height as u64;
+        let per_rank = px.saturating_mul(scene::FRAME_BYTES_PER_PIXEL - 3);
+        scene::check_memory(
+            &format!("{} in-process ranks' frame buffers", m.ranks),
+            per_rank
+                .saturating_mul(m.ranks as u64)
+                .saturating_add(3 * px),
+        )?;
+    }
     let tf = scene::load_tf(job.tf.as_deref(), &m.volume)?;
     let frame = FrameSpec {
         camera: job.camera,
@@ -255,7 +266,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         msamples_per_s: counts.samples as f64 / med / 1e6,
         msamples_per_s_per_thread: counts.samples as f64 / med / 1e6 / threads as f64,
         backend: "local",
-        peak_rss_bytes: stats::peak_rss_bytes().unwrap_or(0),
+        peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
     };
     eprintln!(
         "ivr: {} {}x{} in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",

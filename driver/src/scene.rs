@@ -55,7 +55,14 @@ pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
         check_memory(&format!("the whole volume {}", path.display()), n)?;
     }
     match src {
-        VolumeSource::Dataset { name, size } => Ok(kernel::datasets::load(name, *size)?),
+        VolumeSource::Dataset { name, size } => {
+            if let Some(n) = *size {
+                // Generation holds up to three copies (the skull smooths).
+                let v = (n as u64).saturating_pow(3);
+                check_memory(&format!("--synth-size {n}"), v.saturating_mul(3))?;
+            }
+            Ok(kernel::datasets::load(name, *size)?)
+        }
         VolumeSource::Raw {
             path,
             dims,

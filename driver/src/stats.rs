@@ -109,14 +109,6 @@ pub struct FrameStats {
     pub peak_rss_bytes: Vec<u64>,
 }
 
-/// Peak resident set of this process (VmHWM of /proc/self/status), bytes.
-pub fn peak_rss_bytes() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let l = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = l.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
 /// The gathers a frame uses.
 pub fn gathers(k: &kernel::paths::KernelOptions) -> &'static str {
     match (k.path, k.isa) {

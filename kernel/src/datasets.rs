@@ -206,9 +206,22 @@ pub fn shell(n: usize) -> Result<Volume> {
     Volume::new("shell", [n; 3], [1.0; 3], data)
 }
 
+/// Largest edge of a synthetic dataset (2048³ = 8 GiB; bigger test data
+/// come from `scripts/big_volume.sh`).
+pub const MAX_SYNTH: usize = 2048;
+
 /// Loads a built-in dataset by name; `size` overrides the edge of the
 /// synthetic ones.
 pub fn load(name: &str, size: Option<usize>) -> Result<Volume> {
+    if let Some(n) = size {
+        // Generation allocates n³ voxels (and the skull's smoothing twice
+        // that) before anything else could check them.
+        if !(2..=MAX_SYNTH).contains(&n) {
+            return Err(KernelError::BadParam(format!(
+                "--synth-size {n} must be between 2 and {MAX_SYNTH} voxels per axis"
+            )));
+        }
+    }
     match name {
         "hipip" => Volume::new("hipip", [68; 3], [1.0; 3], HIPIP.to_vec()),
         "head" => Volume::new("head", [64, 64, 93], [3.2, 3.2, 1.5], HEADSQ.to_vec()),

@@ -123,7 +123,8 @@ impl RankHeader {
             stride: self.stride,
         }
     }
-    fn checksum(&self) -> u64 {
+    /// The header checksum (FNV-1a of every byte before it).
+    pub fn checksum(&self) -> u64 {
         fnv1a(&bytemuck::bytes_of(self)[..HEADER_LEN - 8])
     }
 }

@@ -64,6 +64,13 @@ impl Volume {
         })
     }
 
+    /// Checks dims and spacing as [`Volume::new`] does, without data (a
+    /// manifest or header describing a volume).
+    pub fn check(dims: [usize; 3], spacing: [f64; 3]) -> Result<()> {
+        check_dims(dims)?;
+        check_spacing(spacing)
+    }
+
     /// Voxel count.
     pub fn len(&self) -> usize {
         self.data.len()

@@ -35,15 +35,5 @@ pub struct RankFigures {
 /// Sends every rank's figures to rank 0; rank 0 gets them all, in rank
 /// order, the others None.
 pub fn to_root(comm: &dyn Communicator, mine: RankFigures) -> Result<Option<Vec<RankFigures>>> {
-    if comm.rank() != 0 {
-        comm.send(0, bytemuck::bytes_of(&mine))?;
-        return Ok(None);
-    }
-    let mut all = vec![mine];
-    for r in 1..comm.size() {
-        let mut f = RankFigures::zeroed();
-        comm.recv(r, bytemuck::bytes_of_mut(&mut f))?;
-        all.push(f);
-    }
-    Ok(Some(all))
+    Ok(comm::gather::gather_pod(comm, mine)?)
 }

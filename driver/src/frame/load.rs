@@ -6,8 +6,10 @@
 //! folder but the input's needs to be shared between nodes.
 use crate::prepare::{self, Manifest};
 use crate::{DriverError, Result};
-use kernel::rankfile::RankFile;
+use kernel::domain::Domain;
+use kernel::rankfile::{RankFile, RankHeader};
 use kernel::source::VoxelSource;
+use kernel::volume::LatticeDesc;
 use std::path::Path;
 
 /// Builds one rank's share from the source in memory: the same bytes
@@ -29,15 +31,67 @@ pub fn open_rank(dir: &Path, m: &Manifest, rank: usize) -> Result<RankFile> {
         )));
     }
     let f = RankFile::open(&path)?;
-    let h = &f.header;
-    if h.rank as usize != rank
-        || h.volume_dims.map(|v| v as usize) != m.dims
-        || h.stride != e.stride
-    {
-        return Err(DriverError::Usage(format!(
-            "rank {rank}: {} does not match the manifest",
-            path.display()
-        )));
-    }
+    check_header(&f.header, m, rank)
+        .map_err(|msg| DriverError::Usage(format!("rank {rank}: {}: {msg}", path.display())))?;
     Ok(f)
+}
+
+/// Every header field is determined by the manifest entry (the lattice
+/// covering the rank's box, its domain, the lattice step, the volume's
+/// dims and spacing): compare them all and name the first that differs.
+fn check_header(h: &RankHeader, m: &Manifest, rank: usize) -> std::result::Result<(), String> {
+    let e = &m.entries[rank];
+    let desc = LatticeDesc::covering(e.offset, e.stride, e.box_lo, e.box_hi);
+    let dom = Domain::new(e.box_lo, e.box_hi, m.cells());
+    let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
+    let step = kernel::interleave::lattice_step(e.stride);
+    let fields: [(&str, String, String); 9] = [
+        ("rank", format!("{}", h.rank), format!("{rank}")),
+        (
+            "volume_dims",
+            format!("{:?}", h.volume_dims),
+            format!("{:?}", m.dims),
+        ),
+        ("dims", format!("{:?}", h.dims), format!("{:?}", desc.dims)),
+        (
+            "origin",
+            format!("{:?}", h.origin),
+            format!("{:?}", desc.origin),
+        ),
+        (
+            "stride",
+            format!("{:?}", h.stride),
+            format!("{:?}", desc.stride),
+        ),
+        (
+            "spacing",
+            format!("{:?}", h.spacing),
+            format!("{:?}", m.spacing),
+        ),
+        (
+            "owned_lo",
+            format!("{:?}", h.owned_lo),
+            format!("{:?}", dom.lo.map(|v| enc(v, i64::MIN))),
+        ),
+        (
+            "owned_hi",
+            format!("{:?}", h.owned_hi),
+            format!("{:?}", dom.hi.map(|v| enc(v, i64::MAX))),
+        ),
+        (
+            "lattice_step",
+            format!("{}", h.lattice_step),
+            format!("{step}"),
+        ),
+    ];
+    if let Some((f, have, want)) = fields.iter().find(|f| f.1 != f.2) {
+        return Err(format!("header {f} is {have}, the manifest gives {want}"));
+    }
+    if h.value_min > h.value_max {
+        return Err(format!(
+            "header value range {}..{} is empty",
+            h.value_min, h.value_max
+        ));
+    }
+    Ok(())
 }

@@ -119,7 +119,7 @@ pub fn run_rank(
         evaluated: r.counts.evaluated,
         partial_pixels: px.len() as u64,
         resident_bytes: r.resident_bytes as u64,
-        peak_rss_bytes: crate::stats::peak_rss_bytes().unwrap_or(0),
+        peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
     };
     // -- figures to rank 0
     let Some(figures) = figures::to_root(comm, mine)? else {

@@ -73,5 +73,57 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
             l.n
         )));
     }
+    check_against_plan(&m).map_err(|e| DriverError::Usage(format!("{}: {e}", p.display())))?;
     Ok(m)
+}
+
+/// Every field of a manifest is determined by the volume's dims, spacing,
+/// N, i and the filter: recompute the plan and name the first field that
+/// differs (an edited or corrupted manifest must not render silently).
+fn check_against_plan(m: &Manifest) -> std::result::Result<(), String> {
+    kernel::volume::Volume::check(m.dims, m.spacing).map_err(|e| e.to_string())?;
+    let filter = kernel::interleave::Filter::parse(&m.filter).map_err(|e| e.to_string())?;
+    let want = super::plan(
+        &m.volume,
+        m.dims,
+        m.spacing,
+        m.layout().map_err(|e| e.to_string())?,
+        filter,
+    )
+    .map_err(|e| e.to_string())?;
+    for (e, w) in m.entries.iter().zip(&want.entries) {
+        let fields: [(&str, String, String); 8] = [
+            ("group", format!("{}", e.group), format!("{}", w.group)),
+            ("local", format!("{}", e.local), format!("{}", w.local)),
+            ("file", e.file.clone(), w.file.clone()),
+            (
+                "box_lo",
+                format!("{:?}", e.box_lo),
+                format!("{:?}", w.box_lo),
+            ),
+            (
+                "box_hi",
+                format!("{:?}", e.box_hi),
+                format!("{:?}", w.box_hi),
+            ),
+            (
+                "offset",
+                format!("{:?}", e.offset),
+                format!("{:?}", w.offset),
+            ),
+            (
+                "stride",
+                format!("{:?}", e.stride),
+                format!("{:?}", w.stride),
+            ),
+            ("voxels", format!("{}", e.voxels), format!("{}", w.voxels)),
+        ];
+        if let Some((f, have, exp)) = fields.iter().find(|f| f.1 != f.2) {
+            return Err(format!(
+                "rank {}: {f} is {have}, but {}x{}x{} at N={} i={} gives {exp}",
+                e.rank, m.dims[0], m.dims[1], m.dims[2], m.ranks, m.interleave
+            ));
+        }
+    }
+    Ok(())
 }

@@ -79,7 +79,7 @@ pub fn run(job: &PrepareJob) -> Result<()> {
     let m = prepare(src.as_ref(), job.layout, job.filter, job.brick, &job.out)?;
     let seconds = t.elapsed().as_secs_f64();
     if let Some(p) = &job.stats {
-        let rss = crate::stats::peak_rss_bytes().unwrap_or(0);
+        let rss = crate::peak_rss_bytes().unwrap_or(0);
         crate::output::write_json(p, &PrepareStats::new(&m, job.brick, seconds, vec![rss]))?;
     }
     let mut csv = String::from("rank,group,local,voxels,box_lo,box_hi,stride\n");
@@ -100,7 +100,7 @@ pub fn run(job: &PrepareJob) -> Result<()> {
         job.layout.m(),
         job.filter.name(),
         d[0] as u64 * d[1] as u64 * d[2] as u64,
-        crate::stats::peak_rss_bytes()
+        crate::peak_rss_bytes()
             .map(|b| format!("{:.1} MB", b as f64 / 1e6))
             .unwrap_or_else(|| "unknown".into()),
         job.out.display()
@@ -136,18 +136,8 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
         }
         c.barrier()?;
         // Every process's peak to process 0, for --stats.
-        let rss = crate::stats::peak_rss_bytes().unwrap_or(0);
-        let mut all = vec![rss];
-        if c.rank() == 0 {
-            for r in 1..c.size() {
-                let mut b = [0u8; 8];
-                c.recv(r, &mut b)?;
-                all.push(u64::from_le_bytes(b));
-            }
-        } else {
-            c.send(0, &rss.to_le_bytes())?;
-        }
-        if c.rank() == 0 {
+        let rss = crate::peak_rss_bytes().unwrap_or(0);
+        if let Some(all) = comm::gather::gather_pod(&c, rss)? {
             crate::output::write_json(&job.out.join(MANIFEST), &m)?;
             if let Some(p) = &job.stats {
                 let s = PrepareStats::new(&m, job.brick, t.elapsed().as_secs_f64(), all);

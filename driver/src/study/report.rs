@@ -247,12 +247,18 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
     let _ = writeln!(
         m,
         "Bold: super-linear (speedup > N), {superlinear} cells. Best speedup per N: {}.\n\n\
-         As in the paper, interleaving makes the ray caster super-linear where rendering \
-         dominates: a member's lattice is 2^(i/3) coarser per axis, so its rays take \
-         2^(−i/3) as many samples (last column) for the same pixels. At N = {nmax}, i = 0 \
-         (pure object space) the speedup is {} where linear would be {nmax}; what weighs on \
-         those frames: {}. {}\n",
+         {}At N = {nmax}, i = 0 (pure object space) the speedup is {} where linear would be \
+         {nmax}; what weighs on those frames: {}. {}\n",
         best.join("; "),
+        if superlinear > 0 {
+            "As in the paper, interleaving makes the ray caster super-linear in those cells: a \
+             member's lattice is 2^(i/3) coarser per axis, so its rays take 2^(−i/3) as many \
+             samples (last column) for the same pixels. "
+        } else {
+            "No cell is super-linear here (the paper's Figure 4 has some), although a member's \
+             rays take 2^(−i/3) as many samples (last column): the stages after rendering and \
+             the imbalance keep the frame above T(1)/N. "
+        },
         if flat_i0.is_empty() {
             "–".to_string()
         } else {
@@ -326,9 +332,9 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
          (i = 0) some Kd pieces hold the dense data, others empty space that skipping crosses \
          at almost no cost; interleaving gives every member a share of the same subvolume. \
          Mean imbalance over i > 0 against i = 0 at N = {nmax}: lower for {} of {} datasets \
-         ({}){}. What is left at i = log2 N comes from pixel interleaving's alternating \
-         columns and rows seeing slightly different rays, and from timer noise on sub-10 ms \
-         renders.\n",
+         ({}){}. At i = log2 N every member renders the whole volume's box, so what imbalance \
+         is left comes from pixel interleaving's alternating columns and rows seeing \
+         different rays (and early termination ending them at different depths).\n",
         dropped.len(),
         dropped.len() + kept.len(),
         dropped.join("; "),
@@ -431,16 +437,32 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
     let (lo, hi) = abs
         .iter()
         .fold((f64::INFINITY, 0.0f64), |a, &v| (a.0.min(v), a.1.max(v)));
+    // How far the measured shape is from the paper's: the i = 1, 2 ratios.
+    let shape = match (
+        r(8, 0),
+        r(8, 1),
+        r(8, 2),
+        paper(8, 0),
+        paper(8, 1),
+        paper(8, 2),
+    ) {
+        (Some(a), Some(b), Some(c), Some(pa), Some(pb), Some(pc)) if a > 0.0 => {
+            let d = ((b / a - pb / pa).abs()).max((c / a - pc / pa).abs());
+            format!(
+                "The measured ratios differ from the paper's by up to {d:.2} (of i = 0's time); \
+                 both fall with i and vanish at i = log2 N (no groups to composite with), \
+                 because a rank's partial image shrinks to P²/2^i pixels and the stage count \
+                 to log2 N − i. "
+            )
+        }
+        _ => String::new(),
+    };
     let _ = writeln!(
         m,
-        "\nThe shape matches: compositing falls with i and vanishes at i = log2 N (no groups \
-         to composite with), because a rank's partial image shrinks to P²/2^i pixels and the \
-         stage count to log2 N − i. At N = 8 the i = 1 and i = 2 times are {} of i = 0 here, \
-         {} in the paper and {} in the model; binary swap's bytes per rank, \
-         P²·(1 − 2^(i − log2 N))/2^i, alone give 0.43 and 0.14. The paper's times fall more \
-         slowly than its bytes, which per-message costs on its network would explain. The \
-         paper's times are {lo:.1}–{hi:.1}× ours (its image size for Table 3 is not stated; \
-         ours is {s7}² through in-process channels).\n",
+        "\n{shape}At N = 8 the i = 1 and i = 2 times are {} of i = 0 here, {} in the paper and {} \
+         in the model; binary swap's bytes per rank, P²·(1 − 2^(i − log2 N))/2^i, alone give \
+         0.43 and 0.14. The paper's times are {lo:.1}–{hi:.1}× ours (its image size for Table 3 \
+         is not stated; ours is {s7}² through in-process channels).\n",
         ratios(&r),
         ratios(&paper),
         ratios(&pm)
@@ -772,8 +794,7 @@ fn precision(m: &mut String, rows: &[Row], dir: &Path) {
         m,
         "\n8-bit partial images (what the paper sent) quarter the bytes and change the final \
          8-bit image by at most {} levels; 16-bit halves them and changes it by at most {}. \
-         In process, {slower} of {} quantized runs composited slower than f32 (memory \
-         copies are cheap next to the conversion). On a wire the bytes dominate (the model's \
+         In process, {slower} of {} quantized runs composited slower than f32. On a wire the bytes dominate (the model's \
          Fast Ethernet columns above are linear in them).\n",
         worst("u8").map(|v| v.to_string()).unwrap_or("–".into()),
         worst("u16").map(|v| v.to_string()).unwrap_or("–".into()),
@@ -866,7 +887,7 @@ fn model_section(m: &mut String, rows: &[Row], cal: &Calibration, img: &dyn Fn(&
         img("model_frame_time.svg")
     );
     // The floor of a 4096² frame on the slowest network, whatever i.
-    let mut floor: Option<(String, f64, f64)> = None;
+    let mut floor: Option<(String, f64, f64, f64)> = None;
     for d in ["hipip", "shockwave", "skull"] {
         let dims = model::dataset_dims(d);
         for p in [1024u32, 4096] {
@@ -880,19 +901,19 @@ fn model_section(m: &mut String, rows: &[Row], cal: &Calibration, img: &dyn Fn(&
                 if p == 4096 && net.name == "fast-ethernet" {
                     let q = model::predict(cal, net, d, dims, p, 1024, best.0);
                     if floor.as_ref().is_none_or(|f| best.1 < f.1) {
-                        floor = Some((d.to_string(), best.1, q.gather_s / best.1));
+                        floor = Some((d.to_string(), best.1, q.gather_s / best.1, q.composite_s));
                     }
                 }
             }
             let _ = writeln!(m);
         }
     }
-    if let Some((d, t, gshare)) = floor {
+    if let Some((d, t, gshare, comp)) = floor {
         let _ = writeln!(
             m,
             "\nAt N = 1024 on Fast Ethernet the fastest 4096² frame is {t:.2} s ({d}), of which \
-             the gather into rank 0 (3 bytes per pixel over one link) is {:.0} %: \
-             interleaving removes compositing, not the gather.\n",
+             the gather into rank 0 (3 bytes per pixel over one link) is {:.0} % and \
+             compositing {comp:.3} s.\n",
             100.0 * gshare
         );
     }
@@ -1006,8 +1027,9 @@ fn mpi_section(m: &mut String, mpi: &[Row], rows: &[Row], dir: &str) {
          `{dir}/results.csv` holds the grid run with `--mpi-launcher \"mpirun -np {{n}} \
          --oversubscribe\"`: every frame a real MPI job (rsmpi, OpenMPI shared memory), one \
          thread per rank. Its N ranks share {}, so where N exceeds the cores each \
-         rank renders on a fraction of a core and MPI's render times grow with N where a \
-         cluster's would shrink; the communication stages are real MPI messages. Emulated \
+         rank renders on a fraction of a core: MPI's render times are not what N nodes would \
+         see (a cluster's would shrink with N); the communication stages are real MPI \
+         messages. Emulated \
          frame times in seconds:\n\n\
          | dataset | size | N | i | MPI | in process | model (in process) | MPI composite | in-process composite |\n|---|---|---|---|---|---|---|---|---|",
         match gm.iter().map(|r| r.cores).max() {
@@ -1112,10 +1134,12 @@ fn verify_section(m: &mut String) -> Result<()> {
     let (step, f, q) = (&studies[0], &studies[1], &studies[2]);
     let _ = writeln!(
         m,
-        "In the step the order is {:.2} (fit): samples sit at segment midpoints (second order \
+        "In the step the observed order is {:.2} (fit over the finest four levels), between \
+         the two terms the integrator has: samples sit at segment midpoints (second order \
          inside a ray) but a ray takes round(L/h) segments of its chord, so the last overhangs \
-         or falls short of the box by up to h/2, a first-order term that takes over as h \
-         shrinks. In grid spacing, exact (f64) node values reach order {:.2} at the finest \
+         or falls short of the box by up to h/2 (first order). Over the range measured the \
+         order does not settle on either; the first-order term bounds it from below \
+         asymptotically. In grid spacing, exact (f64) node values reach order {:.2} at the finest \
          pair, climbing towards trilinear reconstruction's 2 (Marschner–Lobb's ripples are too \
          fine for the coarse grids to be in the asymptotic range); the u8 nodes ivr stores \
          reach {:.2} with an error {:.0} % above f64 at the finest grid: 8-bit quantization \

@@ -214,9 +214,10 @@ fn rms(a: &[Rgba], b: &[Rgba]) -> f64 {
 /// midpoint rule, second order inside the ray), but a ray takes
 /// round(L/h) segments of its chord L, so its last one overhangs or falls
 /// short of the box by up to h/2 — an O(h) term. The observed order lies
-/// between the two (measured about 1.4 from 2 to 1/16 voxel, 0.74 at the
-/// next halving, where the end term takes over): asymptotically the
-/// integrator is first order.
+/// between the two (measured 1.2–1.6 per halving from 2 to 1/32 voxel,
+/// fit 1.46 over the finest four levels); it has not settled on either
+/// in that range, and the O(h) end term makes the integrator first order
+/// asymptotically.
 pub fn step_convergence(n: usize, view: View, step0: f64, levels: usize) -> Result<Convergence> {
     let vol = kernel::datasets::ml(n)?;
     let field = Analytic(n);
