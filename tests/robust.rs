@@ -221,3 +221,42 @@ fn flags_beyond_any_machine_are_refused_before_allocating() {
         assert!(!pdir.join("manifest.json").exists());
     }
 }
+
+/// The library alone (no manifest to compare with) refuses headers that
+/// would hang or index outside the data: a step that does not match the
+/// strides, an origin far outside the volume, dims whose product
+/// overflows, a non-positive spacing.
+#[test]
+fn rank_file_open_refuses_impossible_headers() {
+    let d = tempfile::tempdir().unwrap();
+    let good = d.path().join("good");
+    let (code, err) = ivr(&[
+        "prepare",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "2",
+        "--interleave",
+        "1",
+        "--out",
+        good.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let edits: [HeaderEdit; 6] = [
+        ("lattice_step", |h| h.lattice_step = 0.0),
+        ("lattice_step", |h| h.lattice_step = 1e-9),
+        ("origin", |h| h.origin[2] = -1000),
+        ("origin", |h| h.origin[0] = 1 << 40),
+        ("dims", |h| h.dims = [1 << 24; 3]),
+        ("spacing", |h| h.spacing[1] = -1.0),
+    ];
+    for (k, (field, edit)) in edits.iter().enumerate() {
+        let dir = d.path().join(format!("k{k}"));
+        copy_dir(&good, &dir);
+        edit_header(&dir, edit);
+        match kernel::rankfile::RankFile::open(&dir.join("rank00001.ivrb")) {
+            Ok(_) => panic!("edit {k} ({field}) accepted"),
+            Err(e) => assert!(e.to_string().contains(field), "edit {k}: {e}"),
+        }
+    }
+}

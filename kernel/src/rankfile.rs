@@ -456,11 +456,45 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
     }
     if h.stride.iter().any(|&s| !(1..=1 << 20).contains(&s))
         || h.dims.iter().any(|&d| !(4..=1 << 24).contains(&d))
-        || !h.lattice_step.is_finite()
     {
-        return Err(bad("header has impossible strides, dims or step".into()));
+        return Err(bad(format!(
+            "header has impossible strides {:?} or dims {:?}",
+            h.stride, h.dims
+        )));
     }
-    let n = h.dims.iter().map(|&d| d as u64).product::<u64>();
+    // The step of a lattice is the cube root of its stride product (≥ 1);
+    // a tiny step would make every ray take forever.
+    let step = ((h.stride[0] * h.stride[1] * h.stride[2]) as f64).cbrt();
+    if !(h.lattice_step.is_finite() && (h.lattice_step - step).abs() <= 1e-9 * step) {
+        return Err(bad(format!(
+            "header lattice_step {} does not match its strides {:?} (expected {step})",
+            h.lattice_step, h.stride
+        )));
+    }
+    crate::volume::check_spacing(h.spacing).map_err(|e| bad(format!("header {e}")))?;
+    crate::volume::check_dims(h.volume_dims.map(|d| d as usize))
+        .map_err(|e| bad(format!("header volume_dims: {e}")))?;
+    // The stored lattice covers at most its padding beyond the volume:
+    // an origin or extent farther out would index outside any real data.
+    for a in 0..3 {
+        let (o, s, n) = (h.origin[a], h.stride[a], h.dims[a] as i64);
+        let (lo, hi) = (
+            -(crate::volume::PAD_LO + 1) * s,
+            h.volume_dims[a] as i64 - 1 + (crate::volume::PAD_HI + 1) * s,
+        );
+        let last = o.checked_add((n - 1).saturating_mul(s));
+        if o < lo || last.is_none_or(|l| l > hi) {
+            return Err(bad(format!(
+                "header origin {:?} with dims {:?} and stride {:?} reaches outside the volume {:?} and its padding",
+                h.origin, h.dims, h.stride, h.volume_dims
+            )));
+        }
+    }
+    let n = h
+        .dims
+        .iter()
+        .try_fold(1u64, |a, &d| a.checked_mul(d as u64))
+        .ok_or_else(|| bad(format!("dims {:?} overflow 64 bits", h.dims)))?;
     let expect = match h.layout {
         LAYOUT_LINEAR if h.brick == 0 => n,
         LAYOUT_BRICKED => {
