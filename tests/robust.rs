@@ -2,20 +2,10 @@
 //! their manifest (checksums recomputed, so only the comparison can catch
 //! them), edited manifests, and flags beyond any machine. Each must end in
 //! one `ivr: error: ...` line naming the field, exit 2, no output file.
+mod common;
+use common::ivr;
 use kernel::rankfile::{RankHeader, HEADER_LEN};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn ivr(args: &[&str]) -> (i32, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_ivr"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
 
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
@@ -53,6 +43,22 @@ fn expect_error(args: &[&str], out: &Path, needle: &str) {
     assert!(!out.exists(), "{args:?} left {}", out.display());
 }
 
+/// A prepared hipip directory for N ranks at i = 1.
+fn prepared(dir: &Path, ranks: &str) {
+    let (code, err) = ivr(&[
+        "prepare",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        ranks,
+        "--interleave",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+}
+
 type HeaderEdit = (&'static str, fn(&mut RankHeader));
 type ManifestEdit = (&'static str, fn(&mut serde_json::Value));
 
@@ -60,18 +66,7 @@ type ManifestEdit = (&'static str, fn(&mut serde_json::Value));
 fn rank_files_and_manifests_that_disagree_are_refused() {
     let d = tempfile::tempdir().unwrap();
     let good = d.path().join("good");
-    let (code, err) = ivr(&[
-        "prepare",
-        "--dataset",
-        "hipip",
-        "--ranks",
-        "4",
-        "--interleave",
-        "1",
-        "--out",
-        good.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{err}");
+    prepared(&good, "4");
     let out = d.path().join("o.png");
     let render = |dir: &PathBuf| {
         vec![
@@ -230,18 +225,7 @@ fn flags_beyond_any_machine_are_refused_before_allocating() {
 fn rank_file_open_refuses_impossible_headers() {
     let d = tempfile::tempdir().unwrap();
     let good = d.path().join("good");
-    let (code, err) = ivr(&[
-        "prepare",
-        "--dataset",
-        "hipip",
-        "--ranks",
-        "2",
-        "--interleave",
-        "1",
-        "--out",
-        good.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{err}");
+    prepared(&good, "2");
     let edits: [HeaderEdit; 6] = [
         ("lattice_step", |h| h.lattice_step = 0.0),
         ("lattice_step", |h| h.lattice_step = 1e-9),

@@ -5,11 +5,10 @@
 //! `ivr prepare` writes; NRRD u16/f32 inputs map their range as stated.
 mod common;
 use comm::partition::Layout;
-use common::Rng;
+use common::{ivr, Rng};
 use kernel::interleave::{self, Filter, FILTERS};
 use kernel::source::{RawFile, Sample, VoxelSource};
 use kernel::volume::Volume;
-use std::process::Command;
 
 /// Random voxels with some smooth structure (so filters have something
 /// to round), from a fixed seed.
@@ -197,17 +196,6 @@ fn u16_nrrd_maps_its_range_streaming_or_given() {
                                   // The whole-volume reader agrees with the in-place reader.
     let (w, _) = kernel::io::read_nhdr(&h).unwrap();
     assert_eq!(w.data, f.read_all().unwrap().data);
-}
-
-fn ivr(args: &[&str]) -> (i32, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_ivr"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
 }
 
 #[test]

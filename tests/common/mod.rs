@@ -174,3 +174,15 @@ pub fn odd_random_volumes() -> Vec<(String, Volume, TransferFunction)> {
     })
     .collect()
 }
+
+/// Runs the `ivr` binary: (exit code, stderr).
+pub fn ivr(args: &[&str]) -> (i32, String) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ivr"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}

@@ -4,6 +4,7 @@
 //! straight from the input volume ([`share`]): only its Kd box plus the
 //! prefilter's support is read, and nothing is written anywhere, so no
 //! folder but the input's needs to be shared between nodes.
+use crate::prepare::manifest::{field, first_difference};
 use crate::prepare::{self, Manifest};
 use crate::{DriverError, Result};
 use kernel::domain::Domain;
@@ -45,46 +46,22 @@ fn check_header(h: &RankHeader, m: &Manifest, rank: usize) -> std::result::Resul
     let dom = Domain::new(e.box_lo, e.box_hi, m.cells());
     let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
     let step = kernel::interleave::lattice_step(e.stride);
-    let fields: [(&str, String, String); 9] = [
-        ("rank", format!("{}", h.rank), format!("{rank}")),
-        (
-            "volume_dims",
-            format!("{:?}", h.volume_dims),
-            format!("{:?}", m.dims),
-        ),
-        ("dims", format!("{:?}", h.dims), format!("{:?}", desc.dims)),
-        (
-            "origin",
-            format!("{:?}", h.origin),
-            format!("{:?}", desc.origin),
-        ),
-        (
-            "stride",
-            format!("{:?}", h.stride),
-            format!("{:?}", desc.stride),
-        ),
-        (
-            "spacing",
-            format!("{:?}", h.spacing),
-            format!("{:?}", m.spacing),
-        ),
-        (
-            "owned_lo",
-            format!("{:?}", h.owned_lo),
-            format!("{:?}", dom.lo.map(|v| enc(v, i64::MIN))),
-        ),
-        (
-            "owned_hi",
-            format!("{:?}", h.owned_hi),
-            format!("{:?}", dom.hi.map(|v| enc(v, i64::MAX))),
-        ),
-        (
-            "lattice_step",
-            format!("{}", h.lattice_step),
-            format!("{step}"),
-        ),
+    let (lo, hi) = (
+        dom.lo.map(|v| enc(v, i64::MIN)),
+        dom.hi.map(|v| enc(v, i64::MAX)),
+    );
+    let fields = [
+        field("rank", &(h.rank as usize), &rank),
+        field("volume_dims", &h.volume_dims.map(|v| v as usize), &m.dims),
+        field("dims", &h.dims.map(|v| v as usize), &desc.dims),
+        field("origin", &h.origin, &desc.origin),
+        field("stride", &h.stride, &desc.stride),
+        field("spacing", &h.spacing, &m.spacing),
+        field("owned_lo", &h.owned_lo, &lo),
+        field("owned_hi", &h.owned_hi, &hi),
+        field("lattice_step", &h.lattice_step, &step),
     ];
-    if let Some((f, have, want)) = fields.iter().find(|f| f.1 != f.2) {
+    if let Some((f, have, want)) = first_difference(&fields) {
         return Err(format!("header {f} is {have}, the manifest gives {want}"));
     }
     if h.value_min > h.value_max {

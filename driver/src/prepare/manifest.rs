@@ -92,33 +92,17 @@ fn check_against_plan(m: &Manifest) -> std::result::Result<(), String> {
     )
     .map_err(|e| e.to_string())?;
     for (e, w) in m.entries.iter().zip(&want.entries) {
-        let fields: [(&str, String, String); 8] = [
-            ("group", format!("{}", e.group), format!("{}", w.group)),
-            ("local", format!("{}", e.local), format!("{}", w.local)),
-            ("file", e.file.clone(), w.file.clone()),
-            (
-                "box_lo",
-                format!("{:?}", e.box_lo),
-                format!("{:?}", w.box_lo),
-            ),
-            (
-                "box_hi",
-                format!("{:?}", e.box_hi),
-                format!("{:?}", w.box_hi),
-            ),
-            (
-                "offset",
-                format!("{:?}", e.offset),
-                format!("{:?}", w.offset),
-            ),
-            (
-                "stride",
-                format!("{:?}", e.stride),
-                format!("{:?}", w.stride),
-            ),
-            ("voxels", format!("{}", e.voxels), format!("{}", w.voxels)),
+        let fields = [
+            field("group", &e.group, &w.group),
+            field("local", &e.local, &w.local),
+            field("file", &e.file, &w.file),
+            field("box_lo", &e.box_lo, &w.box_lo),
+            field("box_hi", &e.box_hi, &w.box_hi),
+            field("offset", &e.offset, &w.offset),
+            field("stride", &e.stride, &w.stride),
+            field("voxels", &e.voxels, &w.voxels),
         ];
-        if let Some((f, have, exp)) = fields.iter().find(|f| f.1 != f.2) {
+        if let Some((f, have, exp)) = first_difference(&fields) {
             return Err(format!(
                 "rank {}: {f} is {have}, but {}x{}x{} at N={} i={} gives {exp}",
                 e.rank, m.dims[0], m.dims[1], m.dims[2], m.ranks, m.interleave
@@ -126,4 +110,19 @@ fn check_against_plan(m: &Manifest) -> std::result::Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// One field of a consistency check: its name, the value found and the
+/// value expected, as text.
+pub type Field = (&'static str, String, String);
+
+/// A field as found and as expected (compared by their `Debug` text, which
+/// is also what the error shows).
+pub fn field<T: std::fmt::Debug + ?Sized>(name: &'static str, have: &T, want: &T) -> Field {
+    (name, format!("{have:?}"), format!("{want:?}"))
+}
+
+/// The first field whose found and expected values differ.
+pub fn first_difference(fields: &[Field]) -> Option<&Field> {
+    fields.iter().find(|f| f.1 != f.2)
 }
