@@ -274,18 +274,15 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
     let d = tempfile::tempdir().unwrap();
     let write = |name: &str, edge: usize| {
         let p = d.path().join(name);
-        rankfile::write(
-            &p,
-            &lat.desc,
-            &lat.data,
-            vol.dims,
-            vol.spacing,
-            &Domain::WHOLE,
-            1.0,
-            0,
-            edge,
-        )
-        .unwrap();
+        let meta = rankfile::RankMeta {
+            desc: lat.desc,
+            volume_dims: vol.dims,
+            spacing: vol.spacing,
+            domain: Domain::WHOLE,
+            lattice_step: 1.0,
+            rank: 0,
+        };
+        rankfile::write(&p, &meta, &lat.data, edge).unwrap();
         p
     };
     for edge in [0, 16, 32, 64] {

@@ -129,50 +129,33 @@ impl RankHeader {
     }
 }
 
+/// What a rank file's header says besides its layout and checksums: the
+/// lattice, the volume it is part of, the box the rank owns, its ray step
+/// factor and its rank.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RankMeta {
+    pub desc: LatticeDesc,
+    pub volume_dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub domain: Domain,
+    pub lattice_step: f64,
+    pub rank: u32,
+}
+
 /// Writes a lattice file atomically.
-#[allow(clippy::too_many_arguments)] // each is one header field group
-pub fn write(
-    path: &Path,
-    desc: &LatticeDesc,
-    data: &[u8],
-    volume_dims: [usize; 3],
-    spacing: [f64; 3],
-    domain: &Domain,
-    lattice_step: f64,
-    rank: u32,
-    edge: usize,
-) -> Result<()> {
+pub fn write(path: &Path, meta: &RankMeta, data: &[u8], edge: usize) -> Result<()> {
     let mut buf = Vec::with_capacity(HEADER_LEN + data.len());
     buf.resize(HEADER_LEN, 0);
     buf.extend_from_slice(data);
-    let bytes = encode(
-        buf,
-        desc,
-        volume_dims,
-        spacing,
-        domain,
-        lattice_step,
-        rank,
-        edge,
-    )?;
-    crate::image::write_atomic(path, &bytes)
+    crate::image::write_atomic(path, &encode(buf, meta, edge)?)
 }
 
 /// The bytes of a rank file. `buf` holds [`HEADER_LEN`] placeholder bytes
 /// followed by the lattice's samples, linear, so a linear file is built
 /// in place without a second copy of the share (the bricked layout is a
 /// new buffer).
-#[allow(clippy::too_many_arguments)] // each is one header field group
-pub fn encode(
-    mut buf: Vec<u8>,
-    desc: &LatticeDesc,
-    volume_dims: [usize; 3],
-    spacing: [f64; 3],
-    domain: &Domain,
-    lattice_step: f64,
-    rank: u32,
-    edge: usize,
-) -> Result<Vec<u8>> {
+pub fn encode(mut buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Vec<u8>> {
+    let desc = &meta.desc;
     assert_eq!(desc.len() + HEADER_LEN, buf.len());
     let (mn, mx) = buf[HEADER_LEN..]
         .iter()
@@ -192,12 +175,7 @@ pub fn encode(
     };
     let body = &buf[HEADER_LEN..];
     let h = header(
-        desc,
-        volume_dims,
-        spacing,
-        domain,
-        lattice_step,
-        rank,
+        meta,
         (layout, edge),
         (body.len() as u64, fnv1a(body)),
         (mn, mx),
@@ -207,18 +185,13 @@ pub fn encode(
 }
 
 /// A header over a body of `len` bytes with checksum `sum`.
-#[allow(clippy::too_many_arguments)] // each is one header field group
 fn header(
-    desc: &LatticeDesc,
-    volume_dims: [usize; 3],
-    spacing: [f64; 3],
-    domain: &Domain,
-    lattice_step: f64,
-    rank: u32,
+    meta: &RankMeta,
     (layout, edge): (u32, usize),
     (len, sum): (u64, u64),
     (mn, mx): (u8, u8),
 ) -> RankHeader {
+    let (desc, domain) = (&meta.desc, &meta.domain);
     let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
     let mut h = RankHeader {
         magic: MAGIC,
@@ -228,12 +201,12 @@ fn header(
         brick: edge as u32,
         origin: desc.origin,
         stride: desc.stride,
-        volume_dims: volume_dims.map(|v| v as u32),
-        rank,
-        spacing,
+        volume_dims: meta.volume_dims.map(|v| v as u32),
+        rank: meta.rank,
+        spacing: meta.spacing,
         owned_lo: domain.lo.map(|v| enc(v, i64::MIN)),
         owned_hi: domain.hi.map(|v| enc(v, i64::MAX)),
-        lattice_step,
+        lattice_step: meta.lattice_step,
         value_min: mn,
         value_max: mx,
         _pad: [0; 6],
@@ -254,12 +227,7 @@ pub struct LinearWriter {
     path: std::path::PathBuf,
     tmp: std::path::PathBuf,
     file: Option<std::io::BufWriter<std::fs::File>>,
-    desc: LatticeDesc,
-    volume_dims: [usize; 3],
-    spacing: [f64; 3],
-    domain: Domain,
-    lattice_step: f64,
-    rank: u32,
+    meta: RankMeta,
     hash: u64,
     len: u64,
     range: (u8, u8),
@@ -267,15 +235,7 @@ pub struct LinearWriter {
 
 impl LinearWriter {
     /// Starts the file of one rank.
-    pub fn create(
-        path: &Path,
-        desc: LatticeDesc,
-        volume_dims: [usize; 3],
-        spacing: [f64; 3],
-        domain: Domain,
-        lattice_step: f64,
-        rank: u32,
-    ) -> Result<Self> {
+    pub fn create(path: &Path, meta: RankMeta) -> Result<Self> {
         use std::io::Write;
         let tmp = crate::image::temp_beside(path);
         let f = std::fs::File::create(&tmp).map_err(|e| KernelError::io(&tmp, e))?;
@@ -283,12 +243,7 @@ impl LinearWriter {
             path: path.to_path_buf(),
             tmp,
             file: Some(std::io::BufWriter::with_capacity(1 << 20, f)),
-            desc,
-            volume_dims,
-            spacing,
-            domain,
-            lattice_step,
-            rank,
+            meta,
             hash: FNV_OFFSET,
             len: 0,
             range: (255, 0),
@@ -321,21 +276,16 @@ impl LinearWriter {
     /// Writes the header and renames the file into place.
     pub fn finish(mut self) -> Result<()> {
         use std::io::{Seek, SeekFrom, Write};
-        if self.len != self.desc.len() as u64 {
+        if self.len != self.meta.desc.len() as u64 {
             return Err(KernelError::BadVolume(format!(
                 "rank {}: {} samples written for a lattice of {}",
-                self.rank,
+                self.meta.rank,
                 self.len,
-                self.desc.len()
+                self.meta.desc.len()
             )));
         }
         let h = header(
-            &self.desc,
-            self.volume_dims,
-            self.spacing,
-            &self.domain,
-            self.lattice_step,
-            self.rank,
+            &self.meta,
             (LAYOUT_LINEAR, 0),
             (self.len, self.hash),
             self.range,

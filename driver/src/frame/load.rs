@@ -7,10 +7,8 @@
 use crate::prepare::manifest::{field, first_difference};
 use crate::prepare::{self, Manifest};
 use crate::{DriverError, Result};
-use kernel::domain::Domain;
 use kernel::rankfile::{RankFile, RankHeader};
 use kernel::source::VoxelSource;
-use kernel::volume::LatticeDesc;
 use std::path::Path;
 
 /// Builds one rank's share from the source in memory: the same bytes
@@ -41,25 +39,22 @@ pub fn open_rank(dir: &Path, m: &Manifest, rank: usize) -> Result<RankFile> {
 /// covering the rank's box, its domain, the lattice step, the volume's
 /// dims and spacing): compare them all and name the first that differs.
 fn check_header(h: &RankHeader, m: &Manifest, rank: usize) -> std::result::Result<(), String> {
-    let e = &m.entries[rank];
-    let desc = LatticeDesc::covering(e.offset, e.stride, e.box_lo, e.box_hi);
-    let dom = Domain::new(e.box_lo, e.box_hi, m.cells());
+    let w = m.meta(rank);
     let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
-    let step = kernel::interleave::lattice_step(e.stride);
     let (lo, hi) = (
-        dom.lo.map(|v| enc(v, i64::MIN)),
-        dom.hi.map(|v| enc(v, i64::MAX)),
+        w.domain.lo.map(|v| enc(v, i64::MIN)),
+        w.domain.hi.map(|v| enc(v, i64::MAX)),
     );
     let fields = [
         field("rank", &(h.rank as usize), &rank),
         field("volume_dims", &h.volume_dims.map(|v| v as usize), &m.dims),
-        field("dims", &h.dims.map(|v| v as usize), &desc.dims),
-        field("origin", &h.origin, &desc.origin),
-        field("stride", &h.stride, &desc.stride),
+        field("dims", &h.dims.map(|v| v as usize), &w.desc.dims),
+        field("origin", &h.origin, &w.desc.origin),
+        field("stride", &h.stride, &w.desc.stride),
         field("spacing", &h.spacing, &m.spacing),
         field("owned_lo", &h.owned_lo, &lo),
         field("owned_hi", &h.owned_hi, &hi),
-        field("lattice_step", &h.lattice_step, &step),
+        field("lattice_step", &h.lattice_step, &w.lattice_step),
     ];
     if let Some((f, have, want)) = first_difference(&fields) {
         return Err(format!("header {f} is {have}, the manifest gives {want}"));

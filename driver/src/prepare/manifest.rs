@@ -4,6 +4,9 @@
 //! rank before it loads its own.
 use crate::{DriverError, Result};
 use comm::partition::Layout;
+use kernel::domain::Domain;
+use kernel::rankfile::RankMeta;
+use kernel::volume::LatticeDesc;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -46,6 +49,19 @@ impl Manifest {
     /// Cells of the whole volume.
     pub fn cells(&self) -> [i64; 3] {
         self.dims.map(|d| d as i64 - 1)
+    }
+    /// What rank `rank`'s file header must say (every field follows from
+    /// its entry): the lattice covering its box, its domain, its step.
+    pub fn meta(&self, rank: usize) -> RankMeta {
+        let e = &self.entries[rank];
+        RankMeta {
+            desc: LatticeDesc::covering(e.offset, e.stride, e.box_lo, e.box_hi),
+            volume_dims: self.dims,
+            spacing: self.spacing,
+            domain: Domain::new(e.box_lo, e.box_hi, self.cells()),
+            lattice_step: kernel::interleave::lattice_step(e.stride),
+            rank: rank as u32,
+        }
     }
 }
 

@@ -9,7 +9,6 @@ pub mod manifest;
 use crate::scene::{self, VolumeSource};
 use crate::{DriverError, Result};
 use comm::partition::{self, Layout};
-use kernel::domain::Domain;
 use kernel::interleave::{self, Filter};
 use kernel::rankfile;
 use kernel::source::VoxelSource;
@@ -226,20 +225,11 @@ pub fn share_bytes(
     let mut buf = Vec::with_capacity(rankfile::HEADER_LEN + e.voxels);
     buf.resize(rankfile::HEADER_LEN, 0);
     // All members share one stride, so it is the prefilter's too.
-    let desc = interleave::member_from_source(
+    let meta = m.meta(rank);
+    interleave::member_from_source(
         src, filter, e.stride, e.offset, e.stride, e.box_lo, e.box_hi, &mut buf,
     )?;
-    let dom = Domain::new(e.box_lo, e.box_hi, m.cells());
-    Ok(rankfile::encode(
-        buf,
-        &desc,
-        m.dims,
-        m.spacing,
-        &dom,
-        interleave::lattice_step(e.stride),
-        rank as u32,
-        edge,
-    )?)
+    Ok(rankfile::encode(buf, &meta, edge)?)
 }
 
 /// Checks a rank-file brick edge.
@@ -282,12 +272,7 @@ pub fn prepare(
                 .map(|e| {
                     Ok(rankfile::LinearWriter::create(
                         &dir.join(&e.file),
-                        LatticeDesc::covering(e.offset, e.stride, e.box_lo, e.box_hi),
-                        m.dims,
-                        m.spacing,
-                        Domain::new(e.box_lo, e.box_hi, m.cells()),
-                        interleave::lattice_step(e.stride),
-                        e.rank as u32,
+                        m.meta(e.rank),
                     )?)
                 })
                 .collect::<Result<Vec<_>>>()?;
