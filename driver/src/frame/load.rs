@@ -38,7 +38,7 @@ pub fn open_rank(dir: &Path, m: &Manifest, rank: usize) -> Result<RankFile> {
 /// Every header field is determined by the manifest entry (the lattice
 /// covering the rank's box, its domain, the lattice step, the volume's
 /// dims and spacing): compare them all and name the first that differs.
-fn check_header(h: &RankHeader, m: &Manifest, rank: usize) -> std::result::Result<(), String> {
+pub fn check_header(h: &RankHeader, m: &Manifest, rank: usize) -> std::result::Result<(), String> {
     let w = m.meta(rank);
     let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
     let (lo, hi) = (
