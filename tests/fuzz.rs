@@ -225,16 +225,16 @@ fn rank_files(r: &mut Rng, n: u64, t: &mut Tally, dir: &Path, progress: &AtomicU
             move || {
                 let f = RankFile::from_bytes(b, Path::new("fuzz")).map_err(|e| e.to_string())?;
                 driver::frame::load::check_header(&f.header, mm, rank)?;
-                let mut files = Vec::new();
-                for k in 0..mm.ranks {
-                    if k == rank {
-                        files.push(
-                            RankFile::from_bytes(f.bytes().to_vec(), Path::new("f")).unwrap(),
-                        );
-                    } else {
-                        files.push(RankFile::from_bytes(base[k].clone(), Path::new("b")).unwrap());
-                    }
-                }
+                // The mutated file for its rank, the originals for the rest.
+                let mut f = Some(f);
+                let files: Vec<RankFile> = base
+                    .iter()
+                    .enumerate()
+                    .map(|(k, b)| match f.take_if(|_| k == rank) {
+                        Some(f) => f,
+                        None => RankFile::from_bytes(b.clone(), Path::new("b")).unwrap(),
+                    })
+                    .collect();
                 render(mm, &files, c)
             },
         );
