@@ -389,3 +389,48 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
         }
     }
 }
+
+/// The SIMD path's loads are unchecked; its public inputs (a scene's
+/// table, a brick set's min/max table) are checked before them, so a safe
+/// call with wrong lengths is an error, never an out-of-bounds read.
+#[test]
+fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
+    let vol = random_volume([20, 18, 16], 3);
+    let lat = vol.whole_lattice();
+    let tf = TransferFunction::preset("hipip").unwrap();
+    let mut sc = scene(
+        &vol,
+        &lat,
+        &tf,
+        spec(16, 16, 30.0, 20.0, false),
+        RenderParams::default(),
+    );
+    let px = kernel::reference::PixelSet::full(16, 16);
+    let mut out = vec![[0.0; 4]; px.len()];
+    let b = BricksBuf::from_lattice(&sc.lattice, 16).unwrap();
+    // A brick view whose min/max table is one brick short.
+    let mut v = b.view();
+    v.minmax = &v.minmax[..v.minmax.len() - 1];
+    let e = kernel::simd::render(
+        &sc,
+        &kernel::simd::Source::Bricks(v),
+        true,
+        Isa::Best,
+        &px,
+        &mut out,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("block table"), "{e}");
+    // A classified table that is not 256 entries long.
+    sc.tf32.truncate(100);
+    let e = kernel::simd::render(
+        &sc,
+        &kernel::simd::Source::Bricks(b.view()),
+        true,
+        Isa::Best,
+        &px,
+        &mut out,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("256"), "{e}");
+}

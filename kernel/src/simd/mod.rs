@@ -173,6 +173,14 @@ impl<'a> Ctx<'a> {
                 d.stride
             )));
         }
+        // The loads below are unchecked; these are the lengths they rely on
+        // (issue #15: no safe call may reach them with a bad index).
+        if scene.tf32.len() < 256 {
+            return Err(KernelError::BadParam(format!(
+                "classified table has {} entries, the SIMD path reads 256 (0..=255)",
+                scene.tf32.len()
+            )));
+        }
         let tf: [Vec<f32>; 4] = [0, 1, 2, 3].map(|c| scene.tf32.iter().map(|e| e[c]).collect());
         let (dy, dz) = (d.dims[0] as i32, (d.dims[0] * d.dims[1]) as i32);
         let (data, packed, offsets, sy, sz, c0): (&[u8], &[i32], _, _, _, _) = match src {
@@ -190,6 +198,23 @@ impl<'a> Ctx<'a> {
             Source::Linear(b) => (b.lat.data, &[], b.offsets(&tf[3], skip), dy, dz, 0),
             Source::Precomputed(b) => (&[], &b.packed, b.offsets(&tf[3], skip), dy, dz, 0),
         };
+        // Block indices are clamped to [0, nb) per axis, so the table must
+        // hold one entry per block (its min/max are public fields).
+        if offsets.len() != g.count() {
+            return Err(KernelError::BadParam(format!(
+                "block table has {} entries for {} blocks",
+                offsets.len(),
+                g.count()
+            )));
+        }
+        // Sample indices are clamped to [base_lo, base_hi], derived from
+        // this length, so any data length is safe; i32 must hold it.
+        if data.len().max(packed.len()) > i32::MAX as usize {
+            return Err(KernelError::BadParam(format!(
+                "{} samples are more than the SIMD path's i32 indices address",
+                data.len().max(packed.len())
+            )));
+        }
         let len = data.len().max(packed.len()) as i32;
         let base_lo = 1 + sz;
         let base_hi = len - 3 - sy - 2 * sz;
