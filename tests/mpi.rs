@@ -432,3 +432,112 @@ fn prepare_under_mpirun_writes_the_same_files() {
         std::fs::read(b.join("manifest.json")).unwrap()
     );
 }
+
+/// Ranks of a running job: pid of each process of `exe` whose
+/// environment holds `tag` (so ranks of other tests running at the same
+/// time are not counted) and says which MPI rank it is.
+fn rank_pids(exe: &str, tag: &str) -> Vec<(usize, u32)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        if !String::from_utf8_lossy(&cmd).starts_with(exe) {
+            continue;
+        }
+        let env = std::fs::read(format!("/proc/{pid}/environ")).unwrap_or_default();
+        if !env.split(|&b| b == 0).any(|kv| kv == tag.as_bytes()) {
+            continue;
+        }
+        for kv in env.split(|&b| b == 0) {
+            if let Some(r) = kv.strip_prefix(b"OMPI_COMM_WORLD_RANK=") {
+                if let Ok(r) = String::from_utf8_lossy(r).parse::<usize>() {
+                    out.push((r, pid));
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_rank_killed_mid_frame_ends_the_job_quickly_with_no_output() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("k.png");
+    let exe = env!("CARGO_BIN_EXE_ivr");
+    let job = format!("kill-test-{}", std::process::id());
+    let tag = format!("IVR_TEST_JOB={job}");
+    // A long job: 40 frames of the skull at 1024² on 4 ranks.
+    let mut child = Command::new("mpirun")
+        .args(["--oversubscribe", "-np", "4", exe])
+        .args([
+            "render",
+            "--dataset",
+            "skull",
+            "--size",
+            "1024,1024",
+            "--threads",
+            "1",
+        ])
+        .args([
+            "--repeat",
+            "40",
+            "--skip",
+            "off",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("IVR_TEST_JOB", &job)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("mpirun not found");
+    // Wait until the ranks are up and rendering, then SIGKILL rank 1.
+    let t = Instant::now();
+    let victim = loop {
+        let pids = rank_pids(exe, &tag);
+        if pids.len() == 4 && t.elapsed() > Duration::from_millis(1500) {
+            break pids.iter().find(|p| p.0 == 1).unwrap().1;
+        }
+        assert!(t.elapsed() < Duration::from_secs(60), "ranks never started");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the job ended before the kill"
+    );
+    let st = Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let killed = Instant::now();
+    let code = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s.code();
+        }
+        if killed.elapsed() > Duration::from_secs(KILL_END_SECONDS) {
+            let _ = child.kill();
+            panic!("the job still runs {KILL_END_SECONDS} s after a rank was killed");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    eprintln!(
+        "job ended {:.2} s after SIGKILL of rank 1, exit {code:?}",
+        killed.elapsed().as_secs_f64()
+    );
+    assert_ne!(code, Some(0), "a job that lost a rank must not succeed");
+    assert!(!out.exists(), "a partial image was left behind");
+    let left: Vec<_> = std::fs::read_dir(d.path()).unwrap().flatten().collect();
+    assert!(left.is_empty(), "files left behind: {left:?}");
+    // And no rank process outlives the job.
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(rank_pids(exe, &tag).is_empty(), "ranks outlived the job");
+}
+
+/// How soon a job must end after one of its ranks is killed.
+const KILL_END_SECONDS: u64 = 5;
