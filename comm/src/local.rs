@@ -54,7 +54,8 @@ impl Communicator for LocalComm {
         self.to.len()
     }
     fn send(&self, to: usize, data: &[u8]) -> Result<()> {
-        // The one copy of this backend: the bytes move to the peer's thread.
+        // Copy 1 of 2 per message: the bytes move into the channel (copy 2
+        // is into the receiver's buffer, in `recv`).
         self.to[to]
             .send(data.to_vec())
             .map_err(|_| CommError::PeerGone {
@@ -86,6 +87,7 @@ impl Communicator for LocalComm {
                 want: buf.len(),
             });
         }
+        // Copy 2 of 2: out of the channel into the caller's buffer.
         buf.copy_from_slice(&msg);
         Ok(())
     }

@@ -1,6 +1,7 @@
 //! The MPI backend (cargo feature `mpi`, rsmpi without its libffi-based
 //! user operations). Pixel buffers are sent as the byte slices they are
-//! (bytemuck casts upstream): no packing, no copies.
+//! (bytemuck casts upstream): ivr packs and copies nothing; MPI's own
+//! transport (shared memory or network) copies as it does.
 use crate::{CommError, Communicator, Result};
 use mpi::datatype::Equivalence as _;
 use mpi::point_to_point as p2p;
@@ -73,7 +74,19 @@ impl Communicator for MpiComm {
         Ok(())
     }
     fn recv(&self, from: usize, buf: &mut [u8]) -> Result<()> {
-        let st = self.world.process_at_rank(from as i32).receive_into(buf);
+        let p = self.world.process_at_rank(from as i32);
+        // Probe first: receiving a longer message than the buffer is an
+        // MPI fatal error (MPI_ERR_TRUNCATE), not an error ivr could name.
+        let want = p.probe().count(u8::equivalent_datatype()) as usize;
+        if want != buf.len() {
+            return Err(CommError::Size {
+                rank: self.rank,
+                from,
+                got: want,
+                want: buf.len(),
+            });
+        }
+        let st = p.receive_into(buf);
         let got = st.count(u8::equivalent_datatype()) as usize;
         if got != buf.len() {
             return Err(CommError::Size {
