@@ -32,6 +32,7 @@ impl Gather for Avx2 {
             .all(|&i| i >= 0 && i as usize + 4 <= data.len()));
         // Safety: the caller guarantees every lane's 4 bytes are in `data`.
         let r = unsafe { _mm256_i32gather_epi32::<1>(data.as_ptr() as *const i32, m(idx)) };
+        // Safety: both are 32 plain bytes.
         unsafe { core::mem::transmute::<__m256i, i32x8>(r) }
     }
 
@@ -43,6 +44,7 @@ impl Gather for Avx2 {
             .all(|&i| i >= 0 && (i as usize) < table.len()));
         // Safety: the caller guarantees every lane indexes `table`.
         let r = unsafe { _mm256_i32gather_ps::<4>(table.as_ptr(), m(idx)) };
+        // Safety: both are 32 plain bytes.
         unsafe { core::mem::transmute::<__m256, f32x8>(r) }
     }
 
@@ -54,6 +56,7 @@ impl Gather for Avx2 {
             .all(|&i| i >= 0 && (i as usize) < table.len()));
         // Safety: the caller guarantees every lane indexes `table`.
         let r = unsafe { _mm256_i32gather_epi32::<4>(table.as_ptr(), m(idx)) };
+        // Safety: both are 32 plain bytes.
         unsafe { core::mem::transmute::<__m256i, i32x8>(r) }
     }
 }

@@ -407,7 +407,8 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
         // Consecutive samples mostly stay in their block (16-64 cells):
         // gather the table only when some lane moved to another block.
         if bidx.cmp_eq(prev_bidx).move_mask() != 0xff {
-            // Safety: each b[a] is clamped to [0, nb[a]), so bidx < count.
+            // Safety: each b[a] is clamped to [0, nb[a]), so bidx < count,
+            // and Ctx::new checked the table has count entries.
             prev_off = unsafe { G::i32s(&c.offsets, bidx) };
             prev_bidx = bidx;
         }
@@ -445,6 +446,9 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
                 corners = offs.map(|o| unsafe { G::i32s(c.packed, base + i32x8::splat(o)) });
                 tri8(corners.map(|w| (w & i32x8::splat(0xff)).round_float()), &f)
             } else {
+                // Safety: r0 is clamped to [base_lo, base_hi] (above), and
+                // Ctx::new sets base_lo = 1 + sz, base_hi = len − 3 − sy − 2sz
+                // from this data's length, so r0 + sy + sz + 3 < len.
                 unsafe {
                     w00 = G::bytes4(c.data, r0);
                     w10 = G::bytes4(c.data, r0 + i32x8::splat(sy));
@@ -461,10 +465,13 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
             let i0 = v.fast_trunc_int().max(i32x8::ZERO).min(i32x8::splat(254));
             let t = v - i0.round_float();
             let i1 = i0 + i32x8::splat(1);
-            // Safety: 0 ≤ i0 < i1 ≤ 255 < 257 entries.
+            // Safety: 0 ≤ i0 < i1 ≤ 255, and Ctx::new checked the table
+            // holds at least 256 entries.
             let alpha = unsafe { lerp(G::f32s(&c.tf[3], i0), G::f32s(&c.tf[3], i1), t) };
             let take = live & bytemuck::cast::<f32x8, i32x8>(alpha.cmp_gt(zero));
             if take.any() {
+                // Safety: the same i0, i1 ≤ 255, and Ctx::new checked the
+                // classified table holds at least 256 entries per channel.
                 let mut col = unsafe {
                     [0, 1, 2].map(|ch| lerp(G::f32s(&c.tf[ch], i0), G::f32s(&c.tf[ch], i1), t))
                 };
@@ -482,6 +489,10 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
                         };
                         (ch(1), ch(2), ch(3))
                     } else {
+                        // Safety: the gradient rows reach r0 − sz − sy at
+                        // least and r0 + 2sz + sy + 3 at most, inside
+                        // [base_lo − 1 − sz, base_hi + 3 + sy + 2sz] ⊂ [0, len)
+                        // by the bounds Ctx::new derives from the length.
                         let (wm0, wm1, wp0, wp1, zm0, zm1, zp0, zp1) = unsafe {
                             (
                                 G::bytes4(c.data, r0 - i32x8::splat(sy)),
