@@ -5,20 +5,23 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn mpirun(n: usize, args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, String, Duration) {
+/// `mpirun --oversubscribe -np n`, allowed to run as root, no stdin; the
+/// caller adds the program and its arguments.
+fn mpirun_cmd(n: usize) -> Command {
     let mut c = Command::new("mpirun");
-    c.args([
-        "--oversubscribe",
-        "-np",
-        &n.to_string(),
-        env!("CARGO_BIN_EXE_ivr"),
-    ])
-    .args(args)
-    .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-    .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-    .stdin(Stdio::null())
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
+    c.args(["--oversubscribe", "-np", &n.to_string()])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .stdin(Stdio::null());
+    c
+}
+
+fn mpirun(n: usize, args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, String, Duration) {
+    let mut c = mpirun_cmd(n);
+    c.arg(env!("CARGO_BIN_EXE_ivr"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
     for (k, v) in env {
         c.env(k, v);
     }
@@ -230,20 +233,10 @@ fn mpirun_private_tmp(n: usize, base: &std::path::Path, args: &[&str]) -> (Optio
         "TMPDIR={}/node$OMPI_COMM_WORLD_RANK exec \"$0\" \"$@\"",
         base.display()
     );
-    let o = Command::new("mpirun")
-        .args([
-            "--oversubscribe",
-            "-np",
-            &n.to_string(),
-            "sh",
-            "-c",
-            &wrapper,
-        ])
+    let o = mpirun_cmd(n)
+        .args(["sh", "-c", &wrapper])
         .arg(env!("CARGO_BIN_EXE_ivr"))
         .args(args)
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .stdin(Stdio::null())
         .output()
         .expect("mpirun not found: install openmpi-bin");
     (
@@ -469,8 +462,8 @@ fn a_rank_killed_mid_frame_ends_the_job_quickly_with_no_output() {
     let job = format!("kill-test-{}", std::process::id());
     let tag = format!("IVR_TEST_JOB={job}");
     // A long job: 40 frames of the skull at 1024² on 4 ranks.
-    let mut child = Command::new("mpirun")
-        .args(["--oversubscribe", "-np", "4", exe])
+    let mut child = mpirun_cmd(4)
+        .arg(exe)
         .args([
             "render",
             "--dataset",
@@ -488,10 +481,7 @@ fn a_rank_killed_mid_frame_ends_the_job_quickly_with_no_output() {
             "--out",
             out.to_str().unwrap(),
         ])
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
         .env("IVR_TEST_JOB", &job)
-        .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

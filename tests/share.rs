@@ -116,6 +116,40 @@ fn group_pass_prepare_equals_in_memory_prepare_for_every_filter() {
     }
 }
 
+/// The group pass called on its own with a filter that changes nothing
+/// (`ivr prepare` copies bytes per rank then) still gives each member's
+/// in-memory samples.
+#[test]
+fn group_pass_without_filtering_equals_in_memory() {
+    let vol = volume([37, 23, 41], 7);
+    for (f, i) in [(Filter::None, 2u32), (Filter::Tent, 0)] {
+        let m = driver::prepare::plan("t", vol.dims, vol.spacing, Layout::new(8, i).unwrap(), f)
+            .unwrap();
+        for g in 0..(8 >> i) {
+            let ranks: Vec<usize> = (0..8).filter(|&r| m.entries[r].group == g).collect();
+            let members: Vec<([i64; 3], [i64; 3])> = ranks
+                .iter()
+                .map(|&r| (m.entries[r].offset, m.entries[r].stride))
+                .collect();
+            let e = &m.entries[ranks[0]];
+            let mut got = vec![Vec::new(); ranks.len()];
+            let mut sink = |planes: &[Vec<u8>]| {
+                got.iter_mut()
+                    .zip(planes)
+                    .for_each(|(g, p)| g.extend_from_slice(p));
+                Ok(())
+            };
+            interleave::group_from_source(
+                &vol, f, e.stride, &members, e.box_lo, e.box_hi, &mut sink,
+            )
+            .unwrap();
+            for (k, &r) in ranks.iter().enumerate() {
+                assert!(got[k] == in_memory(&vol, &m, r), "{f:?} i={i} rank {r}");
+            }
+        }
+    }
+}
+
 #[test]
 fn raw_file_read_in_place_equals_the_volume_in_memory() {
     let vol = volume([37, 23, 41], 3);

@@ -80,6 +80,19 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     let pool = crate::pool(job.threads)?;
     let backend = comm.map(|c| c.backend()).unwrap_or("local");
     let rank = comm.map(|c| c.rank()).unwrap_or(0);
+    // In process every rank holds its own partial image and scratch:
+    // checked before any share is loaded.
+    let frame_memory = |ranks: usize| -> Result<()> {
+        if comm.is_some() {
+            return Ok(());
+        }
+        let px = job.camera.width as u64 * job.camera.height as u64;
+        let per_rank = px.saturating_mul(scene::FRAME_BYTES_PER_PIXEL - 3);
+        scene::check_memory(
+            &format!("{ranks} in-process ranks' frame buffers"),
+            per_rank.saturating_mul(ranks as u64).saturating_add(3 * px),
+        )
+    };
     // The ranks this process holds: all of them in process, its own
     // under MPI.
     let (m, loaded) = match &job.input {
@@ -102,6 +115,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                     )));
                 }
             }
+            frame_memory(m.ranks)?;
             let mine: Vec<usize> = match comm {
                 Some(_) => vec![rank],
                 None => (0..m.ranks).collect(),
@@ -126,6 +140,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             };
             let layout = comm::partition::Layout::new(n, job.interleave)?;
             prepare::check_edge(job.kernel.brick)?;
+            frame_memory(n)?;
             let src = scene::open_source(src)?;
             let m = prepare::plan(src.name(), src.dims(), src.spacing(), layout, job.filter)?;
             let mine: Vec<usize> = match comm {
@@ -140,17 +155,6 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         }
     };
     let (files, load_s): (Vec<_>, Vec<f64>) = loaded.into_iter().unzip();
-    if comm.is_none() {
-        // In process every rank holds its own partial image and scratch.
-        let px = job.camera.width as u64 * job.camera.height as u64;
-        let per_rank = px.saturating_mul(scene::FRAME_BYTES_PER_PIXEL - 3);
-        scene::check_memory(
-            &format!("{} in-process ranks' frame buffers", m.ranks),
-            per_rank
-                .saturating_mul(m.ranks as u64)
-                .saturating_add(3 * px),
-        )?;
-    }
     let tf = scene::load_tf(job.tf.as_deref(), &m.volume)?;
     let frame = FrameSpec {
         camera: job.camera,

@@ -39,7 +39,7 @@ pub fn check_memory(what: &str, bytes: u64) -> Result<()> {
     if let Some(avail) = mem_available() {
         if bytes > avail {
             return Err(DriverError::Usage(format!(
-                "{what} needs {bytes} bytes ({:.1} GiB) but only {avail} bytes ({:.1} GiB) of memory are available; render it on more ranks (each reads only its share)",
+                "{what} needs {bytes} bytes ({:.1} GiB) but only {avail} bytes ({:.1} GiB) of memory are available",
                 bytes as f64 / 1073741824.0,
                 avail as f64 / 1073741824.0
             )));
@@ -48,11 +48,20 @@ pub fn check_memory(what: &str, bytes: u64) -> Result<()> {
     Ok(())
 }
 
+/// What a single-rank load of a file is called in a memory error, with
+/// the way out.
+fn whole_volume(path: &std::path::Path) -> String {
+    format!(
+        "the whole volume {} (on more ranks each reads only its share)",
+        path.display()
+    )
+}
+
 /// Loads the whole volume a source names (one rank rendering it all).
 pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
     if let VolumeSource::Raw { path, dims, .. } = src {
         let n = kernel::source::checked_bytes(*dims, 1, &path.display().to_string())?;
-        check_memory(&format!("the whole volume {}", path.display()), n)?;
+        check_memory(&whole_volume(path), n)?;
     }
     match src {
         VolumeSource::Dataset { name, size } => {
@@ -93,7 +102,7 @@ pub fn open_source(src: &VolumeSource) -> Result<Box<dyn VoxelSource>> {
 /// Reads all of a file source, if memory allows.
 fn whole(f: RawFile) -> Result<Volume> {
     let n = kernel::source::checked_bytes(f.dims(), 1, &f.path.display().to_string())?;
-    check_memory(&format!("the whole volume {}", f.path.display()), n)?;
+    check_memory(&whole_volume(&f.path), n)?;
     Ok(f.read_all()?)
 }
 
@@ -134,16 +143,7 @@ pub const FRAME_BYTES_PER_PIXEL: u64 = 16 + 16 + 3;
 /// (MemAvailable), instead of dying in the allocator.
 pub fn check_image_memory(w: u32, h: u32) -> Result<()> {
     let need = w as u64 * h as u64 * FRAME_BYTES_PER_PIXEL;
-    if let Some(avail) = mem_available() {
-        if need > avail {
-            return Err(DriverError::Usage(format!(
-                "image {w}x{h} needs {:.1} GiB of frame buffers but only {:.1} GiB of memory is available",
-                need as f64 / 1073741824.0,
-                avail as f64 / 1073741824.0
-            )));
-        }
-    }
-    Ok(())
+    check_memory(&format!("image {w}x{h}'s frame buffers"), need)
 }
 
 /// MemAvailable from /proc/meminfo, in bytes.

@@ -398,26 +398,6 @@ fn stream_planes(
     let (nx, ny) = (pos[0].len(), pos[1].len());
     let w = xr.len();
     let mut block = vec![0u8; w * yr.len()];
-    if taps.iter().all(|t| t.is_none()) {
-        // Unfiltered (i = 0, or `none`): `prefilter` leaves every value as
-        // it is, so no window and no passes.
-        let mut plane = vec![0f32; nx * ny];
-        let mut last = None;
-        for (c, &z) in pos[2].iter().enumerate() {
-            if last != Some(z) {
-                src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
-                last = Some(z);
-                for (o, &y) in plane.chunks_mut(nx).zip(&pos[1]) {
-                    let row = &block[(y - yr.start) * w..][..w];
-                    for (v, &x) in o.iter_mut().zip(&pos[0]) {
-                        *v = row[x - xr.start] as f32;
-                    }
-                }
-            }
-            emit(c, &plane)?;
-        }
-        return Ok(());
-    }
     // Source rows the y pass reads (others in the span are not decoded).
     let mut need_y = vec![false; yr.len()];
     for &p in &pos[1] {
@@ -468,6 +448,7 @@ fn stream_planes(
     planes.dedup();
     let mut row0 = vec![0f32; nx * yr.len()];
     let mut window: std::collections::VecDeque<(usize, Vec<f32>)> = Default::default();
+    let mut spare: Vec<Vec<f32>> = Vec::new();
     let mut vals = vec![0f32; nx * ny];
     let mut next = 0; // next output plane
     for &z in &planes {
@@ -496,9 +477,8 @@ fn stream_planes(
                         pad.extend(row[m0..m0 + xmid.len()].iter().map(|&v| v as f32));
                         pad.extend(xpad[xmid.end..].iter().map(|&i| row[i] as f32));
                         full.resize(xfull, 0.0);
-                        let rows: Vec<&[f32]> =
-                            xshift.iter().map(|&k| &pad[k..k + xfull]).collect();
-                        combine_rows(full, &rows, Some(wt));
+                        let pad = &*pad;
+                        combine_rows(full, |t| &pad[xshift[t]..xshift[t] + xfull], Some(wt));
                         for (o, &p) in r0.iter_mut().zip(&pos[0]) {
                             *o = full[p - pos[0][0]];
                         }
@@ -506,10 +486,12 @@ fn stream_planes(
                 },
             );
         // y pass at the y positions: whole rows at a time.
-        let mut p1 = vec![0f32; nx * ny];
+        // Every row is overwritten, so a plane that left the window can
+        // be reused as it is.
+        let mut p1 = spare.pop().unwrap_or_else(|| vec![0f32; nx * ny]);
         p1.par_chunks_mut(nx)
             .zip(yi.par_chunks(yw.as_ref().map_or(1, |w| w.len())))
-            .for_each(|(o, idx)| combine(o, &row0, nx, idx, yw.as_deref()));
+            .for_each(|(o, idx)| combine_rows(o, |t| &row0[idx[t] * nx..][..nx], yw.as_deref()));
         window.push_back((z, p1));
         // z pass for every output plane whose taps are all in the window.
         while next < zreach.len() && zreach[next].iter().all(|&q| q <= z) {
@@ -518,15 +500,14 @@ fn stream_planes(
             };
             let planes_of: Vec<&[f32]> = zreach[next].iter().map(|&q| get(q)).collect();
             vals.par_chunks_mut(nx).enumerate().for_each(|(iy, o)| {
-                let rows: Vec<&[f32]> = planes_of.iter().map(|p| &p[iy * nx..][..nx]).collect();
-                combine_rows(o, &rows, zw.as_deref());
+                combine_rows(o, |t| &planes_of[t][iy * nx..][..nx], zw.as_deref());
             });
             emit(next, &vals)?;
             next += 1;
             // Planes no later output plane reads leave the window.
             if let Some(keep) = zreach.get(next).and_then(|r| r.iter().min().copied()) {
                 while window.front().is_some_and(|e| e.0 < keep) {
-                    window.pop_front();
+                    spare.extend(window.pop_front().map(|e| e.1));
                 }
             }
         }
@@ -535,26 +516,21 @@ fn stream_planes(
     Ok(())
 }
 
-/// One output row of the y pass: row `idx[t]` of `src` (rows of `nx`)
-/// weighted by tap t, summed in tap order (or copied when unfiltered).
-fn combine(out: &mut [f32], src: &[f32], nx: usize, idx: &[usize], w: Option<&[f32]>) {
-    let rows: Vec<&[f32]> = idx.iter().map(|&i| &src[i * nx..][..nx]).collect();
-    combine_rows(out, &rows, w);
-}
-
-/// out[x] = Σ_t w[t]·rows[t][x], the sum taken in tap order starting from
+/// out[x] = Σ_t w[t]·row(t)[x], the sum taken in tap order starting from
 /// the first product — the same float operations, in the same order, as
 /// `prefilter`'s per-voxel iterator sum (so the bytes match); without
-/// weights, a copy of the one row.
-fn combine_rows(out: &mut [f32], rows: &[&[f32]], w: Option<&[f32]>) {
+/// weights, a copy of row 0. Rows come from `row` so the hot loops build
+/// no list of them.
+#[inline]
+fn combine_rows<'a>(out: &mut [f32], row: impl Fn(usize) -> &'a [f32], w: Option<&[f32]>) {
     match w {
-        None => out.copy_from_slice(rows[0]),
+        None => out.copy_from_slice(row(0)),
         Some(w) => {
-            for (o, &r) in out.iter_mut().zip(rows[0]) {
+            for (o, &r) in out.iter_mut().zip(row(0)) {
                 *o = w[0] * r;
             }
-            for (&wt, row) in w[1..].iter().zip(&rows[1..]) {
-                for (o, &r) in out.iter_mut().zip(*row) {
+            for (t, &wt) in w.iter().enumerate().skip(1) {
+                for (o, &r) in out.iter_mut().zip(row(t)) {
                     *o += wt * r;
                 }
             }
