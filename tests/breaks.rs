@@ -31,6 +31,7 @@ fn frame(spec: CameraSpec, tf: &str, step: f64, ert: f64, correct: bool) -> Fram
         tf: TransferFunction::preset(tf).unwrap(),
         kernel: KernelOptions::default(),
         precision: Precision::F32,
+        compositor: Default::default(),
         opacity_correction: correct,
     }
 }

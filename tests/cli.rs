@@ -343,8 +343,32 @@ fn pipeline_bad_inputs_fail_cleanly() {
     let out = d.path().join("o.png");
     let o = out.to_str().unwrap();
     run_err(
-        &["render", "--dataset", "hipip", "--ranks", "6", "--out", o],
-        "power of two",
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--ranks",
+            "6",
+            "--interleave",
+            "2",
+            "--out",
+            o,
+        ],
+        "needs 2^2 to divide the rank count 6",
+    );
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--ranks",
+            "6",
+            "--compositor",
+            "tree",
+            "--out",
+            o,
+        ],
+        "--compositor 'tree' must be one of binary-swap, radix-k, direct-send",
     );
     run_err(
         &[
@@ -358,7 +382,7 @@ fn pipeline_bad_inputs_fail_cleanly() {
             "--out",
             o,
         ],
-        "between 0 and log2 N = 2",
+        "i can be 0 to 2",
     );
     run_err(
         &[

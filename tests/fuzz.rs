@@ -148,6 +148,7 @@ fn render(m: &Manifest, files: &[RankFile], k: u64) -> Result<(), String> {
             ..Default::default()
         },
         precision: driver::frame::Precision::F32,
+        compositor: Default::default(),
         opacity_correction: true,
     };
     let pool = driver::pool(Some(1)).unwrap();

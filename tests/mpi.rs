@@ -54,7 +54,7 @@ fn local(args: &[&str]) {
 #[test]
 fn mpi_and_in_process_give_identical_bytes() {
     let d = tempfile::tempdir().unwrap();
-    for (n, i) in [
+    let mut cases: Vec<(usize, u32, &str)> = [
         (2usize, 0u32),
         (2, 1),
         (4, 0),
@@ -63,10 +63,19 @@ fn mpi_and_in_process_give_identical_bytes() {
         (8, 0),
         (8, 2),
         (8, 3),
-    ] {
+    ]
+    .map(|(n, i)| (n, i, "radix-k"))
+    .to_vec();
+    // Rank counts that are not powers of two, with every strategy.
+    for (n, i) in [(6usize, 0u32), (6, 1), (12, 0), (12, 2)] {
+        for c in ["binary-swap", "radix-k", "direct-send"] {
+            cases.push((n, i, c));
+        }
+    }
+    for (n, i, c) in cases {
         let (m, l) = (
-            d.path().join(format!("m{n}{i}.png")),
-            d.path().join(format!("l{n}{i}.png")),
+            d.path().join(format!("m{n}{i}{c}.png")),
+            d.path().join(format!("l{n}{i}{c}.png")),
         );
         let common = [
             "render",
@@ -76,6 +85,8 @@ fn mpi_and_in_process_give_identical_bytes() {
             "64,48",
             "--view",
             "35,25",
+            "--compositor",
+            c,
             "--interleave",
         ];
         let is = i.to_string();
@@ -83,7 +94,7 @@ fn mpi_and_in_process_give_identical_bytes() {
         let mut a: Vec<&str> = common.to_vec();
         a.extend([is.as_str(), "--threads", "1", "--out", m.to_str().unwrap()]);
         let (code, text, _) = mpirun(n, &a, &[]);
-        assert_eq!(code, Some(0), "mpirun N={n} i={i}: {text}");
+        assert_eq!(code, Some(0), "mpirun N={n} i={i} {c}: {text}");
         assert!(
             text.contains("[mpi]"),
             "N={n} i={i} did not run on the MPI backend: {text}"
@@ -100,7 +111,7 @@ fn mpi_and_in_process_give_identical_bytes() {
         assert_eq!(
             std::fs::read(&m).unwrap(),
             std::fs::read(&l).unwrap(),
-            "N={n} i={i}: MPI and in-process PNGs differ"
+            "N={n} i={i} {c}: MPI and in-process PNGs differ"
         );
     }
 }

@@ -1,15 +1,25 @@
 //! Partition maths as pure functions (IceT convention), including the
-//! paper's Figure 2 and Figure 3 layouts.
+//! paper's Figure 2 and Figure 3 layouts and the compositing schedules.
 use comm::partition::*;
+use comm::strategy::{radix_k, Strategy};
 
 #[test]
 fn layout_checks_and_ids() {
-    assert!(Layout::new(6, 0).is_err());
     assert!(Layout::new(0, 0).is_err());
+    // Any N = G·2^i: 12 ranks allow i = 0, 1, 2 and nothing else.
+    for i in 0..=2 {
+        let l = Layout::new(12, i).unwrap();
+        assert_eq!((l.m(), l.g()), (1 << i, 12 >> i));
+    }
+    let e = Layout::new(12, 3).unwrap_err().to_string();
+    assert!(e.contains("needs 2^3 to divide the rank count 12"), "{e}");
+    assert!(e.contains("i can be 0 to 2"), "{e}");
+    let e = Layout::new(7, 1).unwrap_err().to_string();
+    assert!(e.contains("i must be 0"), "{e}");
     let e = Layout::new(8, 4).unwrap_err().to_string();
-    assert!(e.contains("between 0 and log2 N = 3"), "{e}");
+    assert!(e.contains("i can be 0 to 3"), "{e}");
     let l = Layout::new(8, 1).unwrap();
-    assert_eq!((l.m(), l.g(), l.stages()), (2, 4, 2));
+    assert_eq!((l.m(), l.g()), (2, 4));
     // localID = globalID mod M (3.2); rank g·M + l.
     assert_eq!(
         (0..8).map(|r| l.local(r)).collect::<Vec<_>>(),
@@ -19,10 +29,10 @@ fn layout_checks_and_ids() {
         (0..8).map(|r| l.group(r)).collect::<Vec<_>>(),
         vec![0, 0, 1, 1, 2, 2, 3, 3]
     );
-    for n in [1usize, 2, 4, 8, 16] {
+    for n in [1usize, 2, 3, 4, 6, 8, 12, 16, 24] {
         for i in 0..=n.trailing_zeros() {
             let l = Layout::new(n, i).unwrap();
-            assert_eq!(l.stages(), n.trailing_zeros() - i);
+            assert_eq!(l.g() * l.m(), n);
         }
     }
 }
@@ -61,19 +71,38 @@ fn kd_split_longest_first_lower_ids_low() {
     );
     // A cube alternates x, y, z.
     let (_, planes) = kd_tree([64, 64, 64], 8).unwrap();
-    assert_eq!(swap_plane(&planes, 0, 2), Plane { axis: 0, pos: 32 });
-    assert_eq!(swap_plane(&planes, 0, 1), Plane { axis: 1, pos: 32 });
-    assert_eq!(swap_plane(&planes, 0, 0), Plane { axis: 2, pos: 32 });
-    assert_eq!(swap_plane(&planes, 7, 0), Plane { axis: 2, pos: 32 });
+    let plane = |g0: usize, c: usize| planes.iter().find(|p| p.0 == g0 && p.1 == c).unwrap().2;
+    assert_eq!(plane(0, 8), Plane { axis: 0, pos: 32 });
+    assert_eq!(plane(0, 4), Plane { axis: 1, pos: 32 });
+    assert_eq!(plane(0, 2), Plane { axis: 2, pos: 32 });
+    assert_eq!(plane(6, 2), Plane { axis: 2, pos: 32 });
     assert!(kd_split([2, 2, 2], 16).is_err());
-    // Odd sizes: boxes tile the volume exactly.
-    for g in [2usize, 4, 8, 16] {
-        let b = kd_split([67, 13, 92], g).unwrap();
-        let vol: i64 = b
-            .iter()
-            .map(|x| (0..3).map(|a| x.hi[a] - x.lo[a]).product::<i64>())
-            .sum();
+    assert!(kd_split([2, 2, 2], 0).is_err());
+    // 3 groups: one below a plane at a third, two above it.
+    let b = kd_split([90, 30, 30], 3).unwrap();
+    assert_eq!((b[0].lo[0], b[0].hi[0]), (0, 30));
+    assert_eq!(
+        (b[1].lo[0], b[1].hi[0], b[2].lo[0], b[2].hi[0]),
+        (30, 60, 60, 90)
+    );
+    // Any G: boxes tile the volume exactly, each holds its share of cells
+    // to within a plane of the largest box.
+    for g in 1usize..=24 {
+        let dims = [67i64, 13, 92];
+        let b = kd_split(dims, g).unwrap();
+        let size = |x: &KdBox| (0..3).map(|a| x.hi[a] - x.lo[a]).product::<i64>();
+        let vol: i64 = b.iter().map(size).sum();
         assert_eq!(vol, 67 * 13 * 92, "{g} groups do not tile the volume");
+        let share = vol as f64 / g as f64;
+        for x in &b {
+            let plane = (0..3).map(|a| size(x) / (x.hi[a] - x.lo[a])).max().unwrap() as f64;
+            let d = (size(x) as f64 - share).abs();
+            assert!(
+                d <= 2.0 * plane,
+                "G={g}: box {x:?} holds {} cells, share {share:.0}",
+                size(x)
+            );
+        }
     }
 }
 
@@ -95,6 +124,11 @@ fn kd_order_is_front_to_back() {
         kd_order(&planes, 8, &|p| p.axis != 0),
         vec![4, 5, 6, 7, 0, 1, 2, 3]
     );
+    // An uneven tree (6 = 3 + 3, 3 = 1 + 2): every group once, the lower
+    // third of each half first when looking up the axes.
+    let (_, planes) = kd_tree([96, 64, 64], 6).unwrap();
+    assert_eq!(kd_order(&planes, 6, &|_| true), vec![0, 1, 2, 3, 4, 5]);
+    assert_eq!(kd_order(&planes, 6, &|_| false), vec![5, 4, 3, 2, 1, 0]);
 }
 
 #[test]
@@ -168,77 +202,94 @@ fn figure_2_pixel_interleaving_of_four_members() {
 #[test]
 fn figure_3_four_ranks_interleave_one() {
     // 4 ranks, i = 1: groups {0,1} and {2,3}; 0 and 2 composite (same
-    // local id 0), 1 and 3 composite; one stage.
+    // local id 0), 1 and 3 composite; one round of two for every
+    // strategy, the front rank keeping the upper band of rows.
     let l = Layout::new(4, 1).unwrap();
-    assert_eq!(l.stages(), 1);
-    assert_eq!((l.rank(1, 0), l.rank(1, 1)), (2, 3));
-    let full = Rect {
-        x0: 0,
-        y0: 0,
-        x1: 8,
-        y1: 4,
-    };
-    let r0 = swap_region(full, 0, 1, true);
-    let r1 = swap_region(full, 1, 1, true);
-    assert_eq!(
-        (r0, r1),
-        (
-            Rect {
-                x0: 0,
-                y0: 0,
-                x1: 4,
-                y1: 4
-            },
-            Rect {
-                x0: 4,
-                y0: 0,
-                x1: 8,
-                y1: 4
-            }
-        )
-    );
-    // Gather: group bits first, then local bits; rank 0 ends with every
-    // tile exactly once.
-    let steps = gather_steps(&l);
-    assert_eq!(steps, vec![1, 0]);
-    let mut tiles = gather_tiles(&steps, 0, steps.len());
-    assert_eq!(tiles, vec![0, 2, 1, 3]);
-    tiles.sort();
-    assert_eq!(tiles, vec![0, 1, 2, 3]);
+    assert_eq!((l.g(), l.rank(1, 0), l.rank(1, 1)), (2, 2, 3));
+    let full = Rect::of_size(8, 4);
+    for s in Strategy::ALL {
+        let sc = s.compositor().schedule(l.g());
+        assert_eq!(sc.rounds(), 1, "{}", s.name());
+        assert_eq!(sc.final_band(0, full), Rect { y1: 2, ..full });
+        assert_eq!(sc.final_band(1, full), Rect { y0: 2, ..full });
+    }
 }
 
 #[test]
-fn swap_regions_partition_and_gather_covers_all_ranks() {
-    for n in [1usize, 2, 4, 8, 16, 32] {
-        for i in 0..=n.trailing_zeros() {
-            let l = Layout::new(n, i).unwrap();
-            let full = Rect {
-                x0: 0,
-                y0: 0,
-                x1: 37,
-                y1: 23,
-            };
-            let mut cover = vec![0u8; 37 * 23];
-            for g in 0..l.g() {
-                let r = swap_region(full, g, l.stages(), n % 3 == 0);
-                for y in r.y0..r.y1 {
-                    for x in r.x0..r.x1 {
-                        cover[(y * 37 + x) as usize] += 1;
+fn radix_k_factors_near_the_magic_k() {
+    let f = |g| radix_k::factors(g, radix_k::MAGIC_K);
+    assert_eq!(f(1), Vec::<usize>::new());
+    assert_eq!(f(8), vec![8]);
+    assert_eq!(f(64), vec![8, 8]);
+    assert_eq!(f(12), vec![6, 2]);
+    assert_eq!(f(24), vec![8, 3]);
+    assert_eq!(f(7), vec![7]);
+    assert_eq!(f(13), vec![13]);
+    assert_eq!(f(34), vec![2, 17]);
+    for g in 1..200 {
+        assert_eq!(f(g).iter().product::<usize>(), g.max(1), "G={g}");
+    }
+}
+
+#[test]
+fn final_bands_tile_the_image_once_for_every_strategy_and_g() {
+    for s in Strategy::ALL {
+        for g in 1usize..=40 {
+            let sc = s.compositor().schedule(g);
+            assert_eq!(
+                sc.factors.iter().product::<usize>() + sc.folded,
+                g,
+                "{} G={g}",
+                s.name()
+            );
+            for (w, h) in [(37u32, 23u32), (5, 3), (64, 64)] {
+                let full = Rect::of_size(w, h);
+                let mut cover = vec![0u8; (w * h) as usize];
+                for pos in 0..g {
+                    let r = sc.final_band(pos, full);
+                    for y in r.y0..r.y1 {
+                        for x in r.x0..r.x1 {
+                            cover[(y * w + x) as usize] += 1;
+                        }
                     }
                 }
-            }
-            assert!(cover.iter().all(|&c| c == 1), "N={n} i={i}");
-            let steps = gather_steps(&l);
-            let mut t = gather_tiles(&steps, 0, steps.len());
-            t.sort();
-            assert_eq!(t, (0..n).collect::<Vec<_>>(), "N={n} i={i}");
-            // Each non-zero rank sends exactly once.
-            for r in 1..n {
-                let sends = (0..steps.len())
-                    .filter(|&k| matches!(gather_role(&steps, r, k), GatherRole::Send { .. }))
-                    .count();
-                assert_eq!(sends, 1, "N={n} i={i} rank {r}");
+                assert!(cover.iter().all(|&c| c == 1), "{} G={g} {w}x{h}", s.name());
             }
         }
     }
+    // Binary swap folds G − 2^⌊log2 G⌋ pairs; direct send is one round.
+    let bs = Strategy::BinarySwap.compositor().schedule(12);
+    assert_eq!(
+        (bs.folded, bs.factors.clone(), bs.rounds()),
+        (4, vec![2, 2, 2], 4)
+    );
+    assert_eq!(
+        Strategy::DirectSend.compositor().schedule(12).factors,
+        vec![12]
+    );
+}
+
+#[test]
+fn row_bands_split_evenly() {
+    let r = Rect {
+        x0: 3,
+        y0: 10,
+        x1: 9,
+        y1: 17,
+    };
+    let b = split_rows(r, 3);
+    assert_eq!(
+        b.iter().map(|x| (x.y0, x.y1)).collect::<Vec<_>>(),
+        vec![(10, 12), (12, 14), (14, 17)]
+    );
+    assert!(b.iter().all(|x| x.x0 == 3 && x.x1 == 9));
+    // More bands than rows: some are empty, the rows are still covered once.
+    let b = split_rows(Rect::of_size(4, 2), 5);
+    assert_eq!(
+        b.iter()
+            .filter(|x| !x.is_empty())
+            .map(|x| x.area())
+            .sum::<usize>(),
+        8
+    );
 }

@@ -1,6 +1,7 @@
 //! The interleaved pipeline end to end (in-process backend).
 mod common;
-use comm::partition::{self, Layout};
+use comm::partition::{self, Layout, Rect};
+use comm::sparse::Tile;
 use common::*;
 use driver::frame::{self, FramePlan, FrameSpec};
 use kernel::interleave::Filter;
@@ -27,6 +28,7 @@ fn frame(name: &str, w: u32, h: u32, az: f64, el: f64, persp: bool, ert: f64) ->
         tf: TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap(),
         kernel: KernelOptions::default(),
         precision: frame::Precision::F32,
+        compositor: Default::default(),
         opacity_correction: true,
     }
 }
@@ -40,6 +42,14 @@ fn single(vol: &Volume, f: &FrameSpec) -> Vec<u8> {
     // The same path as the ranks (SIMD over bricks), so i = 0 can be
     // compared byte for byte.
     comm::pixel::rgba_to_rgb8(&render_simd(&sc))
+}
+
+/// Rounds of the default compositor for G groups.
+fn rounds(g: usize) -> usize {
+    comm::strategy::Strategy::default()
+        .compositor()
+        .schedule(g)
+        .rounds()
 }
 
 fn worst8(a: &[u8], b: &[u8], w: u32) -> (u8, (u32, u32)) {
@@ -89,7 +99,7 @@ fn interleave_0_equals_the_single_rank_render() {
                     let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
                     let (d, at) = worst8(&want, &got.rgb, 64);
                     assert!(d <= tol, "{name} N={n} view {az},{el} persp={persp} ert={ert}: differs by {d} at {at:?}");
-                    assert_eq!(got.stages, n.trailing_zeros());
+                    assert_eq!(got.rounds as usize, rounds(n));
                 }
             }
         }
@@ -108,7 +118,7 @@ fn stage_counts_voxels_and_pixels_written_once() {
             let prep = driver::prepare::prepare_temp(&vol, layout, Filter::Tent, EDGE).unwrap();
             let f = frame("hipip", 40, 30, 30.0, 20.0, false, 0.99);
             let res = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
-            assert_eq!(res.stages, n.trailing_zeros() - i, "N={n} i={i}");
+            assert_eq!(res.rounds as usize, rounds(n >> i), "N={n} i={i}");
             // Resident voxels: S³/N plus ghosts, whatever i is.
             let vox: Vec<f64> = res
                 .figures
@@ -124,20 +134,24 @@ fn stage_counts_voxels_and_pixels_written_once() {
                 s3 / n as f64
             );
             max_by_i.push(mx);
-            // Every pixel of the final image is written exactly once.
+            // Every pixel of the final image is written exactly once: the
+            // final bands of the ranks of each local id tile their partial
+            // image, and the partial images tile the screen.
             let plan = FramePlan::new(&prep.manifest, f.camera).unwrap();
-            let bytes: usize = (0..n).map(|r| plan.region(r).area() * 3).sum();
+            let tiles: Vec<Vec<u8>> = (0..n)
+                .map(|r| {
+                    let cp = plan.composite_plan(r, prep.manifest.spacing, f.precision);
+                    let band = f
+                        .compositor
+                        .compositor()
+                        .schedule(cp.order.len())
+                        .final_band(cp.me, Rect::of_size(cp.pw, cp.ph));
+                    comm::gather::convert(r, &Tile::transparent(band))
+                })
+                .collect();
             let mut img = vec![0u8; 40 * 30 * 3];
             let mut writes = vec![0u8; 40 * 30];
-            comm::gather::rearrange(
-                &layout,
-                &plan,
-                40,
-                30,
-                &vec![0u8; bytes],
-                &mut img,
-                Some(&mut writes),
-            );
+            comm::gather::rearrange(&plan, 40, 30, &tiles, &mut img, Some(&mut writes)).unwrap();
             assert!(
                 writes.iter().all(|&w| w == 1),
                 "N={n} i={i}: some pixel not written exactly once"
@@ -260,6 +274,7 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
         tf,
         kernel: KernelOptions::default(),
         precision: frame::Precision::F32,
+        compositor: Default::default(),
         opacity_correction: true,
     };
     let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
@@ -279,5 +294,58 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
                 "pixel {x},{y} differs from the centre"
             );
         }
+    }
+}
+
+/// Rank counts that are not powers of two (#13): every valid i renders,
+/// and at i = 0 without early termination every strategy gives the
+/// single-rank image within one level (as for powers of two above).
+#[test]
+fn any_rank_count_renders_and_i0_equals_the_single_rank_render() {
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let p = pool();
+    for n in [3usize, 5, 6, 7, 12, 24] {
+        for i in 0..=n.trailing_zeros() {
+            let layout = Layout::new(n, i).unwrap();
+            let prep = driver::prepare::prepare_temp(&vol, layout, Filter::Tent, EDGE).unwrap();
+            for (az, el, persp) in [(30.0, 20.0, false), (200.0, -35.0, true)] {
+                let mut f = frame("hipip", 48, 40, az, el, persp, 1.0);
+                let want = single(&vol, &f);
+                for s in comm::strategy::Strategy::ALL {
+                    f.compositor = s;
+                    let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
+                    assert_eq!(got.rgb.len(), want.len());
+                    assert_eq!(
+                        got.rounds as usize,
+                        s.compositor().schedule(n >> i).rounds()
+                    );
+                    if i == 0 {
+                        let (d, at) = worst8(&want, &got.rgb, 48);
+                        assert!(
+                            d <= I0_MAX_ABS_NO_ERT,
+                            "N={n} {} view {az},{el}: differs by {d} at {at:?}",
+                            s.name()
+                        );
+                    } else {
+                        // Interleaved: a coarser lattice, so not equal,
+                        // but the same picture.
+                        let m = kernel::image::compare(48, 40, &want, &got.rgb);
+                        assert!(
+                            m.psnr_db > 25.0,
+                            "N={n} i={i} {}: PSNR {}",
+                            s.name(),
+                            m.psnr_db
+                        );
+                    }
+                }
+            }
+        }
+        // An i with 2^i not dividing N is one clear error.
+        let i = n.trailing_zeros() + 1;
+        let e = Layout::new(n, i).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("needs 2^{i} to divide the rank count {n}")),
+            "{e}"
+        );
     }
 }

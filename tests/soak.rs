@@ -45,6 +45,7 @@ fn a_thousand_frames_keep_memory_flat() {
                 driver::frame::Precision::U16,
                 driver::frame::Precision::U8,
             ][(k % 3) as usize],
+            compositor: Default::default(),
             opacity_correction: true,
         };
         let r = driver::frame::render_local(prep.path(), &prep.manifest, &frame, &pool).unwrap();

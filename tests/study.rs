@@ -114,7 +114,7 @@ fn sweep_and_model_reject_bad_input() {
     let o = o.to_str().unwrap();
     for (args, needle) in [
         (vec!["sweep", "--preset", "huge", "--out", o], "--preset"),
-        (vec!["sweep", "--ranks", "3", "--out", o], "power of two"),
+        (vec!["sweep", "--ranks", "0", "--out", o], "0 ranks"),
         (vec!["sweep", "--sizes", "0", "--out", o], "--sizes"),
         (
             vec!["sweep", "--datasets", "nope", "--out", o],
@@ -221,11 +221,26 @@ fn precision_round_trips_within_half_a_step() {
         (Precision::U16, 1.0 / 65535.0),
         (Precision::U8, 1.0 / 255.0),
     ] {
+        // One 1000×1 tile through the wire format and back: blending a
+        // message behind a transparent accumulator gives its pixels.
+        let rect = comm::partition::Rect::of_size(1000, 1);
+        let tile = comm::sparse::Tile {
+            rect,
+            px: px.clone(),
+        };
         let mut bytes = Vec::new();
-        p.encode(&px, &mut bytes);
-        assert_eq!(bytes.len(), px.len() * p.bytes_per_pixel());
-        let mut back = vec![[0.0f32; 4]; px.len()];
-        p.decode(&bytes, &mut back);
+        comm::sparse::encode(&tile, rect, p, &mut bytes);
+        let runs = 1; // no pixel is transparent
+        assert_eq!(
+            bytes.len(),
+            comm::sparse::HEADER + runs * comm::sparse::RUN + px.len() * p.bytes_per_pixel()
+        );
+        let mut acc = comm::sparse::Tile::transparent(rect);
+        comm::sparse::Message::parse(&bytes, p, rect)
+            .unwrap()
+            .blend_under(&mut acc)
+            .unwrap();
+        let back = acc.px;
         for (a, b) in px.iter().zip(&back) {
             for c in 0..4 {
                 assert!(

@@ -78,11 +78,20 @@ impl Communicator for Counting<'_> {
         self.received(buf.len());
         Ok(())
     }
-    fn exchange(&self, peer: usize, send: &[u8], recv: &mut [u8]) -> Result<()> {
-        self.inner.exchange(peer, send, recv)?;
-        self.sent(send.len());
-        self.received(recv.len());
-        Ok(())
+    fn sendrecv(
+        &self,
+        send: Option<(usize, Vec<u8>)>,
+        recv: Option<(usize, usize)>,
+    ) -> Result<Option<Vec<u8>>> {
+        let n = send.as_ref().map(|s| s.1.len());
+        let got = self.inner.sendrecv(send, recv)?;
+        if let Some(n) = n {
+            self.sent(n);
+        }
+        if let Some(m) = &got {
+            self.received(m.len());
+        }
+        Ok(got)
     }
     fn backend(&self) -> &'static str {
         self.inner.backend()

@@ -1,93 +1,117 @@
 //! Conversion, gathering and rearranging (Garcia & Shen 2002, 3.7 and
-//! Figure 3): each rank converts its composited tile from RGBA to RGB,
-//! the tiles travel to rank 0 along a binomial tree, and rank 0 puts every
-//! interleaved pixel at its screen position.
-use crate::partition::{
-    gather_role, gather_steps, gather_tiles, GatherRole, Layout, PixelPattern, Rect,
-};
-use crate::pixel::{to_rgb8, Rgba};
-use crate::{Communicator, Result};
+//! Figure 3): each rank converts its composited band from RGBA to RGB,
+//! sends it to rank 0, and rank 0 puts every interleaved pixel at its
+//! screen position.
+//!
+//! The paper gathers along a binomial tree; here every rank sends its
+//! tile straight to rank 0, so each byte crosses the network once (a tree
+//! forwards the tiles of a subtree log2 N times) and rank 0 places each
+//! tile as it arrives, with no concatenation. A tile carries its rank and
+//! rectangle, so rank 0 needs no schedule to place it, and only the
+//! bounding rectangle of a band's active pixels travels: the rest of the
+//! band is black.
+use crate::partition::{PixelPattern, Rect};
+use crate::pixel::to_rgb8;
+use crate::sparse::Tile;
+use crate::{CommError, Communicator, Result};
 
-/// RGBA → RGB of a region of a partial image, into `out` (cleared).
-pub fn convert(img: &[Rgba], pw: u32, r: Rect, out: &mut Vec<u8>) {
-    out.clear();
-    out.reserve(r.area() * 3);
-    for y in r.y0..r.y1 {
-        let row = (y * pw) as usize;
-        for p in &img[row + r.x0 as usize..row + r.x1 as usize] {
-            out.extend_from_slice(&to_rgb8(*p));
-        }
+/// Bytes before a tile's RGB pixels: rank, then x0 y0 x1 y1 (u32 LE).
+pub const TILE_HEADER: usize = 20;
+
+/// RGBA → RGB of a tile, behind its header: the message a rank sends.
+pub fn convert(rank: usize, tile: &Tile) -> Vec<u8> {
+    let r = tile.rect;
+    let mut out = Vec::with_capacity(TILE_HEADER + r.area() * 3);
+    for v in [rank as u32, r.x0, r.y0, r.x1, r.y1] {
+        out.extend_from_slice(&v.to_le_bytes());
     }
+    for p in &tile.px {
+        out.extend_from_slice(&to_rgb8(*p));
+    }
+    out
 }
 
-/// Everything rank 0 needs to place the tiles: each rank's local id
-/// pattern and final region, computed by the caller from the partition.
+/// Largest tile message of a partial image of `pw`×`ph` pixels.
+pub fn max_tile_bytes(pw: u32, ph: u32) -> usize {
+    TILE_HEADER + pw as usize * ph as usize * 3
+}
+
+/// Gathers one message per rank to rank 0, which gets them indexed by
+/// rank (its own included); the others get None. `max` bounds the
+/// message of each rank. Traffic is counted by the caller
+/// ([`crate::counting::Counting`]).
+pub fn gather(
+    comm: &dyn Communicator,
+    mine: Vec<u8>,
+    max: &dyn Fn(usize) -> usize,
+) -> Result<Option<Vec<Vec<u8>>>> {
+    if comm.rank() != 0 {
+        comm.sendrecv(Some((0, mine)), None)?;
+        return Ok(None);
+    }
+    let mut all = Vec::with_capacity(comm.size());
+    all.push(mine);
+    for r in 1..comm.size() {
+        let m = comm.sendrecv(None, Some((r, max(r))))?;
+        all.push(m.expect("a receive returns a message"));
+    }
+    Ok(Some(all))
+}
+
+/// Where a rank's partial image lies on the screen.
 pub trait TileMap {
-    fn region(&self, rank: usize) -> Rect;
     fn pattern(&self, rank: usize) -> PixelPattern;
 }
 
-/// Gathers the RGB tiles to rank 0. `buf` holds this rank's tile on entry
-/// and, on rank 0, every tile in [`gather_tiles`] order on return.
-/// Traffic is counted by the caller ([`crate::counting::Counting`]).
-pub fn gather(
-    comm: &dyn Communicator,
-    layout: &Layout,
-    map: &dyn TileMap,
-    buf: &mut Vec<u8>,
-) -> Result<()> {
-    let steps = gather_steps(layout);
-    let rank = comm.rank();
-    let bytes_of = |ranks: &[usize]| {
-        ranks
-            .iter()
-            .map(|&r| map.region(r).area() * 3)
-            .sum::<usize>()
-    };
-    let total = bytes_of(&gather_tiles(&steps, rank, steps.len()));
-    buf.reserve(total.saturating_sub(buf.len()));
-    for t in 0..steps.len() {
-        match gather_role(&steps, rank, t) {
-            GatherRole::Idle => {}
-            GatherRole::Send { peer } => {
-                comm.send(peer, buf)?;
-            }
-            GatherRole::Recv { peer } => {
-                let n = bytes_of(&gather_tiles(&steps, peer, t));
-                let at = buf.len();
-                buf.resize(at + n, 0);
-                comm.recv(peer, &mut buf[at..])?;
-            }
-        }
-    }
-    Ok(())
+fn bad(msg: String) -> CommError {
+    CommError::Malformed(msg)
 }
 
-/// Rank 0: places the gathered tiles into a w×h RGB image. Returns the
-/// image and, per pixel, how many times it was written (tests check that
-/// every pixel is written exactly once).
+/// Rank 0: places the gathered tiles (one per rank, in rank order) into
+/// a w×h RGB image that starts black. With `writes`, counts per pixel how
+/// many tiles wrote it (tests check no pixel is written twice).
 pub fn rearrange(
-    layout: &Layout,
     map: &dyn TileMap,
     w: u32,
     h: u32,
-    buf: &[u8],
+    tiles: &[Vec<u8>],
     image: &mut [u8],
     writes: Option<&mut [u8]>,
-) {
-    let steps = gather_steps(layout);
-    let order = gather_tiles(&steps, 0, steps.len());
+) -> Result<()> {
     let mut writes = writes;
-    let mut at = 0usize;
-    for r in order {
-        let (reg, p) = (map.region(r), map.pattern(r));
-        for b in reg.y0..reg.y1 {
+    for (rank, t) in tiles.iter().enumerate() {
+        if t.len() < TILE_HEADER {
+            return Err(bad(format!("tile of rank {rank} has {} bytes", t.len())));
+        }
+        let u = |k: usize| u32::from_le_bytes([t[4 * k], t[4 * k + 1], t[4 * k + 2], t[4 * k + 3]]);
+        let r = Rect {
+            x0: u(1),
+            y0: u(2),
+            x1: u(3),
+            y1: u(4),
+        };
+        let p = map.pattern(rank);
+        let (pw, ph) = p.partial_size(w, h);
+        let ok = u(0) as usize == rank
+            && (r.is_empty() || (r.x0 < r.x1 && r.y0 < r.y1))
+            && Rect::of_size(pw, ph).contains(&r)
+            && t.len() == TILE_HEADER + if r.is_empty() { 0 } else { r.area() * 3 };
+        if !ok {
+            return Err(bad(format!(
+                "tile of rank {rank} (rank field {}, rectangle {r:?}, {} bytes) does not fit its {pw}×{ph} partial image",
+                u(0),
+                t.len()
+            )));
+        }
+        if r.is_empty() {
+            continue;
+        }
+        let mut at = TILE_HEADER;
+        for b in r.y0..r.y1 {
             let y = p.oy + b * p.sy;
-            for a in reg.x0..reg.x1 {
-                let x = p.ox + a * p.sx;
-                debug_assert!(x < w && y < h);
-                let o = (y * w + x) as usize;
-                image[o * 3..o * 3 + 3].copy_from_slice(&buf[at..at + 3]);
+            for a in r.x0..r.x1 {
+                let o = (y * w + p.ox + a * p.sx) as usize;
+                image[o * 3..o * 3 + 3].copy_from_slice(&t[at..at + 3]);
                 if let Some(wr) = writes.as_deref_mut() {
                     wr[o] = wr[o].saturating_add(1);
                 }
@@ -95,7 +119,7 @@ pub fn rearrange(
             }
         }
     }
-    debug_assert_eq!(at, buf.len());
+    Ok(())
 }
 
 /// Any plain-data value of every rank to rank 0, as its bytes: rank 0 gets

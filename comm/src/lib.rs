@@ -13,6 +13,7 @@ pub mod local;
 pub mod mpi_backend;
 pub mod partition;
 pub mod pixel;
+pub mod sparse;
 pub mod strategy;
 
 /// Errors of the communication layer.
@@ -31,6 +32,8 @@ pub enum CommError {
     PeerGone { rank: usize, peer: usize },
     #[error("bad partition: {0}")]
     Partition(String),
+    #[error("malformed message: {0}")]
+    Malformed(String),
 }
 
 /// Result with [`CommError`].
@@ -49,8 +52,18 @@ pub trait Communicator {
     fn send(&self, to: usize, data: &[u8]) -> Result<()>;
     /// Receives exactly `buf.len()` bytes from a rank.
     fn recv(&self, from: usize, buf: &mut [u8]) -> Result<()>;
-    /// Sends to and receives from the same peer without deadlock.
-    fn exchange(&self, peer: usize, send: &[u8], recv: &mut [u8]) -> Result<()>;
+    /// One step of a compositing round: sends `send` (peer, message) and
+    /// receives one message of at most `max` bytes from `recv` (peer,
+    /// max), either side optional, without deadlock whatever the peers do
+    /// in the same step. Messages are owned: the in-process backend hands
+    /// the vector itself to the receiver (no byte is copied), MPI sends
+    /// it from where it lies. A message longer than `max` is
+    /// [`CommError::Size`].
+    fn sendrecv(
+        &self,
+        send: Option<(usize, Vec<u8>)>,
+        recv: Option<(usize, usize)>,
+    ) -> Result<Option<Vec<u8>>>;
     /// "local" or "mpi".
     fn backend(&self) -> &'static str;
     /// Waits until every rank has arrived. Built on send/recv so a dead

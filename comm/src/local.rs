@@ -64,21 +64,7 @@ impl Communicator for LocalComm {
             })
     }
     fn recv(&self, from: usize, buf: &mut [u8]) -> Result<()> {
-        let msg = match self.from[from].recv_timeout(RECV_TIMEOUT) {
-            Ok(m) => m,
-            Err(RecvTimeoutError::Disconnected) => {
-                return Err(CommError::PeerGone {
-                    rank: self.rank,
-                    peer: from,
-                })
-            }
-            Err(RecvTimeoutError::Timeout) => {
-                return Err(CommError::Rank {
-                    rank: self.rank,
-                    msg: format!("no message from rank {from} in {RECV_TIMEOUT:?}"),
-                })
-            }
-        };
+        let msg = self.take(from)?;
         if msg.len() != buf.len() {
             return Err(CommError::Size {
                 rank: self.rank,
@@ -91,12 +77,53 @@ impl Communicator for LocalComm {
         buf.copy_from_slice(&msg);
         Ok(())
     }
-    fn exchange(&self, peer: usize, send: &[u8], recv: &mut [u8]) -> Result<()> {
-        // Channels are unbounded: sending first cannot deadlock.
-        self.send(peer, send)?;
-        self.recv(peer, recv)
+    fn sendrecv(
+        &self,
+        send: Option<(usize, Vec<u8>)>,
+        recv: Option<(usize, usize)>,
+    ) -> Result<Option<Vec<u8>>> {
+        // The vector itself moves through the channel: no byte is copied
+        // (tests/composite.rs checks the receiver gets the sender's
+        // allocation). Channels are unbounded, so sending first cannot
+        // deadlock.
+        if let Some((to, msg)) = send {
+            self.to[to].send(msg).map_err(|_| CommError::PeerGone {
+                rank: self.rank,
+                peer: to,
+            })?;
+        }
+        let Some((from, max)) = recv else {
+            return Ok(None);
+        };
+        let msg = self.take(from)?;
+        if msg.len() > max {
+            return Err(CommError::Size {
+                rank: self.rank,
+                from,
+                got: msg.len(),
+                want: max,
+            });
+        }
+        Ok(Some(msg))
     }
     fn backend(&self) -> &'static str {
         "local"
+    }
+}
+
+impl LocalComm {
+    /// The next message from a rank, as sent.
+    fn take(&self, from: usize) -> Result<Vec<u8>> {
+        match self.from[from].recv_timeout(RECV_TIMEOUT) {
+            Ok(m) => Ok(m),
+            Err(RecvTimeoutError::Disconnected) => Err(CommError::PeerGone {
+                rank: self.rank,
+                peer: from,
+            }),
+            Err(RecvTimeoutError::Timeout) => Err(CommError::Rank {
+                rank: self.rank,
+                msg: format!("no message from rank {from} in {RECV_TIMEOUT:?}"),
+            }),
+        }
     }
 }

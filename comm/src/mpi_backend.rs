@@ -1,10 +1,10 @@
 //! The MPI backend (cargo feature `mpi`, rsmpi without its libffi-based
-//! user operations). Pixel buffers are sent as the byte slices they are
-//! (bytemuck casts upstream): ivr packs and copies nothing; MPI's own
-//! transport (shared memory or network) copies as it does.
+//! user operations). Messages are sent from the vectors where they lie:
+//! ivr copies nothing on the way; MPI's own transport (shared memory or
+//! network) copies as it does, and a receive allocates the vector it
+//! hands back.
 use crate::{CommError, Communicator, Result};
 use mpi::datatype::Equivalence as _;
-use mpi::point_to_point as p2p;
 use mpi::point_to_point::{Destination as _, Source as _};
 use mpi::topology::Communicator as _;
 use mpi::topology::SimpleCommunicator;
@@ -98,19 +98,48 @@ impl Communicator for MpiComm {
         }
         Ok(())
     }
-    fn exchange(&self, peer: usize, send: &[u8], recv: &mut [u8]) -> Result<()> {
-        let p = self.world.process_at_rank(peer as i32);
-        let st = p2p::send_receive_into(send, &p, recv, &p);
-        let got = st.count(u8::equivalent_datatype()) as usize;
-        if got != recv.len() {
-            return Err(CommError::Size {
-                rank: self.rank,
-                from: peer,
-                got,
-                want: recv.len(),
+    fn sendrecv(
+        &self,
+        send: Option<(usize, Vec<u8>)>,
+        recv: Option<(usize, usize)>,
+    ) -> Result<Option<Vec<u8>>> {
+        // The send is immediate and waited for after the receive, so two
+        // ranks that send to each other in the same step cannot deadlock
+        // whatever MPI's eager limit is. The message goes out from the
+        // vector where it lies; the receive is sized by a matched probe,
+        // so a longer message is an error ivr names, not MPI_ERR_TRUNCATE.
+        let rank = self.rank;
+        mpi::request::scope(|scope| {
+            let req = send.as_ref().map(|(to, msg)| {
+                self.world
+                    .process_at_rank(*to as i32)
+                    .immediate_send(scope, &msg[..])
             });
-        }
-        Ok(())
+            let got = match recv {
+                None => Ok(None),
+                Some((from, max)) => {
+                    let p = self.world.process_at_rank(from as i32);
+                    let (msg, st) = p.matched_probe();
+                    let n = st.count(u8::equivalent_datatype()) as usize;
+                    let mut buf = vec![0u8; n];
+                    msg.matched_receive_into(&mut buf[..]);
+                    if n > max {
+                        Err(CommError::Size {
+                            rank,
+                            from,
+                            got: n,
+                            want: max,
+                        })
+                    } else {
+                        Ok(Some(buf))
+                    }
+                }
+            };
+            if let Some(r) = req {
+                r.wait();
+            }
+            got
+        })
     }
     fn backend(&self) -> &'static str {
         "mpi"

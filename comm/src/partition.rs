@@ -2,24 +2,25 @@
 //!
 //! - [`Layout`]: N ranks, interleaving factor i, M = 2^i members per group,
 //!   G = N/M groups, localID = globalID mod M (3.2, eqs. 1–2). Rank
-//!   g·M + l is member l of group g.
+//!   g·M + l is member l of group g. The paper takes N a power of two;
+//!   here N is any G·2^i (12 ranks allow i = 0, 1, 2).
 //! - [`kd_split`]: the Kd split of the volume into G boxes, longest
-//!   dimension first, lower global ids in the lower half (3.3; Ma et al.
-//!   1994).
+//!   dimension first, lower global ids in the lower part (3.3; Ma et al.
+//!   1994). For G not a power of two a node of c groups splits into
+//!   ⌊c/2⌋ and ⌈c/2⌉ groups with the plane in proportion, so every group
+//!   gets the same share of cells to within a plane.
 //! - [`pixel_pattern`]: the pixel set of a member: alternating columns and
 //!   rows by the bits of its local id, longest side first (3.5, Figure 2).
-//! - [`swap_region`]: the image region a rank keeps after each
-//!   binary-swap stage (3.7).
-//! - [`gather_steps`] / [`gather_tiles`]: the binomial gather to rank 0
-//!   and the order in which tiles arrive there (3.7, Figure 3).
+//! - [`Rect`] and [`split_rows`]: the regions compositing hands out (3.7;
+//!   the schedules themselves are in [`crate::strategy`]).
 use crate::{CommError, Result};
 
 /// Ranks, groups and members.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Layout {
-    /// Ranks N (a power of two).
+    /// Ranks N = G·2^i.
     pub n: usize,
-    /// Interleaving factor i, 0 ≤ i ≤ log2 N.
+    /// Interleaving factor i: 2^i divides N.
     pub i: u32,
 }
 
@@ -29,12 +30,13 @@ pub struct Layout {
 pub const MAX_RANKS: usize = 1 << 20;
 
 impl Layout {
-    /// Checks that N is a power of two and 0 ≤ i ≤ log2 N.
+    /// Checks 1 ≤ N ≤ [`MAX_RANKS`] and that 2^i divides N (a group's
+    /// 2^i members split its pixels by halves, 3.5).
     pub fn new(n: usize, i: u32) -> Result<Self> {
-        if n == 0 || !n.is_power_of_two() {
-            return Err(CommError::Partition(format!(
-                "{n} ranks: the rank count must be a power of two (1, 2, 4, 8, ...)"
-            )));
+        if n == 0 {
+            return Err(CommError::Partition(
+                "0 ranks: at least one is needed".into(),
+            ));
         }
         if n > MAX_RANKS {
             return Err(CommError::Partition(format!(
@@ -43,8 +45,13 @@ impl Layout {
         }
         let max = n.trailing_zeros();
         if i > max {
+            let valid = if max == 0 {
+                "i must be 0".to_string()
+            } else {
+                format!("i can be 0 to {max}")
+            };
             return Err(CommError::Partition(format!(
-                "interleaving factor {i} is out of range for {n} ranks: it must be between 0 and log2 N = {max}"
+                "interleaving factor {i} needs 2^{i} to divide the rank count {n}: for {n} ranks {valid}"
             )));
         }
         Ok(Layout { n, i })
@@ -56,10 +63,6 @@ impl Layout {
     /// Groups, G = N/M.
     pub fn g(&self) -> usize {
         self.n >> self.i
-    }
-    /// Binary-swap stages, log2 N − i.
-    pub fn stages(&self) -> u32 {
-        self.g().trailing_zeros()
     }
     /// Group of a rank.
     pub fn group(&self, rank: usize) -> usize {
@@ -112,23 +115,32 @@ fn split_rec(
             b.lo, b.hi
         )));
     }
-    let pos = b.lo[axis] + ext[axis] / 2;
+    // ⌊c/2⌋ groups below the plane, ⌈c/2⌉ above, the plane in proportion
+    // (for a power of two: the middle, as in the paper).
+    let left = count / 2;
+    let pos = b.lo[axis] + ext[axis] * left as i64 / count as i64;
+    if pos <= b.lo[axis] || pos >= b.hi[axis] {
+        return Err(CommError::Partition(format!(
+            "the volume is too small to split into this many groups (box {:?}..{:?})",
+            b.lo, b.hi
+        )));
+    }
     planes.push((g0, count, Plane { axis, pos }));
     let (mut lo, mut hi) = (b, b);
     lo.hi[axis] = pos;
     hi.lo[axis] = pos;
-    // Lower global ids take the lower half (3.3).
-    split_rec(lo, g0, count / 2, boxes, planes)?;
-    split_rec(hi, g0 + count / 2, count / 2, boxes, planes)
+    // Lower global ids take the lower part (3.3).
+    split_rec(lo, g0, left, boxes, planes)?;
+    split_rec(hi, g0 + left, count - left, boxes, planes)
 }
 
 /// The Kd split of a volume with `cells` (dims − 1) into `groups` boxes,
 /// plus the split planes keyed by (first group, group count) of the node
 /// they split.
 pub fn kd_tree(cells: [i64; 3], groups: usize) -> Result<(Vec<KdBox>, Planes)> {
-    if groups == 0 || !groups.is_power_of_two() {
+    if groups == 0 || groups > MAX_RANKS {
         return Err(CommError::Partition(format!(
-            "{groups} groups: must be a power of two"
+            "{groups} groups: must be between 1 and {MAX_RANKS}"
         )));
     }
     let mut boxes = vec![
@@ -157,18 +169,6 @@ pub fn kd_split(cells: [i64; 3], groups: usize) -> Result<Vec<KdBox>> {
     Ok(kd_tree(cells, groups)?.0)
 }
 
-/// The plane that separates group g from its binary-swap partner at stage
-/// s (partner = g XOR 2^s): the split of the tree node holding both.
-pub fn swap_plane(planes: &[(usize, usize, Plane)], g: usize, s: u32) -> Plane {
-    let size = 2usize << s;
-    let first = g & !(size - 1);
-    planes
-        .iter()
-        .find(|(g0, c, _)| *g0 == first && *c == size)
-        .map(|p| p.2)
-        .expect("every swap stage has a split plane")
-}
-
 /// Front-to-back order of all groups for a view: `lower_first(plane)`
 /// says whether the lower side of a plane is nearer the eye.
 pub fn kd_order(
@@ -192,10 +192,11 @@ pub fn kd_order(
             .find(|(a, c, _)| *a == g0 && *c == count)
             .expect("node has a plane")
             .2;
-        let (a, b) = (g0, g0 + count / 2);
+        let left = count / 2;
+        let (a, b) = ((g0, left), (g0 + left, count - left));
         let (first, second) = if lf(p) { (a, b) } else { (b, a) };
-        rec(planes, first, count / 2, lf, out);
-        rec(planes, second, count / 2, lf, out);
+        rec(planes, first.0, first.1, lf, out);
+        rec(planes, second.0, second.1, lf, out);
     }
     let mut out = Vec::with_capacity(groups);
     rec(planes, 0, groups, lower_first, &mut out);
@@ -246,7 +247,7 @@ pub fn pixel_pattern(local: usize, i: u32, columns_first: bool) -> PixelPattern 
 }
 
 /// A rectangle [x0,x1)×[y0,y1) of a partial image.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Rect {
     pub x0: u32,
     pub y0: u32,
@@ -263,75 +264,82 @@ impl Rect {
     pub fn w(&self) -> u32 {
         self.x1 - self.x0
     }
-}
-
-/// Splits a region for binary-swap stage s: dimensions alternate, starting
-/// with x when `x_first` (3.7: "according to the bounding box of the full
-/// volume, we start splitting either horizontally or vertically and
-/// alternate"). Returns (lower half, upper half).
-pub fn swap_halves(r: Rect, s: u32, x_first: bool) -> (Rect, Rect) {
-    if s.is_multiple_of(2) == x_first {
-        let mid = r.x0 + (r.x1 - r.x0) / 2;
-        (Rect { x1: mid, ..r }, Rect { x0: mid, ..r })
-    } else {
-        let mid = r.y0 + (r.y1 - r.y0) / 2;
-        (Rect { y1: mid, ..r }, Rect { y0: mid, ..r })
+    /// Height.
+    pub fn h(&self) -> u32 {
+        self.y1 - self.y0
+    }
+    /// The empty rectangle.
+    pub const EMPTY: Rect = Rect {
+        x0: 0,
+        y0: 0,
+        x1: 0,
+        y1: 0,
+    };
+    /// [0, w)×[0, h).
+    pub fn of_size(w: u32, h: u32) -> Rect {
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        }
+    }
+    /// True when no pixel is inside.
+    pub fn is_empty(&self) -> bool {
+        self.x1 <= self.x0 || self.y1 <= self.y0
+    }
+    /// The common part ([`Rect::EMPTY`] when there is none).
+    pub fn intersect(&self, o: &Rect) -> Rect {
+        let r = Rect {
+            x0: self.x0.max(o.x0),
+            y0: self.y0.max(o.y0),
+            x1: self.x1.min(o.x1),
+            y1: self.y1.min(o.y1),
+        };
+        if r.is_empty() {
+            Rect::EMPTY
+        } else {
+            r
+        }
+    }
+    /// The smallest rectangle holding both (an empty side adds nothing).
+    pub fn union(&self, o: &Rect) -> Rect {
+        if self.is_empty() {
+            return *o;
+        }
+        if o.is_empty() {
+            return *self;
+        }
+        Rect {
+            x0: self.x0.min(o.x0),
+            y0: self.y0.min(o.y0),
+            x1: self.x1.max(o.x1),
+            y1: self.y1.max(o.y1),
+        }
+    }
+    /// True when `o` lies inside (an empty `o` always does).
+    pub fn contains(&self, o: &Rect) -> bool {
+        o.is_empty() || (o.x0 >= self.x0 && o.y0 >= self.y0 && o.x1 <= self.x1 && o.y1 <= self.y1)
     }
 }
 
-/// The region group g keeps after `stages` binary-swap stages of a
-/// `full` region: at stage s the group with bit s clear keeps the lower
-/// half.
-pub fn swap_region(full: Rect, g: usize, stages: u32, x_first: bool) -> Rect {
-    let mut r = full;
-    for s in 0..stages {
-        let (lo, hi) = swap_halves(r, s, x_first);
-        r = if (g >> s) & 1 == 0 { lo } else { hi };
-    }
-    r
-}
-
-/// The bits of the global rank, in the order the gather to rank 0 folds
-/// them: first the group bits (joining the binary-swap tiles of one local
-/// id, last stage first), then the local-id bits (joining the interleaved
-/// partial images).
-pub fn gather_steps(l: &Layout) -> Vec<u32> {
-    let mut v: Vec<u32> = (0..l.stages()).rev().map(|s| l.i + s).collect();
-    v.extend((0..l.i).rev());
-    v
-}
-
-/// One gather step for a rank: send everything to `peer`, receive from
-/// `peer`, or nothing (already sent).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GatherRole {
-    Send { peer: usize },
-    Recv { peer: usize },
-    Idle,
-}
-
-/// Role of `rank` at gather step t (binomial tree over [`gather_steps`]).
-pub fn gather_role(steps: &[u32], rank: usize, t: usize) -> GatherRole {
-    if steps[..t].iter().any(|&b| (rank >> b) & 1 == 1) {
-        return GatherRole::Idle;
-    }
-    let bit = 1usize << steps[t];
-    if rank & bit != 0 {
-        GatherRole::Send { peer: rank ^ bit }
-    } else {
-        GatherRole::Recv { peer: rank ^ bit }
-    }
-}
-
-/// The ranks whose tiles `rank` holds after the first `t` gather steps,
-/// in buffer order (own tiles first, then each received batch in turn).
-pub fn gather_tiles(steps: &[u32], rank: usize, t: usize) -> Vec<usize> {
-    if t == 0 {
-        return vec![rank];
-    }
-    let mut v = gather_tiles(steps, rank, t - 1);
-    if let GatherRole::Recv { peer } = gather_role(steps, rank, t - 1) {
-        v.extend(gather_tiles(steps, peer, t - 1));
-    }
-    v
+/// Splits a region into `k` bands of whole rows, as even as rows allow
+/// (band d gets rows ⌊h·d/k⌋..⌊h·(d+1)/k⌋; with fewer rows than k some
+/// bands are empty). Compositing hands out bands of rows rather than the
+/// paper's alternating halves (3.7) because a band of a row-major image
+/// is one contiguous piece of memory, whatever k is, and a band of a
+/// bounding rectangle is still a rectangle.
+pub fn split_rows(r: Rect, k: usize) -> Vec<Rect> {
+    let h = r.h() as u64;
+    (0..k as u64)
+        .map(|d| {
+            let y0 = r.y0 + (h * d / k as u64) as u32;
+            let y1 = r.y0 + (h * (d + 1) / k as u64) as u32;
+            if y1 > y0 && r.w() > 0 {
+                Rect { y0, y1, ..r }
+            } else {
+                Rect::EMPTY
+            }
+        })
+        .collect()
 }

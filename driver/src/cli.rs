@@ -11,7 +11,7 @@ use crate::study::sweep::{PresetName, SweepJob};
 use crate::{DriverError, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use comm::partition::Layout;
-use comm::strategy::Precision;
+use comm::strategy::{Precision, Strategy};
 use kernel::camera::{CameraSpec, Projection};
 use kernel::interleave::Filter;
 use kernel::reference::RenderParams;
@@ -279,7 +279,7 @@ pub struct RenderArgs {
     /// Ranks N for the in-process backend (under mpirun: the world size).
     #[arg(long)]
     pub ranks: Option<usize>,
-    /// Interleaving factor i, 0 ≤ i ≤ log2 N.
+    /// Interleaving factor i: 2^i must divide N.
     #[arg(long, default_value_t = 0)]
     pub interleave: u32,
     /// Interleaving prefilter when preparing on the fly: none, box, tent,
@@ -293,6 +293,10 @@ pub struct RenderArgs {
     /// Partial-image precision on the wire while compositing: f32, u16, u8.
     #[arg(long, default_value = "f32")]
     pub precision: String,
+    /// Compositing strategy: binary-swap, radix-k (IceT's magic k = 8) or
+    /// direct-send.
+    #[arg(long, default_value = "radix-k")]
+    pub compositor: String,
     /// A directory written by `ivr prepare` (instead of a volume).
     #[arg(long)]
     pub prepared: Option<PathBuf>,
@@ -484,6 +488,7 @@ impl RenderArgs {
                     self.precision
                 ))
             })?,
+            compositor: parse_compositor(&self.compositor)?,
             opacity_correction: self.opacity_correction == OnOff::On,
             repeat: self.repeat,
             out: self.out.clone(),
@@ -621,4 +626,14 @@ pub fn run(cli: Cli) -> Result<()> {
         }),
         Command::Compare { a, b, json } => crate::compare::run(&a, &b, json),
     }
+}
+
+/// A `--compositor` value.
+pub fn parse_compositor(s: &str) -> Result<Strategy> {
+    Strategy::parse(s).ok_or_else(|| {
+        DriverError::Usage(format!(
+            "--compositor '{s}' must be one of {}",
+            comm::strategy::Strategy::ALL.map(|c| c.name()).join(", ")
+        ))
+    })
 }

@@ -36,6 +36,7 @@ pub struct RenderJob {
     pub interleave: u32,
     pub filter: Filter,
     pub precision: frame::Precision,
+    pub compositor: frame::Strategy,
     pub opacity_correction: bool,
     pub repeat: usize,
     pub out: PathBuf,
@@ -162,6 +163,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         tf,
         kernel: job.kernel,
         precision: job.precision,
+        compositor: job.compositor,
         opacity_correction: job.opacity_correction,
     };
     let mut runs = Vec::with_capacity(job.repeat);

@@ -158,6 +158,24 @@ impl PixelSet {
         (self.ox + a * self.sx, self.oy + b * self.sy)
     }
 
+    /// The same pixels of the clip rectangle as a set of their own: origin
+    /// moved to the clip's first pixel, size the clip's, so a renderer
+    /// writes a clip-sized image (each pixel is computed from its screen
+    /// position alone, so the values are those of the full set).
+    pub fn cropped(&self) -> PixelSet {
+        let [a0, b0, a1, b1] = self.clip;
+        let (w, h) = (a1.saturating_sub(a0), b1.saturating_sub(b0));
+        PixelSet {
+            ox: self.ox + a0 * self.sx,
+            oy: self.oy + b0 * self.sy,
+            sx: self.sx,
+            sy: self.sy,
+            pw: w,
+            ph: h,
+            clip: [0, 0, w, h],
+        }
+    }
+
     /// Partial image pixel count.
     pub fn len(&self) -> usize {
         self.pw as usize * self.ph as usize

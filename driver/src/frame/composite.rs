@@ -1,65 +1,45 @@
 //! The composite stage (Garcia & Shen 2002, 3.7): the ranks that share a
-//! local id combine their partial images across groups, log2 G stages,
-//! `over` ordered by the Kd plane between the two sides and the eye.
+//! local id combine their partial images across groups, in this view's
+//! depth order, with the chosen strategy ([`comm::strategy`]).
 use super::plan::FramePlan;
 use crate::prepare::Manifest;
 use crate::Result;
 use comm::counting::{Counting, Traffic};
-use comm::partition::{self, Rect};
-use comm::pixel::Rgba;
-use comm::strategy::{binary_swap::BinarySwap, CompositePlan, Compositor, Precision};
+use comm::sparse::Tile;
+use comm::strategy::{Precision, Strategy};
 use comm::Communicator;
-use kernel::reference::PixelSet;
 use std::time::Instant;
 
 /// What the composite stage measured.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct Composited {
-    pub region: Rect,
+    /// The final pixels of this rank's band (the rest is transparent).
+    pub tile: Tile,
     pub seconds: f64,
     pub traffic: Traffic,
-    pub stages: u32,
+    /// Rounds of the strategy (binary swap's folding counts as one).
+    pub rounds: u32,
 }
 
-/// Composites this rank's partial image in place; on return `img` holds
-/// the final pixels of `region`.
+/// Composites this rank's partial image.
 pub fn composite(
     comm: &dyn Communicator,
     plan: &FramePlan,
     m: &Manifest,
-    px: &PixelSet,
+    strategy: Strategy,
     precision: Precision,
-    img: &mut [Rgba],
+    tile: Tile,
 ) -> Result<Composited> {
-    let rank = comm.rank();
-    let layout = plan.layout;
-    let g = layout.group(rank);
-    // Per stage: is this rank's side of the stage's plane nearer the eye?
-    let in_front = (0..layout.stages())
-        .map(|s| {
-            let p = partition::swap_plane(&plan.planes, g, s);
-            let lower = (g >> s) & 1 == 0;
-            lower == plan.lower_first(p, m.spacing)
-        })
-        .collect();
-    let cplan = CompositePlan {
-        layout,
-        group: g,
-        local: layout.local(rank),
-        pw: px.pw,
-        ph: px.ph,
-        x_first: plan.x_first(),
-        in_front,
-        precision,
-    };
+    let cplan = plan.composite_plan(comm.rank(), m.spacing, precision);
+    let c = strategy.compositor();
+    let rounds = c.schedule(cplan.order.len()).rounds() as u32;
     let counted = Counting::new(comm);
     let t = Instant::now();
-    let region = BinarySwap.composite(&counted, &cplan, img)?;
-    debug_assert_eq!(region, plan.region(rank));
+    let tile = c.composite(&counted, &cplan, tile)?;
     Ok(Composited {
-        region,
+        tile,
         seconds: t.elapsed().as_secs_f64(),
         traffic: counted.traffic(),
-        stages: layout.stages(),
+        rounds,
     })
 }

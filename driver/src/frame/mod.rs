@@ -4,8 +4,10 @@
 //! 1. [`load`]: map the rank's own file, checked against the manifest;
 //! 2. [`plan`]: the view-dependent partition (pixel sets, swap order);
 //! 3. [`raycast`]: render the rank's pixels through its lattice (3.5, 3.6);
-//! 4. [`composite`]: binary swap among the ranks of one local id (3.7);
-//! 5. [`gather`]: convert RGBA→RGB, gather to rank 0, rearrange (Figure 3);
+//! 4. [`composite`]: the ranks of one local id composite their sparse
+//!    partial images in depth order (3.7; binary swap, radix-k or direct
+//!    send);
+//! 5. [`gather`]: convert RGBA→RGB, send to rank 0, rearrange (Figure 3);
 //! 6. the per-rank [`figures`] travel to rank 0, which writes the image.
 //!
 //! [`run_rank`] is the same function on threads ([`render_local`]) and
@@ -19,7 +21,7 @@ pub mod raycast;
 
 use crate::prepare::Manifest;
 use crate::{DriverError, Result};
-pub use comm::strategy::Precision;
+pub use comm::strategy::{Precision, Strategy};
 use comm::Communicator;
 pub use figures::RankFigures;
 use kernel::camera::CameraSpec;
@@ -42,6 +44,8 @@ pub struct FrameSpec {
     pub kernel: KernelOptions,
     /// Partial-image precision on the wire during compositing.
     pub precision: Precision,
+    /// Compositing strategy.
+    pub compositor: Strategy,
     /// Opacity correction for the step and the lattice (3.6); off only to
     /// measure what it buys.
     pub opacity_correction: bool,
@@ -54,7 +58,8 @@ pub struct FrameResult {
     pub figures: Vec<RankFigures>,
     pub rearrange_s: f64,
     pub frame_s: f64,
-    pub stages: u32,
+    /// Compositing rounds.
+    pub rounds: u32,
 }
 
 /// One rank's frame; rank 0 returns the image and every rank's figures.
@@ -99,12 +104,20 @@ pub fn run_rank(
     // rendering (that is load imbalance, reported separately).
     comm.barrier()?;
     // -- composite (3.7)
-    let c = composite::composite(comm, &plan, m, &px, frame.precision, &mut r.img)?;
+    let partial_pixels = r.tile.px.len() as u64;
+    let c = composite::composite(
+        comm,
+        &plan,
+        m,
+        frame.compositor,
+        frame.precision,
+        std::mem::take(&mut r.tile),
+    )?;
     // -- convert RGBA → RGB
-    let (mut buf, convert_s) = gather::convert(&r.img, px.pw, c.region);
-    drop(std::mem::take(&mut r.img));
+    let (msg, convert_s) = gather::convert(rank, &c.tile);
+    drop(c.tile);
     // -- gather to rank 0
-    let (gather_s, gathered) = gather::gather(comm, &plan, &mut buf)?;
+    let (tiles, gather_s, gathered) = gather::gather(comm, &plan, msg)?;
     let traffic = c.traffic + gathered;
     let mine = RankFigures {
         load_s,
@@ -117,7 +130,7 @@ pub fn run_rank(
         resident_voxels: file.header.desc().len() as u64,
         samples: r.counts.samples,
         evaluated: r.counts.evaluated,
-        partial_pixels: px.len() as u64,
+        partial_pixels,
         resident_bytes: r.resident_bytes as u64,
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
     };
@@ -126,13 +139,14 @@ pub fn run_rank(
         return Ok(None);
     };
     // -- rearrange (Figure 3)
-    let (rgb, rearrange_s) = gather::rearrange(&plan, &buf);
+    let tiles = tiles.expect("rank 0 holds every tile");
+    let (rgb, rearrange_s) = gather::rearrange(&plan, &tiles)?;
     Ok(Some(FrameResult {
         rgb,
         figures,
         rearrange_s,
         frame_s: t_frame.elapsed().as_secs_f64(),
-        stages: c.stages,
+        rounds: c.rounds,
     }))
 }
 

@@ -1,11 +1,12 @@
 //! The view-dependent partition of one frame (Garcia & Shen 2002, 3.3,
-//! 3.5, 3.7): pure functions of the manifest and the camera, computed the
+//! 3.5, 3.7: boxes, pixel sets, depth order): pure functions of the manifest and the camera, computed the
 //! same way on every rank, so no rank ever has to ask another where its
 //! pixels are.
 use crate::prepare::Manifest;
 use crate::Result;
 use comm::gather::TileMap;
-use comm::partition::{self, KdBox, Layout, PixelPattern, Plane, Rect};
+use comm::partition::{self, KdBox, Layout, PixelPattern, Plane};
+use comm::strategy::{CompositePlan, Precision};
 use kernel::camera::{Camera, CameraSpec, Projection};
 use kernel::reference::PixelSet;
 
@@ -93,34 +94,44 @@ impl FramePlan {
         }
     }
 
-    /// Final binary-swap region of a rank.
-    pub fn region(&self, rank: usize) -> Rect {
-        let p = self.pattern(rank);
-        let (pw, ph) = p.partial_size(self.width, self.height);
-        partition::swap_region(
-            Rect {
-                x0: 0,
-                y0: 0,
-                x1: pw,
-                y1: ph,
-            },
-            self.layout.group(rank),
-            self.layout.stages(),
-            self.x_first(),
-        )
+    /// The groups front to back for this view (3.7: the Kd tree orders
+    /// its boxes by which side of each plane the eye is on).
+    pub fn depth_order(&self, spacing: [f64; 3]) -> Vec<usize> {
+        partition::kd_order(&self.planes, self.layout.g(), &|p| {
+            self.lower_first(p, spacing)
+        })
     }
 
-    /// 3.7: binary swap starts with the longer side of the full volume's
-    /// projected box, like pixel interleaving.
-    pub fn x_first(&self) -> bool {
-        self.columns_first
+    /// What a rank composites with: the ranks of its local id, front to
+    /// back, and its partial image size.
+    pub fn composite_plan(
+        &self,
+        rank: usize,
+        spacing: [f64; 3],
+        precision: Precision,
+    ) -> CompositePlan {
+        let l = self.layout.local(rank);
+        let order: Vec<usize> = self
+            .depth_order(spacing)
+            .into_iter()
+            .map(|g| self.layout.rank(g, l))
+            .collect();
+        let me = order
+            .iter()
+            .position(|&r| r == rank)
+            .expect("every group is in the depth order");
+        let (pw, ph) = self.pattern(rank).partial_size(self.width, self.height);
+        CompositePlan {
+            order,
+            me,
+            pw,
+            ph,
+            precision,
+        }
     }
 }
 
 impl TileMap for FramePlan {
-    fn region(&self, rank: usize) -> Rect {
-        FramePlan::region(self, rank)
-    }
     fn pattern(&self, rank: usize) -> PixelPattern {
         FramePlan::pattern(self, rank)
     }

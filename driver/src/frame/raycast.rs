@@ -4,7 +4,9 @@
 //! that length (3.6), which [`Scene::new`] does from the rank file's
 //! lattice step. The same code renders a whole volume on one rank.
 use crate::Result;
+use comm::partition::Rect;
 use comm::pixel::Rgba;
+use comm::sparse::Tile;
 use kernel::camera::{Camera, CameraSpec};
 use kernel::domain::Domain;
 use kernel::paths::{self, KernelOptions, Samples};
@@ -16,9 +18,11 @@ use kernel::volume::Volume;
 use std::sync::Mutex;
 use std::time::Instant;
 
-/// What the render stage hands on: the partial image and its figures.
+/// What the render stage hands on: the partial image (the clip rectangle
+/// of the rank's pixel set only: memory in proportion to the pixels its
+/// box can touch) and its figures.
 pub struct Rendered {
-    pub img: Vec<Rgba>,
+    pub tile: Tile,
     pub seconds: f64,
     pub counts: Counts,
     pub resident_bytes: usize,
@@ -56,12 +60,22 @@ pub fn render_rank(
     } else {
         scene.without_opacity_correction(&frame.tf)
     };
-    let mut img: Vec<Rgba> = vec![[0.0; 4]; px.len()];
+    let crop = px.cropped();
+    let [a0, b0, a1, b1] = px.clip;
+    let rect = Rect {
+        x0: a0,
+        y0: b0,
+        x1: a1.max(a0),
+        y1: b1.max(b0),
+    };
+    let mut img: Vec<Rgba> = vec![[0.0; 4]; crop.len()];
     let _guard = render_token.map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
     let t = Instant::now();
-    let counts = pool.install(|| paths::render(&frame.kernel, &scene, &samples, px, &mut img))?;
+    let counts =
+        pool.install(|| paths::render(&frame.kernel, &scene, &samples, &crop, &mut img))?;
+    let rect = if rect.is_empty() { Rect::EMPTY } else { rect };
     Ok(Rendered {
-        img,
+        tile: Tile { rect, px: img },
         seconds: t.elapsed().as_secs_f64(),
         counts,
         resident_bytes: samples.resident_bytes(),

@@ -10,7 +10,7 @@
 //! Output: `DIR/results.csv` (one row per run; failed runs are rows with
 //! their error), `DIR/images/*.png`, and the charts of [`super::charts`].
 use super::results::{write_csv, Row};
-use crate::frame::{self, raycast, FrameSpec, Precision};
+use crate::frame::{self, raycast, FrameSpec, Precision, Strategy};
 use crate::prepare::{self, TempPrepared};
 use crate::stats::{frame_stats, FrameStats};
 use crate::{DriverError, Result};
@@ -46,6 +46,7 @@ pub struct Job {
     pub step: f64,
     pub ert: f64,
     pub precision: Precision,
+    pub compositor: Strategy,
     pub opacity_correction: bool,
     pub tf: Option<String>,
     pub view: [f64; 2],
@@ -66,6 +67,7 @@ impl Job {
             step: BASE_STEP,
             ert: BASE_ERT,
             precision: Precision::F32,
+            compositor: Strategy::default(),
             opacity_correction: true,
             tf: None,
             view: BASE_VIEW,
@@ -90,6 +92,9 @@ impl Job {
         );
         if !self.opacity_correction {
             s += "_nocorr";
+        }
+        if self.compositor != Strategy::default() {
+            s += &format!("_{}", self.compositor.name());
         }
         if self.series == "break" {
             s += &format!("_{}", self.label);
@@ -576,6 +581,7 @@ fn run_job(
         tf: tf.clone(),
         kernel: KernelOptions::default(),
         precision: job.precision,
+        compositor: job.compositor,
         opacity_correction: job.opacity_correction,
     };
     let image = format!("{}.png", job.id());
@@ -675,6 +681,8 @@ fn run_mpi(
             &job.ert.to_string(),
             "--precision",
             job.precision.name(),
+            "--compositor",
+            job.compositor.name(),
             "--opacity-correction",
             if job.opacity_correction { "on" } else { "off" },
             "--threads",

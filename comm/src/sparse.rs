@@ -1,0 +1,335 @@
+//! Sparse partial images (Garcia & Shen 2002, 3.7, after Ma et al. 1994's
+//! bounding rectangles and IceT's run-length encoded sparse images).
+//!
+//! A rank's partial image is a [`Tile`]: the pixels of one rectangle of
+//! the partial image (the projection of the rank's box, clipped to its
+//! pixel set), everything outside it transparent. A rank therefore holds
+//! memory in proportion to the pixels it can touch, not to the frame.
+//!
+//! On the wire a piece of a tile is run-length encoded: runs of active
+//! pixels (any channel non-zero) with the count of transparent pixels
+//! before each, so transparent pixels cost 8 bytes a run and no blending.
+//! Skipping them is exact: `over` with a transparent pixel (all channels
+//! +0.0) returns the other pixel bit for bit.
+//!
+//! # Wire format (little-endian u32 unless said)
+//! ```text
+//! header  frame x0 y0 x1 y1   the rectangle the runs walk, row-major
+//!         tight x0 y0 x1 y1   bounding rectangle of the active pixels
+//!         runs, active pixels
+//! runs    (skip, count, count pixels at Precision::bytes_per_pixel)…
+//! ```
+//! A run never crosses a row of the frame; `skip` counts from the end of
+//! the previous run in row-major order.
+use crate::partition::Rect;
+use crate::pixel::Rgba;
+use crate::strategy::Precision;
+use crate::{CommError, Result};
+use wide::f32x4;
+
+/// Bytes of the header.
+pub const HEADER: usize = 40;
+/// Bytes of a run's (skip, count) pair.
+pub const RUN: usize = 8;
+
+/// A partial image: the pixels of `rect` (partial-image coordinates),
+/// row-major, premultiplied RGBA; every pixel outside `rect` is
+/// transparent.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Tile {
+    pub rect: Rect,
+    pub px: Vec<Rgba>,
+}
+
+impl Tile {
+    /// A tile with no pixels.
+    pub fn empty() -> Tile {
+        Tile {
+            rect: Rect::EMPTY,
+            px: Vec::new(),
+        }
+    }
+    /// A transparent tile over `rect`.
+    pub fn transparent(rect: Rect) -> Tile {
+        Tile {
+            rect,
+            px: vec![[0.0; 4]; rect.area()],
+        }
+    }
+    /// The pixels of one row of `rect` between columns x0..x1 (inside).
+    fn row(&self, y: u32, x0: u32, x1: u32) -> &[Rgba] {
+        let w = self.rect.w() as usize;
+        let at = (y - self.rect.y0) as usize * w + (x0 - self.rect.x0) as usize;
+        &self.px[at..at + (x1 - x0) as usize]
+    }
+    fn row_mut(&mut self, y: u32, x0: u32, n: usize) -> &mut [Rgba] {
+        let w = self.rect.w() as usize;
+        let at = (y - self.rect.y0) as usize * w + (x0 - self.rect.x0) as usize;
+        &mut self.px[at..at + n]
+    }
+    /// The pixel at partial coordinates (x, y): transparent outside.
+    pub fn at(&self, x: u32, y: u32) -> Rgba {
+        let r = self.rect;
+        if x < r.x0 || x >= r.x1 || y < r.y0 || y >= r.y1 {
+            return [0.0; 4];
+        }
+        self.px[((y - r.y0) * r.w() + (x - r.x0)) as usize]
+    }
+}
+
+#[inline(always)]
+fn is_clear(p: &Rgba) -> bool {
+    bytemuck::cast::<Rgba, u128>(*p) == 0
+}
+
+/// Largest message a piece can need: every other pixel of every row
+/// active (the most runs), plus the header. Receivers refuse longer
+/// messages before reading them.
+pub fn max_bytes(piece: Rect, precision: Precision) -> usize {
+    if piece.is_empty() {
+        return HEADER;
+    }
+    let runs = piece.w().div_ceil(2) as usize * piece.h() as usize;
+    HEADER + runs * RUN + piece.area() * precision.bytes_per_pixel()
+}
+
+fn put_rect(out: &mut [u8], r: Rect) {
+    for (k, v) in [r.x0, r.y0, r.x1, r.y1].into_iter().enumerate() {
+        out[4 * k..4 * k + 4].copy_from_slice(&v.to_le_bytes());
+    }
+}
+
+fn get_u32(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
+}
+
+fn get_rect(b: &[u8], at: usize) -> Rect {
+    Rect {
+        x0: get_u32(b, at),
+        y0: get_u32(b, at + 4),
+        x1: get_u32(b, at + 8),
+        y1: get_u32(b, at + 12),
+    }
+}
+
+/// Encodes the part of `tile` inside `piece` into `out` (cleared first):
+/// the one pass over the pixels a send makes, writing only active ones.
+pub fn encode(tile: &Tile, piece: Rect, precision: Precision, out: &mut Vec<u8>) {
+    out.clear();
+    let frame = tile.rect.intersect(&piece);
+    let bpp = precision.bytes_per_pixel();
+    out.resize(HEADER, 0);
+    let (mut skip, mut runs, mut active) = (0u32, 0u32, 0u32);
+    let mut tight = Rect::EMPTY;
+    for y in frame.y0..frame.y1 {
+        let row = tile.row(y, frame.x0, frame.x1);
+        let w = row.len();
+        let mut x = 0;
+        while x < w {
+            let z = row[x..].iter().position(|p| !is_clear(p)).unwrap_or(w - x);
+            skip += z as u32;
+            x += z;
+            if x == w {
+                break;
+            }
+            let n = row[x..].iter().position(is_clear).unwrap_or(w - x);
+            out.reserve(RUN + n * bpp);
+            out.extend_from_slice(&skip.to_le_bytes());
+            out.extend_from_slice(&(n as u32).to_le_bytes());
+            for p in &row[x..x + n] {
+                precision.put(p, out);
+            }
+            let x0 = frame.x0 + x as u32;
+            tight = tight.union(&Rect {
+                x0,
+                y0: y,
+                x1: x0 + n as u32,
+                y1: y + 1,
+            });
+            runs += 1;
+            active += n as u32;
+            skip = 0;
+            x += n;
+        }
+    }
+    put_rect(&mut out[0..16], frame);
+    put_rect(&mut out[16..32], tight);
+    out[32..36].copy_from_slice(&runs.to_le_bytes());
+    out[36..40].copy_from_slice(&active.to_le_bytes());
+}
+
+/// A received message, its header checked against the piece it is for.
+pub struct Message<'a> {
+    bytes: &'a [u8],
+    precision: Precision,
+    /// The rectangle the runs walk.
+    pub frame: Rect,
+    /// Bounding rectangle of the active pixels (inside `frame`).
+    pub tight: Rect,
+    /// Runs and active pixels.
+    pub runs: u32,
+    pub active: u32,
+}
+
+fn malformed(what: String) -> CommError {
+    CommError::Malformed(what)
+}
+
+impl<'a> Message<'a> {
+    /// Reads and checks the header: the frame must lie inside `piece`,
+    /// the tight rectangle inside the frame, and the length must be what
+    /// the header's counts make it.
+    pub fn parse(bytes: &'a [u8], precision: Precision, piece: Rect) -> Result<Message<'a>> {
+        if bytes.len() < HEADER {
+            return Err(malformed(format!(
+                "sparse image of {} bytes is shorter than its {HEADER}-byte header",
+                bytes.len()
+            )));
+        }
+        let (frame, tight) = (get_rect(bytes, 0), get_rect(bytes, 16));
+        let (runs, active) = (get_u32(bytes, 32), get_u32(bytes, 36));
+        let sane = |r: Rect| r.is_empty() || (r.x0 < r.x1 && r.y0 < r.y1);
+        if !sane(frame) || !piece.contains(&frame) || !sane(tight) || !frame.contains(&tight) {
+            return Err(malformed(format!(
+                "sparse image frame {frame:?} / bounds {tight:?} outside its piece {piece:?}"
+            )));
+        }
+        let want = (runs as u64) * RUN as u64
+            + (active as u64) * precision.bytes_per_pixel() as u64
+            + HEADER as u64;
+        if want != bytes.len() as u64 || (frame.is_empty() && runs != 0) {
+            return Err(malformed(format!(
+                "sparse image of {} bytes declares {runs} runs and {active} pixels ({want} bytes)",
+                bytes.len()
+            )));
+        }
+        Ok(Message {
+            bytes,
+            precision,
+            frame,
+            tight,
+            runs,
+            active,
+        })
+    }
+
+    /// Blends the message *behind* `acc` (acc = acc over message), run by
+    /// run; transparent pixels are skipped. `acc.rect` must hold `tight`.
+    pub fn blend_under(&self, acc: &mut Tile) -> Result<()> {
+        if self.runs == 0 {
+            return Ok(());
+        }
+        if !acc.rect.contains(&self.tight) {
+            return Err(malformed(format!(
+                "sparse image bounds {:?} outside the accumulator {:?}",
+                self.tight, acc.rect
+            )));
+        }
+        let w = self.frame.w() as u64;
+        let area = self.frame.area() as u64;
+        let bpp = self.precision.bytes_per_pixel();
+        let (mut at, mut idx) = (HEADER, 0u64);
+        for _ in 0..self.runs {
+            let skip = get_u32(self.bytes, at) as u64;
+            let n = get_u32(self.bytes, at + 4) as u64;
+            at += RUN;
+            idx += skip;
+            let (row, col) = (idx / w.max(1), idx % w.max(1));
+            if n == 0 || idx + n > area || col + n > w {
+                return Err(malformed(format!(
+                    "sparse image run of {n} pixels at {idx} leaves its {}×{} frame or its row",
+                    self.frame.w(),
+                    self.frame.h()
+                )));
+            }
+            let (x, y) = (self.frame.x0 + col as u32, self.frame.y0 + row as u32);
+            if x < self.tight.x0
+                || x + n as u32 > self.tight.x1
+                || y < self.tight.y0
+                || y >= self.tight.y1
+            {
+                return Err(malformed(format!(
+                    "sparse image run at ({x}, {y}) outside its declared bounds {:?}",
+                    self.tight
+                )));
+            }
+            let src = &self.bytes[at..at + n as usize * bpp];
+            under_wire(acc.row_mut(y, x, n as usize), src, self.precision);
+            at += n as usize * bpp;
+            idx += n;
+        }
+        Ok(())
+    }
+}
+
+/// acc = acc over p, four channels at once: the premultiplied `over` of
+/// [`crate::pixel::over`] with the same operations in the same order, so
+/// the result is the same to the bit.
+#[inline(always)]
+fn under(acc: &mut Rgba, p: f32x4) {
+    let a = f32x4::from(*acc);
+    let t = f32x4::splat(1.0 - acc[3]);
+    *acc = (a + t * p).to_array();
+}
+
+/// A run of wire pixels behind `acc`.
+fn under_wire(acc: &mut [Rgba], src: &[u8], precision: Precision) {
+    match precision {
+        Precision::F32 => {
+            for (a, c) in acc.iter_mut().zip(src.chunks_exact(16)) {
+                under(a, f32x4::from(bytemuck::pod_read_unaligned::<Rgba>(c)));
+            }
+        }
+        Precision::U16 => {
+            let s = f32x4::splat(1.0 / 65535.0);
+            for (a, c) in acc.iter_mut().zip(src.chunks_exact(8)) {
+                let q = [0, 1, 2, 3].map(|k| u16::from_le_bytes([c[2 * k], c[2 * k + 1]]) as f32);
+                under(a, f32x4::from(q) * s);
+            }
+        }
+        Precision::U8 => {
+            let s = f32x4::splat(1.0 / 255.0);
+            for (a, c) in acc.iter_mut().zip(src.chunks_exact(4)) {
+                under(
+                    a,
+                    f32x4::from([c[0] as f32, c[1] as f32, c[2] as f32, c[3] as f32]) * s,
+                );
+            }
+        }
+    }
+}
+
+/// Blends the part of `tile` inside `piece` behind `acc` (acc = acc over
+/// tile), skipping transparent pixels. `acc.rect` must hold that part.
+pub fn blend_tile_under(tile: &Tile, piece: Rect, acc: &mut Tile) {
+    let r = tile.rect.intersect(&piece);
+    debug_assert!(acc.rect.contains(&r));
+    for y in r.y0..r.y1 {
+        let src = tile.row(y, r.x0, r.x1);
+        let dst = acc.row_mut(y, r.x0, src.len());
+        for (a, p) in dst.iter_mut().zip(src) {
+            if !is_clear(p) {
+                under(a, f32x4::from(*p));
+            }
+        }
+    }
+}
+
+/// The bounding rectangle of the active pixels of `tile` inside `piece`.
+pub fn active_bounds(tile: &Tile, piece: Rect) -> Rect {
+    let r = tile.rect.intersect(&piece);
+    let mut b = Rect::EMPTY;
+    for y in r.y0..r.y1 {
+        let row = tile.row(y, r.x0, r.x1);
+        if let Some(first) = row.iter().position(|p| !is_clear(p)) {
+            let last = row.iter().rposition(|p| !is_clear(p)).unwrap_or(first);
+            b = b.union(&Rect {
+                x0: r.x0 + first as u32,
+                y0: y,
+                x1: r.x0 + last as u32 + 1,
+                y1: y + 1,
+            });
+        }
+    }
+    b
+}
