@@ -61,6 +61,66 @@ pub enum Command {
     /// Regenerate the charts from a sweep's results.csv and write the
     /// study's Markdown report.
     Report(ReportArgs),
+    /// Microbenchmarks (compositing on its own: `ivr bench composite`).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+}
+
+/// `ivr bench ...`.
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Composite synthetic partial images without rendering, in process
+    /// or under mpirun; one CSV row per frame, IceT SimpleTiming's
+    /// columns first.
+    Composite(CompositeBenchArgs),
+}
+
+/// `ivr bench composite`.
+#[derive(Args, Debug, Clone)]
+pub struct CompositeBenchArgs {
+    /// Ranks (in process; under mpirun the world size, default 8 in
+    /// process).
+    #[arg(long)]
+    pub ranks: Option<usize>,
+    /// Image size W,H.
+    #[arg(long, default_value = "1024,1024")]
+    pub size: String,
+    /// Fraction of each rank's bounding rectangle that is non-empty.
+    #[arg(long, default_value_t = 0.7)]
+    pub coverage: f64,
+    /// binary-swap, radix-k or direct-send.
+    #[arg(long, default_value = "radix-k")]
+    pub compositor: String,
+    /// Wire precision: f32, u16, u8.
+    #[arg(long, default_value = "f32")]
+    pub precision: String,
+    /// Frames (a new view each).
+    #[arg(long, default_value_t = 10)]
+    pub frames: usize,
+}
+
+impl CompositeBenchArgs {
+    /// The benchmark job (validated where it can be without the world).
+    pub fn job(&self) -> Result<crate::bench::CompositeBenchJob> {
+        let size: Vec<u32> = parse_list("--size", &self.size, 2)?;
+        crate::scene::check_image_memory(size[0], size[1])?;
+        Ok(crate::bench::CompositeBenchJob {
+            ranks: self.ranks,
+            width: size[0],
+            height: size[1],
+            coverage: self.coverage,
+            compositor: parse_compositor(&self.compositor)?,
+            precision: Precision::parse(&self.precision).ok_or_else(|| {
+                DriverError::Usage(format!(
+                    "--precision '{}' must be f32, u16 or u8",
+                    self.precision
+                ))
+            })?,
+            frames: self.frames,
+        })
+    }
 }
 
 /// `ivr sweep`.
@@ -625,6 +685,9 @@ pub fn run(cli: Cli) -> Result<()> {
             mpi_dir: a.mpi_dir,
         }),
         Command::Compare { a, b, json } => crate::compare::run(&a, &b, json),
+        Command::Bench {
+            what: BenchCommand::Composite(a),
+        } => crate::bench::run_composite(&a.job()?),
     }
 }
 

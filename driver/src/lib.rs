@@ -7,6 +7,7 @@
 //! on-line stage of one frame (load, render, composite, convert, gather,
 //! rearrange), [`prepare`] the off-line one; [`scene`] and [`stats`] are
 //! the plain data both share.
+pub mod bench;
 pub mod cli;
 pub mod compare;
 pub mod frame;

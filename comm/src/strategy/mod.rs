@@ -81,18 +81,25 @@ impl Precision {
             Precision::U8 => 4,
         }
     }
-    /// Appends one pixel as it travels (F32: its bytes, unchanged).
+    /// Appends one pixel as it travels (F32: its bytes, unchanged; U16
+    /// and U8: each channel clamped to [0, 1], scaled and rounded half up,
+    /// four at once).
     #[inline(always)]
     pub fn put(self, p: &Rgba, out: &mut Vec<u8>) {
+        use wide::f32x4;
+        let q = |scale: f32| {
+            (f32x4::from(*p).fast_max(f32x4::ZERO).fast_min(f32x4::ONE) * scale + 0.5)
+                .fast_trunc_int()
+                .to_array()
+        };
         match self {
             Precision::F32 => out.extend_from_slice(bytemuck::bytes_of(p)),
             Precision::U16 => {
-                for &v in p {
-                    let q = (v.clamp(0.0, 1.0) * 65535.0).round() as u16;
-                    out.extend_from_slice(&q.to_le_bytes());
+                for v in q(65535.0) {
+                    out.extend_from_slice(&(v as u16).to_le_bytes());
                 }
             }
-            Precision::U8 => out.extend(p.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)),
+            Precision::U8 => out.extend(q(255.0).map(|v| v as u8)),
         }
     }
 }

@@ -209,14 +209,19 @@ pub fn render_local_files(
             })
             .collect()
     });
+    root_cause(results)
+}
+
+/// What rank 0 of in-process ranks returned, or the error that started a
+/// failure: a rank that fails makes its peers fail with PeerGone, and the
+/// root cause is reported, not the echoes.
+pub fn root_cause<T>(results: Vec<Result<Option<T>>>) -> Result<T> {
     let mut out = None;
     let mut first_err = None;
     for r in results {
         match r {
             Ok(Some(f)) => out = Some(f),
             Ok(None) => {}
-            // A rank that fails makes its peers fail with PeerGone: report
-            // the root cause, not the echoes.
             Err(DriverError::Comm(comm::CommError::PeerGone { .. })) if first_err.is_some() => {}
             Err(e) => {
                 if first_err.is_none()

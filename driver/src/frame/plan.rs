@@ -24,13 +24,22 @@ pub struct FramePlan {
 impl FramePlan {
     /// Builds the plan.
     pub fn new(m: &Manifest, spec: CameraSpec) -> Result<Self> {
-        let layout = m.layout()?;
-        let cells = m.cells();
+        Self::of(m.layout()?, m.cells(), m.spacing, spec)
+    }
+
+    /// The plan of any layout over a volume of `cells` (the compositing
+    /// benchmark uses it without a volume).
+    pub fn of(
+        layout: Layout,
+        cells: [i64; 3],
+        spacing: [f64; 3],
+        spec: CameraSpec,
+    ) -> Result<Self> {
         let (boxes, planes) = partition::kd_tree(cells, layout.g())?;
         let hi = glam::DVec3::new(
-            cells[0] as f64 * m.spacing[0],
-            cells[1] as f64 * m.spacing[1],
-            cells[2] as f64 * m.spacing[2],
+            cells[0] as f64 * spacing[0],
+            cells[1] as f64 * spacing[1],
+            cells[2] as f64 * spacing[2],
         );
         let camera = Camera::new(spec, glam::DVec3::ZERO, hi)?;
         let r = camera.project_box(glam::DVec3::ZERO, hi);
