@@ -117,7 +117,10 @@ fn get_rect(b: &[u8], at: usize) -> Rect {
 pub fn encode(tile: &Tile, piece: Rect, precision: Precision, out: &mut Vec<u8>) {
     out.clear();
     let frame = tile.rect.intersect(&piece);
+    // Room for every pixel and two runs a row: a message never grows
+    // (pages not written are never touched, so this costs no memory).
     let bpp = precision.bytes_per_pixel();
+    out.reserve(HEADER + frame.area() * bpp + 2 * RUN * frame.h() as usize);
     out.resize(HEADER, 0);
     let (mut skip, mut runs, mut active) = (0u32, 0u32, 0u32);
     let mut tight = Rect::EMPTY;
@@ -133,12 +136,9 @@ pub fn encode(tile: &Tile, piece: Rect, precision: Precision, out: &mut Vec<u8>)
                 break;
             }
             let n = row[x..].iter().position(is_clear).unwrap_or(w - x);
-            out.reserve(RUN + n * bpp);
             out.extend_from_slice(&skip.to_le_bytes());
             out.extend_from_slice(&(n as u32).to_le_bytes());
-            for p in &row[x..x + n] {
-                precision.put(p, out);
-            }
+            put_run(&row[x..x + n], precision, out);
             let x0 = frame.x0 + x as u32;
             tight = tight.union(&Rect {
                 x0,
@@ -156,6 +156,30 @@ pub fn encode(tile: &Tile, piece: Rect, precision: Precision, out: &mut Vec<u8>)
     put_rect(&mut out[16..32], tight);
     out[32..36].copy_from_slice(&runs.to_le_bytes());
     out[36..40].copy_from_slice(&active.to_le_bytes());
+}
+
+/// Appends a run of pixels as they travel: f32 as one copy of their
+/// bytes, quantized ones channel by channel into space reserved once.
+fn put_run(run: &[Rgba], precision: Precision, out: &mut Vec<u8>) {
+    if precision == Precision::F32 {
+        out.extend_from_slice(bytemuck::cast_slice(run));
+        return;
+    }
+    let at = out.len();
+    out.resize(at + run.len() * precision.bytes_per_pixel(), 0);
+    // One loop per precision, so each is compiled for its constant width.
+    match precision {
+        Precision::U8 => {
+            for (o, p) in out[at..].chunks_exact_mut(4).zip(run) {
+                Precision::U8.write(p, o);
+            }
+        }
+        _ => {
+            for (o, p) in out[at..].chunks_exact_mut(8).zip(run) {
+                Precision::U16.write(p, o);
+            }
+        }
+    }
 }
 
 /// A received message, its header checked against the piece it is for.

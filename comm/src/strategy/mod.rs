@@ -81,11 +81,12 @@ impl Precision {
             Precision::U8 => 4,
         }
     }
-    /// Appends one pixel as it travels (F32: its bytes, unchanged; U16
-    /// and U8: each channel clamped to [0, 1], scaled and rounded half up,
-    /// four at once).
+    /// Writes one pixel as it travels into `out` (exactly
+    /// [`Precision::bytes_per_pixel`] bytes): F32 its bytes, unchanged;
+    /// U16 and U8 each channel clamped to [0, 1], scaled and rounded half
+    /// up, four at once.
     #[inline(always)]
-    pub fn put(self, p: &Rgba, out: &mut Vec<u8>) {
+    pub fn write(self, p: &Rgba, out: &mut [u8]) {
         use wide::f32x4;
         let q = |scale: f32| {
             (f32x4::from(*p).fast_max(f32x4::ZERO).fast_min(f32x4::ONE) * scale + 0.5)
@@ -93,13 +94,16 @@ impl Precision {
                 .to_array()
         };
         match self {
-            Precision::F32 => out.extend_from_slice(bytemuck::bytes_of(p)),
+            Precision::F32 => out.copy_from_slice(bytemuck::bytes_of(p)),
             Precision::U16 => {
-                for v in q(65535.0) {
-                    out.extend_from_slice(&(v as u16).to_le_bytes());
+                for (o, v) in out.chunks_exact_mut(2).zip(q(65535.0)) {
+                    o.copy_from_slice(&(v as u16).to_le_bytes());
                 }
             }
-            Precision::U8 => out.extend(q(255.0).map(|v| v as u8)),
+            Precision::U8 => {
+                let v = q(255.0);
+                out.copy_from_slice(&[v[0] as u8, v[1] as u8, v[2] as u8, v[3] as u8]);
+            }
         }
     }
 }
