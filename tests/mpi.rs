@@ -54,7 +54,7 @@ fn local(args: &[&str]) {
 #[test]
 fn mpi_and_in_process_give_identical_bytes() {
     let d = tempfile::tempdir().unwrap();
-    let mut cases: Vec<(usize, u32, &str)> = [
+    let mut cases: Vec<(usize, u32, &str, &str)> = [
         (2usize, 0u32),
         (2, 1),
         (4, 0),
@@ -64,15 +64,16 @@ fn mpi_and_in_process_give_identical_bytes() {
         (8, 2),
         (8, 3),
     ]
-    .map(|(n, i)| (n, i, "radix-k"))
+    .map(|(n, i)| (n, i, "radix-k", "f32"))
     .to_vec();
-    // Rank counts that are not powers of two, with every strategy.
+    // Rank counts that are not powers of two, with every strategy, on
+    // the wire precisions (u8 is the MPI default).
     for (n, i) in [(6usize, 0u32), (6, 1), (12, 0), (12, 2)] {
         for c in ["binary-swap", "radix-k", "direct-send"] {
-            cases.push((n, i, c));
+            cases.push((n, i, c, if i == 0 { "u8" } else { "f32" }));
         }
     }
-    for (n, i, c) in cases {
+    for (n, i, c, p) in cases {
         let (m, l) = (
             d.path().join(format!("m{n}{i}{c}.png")),
             d.path().join(format!("l{n}{i}{c}.png")),
@@ -87,6 +88,8 @@ fn mpi_and_in_process_give_identical_bytes() {
             "35,25",
             "--compositor",
             c,
+            "--precision",
+            p,
             "--interleave",
         ];
         let is = i.to_string();
@@ -111,7 +114,7 @@ fn mpi_and_in_process_give_identical_bytes() {
         assert_eq!(
             std::fs::read(&m).unwrap(),
             std::fs::read(&l).unwrap(),
-            "N={n} i={i} {c}: MPI and in-process PNGs differ"
+            "N={n} i={i} {c} {p}: MPI and in-process PNGs differ"
         );
     }
 }
@@ -304,6 +307,8 @@ fn ranks_with_private_scratch_read_their_share_from_a_shared_input() {
             "30,20",
             "--threads",
             "1",
+            "--precision",
+            "u8",
             "--interleave",
         ];
         let (is, ns) = (i.to_string(), n.to_string());
@@ -542,3 +547,32 @@ fn a_rank_killed_mid_frame_ends_the_job_quickly_with_no_output() {
 
 /// How soon a job must end after one of its ranks is killed.
 const KILL_END_SECONDS: u64 = 5;
+
+/// `--precision auto` (the default): u8 under MPI, f32 in process, as the
+/// stats file says.
+#[test]
+fn the_wire_precision_defaults_per_backend() {
+    let d = tempfile::tempdir().unwrap();
+    let (ms, ls) = (d.path().join("m.json"), d.path().join("l.json"));
+    let out = d.path().join("o.png");
+    let base = [
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "32,32",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let mut a = base.to_vec();
+    a.extend(["--threads", "1", "--stats", ms.to_str().unwrap()]);
+    let (code, text, _) = mpirun(2, &a, &[]);
+    assert_eq!(code, Some(0), "{text}");
+    let mut b = base.to_vec();
+    b.extend(["--ranks", "2", "--stats", ls.to_str().unwrap()]);
+    local(&b);
+    let m = std::fs::read_to_string(&ms).unwrap();
+    let l = std::fs::read_to_string(&ls).unwrap();
+    assert!(m.contains("\"precision\": \"u8\""), "{m}");
+    assert!(l.contains("\"precision\": \"f32\""), "{l}");
+}

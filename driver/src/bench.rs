@@ -39,7 +39,8 @@ pub struct CompositeBenchJob {
     /// Fraction of each rank's bounding rectangle that is active, 0..=1.
     pub coverage: f64,
     pub compositor: Strategy,
-    pub precision: Precision,
+    /// Wire precision; None: the backend's default.
+    pub precision: Option<Precision>,
     pub frames: usize,
 }
 
@@ -154,6 +155,9 @@ fn memcpy_seconds(bytes: u64) -> f64 {
 /// Every frame of one rank; rank 0 returns the CSV rows.
 fn bench_rank(comm: &dyn Communicator, job: &CompositeBenchJob) -> Result<Option<String>> {
     let n = comm.size();
+    let precision = job
+        .precision
+        .unwrap_or_else(|| Precision::default_for(comm.backend()));
     let layout = Layout::new(n, 0)?;
     let rank = comm.rank();
     let cells = [CUBE; 3];
@@ -169,7 +173,7 @@ fn bench_rank(comm: &dyn Communicator, job: &CompositeBenchJob) -> Result<Option
     for f in 0..job.frames {
         let plan = FramePlan::of(layout, cells, [1.0; 3], job.spec(f))?;
         let tile = job.tile(&plan, rank);
-        let cplan = plan.composite_plan(rank, [1.0; 3], job.precision);
+        let cplan = plan.composite_plan(rank, [1.0; 3], precision);
         let c = job.compositor.compositor();
         let rounds = c.schedule(n).rounds();
         comm.barrier()?;
@@ -215,7 +219,7 @@ fn bench_rank(comm: &dyn Communicator, job: &CompositeBenchJob) -> Result<Option
             all.iter().map(|x| x.messages_sent).sum::<u64>(),
             all.iter().map(|x| x.peak_rss_bytes).max().unwrap_or(0),
             comm.backend(),
-            job.precision.name(),
+            precision.name(),
             memcpy_s,
         );
     }

@@ -93,8 +93,9 @@ pub struct CompositeBenchArgs {
     /// binary-swap, radix-k or direct-send.
     #[arg(long, default_value = "radix-k")]
     pub compositor: String,
-    /// Wire precision: f32, u16, u8.
-    #[arg(long, default_value = "f32")]
+    /// Wire precision: f32, u16, u8, or auto (f32 in process, u8 under
+    /// MPI).
+    #[arg(long, default_value = "auto")]
     pub precision: String,
     /// Frames (a new view each).
     #[arg(long, default_value_t = 10)]
@@ -112,12 +113,7 @@ impl CompositeBenchArgs {
             height: size[1],
             coverage: self.coverage,
             compositor: parse_compositor(&self.compositor)?,
-            precision: Precision::parse(&self.precision).ok_or_else(|| {
-                DriverError::Usage(format!(
-                    "--precision '{}' must be f32, u16 or u8",
-                    self.precision
-                ))
-            })?,
+            precision: parse_precision(&self.precision)?,
             frames: self.frames,
         })
     }
@@ -350,8 +346,10 @@ pub struct RenderArgs {
     /// lattice (off only to measure what it buys).
     #[arg(long, value_enum, default_value = "on")]
     pub opacity_correction: OnOff,
-    /// Partial-image precision on the wire while compositing: f32, u16, u8.
-    #[arg(long, default_value = "f32")]
+    /// Partial-image precision on the wire while compositing: f32, u16,
+    /// u8, or auto (f32 in process, where no byte travels; u8 under MPI,
+    /// where it composites faster: README, "Compositing").
+    #[arg(long, default_value = "auto")]
     pub precision: String,
     /// Compositing strategy: binary-swap, radix-k (IceT's magic k = 8) or
     /// direct-send.
@@ -542,12 +540,7 @@ impl RenderArgs {
             ranks: self.ranks,
             interleave: self.interleave,
             filter: Filter::parse(&self.filter)?,
-            precision: Precision::parse(&self.precision).ok_or_else(|| {
-                DriverError::Usage(format!(
-                    "--precision '{}' must be f32, u16 or u8",
-                    self.precision
-                ))
-            })?,
+            precision: parse_precision(&self.precision)?,
             compositor: parse_compositor(&self.compositor)?,
             opacity_correction: self.opacity_correction == OnOff::On,
             repeat: self.repeat,
@@ -689,6 +682,17 @@ pub fn run(cli: Cli) -> Result<()> {
             what: BenchCommand::Composite(a),
         } => crate::bench::run_composite(&a.job()?),
     }
+}
+
+/// A `--precision` value: None for auto (the backend's default,
+/// [`comm::strategy::Precision::default_for`]).
+pub fn parse_precision(s: &str) -> Result<Option<Precision>> {
+    if s == "auto" {
+        return Ok(None);
+    }
+    Precision::parse(s).map(Some).ok_or_else(|| {
+        DriverError::Usage(format!("--precision '{s}' must be auto, f32, u16 or u8"))
+    })
 }
 
 /// A `--compositor` value.

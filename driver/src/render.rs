@@ -35,7 +35,8 @@ pub struct RenderJob {
     pub ranks: Option<usize>,
     pub interleave: u32,
     pub filter: Filter,
-    pub precision: frame::Precision,
+    /// Wire precision; None: the backend's default.
+    pub precision: Option<frame::Precision>,
     pub compositor: frame::Strategy,
     pub opacity_correction: bool,
     pub repeat: usize,
@@ -162,7 +163,9 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         params: job.params,
         tf,
         kernel: job.kernel,
-        precision: job.precision,
+        precision: job
+            .precision
+            .unwrap_or_else(|| frame::Precision::default_for(backend)),
         compositor: job.compositor,
         opacity_correction: job.opacity_correction,
     };

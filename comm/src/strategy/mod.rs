@@ -61,6 +61,18 @@ pub enum Precision {
 impl Precision {
     /// Every precision, finest first.
     pub const ALL: [Precision; 3] = [Precision::F32, Precision::U16, Precision::U8];
+    /// The default of a backend ("local" or "mpi"): in process no byte
+    /// travels, so quantizing is pure cost and f32 is faster (and exact);
+    /// under MPI u8 moves a quarter of the bytes and composites faster
+    /// even over shared memory (`ivr bench composite`, README
+    /// "Compositing"), for at most 2 levels of the final image (the study).
+    pub fn default_for(backend: &str) -> Precision {
+        if backend == "local" {
+            Precision::F32
+        } else {
+            Precision::U8
+        }
+    }
     /// Name as on the command line.
     pub fn name(self) -> &'static str {
         match self {
