@@ -108,6 +108,29 @@ fn sweep_writes_rows_images_charts_and_a_report() {
 }
 
 #[test]
+fn the_model_predicts_rank_counts_that_are_not_powers_of_two() {
+    let r = run(&[
+        "model",
+        "--max-ranks",
+        "12",
+        "--networks",
+        "gige",
+        "--sizes",
+        "1024",
+    ]);
+    assert!(r.status.success());
+    let out = String::from_utf8_lossy(&r.stdout);
+    // N = 12 at every valid i (0, 1, 2) after the powers of two.
+    for i in 0..=2 {
+        assert!(
+            out.contains(&format!(",1024,12,{i},")),
+            "no N=12 i={i} row: {out}"
+        );
+    }
+    assert!(!out.contains(",1024,12,3,"));
+}
+
+#[test]
 fn sweep_and_model_reject_bad_input() {
     let d = tempfile::tempdir().unwrap();
     let o = d.path().join("x");
@@ -129,7 +152,7 @@ fn sweep_and_model_reject_bad_input() {
             vec!["model", "--networks", "carrier-pigeon"],
             "network 'carrier-pigeon'",
         ),
-        (vec!["model", "--max-ranks", "12"], "power of two"),
+        (vec!["model", "--max-ranks", "0"], "between 1 and 2^20"),
         (vec!["report", "--dir", o], "results.csv"),
     ] {
         let r = run(&args);

@@ -11,21 +11,25 @@
 //!   takes 1/(1 − ρ) of the mean, with ρ the load imbalance measured at the
 //!   same G (or the largest measured G). Time = S_rank · t_sample, with
 //!   t_sample and s_px measured at N = 1.
-//! - **composite** (3.7): log2 G binary-swap stages; a rank's partial
-//!   image is P²/M pixels, stage s sends and receives half of its current
-//!   region, P²/(M·2^(s+1)) pixels of b bytes (16 for f32 RGBA, 8, 4).
-//!   Time = Σ_s (α + bytes_s/β) + pixels·t_over, t_over measured per
-//!   composited pixel in process (it includes the in-process copy, so the
-//!   model is slightly pessimistic on real networks).
+//! - **composite** (3.7): the strategy's rounds ([`Schedule`]); a rank's
+//!   partial image is P²/M pixels, a round of k sends k − 1 messages
+//!   holding (k − 1)/k of its current region and keeps 1/k (binary swap's
+//!   fold: one message of the whole region). Only active pixels travel:
+//!   a fraction φ of the dense figure, measured per dataset from the
+//!   bytes the runs sent (φ ≈ 1 for the dense binary swap of old CSVs).
+//!   Time = Σ_rounds ((k − 1)·α + φ·pixels·b/β + φ·pixels·t_over), b the
+//!   wire bytes per pixel (16 for f32 RGBA, 8, 4), t_over measured per
+//!   composited active pixel in process.
 //! - **convert**: P²/N pixels · t_convert.
-//! - **gather**: a binomial tree into rank 0, log2 N rounds, 3·P²·(1 − 1/N)
-//!   bytes into rank 0: log2 N·α + bytes/β + P²·t_gather (copies).
+//! - **gather**: every rank sends its band to rank 0, φ·3·P²·(1 − 1/N)
+//!   bytes into rank 0: (N − 1)·α + bytes/β + P²·t_gather.
 //! - **rearrange**: P²·t_rearrange at rank 0.
 //!
 //! `ivr model` prints predictions as CSV; the charts compare them with the
 //! measured runs (N ≤ 8) and with the shape of the paper's Table 3.
 use super::results::Row;
 use crate::{DriverError, Result};
+use comm::strategy::{Schedule, Strategy};
 use std::path::PathBuf;
 
 /// A network: per-message latency and sustained bandwidth.
@@ -88,9 +92,6 @@ impl Network {
                 ))
             })
     }
-    fn send(&self, bytes: f64) -> f64 {
-        self.latency_s + bytes / self.bytes_per_s
-    }
 }
 
 /// Per-unit costs measured on this machine.
@@ -109,6 +110,9 @@ pub struct Calibration {
     pub sample_growth: Vec<(String, usize, f64)>,
     /// Load imbalance ρ (fraction) by dataset, N and i.
     pub imbalance: Vec<(String, usize, u32, f64)>,
+    /// Fraction φ of the dense compositing and gather bytes that runs
+    /// sent, by dataset (sparse images send only active pixels).
+    pub active: Vec<(String, f64)>,
     pub t_over: f64,
     pub t_convert: f64,
     pub t_gather: f64,
@@ -129,6 +133,7 @@ impl Default for Calibration {
             ],
             sample_growth: Vec::new(),
             imbalance: Vec::new(),
+            active: Vec::new(),
             t_over: 10e-9,
             t_convert: 3e-9,
             t_gather: 3e-9,
@@ -254,13 +259,38 @@ impl Calibration {
         let per = |f: &dyn Fn(&Row) -> Option<f64>| -> Vec<f64> {
             g.iter().filter_map(|r| f(r)).collect()
         };
+        // φ of a row: the bytes it sent over what a dense run of its
+        // strategy would have sent.
+        let phi = |r: &Row| -> Option<f64> {
+            if r.ranks < 2 {
+                return None;
+            }
+            let m = (1usize << r.interleave) as f64;
+            let sched = r.strategy().compositor().schedule(groups(r));
+            let bpp = comm::strategy::Precision::parse(&r.precision)
+                .map(|p| p.bytes_per_pixel() as f64)
+                .unwrap_or(16.0);
+            let dense = r.ranks as f64 * dense_pixels(&sched, px(r) / m) * bpp
+                + 3.0 * px(r) * (1.0 - 1.0 / r.ranks as f64);
+            Some(r.bytes_sent as f64 / dense)
+        };
+        let mut active = Vec::new();
+        for dname in samples_per_pixel.iter().map(|e| e.0.clone()) {
+            if let Some(v) = median(
+                multi
+                    .iter()
+                    .filter(|r| r.dataset == dname)
+                    .filter_map(|r| phi(r))
+                    .collect(),
+            ) {
+                active.push((dname, v));
+            }
+        }
         let t_over = median(per(&|r| {
             let m = (1usize << r.interleave) as f64;
-            let stages = r.composite_stages as i32;
-            (stages > 0).then(|| {
-                let px = px(r) / m * (1.0 - 0.5f64.powi(stages));
-                r.composite_s / px
-            })
+            let sched = r.strategy().compositor().schedule(groups(r));
+            let pixels = dense_pixels(&sched, px(r) / m) * phi(r)?;
+            (pixels > 0.0).then(|| r.composite_s / pixels)
         }))
         .unwrap_or(d.t_over);
         let t_convert =
@@ -274,6 +304,7 @@ impl Calibration {
             samples_per_pixel,
             sample_growth,
             imbalance,
+            active,
             t_over,
             t_convert,
             t_gather,
@@ -315,6 +346,17 @@ impl Calibration {
             )
         })
         .unwrap_or(1.0)
+    }
+
+    /// φ of a dataset; data never measured: the median of the others,
+    /// else dense.
+    fn phi(&self, dataset: &str) -> f64 {
+        self.active
+            .iter()
+            .find(|e| e.0 == dataset)
+            .map(|e| e.1)
+            .or_else(|| median(self.active.iter().map(|e| e.1).collect()))
+            .unwrap_or(1.0)
     }
 
     fn t_sample_at(&self, g: usize) -> f64 {
@@ -392,7 +434,28 @@ pub fn predict(
     predict_with(c, net, dataset, dims, p, n, i, 16.0)
 }
 
-/// Predicts one frame with `bpp` bytes per partial-image pixel.
+/// Pixels a rank sends in the rounds of `s` starting from a region of
+/// `region` pixels, each round's (k, pixels) (the fold first).
+fn rounds_of(s: &Schedule, region: f64) -> Vec<(usize, f64)> {
+    let mut v = Vec::new();
+    if s.folded > 0 {
+        v.push((2, region));
+    }
+    let mut r = region;
+    for &k in &s.factors {
+        v.push((k, r * (k - 1) as f64 / k as f64));
+        r /= k as f64;
+    }
+    v
+}
+
+/// Dense pixels a rank sends (and blends) in all rounds of `s`.
+fn dense_pixels(s: &Schedule, region: f64) -> f64 {
+    rounds_of(s, region).iter().map(|e| e.1).sum()
+}
+
+/// Predicts one frame with `bpp` bytes per partial-image pixel and the
+/// default compositor.
 #[allow(clippy::too_many_arguments)] // the model's inputs, each a table column
 pub fn predict_with(
     c: &Calibration,
@@ -404,6 +467,23 @@ pub fn predict_with(
     i: u32,
     bpp: f64,
 ) -> Prediction {
+    predict_for(c, net, dataset, dims, p, n, i, bpp, Strategy::default())
+}
+
+/// Predicts one frame with `bpp` bytes per partial-image pixel and a
+/// compositing strategy.
+#[allow(clippy::too_many_arguments)] // the model's inputs, each a table column
+pub fn predict_for(
+    c: &Calibration,
+    net: &Network,
+    dataset: &str,
+    dims: [usize; 3],
+    p: u32,
+    n: usize,
+    i: u32,
+    bpp: f64,
+    strategy: Strategy,
+) -> Prediction {
     let px = p as f64 * p as f64;
     let m = (1usize << i) as f64;
     let g = (n >> i).max(1);
@@ -411,17 +491,18 @@ pub fn predict_with(
     let samples = c.spp(dataset, dims) * px * 2f64.powf(-(i as f64) / 3.0) * c.growth(dataset, g);
     let rho = c.rho(dataset, n, i);
     let render_s = samples / nf / (1.0 - rho) * c.t_sample_at(g);
-    let stages = g.trailing_zeros();
+    let phi = c.phi(dataset);
+    let sched = strategy.compositor().schedule(g);
     let (mut composite_s, mut bytes) = (0.0, 0.0);
-    for s in 0..stages {
-        let pixels = px / m / 2f64.powi(s as i32 + 1);
-        composite_s += net.send(pixels * bpp) + pixels * c.t_over;
+    for (k, dense) in rounds_of(&sched, px / m) {
+        let pixels = dense * phi;
+        composite_s +=
+            (k - 1) as f64 * net.latency_s + pixels * bpp / net.bytes_per_s + pixels * c.t_over;
         bytes += pixels * bpp;
     }
-    let rounds = n.trailing_zeros() as f64;
-    let gather_bytes = 3.0 * px * (1.0 - 1.0 / nf);
+    let gather_bytes = phi * 3.0 * px * (1.0 - 1.0 / nf);
     let gather_s = if n > 1 {
-        rounds * net.latency_s + gather_bytes / net.bytes_per_s + px * c.t_gather
+        (nf - 1.0) * net.latency_s + gather_bytes / net.bytes_per_s + px * c.t_gather
     } else {
         0.0
     };
@@ -592,7 +673,7 @@ pub struct ModelJob {
     pub networks: Vec<Network>,
     pub datasets: Vec<String>,
     pub sizes: Vec<u32>,
-    /// Largest N (a power of two).
+    /// Largest N (predictions at the powers of two below it and at it).
     pub max_ranks: usize,
 }
 
@@ -602,9 +683,9 @@ pub fn run(a: &ModelJob) -> Result<()> {
         Some(p) => Calibration::from_rows(&super::results::read_csv(p)?),
         None => Calibration::default(),
     };
-    if a.max_ranks == 0 || !a.max_ranks.is_power_of_two() || a.max_ranks > 1 << 20 {
+    if a.max_ranks == 0 || a.max_ranks > 1 << 20 {
         return Err(DriverError::Usage(format!(
-            "--max-ranks {} must be a power of two up to 2^20",
+            "--max-ranks {} must be between 1 and 2^20",
             a.max_ranks
         )));
     }
@@ -616,8 +697,15 @@ pub fn run(a: &ModelJob) -> Result<()> {
         for d in datasets {
             let dims = dataset_dims(d);
             for &p in sizes {
-                let mut n = 1;
-                while n <= a.max_ranks {
+                // Powers of two up to the largest N, and it.
+                let mut ns: Vec<usize> = (0..=20)
+                    .map(|e| 1usize << e)
+                    .filter(|&n| n <= a.max_ranks)
+                    .collect();
+                if !ns.contains(&a.max_ranks) {
+                    ns.push(a.max_ranks);
+                }
+                for n in ns {
                     for i in 0..=n.trailing_zeros() {
                         let q = predict(&cal, net, d, dims, p, n, i);
                         out += &format!(
@@ -632,7 +720,6 @@ pub fn run(a: &ModelJob) -> Result<()> {
                             q.composite_bytes_per_rank
                         );
                     }
-                    n *= 2;
                 }
             }
         }

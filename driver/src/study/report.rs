@@ -597,6 +597,7 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
     filters(&mut m, rows);
     // -- Precision
     precision(&mut m, rows, dir);
+    compositors(&mut m, rows);
     // -- Model
     model_section(&mut m, rows, &cal, &img);
     // -- Breaks
@@ -799,6 +800,78 @@ fn precision(m: &mut String, rows: &[Row], dir: &Path) {
         worst("u8").map(|v| v.to_string()).unwrap_or("–".into()),
         worst("u16").map(|v| v.to_string()).unwrap_or("–".into()),
         p.iter().filter(|r| r.precision != "f32").count()
+    );
+}
+
+/// The compositor series: every strategy at the same (dataset, N, i).
+fn compositors(m: &mut String, rows: &[Row]) {
+    let c: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.status == "ok" && r.series == "compositor")
+        .collect();
+    if c.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        m,
+        "### Compositing strategies
+
+         Binary swap (rounds of 2; folding when G is not a power of two), radix-k (rounds of          k near 8) and direct send (one round of G), all on sparse images, f32 on the wire, in          process; composite and gather are the slowest rank's:
+
+         | dataset | N | i | G | strategy | rounds | bytes sent | composite ms | gather ms | PSNR |
+         |---|---|---|---|---|---|---|---|---|---|"
+    );
+    for r in &c {
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.dataset,
+            r.ranks,
+            r.interleave,
+            r.ranks >> r.interleave,
+            r.compositor,
+            r.composite_stages,
+            r.bytes_sent,
+            ms(r.composite_s),
+            ms(r.gather_s),
+            db(r.psnr_db)
+        );
+    }
+    // Which strategy composited fastest, counted over the (dataset, N, i)
+    // cases.
+    let mut wins: Vec<(String, usize)> = Vec::new();
+    let mut cases = 0;
+    for r in &c {
+        let same: Vec<&&Row> = c
+            .iter()
+            .filter(|b| {
+                b.dataset == r.dataset && b.ranks == r.ranks && b.interleave == r.interleave
+            })
+            .collect();
+        if same[0].id != r.id {
+            continue;
+        }
+        cases += 1;
+        if let Some(best) = same
+            .iter()
+            .min_by(|a, b| a.composite_s.total_cmp(&b.composite_s))
+        {
+            match wins.iter_mut().find(|w| w.0 == best.compositor) {
+                Some(w) => w.1 += 1,
+                None => wins.push((best.compositor.clone(), 1)),
+            }
+        }
+    }
+    wins.sort_by_key(|w| std::cmp::Reverse(w.1));
+    let _ = writeln!(
+        m,
+        "
+Fastest composite in {cases} cases: {}. The image does not depend on the strategy          beyond float rounding (`tests/composite.rs`).
+",
+        wins.iter()
+            .map(|(s, k)| format!("{s} {k}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
 }
 

@@ -68,6 +68,18 @@ pub struct Row {
     /// Its CPU model, as /proc/cpuinfo names it.
     #[serde(default)]
     pub cpu: String,
+    /// Compositing strategy (empty: a CSV from before the column, when
+    /// binary swap was the only one).
+    #[serde(default)]
+    pub compositor: String,
+}
+
+impl Row {
+    /// The strategy the row composited with.
+    pub fn strategy(&self) -> comm::strategy::Strategy {
+        comm::strategy::Strategy::parse(&self.compositor)
+            .unwrap_or(comm::strategy::Strategy::BinarySwap)
+    }
 }
 
 /// Writes rows atomically.

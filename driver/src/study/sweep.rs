@@ -159,9 +159,15 @@ pub fn plan(a: &SweepJob) -> Result<Vec<Job>> {
         if p.grid_only {
             continue;
         }
-        // Knob series at the largest N and the knob size, every i where
-        // the knob acts.
-        let n = *p.ranks.iter().max().unwrap_or(&1);
+        // Knob series at the largest power-of-two N (the paper's rank
+        // counts) and the knob size, every i where the knob acts.
+        let n = p
+            .ranks
+            .iter()
+            .copied()
+            .filter(|n| n.is_power_of_two())
+            .max()
+            .unwrap_or_else(|| *p.ranks.iter().max().unwrap_or(&1));
         let size = p.knob_size;
         for i in is(n) {
             let b = Job::base(d, n, i, size);
@@ -192,6 +198,26 @@ pub fn plan(a: &SweepJob) -> Result<Vec<Job>> {
                 });
             }
             if i < n.trailing_zeros() {
+                // Every strategy at this N, and at the largest N if it is
+                // not a power of two (where binary swap must fold).
+                let nmax = *p.ranks.iter().max().unwrap_or(&n);
+                let mut counts = vec![n];
+                if nmax != n {
+                    counts.push(nmax);
+                }
+                for nn in counts {
+                    if Layout::new(nn, i).is_err() || nn >> i < 2 {
+                        continue;
+                    }
+                    for c in Strategy::ALL {
+                        jobs.push(Job {
+                            series: "compositor",
+                            label: format!("compositor={}", c.name()),
+                            compositor: c,
+                            ..Job::base(d, nn, i, size)
+                        });
+                    }
+                }
                 for &pr in &p.precisions {
                     jobs.push(Job {
                         series: "precision",
@@ -369,7 +395,7 @@ impl Preset {
                 )));
             }
         }
-        let ranks = pick(&a.ranks, &[1, 2, 4, 8], &[1, 2, 4, 8], full);
+        let ranks = pick(&a.ranks, &[1, 2, 4, 6, 8, 12], &[1, 2, 4, 6, 8, 12], full);
         for &n in &ranks {
             Layout::new(n, 0)?;
         }
@@ -518,6 +544,7 @@ fn failed_row(job: &Job, err: &str) -> Row {
         step: job.step,
         ert: job.ert,
         precision: job.precision.name().into(),
+        compositor: job.compositor.name().into(),
         opacity_correction: job.opacity_correction,
         tf: job.tf.clone().unwrap_or_default(),
         view: format!("{},{}", job.view[0], job.view[1]),
@@ -788,6 +815,7 @@ fn row_of(job: &Job, s: &FrameStats, spread: (f64, f64), repeat: usize) -> Row {
         msamples_per_s: s.msamples_per_s,
         cores: crate::cores(),
         cpu: crate::cpu_model(),
+        compositor: job.compositor.name().into(),
         ..Default::default()
     }
 }
