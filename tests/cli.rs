@@ -467,3 +467,93 @@ fn pipeline_bad_inputs_fail_cleanly() {
     );
     assert!(!out.exists(), "a failed render left {o}");
 }
+
+/// `ivr bench composite`: IceT SimpleTiming's columns first, one row per
+/// frame, figures that add up; bad input is one clear error.
+#[test]
+fn bench_composite_prints_icet_columns_and_refuses_bad_input() {
+    for c in ["binary-swap", "radix-k", "direct-send"] {
+        let o = ivr()
+            .args([
+                "bench",
+                "composite",
+                "--ranks",
+                "6",
+                "--size",
+                "64,48",
+                "--frames",
+                "3",
+            ])
+            .args(["--compositor", c, "--coverage", "0.5"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = String::from_utf8(o.stdout).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 4, "{text}");
+        assert!(lines[0].starts_with(
+            "num processes,single-image strategy,width,height,composite time,collect time,bytes sent,frame time,"
+        ));
+        let cols: Vec<&str> = lines[0].split(',').collect();
+        for (f, row) in lines[1..].iter().enumerate() {
+            let v: Vec<&str> = row.split(',').collect();
+            assert_eq!(v.len(), cols.len(), "{row}");
+            assert_eq!(&v[..4], &["6", c, "64", "48"]);
+            let num = |k: usize| v[k].parse::<f64>().unwrap();
+            // frame time = composite + collect of one rank: at most the sum
+            // of the slowest of each.
+            assert!(num(7) <= num(4) + num(5) + 1e-6, "{row}");
+            assert!(num(6) > 0.0, "no bytes sent: {row}");
+            assert_eq!(v[8], f.to_string());
+            let at = |name: &str| cols.iter().position(|c| *c == name).unwrap();
+            assert_eq!(v[at("backend")], "local");
+            assert_eq!(v[at("precision")], "f32", "auto is f32 in process");
+        }
+    }
+    // Nothing active: nothing but headers travels.
+    let o = ivr()
+        .args([
+            "bench",
+            "composite",
+            "--ranks",
+            "4",
+            "--size",
+            "32,32",
+            "--frames",
+            "1",
+            "--coverage",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8(o.stdout).unwrap();
+    let row: Vec<&str> = text.lines().nth(1).unwrap().split(',').collect();
+    let bytes: u64 = row[6].parse().unwrap();
+    assert!(bytes < 4 * 4 * 64, "{bytes} bytes for empty images");
+    for (args, needle) in [
+        (
+            vec!["--coverage", "1.5"],
+            "--coverage 1.5 must be between 0 and 1",
+        ),
+        (
+            vec!["--coverage", "NaN"],
+            "--coverage NaN must be between 0 and 1",
+        ),
+        (vec!["--frames", "0"], "--frames 0"),
+        (vec!["--ranks", "0"], "--ranks 0"),
+        (
+            vec!["--ranks", "5000"],
+            "at most 1024 ranks run in one process",
+        ),
+        (vec!["--size", "0,10"], "image size"),
+        (vec!["--compositor", "tree"], "--compositor 'tree'"),
+        (
+            vec!["--precision", "f64"],
+            "--precision 'f64' must be auto, f32, u16 or u8",
+        ),
+    ] {
+        let mut a = vec!["bench", "composite"];
+        a.extend(args);
+        run_err(&a, needle);
+    }
+}

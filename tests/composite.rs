@@ -78,7 +78,7 @@ fn run(
     p: Precision,
 ) -> (Vec<Rgba>, Vec<Tile>) {
     let g = tiles.len();
-    let comms = LocalComm::world(g);
+    let comms = LocalComm::world(g).unwrap();
     let outs: Vec<Tile> = std::thread::scope(|sc| {
         let hs: Vec<_> = comms
             .into_iter()
@@ -189,7 +189,7 @@ fn bytes_sent_follow_active_pixels_not_the_frame() {
         })
         .collect();
     let order: Vec<usize> = (0..g).collect();
-    let comms = LocalComm::world(g);
+    let comms = LocalComm::world(g).unwrap();
     let sent: u64 = std::thread::scope(|sc| {
         let hs: Vec<_> = comms
             .into_iter()
@@ -231,7 +231,7 @@ fn bytes_sent_follow_active_pixels_not_the_frame() {
 fn in_process_messages_move_without_copying() {
     // The receiver gets the very allocation the sender built: the
     // in-process exchange copies no byte.
-    let comms = LocalComm::world(2);
+    let comms = LocalComm::world(2).unwrap();
     let msg = vec![7u8; 1 << 20];
     let sent_at = msg.as_ptr() as usize;
     let got = std::thread::scope(|sc| {
@@ -249,7 +249,7 @@ fn in_process_messages_move_without_copying() {
 
 #[test]
 fn a_message_longer_than_the_receiver_allows_is_an_error() {
-    let comms = LocalComm::world(2);
+    let comms = LocalComm::world(2).unwrap();
     let mut it = comms.into_iter();
     let (a, b) = (it.next().unwrap(), it.next().unwrap());
     a.sendrecv(Some((1, vec![0u8; 100])), None).unwrap();
@@ -322,6 +322,36 @@ fn malformed_messages_are_refused_not_trusted() {
     let mut m = good.clone();
     put(&mut m, 16, 2); // tight x0 after the first run's start
     cases.push(("run outside bounds", m, "outside its declared bounds"));
+    // Fewer pixels declared than the runs hold, the length made to match
+    // the header: the second run's pixels would lie past the end.
+    let mut m = good.clone();
+    m[40..48].copy_from_slice(&5u64.to_le_bytes());
+    m.truncate(m.len() - 12);
+    cases.push(("runs longer than declared", m, "more than its 5 declared"));
+    // More declared than the runs hold (junk after the last run), in a
+    // frame with room for them: one pixel of the tile is transparent.
+    let mut t7 = t.clone();
+    t7.px[7] = [0.0; 4];
+    let mut m = Vec::new();
+    sparse::encode(&t7, piece, Precision::U8, &mut m);
+    m[40..48].copy_from_slice(&8u64.to_le_bytes());
+    m.extend_from_slice(&[0; 4]);
+    cases.push(("runs shorter than declared", m, "hold 7 of its 8"));
+    // More declared than the frame has pixels.
+    let mut m = good.clone();
+    m[40..48].copy_from_slice(&9u64.to_le_bytes());
+    m.extend_from_slice(&[0; 4]);
+    cases.push((
+        "more pixels than the frame",
+        m,
+        "declares 2 runs and 9 pixels",
+    ));
+    // Pixels declared with no run to hold them.
+    let mut m = good[..sparse::HEADER].to_vec();
+    m[32..36].copy_from_slice(&0u32.to_le_bytes());
+    m[40..48].copy_from_slice(&1u64.to_le_bytes());
+    m.extend_from_slice(&[0; 4]);
+    cases.push(("pixels without runs", m, "declares 0 runs"));
     for (what, m, needle) in cases {
         let mut acc = Tile::transparent(piece);
         let e = Message::parse(&m, Precision::U8, piece).and_then(|msg| msg.blend_under(&mut acc));

@@ -576,3 +576,57 @@ fn the_wire_precision_defaults_per_backend() {
     assert!(m.contains("\"precision\": \"u8\""), "{m}");
     assert!(l.contains("\"precision\": \"f32\""), "{l}");
 }
+
+/// `ivr bench composite` under mpirun: the MPI backend, u8 by default,
+/// the same bytes sent as in process at the same precision (the same
+/// messages travel), and a mismatched `--ranks` is an error.
+#[test]
+fn bench_composite_runs_under_mpirun() {
+    let args = [
+        "bench",
+        "composite",
+        "--size",
+        "96,64",
+        "--frames",
+        "2",
+        "--compositor",
+        "binary-swap",
+    ];
+    let (code, text, _) = mpirun(6, &args, &[]);
+    assert_eq!(code, Some(0), "{text}");
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("6,binary-swap,"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    assert!(rows.iter().all(|r| r.contains(",mpi,u8,")), "{text}");
+    let mut a = args.to_vec();
+    a.extend(["--precision", "f32"]);
+    let (code, text, _) = mpirun(6, &a, &[]);
+    assert_eq!(code, Some(0), "{text}");
+    let bytes_mpi: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("6,"))
+        .map(|l| l.split(',').nth(6).unwrap())
+        .collect();
+    let o = Command::new(env!("CARGO_BIN_EXE_ivr"))
+        .args(&a)
+        .args(["--ranks", "6"])
+        .output()
+        .unwrap();
+    let local = String::from_utf8(o.stdout).unwrap();
+    let bytes_local: Vec<&str> = local
+        .lines()
+        .filter(|l| l.starts_with("6,"))
+        .map(|l| l.split(',').nth(6).unwrap())
+        .collect();
+    assert_eq!(bytes_mpi, bytes_local);
+    let mut b = args.to_vec();
+    b.extend(["--ranks", "4"]);
+    let (code, text, _) = mpirun(6, &b, &[]);
+    assert_ne!(code, Some(0));
+    assert!(
+        text.contains("--ranks 4 does not match the 6 MPI ranks"),
+        "{text}"
+    );
+}

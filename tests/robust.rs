@@ -203,13 +203,25 @@ fn flags_beyond_any_machine_are_refused_before_allocating() {
                 "--dataset",
                 "hipip",
                 "--ranks",
-                "4096",
+                "1024",
                 "--size",
                 "4096,4096",
                 "--out",
                 o,
             ],
             "frame buffers",
+        ),
+        (
+            vec![
+                "render",
+                "--dataset",
+                "hipip",
+                "--ranks",
+                "4096",
+                "--out",
+                o,
+            ],
+            "4096 in-process ranks: at most 1024 run in one process",
         ),
     ] {
         expect_error(&args, &out, needle);

@@ -1,6 +1,6 @@
 //! The study's machinery (issue #5): `ivr sweep`, `ivr report`, `ivr
 //! model`, the filters, compositing precision and the Pareto front.
-use comm::strategy::Precision;
+use comm::strategy::{Precision, Strategy};
 use driver::study::charts::pareto;
 use driver::study::model::{self, Calibration, Network};
 use kernel::interleave::{Filter, FILTERS};
@@ -203,9 +203,60 @@ fn model_has_the_papers_shape() {
     ]);
     assert!(o.status.success());
     let text = String::from_utf8(o.stdout).unwrap();
-    // Σ over N = 1..16 of (log2 N + 1) = 1+2+3+4+5 = 15 per size.
-    assert_eq!(text.lines().count(), 1 + 2 * 2 * 15, "{text}");
+    // Σ over N = 1..16 of (log2 N + 1) = 1+2+3+4+5 = 15 per size, for
+    // each of the three strategies.
+    assert_eq!(text.lines().count(), 1 + 2 * 2 * 15 * 3, "{text}");
     assert!(text.starts_with("network,dataset,size,ranks,interleave,"));
+    // Binary swap of G = 16 takes 4 rounds of 2, direct send one of 16:
+    // on Fast Ethernet (latency matters little at this size) their bytes
+    // per busiest rank are the same dense fraction, (G − 1)/G of the image.
+    let bs = model::predict_for(
+        &c,
+        &fe,
+        "skull",
+        [256; 3],
+        1024,
+        16,
+        0,
+        16.0,
+        Strategy::BinarySwap,
+    );
+    let ds = model::predict_for(
+        &c,
+        &fe,
+        "skull",
+        [256; 3],
+        1024,
+        16,
+        0,
+        16.0,
+        Strategy::DirectSend,
+    );
+    assert!((bs.composite_bytes_per_rank / ds.composite_bytes_per_rank - 1.0).abs() < 1e-9);
+    // Binary swap of 12 folds: its busiest rank blends a whole image more.
+    let b12 = model::predict_for(
+        &c,
+        &fe,
+        "skull",
+        [256; 3],
+        1024,
+        12,
+        0,
+        16.0,
+        Strategy::BinarySwap,
+    );
+    let r12 = model::predict_for(
+        &c,
+        &fe,
+        "skull",
+        [256; 3],
+        1024,
+        12,
+        0,
+        16.0,
+        Strategy::RadixK,
+    );
+    assert!(b12.composite_bytes_per_rank > r12.composite_bytes_per_rank);
 }
 
 #[test]

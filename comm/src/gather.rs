@@ -5,11 +5,11 @@
 //!
 //! The paper gathers along a binomial tree; here every rank sends its
 //! tile straight to rank 0, so each byte crosses the network once (a tree
-//! forwards the tiles of a subtree log2 N times) and rank 0 places each
-//! tile as it arrives, with no concatenation. A tile carries its rank and
-//! rectangle, so rank 0 needs no schedule to place it, and only the
-//! bounding rectangle of a band's active pixels travels: the rest of the
-//! band is black.
+//! forwards the tiles of a subtree log2 N times) and no tile is copied
+//! into another's buffer: rank 0 keeps the N messages as received and
+//! places them all afterwards. A tile carries its rank and rectangle, so
+//! rank 0 needs no schedule to place it, and only the bounding rectangle
+//! of a band's active pixels travels: the rest of the band is black.
 use crate::partition::{PixelPattern, Rect};
 use crate::pixel::to_rgb8;
 use crate::sparse::Tile;

@@ -11,6 +11,11 @@ use std::time::Duration;
 /// Longest a receive waits before reporting the peer as hung.
 pub const RECV_TIMEOUT: Duration = Duration::from_secs(600);
 
+/// Most in-process ranks: each is a thread and every pair a channel (N²
+/// of them), so beyond this an in-process world would exhaust memory or
+/// threads before a frame starts; larger worlds are what MPI is for.
+pub const MAX_RANKS: usize = 1024;
+
 /// One rank's end of the in-process network.
 pub struct LocalComm {
     rank: usize,
@@ -19,8 +24,14 @@ pub struct LocalComm {
 }
 
 impl LocalComm {
-    /// Creates the communicators of an n-rank world, one per thread.
-    pub fn world(n: usize) -> Vec<LocalComm> {
+    /// Creates the communicators of an n-rank world, one per thread
+    /// (1 ≤ n ≤ [`MAX_RANKS`]).
+    pub fn world(n: usize) -> Result<Vec<LocalComm>> {
+        if n == 0 || n > MAX_RANKS {
+            return Err(CommError::Partition(format!(
+                "{n} in-process ranks: between 1 and {MAX_RANKS} run in one process (each is a thread); run more under mpirun"
+            )));
+        }
         // chans[from][to]
         let mut senders: Vec<Vec<Option<Sender<Vec<u8>>>>> =
             (0..n).map(|_| (0..n).map(|_| None).collect()).collect();
@@ -33,7 +44,7 @@ impl LocalComm {
                 receivers[to][from] = Some(r);
             }
         }
-        senders
+        Ok(senders
             .into_iter()
             .zip(receivers)
             .enumerate()
@@ -42,7 +53,7 @@ impl LocalComm {
                 to: s.into_iter().map(|x| x.expect("filled above")).collect(),
                 from: r.into_iter().map(|x| x.expect("filled above")).collect(),
             })
-            .collect()
+            .collect())
     }
 }
 

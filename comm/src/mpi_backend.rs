@@ -109,6 +109,17 @@ impl Communicator for MpiComm {
         // vector where it lies; the receive is sized by a matched probe,
         // so a longer message is an error ivr names, not MPI_ERR_TRUNCATE.
         let rank = self.rank;
+        // MPI counts in i32: a longer message is an error ivr names.
+        if let Some((to, msg)) = &send {
+            if msg.len() > i32::MAX as usize {
+                return Err(CommError::Size {
+                    rank,
+                    from: *to,
+                    got: msg.len(),
+                    want: i32::MAX as usize,
+                });
+            }
+        }
         mpi::request::scope(|scope| {
             let req = send.as_ref().map(|(to, msg)| {
                 self.world
@@ -121,8 +132,8 @@ impl Communicator for MpiComm {
                     let p = self.world.process_at_rank(from as i32);
                     let (msg, st) = p.matched_probe();
                     let n = st.count(u8::equivalent_datatype()) as usize;
-                    let mut buf = vec![0u8; n];
-                    msg.matched_receive_into(&mut buf[..]);
+                    // Refused before anything is allocated for it (the job
+                    // then ends: a rank that returns an error aborts it).
                     if n > max {
                         Err(CommError::Size {
                             rank,
@@ -131,6 +142,8 @@ impl Communicator for MpiComm {
                             want: max,
                         })
                     } else {
+                        let mut buf = vec![0u8; n];
+                        msg.matched_receive_into(&mut buf[..]);
                         Ok(Some(buf))
                     }
                 }

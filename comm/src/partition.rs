@@ -8,7 +8,8 @@
 //!   dimension first, lower global ids in the lower part (3.3; Ma et al.
 //!   1994). For G not a power of two a node of c groups splits into
 //!   ⌊c/2⌋ and ⌈c/2⌉ groups with the plane in proportion, so every group
-//!   gets the same share of cells to within a plane.
+//!   gets the same share of cells to within two planes of its box
+//!   (`tests/partition.rs`).
 //! - [`pixel_pattern`]: the pixel set of a member: alternating columns and
 //!   rows by the bits of its local id, longest side first (3.5, Figure 2).
 //! - [`Rect`] and [`split_rows`]: the regions compositing hands out (3.7;
@@ -176,22 +177,22 @@ pub fn kd_order(
     groups: usize,
     lower_first: &dyn Fn(Plane) -> bool,
 ) -> Vec<usize> {
+    // Planes by the node they split: O(G) for the whole walk, however
+    // many groups (the walk runs on every rank every frame).
+    let by_node: std::collections::HashMap<(usize, usize), Plane> =
+        planes.iter().map(|&(a, c, p)| ((a, c), p)).collect();
     fn rec(
-        planes: &[(usize, usize, Plane)],
+        planes: &std::collections::HashMap<(usize, usize), Plane>,
         g0: usize,
         count: usize,
         lf: &dyn Fn(Plane) -> bool,
         out: &mut Vec<usize>,
     ) {
-        if count == 1 {
+        if count <= 1 {
             out.push(g0);
             return;
         }
-        let p = planes
-            .iter()
-            .find(|(a, c, _)| *a == g0 && *c == count)
-            .expect("node has a plane")
-            .2;
+        let p = planes[&(g0, count)];
         let left = count / 2;
         let (a, b) = ((g0, left), (g0 + left, count - left));
         let (first, second) = if lf(p) { (a, b) } else { (b, a) };
@@ -199,7 +200,7 @@ pub fn kd_order(
         rec(planes, second.0, second.1, lf, out);
     }
     let mut out = Vec::with_capacity(groups);
-    rec(planes, 0, groups, lower_first, &mut out);
+    rec(&by_node, 0, groups, lower_first, &mut out);
     out
 }
 

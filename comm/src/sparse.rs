@@ -16,7 +16,7 @@
 //! ```text
 //! header  frame x0 y0 x1 y1   the rectangle the runs walk, row-major
 //!         tight x0 y0 x1 y1   bounding rectangle of the active pixels
-//!         runs, active pixels
+//!         runs, 0, active pixels (u64)
 //! runs    (skip, count, count pixels at Precision::bytes_per_pixel)…
 //! ```
 //! A run never crosses a row of the frame; `skip` counts from the end of
@@ -28,7 +28,7 @@ use crate::{CommError, Result};
 use wide::f32x4;
 
 /// Bytes of the header.
-pub const HEADER: usize = 40;
+pub const HEADER: usize = 48;
 /// Bytes of a run's (skip, count) pair.
 pub const RUN: usize = 8;
 
@@ -84,7 +84,8 @@ fn is_clear(p: &Rgba) -> bool {
 
 /// Largest message a piece can need: every other pixel of every row
 /// active (the most runs), plus the header. Receivers refuse longer
-/// messages before reading them.
+/// messages before receiving them (MPI probes the size first; in process
+/// the message is checked before it is parsed).
 pub fn max_bytes(piece: Rect, precision: Precision) -> usize {
     if piece.is_empty() {
         return HEADER;
@@ -117,12 +118,11 @@ fn get_rect(b: &[u8], at: usize) -> Rect {
 pub fn encode(tile: &Tile, piece: Rect, precision: Precision, out: &mut Vec<u8>) {
     out.clear();
     let frame = tile.rect.intersect(&piece);
-    // Room for every pixel and two runs a row: a message never grows
-    // (pages not written are never touched, so this costs no memory).
-    let bpp = precision.bytes_per_pixel();
-    out.reserve(HEADER + frame.area() * bpp + 2 * RUN * frame.h() as usize);
+    // Room for the largest message the frame can need, so a message is
+    // never reallocated while it is written.
+    out.reserve(max_bytes(frame, precision));
     out.resize(HEADER, 0);
-    let (mut skip, mut runs, mut active) = (0u32, 0u32, 0u32);
+    let (mut skip, mut runs, mut active) = (0u32, 0u32, 0u64);
     let mut tight = Rect::EMPTY;
     for y in frame.y0..frame.y1 {
         let row = tile.row(y, frame.x0, frame.x1);
@@ -147,7 +147,7 @@ pub fn encode(tile: &Tile, piece: Rect, precision: Precision, out: &mut Vec<u8>)
                 y1: y + 1,
             });
             runs += 1;
-            active += n as u32;
+            active += n as u64;
             skip = 0;
             x += n;
         }
@@ -155,7 +155,7 @@ pub fn encode(tile: &Tile, piece: Rect, precision: Precision, out: &mut Vec<u8>)
     put_rect(&mut out[0..16], frame);
     put_rect(&mut out[16..32], tight);
     out[32..36].copy_from_slice(&runs.to_le_bytes());
-    out[36..40].copy_from_slice(&active.to_le_bytes());
+    out[40..48].copy_from_slice(&active.to_le_bytes());
 }
 
 /// Appends a run of pixels as they travel: f32 as one copy of their
@@ -192,7 +192,7 @@ pub struct Message<'a> {
     pub tight: Rect,
     /// Runs and active pixels.
     pub runs: u32,
-    pub active: u32,
+    pub active: u64,
 }
 
 fn malformed(what: String) -> CommError {
@@ -211,20 +211,28 @@ impl<'a> Message<'a> {
             )));
         }
         let (frame, tight) = (get_rect(bytes, 0), get_rect(bytes, 16));
-        let (runs, active) = (get_u32(bytes, 32), get_u32(bytes, 36));
+        let runs = get_u32(bytes, 32);
+        let active = u64::from_le_bytes(bytes[40..48].try_into().expect("8 bytes"));
         let sane = |r: Rect| r.is_empty() || (r.x0 < r.x1 && r.y0 < r.y1);
         if !sane(frame) || !piece.contains(&frame) || !sane(tight) || !frame.contains(&tight) {
             return Err(malformed(format!(
                 "sparse image frame {frame:?} / bounds {tight:?} outside its piece {piece:?}"
             )));
         }
-        let want = (runs as u64) * RUN as u64
-            + (active as u64) * precision.bytes_per_pixel() as u64
-            + HEADER as u64;
-        if want != bytes.len() as u64 || (frame.is_empty() && runs != 0) {
+        let want = (runs as u64 * RUN as u64)
+            .checked_add(active.saturating_mul(precision.bytes_per_pixel() as u64))
+            .and_then(|v| v.checked_add(HEADER as u64));
+        // Every run holds at least one pixel, and no frame holds more
+        // active pixels than it has.
+        if want != Some(bytes.len() as u64)
+            || (runs as u64) > active
+            || (runs == 0) != (active == 0)
+            || active > frame.area() as u64
+        {
             return Err(malformed(format!(
-                "sparse image of {} bytes declares {runs} runs and {active} pixels ({want} bytes)",
-                bytes.len()
+                "sparse image of {} bytes declares {runs} runs and {active} pixels ({} bytes)",
+                bytes.len(),
+                want.map_or("too many".into(), |w| w.to_string())
             )));
         }
         Ok(Message {
@@ -252,8 +260,13 @@ impl<'a> Message<'a> {
         let w = self.frame.w() as u64;
         let area = self.frame.area() as u64;
         let bpp = self.precision.bytes_per_pixel();
-        let (mut at, mut idx) = (HEADER, 0u64);
+        let (mut at, mut idx, mut seen) = (HEADER, 0u64, 0u64);
         for _ in 0..self.runs {
+            if at + RUN > self.bytes.len() {
+                return Err(malformed(format!(
+                    "sparse image ends inside a run header at byte {at}"
+                )));
+            }
             let skip = get_u32(self.bytes, at) as u64;
             let n = get_u32(self.bytes, at + 4) as u64;
             at += RUN;
@@ -277,10 +290,27 @@ impl<'a> Message<'a> {
                     self.tight
                 )));
             }
-            let src = &self.bytes[at..at + n as usize * bpp];
-            under_wire(acc.row_mut(y, x, n as usize), src, self.precision);
-            at += n as usize * bpp;
+            seen += n;
+            let end = at + n as usize * bpp;
+            if seen > self.active || end > self.bytes.len() {
+                return Err(malformed(format!(
+                    "sparse image runs hold more than its {} declared pixels",
+                    self.active
+                )));
+            }
+            under_wire(
+                acc.row_mut(y, x, n as usize),
+                &self.bytes[at..end],
+                self.precision,
+            );
+            at = end;
             idx += n;
+        }
+        if seen != self.active || at != self.bytes.len() {
+            return Err(malformed(format!(
+                "sparse image runs hold {seen} of its {} declared pixels",
+                self.active
+            )));
         }
         Ok(())
     }

@@ -253,6 +253,12 @@ pub fn run_composite(job: &CompositeBenchJob) -> Result<()> {
     }
     let n = job.ranks.unwrap_or(8);
     job.check(n)?;
+    if n > comm::local::MAX_RANKS {
+        return Err(DriverError::Usage(format!(
+            "--ranks {n}: at most {} ranks run in one process (each is a thread); run more under mpirun",
+            comm::local::MAX_RANKS
+        )));
+    }
     // Every in-process rank holds at most its whole partial image, one
     // accumulator and its messages: 3 full frames of f32 each, an upper
     // bound.
@@ -261,7 +267,7 @@ pub fn run_composite(job: &CompositeBenchJob) -> Result<()> {
         &format!("{n} in-process ranks' partial images"),
         px.saturating_mul(48).saturating_mul(n as u64),
     )?;
-    let comms = comm::local::LocalComm::world(n);
+    let comms = comm::local::LocalComm::world(n)?;
     let results: Vec<Result<Option<String>>> = std::thread::scope(|s| {
         let hs: Vec<_> = comms
             .into_iter()

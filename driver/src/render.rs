@@ -88,6 +88,12 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         if comm.is_some() {
             return Ok(());
         }
+        if ranks > comm::local::MAX_RANKS {
+            return Err(DriverError::Usage(format!(
+                "{ranks} in-process ranks: at most {} run in one process (each is a thread); run more under mpirun",
+                comm::local::MAX_RANKS
+            )));
+        }
         let px = job.camera.width as u64 * job.camera.height as u64;
         let per_rank = px.saturating_mul(scene::FRAME_BYTES_PER_PIXEL - 3);
         scene::check_memory(

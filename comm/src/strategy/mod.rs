@@ -124,8 +124,9 @@ impl Precision {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Strategy {
     BinarySwap,
-    /// The default: fastest in `ivr bench composite` in process and under
-    /// MPI on the machines measured (README, "Compositing").
+    /// The default: the fastest where the strategies differ (N = 64 in
+    /// process), the same schedule as direct send at N = 8 (README,
+    /// "Compositing").
     #[default]
     RadixK,
     DirectSend,

@@ -190,7 +190,7 @@ pub fn render_local_files(
         )));
     }
     let token = Mutex::new(());
-    let comms = comm::local::LocalComm::world(layout.n);
+    let comms = comm::local::LocalComm::world(layout.n)?;
     let results: Vec<Result<Option<FrameResult>>> = std::thread::scope(|s| {
         let handles: Vec<_> = comms
             .into_iter()

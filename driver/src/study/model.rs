@@ -265,13 +265,11 @@ impl Calibration {
             if r.ranks < 2 {
                 return None;
             }
-            let m = (1usize << r.interleave) as f64;
+            let m = 1usize << r.interleave;
             let sched = r.strategy().compositor().schedule(groups(r));
-            let bpp = comm::strategy::Precision::parse(&r.precision)
-                .map(|p| p.bytes_per_pixel() as f64)
-                .unwrap_or(16.0);
-            let dense = r.ranks as f64 * dense_pixels(&sched, px(r) / m) * bpp
-                + 3.0 * px(r) * (1.0 - 1.0 / r.ranks as f64);
+            let dense =
+                m as f64 * dense_total_pixels(&sched, groups(r), px(r) / m as f64) * row_bpp(r)
+                    + 3.0 * px(r) * (1.0 - 1.0 / r.ranks as f64);
             Some(r.bytes_sent as f64 / dense)
         };
         let mut active = Vec::new();
@@ -411,6 +409,7 @@ pub struct Prediction {
     pub convert_s: f64,
     pub gather_s: f64,
     pub rearrange_s: f64,
+    /// Compositing bytes the busiest rank sends.
     pub composite_bytes_per_rank: f64,
 }
 
@@ -434,8 +433,17 @@ pub fn predict(
     predict_with(c, net, dataset, dims, p, n, i, 16.0)
 }
 
-/// Pixels a rank sends in the rounds of `s` starting from a region of
-/// `region` pixels, each round's (k, pixels) (the fold first).
+/// Wire bytes per pixel of a row's precision (f32 for old rows).
+fn row_bpp(r: &Row) -> f64 {
+    comm::strategy::Precision::parse(&r.precision)
+        .map(|p| p.bytes_per_pixel() as f64)
+        .unwrap_or(16.0)
+}
+
+/// Pixels the busiest rank sends (and blends) in the rounds of `s`
+/// starting from a region of `region` pixels, each round's (k, pixels):
+/// the fold first (the front rank of a folded pair blends its partner's
+/// whole region), then (k − 1)/k of the region per round.
 fn rounds_of(s: &Schedule, region: f64) -> Vec<(usize, f64)> {
     let mut v = Vec::new();
     if s.folded > 0 {
@@ -449,9 +457,25 @@ fn rounds_of(s: &Schedule, region: f64) -> Vec<(usize, f64)> {
     v
 }
 
-/// Dense pixels a rank sends (and blends) in all rounds of `s`.
+/// Dense pixels the busiest rank sends (and blends) in all rounds of `s`.
 fn dense_pixels(s: &Schedule, region: f64) -> f64 {
     rounds_of(s, region).iter().map(|e| e.1).sum()
+}
+
+/// Dense pixels all G ranks of one local id send: the folded ranks one
+/// whole region each, the others their rounds.
+fn dense_total_pixels(s: &Schedule, g: usize, region: f64) -> f64 {
+    let rounds: f64 = rounds_of(
+        &Schedule {
+            folded: 0,
+            ..s.clone()
+        },
+        region,
+    )
+    .iter()
+    .map(|e| e.1)
+    .sum();
+    s.folded as f64 * region + (g - s.folded) as f64 * rounds
 }
 
 /// Predicts one frame with `bpp` bytes per partial-image pixel and the
@@ -593,7 +617,8 @@ pub fn validate(rows: &[Row], holdout: Holdout) -> Vec<Check> {
         ranks: r.ranks,
         interleave: r.interleave,
         measured: stages_of_row(r),
-        predicted: stages_of(&predict(
+        // The row's own strategy and wire precision.
+        predicted: stages_of(&predict_for(
             cal,
             &local,
             &r.dataset,
@@ -601,6 +626,8 @@ pub fn validate(rows: &[Row], holdout: Holdout) -> Vec<Check> {
             r.width,
             r.ranks,
             r.interleave,
+            row_bpp(r),
+            r.strategy(),
         )),
     };
     let mut out = Vec::new();
@@ -691,7 +718,7 @@ pub fn run(a: &ModelJob) -> Result<()> {
     }
     let (nets, datasets, sizes) = (&a.networks, &a.datasets, &a.sizes);
     let mut out = String::from(
-        "network,dataset,size,ranks,interleave,render_s,composite_s,convert_s,gather_s,rearrange_s,frame_s,composite_bytes_per_rank\n",
+        "network,dataset,size,ranks,interleave,render_s,composite_s,convert_s,gather_s,rearrange_s,frame_s,composite_bytes_per_rank,compositor\n",
     );
     for net in nets {
         for d in datasets {
@@ -707,18 +734,21 @@ pub fn run(a: &ModelJob) -> Result<()> {
                 }
                 for n in ns {
                     for i in 0..=n.trailing_zeros() {
-                        let q = predict(&cal, net, d, dims, p, n, i);
-                        out += &format!(
-                            "{},{d},{p},{n},{i},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.0}\n",
-                            net.name,
-                            q.render_s,
-                            q.composite_s,
-                            q.convert_s,
-                            q.gather_s,
-                            q.rearrange_s,
-                            q.frame_s(),
-                            q.composite_bytes_per_rank
-                        );
+                        for c in Strategy::ALL {
+                            let q = predict_for(&cal, net, d, dims, p, n, i, 16.0, c);
+                            out += &format!(
+                                "{},{d},{p},{n},{i},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.0},{}\n",
+                                net.name,
+                                q.render_s,
+                                q.composite_s,
+                                q.convert_s,
+                                q.gather_s,
+                                q.rearrange_s,
+                                q.frame_s(),
+                                q.composite_bytes_per_rank,
+                                c.name()
+                            );
+                        }
                     }
                 }
             }

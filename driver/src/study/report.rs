@@ -814,12 +814,13 @@ fn compositors(m: &mut String, rows: &[Row]) {
     }
     let _ = writeln!(
         m,
-        "### Compositing strategies
-
-         Binary swap (rounds of 2; folding when G is not a power of two), radix-k (rounds of          k near 8) and direct send (one round of G), all on sparse images, f32 on the wire, in          process; composite and gather are the slowest rank's:
-
-         | dataset | N | i | G | strategy | rounds | bytes sent | composite ms | gather ms | PSNR |
-         |---|---|---|---|---|---|---|---|---|---|"
+        "### Compositing strategies\n\n\
+         Binary swap (rounds of 2; folding when G is not a power of two), radix-k (rounds of \
+         k near 8) and direct send (one round of G), all on sparse images, f32 on the wire, on \
+         the sweep's backend ({}); composite and gather are the slowest rank's:\n\n\
+         | dataset | N | i | G | strategy | rounds | bytes sent | composite ms | gather ms | PSNR |\n\
+         |---|---|---|---|---|---|---|---|---|---|",
+        c[0].backend
     );
     for r in &c {
         let _ = writeln!(
@@ -865,9 +866,8 @@ fn compositors(m: &mut String, rows: &[Row]) {
     wins.sort_by_key(|w| std::cmp::Reverse(w.1));
     let _ = writeln!(
         m,
-        "
-Fastest composite in {cases} cases: {}. The image does not depend on the strategy          beyond float rounding (`tests/composite.rs`).
-",
+        "\nFastest composite in {cases} cases: {}. The image does not depend on the strategy \
+         beyond float rounding (`tests/composite.rs`).\n",
         wins.iter()
             .map(|(s, k)| format!("{s} {k}"))
             .collect::<Vec<_>>()
