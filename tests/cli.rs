@@ -342,34 +342,20 @@ fn pipeline_bad_inputs_fail_cleanly() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("o.png");
     let o = out.to_str().unwrap();
-    run_err(
-        &[
-            "render",
-            "--dataset",
-            "hipip",
-            "--ranks",
-            "6",
-            "--interleave",
-            "2",
-            "--out",
-            o,
-        ],
-        "needs 2^2 to divide the rank count 6",
-    );
-    run_err(
-        &[
-            "render",
-            "--dataset",
-            "hipip",
-            "--ranks",
-            "6",
-            "--compositor",
-            "tree",
-            "--out",
-            o,
-        ],
-        "--compositor 'tree' must be one of binary-swap, radix-k, direct-send",
-    );
+    for (extra, needle) in [
+        (
+            ["--interleave", "2"],
+            "needs 2^2 to divide the rank count 6",
+        ),
+        (
+            ["--compositor", "tree"],
+            "--compositor 'tree' must be one of binary-swap, radix-k, direct-send",
+        ),
+    ] {
+        let mut a = vec!["render", "--dataset", "hipip", "--ranks", "6", "--out", o];
+        a.extend(extra);
+        run_err(&a, needle);
+    }
     run_err(
         &[
             "render",

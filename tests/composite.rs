@@ -19,10 +19,12 @@ const F32_TOL: f32 = 1e-5;
 /// through the colour, once through the opacity that scales what is
 /// behind), so the error stays within step · Σ(k − 1) over the rounds.
 fn quantized_tol(p: Precision, s: &comm::strategy::Schedule) -> f32 {
+    // The coarsest channel's step (colour: its range is the widest).
+    let range = comm::strategy::WIRE_RANGE[0];
     let step = match p {
         Precision::F32 => return F32_TOL,
-        Precision::U16 => 1.0 / 65535.0,
-        Precision::U8 => 1.0 / 255.0,
+        Precision::U16 => range / 65535.0,
+        Precision::U8 => range / 255.0,
     };
     let received = s.folded + s.factors.iter().map(|k| k - 1).sum::<usize>();
     received.max(1) as f32 * step

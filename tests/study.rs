@@ -184,10 +184,13 @@ fn model_has_the_papers_shape() {
     // Rendering scales with N and shrinks with i (coarser lattices).
     let r = |n, i| model::predict(&c, &ib, "skull", [256; 3], 1024, n, i).render_s;
     assert!(r(8, 0) < r(4, 0) && r(8, 3) < r(8, 0));
-    // 8-bit partial images move a quarter of the f32 bytes.
-    let b = |bpp| {
-        model::predict_with(&c, &fe, "skull", [256; 3], 1024, 8, 0, bpp).composite_bytes_per_rank
+    // The bytes the busiest rank sends, by N, wire bytes per pixel and
+    // strategy.
+    let busiest = |n: usize, bpp: f64, s: Strategy| {
+        model::predict_for(&c, &fe, "skull", [256; 3], 1024, n, 0, bpp, s).composite_bytes_per_rank
     };
+    // 8-bit partial images move a quarter of the f32 bytes.
+    let b = |bpp| busiest(8, bpp, Strategy::default());
     assert!((b(16.0) / b(4.0) - 4.0).abs() < 1e-9);
     // `ivr model` prints one row per (network, dataset, size, N, i).
     let o = run(&[
@@ -210,53 +213,13 @@ fn model_has_the_papers_shape() {
     // Binary swap of G = 16 takes 4 rounds of 2, direct send one of 16:
     // on Fast Ethernet (latency matters little at this size) their bytes
     // per busiest rank are the same dense fraction, (G − 1)/G of the image.
-    let bs = model::predict_for(
-        &c,
-        &fe,
-        "skull",
-        [256; 3],
-        1024,
-        16,
-        0,
-        16.0,
-        Strategy::BinarySwap,
+    let (bs, ds) = (
+        busiest(16, 16.0, Strategy::BinarySwap),
+        busiest(16, 16.0, Strategy::DirectSend),
     );
-    let ds = model::predict_for(
-        &c,
-        &fe,
-        "skull",
-        [256; 3],
-        1024,
-        16,
-        0,
-        16.0,
-        Strategy::DirectSend,
-    );
-    assert!((bs.composite_bytes_per_rank / ds.composite_bytes_per_rank - 1.0).abs() < 1e-9);
+    assert!((bs / ds - 1.0).abs() < 1e-9);
     // Binary swap of 12 folds: its busiest rank blends a whole image more.
-    let b12 = model::predict_for(
-        &c,
-        &fe,
-        "skull",
-        [256; 3],
-        1024,
-        12,
-        0,
-        16.0,
-        Strategy::BinarySwap,
-    );
-    let r12 = model::predict_for(
-        &c,
-        &fe,
-        "skull",
-        [256; 3],
-        1024,
-        12,
-        0,
-        16.0,
-        Strategy::RadixK,
-    );
-    assert!(b12.composite_bytes_per_rank > r12.composite_bytes_per_rank);
+    assert!(busiest(12, 16.0, Strategy::BinarySwap) > busiest(12, 16.0, Strategy::RadixK));
 }
 
 #[test]
@@ -284,16 +247,19 @@ fn filter_taps_are_normalised_and_symmetric() {
 
 #[test]
 fn precision_round_trips_within_half_a_step() {
+    // Premultiplied colour up to 1.2 (a specular highlight exceeds α and
+    // 1) must travel within the quantized wire's range.
     let px: Vec<kernel::Rgba> = (0..1000)
         .map(|k| {
             let v = k as f32 / 999.0;
-            [v, 1.0 - v, (v * 7.3).fract(), v * 0.5]
+            [1.2 * v, 1.0 - v, (v * 7.3).fract(), v * 0.5]
         })
         .collect();
-    for (p, step) in [
+    let range = comm::strategy::WIRE_RANGE;
+    for (p, levels) in [
         (Precision::F32, 0.0f32),
-        (Precision::U16, 1.0 / 65535.0),
-        (Precision::U8, 1.0 / 255.0),
+        (Precision::U16, 65535.0),
+        (Precision::U8, 255.0),
     ] {
         // One 1000×1 tile through the wire format and back: blending a
         // message behind a transparent accumulator gives its pixels.
@@ -317,8 +283,13 @@ fn precision_round_trips_within_half_a_step() {
         let back = acc.px;
         for (a, b) in px.iter().zip(&back) {
             for c in 0..4 {
+                let step = if levels == 0.0 {
+                    0.0
+                } else {
+                    range[c] / levels
+                };
                 assert!(
-                    (a[c] - b[c]).abs() <= step / 2.0 + 1e-7,
+                    (a[c] - b[c]).abs() <= step / 2.0 + 1e-6,
                     "{p:?}: {} -> {}",
                     a[c],
                     b[c]

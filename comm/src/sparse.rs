@@ -335,14 +335,14 @@ fn under_wire(acc: &mut [Rgba], src: &[u8], precision: Precision) {
             }
         }
         Precision::U16 => {
-            let s = f32x4::splat(1.0 / 65535.0);
+            let s = f32x4::from(crate::strategy::WIRE_RANGE) / 65535.0;
             for (a, c) in acc.iter_mut().zip(src.chunks_exact(8)) {
                 let q = [0, 1, 2, 3].map(|k| u16::from_le_bytes([c[2 * k], c[2 * k + 1]]) as f32);
                 under(a, f32x4::from(q) * s);
             }
         }
         Precision::U8 => {
-            let s = f32x4::splat(1.0 / 255.0);
+            let s = f32x4::from(crate::strategy::WIRE_RANGE) / 255.0;
             for (a, c) in acc.iter_mut().zip(src.chunks_exact(4)) {
                 under(
                     a,

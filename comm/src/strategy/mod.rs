@@ -46,6 +46,16 @@ pub struct CompositePlan {
     pub precision: Precision,
 }
 
+/// The range a quantized wire covers, per channel: premultiplied colour
+/// up to 1.25, opacity up to 1. Colour can exceed opacity, and 1: a
+/// specular highlight adds light that opacity does not scale (the
+/// kernel's Phong model, ambient 0.2 + diffuse 0.7 + specular 0.2,
+/// reaches 1.1·α), and clamping it to 1 before it was blended behind a
+/// translucent front changed a highlight pixel by 5 levels (hipip, N = 8,
+/// 512², u16 and u8). A wider range costs u8 precision: with 2, u8 was off
+/// by 3 levels where 1.25 gives 2 (hipip, shockwave, skull, N = 8).
+pub const WIRE_RANGE: Rgba = [1.25, 1.25, 1.25, 1.0];
+
 /// Precision of partial-image pixels on the wire. Compositing itself is
 /// always f32; `U16` and `U8` quantize each premultiplied channel before
 /// sending (round to nearest) and trade bytes moved for image error (the
@@ -95,13 +105,15 @@ impl Precision {
     }
     /// Writes one pixel as it travels into `out` (exactly
     /// [`Precision::bytes_per_pixel`] bytes): F32 its bytes, unchanged;
-    /// U16 and U8 each channel clamped to [0, 1], scaled and rounded half
-    /// up, four at once.
+    /// U16 and U8 each channel clamped to [0, `WIRE_RANGE`], scaled and
+    /// rounded half up, four at once.
     #[inline(always)]
     pub fn write(self, p: &Rgba, out: &mut [u8]) {
         use wide::f32x4;
+        let range = f32x4::from(WIRE_RANGE);
         let q = |scale: f32| {
-            (f32x4::from(*p).fast_max(f32x4::ZERO).fast_min(f32x4::ONE) * scale + 0.5)
+            (f32x4::from(*p).fast_max(f32x4::ZERO).fast_min(range) * (f32x4::splat(scale) / range)
+                + 0.5)
                 .fast_trunc_int()
                 .to_array()
         };

@@ -430,7 +430,7 @@ pub fn predict(
     n: usize,
     i: u32,
 ) -> Prediction {
-    predict_with(c, net, dataset, dims, p, n, i, 16.0)
+    predict_for(c, net, dataset, dims, p, n, i, 16.0, Strategy::default())
 }
 
 /// Wire bytes per pixel of a row's precision (f32 for old rows).
@@ -476,22 +476,6 @@ fn dense_total_pixels(s: &Schedule, g: usize, region: f64) -> f64 {
     .map(|e| e.1)
     .sum();
     s.folded as f64 * region + (g - s.folded) as f64 * rounds
-}
-
-/// Predicts one frame with `bpp` bytes per partial-image pixel and the
-/// default compositor.
-#[allow(clippy::too_many_arguments)] // the model's inputs, each a table column
-pub fn predict_with(
-    c: &Calibration,
-    net: &Network,
-    dataset: &str,
-    dims: [usize; 3],
-    p: u32,
-    n: usize,
-    i: u32,
-    bpp: f64,
-) -> Prediction {
-    predict_for(c, net, dataset, dims, p, n, i, bpp, Strategy::default())
 }
 
 /// Predicts one frame with `bpp` bytes per partial-image pixel and a

@@ -399,7 +399,18 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
             .map(|e| e.2)
             .unwrap_or(paper);
         let pm = |i: u32, bpp: f64| {
-            model::predict_with(&cal, &fe, &d7, dims7, s7.max(1), n, i, bpp).composite_s
+            model::predict_for(
+                &cal,
+                &fe,
+                &d7,
+                dims7,
+                s7.max(1),
+                n,
+                i,
+                bpp,
+                comm::strategy::Strategy::default(),
+            )
+            .composite_s
         };
         let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
             (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
@@ -428,7 +439,20 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
         _ => "–".into(),
     };
     let pm = |n: usize, i: u32| {
-        Some(model::predict_with(&cal, &fe, &d7, dims7, s7.max(1), n, i, F32_BPP).composite_s)
+        Some(
+            model::predict_for(
+                &cal,
+                &fe,
+                &d7,
+                dims7,
+                s7.max(1),
+                n,
+                i,
+                F32_BPP,
+                comm::strategy::Strategy::default(),
+            )
+            .composite_s,
+        )
     };
     let abs: Vec<f64> = [(2usize, 0u32), (4, 0), (4, 1), (8, 0), (8, 1), (8, 2)]
         .iter()
