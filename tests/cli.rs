@@ -351,6 +351,10 @@ fn pipeline_bad_inputs_fail_cleanly() {
             ["--compositor", "tree"],
             "--compositor 'tree' must be one of binary-swap, radix-k, direct-send",
         ),
+        (
+            ["--balance", "work"],
+            "balance \"work\": expected voxels or cost",
+        ),
     ] {
         let mut a = vec!["render", "--dataset", "hipip", "--ranks", "6", "--out", o];
         a.extend(extra);
@@ -542,4 +546,64 @@ fn bench_composite_prints_icet_columns_and_refuses_bad_input() {
         a.extend(args);
         run_err(&a, needle);
     }
+}
+
+/// `--balance cost` (#14): prepare records it and its planes, render of
+/// the prepared files follows them (the same image as building the shares
+/// on the fly with the same flag), and a conflicting `--balance` is
+/// refused.
+#[test]
+fn cost_balance_is_recorded_and_followed() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    // The same scene and split for prepare and render.
+    let scene = [
+        "--dataset",
+        "skull",
+        "--synth-size",
+        "64",
+        "--ranks",
+        "4",
+        "--balance",
+        "cost",
+    ];
+    let prep = p("prep");
+    let mut pr = vec!["prepare"];
+    pr.extend(scene);
+    pr.extend(["--out", &prep]);
+    run_ok(&pr);
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("prep/manifest.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(m["balance"], "cost");
+    assert_eq!(m["planes"].as_array().unwrap().len(), 3);
+    let view = ["--size", "48,40", "--view", "30,20"];
+    let (pa, sa) = (p("a.png"), p("a.json"));
+    let mut a = vec!["render", "--prepared", &prep];
+    a.extend(view);
+    a.extend(["--out", &pa, "--stats", &sa]);
+    run_ok(&a);
+    let st: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p("a.json")).unwrap()).unwrap();
+    assert_eq!(st["balance"], "cost");
+    let mut b = vec!["render"];
+    b.extend(scene);
+    b.extend(view);
+    let pb = p("b.png");
+    b.extend(["--out", &pb]);
+    run_ok(&b);
+    assert_eq!(std::fs::read(&pa).unwrap(), std::fs::read(&pb).unwrap());
+    run_err(
+        &[
+            "render",
+            "--prepared",
+            &p("prep"),
+            "--balance",
+            "voxels",
+            "--out",
+            &p("c.png"),
+        ],
+        "--balance voxels does not match the cost split",
+    );
 }

@@ -543,14 +543,9 @@ fn fuzz_campaign() {
     }
     let dir = tempfile::tempdir().unwrap();
     let vol = kernel::datasets::load("hipip", None).unwrap();
-    driver::prepare::prepare(
-        &vol,
-        Layout::new(4, 1).unwrap(),
-        Filter::Tent,
-        0,
-        dir.path(),
-    )
-    .unwrap();
+    let layout = Layout::new(4, 1).unwrap();
+    let split = driver::prepare::Split::voxels(vol.dims.map(|d| d as i64 - 1), layout).unwrap();
+    driver::prepare::prepare(&vol, layout, Filter::Tent, 0, &split, dir.path()).unwrap();
     let before = BIGGEST.load(Ordering::Relaxed);
     let mut rng = Rng(seed);
     let share = |f: u64| total * f / 100;

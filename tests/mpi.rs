@@ -54,7 +54,7 @@ fn local(args: &[&str]) {
 #[test]
 fn mpi_and_in_process_give_identical_bytes() {
     let d = tempfile::tempdir().unwrap();
-    let mut cases: Vec<(usize, u32, &str, &str)> = [
+    let mut cases: Vec<(usize, u32, &str, &str, &str)> = [
         (2usize, 0u32),
         (2, 1),
         (4, 0),
@@ -64,19 +64,28 @@ fn mpi_and_in_process_give_identical_bytes() {
         (8, 2),
         (8, 3),
     ]
-    .map(|(n, i)| (n, i, "radix-k", "f32"))
+    .map(|(n, i)| (n, i, "radix-k", "f32", "voxels"))
     .to_vec();
     // Rank counts that are not powers of two, with every strategy, on
     // the wire precisions (u8 is the MPI default).
     for (n, i) in [(6usize, 0u32), (6, 1), (12, 0), (12, 2)] {
         for c in ["binary-swap", "radix-k", "direct-send"] {
-            cases.push((n, i, c, if i == 0 { "u8" } else { "f32" }));
+            cases.push((n, i, c, if i == 0 { "u8" } else { "f32" }, "voxels"));
         }
     }
-    for (n, i, c, p) in cases {
+    // Cost-balanced splits (#14): every process reads part of the block
+    // ranges and all of them agree on the planes.
+    for (n, i, c) in [
+        (8usize, 0u32, "radix-k"),
+        (6, 1, "direct-send"),
+        (12, 0, "binary-swap"),
+    ] {
+        cases.push((n, i, c, "u8", "cost"));
+    }
+    for (n, i, c, p, bal) in cases {
         let (m, l) = (
-            d.path().join(format!("m{n}{i}{c}.png")),
-            d.path().join(format!("l{n}{i}{c}.png")),
+            d.path().join(format!("m{n}{i}{c}{bal}.png")),
+            d.path().join(format!("l{n}{i}{c}{bal}.png")),
         );
         let common = [
             "render",
@@ -90,6 +99,8 @@ fn mpi_and_in_process_give_identical_bytes() {
             c,
             "--precision",
             p,
+            "--balance",
+            bal,
             "--interleave",
         ];
         let is = i.to_string();
@@ -114,7 +125,7 @@ fn mpi_and_in_process_give_identical_bytes() {
         assert_eq!(
             std::fs::read(&m).unwrap(),
             std::fs::read(&l).unwrap(),
-            "N={n} i={i} {c} {p}: MPI and in-process PNGs differ"
+            "N={n} i={i} {c} {p} {bal}: MPI and in-process PNGs differ"
         );
     }
 }

@@ -293,3 +293,120 @@ fn row_bands_split_evenly() {
         8
     );
 }
+
+/// Cells of a box.
+fn cells_of(b: &KdBox) -> i64 {
+    (0..3).map(|a| b.hi[a] - b.lo[a]).product()
+}
+
+/// Cells of the part of `b` inside `c`.
+fn overlap(b: &KdBox, c: &KdBox) -> i64 {
+    (0..3)
+        .map(|a| (b.hi[a].min(c.hi[a]) - b.lo[a].max(c.lo[a])).max(0))
+        .product()
+}
+
+#[test]
+fn uniform_work_splits_where_voxels_do() {
+    let work = |b: &KdBox| cells_of(b) as f64;
+    for cells in [[100, 60, 40], [63, 63, 63], [255, 255, 92], [7, 300, 5]] {
+        for groups in 1..=13 {
+            let (vb, vp) = kd_tree(cells, groups).unwrap();
+            let (cb, cp) = kd_tree_with(cells, groups, &Balance::Measure(&work)).unwrap();
+            assert_eq!(vp.len(), cp.len());
+            for (v, c) in vp.iter().zip(&cp) {
+                // Same node, same axis; the voxel plane rounds down, the
+                // balanced one to the better side.
+                assert_eq!((v.0, v.1, v.2.axis), (c.0, c.1, c.2.axis));
+                assert!(
+                    (v.2.pos - c.2.pos).abs() <= 1,
+                    "{cells:?} G={groups}: {v:?} vs {c:?}"
+                );
+            }
+            assert_eq!(vb.len(), cb.len());
+        }
+    }
+}
+
+/// The boxes of any split tile the volume: the cells add up and no two
+/// boxes overlap.
+fn assert_tiles(cells: [i64; 3], boxes: &[KdBox]) {
+    let total: i64 = boxes.iter().map(cells_of).sum();
+    assert_eq!(total, cells.iter().product::<i64>());
+    for (i, a) in boxes.iter().enumerate() {
+        for b in &boxes[i + 1..] {
+            let overlap = (0..3).all(|k| a.lo[k] < b.hi[k] && b.lo[k] < a.hi[k]);
+            assert!(!overlap, "{a:?} overlaps {b:?}");
+        }
+    }
+}
+
+#[test]
+fn measured_split_balances_concentrated_work() {
+    // All the work in one corner eighth of a 256³ volume (a skull in a
+    // big empty box) plus a little everywhere: the voxel split gives the
+    // corner to few groups, the measured split shares it.
+    let cells = [255, 255, 255];
+    let corner = KdBox {
+        lo: [0; 3],
+        hi: [128; 3],
+    };
+    let work = |b: &KdBox| overlap(b, &corner) as f64 + 0.01 * cells_of(b) as f64;
+    let whole = KdBox {
+        lo: [0; 3],
+        hi: cells,
+    };
+    let total = work(&whole);
+    for groups in [2usize, 3, 6, 8, 12, 64] {
+        let (cb, _) = kd_tree_with(cells, groups, &Balance::Measure(&work)).unwrap();
+        assert_tiles(cells, &cb);
+        let max = cb.iter().map(&work).fold(0.0, f64::max);
+        let mean = total / groups as f64;
+        let (vb, _) = kd_tree(cells, groups).unwrap();
+        let vmax = vb.iter().map(&work).fold(0.0, f64::max);
+        // Imbalance (1 − mean/max) at most 5 % up to 12 groups, 15 % at
+        // 64 (planes on whole cells); the voxel split is far worse.
+        let tol = if groups <= 12 { 0.05 } else { 0.15 };
+        assert!(1.0 - mean / max <= tol, "G={groups}: max {max} mean {mean}");
+        assert!(
+            vmax > 1.5 * max,
+            "G={groups}: voxel max {vmax} vs balanced max {max}"
+        );
+    }
+    // No work anywhere: the voxel split.
+    let none = |_: &KdBox| 0.0;
+    for groups in [2usize, 5, 8] {
+        assert_eq!(
+            kd_tree_with(cells, groups, &Balance::Measure(&none)).unwrap(),
+            kd_tree(cells, groups).unwrap()
+        );
+    }
+}
+
+#[test]
+fn recorded_planes_replay_and_are_checked() {
+    let cells = [100, 60, 40];
+    let work = |b: &KdBox| (b.lo[0] * b.lo[1] + b.hi[2]) as f64 + cells_of(b) as f64;
+    for groups in [1usize, 2, 5, 8, 12] {
+        let (b, p) = kd_tree_with(cells, groups, &Balance::Measure(&work)).unwrap();
+        assert_tiles(cells, &b);
+        assert_eq!(kd_tree_from_planes(cells, groups, &p).unwrap(), (b, p));
+    }
+    let (_, p) = kd_tree(cells, 4).unwrap();
+    let err =
+        |p: &[(usize, usize, Plane)]| kd_tree_from_planes(cells, 4, p).unwrap_err().to_string();
+    assert!(
+        err(&p[..2]).contains("no plane splits groups"),
+        "{}",
+        err(&p[..2])
+    );
+    let mut q = p.clone();
+    q[0].2.axis = 2;
+    assert!(err(&q).contains("longest axis"), "{}", err(&q));
+    let mut q = p.clone();
+    q[0].2.pos = 100;
+    assert!(err(&q).contains("is not inside its node"), "{}", err(&q));
+    let mut q = p.clone();
+    q.push((7, 3, p[0].2));
+    assert!(err(&q).contains("planes given"), "{}", err(&q));
+}

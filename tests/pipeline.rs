@@ -349,3 +349,48 @@ fn any_rank_count_renders_and_i0_equals_the_single_rank_render() {
         );
     }
 }
+
+/// A cost-balanced split (#14) moves the planes but keeps them on the
+/// global voxel grid: at i = 0 without early termination the image still
+/// equals the single-rank image within one level, for any N, and the
+/// planes really moved (the skull's empty corners cost little).
+#[test]
+fn cost_balanced_split_keeps_i0_equal_to_the_single_rank_render() {
+    use driver::prepare::{balance, BalanceMode};
+    let vols = [
+        ("hipip", kernel::datasets::load("hipip", None).unwrap()),
+        ("skull", kernel::datasets::skull(96).unwrap()),
+    ];
+    let p = pool();
+    for (name, vol) in &vols {
+        let f0 = frame(name, 64, 56, 30.0, 20.0, false, 1.0);
+        let mut moved = false;
+        for n in [2usize, 3, 8, 12] {
+            let layout = Layout::new(n, 0).unwrap();
+            let view = balance::FrameView {
+                camera: f0.camera,
+                step: f0.params.step,
+                ert: 0.99,
+            };
+            let split =
+                balance::split(vol, layout, BalanceMode::Cost, &f0.tf, &view, None).unwrap();
+            let voxels =
+                balance::split(vol, layout, BalanceMode::Voxels, &f0.tf, &view, None).unwrap();
+            moved |= split.planes != voxels.planes;
+            let prep = driver::prepare::prepare_temp_split(vol, layout, Filter::Tent, EDGE, &split)
+                .unwrap();
+            assert_eq!(prep.manifest.balance, "cost");
+            for (az, el, persp) in [(30.0, 20.0, false), (200.0, -35.0, true)] {
+                let f = frame(name, 64, 56, az, el, persp, 1.0);
+                let want = single(vol, &f);
+                let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
+                let (d, at) = worst8(&want, &got.rgb, 64);
+                assert!(
+                    d <= I0_MAX_ABS_NO_ERT,
+                    "{name} N={n} cost split, view {az},{el}: differs by {d} at {at:?}"
+                );
+            }
+        }
+        assert!(moved, "{name}: the cost split never moved a plane");
+    }
+}

@@ -106,7 +106,7 @@ fn rank_files_and_manifests_that_disagree_are_refused() {
             field,
         );
     }
-    let manifests: [ManifestEdit; 8] = [
+    let manifests: [ManifestEdit; 12] = [
         ("spacing", |v| {
             v["spacing"] = serde_json::json!([0.0, 1.0, 1.0])
         }),
@@ -126,6 +126,18 @@ fn rank_files_and_manifests_that_disagree_are_refused() {
         }),
         ("dimension z is 0", |v| {
             v["dims"] = serde_json::json!([68, 68, 0])
+        }),
+        // The Kd planes (#14): a voxel split's are recomputed, a cost
+        // split's checked for shape and replayed into the boxes.
+        ("balance \"zzz\"", |v| v["balance"] = "zzz".into()),
+        ("planes are", |v| v["planes"][0]["pos"] = 30.into()),
+        ("is not inside its node", |v| {
+            v["balance"] = "cost".into();
+            v["planes"][0]["pos"] = 500.into()
+        }),
+        ("box_hi", |v| {
+            v["balance"] = "cost".into();
+            v["planes"][0]["pos"] = 30.into()
         }),
     ];
     for (k, (field, edit)) in manifests.iter().enumerate() {

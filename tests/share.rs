@@ -47,9 +47,14 @@ fn streamed(src: &dyn VoxelSource, m: &driver::prepare::Manifest, rank: usize) -
     out
 }
 
+/// The paper's voxel split of a volume.
+fn vsplit(vol: &Volume, l: Layout) -> driver::prepare::Split {
+    driver::prepare::Split::voxels(vol.dims.map(|d| d as i64 - 1), l).unwrap()
+}
+
 fn check_all_ranks(vol: &Volume, src: &dyn VoxelSource, n: usize, i: u32, f: Filter) {
-    let m =
-        driver::prepare::plan("t", vol.dims, vol.spacing, Layout::new(n, i).unwrap(), f).unwrap();
+    let l = Layout::new(n, i).unwrap();
+    let m = driver::prepare::plan("t", vol.dims, vol.spacing, l, f, &vsplit(vol, l)).unwrap();
     for rank in 0..n {
         let (a, b) = (in_memory(vol, &m, rank), streamed(src, &m, rank));
         assert_eq!(a.len(), m.entries[rank].voxels);
@@ -93,7 +98,8 @@ fn group_pass_prepare_equals_in_memory_prepare_for_every_filter() {
     for f in FILTERS {
         for i in 1..=3 {
             let out = d.path().join(format!("{}{i}", f.name()));
-            let m = driver::prepare::prepare(&vol, Layout::new(8, i).unwrap(), f, 0, &out).unwrap();
+            let l = Layout::new(8, i).unwrap();
+            let m = driver::prepare::prepare(&vol, l, f, 0, &vsplit(&vol, l), &out).unwrap();
             for rank in 0..8 {
                 let file = kernel::rankfile::RankFile::open(&out.join(&m.entries[rank].file))
                     .unwrap_or_else(|e| panic!("{f:?} i={i} rank {rank}: {e}"));
@@ -123,8 +129,8 @@ fn group_pass_prepare_equals_in_memory_prepare_for_every_filter() {
 fn group_pass_without_filtering_equals_in_memory() {
     let vol = volume([37, 23, 41], 7);
     for (f, i) in [(Filter::None, 2u32), (Filter::Tent, 0)] {
-        let m = driver::prepare::plan("t", vol.dims, vol.spacing, Layout::new(8, i).unwrap(), f)
-            .unwrap();
+        let l = Layout::new(8, i).unwrap();
+        let m = driver::prepare::plan("t", vol.dims, vol.spacing, l, f, &vsplit(&vol, l)).unwrap();
         for g in 0..(8 >> i) {
             let ranks: Vec<usize> = (0..8).filter(|&r| m.entries[r].group == g).collect();
             let members: Vec<([i64; 3], [i64; 3])> = ranks
@@ -171,7 +177,15 @@ fn rank_files_built_in_memory_equal_the_prepared_files() {
     for (i, edge) in [(0u32, 0usize), (2, 0), (3, 16)] {
         let out = d.path().join(format!("p{i}"));
         let layout = Layout::new(8, i).unwrap();
-        let m = driver::prepare::prepare(&vol, layout, Filter::Tent, edge, &out).unwrap();
+        let m = driver::prepare::prepare(
+            &vol,
+            layout,
+            Filter::Tent,
+            edge,
+            &vsplit(&vol, layout),
+            &out,
+        )
+        .unwrap();
         for rank in 0..8 {
             let file = std::fs::read(out.join(&m.entries[rank].file)).unwrap();
             let mem = driver::prepare::share_bytes(&vol, &m, rank, edge).unwrap();

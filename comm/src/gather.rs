@@ -137,3 +137,41 @@ pub fn gather_pod<T: bytemuck::Pod>(comm: &dyn Communicator, mine: T) -> Result<
     }
     Ok(Some(all))
 }
+
+/// Every rank's bytes to every rank, concatenated in rank order: rank r
+/// contributes `mine`, of length `lens[r]` (every rank knows every
+/// length, so each receive is exact). Gathered at rank 0, then sent on
+/// whole; for small tables (a cost grid's block ranges), not images.
+pub fn allgather(comm: &dyn Communicator, mine: &[u8], lens: &[usize]) -> Result<Vec<u8>> {
+    let (me, n) = (comm.rank(), comm.size());
+    if lens.len() != n || lens[me] != mine.len() {
+        return Err(CommError::Rank {
+            rank: me,
+            msg: format!(
+                "allgather: {} bytes here, the lengths of {n} ranks say {:?}",
+                mine.len(),
+                lens.get(me)
+            ),
+        });
+    }
+    let total: usize = lens.iter().sum();
+    let mut all = vec![0u8; total];
+    if me == 0 {
+        let mut at = 0;
+        for (r, &l) in lens.iter().enumerate() {
+            if r == 0 {
+                all[..l].copy_from_slice(mine);
+            } else {
+                comm.recv(r, &mut all[at..at + l])?;
+            }
+            at += l;
+        }
+        for r in 1..n {
+            comm.send(r, &all)?;
+        }
+    } else {
+        comm.send(0, mine)?;
+        comm.recv(0, &mut all)?;
+    }
+    Ok(all)
+}

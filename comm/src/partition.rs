@@ -9,7 +9,9 @@
 //!   1994). For G not a power of two a node of c groups splits into
 //!   ⌊c/2⌋ and ⌈c/2⌉ groups with the plane in proportion, so every group
 //!   gets the same share of cells to within two planes of its box
-//!   (`tests/partition.rs`).
+//!   (`tests/partition.rs`). [`kd_tree_with`] places the planes where
+//!   estimated work is shared in proportion instead ([`Balance`]: the
+//!   paper's closing remark, section 5).
 //! - [`pixel_pattern`]: the pixel set of a member: alternating columns and
 //!   rows by the bits of its local id, longest side first (3.5, Figure 2).
 //! - [`Rect`] and [`split_rows`]: the regions compositing hands out (3.7;
@@ -96,10 +98,121 @@ pub struct Plane {
     pub pos: i64,
 }
 
+// Where a Kd plane goes (#14; Garcia & Shen 2002, 3.3 and their closing
+// remark). The paper's split halves the voxels of every node; with
+// empty-space skipping and early termination a rank's time follows the
+// voxels it actually samples, not the voxels it holds, and "interleaving
+// in conjunction with heuristics to better partition the data can
+// present better load balancing" (section 5). [`Balance::Measure`] puts
+// each plane where an estimate of the work of the two sides is shared in
+// proportion to their groups.
+//
+// Either way the planes lie on the global voxel grid and the split axis
+// is the node's longest (the same rule as the paper's), so every sample
+// still belongs to exactly one box and the i = 0 image still equals the
+// single-rank image; only the positions move.
+
+/// How the Kd split places its planes.
+#[derive(Clone, Copy)]
+pub enum Balance<'a> {
+    /// At the proportional voxel count (the paper; pure function of the
+    /// dims).
+    Voxels,
+    /// Where an estimate of the work of a box (any non-negative unit,
+    /// any model: the driver's probes the frame's view) is shared in
+    /// proportion to the groups on each side. The work of a box need not
+    /// be additive (early termination ends a ray sooner in a box that
+    /// starts at an opaque layer), so candidates are evaluated whole.
+    Measure(&'a dyn Fn(&KdBox) -> f64),
+}
+
+/// Coarse candidate planes per node, then as many again between the two
+/// neighbours of the best: a plane within ext/1024 of the best found by
+/// 64 evaluations of each side, whatever the extent.
+const CANDIDATES: i64 = 32;
+
+impl Balance<'_> {
+    /// The plane of a node `b` of `count` groups split along `axis` with
+    /// `left` groups below: the cell boundary lo + t, 1 ≤ t < ext, that
+    /// best shares the node's work in proportion left : count − left
+    /// (least max(work below / left, work above / (count − left))). Keeps
+    /// at least one cell per group on each side where the extent allows
+    /// (so the children can still be split).
+    pub fn plane(&self, b: &KdBox, axis: usize, left: usize, count: usize) -> i64 {
+        let ext = b.hi[axis] - b.lo[axis];
+        let voxels = b.lo[axis] + ext * left as i64 / count as i64;
+        let work = match self {
+            Balance::Voxels => return voxels,
+            Balance::Measure(f) => f,
+        };
+        let (mut tmin, mut tmax) = (left as i64, ext - (count - left) as i64);
+        if tmin > tmax {
+            (tmin, tmax) = (1, ext - 1);
+        }
+        let score = |t: i64| {
+            let (mut lo, mut hi) = (*b, *b);
+            lo.hi[axis] = b.lo[axis] + t;
+            hi.lo[axis] = b.lo[axis] + t;
+            (work(&lo) / left as f64).max(work(&hi) / (count - left) as f64)
+        };
+        // Best of evenly spaced candidates in [a, z].
+        let best_of = |a: i64, z: i64, start: (f64, i64)| {
+            let n = (z - a).min(CANDIDATES);
+            let mut best = start;
+            for k in 0..=n {
+                let t = if n == 0 { a } else { a + (z - a) * k / n };
+                let s = score(t);
+                // Ties go to the voxel median's side (the paper's plane
+                // where the work cannot tell).
+                let tie = s == best.0
+                    && (t - (voxels - b.lo[axis])).abs() < (best.1 - (voxels - b.lo[axis])).abs();
+                if s < best.0 || tie {
+                    best = (s, t);
+                }
+            }
+            best
+        };
+        let coarse = best_of(tmin, tmax, (f64::INFINITY, voxels - b.lo[axis]));
+        if coarse.0.is_nan() || coarse.0 <= 0.0 {
+            // No work anywhere: halve the voxels.
+            return voxels;
+        }
+        let gap = ((tmax - tmin) / CANDIDATES).max(1);
+        let fine = best_of(
+            (coarse.1 - gap).max(tmin),
+            (coarse.1 + gap).min(tmax),
+            coarse,
+        );
+        b.lo[axis] + fine.1
+    }
+    /// Its name in manifests and flags.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Balance::Voxels => "voxels",
+            Balance::Measure(_) => "cost",
+        }
+    }
+}
+
+/// The axis a node of the Kd tree splits: its longest (ties: x before y
+/// before z).
+pub fn split_axis(b: &KdBox) -> usize {
+    let ext = [0, 1, 2].map(|a| b.hi[a] - b.lo[a]);
+    (0..3).fold(0, |m, a| if ext[a] > ext[m] { a } else { m })
+}
+
+/// Where a node's plane comes from: chosen by a [`Balance`] while the
+/// tree is built, or replayed from recorded planes (a manifest's).
+enum Planner<'a> {
+    Choose(&'a Balance<'a>),
+    Replay(&'a std::collections::HashMap<(usize, usize), Plane>),
+}
+
 fn split_rec(
     b: KdBox,
     g0: usize,
     count: usize,
+    how: &Planner,
     boxes: &mut [KdBox],
     planes: &mut Planes,
 ) -> Result<()> {
@@ -109,7 +222,7 @@ fn split_rec(
     }
     // Longest dimension first (ties: x before y before z).
     let ext = [0, 1, 2].map(|a| b.hi[a] - b.lo[a]);
-    let axis = (0..3).fold(0, |m, a| if ext[a] > ext[m] { a } else { m });
+    let axis = split_axis(&b);
     if ext[axis] < 2 {
         return Err(CommError::Partition(format!(
             "the volume is too small to split into this many groups (box {:?}..{:?})",
@@ -117,51 +230,100 @@ fn split_rec(
         )));
     }
     // ⌊c/2⌋ groups below the plane, ⌈c/2⌉ above, the plane in proportion
-    // (for a power of two: the middle, as in the paper).
+    // to the voxels (for a power of two: the middle, as in the paper) or
+    // to the work (`Balance::Measure`).
     let left = count / 2;
-    let pos = b.lo[axis] + ext[axis] * left as i64 / count as i64;
+    let pos = match how {
+        Planner::Choose(bal) => bal.plane(&b, axis, left, count),
+        Planner::Replay(rec) => match rec.get(&(g0, count)) {
+            Some(p) if p.axis == axis => p.pos,
+            Some(p) => {
+                return Err(CommError::Partition(format!(
+                    "the plane of groups {g0}..{} is on axis {}, but that node's longest axis is {axis}",
+                    g0 + count,
+                    p.axis
+                )))
+            }
+            None => {
+                return Err(CommError::Partition(format!(
+                    "no plane splits groups {g0}..{}",
+                    g0 + count
+                )))
+            }
+        },
+    };
     if pos <= b.lo[axis] || pos >= b.hi[axis] {
-        return Err(CommError::Partition(format!(
-            "the volume is too small to split into this many groups (box {:?}..{:?})",
-            b.lo, b.hi
-        )));
+        return Err(CommError::Partition(match how {
+            Planner::Choose(_) => format!(
+                "the volume is too small to split into this many groups (box {:?}..{:?})",
+                b.lo, b.hi
+            ),
+            Planner::Replay(_) => format!(
+                "the plane of groups {g0}..{} at {pos} on axis {axis} is not inside its node {:?}..{:?}",
+                g0 + count,
+                b.lo,
+                b.hi
+            ),
+        }));
     }
     planes.push((g0, count, Plane { axis, pos }));
     let (mut lo, mut hi) = (b, b);
     lo.hi[axis] = pos;
     hi.lo[axis] = pos;
     // Lower global ids take the lower part (3.3).
-    split_rec(lo, g0, left, boxes, planes)?;
-    split_rec(hi, g0 + left, count - left, boxes, planes)
+    split_rec(lo, g0, left, how, boxes, planes)?;
+    split_rec(hi, g0 + left, count - left, how, boxes, planes)
 }
 
 /// The Kd split of a volume with `cells` (dims − 1) into `groups` boxes,
 /// plus the split planes keyed by (first group, group count) of the node
-/// they split.
+/// they split; planes at the voxel medians (the paper's split).
 pub fn kd_tree(cells: [i64; 3], groups: usize) -> Result<(Vec<KdBox>, Planes)> {
+    kd_tree_with(cells, groups, &Balance::Voxels)
+}
+
+/// [`kd_tree`] with planes placed by `balance`.
+pub fn kd_tree_with(
+    cells: [i64; 3],
+    groups: usize,
+    balance: &Balance,
+) -> Result<(Vec<KdBox>, Planes)> {
+    build(cells, groups, &Planner::Choose(balance))
+}
+
+/// The tree of recorded planes (a manifest's), checked: one plane per
+/// node on the node's longest axis, strictly inside it, and nothing else.
+pub fn kd_tree_from_planes(
+    cells: [i64; 3],
+    groups: usize,
+    planes: &[(usize, usize, Plane)],
+) -> Result<(Vec<KdBox>, Planes)> {
+    let rec: std::collections::HashMap<(usize, usize), Plane> =
+        planes.iter().map(|&(a, c, p)| ((a, c), p)).collect();
+    let t = build(cells, groups, &Planner::Replay(&rec))?;
+    if t.1.len() != planes.len() {
+        return Err(CommError::Partition(format!(
+            "{} planes given where a tree of {groups} groups has {}",
+            planes.len(),
+            t.1.len()
+        )));
+    }
+    Ok(t)
+}
+
+fn build(cells: [i64; 3], groups: usize, how: &Planner) -> Result<(Vec<KdBox>, Planes)> {
     if groups == 0 || groups > MAX_RANKS {
         return Err(CommError::Partition(format!(
             "{groups} groups: must be between 1 and {MAX_RANKS}"
         )));
     }
-    let mut boxes = vec![
-        KdBox {
-            lo: [0; 3],
-            hi: cells
-        };
-        groups
-    ];
-    let mut planes = Vec::new();
-    split_rec(
-        KdBox {
-            lo: [0; 3],
-            hi: cells,
-        },
-        0,
-        groups,
-        &mut boxes,
-        &mut planes,
-    )?;
+    let whole = KdBox {
+        lo: [0; 3],
+        hi: cells,
+    };
+    let mut boxes = vec![whole; groups];
+    let mut planes = Vec::with_capacity(groups - 1);
+    split_rec(whole, 0, groups, how, &mut boxes, &mut planes)?;
     Ok((boxes, planes))
 }
 

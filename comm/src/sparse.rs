@@ -23,7 +23,6 @@
 //! the previous run in row-major order.
 use crate::partition::Rect;
 use crate::pixel::Rgba;
-use crate::strategy::Precision;
 use crate::{CommError, Result};
 use wide::f32x4;
 
@@ -335,14 +334,14 @@ fn under_wire(acc: &mut [Rgba], src: &[u8], precision: Precision) {
             }
         }
         Precision::U16 => {
-            let s = f32x4::from(crate::strategy::WIRE_RANGE) / 65535.0;
+            let s = f32x4::from(WIRE_RANGE) / 65535.0;
             for (a, c) in acc.iter_mut().zip(src.chunks_exact(8)) {
                 let q = [0, 1, 2, 3].map(|k| u16::from_le_bytes([c[2 * k], c[2 * k + 1]]) as f32);
                 under(a, f32x4::from(q) * s);
             }
         }
         Precision::U8 => {
-            let s = f32x4::from(crate::strategy::WIRE_RANGE) / 255.0;
+            let s = f32x4::from(WIRE_RANGE) / 255.0;
             for (a, c) in acc.iter_mut().zip(src.chunks_exact(4)) {
                 under(
                     a,
@@ -386,4 +385,90 @@ pub fn active_bounds(tile: &Tile, piece: Rect) -> Rect {
         }
     }
     b
+}
+
+/// The range a quantized wire covers, per channel: premultiplied colour
+/// up to 1.25, opacity up to 1. Colour can exceed opacity, and 1: a
+/// specular highlight adds light that opacity does not scale (the
+/// kernel's Phong model, ambient 0.2 + diffuse 0.7 + specular 0.2,
+/// reaches 1.1·α), and clamping it to 1 before it was blended behind a
+/// translucent front changed a highlight pixel by 5 levels (hipip, N = 8,
+/// 512², u16 and u8). A wider range costs u8 precision: with 2, u8 was off
+/// by 3 levels where 1.25 gives 2 (hipip, shockwave, skull, N = 8).
+pub const WIRE_RANGE: Rgba = [1.25, 1.25, 1.25, 1.0];
+
+/// Precision of partial-image pixels on the wire. Compositing itself is
+/// always f32; `U16` and `U8` quantize each premultiplied channel before
+/// sending (round to nearest) and trade bytes moved for image error (the
+/// paper sent 8-bit RGBA; the study measures all three).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Precision {
+    #[default]
+    F32,
+    U16,
+    U8,
+}
+
+impl Precision {
+    /// Every precision, finest first.
+    pub const ALL: [Precision; 3] = [Precision::F32, Precision::U16, Precision::U8];
+    /// The default of a backend ("local" or "mpi"): in process no byte
+    /// travels, so quantizing is pure cost and f32 is faster (and exact);
+    /// under MPI u8 moves a quarter of the bytes and composites faster
+    /// even over shared memory (`ivr bench composite`, README
+    /// "Compositing"), for at most 2 levels of the final image (the study).
+    pub fn default_for(backend: &str) -> Precision {
+        if backend == "local" {
+            Precision::F32
+        } else {
+            Precision::U8
+        }
+    }
+    /// Name as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::U16 => "u16",
+            Precision::U8 => "u8",
+        }
+    }
+    /// Parses f32|u16|u8.
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == s)
+    }
+    /// Bytes per RGBA pixel on the wire.
+    pub fn bytes_per_pixel(self) -> usize {
+        match self {
+            Precision::F32 => 16,
+            Precision::U16 => 8,
+            Precision::U8 => 4,
+        }
+    }
+    /// Writes one pixel as it travels into `out` (exactly
+    /// [`Precision::bytes_per_pixel`] bytes): F32 its bytes, unchanged;
+    /// U16 and U8 each channel clamped to [0, `WIRE_RANGE`], scaled and
+    /// rounded half up, four at once.
+    #[inline(always)]
+    pub fn write(self, p: &Rgba, out: &mut [u8]) {
+        use wide::f32x4;
+        let range = f32x4::from(WIRE_RANGE);
+        let q = |scale: f32| {
+            (f32x4::from(*p).fast_max(f32x4::ZERO).fast_min(range) * (f32x4::splat(scale) / range)
+                + 0.5)
+                .fast_trunc_int()
+                .to_array()
+        };
+        match self {
+            Precision::F32 => out.copy_from_slice(bytemuck::bytes_of(p)),
+            Precision::U16 => {
+                for (o, v) in out.chunks_exact_mut(2).zip(q(65535.0)) {
+                    o.copy_from_slice(&(v as u16).to_le_bytes());
+                }
+            }
+            Precision::U8 => {
+                let v = q(255.0);
+                out.copy_from_slice(&[v[0] as u8, v[1] as u8, v[2] as u8, v[3] as u8]);
+            }
+        }
+    }
 }

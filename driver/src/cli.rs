@@ -2,7 +2,7 @@
 //! jobs the rest of the driver runs ([`RenderJob`], [`PrepareJob`],
 //! [`SweepJob`], [`ModelJob`], [`ReportJob`]), and dispatch. Nothing
 //! below this module sees a clap type.
-use crate::prepare::PrepareJob;
+use crate::prepare::{BalanceMode, PrepareJob};
 use crate::render::{Input, RenderJob};
 use crate::scene::VolumeSource;
 use crate::study::model::{ModelJob, Network};
@@ -44,7 +44,7 @@ pub enum Command {
     Render(Box<RenderArgs>),
     /// Off-line stage: Kd split, filter and interleave a volume into one
     /// rank file per rank plus a manifest.
-    Prepare(PrepareArgs),
+    Prepare(Box<PrepareArgs>),
     /// Compare two PNG images: max_abs, mean_abs, psnr_db, ssim.
     Compare {
         a: PathBuf,
@@ -355,6 +355,11 @@ pub struct RenderArgs {
     /// direct-send.
     #[arg(long, default_value = "radix-k")]
     pub compositor: String,
+    /// Kd planes at the voxel medians (`voxels`, the paper) or at the
+    /// medians of the work estimated under the transfer function
+    /// (`cost`); default voxels. With --prepared, the manifest's.
+    #[arg(long)]
+    pub balance: Option<String>,
     /// A directory written by `ivr prepare` (instead of a volume).
     #[arg(long)]
     pub prepared: Option<PathBuf>,
@@ -368,9 +373,25 @@ pub struct RenderArgs {
 pub struct PrepareArgs {
     #[command(flatten)]
     pub vol: VolumeArgs,
-    /// Number of ranks N (a power of two).
+    /// Number of ranks N = G·2^i.
     #[arg(long)]
     pub ranks: usize,
+    /// Kd planes at the voxel medians (`voxels`, the paper) or at the
+    /// medians of the work estimated under the transfer function (`cost`).
+    #[arg(long, default_value = "voxels")]
+    pub balance: String,
+    /// Transfer function a cost split estimates the work under (preset
+    /// or file; default: the dataset's).
+    #[arg(long)]
+    pub tf: Option<String>,
+    /// View (azimuth, elevation in degrees), step and early-termination
+    /// threshold a cost split balances (a render's defaults).
+    #[arg(long, default_value = "30,20", allow_hyphen_values = true)]
+    pub view: String,
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.5)]
+    pub step: f64,
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.99)]
+    pub ert: f64,
     /// Interleaving factor i, 0 ≤ i ≤ log2 N.
     #[arg(long, default_value_t = 0)]
     pub interleave: u32,
@@ -540,6 +561,11 @@ impl RenderArgs {
             ranks: self.ranks,
             interleave: self.interleave,
             filter: Filter::parse(&self.filter)?,
+            balance: self
+                .balance
+                .as_deref()
+                .map(BalanceMode::parse)
+                .transpose()?,
             precision: parse_precision(&self.precision)?,
             compositor: parse_compositor(&self.compositor)?,
             opacity_correction: self.opacity_correction == OnOff::On,
@@ -555,11 +581,40 @@ impl PrepareArgs {
     pub fn job(&self) -> Result<PrepareJob> {
         let layout = Layout::new(self.ranks, self.interleave)?;
         let filter = Filter::parse(&self.filter)?;
+        if !(self.step.is_finite() && self.step > 0.0) {
+            return Err(DriverError::Usage(format!(
+                "--step {} must be a positive number",
+                self.step
+            )));
+        }
+        if !(self.ert > 0.0 && self.ert <= 1.0) {
+            return Err(DriverError::Usage(format!(
+                "--ert {} must be in (0, 1]",
+                self.ert
+            )));
+        }
         Ok(PrepareJob {
             source: self.vol.source()?,
             layout,
             filter,
             brick: self.brick,
+            balance: BalanceMode::parse(&self.balance)?,
+            tf: self.tf.clone(),
+            view: {
+                let v: Vec<f64> = parse_list("--view", &self.view, 2)?;
+                crate::prepare::balance::FrameView {
+                    camera: CameraSpec {
+                        az_deg: v[0],
+                        el_deg: v[1],
+                        projection: Projection::Ortho,
+                        width: 1024,
+                        height: 1024,
+                        zoom: 1.0,
+                    },
+                    step: self.step,
+                    ert: self.ert,
+                }
+            },
             out: self.out.clone(),
             stats: self.stats.clone(),
         })

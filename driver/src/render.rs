@@ -35,6 +35,9 @@ pub struct RenderJob {
     pub ranks: Option<usize>,
     pub interleave: u32,
     pub filter: Filter,
+    /// How the Kd planes are placed (None: the default for a volume, the
+    /// manifest's for prepared files).
+    pub balance: Option<prepare::BalanceMode>,
     /// Wire precision; None: the backend's default.
     pub precision: Option<frame::Precision>,
     pub compositor: frame::Strategy,
@@ -103,6 +106,9 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     };
     // The ranks this process holds: all of them in process, its own
     // under MPI.
+    // Seconds spent placing the Kd planes (the cost pass of
+    // `--balance cost`; nothing for prepared files or voxel splits).
+    let mut split_s = 0.0;
     let (m, loaded) = match &job.input {
         Input::Prepared(dir) => {
             let m = prepare::read_manifest(dir)?;
@@ -119,6 +125,16 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                     return Err(DriverError::Usage(format!(
                         "--ranks {r} does not match the {} ranks of {}",
                         m.ranks,
+                        dir.display()
+                    )));
+                }
+            }
+            if let Some(b) = job.balance {
+                if b != m.balance()? {
+                    return Err(DriverError::Usage(format!(
+                        "--balance {} does not match the {} split of {}",
+                        b.name(),
+                        m.balance,
                         dir.display()
                     )));
                 }
@@ -150,7 +166,29 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             prepare::check_edge(job.kernel.brick)?;
             frame_memory(n)?;
             let src = scene::open_source(src)?;
-            let m = prepare::plan(src.name(), src.dims(), src.spacing(), layout, job.filter)?;
+            let tf = scene::load_tf(job.tf.as_deref(), src.name())?;
+            let t = std::time::Instant::now();
+            let split = prepare::balance::split(
+                src.as_ref(),
+                layout,
+                job.balance.unwrap_or_default(),
+                &tf,
+                &prepare::balance::FrameView {
+                    camera: job.camera,
+                    step: job.params.step,
+                    ert: job.params.ert,
+                },
+                comm,
+            )?;
+            split_s = t.elapsed().as_secs_f64();
+            let m = prepare::plan(
+                src.name(),
+                src.dims(),
+                src.spacing(),
+                layout,
+                job.filter,
+                &split,
+            )?;
             let mine: Vec<usize> = match comm {
                 Some(_) => vec![rank],
                 None => (0..n).collect(),
@@ -194,9 +232,10 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     let r = &runs[runs.len() / 2];
     let spec = job.camera;
     kernel::image::write_png(&job.out, spec.width, spec.height, &r.rgb)?;
-    let st = stats::frame_stats(&m, &frame, r, pool.current_num_threads(), backend);
+    let mut st = stats::frame_stats(&m, &frame, r, pool.current_num_threads(), backend);
+    st.split_s = split_s;
     eprintln!(
-        "ivr: {} N={} i={} {}x{} [{}]: load max {:.3} s; frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}%, composite {:.4} s, gather {:.4} s -> {}",
+        "ivr: {} N={} i={} {}x{} [{}]: load max {:.3} s; frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}% ({} split), composite {:.4} s, gather {:.4} s -> {}",
         m.volume,
         m.ranks,
         m.interleave,
@@ -208,6 +247,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         st.frame_s_emulated,
         st.render_s_max,
         st.load_imbalance_pct,
+        m.balance,
         st.composite_s_max,
         st.gather_s_max,
         job.out.display()

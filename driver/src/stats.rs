@@ -53,6 +53,12 @@ pub struct FrameStats {
     pub interleave: u32,
     pub groups: usize,
     pub filter: String,
+    /// How the Kd planes were placed: voxels or cost (#14).
+    pub balance: String,
+    /// Seconds the cost pass of a cost split took (0 when the planes
+    /// came from a manifest or the voxel counts).
+    #[serde(default)]
+    pub split_s: f64,
     pub width: u32,
     pub height: u32,
     pub view: [f64; 2],
@@ -77,6 +83,13 @@ pub struct FrameStats {
     /// (max − mean)/max of the per-rank render times, in percent (the
     /// measure of the paper's Figure 5).
     pub load_imbalance_pct: f64,
+    /// Samples each rank evaluated (not skipped, before its rays ended).
+    #[serde(default)]
+    pub evaluated: Vec<u64>,
+    /// (max − mean)/max of `evaluated`, in percent: the imbalance of the
+    /// work itself, free of timing noise.
+    #[serde(default)]
+    pub work_imbalance_pct: f64,
     pub composite_s: Vec<f64>,
     pub composite_s_max: f64,
     pub convert_s: Vec<f64>,
@@ -164,6 +177,9 @@ pub fn frame_stats(
         .map(|f| f.samples as f64 / f.render_s.max(1e-12) / 1e6)
         .sum::<f64>()
         / r.figures.len() as f64;
+    let per_rank: Vec<u64> = r.figures.iter().map(|f| f.evaluated).collect();
+    let emax = per_rank.iter().copied().max().unwrap_or(0) as f64;
+    let emean = evaluated as f64 / per_rank.len().max(1) as f64;
     let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
     FrameStats {
         dataset: m.volume.clone(),
@@ -172,6 +188,8 @@ pub fn frame_stats(
         interleave: m.interleave,
         groups: m.ranks >> m.interleave,
         filter: m.filter.clone(),
+        balance: m.balance.clone(),
+        split_s: 0.0,
         width: frame.camera.width,
         height: frame.camera.height,
         view: [frame.camera.az_deg, frame.camera.el_deg],
@@ -194,6 +212,12 @@ pub fn frame_stats(
         } else {
             0.0
         },
+        work_imbalance_pct: if emax > 0.0 {
+            100.0 * (emax - emean) / emax
+        } else {
+            0.0
+        },
+        evaluated: per_rank,
         composite_s_max: max(&composite_s),
         convert_s_max: max(&convert_s),
         gather_s_max: max(&gather_s),

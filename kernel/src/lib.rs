@@ -31,6 +31,7 @@ pub mod io;
 pub mod isa;
 pub mod march;
 pub mod paths;
+pub mod ranges;
 pub mod rankfile;
 pub mod reference;
 pub mod shade;

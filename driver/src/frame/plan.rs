@@ -24,18 +24,29 @@ pub struct FramePlan {
 impl FramePlan {
     /// Builds the plan.
     pub fn new(m: &Manifest, spec: CameraSpec) -> Result<Self> {
-        Self::of(m.layout()?, m.cells(), m.spacing, spec)
+        Self::of_tree(m.layout()?, m.cells(), m.spacing, m.tree()?, spec)
     }
 
-    /// The plan of any layout over a volume of `cells` (the compositing
-    /// benchmark uses it without a volume).
+    /// The plan of any layout over a volume of `cells` split at the voxel
+    /// medians (the compositing benchmark uses it without a volume).
     pub fn of(
         layout: Layout,
         cells: [i64; 3],
         spacing: [f64; 3],
         spec: CameraSpec,
     ) -> Result<Self> {
-        let (boxes, planes) = partition::kd_tree(cells, layout.g())?;
+        let tree = partition::kd_tree(cells, layout.g())?;
+        Self::of_tree(layout, cells, spacing, tree, spec)
+    }
+
+    /// The plan of a given Kd tree (boxes and planes).
+    pub fn of_tree(
+        layout: Layout,
+        cells: [i64; 3],
+        spacing: [f64; 3],
+        (boxes, planes): (Vec<KdBox>, partition::Planes),
+        spec: CameraSpec,
+    ) -> Result<Self> {
         let hi = glam::DVec3::new(
             cells[0] as f64 * spacing[0],
             cells[1] as f64 * spacing[1],

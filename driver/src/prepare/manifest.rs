@@ -2,6 +2,7 @@
 //! rank's share (Garcia & Shen 2002, 3.2–3.4), written by
 //! [`crate::prepare::prepare`] beside the rank files and read by every
 //! rank before it loads its own.
+use super::balance::{BalanceMode, PlaneRecord, Split};
 use crate::{DriverError, Result};
 use comm::partition::Layout;
 use kernel::domain::Domain;
@@ -38,13 +39,48 @@ pub struct Manifest {
     pub volume: String,
     pub dims: [usize; 3],
     pub spacing: [f64; 3],
+    /// How the Kd planes were placed: "voxels" (the paper; manifests
+    /// older than #14 say nothing and mean this) or "cost".
+    #[serde(default = "voxels")]
+    pub balance: String,
+    /// The Kd planes (empty in older manifests: the voxel split's).
+    #[serde(default)]
+    pub planes: Vec<PlaneRecord>,
     pub entries: Vec<RankEntry>,
+}
+
+fn voxels() -> String {
+    BalanceMode::Voxels.name().into()
 }
 
 impl Manifest {
     /// The layout it describes.
     pub fn layout(&self) -> Result<Layout> {
         Ok(Layout::new(self.ranks, self.interleave)?)
+    }
+    /// How its planes were placed.
+    pub fn balance(&self) -> Result<BalanceMode> {
+        BalanceMode::parse(&self.balance)
+    }
+    /// Its Kd split.
+    pub fn split(&self) -> Result<Split> {
+        let mode = self.balance()?;
+        if self.planes.is_empty() && mode == BalanceMode::Voxels {
+            return Split::voxels(self.cells(), self.layout()?);
+        }
+        Ok(Split {
+            mode,
+            planes: PlaneRecord::planes(&self.planes),
+        })
+    }
+    /// Its Kd boxes and planes, checked against the volume.
+    pub fn tree(&self) -> Result<(Vec<comm::partition::KdBox>, comm::partition::Planes)> {
+        let s = self.split()?;
+        Ok(comm::partition::kd_tree_from_planes(
+            self.cells(),
+            self.layout()?.g(),
+            &s.planes,
+        )?)
     }
     /// Cells of the whole volume.
     pub fn cells(&self) -> [i64; 3] {
@@ -94,19 +130,34 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
 }
 
 /// Every field of a manifest is determined by the volume's dims, spacing,
-/// N, i and the filter: recompute the plan and name the first field that
-/// differs (an edited or corrupted manifest must not render silently).
+/// N, i, the filter and the Kd planes: recompute the plan and name the
+/// first field that differs (an edited or corrupted manifest must not
+/// render silently).
 fn check_against_plan(m: &Manifest) -> std::result::Result<(), String> {
     kernel::volume::Volume::check(m.dims, m.spacing).map_err(|e| e.to_string())?;
     let filter = kernel::interleave::Filter::parse(&m.filter).map_err(|e| e.to_string())?;
-    let want = super::plan(
-        &m.volume,
-        m.dims,
-        m.spacing,
-        m.layout().map_err(|e| e.to_string())?,
-        filter,
-    )
-    .map_err(|e| e.to_string())?;
+    let layout = m.layout().map_err(|e| e.to_string())?;
+    // Voxel planes are a function of the dims; cost planes of the data,
+    // so only their shape can be checked: one per node, on its longest
+    // axis, strictly inside it (kd_tree_from_planes).
+    let split = m.split().map_err(|e| e.to_string())?;
+    if split.mode == BalanceMode::Voxels {
+        let want = Split::voxels(m.cells(), layout).map_err(|e| e.to_string())?;
+        if want.planes != split.planes {
+            return Err(format!(
+                "planes are {:?}, but a voxel split of {}x{}x{} at N={} i={} gives {:?}",
+                m.planes,
+                m.dims[0],
+                m.dims[1],
+                m.dims[2],
+                m.ranks,
+                m.interleave,
+                PlaneRecord::of(&want.planes)
+            ));
+        }
+    }
+    let want = super::plan(&m.volume, m.dims, m.spacing, layout, filter, &split)
+        .map_err(|e| e.to_string())?;
     for (e, w) in m.entries.iter().zip(&want.entries) {
         let fields = [
             field("group", &e.group, &w.group),

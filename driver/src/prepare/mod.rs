@@ -4,11 +4,13 @@
 //! [`manifest`]. `ivr prepare` runs it on its own; under `ivr render` of
 //! a volume on many ranks, every rank runs [`plan`] and builds its own
 //! [`share_bytes`] in memory instead (nothing is written).
+pub mod balance;
 pub mod manifest;
 
 use crate::scene::{self, VolumeSource};
 use crate::{DriverError, Result};
-use comm::partition::{self, Layout};
+pub use balance::{BalanceMode, Split};
+use comm::partition::Layout;
 use kernel::interleave::{self, Filter};
 use kernel::rankfile;
 use kernel::source::VoxelSource;
@@ -24,6 +26,12 @@ pub struct PrepareJob {
     pub filter: Filter,
     /// Rank-file layout: 0 linear, else the brick edge.
     pub brick: usize,
+    /// How the Kd planes are placed, and the transfer function a cost
+    /// split estimates the work under (default: the dataset's).
+    pub balance: BalanceMode,
+    pub tf: Option<String>,
+    /// The view, step and ERT a cost split balances the work of.
+    pub view: balance::FrameView,
     pub out: PathBuf,
     /// Where to write [`PrepareStats`].
     pub stats: Option<PathBuf>,
@@ -75,7 +83,16 @@ pub fn run(job: &PrepareJob) -> Result<()> {
     }
     let t = std::time::Instant::now();
     let src = scene::open_source(&job.source)?;
-    let m = prepare(src.as_ref(), job.layout, job.filter, job.brick, &job.out)?;
+    let tf = scene::load_tf(job.tf.as_deref(), src.name())?;
+    let split = balance::split(src.as_ref(), job.layout, job.balance, &tf, &job.view, None)?;
+    let m = prepare(
+        src.as_ref(),
+        job.layout,
+        job.filter,
+        job.brick,
+        &split,
+        &job.out,
+    )?;
     let seconds = t.elapsed().as_secs_f64();
     if let Some(p) = &job.stats {
         let rss = crate::peak_rss_bytes().unwrap_or(0);
@@ -119,12 +136,22 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
     let go = || -> Result<()> {
         check_edge(job.brick)?;
         let src = scene::open_source(&job.source)?;
+        let tf = scene::load_tf(job.tf.as_deref(), src.name())?;
+        let split = balance::split(
+            src.as_ref(),
+            job.layout,
+            job.balance,
+            &tf,
+            &job.view,
+            Some(&c),
+        )?;
         let m = plan(
             src.name(),
             src.dims(),
             src.spacing(),
             job.layout,
             job.filter,
+            &split,
         )?;
         std::fs::create_dir_all(&job.out).map_err(|e| {
             DriverError::Usage(format!("{}: cannot create: {e}", job.out.display()))
@@ -172,10 +199,12 @@ pub fn plan(
     spacing: [f64; 3],
     layout: Layout,
     filter: Filter,
+    split: &Split,
 ) -> Result<Manifest> {
     let cells = dims.map(|d| d as i64 - 1);
-    // 3.3: the Kd split of the volume among the groups.
-    let boxes = partition::kd_split(cells, layout.g())?;
+    // 3.3: the Kd split of the volume among the groups (its planes come
+    // from `split`: voxel medians, or the medians of the work).
+    let boxes = split.boxes(cells, layout)?;
     // 3.4: every member of every group uses the same axis order and
     // strides (and so the same prefilter).
     let order = interleave::axis_order(boxes[0].lo, boxes[0].hi);
@@ -206,6 +235,8 @@ pub fn plan(
         volume: name.into(),
         dims,
         spacing,
+        balance: split.mode.name().into(),
+        planes: balance::PlaneRecord::of(&split.planes),
         entries,
     })
 }
@@ -253,10 +284,11 @@ pub fn prepare(
     layout: Layout,
     filter: Filter,
     edge: usize,
+    split: &Split,
     dir: &Path,
 ) -> Result<Manifest> {
     check_edge(edge)?;
-    let m = plan(src.name(), src.dims(), src.spacing(), layout, filter)?;
+    let m = plan(src.name(), src.dims(), src.spacing(), layout, filter, split)?;
     std::fs::create_dir_all(dir)
         .map_err(|e| DriverError::Usage(format!("{}: cannot create: {e}", dir.display())))?;
     let stride = m.entries[0].stride;
@@ -312,17 +344,29 @@ impl TempPrepared {
     }
 }
 
-/// Prepares into a fresh temporary directory.
+/// Prepares into a fresh temporary directory (the paper's voxel split).
 pub fn prepare_temp(
     vol: &dyn VoxelSource,
     layout: Layout,
     filter: Filter,
     edge: usize,
 ) -> Result<TempPrepared> {
+    let cells = vol.dims().map(|d| d as i64 - 1);
+    prepare_temp_split(vol, layout, filter, edge, &Split::voxels(cells, layout)?)
+}
+
+/// Prepares into a fresh temporary directory with a given split.
+pub fn prepare_temp_split(
+    vol: &dyn VoxelSource,
+    layout: Layout,
+    filter: Filter,
+    edge: usize,
+    split: &Split,
+) -> Result<TempPrepared> {
     let dir = tempfile::Builder::new()
         .prefix("ivr-prepared-")
         .tempdir()
         .map_err(|e| DriverError::Usage(format!("cannot create a temporary directory: {e}")))?;
-    let manifest = prepare(vol, layout, filter, edge, dir.path())?;
+    let manifest = prepare(vol, layout, filter, edge, split, dir.path())?;
     Ok(TempPrepared { dir, manifest })
 }

@@ -1,0 +1,100 @@
+//! Value ranges of the blocks of a volume, read straight from its source
+//! in one streaming pass: what a cost-balanced Kd split needs to know
+//! about the data before any rank holds its share (the same min/max per
+//! block that empty-space skipping keeps per brick, `bricks.rs`, but for
+//! the whole volume and at a coarse edge).
+use crate::source::VoxelSource;
+use crate::Result;
+use std::ops::Range;
+
+/// The value range of every block of E³ cells of a volume, for the block
+/// z-rows `bz` (x fastest). Block (bx, by, bz) covers cells
+/// [b·E, min((b+1)·E, d − 1)) and so voxels b·E ..= min((b+1)·E, d − 1):
+/// every voxel a trilinear sample inside its cells can touch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockRanges {
+    pub edge: usize,
+    pub blocks: [usize; 3],
+    pub bz: Range<usize>,
+    /// [min, max] per block.
+    pub minmax: Vec<[u8; 2]>,
+    /// Mean of a per-value table (an opacity column) over the voxels of
+    /// each block.
+    pub mean: Vec<f32>,
+}
+
+/// Blocks per axis of a volume of `dims` voxels at edge `edge` (a volume
+/// of one voxel along an axis has one block of no cells).
+pub fn block_counts(dims: [usize; 3], edge: usize) -> [usize; 3] {
+    dims.map(|d| d.saturating_sub(1).div_ceil(edge).max(1))
+}
+
+/// Reads the block rows `bz` of `src` (rayon over block rows; memory: one
+/// band of E + 1 rows of a plane per worker) and returns their ranges and
+/// the mean of `table[v]` (256 entries) over each block's voxels.
+pub fn block_ranges(
+    src: &dyn VoxelSource,
+    edge: usize,
+    bz: Range<usize>,
+    table: &[f32],
+) -> Result<BlockRanges> {
+    use rayon::prelude::*;
+    assert!(edge > 0, "block edge must be positive");
+    assert_eq!(table.len(), 256, "one table entry per 8-bit value");
+    let d = src.dims();
+    let blocks = block_counts(d, edge);
+    let voxels = |b: usize, a: usize| b * edge..((b + 1) * edge).min(d[a] - 1) + 1;
+    let per_row = blocks[0] * blocks[1];
+    type Row = (Vec<[u8; 2]>, Vec<f64>, Vec<u64>);
+    let rows: Vec<Result<Row>> = bz
+        .clone()
+        .into_par_iter()
+        .map(|z_block| {
+            let mut mm = vec![[u8::MAX, u8::MIN]; per_row];
+            let (mut sum, mut count) = (vec![0.0f64; per_row], vec![0u64; per_row]);
+            let mut band = Vec::new();
+            for z in voxels(z_block, 2) {
+                for by in 0..blocks[1] {
+                    let ys = voxels(by, 1);
+                    band.resize(ys.len() * d[0], 0);
+                    src.read_block(z, ys, 0..d[0], &mut band)?;
+                    for row in band.chunks_exact(d[0]) {
+                        for bx in 0..blocks[0] {
+                            let xs = voxels(bx, 0);
+                            let s = &row[xs];
+                            let (lo, hi, t) =
+                                s.iter().fold((u8::MAX, u8::MIN, 0.0f32), |(l, h, t), &v| {
+                                    (l.min(v), h.max(v), t + table[v as usize])
+                                });
+                            let k = by * blocks[0] + bx;
+                            let m = &mut mm[k];
+                            m[0] = m[0].min(lo);
+                            m[1] = m[1].max(hi);
+                            sum[k] += t as f64;
+                            count[k] += s.len() as u64;
+                        }
+                    }
+                }
+            }
+            Ok((mm, sum, count))
+        })
+        .collect();
+    let mut minmax = Vec::with_capacity(per_row * bz.len());
+    let mut mean = Vec::with_capacity(per_row * bz.len());
+    for r in rows {
+        let (mm, sum, count) = r?;
+        minmax.extend(mm);
+        mean.extend(
+            sum.iter()
+                .zip(&count)
+                .map(|(s, &c)| (s / c.max(1) as f64) as f32),
+        );
+    }
+    Ok(BlockRanges {
+        edge,
+        blocks,
+        bz,
+        minmax,
+        mean,
+    })
+}

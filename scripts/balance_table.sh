@@ -1,0 +1,40 @@
+#!/bin/sh
+# Load balance of the Kd split (#14): the paper's voxel medians beside
+# the cost medians (`--balance cost`), in process, i = 0, 1024², default
+# view, per dataset and N: the slowest and the mean rank's render time,
+# the imbalance (max − mean)/max of the paper's Figure 5, the same of
+# the samples each rank evaluated (free of timing noise), and the
+# emulated frame time N nodes would see (median of R runs of each).
+#
+#   scripts/balance_table.sh [R] [DATASETS] [RANKS] [EXTRA FLAGS...]
+#   e.g. scripts/balance_table.sh 3 "skull hipip shockwave" "8 64"
+set -eu
+R=${1:-3}
+DATASETS=${2:-skull hipip shockwave}
+RANKS=${3:-8 64}
+[ $# -ge 3 ] && shift 3 || shift $#
+IVR=${IVR:-$(cd "$(dirname "$0")/.." && pwd)/target/release/ivr}
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'); in process, i = 0, 1024²; median of $R runs; extra flags: $*"
+echo "dataset,N,balance,render max s,render mean s,imbalance %,work imbalance %,emulated frame s,cost pass s"
+for d in $DATASETS; do
+  for n in $RANKS; do
+    for b in voxels cost; do
+      for k in $(seq "$R"); do
+        s=$(date +%s.%N)
+        "$IVR" render --dataset "$d" --ranks "$n" --size 1024,1024 --balance "$b" "$@" \
+          --out "$T/o.png" --stats "$T/s$k.json" >/dev/null 2>&1
+      done
+      python3 - "$d" "$n" "$b" "$T" "$R" <<'PY'
+import json, sys, statistics as st
+d, n, b, t, r = sys.argv[1:]
+runs = [json.load(open(f"{t}/s{k}.json")) for k in range(1, int(r) + 1)]
+runs.sort(key=lambda s: s["frame_s_emulated"])
+s = runs[len(runs) // 2]
+mx, mean = max(s["render_s"]), st.mean(s["render_s"])
+print(f"{d},{n},{b},{mx:.4f},{mean:.4f},{100 * (mx - mean) / mx:.1f},{s['work_imbalance_pct']:.1f},{s['frame_s_emulated']:.4f},{s['split_s']:.3f}")
+PY
+    done
+  done
+done
