@@ -1,10 +1,11 @@
 #!/bin/sh
 # Load balance of the Kd split (#14): the paper's voxel medians beside
 # the cost medians (`--balance cost`), in process, i = 0, 1024², default
-# view, per dataset and N: the slowest and the mean rank's render time,
-# the imbalance (max − mean)/max of the paper's Figure 5, the same of
-# the samples each rank evaluated (free of timing noise), and the
-# emulated frame time N nodes would see (median of R runs of each).
+# view, per dataset and N: the slowest and the mean rank's render time
+# (each rank's median over R runs), the imbalance (max − mean)/max of the
+# paper's Figure 5 over those, the same of each rank's work (evaluated
+# samples + EMPTY_COST of the skipped ones: free of timing noise), the
+# emulated frame time N nodes would see and the cost pass (median run).
 #
 #   scripts/balance_table.sh [R] [DATASETS] [RANKS] [EXTRA FLAGS...]
 #   e.g. scripts/balance_table.sh 3 "skull hipip shockwave" "8 64"
@@ -22,7 +23,6 @@ for d in $DATASETS; do
   for n in $RANKS; do
     for b in voxels cost; do
       for k in $(seq "$R"); do
-        s=$(date +%s.%N)
         "$IVR" render --dataset "$d" --ranks "$n" --size 1024,1024 --balance "$b" "$@" \
           --out "$T/o.png" --stats "$T/s$k.json" >/dev/null 2>&1
       done
@@ -30,9 +30,12 @@ for d in $DATASETS; do
 import json, sys, statistics as st
 d, n, b, t, r = sys.argv[1:]
 runs = [json.load(open(f"{t}/s{k}.json")) for k in range(1, int(r) + 1)]
+# Each rank's median render time over the runs (timing noise is per run),
+# then the imbalance of those; the frame time is the median run's.
+per_rank = [st.median(x) for x in zip(*(s["render_s"] for s in runs))]
+mx, mean = max(per_rank), st.mean(per_rank)
 runs.sort(key=lambda s: s["frame_s_emulated"])
 s = runs[len(runs) // 2]
-mx, mean = max(s["render_s"]), st.mean(s["render_s"])
 print(f"{d},{n},{b},{mx:.4f},{mean:.4f},{100 * (mx - mean) / mx:.1f},{s['work_imbalance_pct']:.1f},{s['frame_s_emulated']:.4f},{s['split_s']:.3f}")
 PY
     done

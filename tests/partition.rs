@@ -308,7 +308,7 @@ fn overlap(b: &KdBox, c: &KdBox) -> i64 {
 
 #[test]
 fn uniform_work_splits_where_voxels_do() {
-    let work = |b: &KdBox| cells_of(b) as f64;
+    let work = |b: &KdBox, _: usize| cells_of(b) as f64;
     for cells in [[100, 60, 40], [63, 63, 63], [255, 255, 92], [7, 300, 5]] {
         for groups in 1..=13 {
             let (vb, vp) = kd_tree(cells, groups).unwrap();
@@ -351,19 +351,20 @@ fn measured_split_balances_concentrated_work() {
         lo: [0; 3],
         hi: [128; 3],
     };
-    let work = |b: &KdBox| overlap(b, &corner) as f64 + 0.01 * cells_of(b) as f64;
+    let w1 = |b: &KdBox| overlap(b, &corner) as f64 + 0.01 * cells_of(b) as f64;
+    let work = |b: &KdBox, _: usize| w1(b);
     let whole = KdBox {
         lo: [0; 3],
         hi: cells,
     };
-    let total = work(&whole);
+    let total = w1(&whole);
     for groups in [2usize, 3, 6, 8, 12, 64] {
         let (cb, _) = kd_tree_with(cells, groups, &Balance::Measure(&work)).unwrap();
         assert_tiles(cells, &cb);
-        let max = cb.iter().map(&work).fold(0.0, f64::max);
+        let max = cb.iter().map(w1).fold(0.0, f64::max);
         let mean = total / groups as f64;
         let (vb, _) = kd_tree(cells, groups).unwrap();
-        let vmax = vb.iter().map(&work).fold(0.0, f64::max);
+        let vmax = vb.iter().map(w1).fold(0.0, f64::max);
         // Imbalance (1 − mean/max) at most 5 % up to 12 groups, 15 % at
         // 64 (planes on whole cells); the voxel split is far worse.
         let tol = if groups <= 12 { 0.05 } else { 0.15 };
@@ -374,7 +375,7 @@ fn measured_split_balances_concentrated_work() {
         );
     }
     // No work anywhere: the voxel split.
-    let none = |_: &KdBox| 0.0;
+    let none = |_: &KdBox, _: usize| 0.0;
     for groups in [2usize, 5, 8] {
         assert_eq!(
             kd_tree_with(cells, groups, &Balance::Measure(&none)).unwrap(),
@@ -386,7 +387,9 @@ fn measured_split_balances_concentrated_work() {
 #[test]
 fn recorded_planes_replay_and_are_checked() {
     let cells = [100, 60, 40];
-    let work = |b: &KdBox| (b.lo[0] * b.lo[1] + b.hi[2]) as f64 + cells_of(b) as f64;
+    let work = |b: &KdBox, c: usize| {
+        (b.lo[0] * b.lo[1] + b.hi[2]) as f64 + (cells_of(b) * c as i64) as f64
+    };
     for groups in [1usize, 2, 5, 8, 12] {
         let (b, p) = kd_tree_with(cells, groups, &Balance::Measure(&work)).unwrap();
         assert_tiles(cells, &b);

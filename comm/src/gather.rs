@@ -175,3 +175,27 @@ pub fn allgather(comm: &dyn Communicator, mine: &[u8], lens: &[usize]) -> Result
     }
     Ok(all)
 }
+
+/// Element-wise sum of every rank's `values` (the same length on every
+/// rank), left in `values` on every rank: added at rank 0 in rank order,
+/// then sent on whole. For tables each rank fills a disjoint part of
+/// (the rest zeros), where the sum is exact.
+pub fn allreduce_sum(comm: &dyn Communicator, values: &mut [f32]) -> Result<()> {
+    let n = comm.size();
+    if comm.rank() == 0 {
+        let mut other = vec![0f32; values.len()];
+        for r in 1..n {
+            comm.recv(r, bytemuck::cast_slice_mut(&mut other))?;
+            for (v, o) in values.iter_mut().zip(&other) {
+                *v += o;
+            }
+        }
+        for r in 1..n {
+            comm.send(r, bytemuck::cast_slice(values))?;
+        }
+    } else {
+        comm.send(0, bytemuck::cast_slice(values))?;
+        comm.recv(0, bytemuck::cast_slice_mut(values))?;
+    }
+    Ok(())
+}

@@ -118,18 +118,20 @@ pub enum Balance<'a> {
     /// At the proportional voxel count (the paper; pure function of the
     /// dims).
     Voxels,
-    /// Where an estimate of the work of a box (any non-negative unit,
-    /// any model: the driver's probes the frame's view) is shared in
-    /// proportion to the groups on each side. The work of a box need not
-    /// be additive (early termination ends a ray sooner in a box that
-    /// starts at an opaque layer), so candidates are evaluated whole.
-    Measure(&'a dyn Fn(&KdBox) -> f64),
+    /// Where an estimate of the work is shared in proportion to the
+    /// groups on each side: `f(b, c)` is the work of box `b` once split
+    /// among `c` groups, summed over the pieces (any non-negative unit,
+    /// any model: the driver's probes the frame's view). Work need not be
+    /// additive (each rank's rays start transparent at its own box, so
+    /// splitting a box adds work behind every new face), which is why
+    /// each side is costed as the pieces it will become.
+    Measure(&'a dyn Fn(&KdBox, usize) -> f64),
 }
 
 /// Coarse candidate planes per node, then as many again between the two
-/// neighbours of the best: a plane within ext/1024 of the best found by
-/// 64 evaluations of each side, whatever the extent.
-const CANDIDATES: i64 = 32;
+/// neighbours of the best: a plane within ext/256 of the best found by
+/// 32 evaluations of each side, whatever the extent.
+const CANDIDATES: i64 = 16;
 
 impl Balance<'_> {
     /// The plane of a node `b` of `count` groups split along `axis` with
@@ -153,7 +155,8 @@ impl Balance<'_> {
             let (mut lo, mut hi) = (*b, *b);
             lo.hi[axis] = b.lo[axis] + t;
             hi.lo[axis] = b.lo[axis] + t;
-            (work(&lo) / left as f64).max(work(&hi) / (count - left) as f64)
+            let right = count - left;
+            (work(&lo, left) / left as f64).max(work(&hi, right) / right as f64)
         };
         // Best of evenly spaced candidates in [a, z].
         let best_of = |a: i64, z: i64, start: (f64, i64)| {
@@ -325,6 +328,19 @@ fn build(cells: [i64; 3], groups: usize, how: &Planner) -> Result<(Vec<KdBox>, P
     let mut planes = Vec::with_capacity(groups - 1);
     split_rec(whole, 0, groups, how, &mut boxes, &mut planes)?;
     Ok((boxes, planes))
+}
+
+/// The paper's split of any box (not only a whole volume) into `groups`
+/// boxes.
+pub fn kd_split_box(b: &KdBox, groups: usize) -> Result<Vec<KdBox>> {
+    let ext = [0, 1, 2].map(|a| b.hi[a] - b.lo[a]);
+    Ok(kd_split(ext, groups)?
+        .into_iter()
+        .map(|k| KdBox {
+            lo: [0, 1, 2].map(|a| k.lo[a] + b.lo[a]),
+            hi: [0, 1, 2].map(|a| k.hi[a] + b.lo[a]),
+        })
+        .collect())
 }
 
 /// The Kd boxes of the groups.

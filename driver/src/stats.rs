@@ -83,11 +83,17 @@ pub struct FrameStats {
     /// (max − mean)/max of the per-rank render times, in percent (the
     /// measure of the paper's Figure 5).
     pub load_imbalance_pct: f64,
+    /// Samples each rank walked (evaluated or skipped, before its rays
+    /// ended).
+    #[serde(default)]
+    pub walked: Vec<u64>,
     /// Samples each rank evaluated (not skipped, before its rays ended).
     #[serde(default)]
     pub evaluated: Vec<u64>,
-    /// (max − mean)/max of `evaluated`, in percent: the imbalance of the
-    /// work itself, free of timing noise.
+    /// (max − mean)/max over the ranks of their work, evaluated samples
+    /// plus `EMPTY_COST` of each skipped one (what `--balance cost`
+    /// balances; the fit of `scripts/balance_fit.py`), in percent: the
+    /// imbalance of the work itself, free of timing noise.
     #[serde(default)]
     pub work_imbalance_pct: f64,
     pub composite_s: Vec<f64>,
@@ -178,8 +184,16 @@ pub fn frame_stats(
         .sum::<f64>()
         / r.figures.len() as f64;
     let per_rank: Vec<u64> = r.figures.iter().map(|f| f.evaluated).collect();
-    let emax = per_rank.iter().copied().max().unwrap_or(0) as f64;
-    let emean = evaluated as f64 / per_rank.len().max(1) as f64;
+    let work: Vec<f64> = r
+        .figures
+        .iter()
+        .map(|f| {
+            let skipped = f.samples.saturating_sub(f.evaluated) as f64;
+            f.evaluated as f64 + crate::prepare::balance::EMPTY_COST * skipped
+        })
+        .collect();
+    let wmax = max(&work);
+    let wmean = work.iter().sum::<f64>() / work.len().max(1) as f64;
     let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
     FrameStats {
         dataset: m.volume.clone(),
@@ -212,12 +226,13 @@ pub fn frame_stats(
         } else {
             0.0
         },
-        work_imbalance_pct: if emax > 0.0 {
-            100.0 * (emax - emean) / emax
+        work_imbalance_pct: if wmax > 0.0 {
+            100.0 * (wmax - wmean) / wmax
         } else {
             0.0
         },
         evaluated: per_rank,
+        walked: r.figures.iter().map(|f| f.samples).collect(),
         composite_s_max: max(&composite_s),
         convert_s_max: max(&convert_s),
         gather_s_max: max(&gather_s),

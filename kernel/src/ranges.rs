@@ -1,6 +1,6 @@
 //! Value ranges of the blocks of a volume, read straight from its source
-//! in one streaming pass: what a cost-balanced Kd split needs to know
-//! about the data before any rank holds its share (the same min/max per
+//! in one streaming pass: which blocks a cost-balanced Kd split must
+//! expect the kernel to skip, before any rank holds its share (the same min/max per
 //! block that empty-space skipping keeps per brick, `bricks.rs`, but for
 //! the whole volume and at a coarse edge).
 use crate::source::VoxelSource;
@@ -11,16 +11,13 @@ use std::ops::Range;
 /// z-rows `bz` (x fastest). Block (bx, by, bz) covers cells
 /// [b·E, min((b+1)·E, d − 1)) and so voxels b·E ..= min((b+1)·E, d − 1):
 /// every voxel a trilinear sample inside its cells can touch.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct BlockRanges {
     pub edge: usize,
     pub blocks: [usize; 3],
     pub bz: Range<usize>,
     /// [min, max] per block.
     pub minmax: Vec<[u8; 2]>,
-    /// Mean of a per-value table (an opacity column) over the voxels of
-    /// each block.
-    pub mean: Vec<f32>,
 }
 
 /// Blocks per axis of a volume of `dims` voxels at edge `edge` (a volume
@@ -30,28 +27,19 @@ pub fn block_counts(dims: [usize; 3], edge: usize) -> [usize; 3] {
 }
 
 /// Reads the block rows `bz` of `src` (rayon over block rows; memory: one
-/// band of E + 1 rows of a plane per worker) and returns their ranges and
-/// the mean of `table[v]` (256 entries) over each block's voxels.
-pub fn block_ranges(
-    src: &dyn VoxelSource,
-    edge: usize,
-    bz: Range<usize>,
-    table: &[f32],
-) -> Result<BlockRanges> {
+/// band of E + 1 rows of a plane per worker) and returns their ranges.
+pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Result<BlockRanges> {
     use rayon::prelude::*;
     assert!(edge > 0, "block edge must be positive");
-    assert_eq!(table.len(), 256, "one table entry per 8-bit value");
     let d = src.dims();
     let blocks = block_counts(d, edge);
     let voxels = |b: usize, a: usize| b * edge..((b + 1) * edge).min(d[a] - 1) + 1;
     let per_row = blocks[0] * blocks[1];
-    type Row = (Vec<[u8; 2]>, Vec<f64>, Vec<u64>);
-    let rows: Vec<Result<Row>> = bz
+    let rows: Vec<Result<Vec<[u8; 2]>>> = bz
         .clone()
         .into_par_iter()
         .map(|z_block| {
             let mut mm = vec![[u8::MAX, u8::MIN]; per_row];
-            let (mut sum, mut count) = (vec![0.0f64; per_row], vec![0u64; per_row]);
             let mut band = Vec::new();
             for z in voxels(z_block, 2) {
                 for by in 0..blocks[1] {
@@ -61,40 +49,27 @@ pub fn block_ranges(
                     for row in band.chunks_exact(d[0]) {
                         for bx in 0..blocks[0] {
                             let xs = voxels(bx, 0);
-                            let s = &row[xs];
-                            let (lo, hi, t) =
-                                s.iter().fold((u8::MAX, u8::MIN, 0.0f32), |(l, h, t), &v| {
-                                    (l.min(v), h.max(v), t + table[v as usize])
-                                });
-                            let k = by * blocks[0] + bx;
-                            let m = &mut mm[k];
+                            let (lo, hi) = row[xs]
+                                .iter()
+                                .fold((u8::MAX, u8::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+                            let m = &mut mm[by * blocks[0] + bx];
                             m[0] = m[0].min(lo);
                             m[1] = m[1].max(hi);
-                            sum[k] += t as f64;
-                            count[k] += s.len() as u64;
                         }
                     }
                 }
             }
-            Ok((mm, sum, count))
+            Ok(mm)
         })
         .collect();
     let mut minmax = Vec::with_capacity(per_row * bz.len());
-    let mut mean = Vec::with_capacity(per_row * bz.len());
     for r in rows {
-        let (mm, sum, count) = r?;
-        minmax.extend(mm);
-        mean.extend(
-            sum.iter()
-                .zip(&count)
-                .map(|(s, &c)| (s / c.max(1) as f64) as f32),
-        );
+        minmax.extend(r?);
     }
     Ok(BlockRanges {
         edge,
         blocks,
         bz,
         minmax,
-        mean,
     })
 }

@@ -3,25 +3,25 @@
 //! share the estimated ray-casting work of the frame in proportion to the
 //! groups on each side ([`comm::partition::Balance`]).
 //!
-//! The estimate ([`Probe`]) is a coarse ray march of the frame's view
-//! over blocks of [`COST_EDGE`]³ cells: one streaming pass over the input
-//! gives every block its value range and mean opacity
-//! (`kernel::ranges`); a block the transfer function leaves transparent
-//! over its whole range is skipped by the kernel and costs
-//! [`EMPTY_COST`] of a sampled one; in a sampled block a ray's
-//! transmittance falls with the block's mean opacity and the ray stops
-//! at the frame's early-termination threshold, *counted from the entry
-//! into the box*, as each rank terminates on its own segment (3.6). That
-//! is why the work of a box is not the sum of its blocks' and why the
-//! view matters: at the default view a box behind the skull's front
-//! bone renders the whole brain that a front box never reaches.
+//! The estimate ([`Probe`]) follows PROBE_RAYS² rays of the frame's view
+//! through the volume once, sampling the voxel nearest each probe sample
+//! (at the frame's step, or coarser for large volumes): per ray, prefix
+//! sums of optical depth and of samples the kernel skips (blocks of
+//! [`COST_EDGE`]³ cells whose value range, from one streaming pass,
+//! `kernel::ranges`, the transfer function leaves transparent). The work
+//! of any box is then, per ray, its samples inside the box until the
+//! optical depth gathered *since the box's face* reaches the frame's
+//! early-termination threshold (each rank terminates on its own segment,
+//! 3.6), skipped samples at [`EMPTY_COST`]: one slab test and one binary
+//! search per ray. The work of a box is not the sum of its parts, and the
+//! view matters: at the default view a box behind the skull's front bone
+//! renders the whole brain that a front box never reaches.
 //!
-//! Under MPI each process reads 1/W of the block rows and the block
-//! table is all-gathered, so every rank computes the same planes from
-//! the same numbers (the march is deterministic: rays are summed in
-//! order).
+//! Under MPI each process reads 1/W of the block rows and then 1/W of the
+//! planes, and the tables are combined (every entry is written by one
+//! process, so the sum is exact): every rank computes the same planes as
+//! the in-process backend from the same numbers.
 use crate::{DriverError, Result};
-
 use comm::partition::{self, Balance, KdBox, Layout, Plane, Planes};
 use comm::Communicator;
 use glam::DVec3;
@@ -29,24 +29,26 @@ use kernel::camera::{Camera, CameraSpec};
 use kernel::source::VoxelSource;
 use kernel::transfer::{classified_alpha_zero, TransferFunction};
 
-/// Edge of a cost block in cells. Measured on skull, hipip and
-/// shockwave at N = 8 (scripts/balance_table.sh, the samples each rank
-/// evaluates): 16 balanced all three better than 8 or 4 (finer blocks
-/// average opacity over fewer voxels and the march sees noise); the
-/// table of a 2048³ volume is then 2 M entries.
-pub const COST_EDGE: usize = 16;
+/// Edge of the blocks whose skipping the probe expects: the kernel's own
+/// for linear lattices (its blocks start at each rank's box, these on the
+/// global grid, so the two disagree near block faces).
+pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 
-/// Work of a skipped sample relative to an evaluated one. A skipped
-/// brick costs each ray that crosses it a block jump (a table lookup and
-/// a ray–box exit, the work of about one sample) against about E/step
-/// evaluated samples: 1/32 for the kernel's 16³ blocks at step 0.5.
-pub const EMPTY_COST: f64 = 1.0 / 32.0;
+/// Work of a skipped sample relative to an evaluated one: a least-squares
+/// fit of per-rank render time to evaluated and skipped samples
+/// (`scripts/balance_fit.py`: skull, hipip, shockwave; N = 8 and 64; both
+/// splits; two views; AMD EPYC) gave 14 ns an evaluated and 3.4 ns a
+/// skipped sample (0.24) in one run and 0.09 in a noisier one, 0.07 to
+/// 0.31 per dataset: per-rank times vary 20–30 % from run to run on this
+/// VM. Skipping jumps whole blocks, but every sample position it passes
+/// is still stepped and tested for ownership and the exit.
+pub const EMPTY_COST: f64 = 0.25;
 
 /// Probe rays per side of the view's square over the volume (its
-/// bounding sphere): 32² rays cross every 16³ block face of a 256³
-/// volume seen along an axis about once, at a few million block steps
-/// per split.
-pub const PROBE_RAYS: usize = 32;
+/// bounding sphere): 64² rays put about 4 rays through every 16³ block
+/// face of a 256³ volume seen along an axis (and 4·64² rays through a box
+/// of N = 64), at 4096 binary searches per box estimate.
+pub const PROBE_RAYS: usize = 64;
 
 /// How the Kd planes are placed (`--balance`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -129,7 +131,7 @@ pub fn split(
         }),
         BalanceMode::Cost => {
             let probe = Probe::new(src, tf, view, comm)?;
-            let work = |b: &KdBox| probe.work(b);
+            let work = |b: &KdBox, c: usize| probe.work_split(b, c);
             Ok(Split {
                 mode,
                 planes: partition::kd_tree_with(cells, layout.g(), &Balance::Measure(&work))?.1,
@@ -138,27 +140,36 @@ pub fn split(
     }
 }
 
-/// The coarse model of a frame's ray-casting work (module comment).
+/// The model of a frame's ray-casting work (module comment): probe rays
+/// of the frame's view, sampled through the actual voxels once, so the
+/// work of any box is a lookup per ray.
 pub struct Probe {
-    edge: usize,
-    blocks: [usize; 3],
-    /// Per block: skipped by the kernel (transparent over its range).
-    empty: Vec<bool>,
-    /// Per block: −ln(1 − mean opacity) per cell of path.
-    tau: Vec<f64>,
     /// Ray direction in cell units (spacing divided out), unit length.
     dir: DVec3,
     /// Ray origins, before the volume along `dir`.
     origins: Vec<DVec3>,
-    /// Samples per cell of path.
-    density: f64,
-    /// Transmittance at which a ray stops (1 − ERT; 0: never).
+    /// Probe samples per ray, spaced `h` cells, sample k at t = h(k + ½).
+    k: usize,
+    h: f64,
+    /// Per ray, K + 1 prefix sums: optical depth −Σ ln(1 − α_s) of the
+    /// samples before k, and skipped samples before k.
+    depth: Vec<f64>,
+    skipped: Vec<f64>,
+    /// Optical depth at which a ray stops (−ln(1 − ERT); ∞: never).
     stop: f64,
+    /// Frame samples a probe sample stands for.
+    weight: f64,
 }
 
+/// Samples a probe ray takes at most: its spacing is the frame's step or
+/// the volume's diagonal over this, whichever is longer (a 1024³ volume
+/// at step 0.5 is probed at step 1.7).
+pub const PROBE_SAMPLES: usize = 1024;
+
 impl Probe {
-    /// Reads the block table of `src` (1/W of it per process of `comm`)
-    /// and sets up the probe rays of `view`.
+    /// Reads the block ranges of `src` and then the voxel under every
+    /// probe sample (each process of `comm` 1/W of the planes, the
+    /// tables summed over the processes), and sets up the prefix sums.
     pub fn new(
         src: &dyn VoxelSource,
         tf: &TransferFunction,
@@ -170,32 +181,28 @@ impl Probe {
         let blocks = kernel::ranges::block_counts(dims, edge);
         let per_row = blocks[0] * blocks[1];
         let alpha: Vec<f32> = tf.table.iter().map(|e| e[3]).collect();
-        // Process p of W reads block rows [p·B/W, (p+1)·B/W).
+        // Process p of W reads block rows [p·B/W, (p+1)·B/W), then
+        // voxel planes [p·Z/W, (p+1)·Z/W).
         let (p, w) = comm.map(|c| (c.rank(), c.size())).unwrap_or((0, 1));
-        let share = |q: usize| blocks[2] * q / w..blocks[2] * (q + 1) / w;
-        let mine = kernel::ranges::block_ranges(src, edge, share(p), &alpha)?;
-        let (minmax, mean): (Vec<[u8; 2]>, Vec<f32>) = match comm {
+        let share = |q: usize, n: usize| n * q / w..n * (q + 1) / w;
+        let mine = kernel::ranges::block_ranges(src, edge, share(p, blocks[2]))?;
+        let minmax: Vec<[u8; 2]> = match comm {
             Some(c) if w > 1 => {
-                let rows = |q: usize| share(q).len() * per_row;
-                let mm_lens: Vec<usize> = (0..w).map(|q| rows(q) * 2).collect();
-                let mean_lens: Vec<usize> = (0..w).map(|q| rows(q) * 4).collect();
-                let mm = comm::gather::allgather(c, bytemuck::cast_slice(&mine.minmax), &mm_lens)?;
-                let me = comm::gather::allgather(c, bytemuck::cast_slice(&mine.mean), &mean_lens)?;
-                (
-                    bytemuck::pod_collect_to_vec(&mm),
-                    bytemuck::pod_collect_to_vec(&me),
-                )
+                let lens: Vec<usize> = (0..w)
+                    .map(|q| share(q, blocks[2]).len() * per_row * 2)
+                    .collect();
+                let all = comm::gather::allgather(c, bytemuck::cast_slice(&mine.minmax), &lens)?;
+                bytemuck::pod_collect_to_vec(&all)
             }
-            _ => (mine.minmax, mine.mean),
+            _ => mine.minmax,
         };
-        let empty = minmax
+        let empty: Vec<bool> = minmax
             .iter()
             .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx))
             .collect();
-        let tau = mean
-            .iter()
-            .map(|&a| -(1.0 - (a as f64).min(1.0 - 1e-9)).ln())
-            .collect();
+        // The rays: a square of PROBE_RAYS² over the volume's bounding
+        // sphere, parallel to the view axis (perspective rays fan out from
+        // the eye; the work of a box changes little).
         let spacing = src.spacing();
         let cells = dims.map(|d| d as i64 - 1);
         let hi = DVec3::new(
@@ -204,16 +211,13 @@ impl Probe {
             cells[2] as f64 * spacing[2],
         );
         let cam = Camera::new(view.camera, DVec3::ZERO, hi)?;
-        // Perspective rays fan out from the eye; the probe marches them
-        // parallel to the view axis (the work of a box changes little).
-        let s = DVec3::from_array(spacing);
-        let dir = (cam.forward / s).normalize();
+        let dir = (cam.forward / DVec3::from_array(spacing)).normalize();
         let c = DVec3::new(cells[0] as f64, cells[1] as f64, cells[2] as f64);
         let (centre, r) = (c / 2.0, c.length() / 2.0 + 1.0);
         let u = dir.any_orthonormal_vector();
         let v = dir.cross(u);
         let n = PROBE_RAYS;
-        let origins = (0..n * n)
+        let origins: Vec<DVec3> = (0..n * n)
             .map(|k| {
                 let (a, b) = ((k % n) as f64, (k / n) as f64);
                 let (x, y) = (
@@ -223,28 +227,100 @@ impl Probe {
                 centre + u * (x * r) + v * (y * r) - dir * r
             })
             .collect();
+        let h = view.step.max(2.0 * r / PROBE_SAMPLES as f64);
+        let k = (2.0 * r / h).ceil() as usize;
+        // Per sample: its optical depth and whether the kernel skips it,
+        // from the voxel nearest to it; each process fills the samples of
+        // its planes (a ray meets a plane in one run of samples).
+        let depth_of: Vec<f64> = alpha
+            .iter()
+            .map(|&a| -view.step * (1.0 - (a as f64).min(1.0 - 1e-12)).ln())
+            .collect();
+        let mut local = vec![0f32; 2 * origins.len() * k];
+        let mut plane = vec![0u8; dims[0] * dims[1]];
+        for z in share(p, dims[2]) {
+            src.read_block(z, 0..dims[1], 0..dims[0], &mut plane)?;
+            for (ri, o) in origins.iter().enumerate() {
+                for ks in samples_in_plane(*o, dir, h, k, z as f64) {
+                    let q = *o + dir * (h * (ks as f64 + 0.5));
+                    let (x, y) = (q.x.round(), q.y.round());
+                    if x < 0.0 || y < 0.0 || x > cells[0] as f64 || y > cells[1] as f64 {
+                        continue;
+                    }
+                    let (x, y) = (x as usize, y as usize);
+                    let val = plane[y * dims[0] + x];
+                    let bk = [x, y, z].map(|v| v / edge);
+                    let bk = [0, 1, 2].map(|a| bk[a].min(blocks[a] - 1));
+                    let skip = empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]];
+                    let at = 2 * (ri * k + ks);
+                    local[at] = if skip {
+                        0.0
+                    } else {
+                        depth_of[val as usize] as f32
+                    };
+                    local[at + 1] = if skip { 1.0 } else { 0.0 };
+                }
+            }
+        }
+        // Every sample was filled by the one process holding its plane.
+        if let Some(c) = comm.filter(|_| w > 1) {
+            comm::gather::allreduce_sum(c, &mut local)?;
+        }
+        let (mut depth, mut skipped) = (
+            Vec::with_capacity(origins.len() * (k + 1)),
+            Vec::with_capacity(origins.len() * (k + 1)),
+        );
+        for ri in 0..origins.len() {
+            let (mut d, mut sk) = (0.0f64, 0.0f64);
+            depth.push(0.0);
+            skipped.push(0.0);
+            for ks in 0..k {
+                d += local[2 * (ri * k + ks)] as f64;
+                sk += local[2 * (ri * k + ks) + 1] as f64;
+                depth.push(d);
+                skipped.push(sk);
+            }
+        }
         Ok(Probe {
-            edge,
-            blocks,
-            empty,
-            tau,
             dir,
             origins,
-            density: 1.0 / view.step.max(1e-6),
-            stop: (1.0 - view.ert).max(0.0),
+            k,
+            h,
+            depth,
+            skipped,
+            stop: if view.ert >= 1.0 {
+                f64::INFINITY
+            } else {
+                -(1.0 - view.ert).ln()
+            },
+            weight: h / view.step,
         })
     }
 
-    /// The estimated work of the ranks of a box: evaluated samples (and
-    /// [`EMPTY_COST`] per skipped one) of every probe ray over its
-    /// segment in the box, each ray starting transparent at the box.
+    /// The estimated work of the ranks of a box, in evaluated samples: of
+    /// every probe ray, its samples inside the box until the optical depth
+    /// gathered since the box's face reaches the ERT threshold, skipped
+    /// ones at [`EMPTY_COST`].
     pub fn work(&self, b: &KdBox) -> f64 {
-        use rayon::prelude::*;
-        let per_ray: Vec<f64> = self.origins.par_iter().map(|&o| self.ray(o, b)).collect();
-        per_ray.iter().sum()
+        let mut total = 0.0;
+        for (ri, &o) in self.origins.iter().enumerate() {
+            total += self.ray(ri, o, b);
+        }
+        total * self.weight
     }
 
-    fn ray(&self, o: DVec3, b: &KdBox) -> f64 {
+    /// The work of a box once split among `c` groups: the sum over its
+    /// pieces, placed as the paper places them (a later level moves them,
+    /// but a face behind which rays restart is there either way).
+    pub fn work_split(&self, b: &KdBox, c: usize) -> f64 {
+        use rayon::prelude::*;
+        match partition::kd_split_box(b, c) {
+            Ok(pieces) if c > 1 => pieces.par_iter().map(|p| self.work(p)).sum(),
+            _ => self.work(b),
+        }
+    }
+
+    fn ray(&self, ri: usize, o: DVec3, b: &KdBox) -> f64 {
         let d = self.dir;
         let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
         for a in 0..3 {
@@ -259,33 +335,45 @@ impl Probe {
             t0 = t0.max(ta.min(tb));
             t1 = t1.min(ta.max(tb));
         }
-        let edge = self.edge as f64;
-        let h = edge / 2.0;
-        let (mut t, mut trans, mut work) = (t0, 1.0f64, 0.0);
-        while t < t1 {
-            let len = h.min(t1 - t);
-            let p = o + d * (t + len / 2.0);
-            let k = [0, 1, 2].map(|a| ((p[a] / edge).max(0.0) as usize).min(self.blocks[a] - 1));
-            let idx = (k[2] * self.blocks[1] + k[1]) * self.blocks[0] + k[0];
-            let samples = len * self.density;
-            if self.empty[idx] {
-                work += samples * EMPTY_COST;
-            } else {
-                let tau = self.tau[idx] * len;
-                let after = trans * (-tau).exp();
-                if after <= self.stop {
-                    // Stops inside this step: the samples up to the
-                    // threshold count.
-                    work += samples * (trans / self.stop.max(1e-300)).ln() / tau.max(1e-300);
-                    return work;
-                }
-                work += samples;
-                trans = after;
-            }
-            t += len;
+        if t1 <= t0 {
+            return 0.0;
         }
-        work
+        // Samples k with h(k + ½) in [t0, t1).
+        let first = |t: f64| ((t / self.h - 0.5).ceil().max(0.0) as usize).min(self.k);
+        let (k0, k1) = (first(t0), first(t1));
+        if k1 <= k0 {
+            return 0.0;
+        }
+        let base = ri * (self.k + 1);
+        let depth = &self.depth[base..base + self.k + 1];
+        let skipped = &self.skipped[base..base + self.k + 1];
+        // The sample whose opacity takes the ray past the threshold is
+        // the last one taken.
+        let end = if self.stop.is_finite() {
+            let limit = depth[k0] + self.stop;
+            (k0 + depth[k0 + 1..=k1].partition_point(|&x| x < limit) + 1).min(k1)
+        } else {
+            k1
+        };
+        let skip = skipped[end] - skipped[k0];
+        (end - k0) as f64 - (1.0 - EMPTY_COST) * skip
     }
+}
+
+/// The samples k < `k` of a ray o + t·d, t = h(k + ½), whose z rounds to
+/// plane `z` (a run, z being monotone along the ray).
+fn samples_in_plane(o: DVec3, d: DVec3, h: f64, k: usize, z: f64) -> std::ops::Range<usize> {
+    let (lo, hi) = (z - 0.5, z + 0.5);
+    if d.z.abs() < 1e-12 {
+        return if o.z >= lo && o.z < hi { 0..k } else { 0..0 };
+    }
+    // t in [ta, tb): the samples with h(k + ½) there.
+    let (ta, tb) = {
+        let (a, b) = ((lo - o.z) / d.z, (hi - o.z) / d.z);
+        (a.min(b), a.max(b))
+    };
+    let first = |t: f64| ((t / h - 0.5).ceil().max(0.0) as usize).min(k);
+    first(ta)..first(tb)
 }
 
 /// A plane as a manifest records it.

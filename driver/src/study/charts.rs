@@ -4,6 +4,8 @@
 //!
 //! 1. `fig4_speedup_<dataset>`: speedup vs i, bars per N (paper Figure 4);
 //! 2. `fig5_imbalance`: load imbalance vs i per dataset at N max (Figure 5);
+//!    `balance_imbalance` beside it: the imbalance of the samples each
+//!    rank evaluates, voxel and cost Kd split, i = 0, per N (#14);
 //! 3. `fig7_breakdown`: compositing, conversion, gathering, rearranging vs
 //!    i, a stacked bar per N (Figure 7);
 //! 4. `table3_composite`: compositing time vs i and N (Table 3);
@@ -488,6 +490,45 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
             },
         );
         save(&c, &out.join("fig5_imbalance"), &mut made)?;
+    }
+    // 2b. beside it: the imbalance of the voxel and the cost split at
+    //     i = 0 for every N of the balance series (#14).
+    let bal: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.status == "ok" && r.series == "balance" && r.interleave == 0)
+        .collect();
+    if !bal.is_empty() {
+        let mut bn: Vec<usize> = bal.iter().map(|r| r.ranks).collect();
+        bn.sort();
+        bn.dedup();
+        let keys: Vec<(String, &str)> = datasets(&bal)
+            .into_iter()
+            .flat_map(|d| [(d.clone(), "voxels"), (d, "cost")])
+            .collect();
+        let c = Bars {
+            title: "Imbalance of the samples evaluated, by Kd split, i = 0 (beside Figure 5)"
+                .into(),
+            x_desc: "ranks N".into(),
+            y_desc: "work imbalance % (max − mean)/max".into(),
+            groups: bn.iter().map(|n| format!("N = {n}")).collect(),
+            bars: keys.iter().map(|(d, b)| format!("{d} {b}")).collect(),
+            segments: vec!["imbalance".into()],
+            values: bn
+                .iter()
+                .map(|&n| {
+                    keys.iter()
+                        .map(|(d, b)| {
+                            vec![bal
+                                .iter()
+                                .find(|r| r.dataset == *d && r.ranks == n && r.balance == *b)
+                                .map(|r| r.work_imbalance_pct)
+                                .unwrap_or(f64::NAN)]
+                        })
+                        .collect()
+                })
+                .collect(),
+        };
+        save(&c, &out.join("balance_imbalance"), &mut made)?;
     }
     // 3. and 4. compositing-stage breakdown and Table 3, for hipip (the
     //    paper's Figure 7 dataset) or the first dataset.

@@ -344,6 +344,7 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
             format!("; not lower for {}", kept.join("; "))
         }
     );
+    balances(&mut m, rows, &img);
 
     // -- Figure 7 and Table 3
     let d7 = if ds.iter().any(|d| d == "hipip") {
@@ -896,6 +897,73 @@ fn compositors(m: &mut String, rows: &[Row]) {
             .map(|(s, k)| format!("{s} {k}"))
             .collect::<Vec<_>>()
             .join(", ")
+    );
+}
+
+/// The balance series (#14): the voxel split beside the cost split at the
+/// same (dataset, N, i).
+fn balances(m: &mut String, rows: &[Row], img: &dyn Fn(&str) -> String) {
+    let b: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.status == "ok" && r.series == "balance")
+        .collect();
+    let pair = |r: &Row, bal: &str| {
+        b.iter()
+            .find(|x| {
+                x.dataset == r.dataset
+                    && x.ranks == r.ranks
+                    && x.interleave == r.interleave
+                    && x.balance == bal
+            })
+            .copied()
+    };
+    let pairs: Vec<(&Row, &Row)> = b
+        .iter()
+        .filter(|r| r.balance == "voxels")
+        .filter_map(|r| pair(r, "cost").map(|c| (*r, c)))
+        .collect();
+    if pairs.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        m,
+        "### Load balance: the Kd split by voxels or by cost\n\n\
+         The paper's split halves the voxels (3.3); `--balance cost` places each plane where a \
+         coarse march of the frame's view shares the estimated work (README, \"Load balance\"). \
+         Imbalance is (max − mean)/max over the ranks of the render time (as in Figure 5) and of \
+         the samples each rank evaluated (free of timing noise); the frame time is the emulated \
+         one ({}):\n\n![balance]({})\n\n\
+         | dataset | N | i | imbalance voxels → cost | work imbalance voxels → cost | render max ms | frame ms |\n\
+         |---|---|---|---|---|---|---|",
+        pairs[0].0.backend,
+        img("balance_imbalance.svg")
+    );
+    let (mut faster, mut evener) = (0, 0);
+    for (v, c) in &pairs {
+        faster += usize::from(c.frame_s_emulated < v.frame_s_emulated);
+        evener += usize::from(c.work_imbalance_pct < v.work_imbalance_pct);
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {:.1} → {:.1} % | {:.1} → {:.1} % | {} → {} | {} → {} |",
+            v.dataset,
+            v.ranks,
+            v.interleave,
+            v.load_imbalance_pct,
+            c.load_imbalance_pct,
+            v.work_imbalance_pct,
+            c.work_imbalance_pct,
+            ms(v.render_s_max),
+            ms(c.render_s_max),
+            ms(v.frame_s_emulated),
+            ms(c.frame_s_emulated)
+        );
+    }
+    let _ = writeln!(
+        m,
+        "\nThe cost split evens the evaluated samples in {evener} of {} cases and lowers the \
+         emulated frame time in {faster} of {}.\n",
+        pairs.len(),
+        pairs.len()
     );
 }
 

@@ -72,6 +72,13 @@ pub struct Row {
     /// binary swap was the only one).
     #[serde(default)]
     pub compositor: String,
+    /// How the Kd planes were placed (empty: a CSV from before the
+    /// column, when the voxel split was the only one).
+    #[serde(default)]
+    pub balance: String,
+    /// (max − mean)/max of the samples each rank evaluated, percent.
+    #[serde(default)]
+    pub work_imbalance_pct: f64,
 }
 
 impl Row {

@@ -11,7 +11,7 @@
 //! their error), `DIR/images/*.png`, and the charts of [`super::charts`].
 use super::results::{write_csv, Row};
 use crate::frame::{self, raycast, FrameSpec, Precision, Strategy};
-use crate::prepare::{self, TempPrepared};
+use crate::prepare::{self, BalanceMode, TempPrepared};
 use crate::stats::{frame_stats, FrameStats};
 use crate::{DriverError, Result};
 use comm::partition::Layout;
@@ -47,6 +47,8 @@ pub struct Job {
     pub ert: f64,
     pub precision: Precision,
     pub compositor: Strategy,
+    /// How the Kd planes are placed (#14).
+    pub balance: BalanceMode,
     pub opacity_correction: bool,
     pub tf: Option<String>,
     pub view: [f64; 2],
@@ -68,6 +70,7 @@ impl Job {
             ert: BASE_ERT,
             precision: Precision::F32,
             compositor: Strategy::default(),
+            balance: BalanceMode::Voxels,
             opacity_correction: true,
             tf: None,
             view: BASE_VIEW,
@@ -95,6 +98,9 @@ impl Job {
         }
         if self.compositor != Strategy::default() {
             s += &format!("_{}", self.compositor.name());
+        }
+        if self.balance != BalanceMode::Voxels {
+            s += &format!("_{}", self.balance.name());
         }
         if self.series == "break" {
             s += &format!("_{}", self.label);
@@ -224,6 +230,25 @@ pub fn plan(a: &SweepJob) -> Result<Vec<Job>> {
                         label: format!("precision={}", pr.name()),
                         precision: pr,
                         ..b.clone()
+                    });
+                }
+            }
+        }
+        // The Kd split (#14): both balances at every N ≥ 2, the knob
+        // size, i = 0 and the largest i (side by side in one series, so
+        // each pair ran the same way).
+        for &nn in &p.ranks {
+            let imax = nn.trailing_zeros();
+            for i in if imax > 0 { vec![0, imax] } else { vec![0] } {
+                if nn < 2 || !valid(nn, i) || nn >> i < 2 {
+                    continue;
+                }
+                for bal in BalanceMode::ALL {
+                    jobs.push(Job {
+                        series: "balance",
+                        label: format!("balance={}", bal.name()),
+                        balance: bal,
+                        ..Job::base(d, nn, i, p.knob_size)
                     });
                 }
             }
@@ -545,6 +570,7 @@ fn failed_row(job: &Job, err: &str) -> Row {
         ert: job.ert,
         precision: job.precision.name().into(),
         compositor: job.compositor.name().into(),
+        balance: job.balance.name().into(),
         opacity_correction: job.opacity_correction,
         tf: job.tf.clone().unwrap_or_default(),
         view: format!("{},{}", job.view[0], job.view[1]),
@@ -552,7 +578,10 @@ fn failed_row(job: &Job, err: &str) -> Row {
     }
 }
 
-type PreparedSlot = Option<((String, usize, u32, &'static str), TempPrepared)>;
+/// Rank files of (dataset, N, i, filter, split): the split is "voxels",
+/// or "cost" with the view, step and ERT it balanced.
+type PreparedKey = (String, usize, u32, &'static str, String);
+type PreparedSlot = Option<(PreparedKey, TempPrepared)>;
 
 #[allow(clippy::too_many_arguments)] // the runner's caches, passed explicitly
 fn run_job(
@@ -594,11 +623,27 @@ fn run_job(
         references.insert(rkey.clone(), img);
     }
     // -- rank files, shared by every job with the same key.
-    let key = (job.dataset.clone(), job.n, job.i, job.filter.name());
+    let split_key = match job.balance {
+        BalanceMode::Voxels => "voxels".to_string(),
+        b => format!("{} {:?} {} {}", b.name(), job.view, job.step, job.ert),
+    };
+    let key = (
+        job.dataset.clone(),
+        job.n,
+        job.i,
+        job.filter.name(),
+        split_key,
+    );
     if prepared.as_ref().map(|p| &p.0) != Some(&key) {
         *prepared = None; // remove the previous directory first
         let layout = Layout::new(job.n, job.i)?;
-        let t = prepare::prepare_temp(vol, layout, job.filter, 0)?;
+        let view = prepare::balance::FrameView {
+            camera: spec,
+            step: job.step,
+            ert: job.ert,
+        };
+        let split = prepare::balance::split(vol, layout, job.balance, &tf, &view, None)?;
+        let t = prepare::prepare_temp_split(vol, layout, job.filter, 0, &split)?;
         *prepared = Some((key, t));
     }
     let prep = &prepared.as_ref().expect("just prepared").1;
@@ -816,6 +861,8 @@ fn row_of(job: &Job, s: &FrameStats, spread: (f64, f64), repeat: usize) -> Row {
         cores: crate::cores(),
         cpu: crate::cpu_model(),
         compositor: job.compositor.name().into(),
+        balance: s.balance.clone(),
+        work_imbalance_pct: s.work_imbalance_pct,
         ..Default::default()
     }
 }

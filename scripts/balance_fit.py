@@ -1,0 +1,41 @@
+#!/usr/bin/env python3
+"""What a rank's render time follows (#14): renders skull, hipip and
+shockwave at 1024² in process (N = 8 and 64, both Kd splits, views 30,20
+and 250,10, twice each) and fits each rank's render time to the samples it
+evaluated and the samples it skipped (least squares, no intercept). The
+ratio b/a is the relative cost of a skipped sample, EMPTY_COST in
+driver/src/prepare/balance.rs. Needs numpy; IVR overrides the binary.
+
+    scripts/balance_fit.py
+"""
+import json, os, subprocess, tempfile
+import numpy as np
+
+ivr = os.environ.get("IVR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "target", "release", "ivr"))
+rows = []
+with tempfile.TemporaryDirectory() as t:
+    for d in ["skull", "hipip", "shockwave"]:
+        for n in [8, 64]:
+            for b in ["voxels", "cost"]:
+                for view in ["30,20", "250,10"]:
+                    for _ in range(2):
+                        subprocess.run([ivr, "render", "--dataset", d, "--ranks", str(n), "--size", "1024,1024",
+                                        "--balance", b, "--view", view, "--out", f"{t}/f.png",
+                                        "--stats", f"{t}/f.json"], check=True, capture_output=True)
+                        s = json.load(open(f"{t}/f.json"))
+                        for r in range(n):
+                            ev = s["evaluated"][r]
+                            rows.append((d, s["render_s"][r], ev, s["walked"][r] - ev, s["partial_pixels"][r]))
+cpu = [l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")][0]
+print(f"cpu: {cpu}; {len(rows)} rank renders")
+for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in ["skull", "hipip", "shockwave"]]:
+    A = np.array([[r[2], r[3]] for r in sel], float)
+    t = np.array([r[1] for r in sel])
+    (a, b), *_ = np.linalg.lstsq(A, t, rcond=None)
+    err = np.median(np.abs(A @ np.array([a, b]) - t) / t)
+    print(f"{name}: {a * 1e9:.1f} ns per evaluated sample, {b * 1e9:.2f} ns per skipped, ratio {b / a:.2f}, median error {100 * err:.0f} %")
+    # With a cost per ray (partial-image pixel) as well.
+    A3 = np.array([[r[2], r[3], r[4]] for r in sel], float)
+    x3, *_ = np.linalg.lstsq(A3, t, rcond=None)
+    err3 = np.median(np.abs(A3 @ x3 - t) / t)
+    print(f"  + per pixel: {x3[0] * 1e9:.1f} / {x3[1] * 1e9:.2f} / {x3[2] * 1e9:.1f} ns, median error {100 * err3:.0f} %")
