@@ -578,6 +578,19 @@ fn cost_balance_is_recorded_and_followed() {
     .unwrap();
     assert_eq!(m["balance"], "cost");
     assert_eq!(m["planes"].as_array().unwrap().len(), 3);
+    // The planes moved off the voxel medians (or following them would
+    // prove nothing).
+    let vprep = p("vprep");
+    let mut vp = vec!["prepare"];
+    vp.extend(&scene[..6]);
+    vp.extend(["--out", &vprep]);
+    run_ok(&vp);
+    let vm: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("vprep/manifest.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(vm["balance"], "voxels");
+    assert_ne!(m["planes"], vm["planes"]);
     let view = ["--size", "48,40", "--view", "30,20"];
     let (pa, sa) = (p("a.png"), p("a.json"));
     let mut a = vec!["render", "--prepared", &prep];

@@ -323,6 +323,7 @@ fn uniform_work_splits_where_voxels_do() {
                     "{cells:?} G={groups}: {v:?} vs {c:?}"
                 );
             }
+            assert_tiles(cells, &cb);
             assert_eq!(vb.len(), cb.len());
         }
     }

@@ -581,18 +581,13 @@ impl PrepareArgs {
     pub fn job(&self) -> Result<PrepareJob> {
         let layout = Layout::new(self.ranks, self.interleave)?;
         let filter = Filter::parse(&self.filter)?;
-        if !(self.step.is_finite() && self.step > 0.0) {
-            return Err(DriverError::Usage(format!(
-                "--step {} must be a positive number",
-                self.step
-            )));
+        // The step and ERT a cost split balances, checked as a render's.
+        RenderParams {
+            step: self.step,
+            shading: true,
+            ert: self.ert,
         }
-        if !(self.ert > 0.0 && self.ert <= 1.0) {
-            return Err(DriverError::Usage(format!(
-                "--ert {} must be in (0, 1]",
-                self.ert
-            )));
-        }
+        .validate()?;
         Ok(PrepareJob {
             source: self.vol.source()?,
             layout,
@@ -613,6 +608,13 @@ impl PrepareArgs {
                     },
                     step: self.step,
                     ert: self.ert,
+                    // What a render of these files skips: the rank files'
+                    // bricks, or the kernel's linear blocks.
+                    skip: Some(if self.brick == 0 {
+                        kernel::paths::LINEAR_BLOCK
+                    } else {
+                        self.brick
+                    }),
                 }
             },
             out: self.out.clone(),

@@ -177,6 +177,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                     camera: job.camera,
                     step: job.params.step,
                     ert: job.params.ert,
+                    skip: prepare::balance::skip_edge(&job.kernel),
                 },
                 comm,
             )?;

@@ -53,7 +53,9 @@ pub struct FrameStats {
     pub interleave: u32,
     pub groups: usize,
     pub filter: String,
-    /// How the Kd planes were placed: voxels or cost (#14).
+    /// How the Kd planes were placed: voxels or cost (#14). Absent in
+    /// older stats (voxels).
+    #[serde(default)]
     pub balance: String,
     /// Seconds the cost pass of a cost split took (0 when the planes
     /// came from a manifest or the voxel counts).

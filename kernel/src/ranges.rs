@@ -2,7 +2,7 @@
 //! in one streaming pass: which blocks a cost-balanced Kd split must
 //! expect the kernel to skip, before any rank holds its share (the same min/max per
 //! block that empty-space skipping keeps per brick, `bricks.rs`, but for
-//! the whole volume and at a coarse edge).
+//! the whole volume, on the global grid).
 use crate::source::VoxelSource;
 use crate::Result;
 use std::ops::Range;

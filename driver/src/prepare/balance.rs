@@ -29,9 +29,10 @@ use kernel::camera::{Camera, CameraSpec};
 use kernel::source::VoxelSource;
 use kernel::transfer::{classified_alpha_zero, TransferFunction};
 
-/// Edge of the blocks whose skipping the probe expects: the kernel's own
-/// for linear lattices (its blocks start at each rank's box, these on the
-/// global grid, so the two disagree near block faces).
+/// Edge of the blocks whose skipping the probe expects when the frame's
+/// options do not say (`FrameView::skip`): the kernel's own for linear
+/// lattices. The kernel's blocks start at each rank's box, these on the
+/// global grid, so the two disagree near block faces.
 pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 
 /// Work of a skipped sample relative to an evaluated one: a least-squares
@@ -46,8 +47,8 @@ pub const EMPTY_COST: f64 = 0.25;
 
 /// Probe rays per side of the view's square over the volume (its
 /// bounding sphere): 64² rays put about 4 rays through every 16³ block
-/// face of a 256³ volume seen along an axis (and 4·64² rays through a box
-/// of N = 64), at 4096 binary searches per box estimate.
+/// face of a 256³ volume seen along an axis (and about 85 through each
+/// box of N = 64), at 4096 slab tests per box estimate.
 pub const PROBE_RAYS: usize = 64;
 
 /// How the Kd planes are placed (`--balance`).
@@ -106,8 +107,24 @@ impl Split {
 #[derive(Clone, Copy, Debug)]
 pub struct FrameView {
     pub camera: CameraSpec,
+    /// Step in voxels (of the smallest spacing), as `RenderParams::step`.
     pub step: f64,
     pub ert: f64,
+    /// Edge of the blocks the kernel skips (`skip_edge`), or None when
+    /// it skips nothing (`--skip off`, the scalar and reference paths).
+    pub skip: Option<usize>,
+}
+
+/// The blocks a frame's kernel options skip: the brick edge of bricked
+/// rank files, the kernel's linear blocks otherwise; none without
+/// skipping or off the SIMD path.
+pub fn skip_edge(k: &kernel::paths::KernelOptions) -> Option<usize> {
+    let simd = k.path == kernel::paths::KernelPath::Simd;
+    (k.skip && simd).then_some(if k.brick == 0 {
+        kernel::paths::LINEAR_BLOCK
+    } else {
+        k.brick
+    })
 }
 
 /// The split of `src` among the groups of `layout`: for
@@ -177,29 +194,35 @@ impl Probe {
         comm: Option<&dyn Communicator>,
     ) -> Result<Self> {
         let dims = src.dims();
-        let edge = COST_EDGE;
-        let blocks = kernel::ranges::block_counts(dims, edge);
-        let per_row = blocks[0] * blocks[1];
         let alpha: Vec<f32> = tf.table.iter().map(|e| e[3]).collect();
         // Process p of W reads block rows [p·B/W, (p+1)·B/W), then
         // voxel planes [p·Z/W, (p+1)·Z/W).
         let (p, w) = comm.map(|c| (c.rank(), c.size())).unwrap_or((0, 1));
         let share = |q: usize, n: usize| n * q / w..n * (q + 1) / w;
-        let mine = kernel::ranges::block_ranges(src, edge, share(p, blocks[2]))?;
-        let minmax: Vec<[u8; 2]> = match comm {
-            Some(c) if w > 1 => {
-                let lens: Vec<usize> = (0..w)
-                    .map(|q| share(q, blocks[2]).len() * per_row * 2)
-                    .collect();
-                let all = comm::gather::allgather(c, bytemuck::cast_slice(&mine.minmax), &lens)?;
-                bytemuck::pod_collect_to_vec(&all)
+        let edge = view.skip.unwrap_or(COST_EDGE);
+        let blocks = kernel::ranges::block_counts(dims, edge);
+        let empty: Vec<bool> = match view.skip {
+            None => vec![false; blocks.iter().product()],
+            Some(_) => {
+                let per_row = blocks[0] * blocks[1];
+                let mine = kernel::ranges::block_ranges(src, edge, share(p, blocks[2]))?;
+                let minmax: Vec<[u8; 2]> = match comm {
+                    Some(c) if w > 1 => {
+                        let lens: Vec<usize> = (0..w)
+                            .map(|q| share(q, blocks[2]).len() * per_row * 2)
+                            .collect();
+                        let all =
+                            comm::gather::allgather(c, bytemuck::cast_slice(&mine.minmax), &lens)?;
+                        bytemuck::pod_collect_to_vec(&all)
+                    }
+                    _ => mine.minmax,
+                };
+                minmax
+                    .iter()
+                    .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx))
+                    .collect()
             }
-            _ => mine.minmax,
         };
-        let empty: Vec<bool> = minmax
-            .iter()
-            .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx))
-            .collect();
         // The rays: a square of PROBE_RAYS² over the volume's bounding
         // sphere, parallel to the view axis (perspective rays fan out from
         // the eye; the work of a box changes little).
@@ -227,14 +250,21 @@ impl Probe {
                 centre + u * (x * r) + v * (y * r) - dir * r
             })
             .collect();
-        let h = view.step.max(2.0 * r / PROBE_SAMPLES as f64);
+        // Lengths along a probe ray are in cells (t); the frame's step and
+        // opacity correction are in voxels of the smallest spacing: one t
+        // is `vox` of those.
+        let smin = spacing.iter().copied().fold(f64::INFINITY, f64::min);
+        let vox = 1.0 / ((cam.forward / DVec3::from_array(spacing)).length() * smin);
+        // A probe sample spans one frame step, or more for big volumes.
+        let h = (view.step / vox).max(2.0 * r / PROBE_SAMPLES as f64);
         let k = (2.0 * r / h).ceil() as usize;
-        // Per sample: its optical depth and whether the kernel skips it,
-        // from the voxel nearest to it; each process fills the samples of
-        // its planes (a ray meets a plane in one run of samples).
+        // Per sample: its optical depth over its h·vox voxels and whether
+        // the kernel skips it, from the voxel nearest to it (its cell's
+        // block for the skip); each process fills the samples of its
+        // planes (a ray meets a plane in one run of samples).
         let depth_of: Vec<f64> = alpha
             .iter()
-            .map(|&a| -view.step * (1.0 - (a as f64).min(1.0 - 1e-12)).ln())
+            .map(|&a| -h * vox * (1.0 - (a as f64).min(1.0 - 1e-12)).ln())
             .collect();
         let mut local = vec![0f32; 2 * origins.len() * k];
         let mut plane = vec![0u8; dims[0] * dims[1]];
@@ -247,10 +277,9 @@ impl Probe {
                     if x < 0.0 || y < 0.0 || x > cells[0] as f64 || y > cells[1] as f64 {
                         continue;
                     }
-                    let (x, y) = (x as usize, y as usize);
-                    let val = plane[y * dims[0] + x];
-                    let bk = [x, y, z].map(|v| v / edge);
-                    let bk = [0, 1, 2].map(|a| bk[a].min(blocks[a] - 1));
+                    let val = plane[y as usize * dims[0] + x as usize];
+                    let cell = [q.x, q.y, q.z].map(|v| v.floor().max(0.0) as usize / edge);
+                    let bk = [0, 1, 2].map(|a| cell[a].min(blocks[a] - 1));
                     let skip = empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]];
                     let at = 2 * (ri * k + ks);
                     local[at] = if skip {
@@ -293,7 +322,7 @@ impl Probe {
             } else {
                 -(1.0 - view.ert).ln()
             },
-            weight: h / view.step,
+            weight: h * vox / view.step,
         })
     }
 
@@ -315,7 +344,14 @@ impl Probe {
     pub fn work_split(&self, b: &KdBox, c: usize) -> f64 {
         use rayon::prelude::*;
         match partition::kd_split_box(b, c) {
-            Ok(pieces) if c > 1 => pieces.par_iter().map(|p| self.work(p)).sum(),
+            // Summed in piece order, whatever the threads did: every rank
+            // of an MPI job must place the same planes.
+            Ok(pieces) if c > 1 => pieces
+                .par_iter()
+                .map(|p| self.work(p))
+                .collect::<Vec<f64>>()
+                .iter()
+                .sum(),
             _ => self.work(b),
         }
     }

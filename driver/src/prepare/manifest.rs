@@ -143,7 +143,14 @@ fn check_against_plan(m: &Manifest) -> std::result::Result<(), String> {
     let split = m.split().map_err(|e| e.to_string())?;
     if split.mode == BalanceMode::Voxels {
         let want = Split::voxels(m.cells(), layout).map_err(|e| e.to_string())?;
-        if want.planes != split.planes {
+        // The same planes in any order (replay looks them up by node).
+        let sorted = |p: &comm::partition::Planes| {
+            let mut v: Vec<(usize, usize, usize, i64)> =
+                p.iter().map(|&(a, c, q)| (a, c, q.axis, q.pos)).collect();
+            v.sort();
+            v
+        };
+        if sorted(&want.planes) != sorted(&split.planes) {
             return Err(format!(
                 "planes are {:?}, but a voxel split of {}x{}x{} at N={} i={} gives {:?}",
                 m.planes,

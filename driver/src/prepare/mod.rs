@@ -191,7 +191,8 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
 
 /// The partition of a volume among N ranks at factor i, as a manifest:
 /// which Kd box (3.3), member offset and stride (3.4) each rank holds.
-/// Pure: every rank computes the same one from the volume's dims alone, so
+/// Pure: every rank computes the same one from the volume's dims and the
+/// split's planes (which every rank computes alike), so
 /// no rank waits for another to tell it its share.
 pub fn plan(
     name: &str,

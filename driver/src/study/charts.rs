@@ -4,8 +4,9 @@
 //!
 //! 1. `fig4_speedup_<dataset>`: speedup vs i, bars per N (paper Figure 4);
 //! 2. `fig5_imbalance`: load imbalance vs i per dataset at N max (Figure 5);
-//!    `balance_imbalance` beside it: the imbalance of the samples each
-//!    rank evaluates, voxel and cost Kd split, i = 0, per N (#14);
+//!    `balance_imbalance` beside it: the imbalance of the ranks' work
+//!    (evaluated + a quarter of the skipped samples), voxel and cost Kd
+//!    split, i = 0, per N (#14);
 //! 3. `fig7_breakdown`: compositing, conversion, gathering, rearranging vs
 //!    i, a stacked bar per N (Figure 7);
 //! 4. `table3_composite`: compositing time vs i and N (Table 3);
@@ -506,8 +507,7 @@ pub fn all(csv: &Path, out: &Path) -> Result<Vec<PathBuf>> {
             .flat_map(|d| [(d.clone(), "voxels"), (d, "cost")])
             .collect();
         let c = Bars {
-            title: "Imbalance of the samples evaluated, by Kd split, i = 0 (beside Figure 5)"
-                .into(),
+            title: "Work imbalance by Kd split, i = 0 (beside Figure 5)".into(),
             x_desc: "ranks N".into(),
             y_desc: "work imbalance % (max − mean)/max".into(),
             groups: bn.iter().map(|n| format!("N = {n}")).collect(),

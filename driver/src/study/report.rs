@@ -928,11 +928,11 @@ fn balances(m: &mut String, rows: &[Row], img: &dyn Fn(&str) -> String) {
     let _ = writeln!(
         m,
         "### Load balance: the Kd split by voxels or by cost\n\n\
-         The paper's split halves the voxels (3.3); `--balance cost` places each plane where a \
-         coarse march of the frame's view shares the estimated work (README, \"Load balance\"). \
+         The paper's split halves the voxels (3.3); `--balance cost` places each plane where \
+         probe rays of the frame's view share the estimated work (README, \"Load balance\"). \
          Imbalance is (max − mean)/max over the ranks of the render time (as in Figure 5) and of \
-         the samples each rank evaluated (free of timing noise); the frame time is the emulated \
-         one ({}):\n\n![balance]({})\n\n\
+         their work (samples evaluated plus a quarter of those skipped: free of timing noise); \
+         the frame time is the emulated one ({}):\n\n![balance]({})\n\n\
          | dataset | N | i | imbalance voxels → cost | work imbalance voxels → cost | render max ms | frame ms |\n\
          |---|---|---|---|---|---|---|",
         pairs[0].0.backend,
@@ -960,7 +960,7 @@ fn balances(m: &mut String, rows: &[Row], img: &dyn Fn(&str) -> String) {
     }
     let _ = writeln!(
         m,
-        "\nThe cost split evens the evaluated samples in {evener} of {} cases and lowers the \
+        "\nThe cost split evens the work in {evener} of {} cases and lowers the \
          emulated frame time in {faster} of {}.\n",
         pairs.len(),
         pairs.len()

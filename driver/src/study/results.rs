@@ -76,7 +76,8 @@ pub struct Row {
     /// column, when the voxel split was the only one).
     #[serde(default)]
     pub balance: String,
-    /// (max − mean)/max of the samples each rank evaluated, percent.
+    /// (max − mean)/max of the ranks' work (evaluated samples plus
+    /// `EMPTY_COST` of the skipped ones), percent.
     #[serde(default)]
     pub work_imbalance_pct: f64,
 }

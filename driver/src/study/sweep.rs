@@ -235,12 +235,14 @@ pub fn plan(a: &SweepJob) -> Result<Vec<Job>> {
             }
         }
         // The Kd split (#14): both balances at every N ≥ 2, the knob
-        // size, i = 0 and the largest i (side by side in one series, so
-        // each pair ran the same way).
+        // size, i = 0 and the largest i that leaves two groups or more
+        // (side by side in one series, so each pair ran the same way).
         for &nn in &p.ranks {
-            let imax = nn.trailing_zeros();
-            for i in if imax > 0 { vec![0, imax] } else { vec![0] } {
-                if nn < 2 || !valid(nn, i) || nn >> i < 2 {
+            let itop = (0..=nn.trailing_zeros()).rfind(|&i| nn >> i >= 2);
+            let mut is_ = vec![0];
+            is_.extend(itop.filter(|&i| i > 0));
+            for i in is_ {
+                if nn < 2 || !valid(nn, i) {
                     continue;
                 }
                 for bal in BalanceMode::ALL {
@@ -625,7 +627,14 @@ fn run_job(
     // -- rank files, shared by every job with the same key.
     let split_key = match job.balance {
         BalanceMode::Voxels => "voxels".to_string(),
-        b => format!("{} {:?} {} {}", b.name(), job.view, job.step, job.ert),
+        b => format!(
+            "{} {:?} {} {} {}",
+            b.name(),
+            job.view,
+            job.step,
+            job.ert,
+            tf_name
+        ),
     };
     let key = (
         job.dataset.clone(),
@@ -641,6 +650,7 @@ fn run_job(
             camera: spec,
             step: job.step,
             ert: job.ert,
+            skip: prepare::balance::skip_edge(&KernelOptions::default()),
         };
         let split = prepare::balance::split(vol, layout, job.balance, &tf, &view, None)?;
         let t = prepare::prepare_temp_split(vol, layout, job.filter, 0, &split)?;
