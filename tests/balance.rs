@@ -37,6 +37,11 @@ fn halves(c: i64) -> (KdBox, KdBox, KdBox) {
     (whole, lo, hi)
 }
 
+/// A cube of n³ voxels of value v.
+fn uniform(n: usize, v: u8) -> Volume {
+    Volume::new("u", [n; 3], [1.0; 3], vec![v; n * n * n]).unwrap()
+}
+
 /// Within 3 %: the probe's rays sample a box on a grid of 64² rays.
 fn near(a: f64, b: f64) -> bool {
     (a - b).abs() <= 0.03 * b.abs().max(1e-9)
@@ -45,7 +50,7 @@ fn near(a: f64, b: f64) -> bool {
 #[test]
 fn without_termination_work_follows_the_samples_in_the_box() {
     let n = 65;
-    let vol = Volume::new("u", [n; 3], [1.0; 3], vec![200; n * n * n]).unwrap();
+    let vol = uniform(n, 200);
     let tf = TransferFunction::preset("gray").unwrap();
     let p = Probe::new(&vol, &tf, &view(0.0, 1.0), None).unwrap();
     let (whole, lo, hi) = halves(n as i64 - 1);
@@ -70,7 +75,7 @@ fn rays_stop_counting_at_each_box_s_own_threshold() {
     // entering any box, so each half costs about what the whole does, far
     // less than its samples.
     let n = 65;
-    let vol = Volume::new("o", [n; 3], [1.0; 3], vec![200; n * n * n]).unwrap();
+    let vol = uniform(n, 200);
     let tf = TransferFunction::preset("opaque").unwrap();
     let all = Probe::new(&vol, &tf, &view(0.0, 1.0), None).unwrap();
     let p = Probe::new(&vol, &tf, &view(0.0, 0.99), None).unwrap();
@@ -109,7 +114,7 @@ fn oblique_rays_split_their_samples_exactly_between_boxes() {
     // samples in the whole, at any view (the general plane and slab
     // branches, not only axis-parallel rays).
     let n = 65;
-    let vol = Volume::new("u", [n; 3], [1.0; 3], vec![200; n * n * n]).unwrap();
+    let vol = uniform(n, 200);
     let tf = TransferFunction::preset("gray").unwrap();
     for (az, el) in [(30.0, 20.0), (200.0, -35.0), (0.0, 89.0)] {
         let p = Probe::new(&vol, &tf, &view_at(az, el, 0.5, 1.0), None).unwrap();
@@ -140,7 +145,7 @@ fn the_depth_a_ray_reaches_does_not_depend_on_the_probe_spacing() {
     // samples more coarsely than the frame (its spacing is longer than
     // the step), and the work in voxels (work × step) must agree.
     let n = 129;
-    let vol = Volume::new("u", [n; 3], [1.0; 3], vec![255; n * n * n]).unwrap();
+    let vol = uniform(n, 255);
     let tf = TransferFunction::from_points(&[(0.0, [0.0; 4]), (255.0, [1.0, 1.0, 1.0, 0.1])]);
     let whole = KdBox {
         lo: [0; 3],
