@@ -620,3 +620,74 @@ fn cost_balance_is_recorded_and_followed() {
         "--balance voxels does not match the cost split",
     );
 }
+
+/// `--orbit K` (#10): K frames with the data loaded once, written to the
+/// `--out` pattern, one stats line each; the first frame is byte for
+/// byte a single render of its view, the others turn by 360/K.
+#[test]
+fn an_orbit_writes_every_frame_and_its_stats() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let base = [
+        "render",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "4",
+        "--size",
+        "40,32",
+    ];
+    let (pat, st) = (p("f%03d.png"), p("s.jsonl"));
+    let mut a = base.to_vec();
+    a.extend(["--orbit", "3", "--out", &pat, "--stats", &st]);
+    run_ok(&a);
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&st)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    for (f, l) in lines.iter().enumerate() {
+        assert_eq!(l["view"][0], 30.0 + 120.0 * f as f64, "frame {f}");
+        assert!(d.path().join(format!("f{f:03}.png")).exists());
+    }
+    assert!(!d.path().join("f003.png").exists());
+    for (f, az) in [(0, "30,20"), (2, "270,20")] {
+        let one = p(&format!("one{f}.png"));
+        let mut b = base.to_vec();
+        b.extend(["--view", az, "--out", &one]);
+        run_ok(&b);
+        assert_eq!(
+            std::fs::read(&one).unwrap(),
+            std::fs::read(d.path().join(format!("f{f:03}.png"))).unwrap(),
+            "frame {f}"
+        );
+    }
+    // One rank renders an orbit too; a pattern-less --out is refused
+    // before anything is rendered.
+    let mut c = vec![
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "24,24",
+        "--orbit",
+        "2",
+    ];
+    let one_pat = p("single%d.png");
+    c.extend(["--out", &one_pat]);
+    run_ok(&c);
+    assert!(d.path().join("single1.png").exists());
+    for (out, needle) in [
+        (p("x.png"), "needs one frame-number pattern"),
+        (p("x%3d.png"), "needs one frame-number pattern"),
+        (p("x%d%d.png"), "needs one frame-number pattern"),
+    ] {
+        let mut e = base.to_vec();
+        e.extend(["--orbit", "2", "--out", &out]);
+        run_err(&e, needle);
+    }
+    let mut e = base.to_vec();
+    e.extend(["--orbit", "0", "--out", &pat]);
+    run_err(&e, "--orbit 0 must be between 1 and");
+}

@@ -641,3 +641,39 @@ fn bench_composite_runs_under_mpirun() {
         "{text}"
     );
 }
+
+/// An orbit under mpirun (#10) writes the same frames and as many stats
+/// lines as in process.
+#[test]
+fn an_orbit_under_mpirun_equals_the_in_process_orbit() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let common = [
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "40,32",
+        "--orbit",
+        "3",
+    ];
+    let (mp, ms) = (p("m%d.png"), p("m.jsonl"));
+    let mut a = common.to_vec();
+    a.extend(["--threads", "1", "--out", &mp, "--stats", &ms]);
+    let (code, text, _) = mpirun(4, &a, &[]);
+    assert_eq!(code, Some(0), "{text}");
+    let lp = p("l%d.png");
+    let mut b = common.to_vec();
+    b.extend(["--ranks", "4", "--precision", "u8", "--out", &lp]);
+    local(&b);
+    for f in 0..3 {
+        assert_eq!(
+            std::fs::read(d.path().join(format!("m{f}.png"))).unwrap(),
+            std::fs::read(d.path().join(format!("l{f}.png"))).unwrap(),
+            "frame {f}"
+        );
+    }
+    let lines = std::fs::read_to_string(&ms).unwrap();
+    assert_eq!(lines.lines().count(), 3);
+    assert!(lines.lines().all(|l| l.contains("\"backend\":\"mpi\"")));
+}

@@ -366,6 +366,12 @@ pub struct RenderArgs {
     /// Render the frame this many times and report the median time.
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
+    /// Render K views around the volume at the current elevation
+    /// (azimuth += 360/K per frame) with the data loaded once; --out
+    /// must then hold a frame-number pattern (%d or %04d), and --stats
+    /// gets one JSON line per frame.
+    #[arg(long)]
+    pub orbit: Option<usize>,
 }
 
 /// `ivr prepare`.
@@ -570,6 +576,19 @@ impl RenderArgs {
             compositor: parse_compositor(&self.compositor)?,
             opacity_correction: self.opacity_correction == OnOff::On,
             repeat: self.repeat,
+            orbit: match self.orbit {
+                None => None,
+                Some(k) if (1..=crate::render::MAX_FRAMES).contains(&k) => {
+                    crate::render::frame_path(&self.out, 0)?;
+                    Some(k)
+                }
+                Some(k) => {
+                    return Err(DriverError::Usage(format!(
+                        "--orbit {k} must be between 1 and {}",
+                        crate::render::MAX_FRAMES
+                    )))
+                }
+            },
             out: self.out.clone(),
             stats: self.stats.clone(),
         })

@@ -10,7 +10,7 @@ use kernel::camera::CameraSpec;
 use kernel::interleave::Filter;
 use kernel::paths::KernelOptions;
 use kernel::reference::RenderParams;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Where a render's samples come from.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,8 +43,39 @@ pub struct RenderJob {
     pub compositor: frame::Strategy,
     pub opacity_correction: bool,
     pub repeat: usize,
+    /// K frames around the volume (#10), the data loaded once.
+    pub orbit: Option<usize>,
     pub out: PathBuf,
     pub stats: Option<PathBuf>,
+}
+
+/// Most frames one run renders.
+pub const MAX_FRAMES: usize = 1_000_000;
+
+/// The file of frame `f` of an `--out` pattern holding one `%d` or
+/// `%0Nd` (N ≤ 9): the frame number, zero-padded to N digits.
+pub fn frame_path(pattern: &Path, f: usize) -> Result<PathBuf> {
+    let text = pattern.to_string_lossy();
+    let bad = || {
+        DriverError::Usage(format!(
+            "--out {text}: a run of many frames needs one frame-number pattern, %d or %04d (e.g. frames/%04d.png)"
+        ))
+    };
+    let at = text.find('%').ok_or_else(bad)?;
+    let rest = &text[at + 1..];
+    let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+    if !rest[digits.len()..].starts_with('d') || rest[digits.len() + 1..].contains('%') {
+        return Err(bad());
+    }
+    let width = if digits.is_empty() {
+        0
+    } else if digits.starts_with('0') && digits.len() == 2 {
+        digits[1..].parse::<usize>().map_err(|_| bad())?
+    } else {
+        return Err(bad());
+    };
+    let name = format!("{}{f:0width$}{}", &text[..at], &rest[digits.len() + 1..]);
+    Ok(PathBuf::from(name))
 }
 
 /// Runs `ivr render`.
@@ -57,7 +88,9 @@ pub fn run(job: &RenderJob) -> Result<()> {
         return run_mpi(job);
     }
     match &job.input {
-        Input::Volume(src) if job.ranks.is_none() && job.interleave == 0 => run_single(job, src),
+        Input::Volume(src) if job.ranks.is_none() && job.interleave == 0 && job.orbit.is_none() => {
+            run_single(job, src)
+        }
         _ => run_multi(job, None),
     }
 }
@@ -214,47 +247,100 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         compositor: job.compositor,
         opacity_correction: job.opacity_correction,
     };
-    let mut runs = Vec::with_capacity(job.repeat);
-    for _ in 0..job.repeat.max(1) {
-        let res = match comm {
-            None => Some(frame::render_local_files(
-                &m, &files, &load_s, &frame, &pool,
-            )?),
-            Some(c) => frame::run_rank(c, &m, &files[0], load_s[0], &frame, None, &pool)?,
+    let frames = job.orbit.unwrap_or(1);
+    let bar = (job.orbit.is_some() && rank == 0).then(|| {
+        let b = indicatif::ProgressBar::new(frames as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:40}] {pos}/{len} frames, {per_sec}, {eta} left",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        b
+    });
+    let started = std::time::Instant::now();
+    let (mut lines, mut frame_sum) = (String::new(), 0.0);
+    for f in 0..frames {
+        let mut frame = frame.clone();
+        // 3.5–3.7 per view; the shares stay loaded (3.2).
+        frame.camera.az_deg = job.camera.az_deg + 360.0 * f as f64 / frames as f64;
+        let mut runs = Vec::with_capacity(job.repeat);
+        for _ in 0..job.repeat.max(1) {
+            let res = match comm {
+                None => Some(frame::render_local_files(
+                    &m, &files, &load_s, &frame, &pool,
+                )?),
+                Some(c) => frame::run_rank(c, &m, &files[0], load_s[0], &frame, None, &pool)?,
+            };
+            if let Some(r) = res {
+                runs.push(r);
+            }
+        }
+        if rank != 0 {
+            continue;
+        }
+        runs.sort_by(|x, y| x.frame_s.total_cmp(&y.frame_s));
+        let r = &runs[runs.len() / 2];
+        let spec = frame.camera;
+        let out = match job.orbit {
+            Some(_) => frame_path(&job.out, f)?,
+            None => job.out.clone(),
         };
-        if let Some(r) = res {
-            runs.push(r);
+        kernel::image::write_png(&out, spec.width, spec.height, &r.rgb)?;
+        let mut st = stats::frame_stats(&m, &frame, r, pool.current_num_threads(), backend);
+        st.split_s = split_s;
+        frame_sum += st.frame_s;
+        match &bar {
+            Some(b) => b.inc(1),
+            None => eprintln!(
+                "ivr: {} N={} i={} {}x{} [{}]: load max {:.3} s; frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}% ({} split), composite {:.4} s, gather {:.4} s -> {}",
+                m.volume,
+                m.ranks,
+                m.interleave,
+                spec.width,
+                spec.height,
+                backend,
+                st.load_s.iter().cloned().fold(0.0, f64::max),
+                st.frame_s,
+                st.frame_s_emulated,
+                st.render_s_max,
+                st.load_imbalance_pct,
+                m.balance,
+                st.composite_s_max,
+                st.gather_s_max,
+                out.display()
+            ),
+        }
+        if let Some(p) = &job.stats {
+            match job.orbit {
+                // One JSON line per frame, written once all are done
+                // (atomically, like every output).
+                Some(_) => {
+                    lines += &serde_json::to_string(&st)
+                        .map_err(|e| DriverError::Usage(format!("{}: {e}", p.display())))?;
+                    lines.push('\n');
+                }
+                None => crate::output::write_json(p, &st)?,
+            }
         }
     }
-    if rank != 0 {
-        return Ok(());
-    }
-    runs.sort_by(|x, y| x.frame_s.total_cmp(&y.frame_s));
-    let r = &runs[runs.len() / 2];
-    let spec = job.camera;
-    kernel::image::write_png(&job.out, spec.width, spec.height, &r.rgb)?;
-    let mut st = stats::frame_stats(&m, &frame, r, pool.current_num_threads(), backend);
-    st.split_s = split_s;
-    eprintln!(
-        "ivr: {} N={} i={} {}x{} [{}]: load max {:.3} s; frame {:.3} s (emulated {:.3} s), render max {:.3} s, imbalance {:.1}% ({} split), composite {:.4} s, gather {:.4} s -> {}",
-        m.volume,
-        m.ranks,
-        m.interleave,
-        spec.width,
-        spec.height,
-        backend,
-        st.load_s.iter().cloned().fold(0.0, f64::max),
-        st.frame_s,
-        st.frame_s_emulated,
-        st.render_s_max,
-        st.load_imbalance_pct,
-        m.balance,
-        st.composite_s_max,
-        st.gather_s_max,
-        job.out.display()
-    );
-    if let Some(p) = &job.stats {
-        crate::output::write_json(p, &st)?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+        let wall = started.elapsed().as_secs_f64();
+        eprintln!(
+            "ivr: {} N={} i={} [{}]: {frames} frames in {wall:.3} s ({:.2} frames/s; their own frame times add up to {frame_sum:.3} s, {:.3} s of loading before them) -> {}",
+            m.volume,
+            m.ranks,
+            m.interleave,
+            backend,
+            frames as f64 / wall.max(1e-9),
+            load_s.iter().cloned().fold(0.0, f64::max),
+            job.out.display()
+        );
+        if let Some(p) = &job.stats {
+            kernel::image::write_atomic(p, lines.as_bytes())?;
+        }
     }
     Ok(())
 }
