@@ -691,3 +691,62 @@ fn an_orbit_writes_every_frame_and_its_stats() {
     e.extend(["--orbit", "0", "--out", &pat]);
     run_err(&e, "--orbit 0 must be between 1 and");
 }
+
+/// `--views FILE` (#10): one frame per line, each its own azimuth,
+/// elevation, zoom and transfer function, equal byte for byte to a
+/// single render with those flags; a bad line is refused before any
+/// frame renders.
+#[test]
+fn a_views_file_renders_one_frame_per_line() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    std::fs::write(
+        p("v.csv"),
+        "# az, el, zoom, tf\n10,5\n\n200,-30,1.5\n90,60,,gray   # zoom kept\n",
+    )
+    .unwrap();
+    let base = [
+        "render",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "2",
+        "--size",
+        "36,30",
+    ];
+    let (pat, vf) = (p("v%02d.png"), p("v.csv"));
+    let mut a = base.to_vec();
+    a.extend(["--views", &vf, "--out", &pat]);
+    run_ok(&a);
+    assert!(!d.path().join("v03.png").exists());
+    for (f, extra) in [
+        (0, vec!["--view", "10,5"]),
+        (1, vec!["--view", "200,-30", "--zoom", "1.5"]),
+        (2, vec!["--view", "90,60", "--tf", "gray"]),
+    ] {
+        let one = p(&format!("one{f}.png"));
+        let mut b = base.to_vec();
+        b.extend(extra);
+        b.extend(["--out", &one]);
+        run_ok(&b);
+        assert_eq!(
+            std::fs::read(&one).unwrap(),
+            std::fs::read(d.path().join(format!("v{f:02}.png"))).unwrap(),
+            "frame {f}"
+        );
+    }
+    for (body, needle) in [
+        ("10\n", "line 1: 1 fields"),
+        ("10,5\n1,2,-1\n", "line 2: the zoom must be positive"),
+        ("10,nan\n", "'nan' is not a finite number"),
+        ("# nothing\n", "no views in it"),
+        ("10,5,1,nosuchtf\n", "nosuchtf"),
+    ] {
+        std::fs::write(p("bad.csv"), body).unwrap();
+        let (bad, out) = (p("bad.csv"), p("b%d.png"));
+        let mut e = base.to_vec();
+        e.extend(["--views", &bad, "--out", &out]);
+        run_err(&e, needle);
+        assert!(!d.path().join("b0.png").exists(), "{body}");
+    }
+}

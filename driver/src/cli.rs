@@ -3,7 +3,7 @@
 //! [`SweepJob`], [`ModelJob`], [`ReportJob`]), and dispatch. Nothing
 //! below this module sees a clap type.
 use crate::prepare::{BalanceMode, PrepareJob};
-use crate::render::{Input, RenderJob};
+use crate::render::{Frames, Input, RenderJob};
 use crate::scene::VolumeSource;
 use crate::study::model::{ModelJob, Network};
 use crate::study::report::ReportJob;
@@ -370,8 +370,13 @@ pub struct RenderArgs {
     /// (azimuth += 360/K per frame) with the data loaded once; --out
     /// must then hold a frame-number pattern (%d or %04d), and --stats
     /// gets one JSON line per frame.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "views")]
     pub orbit: Option<usize>,
+    /// Render one frame per line of FILE, `azimuth,elevation[,zoom[,tf]]`
+    /// (`#` comments), the data loaded once; --out and --stats as with
+    /// --orbit.
+    #[arg(long)]
+    pub views: Option<PathBuf>,
 }
 
 /// `ivr prepare`.
@@ -576,18 +581,24 @@ impl RenderArgs {
             compositor: parse_compositor(&self.compositor)?,
             opacity_correction: self.opacity_correction == OnOff::On,
             repeat: self.repeat,
-            orbit: match self.orbit {
-                None => None,
-                Some(k) if (1..=crate::render::MAX_FRAMES).contains(&k) => {
+            frames: {
+                let frames = match (self.orbit, &self.views) {
+                    (None, None) => None,
+                    (Some(k), _) if (1..=crate::render::MAX_FRAMES).contains(&k) => {
+                        Some(Frames::Orbit(k))
+                    }
+                    (Some(k), _) => {
+                        return Err(DriverError::Usage(format!(
+                            "--orbit {k} must be between 1 and {}",
+                            crate::render::MAX_FRAMES
+                        )))
+                    }
+                    (None, Some(p)) => Some(Frames::Views(crate::render::read_views(p)?)),
+                };
+                if frames.is_some() {
                     crate::render::frame_path(&self.out, 0)?;
-                    Some(k)
                 }
-                Some(k) => {
-                    return Err(DriverError::Usage(format!(
-                        "--orbit {k} must be between 1 and {}",
-                        crate::render::MAX_FRAMES
-                    )))
-                }
+                frames
             },
             out: self.out.clone(),
             stats: self.stats.clone(),

@@ -43,14 +43,104 @@ pub struct RenderJob {
     pub compositor: frame::Strategy,
     pub opacity_correction: bool,
     pub repeat: usize,
-    /// K frames around the volume (#10), the data loaded once.
-    pub orbit: Option<usize>,
+    /// Many frames with the data loaded once (#10): an orbit of K, or
+    /// the views of a file.
+    pub frames: Option<Frames>,
     pub out: PathBuf,
     pub stats: Option<PathBuf>,
 }
 
 /// Most frames one run renders.
 pub const MAX_FRAMES: usize = 1_000_000;
+
+/// The frames of a many-frame run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Frames {
+    /// K views around the volume: azimuth += 360/K, elevation kept.
+    Orbit(usize),
+    /// One view per line of a `--views` file.
+    Views(Vec<View>),
+}
+
+impl Frames {
+    /// How many frames.
+    pub fn len(&self) -> usize {
+        match self {
+            Frames::Orbit(k) => *k,
+            Frames::Views(v) => v.len(),
+        }
+    }
+    /// Never empty (checked when built).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// One line of a `--views` file: `azimuth,elevation[,zoom[,tf]]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct View {
+    pub az: f64,
+    pub el: f64,
+    pub zoom: Option<f64>,
+    /// A preset or a file, as `--tf`.
+    pub tf: Option<String>,
+}
+
+/// Reads a `--views` file: one `azimuth,elevation[,zoom[,tf]]` per line
+/// (degrees; `#` starts a comment; blank lines skipped). Every number
+/// must be finite and a zoom positive; an error names the line.
+pub fn read_views(path: &Path) -> Result<Vec<View>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| DriverError::Usage(format!("--views {}: {e}", path.display())))?;
+    let mut views = Vec::new();
+    for (no, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let bad = |what: &str| {
+            DriverError::Usage(format!(
+                "--views {} line {}: {what} (want azimuth,elevation[,zoom[,tf]])",
+                path.display(),
+                no + 1
+            ))
+        };
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        if !(2..=4).contains(&f.len()) {
+            return Err(bad(&format!("{} fields", f.len())));
+        }
+        let num = |s: &str| -> Result<f64> {
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(&format!("'{s}' is not a finite number")))
+        };
+        let zoom = f
+            .get(2)
+            .filter(|z| !z.is_empty())
+            .map(|z| num(z))
+            .transpose()?;
+        if zoom.is_some_and(|z| z <= 0.0) {
+            return Err(bad("the zoom must be positive"));
+        }
+        views.push(View {
+            az: num(f[0])?,
+            el: num(f[1])?,
+            zoom,
+            tf: f.get(3).filter(|t| !t.is_empty()).map(|t| t.to_string()),
+        });
+        if views.len() > MAX_FRAMES {
+            return Err(bad(&format!("more than {MAX_FRAMES} views")));
+        }
+    }
+    if views.is_empty() {
+        return Err(DriverError::Usage(format!(
+            "--views {}: no views in it",
+            path.display()
+        )));
+    }
+    Ok(views)
+}
 
 /// The file of frame `f` of an `--out` pattern holding one `%d` or
 /// `%0Nd` (N ≤ 9): the frame number, zero-padded to N digits.
@@ -88,7 +178,9 @@ pub fn run(job: &RenderJob) -> Result<()> {
         return run_mpi(job);
     }
     match &job.input {
-        Input::Volume(src) if job.ranks.is_none() && job.interleave == 0 && job.orbit.is_none() => {
+        Input::Volume(src)
+            if job.ranks.is_none() && job.interleave == 0 && job.frames.is_none() =>
+        {
             run_single(job, src)
         }
         _ => run_multi(job, None),
@@ -247,8 +339,36 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         compositor: job.compositor,
         opacity_correction: job.opacity_correction,
     };
-    let frames = job.orbit.unwrap_or(1);
-    let bar = (job.orbit.is_some() && rank == 0).then(|| {
+    let frames = job.frames.as_ref().map_or(1, Frames::len);
+    // Every view's transfer function and camera, checked before the
+    // first frame renders (a bad line must not stop a run half way).
+    let mut tfs: std::collections::HashMap<String, kernel::transfer::TransferFunction> =
+        Default::default();
+    let specs: Vec<(CameraSpec, Option<String>)> = (0..frames)
+        .map(|f| {
+            let mut c = job.camera;
+            let mut tf = None;
+            match &job.frames {
+                Some(Frames::Orbit(k)) => c.az_deg += 360.0 * f as f64 / *k as f64,
+                Some(Frames::Views(v)) => {
+                    let v = &v[f];
+                    (c.az_deg, c.el_deg) = (v.az, v.el);
+                    c.zoom = v.zoom.unwrap_or(c.zoom);
+                    if let Some(t) = &v.tf {
+                        if !tfs.contains_key(t) {
+                            tfs.insert(t.clone(), scene::load_tf(Some(t), &m.volume)?);
+                        }
+                        tf = Some(t.clone());
+                    }
+                }
+                None => {}
+            }
+            let hi = glam::DVec3::from_array([0, 1, 2].map(|a| m.cells()[a] as f64 * m.spacing[a]));
+            kernel::camera::Camera::new(c, glam::DVec3::ZERO, hi)?;
+            Ok((c, tf))
+        })
+        .collect::<Result<_>>()?;
+    let bar = (job.frames.is_some() && rank == 0).then(|| {
         let b = indicatif::ProgressBar::new(frames as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template(
@@ -261,10 +381,13 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     });
     let started = std::time::Instant::now();
     let (mut lines, mut frame_sum) = (String::new(), 0.0);
-    for f in 0..frames {
+    for (f, (camera, tf)) in specs.iter().enumerate() {
         let mut frame = frame.clone();
         // 3.5–3.7 per view; the shares stay loaded (3.2).
-        frame.camera.az_deg = job.camera.az_deg + 360.0 * f as f64 / frames as f64;
+        frame.camera = *camera;
+        if let Some(t) = tf {
+            frame.tf = tfs[t].clone();
+        }
         let mut runs = Vec::with_capacity(job.repeat);
         for _ in 0..job.repeat.max(1) {
             let res = match comm {
@@ -283,7 +406,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         runs.sort_by(|x, y| x.frame_s.total_cmp(&y.frame_s));
         let r = &runs[runs.len() / 2];
         let spec = frame.camera;
-        let out = match job.orbit {
+        let out = match job.frames {
             Some(_) => frame_path(&job.out, f)?,
             None => job.out.clone(),
         };
@@ -313,7 +436,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             ),
         }
         if let Some(p) = &job.stats {
-            match job.orbit {
+            match job.frames {
                 // One JSON line per frame, written once all are done
                 // (atomically, like every output).
                 Some(_) => {
