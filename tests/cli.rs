@@ -491,8 +491,9 @@ fn bench_composite_prints_icet_columns_and_refuses_bad_input() {
             assert_eq!(&v[..4], &["6", c, "64", "48"]);
             let num = |k: usize| v[k].parse::<f64>().unwrap();
             // frame time = composite + collect of one rank: at most the sum
-            // of the slowest of each.
-            assert!(num(7) <= num(4) + num(5) + 1e-6, "{row}");
+            // of the slowest of each (each printed to 1 µs, so three
+            // roundings of half a µs apart).
+            assert!(num(7) <= num(4) + num(5) + 1.5e-6 + 1e-9, "{row}");
             assert!(num(6) > 0.0, "no bytes sent: {row}");
             assert_eq!(v[8], f.to_string());
             let at = |name: &str| cols.iter().position(|c| *c == name).unwrap();
@@ -749,4 +750,65 @@ fn a_views_file_renders_one_frame_per_line() {
         run_err(&e, needle);
         assert!(!d.path().join("b0.png").exists(), "{body}");
     }
+}
+
+/// Ctrl-C during an orbit (#10): the run stops between two frames with
+/// exit code 130; every frame written is a whole PNG with its stats line.
+#[test]
+fn ctrl_c_stops_an_orbit_between_frames() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let (pat, st) = (p("f%04d.png"), p("s.jsonl"));
+    let child = ivr()
+        .args([
+            "render",
+            "--dataset",
+            "skull",
+            "--synth-size",
+            "96",
+            "--ranks",
+            "2",
+            "--size",
+            "96,96",
+            "--orbit",
+            "5000",
+            "--out",
+            &pat,
+            "--stats",
+            &st,
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    while !d.path().join("f0002.png").exists() {
+        assert!(t.elapsed().as_secs() < 60, "no frame after 60 s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("ivr: interrupted: stopped after"), "{err}");
+    let frames: Vec<_> = std::fs::read_dir(d.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('f') && n.ends_with(".png"))
+        .collect();
+    assert!(
+        frames.len() >= 3 && frames.len() < 5000,
+        "{} frames",
+        frames.len()
+    );
+    for f in &frames {
+        let (w, h, _) = kernel::image::read_png(&d.path().join(f)).unwrap();
+        assert_eq!((w, h), (96, 96), "{f}");
+    }
+    let lines = std::fs::read_to_string(&st).unwrap();
+    assert_eq!(lines.lines().count(), frames.len());
 }

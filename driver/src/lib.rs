@@ -22,6 +22,8 @@ use std::ffi::OsString;
 
 /// Exit code for every user-facing error.
 pub const EXIT_USAGE: i32 = 2;
+/// Exit code of a run stopped by Ctrl-C (128 + SIGINT, as shells report).
+pub const EXIT_INTERRUPTED: i32 = 130;
 
 /// Driver errors: the kernel's, the communicator's, and the driver's own.
 #[derive(Debug, thiserror::Error)]
@@ -32,6 +34,9 @@ pub enum DriverError {
     Comm(#[from] comm::CommError),
     #[error("{0}")]
     Usage(String),
+    /// Stopped by Ctrl-C between two frames; what was written is whole.
+    #[error("{0}")]
+    Interrupted(String),
 }
 
 /// Result with [`DriverError`].
@@ -106,6 +111,10 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
     };
     match cli::run(cli) {
         Ok(()) => 0,
+        Err(DriverError::Interrupted(m)) => {
+            eprintln!("ivr: interrupted: {m}");
+            EXIT_INTERRUPTED
+        }
         Err(e) => {
             eprintln!("ivr: error: {e}");
             EXIT_USAGE

@@ -379,9 +379,22 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         );
         b
     });
+    // In process, Ctrl-C stops the run between two frames: every frame
+    // written so far is whole (PNGs are written atomically) and keeps its
+    // stats line. Under mpirun the launcher handles the signal (it ends
+    // the job).
+    static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    if job.frames.is_some() && comm.is_none() {
+        // A second handler in one process (the library called twice) is
+        // refused by ctrlc; the first one already sets STOP.
+        let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::SeqCst));
+    }
     let started = std::time::Instant::now();
-    let (mut lines, mut frame_sum) = (String::new(), 0.0);
+    let (mut lines, mut frame_sum, mut done) = (String::new(), 0.0, 0);
     for (f, (camera, tf)) in specs.iter().enumerate() {
+        if comm.is_none() && STOP.load(std::sync::atomic::Ordering::SeqCst) {
+            break;
+        }
         let mut frame = frame.clone();
         // 3.5–3.7 per view; the shares stay loaded (3.2).
         frame.camera = *camera;
@@ -414,6 +427,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         let mut st = stats::frame_stats(&m, &frame, r, pool.current_num_threads(), backend);
         st.split_s = split_s;
         frame_sum += st.frame_s;
+        done = f + 1;
         match &bar {
             Some(b) => b.inc(1),
             None => eprintln!(
@@ -452,18 +466,23 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         b.finish_and_clear();
         let wall = started.elapsed().as_secs_f64();
         eprintln!(
-            "ivr: {} N={} i={} [{}]: {frames} frames in {wall:.3} s ({:.2} frames/s; their own frame times add up to {frame_sum:.3} s, {:.3} s of loading before them) -> {}",
+            "ivr: {} N={} i={} [{}]: {done} frames in {wall:.3} s ({:.2} frames/s; their own frame times add up to {frame_sum:.3} s, {:.3} s of loading before them) -> {}",
             m.volume,
             m.ranks,
             m.interleave,
             backend,
-            frames as f64 / wall.max(1e-9),
+            done as f64 / wall.max(1e-9),
             load_s.iter().cloned().fold(0.0, f64::max),
             job.out.display()
         );
         if let Some(p) = &job.stats {
             kernel::image::write_atomic(p, lines.as_bytes())?;
         }
+    }
+    if rank == 0 && done < frames {
+        return Err(DriverError::Interrupted(format!(
+            "stopped after {done} of {frames} frames; those {done} are written whole"
+        )));
     }
     Ok(())
 }
