@@ -333,8 +333,59 @@ fn unwritable_output_is_an_error() {
             "--out",
             "/nonexistent-dir/x.png",
         ],
-        "cannot write PNG",
+        "folder /nonexistent-dir does not exist",
     );
+    // Checked before anything renders (#12): a bad --stats folder leaves
+    // no PNG behind, and a name that is not .png is refused.
+    let d = tempfile::tempdir().unwrap();
+    let png = d.path().join("a.png");
+    let png = png.to_str().unwrap();
+    let base = ["render", "--dataset", "hipip", "--size", "16,16"];
+    let mut a = base.to_vec();
+    a.extend(["--out", png, "--stats", "/nonexistent-dir/s.json"]);
+    run_err(
+        &a,
+        "--stats /nonexistent-dir/s.json: folder /nonexistent-dir does not exist",
+    );
+    assert!(!d.path().join("a.png").exists());
+    let jpg = d.path().join("a.jpg");
+    let mut b = base.to_vec();
+    b.extend(["--out", jpg.to_str().unwrap()]);
+    run_err(&b, "ivr writes PNG images; name the file .png");
+    assert!(!jpg.exists());
+}
+
+/// `ivr prepare` prints a CSV whose rows have the header's fields (#12).
+#[test]
+fn prepare_prints_a_well_formed_csv() {
+    let d = tempfile::tempdir().unwrap();
+    let out = ivr()
+        .args([
+            "prepare",
+            "--dataset",
+            "hipip",
+            "--ranks",
+            "4",
+            "--interleave",
+            "1",
+            "--out",
+        ])
+        .arg(d.path().join("p"))
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header.len(), 13);
+    let rows: Vec<Vec<i64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 4);
+    for (r, row) in rows.iter().enumerate() {
+        assert_eq!(row.len(), header.len(), "row {r}");
+        assert_eq!(row[0], r as i64);
+    }
 }
 
 #[test]

@@ -422,6 +422,18 @@ pub struct PrepareArgs {
     pub stats: Option<PathBuf>,
 }
 
+/// The folder an output file goes into must exist.
+fn check_folder(flag: &str, path: &std::path::Path) -> Result<()> {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() && !d.is_dir() => Err(DriverError::Usage(format!(
+            "{flag} {}: folder {} does not exist",
+            path.display(),
+            d.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// Parses "a,b" or "a,b,c" lists of numbers.
 pub fn parse_list<T: std::str::FromStr>(what: &str, s: &str, n: usize) -> Result<Vec<T>> {
     let parts: Vec<&str> = s.split(',').map(|p| p.trim()).collect();
@@ -524,6 +536,23 @@ impl VolumeArgs {
 impl RenderArgs {
     /// The render job these arguments describe (validated).
     pub fn job(&self) -> Result<RenderJob> {
+        // Where the outputs go, before anything renders (a render must
+        // not end in a write error).
+        let first = match (self.orbit, &self.views) {
+            (None, None) => self.out.clone(),
+            _ => crate::render::frame_path(&self.out, 0)?,
+        };
+        let ext = first.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if !ext.eq_ignore_ascii_case("png") {
+            return Err(DriverError::Usage(format!(
+                "--out {}: ivr writes PNG images; name the file .png",
+                self.out.display()
+            )));
+        }
+        check_folder("--out", &first)?;
+        if let Some(s) = &self.stats {
+            check_folder("--stats", s)?;
+        }
         let size: Vec<u32> = parse_list("--size", &self.size, 2)?;
         let view: Vec<f64> = parse_list("--view", &self.view, 2)?;
         crate::scene::check_image_memory(size[0], size[1])?;

@@ -98,11 +98,21 @@ pub fn run(job: &PrepareJob) -> Result<()> {
         let rss = crate::peak_rss_bytes().unwrap_or(0);
         crate::output::write_json(p, &PrepareStats::new(&m, job.brick, seconds, vec![rss]))?;
     }
-    let mut csv = String::from("rank,group,local,voxels,box_lo,box_hi,stride\n");
+    // One column per coordinate, so every row has the header's fields.
+    let mut csv = String::from(
+        "rank,group,local,voxels,box_lo_x,box_lo_y,box_lo_z,box_hi_x,box_hi_y,box_hi_z,stride_x,stride_y,stride_z\n",
+    );
+    let xyz = |v: [i64; 3]| format!("{},{},{}", v[0], v[1], v[2]);
     for e in &m.entries {
         csv += &format!(
-            "{},{},{},{},{:?},{:?},{:?}\n",
-            e.rank, e.group, e.local, e.voxels, e.box_lo, e.box_hi, e.stride
+            "{},{},{},{},{},{},{}\n",
+            e.rank,
+            e.group,
+            e.local,
+            e.voxels,
+            xyz(e.box_lo),
+            xyz(e.box_hi),
+            xyz(e.stride)
         );
     }
     crate::emit(&csv)?;
