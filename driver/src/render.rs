@@ -344,6 +344,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     // first frame renders (a bad line must not stop a run half way).
     let mut tfs: std::collections::HashMap<String, kernel::transfer::TransferFunction> =
         Default::default();
+    let world = glam::DVec3::from_array([0, 1, 2].map(|a| m.cells()[a] as f64 * m.spacing[a]));
     let specs: Vec<(CameraSpec, Option<String>)> = (0..frames)
         .map(|f| {
             let mut c = job.camera;
@@ -363,8 +364,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 }
                 None => {}
             }
-            let hi = glam::DVec3::from_array([0, 1, 2].map(|a| m.cells()[a] as f64 * m.spacing[a]));
-            kernel::camera::Camera::new(c, glam::DVec3::ZERO, hi)?;
+            kernel::camera::Camera::new(c, glam::DVec3::ZERO, world)?;
             Ok((c, tf))
         })
         .collect::<Result<_>>()?;

@@ -391,6 +391,21 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
          | N | i | measured s | measured / i=0 | paper s | paper / i=0 | model FE f32 s | model FE u8 s | model / i=0 |\n|---|---|---|---|---|---|---|---|---|",
         img("table3_composite.svg")
     );
+    // The model's compositing time on the paper's network.
+    let model_s = |n: usize, i: u32, bpp: f64| {
+        model::predict_for(
+            &cal,
+            &fe,
+            &d7,
+            dims7,
+            s7.max(1),
+            n,
+            i,
+            bpp,
+            comm::strategy::Strategy::default(),
+        )
+        .composite_s
+    };
     for &(n, i, paper) in PAPER_TABLE3.iter() {
         let meas = find(&g, &d7, s7, n, i).map(|r| r.composite_s);
         let meas0 = find(&g, &d7, s7, n, 0).map(|r| r.composite_s);
@@ -399,20 +414,6 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
             .find(|e| e.0 == n && e.1 == 0)
             .map(|e| e.2)
             .unwrap_or(paper);
-        let pm = |i: u32, bpp: f64| {
-            model::predict_for(
-                &cal,
-                &fe,
-                &d7,
-                dims7,
-                s7.max(1),
-                n,
-                i,
-                bpp,
-                comm::strategy::Strategy::default(),
-            )
-            .composite_s
-        };
         let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
             (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
             _ => "–".into(),
@@ -423,9 +424,9 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
             meas.map(|v| format!("{v:.5}")).unwrap_or("–".into()),
             ratio(meas, meas0),
             paper / paper0,
-            pm(i, F32_BPP),
-            pm(i, U8_BPP),
-            ratio(Some(pm(i, F32_BPP)), Some(pm(0, F32_BPP)))
+            model_s(n, i, F32_BPP),
+            model_s(n, i, U8_BPP),
+            ratio(Some(model_s(n, i, F32_BPP)), Some(model_s(n, 0, F32_BPP)))
         );
     }
     let r = |n: usize, i: u32| find(&g, &d7, s7, n, i).map(|r| r.composite_s);
@@ -439,22 +440,7 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
         (Some(a), Some(b), Some(c)) if a > 0.0 => format!("{:.2} and {:.2}", b / a, c / a),
         _ => "–".into(),
     };
-    let pm = |n: usize, i: u32| {
-        Some(
-            model::predict_for(
-                &cal,
-                &fe,
-                &d7,
-                dims7,
-                s7.max(1),
-                n,
-                i,
-                F32_BPP,
-                comm::strategy::Strategy::default(),
-            )
-            .composite_s,
-        )
-    };
+    let pm = |n: usize, i: u32| Some(model_s(n, i, F32_BPP));
     let abs: Vec<f64> = [(2usize, 0u32), (4, 0), (4, 1), (8, 0), (8, 1), (8, 2)]
         .iter()
         .filter_map(|&(n, i)| Some(paper(n, i)? / r(n, i)?))
