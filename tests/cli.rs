@@ -1,6 +1,7 @@
 //! The `ivr` binary end to end: determinism, bad input, atomic outputs.
 use std::path::Path;
 use std::process::Command;
+mod common;
 
 fn ivr() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ivr"))
@@ -862,4 +863,144 @@ fn ctrl_c_stops_an_orbit_between_frames() {
     }
     let lines = std::fs::read_to_string(&st).unwrap();
     assert_eq!(lines.lines().count(), frames.len());
+}
+
+/// `--trace` (#10): a Chrome trace-event timeline with a track per rank,
+/// every stage of every frame nested per thread, exchanges inside their
+/// composite; with overlap the renders run on their own thread (tid 1),
+/// without it on the compositing thread; overlap changes no byte of any
+/// frame.
+#[test]
+fn a_trace_shows_every_stage_of_every_rank_and_overlap_changes_no_byte() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let base = [
+        "render",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "4",
+        "--interleave",
+        "1",
+        "--size",
+        "48,40",
+        "--orbit",
+        "3",
+    ];
+    for ov in ["on", "off"] {
+        let (pat, tr) = (p(&format!("{ov}%d.png")), p(&format!("{ov}.json")));
+        let mut a = base.to_vec();
+        a.extend(["--overlap", ov, "--out", &pat, "--trace", &tr]);
+        run_ok(&a);
+        let spans = common::check_trace(Path::new(&tr), 4, 3);
+        let want = if ov == "on" { 1 } else { 0 };
+        assert!(
+            spans
+                .iter()
+                .filter(|e| e["name"] == "render")
+                .all(|e| e["tid"] == want),
+            "overlap {ov}"
+        );
+        assert!(
+            spans.iter().any(|e| e["name"] == "exchange"),
+            "G = 2 exchanges"
+        );
+    }
+    for f in 0..3 {
+        assert_eq!(
+            std::fs::read(d.path().join(format!("on{f}.png"))).unwrap(),
+            std::fs::read(d.path().join(format!("off{f}.png"))).unwrap(),
+            "frame {f}"
+        );
+    }
+    // A trace must be named .json and go to an existing folder, checked
+    // before anything renders.
+    let out = p("x%d.png");
+    for (t, needle) in [
+        (p("t.txt"), "name the file .json"),
+        (p("nodir/t.json"), "--trace"),
+    ] {
+        let mut a = base.to_vec();
+        a.extend(["--out", &out, "--trace", &t]);
+        run_err(&a, needle);
+        assert!(!d.path().join("x0.png").exists());
+    }
+}
+
+/// `--frames A..B` (#10): the time steps of a `--volume` pattern, each
+/// rank loading its share of each step; frame file numbers are the
+/// steps'; every frame equals a render of its step alone; a missing step
+/// is one error before anything renders.
+#[test]
+fn a_time_series_renders_each_step_as_its_own_render_would() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let n = 24usize;
+    for t in 1..=3usize {
+        // A ball whose radius and brightness change with the step.
+        let mut v = vec![0u8; n * n * n];
+        for (i, x) in v.iter_mut().enumerate() {
+            let (a, b, c) = (i % n, (i / n) % n, i / (n * n));
+            let r2 = [a, b, c]
+                .iter()
+                .map(|&q| (q as f64 - n as f64 / 2.0).powi(2))
+                .sum::<f64>();
+            if r2.sqrt() < 4.0 + 2.5 * t as f64 {
+                *x = (60 * t + a * 3) as u8;
+            }
+        }
+        std::fs::write(d.path().join(format!("t{t:02}.raw")), v).unwrap();
+    }
+    let dims = format!("{n},{n},{n}");
+    let vol = p("t%02d.raw");
+    let common = [
+        "render", "--dims", &dims, "--tf", "hipip", "--ranks", "2", "--size", "32,32",
+    ];
+    let (pat, st, tr) = (p("f%03d.png"), p("s.jsonl"), p("tr.json"));
+    let mut a = common.to_vec();
+    a.extend([
+        "--volume", &vol, "--frames", "1..3", "--out", &pat, "--stats", &st,
+    ]);
+    a.extend(["--trace", &tr]);
+    run_ok(&a);
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&st)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    let spans = common::check_trace(Path::new(&tr), 2, 3);
+    let mut frames = Vec::new();
+    for t in 1..=3usize {
+        assert_eq!(lines[t - 1]["time_step"], t as u64);
+        // Each step's shares are loaded for it, on every rank.
+        for r in 0..2u64 {
+            assert!(spans.iter().any(|e| e["name"] == "load"
+                && e["pid"] == r
+                && e["args"]["frame"] == t as u64 - 1));
+        }
+        let one = p(&format!("one{t}.png"));
+        let step = p(&format!("t{t:02}.raw"));
+        let mut b = common.to_vec();
+        b.extend(["--volume", &step, "--out", &one]);
+        run_ok(&b);
+        let got = std::fs::read(d.path().join(format!("f{t:03}.png"))).unwrap();
+        assert_eq!(std::fs::read(&one).unwrap(), got, "step {t}");
+        frames.push(got);
+    }
+    assert!(frames[0] != frames[2], "the steps differ");
+    let mut e = common.to_vec();
+    let out = p("m%03d.png");
+    e.extend(["--volume", &vol, "--frames", "2..5", "--out", &out]);
+    run_err(&e, "time step 4");
+    assert!(!d.path().join("m002.png").exists());
+    for (f, needle) in [
+        ("3..1", "before the first"),
+        ("1-3", "no '..'"),
+        ("a..3", "not a step"),
+    ] {
+        let mut e = common.to_vec();
+        e.extend(["--volume", &vol, "--frames", f, "--out", &out]);
+        run_err(&e, needle);
+    }
 }

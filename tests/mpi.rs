@@ -3,6 +3,7 @@
 //! output against the in-process backend.
 #![cfg(feature = "mpi")]
 use std::process::{Command, Stdio};
+mod common;
 use std::time::{Duration, Instant};
 
 /// `mpirun --oversubscribe -np n`, allowed to run as root, no stdin; the
@@ -676,4 +677,48 @@ fn an_orbit_under_mpirun_equals_the_in_process_orbit() {
     let lines = std::fs::read_to_string(&ms).unwrap();
     assert_eq!(lines.lines().count(), 3);
     assert!(lines.lines().all(|l| l.contains("\"backend\":\"mpi\"")));
+}
+
+/// `--trace` under mpirun (#10): rank 0 writes one timeline with every
+/// rank's track (clocks aligned at a barrier), every stage of every frame
+/// present and nested; overlap on and off give the in-process bytes.
+#[test]
+fn a_trace_under_mpirun_has_every_rank() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let common_args = [
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "40,32",
+        "--orbit",
+        "3",
+        "--interleave",
+        "1",
+        "--threads",
+        "1",
+    ];
+    for ov in ["on", "off"] {
+        let (pat, tr) = (p(&format!("m{ov}%d.png")), p(&format!("{ov}.json")));
+        let mut a = common_args.to_vec();
+        a.extend(["--overlap", ov, "--out", &pat, "--trace", &tr]);
+        let (code, text, _) = mpirun(4, &a, &[]);
+        assert_eq!(code, Some(0), "{text}");
+        common::check_trace(std::path::Path::new(&tr), 4, 3);
+    }
+    let lp = p("l%d.png");
+    let mut b = common_args.to_vec();
+    b.extend(["--ranks", "4", "--precision", "u8", "--out", &lp]);
+    local(&b);
+    for f in 0..3 {
+        let l = std::fs::read(d.path().join(format!("l{f}.png"))).unwrap();
+        for ov in ["on", "off"] {
+            assert_eq!(
+                std::fs::read(d.path().join(format!("m{ov}{f}.png"))).unwrap(),
+                l,
+                "frame {f}, overlap {ov}"
+            );
+        }
+    }
 }

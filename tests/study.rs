@@ -210,6 +210,19 @@ fn model_has_the_papers_shape() {
     // each of the three strategies.
     assert_eq!(text.lines().count(), 1 + 2 * 2 * 15 * 3, "{text}");
     assert!(text.starts_with("network,dataset,size,ranks,interleave,"));
+    // Throughput with overlap (#10): the slower half sets the pace, so
+    // frames/s is 1 / max(render, the rest), never below 1 / frame time.
+    let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let (r, fs, fps) = (col("render_s"), col("frame_s"), col("frames_per_s"));
+    for l in text.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        let num = |k: usize| v[k].parse::<f64>().unwrap();
+        let rest = num(fs) - num(r);
+        let want = 1.0 / num(r).max(rest);
+        assert!((num(fps) / want - 1.0).abs() < 2e-3, "{l}");
+        assert!(num(fps) * num(fs) >= 0.999, "{l}");
+    }
     // Binary swap of G = 16 takes 4 rounds of 2, direct send one of 16:
     // on Fast Ethernet (latency matters little at this size) their bytes
     // per busiest rank are the same dense fraction, (G − 1)/G of the image.

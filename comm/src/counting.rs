@@ -4,7 +4,8 @@
 //! gather), and reads [`Traffic`] afterwards. A strategy cannot forget to
 //! count a message, and two strategies are always counted the same way.
 use crate::{Communicator, Result};
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
+use std::time::Instant;
 
 /// Bytes and messages that crossed a communicator.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -27,12 +28,29 @@ impl std::ops::Add for Traffic {
     }
 }
 
+/// One message exchange seen by [`Counting::logged`]: a send, a receive
+/// or a sendrecv step, with its peers, bytes and when it ran (seconds
+/// after the log's epoch). The timeline of `--trace` draws them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exchange {
+    /// Peer sent to, if any.
+    pub to: Option<usize>,
+    /// Peer received from, if any.
+    pub from: Option<usize>,
+    pub bytes_sent: u64,
+    pub bytes_received: u64,
+    pub t0: f64,
+    pub t1: f64,
+}
+
 /// A communicator that counts what passes through it. Barriers are
 /// passed to the inner communicator and not counted: they are
 /// synchronisation, not payload.
 pub struct Counting<'a> {
     inner: &'a dyn Communicator,
     traffic: Cell<Traffic>,
+    /// Every exchange with its time, when asked for (`logged`).
+    log: Option<(Instant, RefCell<Vec<Exchange>>)>,
 }
 
 impl<'a> Counting<'a> {
@@ -41,6 +59,31 @@ impl<'a> Counting<'a> {
         Counting {
             inner,
             traffic: Cell::new(Traffic::default()),
+            log: None,
+        }
+    }
+    /// Counts and also logs every exchange, timed from `epoch`.
+    pub fn logged(inner: &'a dyn Communicator, epoch: Instant) -> Self {
+        Counting {
+            log: Some((epoch, RefCell::new(Vec::new()))),
+            ..Counting::new(inner)
+        }
+    }
+    /// The exchanges logged so far (empty unless `logged`).
+    pub fn exchanges(&self) -> Vec<Exchange> {
+        self.log
+            .as_ref()
+            .map(|(_, l)| l.borrow().clone())
+            .unwrap_or_default()
+    }
+    fn now(&self) -> f64 {
+        self.log
+            .as_ref()
+            .map_or(0.0, |(e, _)| e.elapsed().as_secs_f64())
+    }
+    fn note(&self, e: Exchange) {
+        if let Some((_, l)) = &self.log {
+            l.borrow_mut().push(e);
         }
     }
     /// What has been counted so far.
@@ -69,13 +112,31 @@ impl Communicator for Counting<'_> {
         self.inner.size()
     }
     fn send(&self, to: usize, data: &[u8]) -> Result<()> {
+        let t0 = self.now();
         self.inner.send(to, data)?;
         self.sent(data.len());
+        self.note(Exchange {
+            to: Some(to),
+            from: None,
+            bytes_sent: data.len() as u64,
+            bytes_received: 0,
+            t0,
+            t1: self.now(),
+        });
         Ok(())
     }
     fn recv(&self, from: usize, buf: &mut [u8]) -> Result<()> {
+        let t0 = self.now();
         self.inner.recv(from, buf)?;
         self.received(buf.len());
+        self.note(Exchange {
+            to: None,
+            from: Some(from),
+            bytes_sent: 0,
+            bytes_received: buf.len() as u64,
+            t0,
+            t1: self.now(),
+        });
         Ok(())
     }
     fn sendrecv(
@@ -83,7 +144,8 @@ impl Communicator for Counting<'_> {
         send: Option<(usize, Vec<u8>)>,
         recv: Option<(usize, usize)>,
     ) -> Result<Option<Vec<u8>>> {
-        let n = send.as_ref().map(|s| s.1.len());
+        let t0 = self.now();
+        let (to, n) = (send.as_ref().map(|s| s.0), send.as_ref().map(|s| s.1.len()));
         let got = self.inner.sendrecv(send, recv)?;
         if let Some(n) = n {
             self.sent(n);
@@ -91,6 +153,14 @@ impl Communicator for Counting<'_> {
         if let Some(m) = &got {
             self.received(m.len());
         }
+        self.note(Exchange {
+            to,
+            from: recv.map(|r| r.0),
+            bytes_sent: n.unwrap_or(0) as u64,
+            bytes_received: got.as_ref().map_or(0, |m| m.len() as u64),
+            t0,
+            t1: self.now(),
+        });
         Ok(got)
     }
     fn backend(&self) -> &'static str {

@@ -375,8 +375,22 @@ pub struct RenderArgs {
     /// Render one frame per line of FILE, `azimuth,elevation[,zoom[,tf]]`
     /// (`#` comments), the data loaded once; --out and --stats as with
     /// --orbit.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "frames")]
     pub views: Option<PathBuf>,
+    /// Render the time steps A to B (both included) of a --volume
+    /// pattern such as 'run/t%04d.raw', one frame each; each rank loads
+    /// its share of each step; --out's frame number is the step's.
+    #[arg(long, conflicts_with_all = ["orbit", "prepared", "dataset"])]
+    pub frames: Option<String>,
+    /// Render frame k + 1 while frame k composites and gathers (default:
+    /// on for --orbit, --views and --frames; a single frame's repeats never
+    /// overlap).
+    #[arg(long, value_enum)]
+    pub overlap: Option<OnOff>,
+    /// Write a Chrome trace-event JSON timeline (Perfetto,
+    /// chrome://tracing): a track per rank, every stage of every frame.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
 }
 
 /// `ivr prepare`.
@@ -538,9 +552,10 @@ impl RenderArgs {
     pub fn job(&self) -> Result<RenderJob> {
         // Where the outputs go, before anything renders (a render must
         // not end in a write error).
-        let first = match (self.orbit, &self.views) {
-            (None, None) => self.out.clone(),
-            _ => crate::render::frame_path(&self.out, 0)?,
+        let steps = self.frames.as_deref().map(parse_steps).transpose()?;
+        let first = match (self.orbit, &self.views, steps) {
+            (None, None, None) => self.out.clone(),
+            _ => crate::render::frame_path(&self.out, steps.map_or(0, |s| s.0))?,
         };
         let ext = first.extension().and_then(|e| e.to_str()).unwrap_or("");
         if !ext.eq_ignore_ascii_case("png") {
@@ -552,6 +567,19 @@ impl RenderArgs {
         check_folder("--out", &first)?;
         if let Some(s) = &self.stats {
             check_folder("--stats", s)?;
+        }
+        if let Some(t) = &self.trace {
+            if !t
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+            {
+                return Err(DriverError::Usage(format!(
+                    "--trace {}: the timeline is Chrome trace-event JSON; name the file .json",
+                    t.display()
+                )));
+            }
+            check_folder("--trace", t)?;
         }
         let size: Vec<u32> = parse_list("--size", &self.size, 2)?;
         let view: Vec<f64> = parse_list("--view", &self.view, 2)?;
@@ -612,6 +640,9 @@ impl RenderArgs {
             repeat: self.repeat,
             frames: {
                 let frames = match (self.orbit, &self.views) {
+                    _ if steps.is_some() => {
+                        steps.map(|(first, last)| Frames::Steps { first, last })
+                    }
                     (None, None) => None,
                     (Some(k), _) if (1..=crate::render::MAX_FRAMES).contains(&k) => {
                         Some(Frames::Orbit(k))
@@ -624,15 +655,40 @@ impl RenderArgs {
                     }
                     (None, Some(p)) => Some(Frames::Views(crate::render::read_views(p)?)),
                 };
-                if frames.is_some() {
-                    crate::render::frame_path(&self.out, 0)?;
-                }
                 frames
             },
+            overlap: self.overlap.map(|o| o == OnOff::On),
+            trace: self.trace.clone(),
             out: self.out.clone(),
             stats: self.stats.clone(),
         })
     }
+}
+
+/// `--frames A..B`: the time steps A to B, both included.
+fn parse_steps(s: &str) -> Result<(usize, usize)> {
+    let bad = |why: &str| {
+        DriverError::Usage(format!(
+            "--frames {s}: {why} (want A..B, the time steps A to B, both included, e.g. 0..99)"
+        ))
+    };
+    let (a, b) = s.split_once("..").ok_or_else(|| bad("no '..'"))?;
+    let num = |t: &str| {
+        t.trim()
+            .parse::<usize>()
+            .map_err(|_| bad(&format!("'{t}' is not a step number")))
+    };
+    let (a, b) = (num(a)?, num(b.trim_start_matches('='))?);
+    if b < a {
+        return Err(bad("the last step is before the first"));
+    }
+    if b - a >= crate::render::MAX_FRAMES {
+        return Err(bad(&format!(
+            "more than {} steps",
+            crate::render::MAX_FRAMES
+        )));
+    }
+    Ok((a, b))
 }
 
 impl PrepareArgs {

@@ -1,6 +1,7 @@
 //! `ivr render`: one frame of a volume on one rank, on N in-process
 //! ranks, or as one rank of an MPI job. The job is plain data (the
 //! command line builds it; the study and tests can too).
+use crate::frame::pipeline::Frames as _;
 use crate::frame::{self, raycast, FrameSpec};
 use crate::prepare;
 use crate::scene::{self, VolumeSource};
@@ -46,6 +47,11 @@ pub struct RenderJob {
     /// Many frames with the data loaded once (#10): an orbit of K, or
     /// the views of a file.
     pub frames: Option<Frames>,
+    /// Render frame k + 1 while frame k composites (None: on for many
+    /// frames, off for one frame and its repeats).
+    pub overlap: Option<bool>,
+    /// Chrome trace-event JSON of every rank's stages.
+    pub trace: Option<PathBuf>,
     pub out: PathBuf,
     pub stats: Option<PathBuf>,
 }
@@ -60,6 +66,9 @@ pub enum Frames {
     Orbit(usize),
     /// One view per line of a `--views` file.
     Views(Vec<View>),
+    /// The time steps `first..=last` of a `--volume` pattern
+    /// (`run/t%04d.raw`), one frame each, the camera fixed.
+    Steps { first: usize, last: usize },
 }
 
 impl Frames {
@@ -68,6 +77,15 @@ impl Frames {
         match self {
             Frames::Orbit(k) => *k,
             Frames::Views(v) => v.len(),
+            Frames::Steps { first, last } => last - first + 1,
+        }
+    }
+    /// The number frame `f`'s file carries in the `--out` pattern: its
+    /// index, or for a time series the step's own number.
+    pub fn number(&self, f: usize) -> usize {
+        match self {
+            Frames::Steps { first, .. } => first + f,
+            _ => f,
         }
     }
     /// Never empty (checked when built).
@@ -194,6 +212,9 @@ fn run_mpi(job: &RenderJob) -> Result<()> {
     let (_universe, c) = comm::mpi_backend::init()?;
     match run_multi(job, Some(&c)) {
         Ok(()) => Ok(()),
+        // Every rank agreed to stop (frame::pipeline): nobody waits for a
+        // peer, so MPI finalizes normally and the exit code says why.
+        Err(e @ DriverError::Interrupted(_)) => Err(e),
         Err(e) => {
             eprintln!("ivr: error: rank {}: {e}", comm::Communicator::rank(&c));
             c.abort(crate::EXIT_USAGE)
@@ -210,6 +231,21 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     let pool = crate::pool(job.threads)?;
     let backend = comm.map(|c| c.backend()).unwrap_or("local");
     let rank = comm.map(|c| c.rank()).unwrap_or(0);
+    // The clock of the timeline: in process one for every rank; under MPI
+    // each rank's, taken as it leaves one barrier (frame::trace).
+    if let Some(c) = comm {
+        c.barrier()?;
+    }
+    let epoch = std::time::Instant::now();
+    let timed = |f: &dyn Fn() -> Result<kernel::rankfile::RankFile>| -> Result<Loaded> {
+        let t0 = epoch.elapsed().as_secs_f64();
+        let file = f()?;
+        Ok(Loaded {
+            file,
+            t0,
+            seconds: epoch.elapsed().as_secs_f64() - t0,
+        })
+    };
     // In process every rank holds its own partial image and scratch:
     // checked before any share is loaded.
     let frame_memory = |ranks: usize| -> Result<()> {
@@ -271,7 +307,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             };
             let files = mine
                 .iter()
-                .map(|&r| timed(|| frame::open_rank(dir, &m, r)))
+                .map(|&r| timed(&|| frame::open_rank(dir, &m, r)))
                 .collect::<Result<Vec<_>>>()?;
             (m, files)
         }
@@ -290,7 +326,27 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             let layout = comm::partition::Layout::new(n, job.interleave)?;
             prepare::check_edge(job.kernel.brick)?;
             frame_memory(n)?;
-            let src = scene::open_source(src)?;
+            // A time series: every step's file must exist before the first
+            // renders; the split and the transfer function come from the
+            // first step.
+            let series = match &job.frames {
+                Some(Frames::Steps { first, last }) => {
+                    for t in *first..=*last {
+                        let s = step_source(src, t)?;
+                        if let Some(p) = s.path() {
+                            if !p.exists() {
+                                return Err(DriverError::Usage(format!(
+                                    "--frames {first}..{last}: time step {t}: {} does not exist",
+                                    p.display()
+                                )));
+                            }
+                        }
+                    }
+                    Some(step_source(src, *first)?)
+                }
+                _ => None,
+            };
+            let src = scene::open_source(series.as_ref().unwrap_or(src))?;
             let tf = scene::load_tf(job.tf.as_deref(), src.name())?;
             let t = std::time::Instant::now();
             let split = prepare::balance::split(
@@ -315,20 +371,21 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 job.filter,
                 &split,
             )?;
-            let mine: Vec<usize> = match comm {
-                Some(_) => vec![rank],
-                None => (0..n).collect(),
+            // A series loads each step's shares as it renders it.
+            let mine: Vec<usize> = match (comm, &series) {
+                (_, Some(_)) => vec![],
+                (Some(_), None) => vec![rank],
+                (None, None) => (0..n).collect(),
             };
             let files = mine
                 .iter()
-                .map(|&r| timed(|| frame::share(src.as_ref(), &m, r, job.kernel.brick)))
+                .map(|&r| timed(&|| frame::share(src.as_ref(), &m, r, job.kernel.brick)))
                 .collect::<Result<Vec<_>>>()?;
             (m, files)
         }
     };
-    let (files, load_s): (Vec<_>, Vec<f64>) = loaded.into_iter().unzip();
     let tf = scene::load_tf(job.tf.as_deref(), &m.volume)?;
-    let frame = FrameSpec {
+    let base = FrameSpec {
         camera: job.camera,
         params: job.params,
         tf,
@@ -362,12 +419,26 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                         tf = Some(t.clone());
                     }
                 }
-                None => {}
+                Some(Frames::Steps { .. }) | None => {}
             }
             kernel::camera::Camera::new(c, glam::DVec3::ZERO, world)?;
             Ok((c, tf))
         })
         .collect::<Result<_>>()?;
+    let run = RunFrames {
+        m: &m,
+        base,
+        specs,
+        tfs,
+        repeat: job.repeat,
+        first_rank: if comm.is_some() { rank } else { 0 },
+        ready: loaded,
+        series: match (&job.frames, &job.input) {
+            (Some(Frames::Steps { first, .. }), Input::Volume(src)) => Some((src.clone(), *first)),
+            _ => None,
+        },
+        brick: job.kernel.brick,
+    };
     let bar = (job.frames.is_some() && rank == 0).then(|| {
         let b = indicatif::ProgressBar::new(frames as u64);
         b.set_style(
@@ -379,53 +450,61 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         );
         b
     });
-    // In process, Ctrl-C stops the run between two frames: every frame
-    // written so far is whole (PNGs are written atomically) and keeps its
-    // stats line. Under mpirun the launcher handles the signal (it ends
-    // the job).
+    // Ctrl-C (and the SIGTERM mpirun sends every rank when it gets one)
+    // stops the run between two frames: the ranks agree on it before
+    // every frame (frame::pipeline), every frame written so far is whole
+    // (PNGs are written atomically) and keeps its stats line.
     static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-    if job.frames.is_some() && comm.is_none() {
+    if job.frames.is_some() {
         // A second handler in one process (the library called twice) is
         // refused by ctrlc; the first one already sets STOP.
         let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::SeqCst));
     }
+    let opt = frame::pipeline::RunOptions {
+        overlap: job.overlap.unwrap_or(job.frames.is_some()),
+        trace: job.trace.is_some(),
+        epoch,
+        stop: &STOP,
+        render_token: None,
+    };
+    let threads = pool.current_num_threads();
     let started = std::time::Instant::now();
     let (mut lines, mut frame_sum, mut done) = (String::new(), 0.0, 0);
-    for (f, (camera, tf)) in specs.iter().enumerate() {
-        if comm.is_none() && STOP.load(std::sync::atomic::Ordering::SeqCst) {
-            break;
+    let (mut ends, mut render_max, mut comp_max) = (Vec::new(), Vec::new(), Vec::new());
+    let mut runs: Vec<frame::FrameResult> = Vec::with_capacity(job.repeat);
+    let mut sink = |g: usize, r: frame::FrameResult| -> Result<()> {
+        let fmax =
+            |v: &dyn Fn(&frame::RankFigures) -> f64| r.figures.iter().map(v).fold(0.0, f64::max);
+        ends.push(r.end_s);
+        // In process the ranks' renders take turns on the whole machine
+        // (the render token), so a frame's render half costs their sum;
+        // under MPI each rank renders on its own node: the slowest counts.
+        render_max.push(match comm {
+            None => r.figures.iter().map(|x| x.render_s).sum(),
+            Some(_) => fmax(&|x| x.render_s),
+        });
+        comp_max.push(fmax(&|x| x.composite_s + x.convert_s + x.gather_s));
+        runs.push(r);
+        if runs.len() < job.repeat {
+            return Ok(());
         }
-        let mut frame = frame.clone();
-        // 3.5–3.7 per view; the shares stay loaded (3.2).
-        frame.camera = *camera;
-        if let Some(t) = tf {
-            frame.tf = tfs[t].clone();
-        }
-        let mut runs = Vec::with_capacity(job.repeat);
-        for _ in 0..job.repeat.max(1) {
-            let res = match comm {
-                None => Some(frame::render_local_files(
-                    &m, &files, &load_s, &frame, &pool,
-                )?),
-                Some(c) => frame::run_rank(c, &m, &files[0], load_s[0], &frame, None, &pool)?,
-            };
-            if let Some(r) = res {
-                runs.push(r);
-            }
-        }
-        if rank != 0 {
-            continue;
-        }
+        let f = g / job.repeat;
         runs.sort_by(|x, y| x.frame_s.total_cmp(&y.frame_s));
         let r = &runs[runs.len() / 2];
+        let frame = run.spec(g);
         let spec = frame.camera;
-        let out = match job.frames {
-            Some(_) => frame_path(&job.out, f)?,
+        let out = match &job.frames {
+            Some(fr) => frame_path(&job.out, fr.number(f))?,
             None => job.out.clone(),
         };
         kernel::image::write_png(&out, spec.width, spec.height, &r.rgb)?;
-        let mut st = stats::frame_stats(&m, &frame, r, pool.current_num_threads(), backend);
+        let mut st = stats::frame_stats(&m, &frame, r, threads, backend);
         st.split_s = split_s;
+        st.frame = f;
+        st.overlap = opt.overlap;
+        if let Some(Frames::Steps { .. }) = &job.frames {
+            st.time_step = job.frames.as_ref().map(|fr| fr.number(f));
+        }
         frame_sum += st.frame_s;
         done = f + 1;
         match &bar {
@@ -449,6 +528,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 out.display()
             ),
         }
+        runs.clear();
         if let Some(p) = &job.stats {
             match job.frames {
                 // One JSON line per frame, written once all are done
@@ -461,7 +541,22 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 None => crate::output::write_json(p, &st)?,
             }
         }
-    }
+        Ok(())
+    };
+    let ran = match comm {
+        None => Some(frame::pipeline::run_local(&m, &run, &pool, opt, &mut sink)?),
+        Some(c) => frame::pipeline::run_frames(
+            c,
+            &m,
+            &run,
+            &pool,
+            opt,
+            (rank == 0).then_some(&mut sink as frame::pipeline::Sink<'_>),
+        )?,
+    };
+    // Only rank 0 writes; the others are done.
+    let Some(ran) = ran else { return Ok(()) };
+    let through = frame::trace::Throughput::new(&ends, &render_max, &comp_max);
     if let Some(b) = bar {
         b.finish_and_clear();
         let wall = started.elapsed().as_secs_f64();
@@ -472,26 +567,153 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             m.interleave,
             backend,
             done as f64 / wall.max(1e-9),
-            load_s.iter().cloned().fold(0.0, f64::max),
+            run.ready.iter().map(|l| l.seconds).fold(0.0, f64::max),
             job.out.display()
         );
+        if let Some(t) = through {
+            eprintln!(
+                "ivr: steady state {:.4} s per frame ({:.2} frames/s), overlap {}: render {} {:.4} s, composite + convert + gather max {:.4} s (their sum {:.4} s); {:.0}% of the shorter half hidden",
+                t.period_s,
+                t.frames_per_s,
+                if opt.overlap { "on" } else { "off" },
+                if comm.is_none() { "(ranks in turn, summed)" } else { "max" },
+                t.render_s,
+                t.composite_gather_s,
+                t.render_s + t.composite_gather_s,
+                100.0 * t.overlap
+            );
+        }
         if let Some(p) = &job.stats {
             kernel::image::write_atomic(p, lines.as_bytes())?;
         }
     }
-    if rank == 0 && done < frames {
+    if let (Some(p), Some(spans)) = (&job.trace, &ran.spans) {
+        let title = format!(
+            "ivr render {} N={} i={} [{backend}]",
+            m.volume, m.ranks, m.interleave
+        );
+        crate::output::write_json(p, &frame::trace::chrome_json(spans, &title))?;
+    }
+    if done < frames {
         return Err(DriverError::Interrupted(format!(
             "stopped after {done} of {frames} frames; those {done} are written whole"
         )));
     }
+    let _ = ran.done;
     Ok(())
 }
 
-/// Runs `f` and returns its value with the seconds it took.
-fn timed<T>(f: impl FnOnce() -> Result<T>) -> Result<(T, f64)> {
-    let t = std::time::Instant::now();
-    let v = f()?;
-    Ok((v, t.elapsed().as_secs_f64()))
+/// A share loaded before the run, with when and how long.
+struct Loaded {
+    file: kernel::rankfile::RankFile,
+    t0: f64,
+    seconds: f64,
+}
+
+/// The frames of a render job as every rank sees them: views, repeats
+/// and time steps.
+struct RunFrames<'a> {
+    m: &'a prepare::Manifest,
+    base: FrameSpec,
+    specs: Vec<(CameraSpec, Option<String>)>,
+    tfs: std::collections::HashMap<String, kernel::transfer::TransferFunction>,
+    repeat: usize,
+    /// The rank of `ready[0]` (in process every rank's share is here).
+    first_rank: usize,
+    /// Shares loaded before the run (none for a time series: each step
+    /// loads its own).
+    ready: Vec<Loaded>,
+    /// A time series: the volume pattern and the first step number.
+    series: Option<(VolumeSource, usize)>,
+    brick: usize,
+}
+
+impl frame::pipeline::Frames for RunFrames<'_> {
+    fn count(&self) -> usize {
+        self.specs.len() * self.repeat
+    }
+    fn spec(&self, g: usize) -> FrameSpec {
+        let (camera, tf) = &self.specs[g / self.repeat];
+        let mut f = self.base.clone();
+        f.camera = *camera;
+        if let Some(t) = tf {
+            f.tf = self.tfs[t].clone();
+        }
+        f
+    }
+    fn step(&self, g: usize) -> usize {
+        if self.series.is_some() {
+            g / self.repeat
+        } else {
+            0
+        }
+    }
+    fn share(
+        &self,
+        rank: usize,
+        step: usize,
+        epoch: std::time::Instant,
+    ) -> Result<frame::pipeline::LoadedShare<'_>> {
+        use frame::pipeline::{LoadedShare, Share};
+        let Some((src, first)) = &self.series else {
+            let l = &self.ready[rank - self.first_rank];
+            return Ok(LoadedShare {
+                share: Share::Ready(&l.file),
+                seconds: l.seconds,
+                t0: l.t0,
+            });
+        };
+        // 3.2 per time step: this rank reads only its share of the step's
+        // file, with the split of the first step.
+        let t0 = epoch.elapsed().as_secs_f64();
+        let s = step_source(src, first + step)?;
+        let vs = scene::open_source(&s)?;
+        if vs.dims() != self.m.dims {
+            return Err(DriverError::Usage(format!(
+                "--frames: time step {} ({}) is {:?} voxels, the first step is {:?}",
+                first + step,
+                vs.name(),
+                vs.dims(),
+                self.m.dims
+            )));
+        }
+        let file = frame::share(vs.as_ref(), self.m, rank, self.brick)?;
+        Ok(LoadedShare {
+            share: Share::Loaded(Box::new(file)),
+            seconds: epoch.elapsed().as_secs_f64() - t0,
+            t0,
+        })
+    }
+}
+
+/// The source of time step `n` of a `--volume` pattern.
+pub fn step_source(src: &VolumeSource, n: usize) -> Result<VolumeSource> {
+    let path = |p: &PathBuf| frame_path(p, n);
+    Ok(match src {
+        VolumeSource::Raw {
+            path: p,
+            dims,
+            spacing,
+        } => VolumeSource::Raw {
+            path: path(p)?,
+            dims: *dims,
+            spacing: *spacing,
+        },
+        VolumeSource::Nhdr { path: p, range } => VolumeSource::Nhdr {
+            path: path(p)?,
+            range: *range,
+        },
+        VolumeSource::Nifti { path: p, range } => VolumeSource::Nifti {
+            path: path(p)?,
+            range: *range,
+        },
+        VolumeSource::Dataset { .. } => {
+            return Err(DriverError::Usage(
+                "--frames renders the time steps of --volume 'run/t%04d.raw', not a --dataset"
+                    .into(),
+            ))
+        }
+    })
 }
 
 /// `ivr render` of a whole volume on one rank, without any partitioning.

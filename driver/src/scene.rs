@@ -33,6 +33,18 @@ pub enum VolumeSource {
     },
 }
 
+impl VolumeSource {
+    /// The file it reads (None for a built-in dataset).
+    pub fn path(&self) -> Option<&std::path::Path> {
+        match self {
+            VolumeSource::Dataset { .. } => None,
+            VolumeSource::Raw { path, .. }
+            | VolumeSource::Nhdr { path, .. }
+            | VolumeSource::Nifti { path, .. } => Some(path),
+        }
+    }
+}
+
 /// Refuses to allocate `bytes` for `what` when the machine does not have
 /// them available now (MemAvailable), instead of dying in the allocator.
 pub fn check_memory(what: &str, bytes: u64) -> Result<()> {

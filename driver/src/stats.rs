@@ -128,6 +128,21 @@ pub struct FrameStats {
     /// are one process and report its peak. Absent in older stats.
     #[serde(default)]
     pub peak_rss_bytes: Vec<u64>,
+    /// Frames per second at steady state with overlap, from this frame's
+    /// stages as N nodes would run them: 1 / max(render max, composite +
+    /// convert + gather max + rearrange) (`frame::pipeline::steady_period`;
+    /// the README's overlap table measures the real pipelines).
+    #[serde(default)]
+    pub frames_per_s_emulated: f64,
+    /// Index of the frame in a many-frame run (0 for a single frame).
+    #[serde(default)]
+    pub frame: usize,
+    /// The time step it shows (`--frames`), absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_step: Option<usize>,
+    /// Whether its render overlapped the previous frame's compositing.
+    #[serde(default)]
+    pub overlap: bool,
 }
 
 /// The gathers a frame uses.
@@ -175,6 +190,8 @@ pub fn frame_stats(
         col(&|f| f.convert_s),
         col(&|f| f.gather_s),
     );
+    // The compositing half of an overlapped frame (#10).
+    let rest = max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
     let samples: u64 = r.figures.iter().map(|f| f.samples).sum();
     let evaluated: u64 = r.figures.iter().map(|f| f.evaluated).sum();
     // Each rank's own rate, averaged: in-process ranks render one after
@@ -255,5 +272,9 @@ pub fn frame_stats(
         msamples_per_s: rate,
         msamples_per_s_per_thread: rate / threads as f64,
         peak_rss_bytes: r.figures.iter().map(|f| f.peak_rss_bytes).collect(),
+        frames_per_s_emulated: 1.0 / crate::frame::pipeline::steady_period(rmax, rest).max(1e-12),
+        frame: 0,
+        time_step: None,
+        overlap: false,
     }
 }

@@ -186,3 +186,100 @@ pub fn ivr(args: &[&str]) -> (i32, String) {
         String::from_utf8_lossy(&o.stderr).into_owned(),
     )
 }
+
+/// Checks the structure of a `--trace` file (#10) and returns its
+/// complete events: valid Chrome trace-event JSON, one named track per
+/// rank, every span inside its (pid, tid) track either disjoint from or
+/// nested in the others, every frame's stages on every rank, rank 0's
+/// rearrange and write, and every compositing exchange inside a composite
+/// of its frame with a peer.
+pub fn check_trace(path: &std::path::Path, ranks: usize, frames: usize) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let doc: serde_json::Value = serde_json::from_str(&text).expect("the trace is JSON");
+    let ev = doc["traceEvents"].as_array().expect("traceEvents").clone();
+    let names: Vec<u64> = ev
+        .iter()
+        .filter(|e| e["ph"] == "M" && e["name"] == "process_name")
+        .map(|e| e["pid"].as_u64().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        (0..ranks as u64).collect::<Vec<_>>(),
+        "one track per rank"
+    );
+    let spans: Vec<serde_json::Value> = ev.into_iter().filter(|e| e["ph"] == "X").collect();
+    let key = |e: &serde_json::Value| {
+        (
+            e["pid"].as_u64().unwrap(),
+            e["tid"].as_u64().unwrap(),
+            e["ts"].as_f64().unwrap(),
+            e["dur"].as_f64().unwrap(),
+        )
+    };
+    for e in &spans {
+        let (pid, _, ts, dur) = key(e);
+        assert!((pid as usize) < ranks, "{e}");
+        assert!(ts >= 0.0 && dur >= 0.0, "{e}");
+        assert!(e["args"]["frame"].as_u64().unwrap() < frames as u64, "{e}");
+    }
+    // Nesting: two spans of one track are disjoint or one holds the
+    // other (0.01 µs slack for the rounding of µs floats).
+    const SLACK: f64 = 0.01;
+    for (i, a) in spans.iter().enumerate() {
+        for b in &spans[i + 1..] {
+            let (pa, ta, sa, da) = key(a);
+            let (pb, tb, sb, db) = key(b);
+            if (pa, ta) != (pb, tb) {
+                continue;
+            }
+            let (ea, eb) = (sa + da, sb + db);
+            let disjoint = ea <= sb + SLACK || eb <= sa + SLACK;
+            let a_in_b = sa + SLACK >= sb && ea <= eb + SLACK;
+            let b_in_a = sb + SLACK >= sa && eb <= ea + SLACK;
+            assert!(
+                disjoint || a_in_b || b_in_a,
+                "spans overlap without nesting: {a} and {b}"
+            );
+        }
+    }
+    let has = |pid: usize, name: &str, f: usize| {
+        spans
+            .iter()
+            .any(|e| e["pid"] == pid as u64 && e["name"] == name && e["args"]["frame"] == f as u64)
+    };
+    for f in 0..frames {
+        for r in 0..ranks {
+            for st in ["render", "composite", "convert", "gather"] {
+                assert!(has(r, st, f), "rank {r} frame {f} lacks {st}");
+            }
+        }
+        assert!(has(0, "rearrange", f) && has(0, "write", f), "frame {f}");
+    }
+    for r in 0..ranks {
+        assert!(
+            spans
+                .iter()
+                .any(|e| e["pid"] == r as u64 && e["name"] == "load"),
+            "rank {r} load"
+        );
+    }
+    for x in spans.iter().filter(|e| e["name"] == "exchange") {
+        assert!(
+            x["args"].get("to").is_some() || x["args"].get("from").is_some(),
+            "{x}"
+        );
+        let (p, t, s, d) = key(x);
+        assert!(
+            spans.iter().any(|c| {
+                let (pc, tc, sc, dc) = key(c);
+                c["name"] == "composite"
+                    && (pc, tc) == (p, t)
+                    && c["args"]["frame"] == x["args"]["frame"]
+                    && s + SLACK >= sc
+                    && s + d <= sc + dc + SLACK
+            }),
+            "exchange outside its composite: {x}"
+        );
+    }
+    spans
+}

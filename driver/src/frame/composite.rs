@@ -4,7 +4,7 @@
 use super::plan::FramePlan;
 use crate::prepare::Manifest;
 use crate::Result;
-use comm::counting::{Counting, Traffic};
+use comm::counting::{Counting, Exchange, Traffic};
 use comm::sparse::Tile;
 use comm::strategy::{Precision, Strategy};
 use comm::Communicator;
@@ -19,9 +19,12 @@ pub struct Composited {
     pub traffic: Traffic,
     /// Rounds of the strategy (binary swap's folding counts as one).
     pub rounds: u32,
+    /// Every exchange, timed (only when traced).
+    pub exchanges: Vec<Exchange>,
 }
 
-/// Composites this rank's partial image.
+/// Composites this rank's partial image; with `trace` (the epoch of the
+/// timeline) every exchange is logged.
 pub fn composite(
     comm: &dyn Communicator,
     plan: &FramePlan,
@@ -29,11 +32,15 @@ pub fn composite(
     strategy: Strategy,
     precision: Precision,
     tile: Tile,
+    trace: Option<Instant>,
 ) -> Result<Composited> {
     let cplan = plan.composite_plan(comm.rank(), m.spacing, precision);
     let c = strategy.compositor();
     let rounds = c.schedule(cplan.order.len()).rounds() as u32;
-    let counted = Counting::new(comm);
+    let counted = match trace {
+        Some(epoch) => Counting::logged(comm, epoch),
+        None => Counting::new(comm),
+    };
     let t = Instant::now();
     let tile = c.composite(&counted, &cplan, tile)?;
     Ok(Composited {
@@ -41,5 +48,6 @@ pub fn composite(
         seconds: t.elapsed().as_secs_f64(),
         traffic: counted.traffic(),
         rounds,
+        exchanges: counted.exchanges(),
     })
 }

@@ -16,8 +16,10 @@ pub mod composite;
 pub mod figures;
 pub mod gather;
 pub mod load;
+pub mod pipeline;
 pub mod plan;
 pub mod raycast;
+pub mod trace;
 
 use crate::prepare::Manifest;
 use crate::{DriverError, Result};
@@ -34,6 +36,7 @@ pub use plan::FramePlan;
 use std::path::Path;
 use std::sync::Mutex;
 use std::time::Instant;
+use trace::{Span, Stage, TRACK_FRAME};
 
 /// Everything about a frame that every rank knows.
 #[derive(Clone, Debug)]
@@ -57,9 +60,192 @@ pub struct FrameResult {
     pub rgb: Vec<u8>,
     pub figures: Vec<RankFigures>,
     pub rearrange_s: f64,
+    /// Rank 0's seconds from the start of its render to the end of the
+    /// rearrange (with overlap the next frame's render runs inside it).
     pub frame_s: f64,
+    /// When rank 0 finished the frame, seconds after its epoch.
+    pub end_s: f64,
     /// Compositing rounds.
     pub rounds: u32,
+}
+
+/// What the render half of a frame hands the compositing half.
+pub struct RenderedFrame {
+    /// Index of the frame in the run.
+    pub index: usize,
+    pub spec: FrameSpec,
+    pub plan: FramePlan,
+    pub rendered: raycast::Rendered,
+    /// Seconds it took to get the share this frame renders.
+    pub load_s: f64,
+    pub resident_voxels: u64,
+    /// When the render started, seconds after the epoch.
+    pub start_s: f64,
+    /// The load (if this frame loaded its share) and render spans.
+    pub spans: Vec<Span>,
+}
+
+/// The first half of a rank's frame: plan (3.3, 3.5) and render (3.6).
+/// Talks to no other rank, so it may run on its own thread beside the
+/// compositing of the previous frame (`pipeline`).
+#[allow(clippy::too_many_arguments)] // the rank's share and frame
+pub fn render_half(
+    m: &Manifest,
+    file: &RankFile,
+    rank: usize,
+    load_s: f64,
+    (index, spec): (usize, FrameSpec),
+    render_token: Option<&Mutex<()>>,
+    pool: &rayon::ThreadPool,
+    (epoch, track): (Instant, u32),
+) -> Result<RenderedFrame> {
+    // Test hook: the MPI tests make one rank fail on purpose to show the
+    // job ends instead of hanging.
+    if std::env::var("IVR_TEST_PANIC_RANK")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        == Some(rank)
+    {
+        panic!("rank {rank}: IVR_TEST_PANIC_RANK asked this rank to fail");
+    }
+    let start = epoch.elapsed().as_secs_f64();
+    // -- plan (3.3, 3.5)
+    let plan = FramePlan::new(m, spec.camera)?;
+    let px = plan.pixel_set(rank, m.spacing);
+    // -- render (3.6)
+    let rendered = raycast::render_rank(
+        file,
+        plan.camera,
+        m.spacing,
+        m.cells(),
+        &spec,
+        &px,
+        render_token,
+        pool,
+    )?;
+    let end = epoch.elapsed().as_secs_f64();
+    // The span is the timed render itself (not the wait for the
+    // in-process render token).
+    let span = Span::stage(
+        Stage::Render,
+        index,
+        track,
+        end - rendered.seconds,
+        rendered.seconds,
+    );
+    Ok(RenderedFrame {
+        index,
+        spec,
+        plan,
+        rendered,
+        load_s,
+        resident_voxels: file.header.desc().len() as u64,
+        start_s: start,
+        spans: vec![span],
+    })
+}
+
+/// The second half of a rank's frame: composite (3.7), convert, gather,
+/// the figures to rank 0 and there the rearrange (Figure 3). With
+/// `spans`, every stage (and every compositing exchange) is recorded.
+pub fn finish_half(
+    comm: &dyn Communicator,
+    m: &Manifest,
+    f: RenderedFrame,
+    epoch: Instant,
+    mut spans: Option<&mut Vec<Span>>,
+) -> Result<Option<FrameResult>> {
+    let rank = comm.rank();
+    let RenderedFrame {
+        index,
+        spec: frame,
+        plan,
+        rendered: mut r,
+        load_s,
+        resident_voxels,
+        start_s,
+        spans: first,
+    } = f;
+    let now = || epoch.elapsed().as_secs_f64();
+    let mut record = |s: Span| {
+        if let Some(v) = spans.as_deref_mut() {
+            v.push(s);
+        }
+    };
+    first.into_iter().for_each(&mut record);
+    let stage = |st: Stage, t0: f64, dur: f64| Span::stage(st, index, TRACK_FRAME, t0, dur);
+    // Stage times must not include waiting for slower ranks to finish
+    // rendering (that is load imbalance, reported separately).
+    comm.barrier()?;
+    // -- composite (3.7)
+    let partial_pixels = r.tile.px.len() as u64;
+    let t0 = now();
+    let c = composite::composite(
+        comm,
+        &plan,
+        m,
+        frame.compositor,
+        frame.precision,
+        std::mem::take(&mut r.tile),
+        Some(epoch),
+    )?;
+    record(Span {
+        bytes_sent: c.traffic.bytes_sent,
+        bytes_received: c.traffic.bytes_received,
+        // The span is timed here, around everything the stage did.
+        ..stage(Stage::Composite, t0, now() - t0)
+    });
+    for e in &c.exchanges {
+        record(Span::exchange(index, TRACK_FRAME, e));
+    }
+    // -- convert RGBA → RGB
+    let t0 = now();
+    let (msg, convert_s) = gather::convert(rank, &c.tile);
+    record(stage(Stage::Convert, t0, now() - t0));
+    drop(c.tile);
+    // -- gather to rank 0
+    let t0 = now();
+    let (tiles, gather_s, gathered) = gather::gather(comm, &plan, msg)?;
+    record(Span {
+        bytes_sent: gathered.bytes_sent,
+        bytes_received: gathered.bytes_received,
+        to: if rank == 0 { -1 } else { 0 },
+        ..stage(Stage::Gather, t0, now() - t0)
+    });
+    let traffic = c.traffic + gathered;
+    let mine = RankFigures {
+        load_s,
+        render_s: r.seconds,
+        composite_s: c.seconds,
+        convert_s,
+        gather_s,
+        bytes_sent: traffic.bytes_sent,
+        messages_sent: traffic.messages_sent,
+        resident_voxels,
+        samples: r.counts.samples,
+        evaluated: r.counts.evaluated,
+        partial_pixels,
+        resident_bytes: r.resident_bytes as u64,
+        peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
+    };
+    // -- figures to rank 0
+    let Some(figures) = figures::to_root(comm, mine)? else {
+        return Ok(None);
+    };
+    // -- rearrange (Figure 3)
+    let tiles = tiles.expect("rank 0 holds every tile");
+    let t0 = now();
+    let (rgb, rearrange_s) = gather::rearrange(&plan, &tiles)?;
+    record(stage(Stage::Rearrange, t0, now() - t0));
+    let end_s = now();
+    Ok(Some(FrameResult {
+        rgb,
+        figures,
+        rearrange_s,
+        frame_s: end_s - start_s,
+        end_s,
+        rounds: c.rounds,
+    }))
 }
 
 /// One rank's frame; rank 0 returns the image and every rank's figures.
@@ -75,79 +261,18 @@ pub fn run_rank(
     render_token: Option<&Mutex<()>>,
     pool: &rayon::ThreadPool,
 ) -> Result<Option<FrameResult>> {
-    let t_frame = Instant::now();
-    let rank = comm.rank();
-    // Test hook: the MPI tests make one rank fail on purpose to show the
-    // job ends instead of hanging.
-    if std::env::var("IVR_TEST_PANIC_RANK")
-        .ok()
-        .and_then(|v| v.parse::<usize>().ok())
-        == Some(rank)
-    {
-        panic!("rank {rank}: IVR_TEST_PANIC_RANK asked this rank to fail");
-    }
-    // -- plan (3.3, 3.5)
-    let plan = FramePlan::new(m, frame.camera)?;
-    let px = plan.pixel_set(rank, m.spacing);
-    // -- render (3.6)
-    let mut r = raycast::render_rank(
+    let epoch = Instant::now();
+    let f = render_half(
+        m,
         file,
-        plan.camera,
-        m.spacing,
-        m.cells(),
-        frame,
-        &px,
+        comm.rank(),
+        load_s,
+        (0, frame.clone()),
         render_token,
         pool,
+        (epoch, TRACK_FRAME),
     )?;
-    // Stage times must not include waiting for slower ranks to finish
-    // rendering (that is load imbalance, reported separately).
-    comm.barrier()?;
-    // -- composite (3.7)
-    let partial_pixels = r.tile.px.len() as u64;
-    let c = composite::composite(
-        comm,
-        &plan,
-        m,
-        frame.compositor,
-        frame.precision,
-        std::mem::take(&mut r.tile),
-    )?;
-    // -- convert RGBA → RGB
-    let (msg, convert_s) = gather::convert(rank, &c.tile);
-    drop(c.tile);
-    // -- gather to rank 0
-    let (tiles, gather_s, gathered) = gather::gather(comm, &plan, msg)?;
-    let traffic = c.traffic + gathered;
-    let mine = RankFigures {
-        load_s,
-        render_s: r.seconds,
-        composite_s: c.seconds,
-        convert_s,
-        gather_s,
-        bytes_sent: traffic.bytes_sent,
-        messages_sent: traffic.messages_sent,
-        resident_voxels: file.header.desc().len() as u64,
-        samples: r.counts.samples,
-        evaluated: r.counts.evaluated,
-        partial_pixels,
-        resident_bytes: r.resident_bytes as u64,
-        peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
-    };
-    // -- figures to rank 0
-    let Some(figures) = figures::to_root(comm, mine)? else {
-        return Ok(None);
-    };
-    // -- rearrange (Figure 3)
-    let tiles = tiles.expect("rank 0 holds every tile");
-    let (rgb, rearrange_s) = gather::rearrange(&plan, &tiles)?;
-    Ok(Some(FrameResult {
-        rgb,
-        figures,
-        rearrange_s,
-        frame_s: t_frame.elapsed().as_secs_f64(),
-        rounds: c.rounds,
-    }))
+    finish_half(comm, m, f, epoch, None)
 }
 
 /// Runs a frame with N threads as ranks (the default backend).

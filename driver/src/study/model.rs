@@ -418,6 +418,15 @@ impl Prediction {
     pub fn frame_s(&self) -> f64 {
         self.render_s + self.composite_s + self.convert_s + self.gather_s + self.rearrange_s
     }
+    /// Seconds per frame at steady state with overlap (#10): the render
+    /// of frame k + 1 runs beside frame k's compositing, conversion,
+    /// gather and rearrange, so the slower half sets the pace.
+    pub fn period_s(&self) -> f64 {
+        crate::frame::pipeline::steady_period(
+            self.render_s,
+            self.composite_s + self.convert_s + self.gather_s + self.rearrange_s,
+        )
+    }
 }
 
 /// Predicts one frame (f32 partial images on the wire).
@@ -702,7 +711,7 @@ pub fn run(a: &ModelJob) -> Result<()> {
     }
     let (nets, datasets, sizes) = (&a.networks, &a.datasets, &a.sizes);
     let mut out = String::from(
-        "network,dataset,size,ranks,interleave,render_s,composite_s,convert_s,gather_s,rearrange_s,frame_s,composite_bytes_per_rank,compositor\n",
+        "network,dataset,size,ranks,interleave,render_s,composite_s,convert_s,gather_s,rearrange_s,frame_s,frames_per_s,composite_bytes_per_rank,compositor\n",
     );
     for net in nets {
         for d in datasets {
@@ -721,7 +730,7 @@ pub fn run(a: &ModelJob) -> Result<()> {
                         for c in Strategy::ALL {
                             let q = predict_for(&cal, net, d, dims, p, n, i, 16.0, c);
                             out += &format!(
-                                "{},{d},{p},{n},{i},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.0},{}\n",
+                                "{},{d},{p},{n},{i},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{:.0},{}\n",
                                 net.name,
                                 q.render_s,
                                 q.composite_s,
@@ -729,6 +738,7 @@ pub fn run(a: &ModelJob) -> Result<()> {
                                 q.gather_s,
                                 q.rearrange_s,
                                 q.frame_s(),
+                                1.0 / q.period_s().max(1e-12),
                                 q.composite_bytes_per_rank,
                                 c.name()
                             );

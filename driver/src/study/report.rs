@@ -1034,7 +1034,9 @@ fn model_section(m: &mut String, rows: &[Row], cal: &Calibration, img: &dyn Fn(&
     );
     let _ = writeln!(
         m,
-        "![model frame time]({})\n\nPredicted frame time at N = 1024 (best i per cell, seconds):\n\n| dataset | size | fast-ethernet | gige | 10gige | 100gige | infiniband |\n|---|---|---|---|---|---|---|",
+        "![model frame time]({})\n\nPredicted frame time at N = 1024 (best i per cell, seconds) and, after \
+         the semicolon, the frames per second at steady state when frame k + 1 renders while \
+         frame k composites and gathers (`--overlap`, #10: the slower half sets the pace):\n\n| dataset | size | fast-ethernet | gige | 10gige | 100gige | infiniband |\n|---|---|---|---|---|---|---|",
         img("model_frame_time.svg")
     );
     // The floor of a 4096² frame on the slowest network, whatever i.
@@ -1048,12 +1050,19 @@ fn model_section(m: &mut String, rows: &[Row], cal: &Calibration, img: &dyn Fn(&
                     .map(|i| (i, model::predict(cal, net, d, dims, p, 1024, i).frame_s()))
                     .min_by(|a, b| a.1.total_cmp(&b.1))
                     .expect("i range is not empty");
-                let _ = write!(m, " {:.4} (i={}) |", best.1, best.0);
-                if p == 4096 && net.name == "fast-ethernet" {
-                    let q = model::predict(cal, net, d, dims, p, 1024, best.0);
-                    if floor.as_ref().is_none_or(|f| best.1 < f.1) {
-                        floor = Some((d.to_string(), best.1, q.gather_s / best.1, q.composite_s));
-                    }
+                let q = model::predict(cal, net, d, dims, p, 1024, best.0);
+                let _ = write!(
+                    m,
+                    " {:.4} (i={}; {:.1} f/s) |",
+                    best.1,
+                    best.0,
+                    1.0 / q.period_s().max(1e-12)
+                );
+                if p == 4096
+                    && net.name == "fast-ethernet"
+                    && floor.as_ref().is_none_or(|f| best.1 < f.1)
+                {
+                    floor = Some((d.to_string(), best.1, q.gather_s / best.1, q.composite_s));
                 }
             }
             let _ = writeln!(m);

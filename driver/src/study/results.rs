@@ -80,6 +80,10 @@ pub struct Row {
     /// `EMPTY_COST` of the skipped ones), percent.
     #[serde(default)]
     pub work_imbalance_pct: f64,
+    /// Frames per second at steady state with overlap, from the stages
+    /// (the stats' `frames_per_s_emulated`; 0: a CSV from before #10).
+    #[serde(default)]
+    pub frames_per_s: f64,
 }
 
 impl Row {

@@ -873,6 +873,7 @@ fn row_of(job: &Job, s: &FrameStats, spread: (f64, f64), repeat: usize) -> Row {
         compositor: job.compositor.name().into(),
         balance: s.balance.clone(),
         work_imbalance_pct: s.work_imbalance_pct,
+        frames_per_s: s.frames_per_s_emulated,
         ..Default::default()
     }
 }

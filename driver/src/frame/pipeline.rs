@@ -1,0 +1,271 @@
+//! Many frames on one rank with the data loaded once per time step, and
+//! with overlap (#10): while this rank composites and gathers frame k on
+//! the thread that talks to other ranks, a second thread already loads
+//! (a new time step) and renders frame k + 1. The render half talks to no
+//! rank, so MPI stays funneled (only the main thread calls it). A
+//! rendezvous channel hands frames over: at most one frame is rendered
+//! ahead, so a rank holds two partial images, never more.
+//!
+//! Throughput then approaches 1 / max(render, composite + gather) instead
+//! of 1 / (render + composite + gather) where the two halves do not
+//! compete for the same cores (on a cluster node the compositing thread
+//! mostly waits on the network). Every frame's bytes are those of a frame
+//! rendered alone (tests/cli.rs).
+use super::trace::{Span, Stage, TRACK_FRAME, TRACK_RENDER};
+use super::{finish_half, render_half, FrameResult, FrameSpec, RenderedFrame};
+use crate::prepare::Manifest;
+use crate::{DriverError, Result};
+use comm::Communicator;
+use kernel::rankfile::RankFile;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// The steady-state frame time of the two halves when they overlap
+/// (render; composite + convert + gather + rearrange): the slower sets
+/// the pace. The model and the stats' emulated throughput use it; the
+/// README's overlap table measures how close the real pipeline comes.
+pub fn steady_period(render_s: f64, rest_s: f64) -> f64 {
+    render_s.max(rest_s)
+}
+
+/// A rank's share of one time step: mapped once before the run, or
+/// loaded for the step.
+pub enum Share<'a> {
+    Ready(&'a RankFile),
+    // Boxed: a share is built once per time step, and the enum travels
+    // with every frame.
+    Loaded(Box<RankFile>),
+}
+
+impl std::ops::Deref for Share<'_> {
+    type Target = RankFile;
+    fn deref(&self) -> &RankFile {
+        match self {
+            Share::Ready(f) => f,
+            Share::Loaded(f) => f.as_ref(),
+        }
+    }
+}
+
+/// A share with what getting it cost.
+pub struct LoadedShare<'a> {
+    pub share: Share<'a>,
+    pub seconds: f64,
+    /// When the load started, seconds after the epoch.
+    pub t0: f64,
+}
+
+/// The frames of a run, as every rank sees them.
+pub trait Frames: Sync {
+    /// How many frames.
+    fn count(&self) -> usize;
+    /// Frame `f`'s camera, transfer function and options.
+    fn spec(&self, f: usize) -> FrameSpec;
+    /// The time step frame `f` shows (0 for a fixed volume).
+    fn step(&self, f: usize) -> usize;
+    /// Rank `rank`'s share of time step `step`.
+    fn share(&self, rank: usize, step: usize, epoch: Instant) -> Result<LoadedShare<'_>>;
+}
+
+/// How a rank runs its frames.
+#[derive(Clone, Copy)]
+pub struct RunOptions<'a> {
+    /// Render frame k + 1 while frame k composites.
+    pub overlap: bool,
+    /// Record every span and send them to rank 0 at the end.
+    pub trace: bool,
+    /// The rank's clock origin (see `trace`).
+    pub epoch: Instant,
+    /// Set (by a signal handler) to end the run after the current frame;
+    /// the ranks agree on it before every frame so all stop together.
+    pub stop: &'a AtomicBool,
+    /// In process: serializes the ranks' renders (`raycast::render_rank`).
+    pub render_token: Option<&'a Mutex<()>>,
+}
+
+/// What rank 0 has at the end of a run.
+pub struct Ran {
+    /// Frames composited and handed to the sink.
+    pub done: usize,
+    /// Every rank's spans, by rank (with `trace`).
+    pub spans: Option<Vec<Vec<Span>>>,
+}
+
+/// What rank 0 does with each finished frame (writes it); timed as the
+/// `write` span.
+pub type Sink<'s> = &'s mut dyn FnMut(usize, FrameResult) -> Result<()>;
+
+/// Runs every frame of `frames` on this rank. Rank 0 passes the sink and
+/// gets [`Ran`]; the others pass None and get None.
+pub fn run_frames(
+    comm: &dyn Communicator,
+    m: &Manifest,
+    frames: &dyn Frames,
+    pool: &rayon::ThreadPool,
+    opt: RunOptions<'_>,
+    mut sink: Option<Sink<'_>>,
+) -> Result<Option<Ran>> {
+    let rank = comm.rank();
+    let count = frames.count();
+    let mut spans: Vec<Span> = Vec::new();
+    let mut done = 0;
+    let track = if opt.overlap && count > 1 {
+        TRACK_RENDER
+    } else {
+        TRACK_FRAME
+    };
+    // The compositing half, on this thread; false when the ranks agreed
+    // to stop.
+    let mut finish = |r: RenderedFrame| -> Result<bool> {
+        if count > 1 {
+            // Any rank's stop request stops every rank before this frame:
+            // a sum over ranks of 0/1 (one tiny allreduce per frame).
+            let mut v = [opt.stop.load(Ordering::SeqCst) as u8 as f32];
+            comm::gather::allreduce_sum(comm, &mut v)?;
+            if v[0] > 0.0 {
+                return Ok(false);
+            }
+        }
+        let f = r.index;
+        let res = finish_half(comm, m, r, opt.epoch, opt.trace.then_some(&mut spans))?;
+        if let (Some(res), Some(sink)) = (res, sink.as_mut()) {
+            let t0 = opt.epoch.elapsed().as_secs_f64();
+            sink(f, res)?;
+            let t1 = opt.epoch.elapsed().as_secs_f64();
+            if opt.trace {
+                spans.push(Span::stage(Stage::Write, f, TRACK_FRAME, t0, t1 - t0));
+            }
+        }
+        done = f + 1;
+        Ok(true)
+    };
+    if track == TRACK_RENDER {
+        std::thread::scope(|s| -> Result<()> {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<Result<RenderedFrame>>(0);
+            s.spawn(move || {
+                let mut cur = None;
+                for f in 0..count {
+                    let r = render_frame(m, frames, rank, f, &mut cur, pool, opt, track);
+                    let failed = r.is_err();
+                    // The receiver is gone when the compositing half
+                    // stopped (an error or the ranks' stop): end too.
+                    if tx.send(r).is_err() || failed {
+                        break;
+                    }
+                }
+            });
+            for _ in 0..count {
+                let r = rx.recv().map_err(|_| {
+                    DriverError::Usage(format!("rank {rank}: the render thread ended early"))
+                })??;
+                if !finish(r)? {
+                    break;
+                }
+            }
+            // Dropping the receiver here (end of scope) releases a render
+            // thread waiting to hand over a frame nobody will composite.
+            drop(rx);
+            Ok(())
+        })?;
+    } else {
+        let mut cur = None;
+        for f in 0..count {
+            let r = render_frame(m, frames, rank, f, &mut cur, pool, opt, track)?;
+            if !finish(r)? {
+                break;
+            }
+        }
+    }
+    // -- every rank's spans to rank 0, once
+    let spans = if opt.trace {
+        let bytes = bytemuck::cast_slice::<Span, u8>(&spans).to_vec();
+        let max = count
+            .saturating_mul(super::trace::max_spans_per_frame(comm.size()))
+            .saturating_mul(std::mem::size_of::<Span>());
+        comm::gather::gather(comm, bytes, &|_| max)?.map(|all| {
+            all.iter()
+                .map(|b| bytemuck::pod_collect_to_vec::<u8, Span>(b))
+                .collect()
+        })
+    } else {
+        None
+    };
+    Ok((rank == 0).then_some(Ran { done, spans }))
+}
+
+/// The render half of frame f, loading the step's share first when it
+/// changes (the previous share is dropped before: one share in memory).
+#[allow(clippy::too_many_arguments)] // the rank, its share and the frame
+fn render_frame<'f>(
+    m: &Manifest,
+    frames: &'f dyn Frames,
+    rank: usize,
+    f: usize,
+    cur: &mut Option<(usize, LoadedShare<'f>)>,
+    pool: &rayon::ThreadPool,
+    opt: RunOptions<'_>,
+    track: u32,
+) -> Result<RenderedFrame> {
+    let step = frames.step(f);
+    let mut load = None;
+    if cur.as_ref().map(|c| c.0) != Some(step) {
+        *cur = None;
+        let s = frames.share(rank, step, opt.epoch)?;
+        load = Some(Span::stage(Stage::Load, f, track, s.t0, s.seconds));
+        *cur = Some((step, s));
+    }
+    let (_, s) = cur.as_ref().expect("a share was loaded");
+    let mut r = render_half(
+        m,
+        &s.share,
+        rank,
+        s.seconds,
+        (f, frames.spec(f)),
+        opt.render_token,
+        pool,
+        (opt.epoch, track),
+    )?;
+    if let Some(l) = load {
+        r.spans.insert(0, l);
+    }
+    Ok(r)
+}
+
+/// Runs the frames with N threads as ranks (the in-process backend):
+/// rank 0 on this thread (so the sink needs not be `Send`), the others
+/// on their own; the world and the threads live for the whole run.
+pub fn run_local(
+    m: &Manifest,
+    frames: &dyn Frames,
+    pool: &rayon::ThreadPool,
+    opt: RunOptions<'_>,
+    sink: Sink<'_>,
+) -> Result<Ran> {
+    let layout = m.layout()?;
+    let token = Mutex::new(());
+    let opt = RunOptions {
+        render_token: Some(&token),
+        ..opt
+    };
+    let mut comms = comm::local::LocalComm::world(layout.n)?.into_iter();
+    let c0 = comms.next().expect("a world has rank 0");
+    std::thread::scope(|s| {
+        let others: Vec<_> = comms
+            .map(|c| s.spawn(move || run_frames(&c, m, frames, pool, opt, None)))
+            .collect();
+        // Rank 0's end drops its communicator, so peers waiting on it see
+        // it gone instead of hanging.
+        let first = run_frames(&c0, m, frames, pool, opt, Some(sink));
+        drop(c0);
+        let mut results = vec![first];
+        for (r, h) in others.into_iter().enumerate() {
+            results.push(
+                h.join().unwrap_or_else(|_| {
+                    Err(DriverError::Usage(format!("rank {} panicked", r + 1)))
+                }),
+            );
+        }
+        super::root_cause(results)
+    })
+}
