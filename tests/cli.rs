@@ -914,8 +914,11 @@ fn a_trace_shows_every_stage_of_every_rank_and_overlap_changes_no_byte() {
         );
     }
     // A trace must be named .json and go to an existing folder, checked
-    // before anything renders.
+    // before anything renders; --overlap is on, off or auto.
     let out = p("x%d.png");
+    let mut a = base.to_vec();
+    a.extend(["--out", &out, "--overlap", "maybe"]);
+    run_err(&a, "--overlap maybe: want on, off or auto");
     for (t, needle) in [
         (p("t.txt"), "name the file .json"),
         (p("nodir/t.json"), "--trace"),

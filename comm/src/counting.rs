@@ -169,4 +169,7 @@ impl Communicator for Counting<'_> {
     fn barrier(&self) -> Result<()> {
         self.inner.barrier()
     }
+    fn wait_politely(&self, on: bool) {
+        self.inner.wait_politely(on)
+    }
 }

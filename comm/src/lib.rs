@@ -66,6 +66,11 @@ pub trait Communicator {
     ) -> Result<Option<Vec<u8>>>;
     /// "local" or "mpi".
     fn backend(&self) -> &'static str;
+    /// Wait for messages without spinning a core (MPI's blocking calls
+    /// busy-poll): on while another thread of this rank renders beside
+    /// the compositing (overlap, #10), so the waiting thread does not take
+    /// the render's core. In process, waits already sleep in the channel.
+    fn wait_politely(&self, _on: bool) {}
     /// Waits until every rank has arrived. Built on send/recv so a dead
     /// peer is an error, not a hang.
     fn barrier(&self) -> Result<()> {

@@ -14,6 +14,25 @@ pub struct MpiComm {
     world: SimpleCommunicator,
     rank: usize,
     size: usize,
+    /// Wait by polling and sleeping instead of in MPI's blocking calls
+    /// (which spin a core): see [`Communicator::wait_politely`].
+    polite: std::sync::atomic::AtomicBool,
+}
+
+/// How a polite wait backs off: a few yields (a message that is nearly
+/// there costs no sleep), then sleeps of this long, so a waiting rank
+/// uses almost no CPU and answers within tens of microseconds.
+const POLITE_YIELDS: u32 = 64;
+const POLITE_SLEEP: std::time::Duration = std::time::Duration::from_micros(20);
+
+/// One step of a polite wait.
+fn back_off(tries: &mut u32) {
+    *tries += 1;
+    if *tries <= POLITE_YIELDS {
+        std::thread::yield_now();
+    } else {
+        std::thread::sleep(POLITE_SLEEP);
+    }
 }
 
 /// The MPI universe; finalizes MPI when dropped.
@@ -52,10 +71,50 @@ pub fn init() -> Result<(MpiUniverse, MpiComm)> {
             mpi::ffi::MPI_Abort(mpi::ffi::RSMPI_COMM_WORLD, 3);
         }
     }));
-    Ok((MpiUniverse(universe), MpiComm { world, rank, size }))
+    Ok((
+        MpiUniverse(universe),
+        MpiComm {
+            world,
+            rank,
+            size,
+            polite: false.into(),
+        },
+    ))
 }
 
 impl MpiComm {
+    fn is_polite(&self) -> bool {
+        self.polite.load(std::sync::atomic::Ordering::Relaxed)
+    }
+    /// The status of the next message from `p`, waiting for it.
+    fn probe(&self, p: &mpi::topology::Process<'_>) -> mpi::point_to_point::Status {
+        if !self.is_polite() {
+            return p.probe();
+        }
+        let mut tries = 0;
+        loop {
+            if let Some(st) = p.immediate_probe() {
+                return st;
+            }
+            back_off(&mut tries);
+        }
+    }
+    /// The next message from `p`, matched (no other receive can take it).
+    fn matched_probe(
+        &self,
+        p: &mpi::topology::Process<'_>,
+    ) -> (mpi::point_to_point::Message, mpi::point_to_point::Status) {
+        if !self.is_polite() {
+            return p.matched_probe();
+        }
+        let mut tries = 0;
+        loop {
+            if let Some(m) = p.immediate_matched_probe() {
+                return m;
+            }
+            back_off(&mut tries);
+        }
+    }
     /// Aborts every rank of the job with an exit code.
     pub fn abort(&self, code: i32) -> ! {
         self.world.abort(code)
@@ -77,7 +136,7 @@ impl Communicator for MpiComm {
         let p = self.world.process_at_rank(from as i32);
         // Probe first: receiving a longer message than the buffer is an
         // MPI fatal error (MPI_ERR_TRUNCATE), not an error ivr could name.
-        let want = p.probe().count(u8::equivalent_datatype()) as usize;
+        let want = self.probe(&p).count(u8::equivalent_datatype()) as usize;
         if want != buf.len() {
             return Err(CommError::Size {
                 rank: self.rank,
@@ -130,7 +189,7 @@ impl Communicator for MpiComm {
                 None => Ok(None),
                 Some((from, max)) => {
                     let p = self.world.process_at_rank(from as i32);
-                    let (msg, st) = p.matched_probe();
+                    let (msg, st) = self.matched_probe(&p);
                     let n = st.count(u8::equivalent_datatype()) as usize;
                     // Refused before anything is allocated for it (the job
                     // then ends: a rank that returns an error aborts it).
@@ -148,13 +207,24 @@ impl Communicator for MpiComm {
                     }
                 }
             };
-            if let Some(r) = req {
-                r.wait();
+            if let Some(mut r) = req {
+                if self.is_polite() {
+                    let mut tries = 0;
+                    while let Err(again) = r.test() {
+                        r = again;
+                        back_off(&mut tries);
+                    }
+                } else {
+                    r.wait();
+                }
             }
             got
         })
     }
     fn backend(&self) -> &'static str {
         "mpi"
+    }
+    fn wait_politely(&self, on: bool) {
+        self.polite.store(on, std::sync::atomic::Ordering::Relaxed);
     }
 }

@@ -382,11 +382,11 @@ pub struct RenderArgs {
     /// its share of each step; --out's frame number is the step's.
     #[arg(long, conflicts_with_all = ["orbit", "prepared", "dataset"])]
     pub frames: Option<String>,
-    /// Render frame k + 1 while frame k composites and gathers (default:
-    /// on for --orbit, --views and --frames; a single frame's repeats never
-    /// overlap).
-    #[arg(long, value_enum)]
-    pub overlap: Option<OnOff>,
+    /// Render frame k + 1 while frame k composites and gathers (--orbit,
+    /// --views, --frames): on, off, or auto (the default: on when the
+    /// render threads leave a core spare on this node).
+    #[arg(long, default_value = "auto")]
+    pub overlap: String,
     /// Write a Chrome trace-event JSON timeline (Perfetto,
     /// chrome://tracing): a track per rank, every stage of every frame.
     #[arg(long)]
@@ -657,7 +657,16 @@ impl RenderArgs {
                 };
                 frames
             },
-            overlap: self.overlap.map(|o| o == OnOff::On),
+            overlap: match self.overlap.as_str() {
+                "auto" => None,
+                "on" => Some(true),
+                "off" => Some(false),
+                o => {
+                    return Err(DriverError::Usage(format!(
+                        "--overlap {o}: want on, off or auto"
+                    )))
+                }
+            },
             trace: self.trace.clone(),
             out: self.out.clone(),
             stats: self.stats.clone(),

@@ -47,8 +47,9 @@ pub struct RenderJob {
     /// Many frames with the data loaded once (#10): an orbit of K, or
     /// the views of a file.
     pub frames: Option<Frames>,
-    /// Render frame k + 1 while frame k composites (None: on for many
-    /// frames, off for one frame and its repeats).
+    /// Render frame k + 1 while frame k composites (None: `auto`, on for
+    /// many frames when a core is spare, `frame::pipeline::core_to_spare`;
+    /// a single frame and its repeats never overlap).
     pub overlap: Option<bool>,
     /// Chrome trace-event JSON of every rank's stages.
     pub trace: Option<PathBuf>,
@@ -450,6 +451,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         );
         b
     });
+    let threads = pool.current_num_threads();
     // Ctrl-C (and the SIGTERM mpirun sends every rank when it gets one)
     // stops the run between two frames: the ranks agree on it before
     // every frame (frame::pipeline), every frame written so far is whole
@@ -461,13 +463,15 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::SeqCst));
     }
     let opt = frame::pipeline::RunOptions {
-        overlap: job.overlap.unwrap_or(job.frames.is_some()),
+        overlap: job.frames.is_some()
+            && job
+                .overlap
+                .unwrap_or_else(|| frame::pipeline::core_to_spare(threads, comm.is_some())),
         trace: job.trace.is_some(),
         epoch,
         stop: &STOP,
         render_token: None,
     };
-    let threads = pool.current_num_threads();
     let started = std::time::Instant::now();
     let (mut lines, mut frame_sum, mut done) = (String::new(), 0.0, 0);
     let (mut ends, mut render_max, mut comp_max) = (Vec::new(), Vec::new(), Vec::new());

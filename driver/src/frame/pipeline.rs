@@ -29,6 +29,26 @@ pub fn steady_period(render_s: f64, rest_s: f64) -> f64 {
     render_s.max(rest_s)
 }
 
+/// Whether overlap pays by default (`--overlap auto`): only when the
+/// render pools leave a core for the compositing threads. Where every
+/// core renders, the two halves take turns on them and overlap measured
+/// no gain (README, "Many frames per run": 2 cores, 2 MPI ranks of one
+/// render thread each, 0.40 s a frame without overlap, 0.43–0.59 s with
+/// it). Under MPI the ranks of this node (`OMPI_COMM_WORLD_LOCAL_SIZE`,
+/// `MPI_LOCALNRANKS`; 1 if unknown) share its cores; in process the
+/// renders take turns, so one pool's threads are what matter.
+pub fn core_to_spare(pool_threads: usize, mpi: bool) -> bool {
+    let local = if mpi {
+        ["OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS"]
+            .iter()
+            .find_map(|v| std::env::var(v).ok()?.parse::<usize>().ok())
+            .unwrap_or(1)
+    } else {
+        1
+    };
+    pool_threads.saturating_mul(local) < crate::cores()
+}
+
 /// A rank's share of one time step: mapped once before the run, or
 /// loaded for the step.
 pub enum Share<'a> {
@@ -141,6 +161,9 @@ pub fn run_frames(
         Ok(true)
     };
     if track == TRACK_RENDER {
+        // This thread must not spin in MPI while the render thread
+        // needs the core.
+        comm.wait_politely(true);
         std::thread::scope(|s| -> Result<()> {
             let (tx, rx) = std::sync::mpsc::sync_channel::<Result<RenderedFrame>>(0);
             s.spawn(move || {
@@ -168,6 +191,7 @@ pub fn run_frames(
             drop(rx);
             Ok(())
         })?;
+        comm.wait_politely(false);
     } else {
         let mut cur = None;
         for f in 0..count {
