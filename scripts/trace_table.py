@@ -8,8 +8,11 @@ start and duration of every stage in ms, on the trace's aligned clock;
 (2) per rank, the steady state from the spans: the median time between the
 ends of two consecutive frames' gathers (the frame period), the median
 render and composite + convert + gather, their max and sum, the period
-over the max, and how much of the compositing half ran while the same
-rank was rendering (overlap). No dependencies beyond Python 3.
+over the max, how much of the compositing half ran while the same rank
+was rendering (overlap), and the period over max(the slowest rank's
+render, this rank's compositing half): a frame cannot end before its
+slowest rank has rendered it. In process the ranks' renders take turns,
+so there the period is their sum, not any one rank's. No dependencies beyond Python 3.
 """
 import json
 import sys
@@ -46,7 +49,12 @@ def main():
             )
         print(f"{r}," + ",".join(cells))
     print()
-    print("rank,period ms,render ms,composite+convert+gather ms,max ms,sum ms,period/max,overlap %")
+    print("rank,period ms,render ms,composite+convert+gather ms,max ms,sum ms,period/max,overlap %,period/max with the slowest render")
+    # A frame cannot end before its slowest rank has rendered it: the
+    # last column compares with max(slowest rank's render, own half).
+    slowest = median(
+        [max(sum(x["dur"] for x in by.get((q, k, "render"), [])) for q in ranks) for k in frames[1:]]
+    )
     for r in ranks:
         ends, rend, comm, hidden, total = [], [], [], 0.0, 0.0
         renders = [(e["ts"], e["ts"] + e["dur"]) for e in spans if e["pid"] == r and e["name"] == "render"]
@@ -66,7 +74,8 @@ def main():
         mx = max(rm, cm)
         print(
             f"{r},{p / 1e3:.2f},{rm / 1e3:.2f},{cm / 1e3:.2f},{mx / 1e3:.2f},{(rm + cm) / 1e3:.2f},"
-            f"{p / mx if mx else 0:.3f},{100 * hidden / total if total else 0:.0f}"
+            f"{p / mx if mx else 0:.3f},{100 * hidden / total if total else 0:.0f},"
+            f"{p / max(slowest, cm) if max(slowest, cm) else 0:.3f}"
         )
 
 

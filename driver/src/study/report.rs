@@ -358,18 +358,21 @@ pub fn markdown(rows: &[Row], dir: &Path, rel: &str, cmd: &str) -> String {
         "## 3. After rendering: compositing, conversion, gathering, rearranging (Figure 7)\n\n![breakdown]({})\n",
         img("fig7_breakdown.svg")
     );
-    let _ = writeln!(m, "{d7} at {s7}², milliseconds (slowest rank):\n\n| N | i | composite | convert | gather | rearrange | bytes sent (all ranks) |\n|---|---|---|---|---|---|---|");
+    let _ = writeln!(m, "{d7} at {s7}², milliseconds (slowest rank), and the frames per second at steady state when frame k + 1 renders while frame k composites and gathers (`--overlap`, #10): 1 / max(render, composite + convert + gather + rearrange), against 1 / frame without overlap:\n\n| N | i | composite | convert | gather | rearrange | bytes sent (all ranks) | frames/s | with overlap |\n|---|---|---|---|---|---|---|---|---|");
     for &n in &ns {
         for i in 0..=n.trailing_zeros() {
             if let Some(r) = find(&g, &d7, s7, n, i) {
+                let rest = r.composite_s + r.convert_s + r.gather_s + r.rearrange_s;
                 let _ = writeln!(
                     m,
-                    "| {n} | {i} | {} | {} | {} | {} | {} |",
+                    "| {n} | {i} | {} | {} | {} | {} | {} | {:.1} | {:.1} |",
                     ms(r.composite_s),
                     ms(r.convert_s),
                     ms(r.gather_s),
                     ms(r.rearrange_s),
-                    r.bytes_sent
+                    r.bytes_sent,
+                    1.0 / r.frame_s_emulated.max(1e-12),
+                    1.0 / crate::frame::pipeline::steady_period(r.render_s_max, rest).max(1e-12)
                 );
             }
         }
