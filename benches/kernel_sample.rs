@@ -20,11 +20,14 @@ fn bench(c: &mut Criterion) {
     let pool = common::pool(1);
     let mut g = c.benchmark_group("kernel_sample");
     g.sample_size(10);
-    for (label, path, isa) in [
-        ("scalar", "scalar", Isa::Best),
-        ("simd-portable", "simd-noskip", Isa::Portable),
-        (kernel::simd::best(), "simd-noskip", Isa::Best),
-    ] {
+    // Every SIMD path this CPU runs, beside the scalar path.
+    let mut cases = vec![("scalar", "scalar", Isa::Best)];
+    for isa in &Isa::ALL[1..] {
+        if kernel::simd::resolve(*isa).is_ok() {
+            cases.push((isa.name(), "simd-noskip", *isa));
+        }
+    }
+    for (label, path, isa) in cases {
         let mut o = common::options(path);
         o.isa = isa;
         let s = Samples::for_path(Storage::Linear(lat.view()), &o).unwrap();

@@ -32,7 +32,7 @@ lines = [json.loads(l) for l in open(f"{t}/s.jsonl")]
 msg = open(f"{t}/err").read()
 wall = float(re.search(r"frames in ([0-9.]+) s", msg).group(1))
 load = float(re.search(r", ([0-9.]+) s of loading", msg).group(1))
-st = re.search(r"steady state ([0-9.]+) s per frame.*?render [^0-9]*([0-9.]+) s, composite \+ convert \+ gather max ([0-9.]+) s", msg)
+st = re.search(r"steady state ([0-9.]+) s per frame.*?render [^0-9]*([0-9.]+) s, composite \+ convert \+ gather max(?: \+ rearrange)? ([0-9.]+) s", msg)
 s = sum(l["frame_s"] for l in lines)
 print(f"{b},{n},{i},{ov},{wall:.3f},{s:.3f},{wall / s:.3f},{len(lines) / wall:.2f},{st.group(1)},{st.group(2)},{st.group(3)},{load:.3f}")
 PY

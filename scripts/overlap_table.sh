@@ -26,7 +26,7 @@ run() { # name overlap, then the command
 import re, sys
 t, name, ov = sys.argv[1:]
 msg = open(f"{t}/err").read()
-m = re.search(r"steady state ([0-9.]+) s per frame.*?render [^0-9]*([0-9.]+) s, composite \+ convert \+ gather max ([0-9.]+) s", msg)
+m = re.search(r"steady state ([0-9.]+) s per frame.*?render [^0-9]*([0-9.]+) s, composite \+ convert \+ gather max(?: \+ rearrange)? ([0-9.]+) s", msg)
 p, r, c = (float(x) for x in m.groups())
 rows = [l.split(",") for l in open(f"{t}/tab").read().split("\n\n")[1].strip().splitlines()[1:]]
 worst = max(float(x[6]) for x in rows)

@@ -808,6 +808,12 @@ fn a_views_file_renders_one_frame_per_line() {
 /// exit code 130; every frame written is a whole PNG with its stats line.
 #[test]
 fn ctrl_c_stops_an_orbit_between_frames() {
+    for overlap in ["off", "on"] {
+        ctrl_c_stops(overlap);
+    }
+}
+
+fn ctrl_c_stops(overlap: &str) {
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
     let (pat, st) = (p("f%04d.png"), p("s.jsonl"));
@@ -828,6 +834,8 @@ fn ctrl_c_stops_an_orbit_between_frames() {
             &pat,
             "--stats",
             &st,
+            "--overlap",
+            overlap,
         ])
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -913,6 +921,20 @@ fn a_trace_shows_every_stage_of_every_rank_and_overlap_changes_no_byte() {
             "frame {f}"
         );
     }
+    // One rank without --ranks traces too (one track).
+    let (one, tr1) = (p("one.png"), p("one.json"));
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "48,40",
+        "--out",
+        &one,
+        "--trace",
+        &tr1,
+    ]);
+    common::check_trace(Path::new(&tr1), 1, 1);
     // A trace must be named .json and go to an existing folder, checked
     // before anything renders; --overlap is on, off or auto.
     let out = p("x%d.png");
@@ -997,6 +1019,17 @@ fn a_time_series_renders_each_step_as_its_own_render_would() {
     e.extend(["--volume", &vol, "--frames", "2..5", "--out", &out]);
     run_err(&e, "time step 4");
     assert!(!d.path().join("m002.png").exists());
+    // A step of the wrong size is refused before the first frame.
+    std::fs::write(d.path().join("t04.raw"), vec![0u8; 10]).unwrap();
+    let mut e = common.to_vec();
+    e.extend(["--volume", &vol, "--frames", "2..4", "--out", &out]);
+    run_err(&e, "t04.raw");
+    assert!(!d.path().join("m002.png").exists());
+    // A --volume without a step pattern is an error naming --volume.
+    let mut e = common.to_vec();
+    let plain = p("t01.raw");
+    e.extend(["--volume", &plain, "--frames", "1..2", "--out", &out]);
+    run_err(&e, "--volume");
     for (f, needle) in [
         ("3..1", "before the first"),
         ("1-3", "no '..'"),
@@ -1006,4 +1039,64 @@ fn a_time_series_renders_each_step_as_its_own_render_would() {
         e.extend(["--volume", &vol, "--frames", f, "--out", &out]);
         run_err(&e, needle);
     }
+}
+
+/// `ivr tf NAME` prints the table `--tf FILE` reads: rendering with the
+/// printed file gives the preset's bytes. `--isa` names a SIMD path
+/// (#16): every path this CPU runs gives an image within one level of the
+/// portable one, and an unknown name is one error.
+#[test]
+fn tf_prints_a_readable_table_and_isa_picks_a_path() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let o = ivr().args(["tf", "hipip"]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(text.lines().filter(|l| !l.starts_with('#')).count(), 256);
+    std::fs::write(p("tf.txt"), &text).unwrap();
+    let base = ["render", "--dataset", "hipip", "--size", "48,40"];
+    let mut a = base.to_vec();
+    let (pre, file) = (p("pre.png"), p("file.png"));
+    a.extend(["--out", &pre]);
+    run_ok(&a);
+    let tf = p("tf.txt");
+    let mut b = base.to_vec();
+    b.extend(["--tf", &tf, "--out", &file]);
+    run_ok(&b);
+    assert_eq!(std::fs::read(&pre).unwrap(), std::fs::read(&file).unwrap());
+    run_err(&["tf", "nope"], "neither a preset");
+    let portable = p("portable.png");
+    let mut c = base.to_vec();
+    c.extend(["--isa", "portable", "--out", &portable]);
+    run_ok(&c);
+    let (_, _, want) = kernel::image::read_png(Path::new(&portable)).unwrap();
+    for isa in ["best", "avx2-gathers", "avx2-loads"] {
+        let out = p(&format!("{isa}.png"));
+        let mut e = base.to_vec();
+        e.extend(["--isa", isa, "--out", &out]);
+        let o = ivr().args(&e).output().unwrap();
+        if isa != "best" && !o.status.success() {
+            // A CPU without AVX2 + FMA: one error naming it.
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{err}");
+            assert!(err.contains("no AVX2 + FMA"), "{err}");
+            continue;
+        }
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (_, _, got) = kernel::image::read_png(Path::new(&out)).unwrap();
+        let worst = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| a.abs_diff(*b))
+            .max()
+            .unwrap();
+        assert!(worst <= 1, "--isa {isa}: {worst} levels from portable");
+    }
+    let mut e = base.to_vec();
+    let out = p("x.png");
+    e.extend(["--isa", "sse9", "--out", &out]);
+    run_err(
+        &e,
+        "--isa sse9: want best, portable, avx2-gathers or avx2-loads",
+    );
 }

@@ -722,3 +722,43 @@ fn a_trace_under_mpirun_has_every_rank() {
         }
     }
 }
+
+/// `--frames` under mpirun (#10): each rank reads its share of each time
+/// step; the frames equal the in-process ones.
+#[test]
+fn a_time_series_under_mpirun_equals_the_in_process_one() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    for t in 0..3usize {
+        let f = d.path().join(format!("s{t}.raw"));
+        write_raw(&f, 20);
+        // The steps differ: the data shifted by 21·t voxels.
+        let mut v = std::fs::read(&f).unwrap();
+        v.rotate_right(t * 21);
+        std::fs::write(&f, v).unwrap();
+    }
+    let vol = p("s%d.raw");
+    let common_args = [
+        "render", "--volume", &vol, "--dims", "20,20,20", "--tf", "hipip", "--size", "32,32",
+        "--frames", "0..2",
+    ];
+    let (mp, lp) = (p("m%d.png"), p("l%d.png"));
+    let mut a = common_args.to_vec();
+    a.extend(["--threads", "1", "--out", &mp]);
+    let (code, text, _) = mpirun(2, &a, &[]);
+    assert_eq!(code, Some(0), "{text}");
+    let mut b = common_args.to_vec();
+    b.extend(["--ranks", "2", "--precision", "u8", "--out", &lp]);
+    local(&b);
+    for t in 0..3 {
+        assert_eq!(
+            std::fs::read(d.path().join(format!("m{t}.png"))).unwrap(),
+            std::fs::read(d.path().join(format!("l{t}.png"))).unwrap(),
+            "step {t}"
+        );
+    }
+    assert_ne!(
+        std::fs::read(d.path().join("m0.png")).unwrap(),
+        std::fs::read(d.path().join("m2.png")).unwrap()
+    );
+}

@@ -23,6 +23,11 @@ const SIMD_VS_SCALAR_MAX_ABS: f32 = 1.0 / 255.0;
 /// one level of the reference; the sum is not needed in practice because
 /// both round towards the same f64 value).
 const SIMD_VS_REFERENCE_MAX_ABS: f32 = 1.0 / 255.0;
+/// One instruction set against another (#16): the same operations but
+/// fused or separate multiply-adds, ~1e-7 per sample; near a
+/// transfer-function edge or the ERT threshold a lane may take one sample
+/// more. One 8-bit level, as SIMD vs scalar.
+const ISA_MAX_ABS: f32 = 1.0 / 255.0;
 
 /// With early termination on, accumulated opacity can land within
 /// rounding of the threshold: one path stops, the other takes one more
@@ -68,9 +73,12 @@ fn check_scene(what: &str, sc: &Scene) {
         SIMD_VS_REFERENCE_MAX_ABS + ert_straddle(sc.params.ert),
     );
     let ref_bits = bits(&simd);
+    // Within one instruction set, skipping and every layout change no
+    // bit; the portable path is its own reference.
+    let portable_bits = bits(&render_simd_with(sc, true, Isa::Portable, 0));
     for (skip, isa, edge) in [
         (false, Isa::Best, 0),
-        (true, Isa::Portable, 0),
+        (false, Isa::Portable, 0),
         (true, Isa::Best, 32),
         (false, Isa::Best, 32),
         (true, Isa::Portable, 32),
@@ -78,10 +86,44 @@ fn check_scene(what: &str, sc: &Scene) {
         (true, Isa::Best, 16),
         (true, Isa::Best, 64),
     ] {
+        let want = if isa == Isa::Portable {
+            &portable_bits
+        } else {
+            &ref_bits
+        };
         assert!(
-            bits(&render_simd_with(sc, skip, isa, edge)) == ref_bits,
+            bits(&render_simd_with(sc, skip, isa, edge)) == *want,
             "{what}: skip={skip} isa={isa:?} edge={edge} changed a pixel"
         );
+    }
+    // Across instruction sets (#16): the AVX2 path (run-time dispatch)
+    // fuses mul_add where a baseline build's `wide` does not.
+    let portable: Vec<kernel::Rgba> = render_simd_with(sc, true, Isa::Portable, 0);
+    assert_close(
+        &format!(
+            "{what} best ({}) vs portable",
+            kernel::simd::chosen(Isa::Best)
+        ),
+        &simd,
+        &portable,
+        w,
+        ISA_MAX_ABS + ert_straddle(sc.params.ert),
+    );
+    if kernel::simd::resolve(Isa::Avx2Loads).is_ok() {
+        // Hardware gathers and scalar loads fetch the same bytes.
+        let hw = bits(&render_simd_with(sc, true, Isa::Avx2Gathers, 0));
+        assert!(
+            hw == bits(&render_simd_with(sc, true, Isa::Avx2Loads, 0)),
+            "{what}: avx2 gathers vs loads changed a pixel"
+        );
+        // Where the build's `wide` fuses mul_add too (x86-64-v3 builds),
+        // the run-time AVX2 path computes exactly what `wide` does.
+        if cfg!(all(target_feature = "avx2", target_feature = "fma")) {
+            assert!(
+                hw == portable_bits,
+                "{what}: avx2 vs v3 portable changed a pixel"
+            );
+        }
     }
 }
 

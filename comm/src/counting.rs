@@ -153,6 +153,11 @@ impl Communicator for Counting<'_> {
         if let Some(m) = &got {
             self.received(m.len());
         }
+        // A step that neither sends nor receives (both bands empty) is no
+        // exchange.
+        if to.is_none() && recv.is_none() {
+            return Ok(got);
+        }
         self.note(Exchange {
             to,
             from: recv.map(|r| r.0),

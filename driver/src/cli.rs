@@ -28,11 +28,19 @@ pub struct Cli {
 fn version_string() -> &'static str {
     static V: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     V.get_or_init(|| {
+        // The build's target, every SIMD path compiled in (what this
+        // CPU can run of them), and the one --isa best gives here.
+        let paths: Vec<String> = kernel::simd::Isa::ALL[1..]
+            .iter()
+            .map(|&i| format!("{} ({})", i.name(), kernel::simd::chosen(i)))
+            .collect();
         format!(
-            "{} (kernel isa: {}, simd gathers: {})",
+            "{} (build target: {}; simd paths: {}; this CPU ({}) runs: {})",
             env!("CARGO_PKG_VERSION"),
             kernel::isa::name(),
-            kernel::simd::best()
+            paths.join(", "),
+            kernel::isa::vendor(),
+            kernel::simd::chosen(kernel::simd::Isa::Best)
         )
     })
 }
@@ -45,6 +53,26 @@ pub enum Command {
     /// Off-line stage: Kd split, filter and interleave a volume into one
     /// rank file per rank plus a manifest.
     Prepare(Box<PrepareArgs>),
+    /// Print a transfer function (preset or file) as the 256 rows of
+    /// r,g,b,a that `--tf FILE` reads: a start for one's own.
+    Tf {
+        /// A preset (hipip, ct-bone, ct-skin, ml, shockwave, skull, mri,
+        /// shell, gray, opaque, transparent) or a file.
+        name: String,
+    },
+    /// Write a built-in dataset as a headerless raw u8 file (x fastest),
+    /// for other tools (scripts/compare_vtk.py); prints its dims.
+    Export {
+        /// hipip, head, ml, shockwave, skull, chest, brain.
+        #[arg(long)]
+        dataset: String,
+        /// Edge of a synthetic dataset (default: its own).
+        #[arg(long)]
+        synth_size: Option<usize>,
+        /// The raw file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Compare two PNG images: max_abs, mean_abs, psnr_db, ssim.
     Compare {
         a: PathBuf,
@@ -321,6 +349,10 @@ pub struct RenderArgs {
     /// trilinear field) or precomputed per voxel (4× the memory).
     #[arg(long, value_enum, default_value = "on-the-fly")]
     pub gradient: GradientArg,
+    /// Instruction set and gathers of the SIMD path: best (chosen for
+    /// this CPU at run time), portable, avx2-gathers, avx2-loads.
+    #[arg(long, default_value = "best")]
+    pub isa: String,
     /// Layout the SIMD path reads: 0 = the linear lattice (no copy; blocks
     /// of 16 cells for skipping), or a brick edge 16, 32, 64 (volumes
     /// bricked in memory, rank files prepared on the fly).
@@ -612,7 +644,16 @@ impl RenderArgs {
             path: self.path.kernel(),
             skip: self.skip == OnOff::On,
             brick: self.brick,
-            isa: kernel::simd::Isa::Best,
+            isa: {
+                let isa = kernel::simd::Isa::parse(&self.isa).ok_or_else(|| {
+                    DriverError::Usage(format!(
+                        "--isa {}: want best, portable, avx2-gathers or avx2-loads",
+                        self.isa
+                    ))
+                })?;
+                kernel::simd::resolve(isa)?;
+                isa
+            },
             precomputed_gradients: self.gradient == GradientArg::Precomputed,
         };
         let input = match &self.prepared {
@@ -859,6 +900,36 @@ pub fn run(cli: Cli) -> Result<()> {
             mpi_dir: a.mpi_dir,
         }),
         Command::Compare { a, b, json } => crate::compare::run(&a, &b, json),
+        Command::Export {
+            dataset,
+            synth_size,
+            out,
+        } => {
+            let v = crate::scene::load_volume(&crate::scene::VolumeSource::Dataset {
+                name: dataset,
+                size: synth_size,
+            })?;
+            kernel::image::write_atomic(&out, &v.data)?;
+            crate::emit(&format!(
+                "{} {}x{}x{} u8 spacing {},{},{} -> {}\n",
+                v.name,
+                v.dims[0],
+                v.dims[1],
+                v.dims[2],
+                v.spacing[0],
+                v.spacing[1],
+                v.spacing[2],
+                out.display()
+            ))
+        }
+        Command::Tf { name } => {
+            let tf = kernel::transfer::TransferFunction::from_arg(&name)?;
+            let mut s = format!("# ivr transfer function {name}: 256 rows r,g,b,a (straight colour, opacity per voxel)\n");
+            for e in &tf.table {
+                s += &format!("{},{},{},{}\n", e[0], e[1], e[2], e[3]);
+            }
+            crate::emit(&s)
+        }
         Command::Bench {
             what: BenchCommand::Composite(a),
         } => crate::bench::run_composite(&a.job()?),

@@ -164,10 +164,15 @@ pub fn read_views(path: &Path) -> Result<Vec<View>> {
 /// The file of frame `f` of an `--out` pattern holding one `%d` or
 /// `%0Nd` (N ≤ 9): the frame number, zero-padded to N digits.
 pub fn frame_path(pattern: &Path, f: usize) -> Result<PathBuf> {
+    numbered("--out", "frames/%04d.png", pattern, f)
+}
+
+/// The file `n` of a `flag`'s pattern holding one `%d` or `%0Nd`.
+fn numbered(flag: &str, example: &str, pattern: &Path, f: usize) -> Result<PathBuf> {
     let text = pattern.to_string_lossy();
     let bad = || {
         DriverError::Usage(format!(
-            "--out {text}: a run of many frames needs one frame-number pattern, %d or %04d (e.g. frames/%04d.png)"
+            "{flag} {text}: a run of many frames needs one frame-number pattern, %d or %04d (e.g. {example})"
         ))
     };
     let at = text.find('%').ok_or_else(bad)?;
@@ -198,7 +203,10 @@ pub fn run(job: &RenderJob) -> Result<()> {
     }
     match &job.input {
         Input::Volume(src)
-            if job.ranks.is_none() && job.interleave == 0 && job.frames.is_none() =>
+            if job.ranks.is_none()
+                && job.interleave == 0
+                && job.frames.is_none()
+                && job.trace.is_none() =>
         {
             run_single(job, src)
         }
@@ -332,13 +340,25 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             // first step.
             let series = match &job.frames {
                 Some(Frames::Steps { first, last }) => {
+                    let mut dims = None;
                     for t in *first..=*last {
                         let s = step_source(src, t)?;
-                        if let Some(p) = s.path() {
-                            if !p.exists() {
+                        let Some(p) = s.path() else { continue };
+                        if !p.exists() {
+                            return Err(DriverError::Usage(format!(
+                                "--frames {first}..{last}: time step {t}: {} does not exist",
+                                p.display()
+                            )));
+                        }
+                        // Headers (and raw sizes) are cheap to check; a
+                        // gzip step is decompressed only when rendered.
+                        if !p.to_string_lossy().ends_with(".gz") {
+                            let d = scene::open_source(&s)?.dims();
+                            if *dims.get_or_insert(d) != d {
                                 return Err(DriverError::Usage(format!(
-                                    "--frames {first}..{last}: time step {t}: {} does not exist",
-                                    p.display()
+                                    "--frames {first}..{last}: time step {t} ({}) is {d:?} voxels, the steps before it {:?}",
+                                    p.display(),
+                                    dims.unwrap_or(d)
                                 )));
                             }
                         }
@@ -460,7 +480,14 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     if job.frames.is_some() {
         // A second handler in one process (the library called twice) is
         // refused by ctrlc; the first one already sets STOP.
-        let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::SeqCst));
+        // The first request stops between frames; a second one (a run
+        // stuck after its frames, say) ends the process at once.
+        let _ = ctrlc::set_handler(|| {
+            if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
+                eprintln!("ivr: interrupted twice: exiting now");
+                std::process::exit(crate::EXIT_INTERRUPTED);
+            }
+        });
     }
     let opt = frame::pipeline::RunOptions {
         overlap: job.frames.is_some()
@@ -487,7 +514,9 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             None => r.figures.iter().map(|x| x.render_s).sum(),
             Some(_) => fmax(&|x| x.render_s),
         });
-        comp_max.push(fmax(&|x| x.composite_s + x.convert_s + x.gather_s));
+        // The compositing half as frame::pipeline::steady_period counts
+        // it: rank 0's rearrange is on that thread too.
+        comp_max.push(fmax(&|x| x.composite_s + x.convert_s + x.gather_s) + r.rearrange_s);
         runs.push(r);
         if runs.len() < job.repeat {
             return Ok(());
@@ -548,7 +577,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         Ok(())
     };
     let ran = match comm {
-        None => Some(frame::pipeline::run_local(&m, &run, &pool, opt, &mut sink)?),
+        None => frame::pipeline::run_local(&m, &run, &pool, opt, &mut sink).map(Some),
         Some(c) => frame::pipeline::run_frames(
             c,
             &m,
@@ -556,7 +585,23 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             &pool,
             opt,
             (rank == 0).then_some(&mut sink as frame::pipeline::Sink<'_>),
-        )?,
+        ),
+    };
+    let ran = match ran {
+        Ok(r) => r,
+        Err(e) => {
+            // A run that fails part way keeps what it finished: the
+            // frames already written are whole and keep their stats lines.
+            if let (Some(p), Some(_)) = (&job.stats, &job.frames) {
+                if !lines.is_empty() {
+                    kernel::image::write_atomic(p, lines.as_bytes())?;
+                }
+            }
+            if let Some(b) = &bar {
+                b.abandon();
+            }
+            return Err(e);
+        }
     };
     // Only rank 0 writes; the others are done.
     let Some(ran) = ran else { return Ok(()) };
@@ -576,7 +621,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         );
         if let Some(t) = through {
             eprintln!(
-                "ivr: steady state {:.4} s per frame ({:.2} frames/s), overlap {}: render {} {:.4} s, composite + convert + gather max {:.4} s (their sum {:.4} s); {:.0}% of the shorter half hidden",
+                "ivr: steady state {:.4} s per frame ({:.2} frames/s), overlap {}: render {} {:.4} s, composite + convert + gather max + rearrange {:.4} s (their sum {:.4} s); {:.0}% of the shorter half hidden",
                 t.period_s,
                 t.frames_per_s,
                 if opt.overlap { "on" } else { "off" },
@@ -645,6 +690,9 @@ impl frame::pipeline::Frames for RunFrames<'_> {
         }
         f
     }
+    fn shown(&self, g: usize) -> usize {
+        g / self.repeat
+    }
     fn step(&self, g: usize) -> usize {
         if self.series.is_some() {
             g / self.repeat
@@ -692,7 +740,7 @@ impl frame::pipeline::Frames for RunFrames<'_> {
 
 /// The source of time step `n` of a `--volume` pattern.
 pub fn step_source(src: &VolumeSource, n: usize) -> Result<VolumeSource> {
-    let path = |p: &PathBuf| frame_path(p, n);
+    let path = |p: &PathBuf| numbered("--volume", "run/t%04d.raw", p, n);
     Ok(match src {
         VolumeSource::Raw {
             path: p,
@@ -786,7 +834,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         med,
         st.msamples_per_s,
         threads,
-        kernel::isa::name(),
+        stats::gathers(&kopt),
         job.out.display()
     );
     if let Some(p) = &job.stats {

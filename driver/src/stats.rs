@@ -145,11 +145,10 @@ pub struct FrameStats {
     pub overlap: bool,
 }
 
-/// The gathers a frame uses.
+/// The SIMD path (instruction set and gathers) a frame runs on this CPU.
 pub fn gathers(k: &kernel::paths::KernelOptions) -> &'static str {
-    match (k.path, k.isa) {
-        (kernel::paths::KernelPath::Simd, kernel::simd::Isa::Best) => kernel::simd::best(),
-        (kernel::paths::KernelPath::Simd, kernel::simd::Isa::Portable) => "portable",
+    match k.path {
+        kernel::paths::KernelPath::Simd => kernel::simd::chosen(k.isa),
         _ => "none",
     }
 }

@@ -86,6 +86,11 @@ pub trait Frames: Sync {
     fn step(&self, f: usize) -> usize;
     /// Rank `rank`'s share of time step `step`.
     fn share(&self, rank: usize, step: usize, epoch: Instant) -> Result<LoadedShare<'_>>;
+    /// The frame number run index `f` shows in the timeline (repeats of
+    /// one frame share it).
+    fn shown(&self, f: usize) -> usize {
+        f
+    }
 }
 
 /// How a rank runs its frames.
@@ -169,7 +174,17 @@ pub fn run_frames(
             s.spawn(move || {
                 let mut cur = None;
                 for f in 0..count {
-                    let r = render_frame(m, frames, rank, f, &mut cur, pool, opt, track);
+                    // A panic here must reach the compositing thread as an
+                    // error (a scoped thread's panic would otherwise end the
+                    // whole process when the scope closes).
+                    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        render_frame(m, frames, rank, f, &mut cur, pool, opt, track)
+                    }))
+                    .unwrap_or_else(|_| {
+                        Err(DriverError::Usage(format!(
+                            "rank {rank}: the render of frame {f} panicked"
+                        )))
+                    });
                     let failed = r.is_err();
                     // The receiver is gone when the compositing half
                     // stopped (an error or the ranks' stop): end too.
@@ -201,8 +216,13 @@ pub fn run_frames(
             }
         }
     }
-    // -- every rank's spans to rank 0, once
+    // -- every rank's spans to rank 0, once, on rank 0's clock
     let spans = if opt.trace {
+        let offset = clock_offset(comm, opt.epoch)?;
+        for s in &mut spans {
+            s.t0 += offset;
+            s.frame = frames.shown(s.frame as usize) as u32;
+        }
         let bytes = bytemuck::cast_slice::<Span, u8>(&spans).to_vec();
         let max = count
             .saturating_mul(super::trace::max_spans_per_frame(comm.size()))
@@ -216,6 +236,44 @@ pub fn run_frames(
         None
     };
     Ok((rank == 0).then_some(Ran { done, spans }))
+}
+
+/// Ping-pongs with rank 0 per clock estimate (the one with the shortest
+/// round trip is kept).
+const CLOCK_PINGS: usize = 8;
+
+/// Seconds to add to this rank's epoch-relative times to put them on rank
+/// 0's clock: each rank times `CLOCK_PINGS` round trips to rank 0, which
+/// answers with its own clock, and keeps the estimate of the shortest
+/// (NTP's rule: rank 0 read its clock within that round trip, so the error
+/// is at most half of it). The epochs themselves are taken as the ranks
+/// leave one barrier, but a rank that is not scheduled at once (more
+/// ranks than cores) starts late by milliseconds; this removes that.
+fn clock_offset(comm: &dyn Communicator, epoch: Instant) -> Result<f64> {
+    let now = || epoch.elapsed().as_secs_f64();
+    if comm.rank() == 0 {
+        for r in 1..comm.size() {
+            for _ in 0..CLOCK_PINGS {
+                let mut ping = [0u8; 1];
+                comm.recv(r, &mut ping)?;
+                comm.send(r, &now().to_le_bytes())?;
+            }
+        }
+        return Ok(0.0);
+    }
+    let mut best = (f64::INFINITY, 0.0);
+    for _ in 0..CLOCK_PINGS {
+        let t1 = now();
+        comm.send(0, &[0u8])?;
+        let mut b = [0u8; 8];
+        comm.recv(0, &mut b)?;
+        let t2 = now();
+        let root = f64::from_le_bytes(b);
+        if t2 - t1 < best.0 {
+            best = (t2 - t1, root - (t1 + t2) / 2.0);
+        }
+    }
+    Ok(best.1)
 }
 
 /// The render half of frame f, loading the step's share first when it

@@ -4,10 +4,13 @@
 //!
 //! A rank records its own spans in seconds after its epoch. In process
 //! every rank shares one epoch (one clock). Under MPI each rank takes its
-//! epoch when it leaves one barrier, so the clocks agree to within the
-//! barrier's release skew (one message latency: microseconds over shared
-//! memory). The spans travel to rank 0 once, at the end of the run, as
-//! plain records (bytemuck), and rank 0 writes the one file.
+//! epoch when it leaves one barrier, and at the end of the run measures
+//! its offset to rank 0's clock by ping-pong (`pipeline::clock_offset`:
+//! the shortest of 8 round trips, error at most half of it), so a rank
+//! that left the barrier late (more ranks than cores) is still placed
+//! right. The spans travel to rank 0 once, at the end of the run, as
+//! plain records (bytemuck), on rank 0's clock, and rank 0 writes the one
+//! file.
 //!
 //! Tracks: `pid` is the rank; `tid` 0 is the thread that composites,
 //! gathers and writes (the only one that talks to other ranks), `tid` 1

@@ -1,62 +1,431 @@
-//! AVX2 hardware gathers (`vpgatherdd`, `vgatherdps`). `wide` has no
-//! gather; fetching the 8 lanes' voxels with one instruction per row is
-//! what makes trilinear sampling about 2× faster than `wide` alone on this
-//! machine (README, "Kernel speed"). A dword gather at a byte address
-//! fetches the four samples x−1 … x+2 of a row at once, which is exactly
-//! what a trilinear value and its x central difference need.
+//! AVX2 + FMA, chosen when the program starts (#16): lanes over `__m256`
+//! / `__m256i` with `core::arch` intrinsics, and hardware gathers
+//! (`vpgatherdd`, `vgatherdps`). `wide` picks its instructions when the
+//! crate is compiled, so a baseline build's `wide` never uses AVX2; these
+//! lanes let the one kernel ([`super::march_packet`]) be compiled a second
+//! time, for AVX2 + FMA, inside the same binary.
 //!
-//! Compiled only when the build enables AVX2 (`-C target-cpu=x86-64-v3`);
-//! the portable path covers every other build.
-use super::Gather;
-use core::arch::x86_64::{__m256, __m256i, _mm256_i32gather_epi32, _mm256_i32gather_ps};
-use wide::{f32x8, i32x8};
+//! Soundness follows RustFFT: the lanes and gathers are private to this
+//! module, and the only way in is an [`Avx2`] token, which only
+//! [`Avx2::detect`] makes, after checking the CPU. Every method of the
+//! lanes is `#[inline(always)]`: they are inlined into [`march_avx2`],
+//! which is compiled with `avx2,fma`, and so are the intrinsics.
+//!
+//! The methods reproduce `wide`'s semantics instruction for instruction
+//! (NaN-aware `max`/`min`, ordered compares, `blendv`), so this path
+//! computes exactly what an x86-64-v3 build's `wide` computes (tests:
+//! every lane operation against `wide` below; whole frames against the
+//! portable path in `tests/simd.rs`). A baseline build's `wide` does not
+//! fuse `mul_add`, so there the two paths differ by that rounding.
+use super::lanes::{FloatLanes, IntLanes};
+use super::{Counts, Ctx, Gather, LANES};
+use crate::march::RaySetup;
+use crate::Rgba;
+use core::arch::x86_64::*;
+use core::ops::{Add, BitAnd, BitAndAssign, BitOr, Div, Mul, Not, Shl, Shr, Sub};
 
-/// Hardware gathers.
+/// Proof that this CPU has AVX2 and FMA: made only by [`Avx2::detect`].
 #[derive(Clone, Copy, Debug)]
-pub struct Avx2;
+pub struct Avx2(());
 
-#[inline(always)]
-fn m(v: i32x8) -> __m256i {
-    // Safety: both are 32 plain bytes.
-    unsafe { core::mem::transmute::<i32x8, __m256i>(v) }
+impl Avx2 {
+    /// The token, when this CPU has AVX2 and FMA.
+    pub fn detect() -> Option<Avx2> {
+        (is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")).then_some(Avx2(()))
+    }
+
+    /// Marches one packet with AVX2 + FMA lanes and gathers `G`.
+    #[inline]
+    pub(super) fn march<G: Gather<I>, const UNIT: bool, const PRE: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>; LANES],
+    ) -> ([Rgba; LANES], Counts) {
+        // Safety: an Avx2 exists only where detect() found AVX2 and FMA.
+        unsafe { march_avx2::<G, UNIT, PRE>(c, rays) }
+    }
 }
 
-impl Gather for Avx2 {
-    const NAME: &'static str = "avx2";
+/// The kernel compiled for AVX2 + FMA.
+#[target_feature(enable = "avx2,fma")]
+fn march_avx2<G: Gather<I>, const UNIT: bool, const PRE: bool>(
+    c: &Ctx,
+    rays: &[Option<RaySetup>; LANES],
+) -> ([Rgba; LANES], Counts) {
+    super::march_packet::<F, I, G, UNIT, PRE>(c, rays)
+}
+
+/// Hardware gathers. `wide` has none; a dword gather at a byte address
+/// fetches the four samples x−1 … x+2 of a row at once, which is exactly
+/// what a trilinear value and its x central difference need. Whether they
+/// beat scalar loads depends on the CPU (README, "Kernel speed").
+#[derive(Clone, Copy, Debug)]
+pub struct Gathers;
+
+impl Gather<I> for Gathers {
+    const NAME: &'static str = "hardware gathers";
 
     #[inline(always)]
-    unsafe fn bytes4(data: &[u8], idx: i32x8) -> i32x8 {
+    unsafe fn bytes4(data: &[u8], idx: I) -> I {
         debug_assert!(idx
             .to_array()
             .iter()
             .all(|&i| i >= 0 && i as usize + 4 <= data.len()));
-        // Safety: the caller guarantees every lane's 4 bytes are in `data`.
-        let r = unsafe { _mm256_i32gather_epi32::<1>(data.as_ptr() as *const i32, m(idx)) };
-        // Safety: both are 32 plain bytes.
-        unsafe { core::mem::transmute::<__m256i, i32x8>(r) }
+        // Safety: the caller guarantees every lane's 4 bytes are in
+        // `data`; the lanes exist only on a CPU with AVX2.
+        I(unsafe { _mm256_i32gather_epi32::<1>(data.as_ptr() as *const i32, idx.0) })
     }
 
     #[inline(always)]
-    unsafe fn f32s(table: &[f32], idx: i32x8) -> f32x8 {
+    unsafe fn f32s(table: &[f32], idx: I) -> F {
         debug_assert!(idx
             .to_array()
             .iter()
             .all(|&i| i >= 0 && (i as usize) < table.len()));
         // Safety: the caller guarantees every lane indexes `table`.
-        let r = unsafe { _mm256_i32gather_ps::<4>(table.as_ptr(), m(idx)) };
-        // Safety: both are 32 plain bytes.
-        unsafe { core::mem::transmute::<__m256, f32x8>(r) }
+        F(unsafe { _mm256_i32gather_ps::<4>(table.as_ptr(), idx.0) })
     }
 
     #[inline(always)]
-    unsafe fn i32s(table: &[i32], idx: i32x8) -> i32x8 {
+    unsafe fn i32s(table: &[i32], idx: I) -> I {
         debug_assert!(idx
             .to_array()
             .iter()
             .all(|&i| i >= 0 && (i as usize) < table.len()));
         // Safety: the caller guarantees every lane indexes `table`.
-        let r = unsafe { _mm256_i32gather_epi32::<4>(table.as_ptr(), m(idx)) };
-        // Safety: both are 32 plain bytes.
-        unsafe { core::mem::transmute::<__m256i, i32x8>(r) }
+        I(unsafe { _mm256_i32gather_epi32::<4>(table.as_ptr(), idx.0) })
+    }
+}
+
+/// 8 f32 lanes in one AVX register (private: see the module's safety).
+#[derive(Clone, Copy, Debug)]
+pub struct F(__m256);
+/// 8 i32 lanes in one AVX2 register.
+#[derive(Clone, Copy, Debug)]
+pub struct I(__m256i);
+
+// Safety of every `unsafe` block below: F and I are made only inside the
+// kernel that an Avx2 token runs (this module's items are not reachable
+// otherwise), so the CPU has AVX2 and FMA; the intrinsics are pure
+// register operations.
+macro_rules! binop {
+    ($t:ident, $tr:ident, $m:ident, $f:ident) => {
+        impl $tr for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn $m(self, o: $t) -> $t {
+                $t(unsafe { $f(self.0, o.0) })
+            }
+        }
+    };
+}
+binop!(F, Add, add, _mm256_add_ps);
+binop!(F, Sub, sub, _mm256_sub_ps);
+binop!(F, Mul, mul, _mm256_mul_ps);
+binop!(F, Div, div, _mm256_div_ps);
+binop!(F, BitAnd, bitand, _mm256_and_ps);
+binop!(I, Add, add, _mm256_add_epi32);
+binop!(I, Sub, sub, _mm256_sub_epi32);
+binop!(I, BitAnd, bitand, _mm256_and_si256);
+binop!(I, BitOr, bitor, _mm256_or_si256);
+
+impl Mul<i32> for I {
+    type Output = I;
+    #[inline(always)]
+    fn mul(self, o: i32) -> I {
+        I(unsafe { _mm256_mullo_epi32(self.0, _mm256_set1_epi32(o)) })
+    }
+}
+impl BitAndAssign for I {
+    #[inline(always)]
+    fn bitand_assign(&mut self, o: I) {
+        *self = *self & o;
+    }
+}
+impl Not for I {
+    type Output = I;
+    #[inline(always)]
+    fn not(self) -> I {
+        I(unsafe { _mm256_xor_si256(self.0, _mm256_set1_epi32(-1)) })
+    }
+}
+impl Shr<i32> for I {
+    type Output = I;
+    /// Arithmetic shift of every lane by the same count, as `wide`.
+    #[inline(always)]
+    fn shr(self, n: i32) -> I {
+        I(unsafe { _mm256_sra_epi32(self.0, _mm_set_epi64x(0, n as i64)) })
+    }
+}
+impl Shl<i32> for I {
+    type Output = I;
+    #[inline(always)]
+    fn shl(self, n: i32) -> I {
+        I(unsafe { _mm256_sll_epi32(self.0, _mm_set_epi64x(0, n as i64)) })
+    }
+}
+
+impl FloatLanes for F {
+    type I = I;
+    #[inline(always)]
+    fn splat(v: f32) -> F {
+        F(unsafe { _mm256_set1_ps(v) })
+    }
+    #[inline(always)]
+    fn from_array(v: [f32; 8]) -> F {
+        F(unsafe { _mm256_loadu_ps(v.as_ptr()) })
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f32; 8] {
+        let mut v = [0f32; 8];
+        unsafe { _mm256_storeu_ps(v.as_mut_ptr(), self.0) };
+        v
+    }
+    #[inline(always)]
+    fn mul_add(self, m: F, a: F) -> F {
+        F(unsafe { _mm256_fmadd_ps(self.0, m.0, a.0) })
+    }
+    #[inline(always)]
+    fn max(self, o: F) -> F {
+        // As wide: maxps returns its second operand when either is NaN,
+        // so a NaN `o` is replaced by self.
+        let nan = F(unsafe { _mm256_cmp_ps::<_CMP_UNORD_Q>(o.0, o.0) });
+        nan.blend(self, F(unsafe { _mm256_max_ps(self.0, o.0) }))
+    }
+    #[inline(always)]
+    fn min(self, o: F) -> F {
+        let nan = F(unsafe { _mm256_cmp_ps::<_CMP_UNORD_Q>(o.0, o.0) });
+        nan.blend(self, F(unsafe { _mm256_min_ps(self.0, o.0) }))
+    }
+    #[inline(always)]
+    fn floor(self) -> F {
+        F(unsafe { _mm256_round_ps::<{ _MM_FROUND_NO_EXC | _MM_FROUND_TO_NEG_INF }>(self.0) })
+    }
+    #[inline(always)]
+    fn sqrt(self) -> F {
+        F(unsafe { _mm256_sqrt_ps(self.0) })
+    }
+    #[inline(always)]
+    fn abs(self) -> F {
+        self & <I as IntLanes>::splat(i32::MAX).to_bits()
+    }
+    #[inline(always)]
+    fn cmp_lt(self, o: F) -> F {
+        F(unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn cmp_gt(self, o: F) -> F {
+        F(unsafe { _mm256_cmp_ps::<_CMP_GT_OQ>(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn cmp_ge(self, o: F) -> F {
+        F(unsafe { _mm256_cmp_ps::<_CMP_GE_OQ>(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn cmp_eq(self, o: F) -> F {
+        F(unsafe { _mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn blend(self, t: F, f: F) -> F {
+        F(unsafe { _mm256_blendv_ps(f.0, t.0, self.0) })
+    }
+    #[inline(always)]
+    fn fast_trunc_int(self) -> I {
+        I(unsafe { _mm256_cvttps_epi32(self.0) })
+    }
+    #[inline(always)]
+    fn to_bits(self) -> I {
+        I(unsafe { _mm256_castps_si256(self.0) })
+    }
+}
+
+impl IntLanes for I {
+    type F = F;
+    #[inline(always)]
+    fn splat(v: i32) -> I {
+        I(unsafe { _mm256_set1_epi32(v) })
+    }
+    #[inline(always)]
+    fn from_array(v: [i32; 8]) -> I {
+        I(unsafe { _mm256_loadu_si256(v.as_ptr() as *const __m256i) })
+    }
+    #[inline(always)]
+    fn to_array(self) -> [i32; 8] {
+        let mut v = [0i32; 8];
+        unsafe { _mm256_storeu_si256(v.as_mut_ptr() as *mut __m256i, self.0) };
+        v
+    }
+    #[inline(always)]
+    fn max(self, o: I) -> I {
+        I(unsafe { _mm256_max_epi32(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn min(self, o: I) -> I {
+        I(unsafe { _mm256_min_epi32(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn cmp_lt(self, o: I) -> I {
+        I(unsafe { _mm256_cmpgt_epi32(o.0, self.0) })
+    }
+    #[inline(always)]
+    fn cmp_gt(self, o: I) -> I {
+        I(unsafe { _mm256_cmpgt_epi32(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn cmp_eq(self, o: I) -> I {
+        I(unsafe { _mm256_cmpeq_epi32(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn blend(self, t: I, f: I) -> I {
+        I(unsafe { _mm256_blendv_epi8(f.0, t.0, self.0) })
+    }
+    #[inline(always)]
+    fn move_mask(self) -> i32 {
+        unsafe { _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) }
+    }
+    #[inline(always)]
+    fn round_float(self) -> F {
+        F(unsafe { _mm256_cvtepi32_ps(self.0) })
+    }
+    #[inline(always)]
+    fn to_bits(self) -> F {
+        F(unsafe { _mm256_castsi256_ps(self.0) })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Every lane operation against `wide` (the portable lanes), bit for
+    //! bit, on values that include NaN, ±∞, ±0 and halves; `mul_add`
+    //! against the exactly rounded fused result.
+    use super::*;
+    use wide::{f32x8, i32x8};
+
+    fn floats() -> Vec<[f32; 8]> {
+        let special = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -0.0,
+            0.5,
+            -2.5,
+            1e30,
+            -1e-30,
+            3.75,
+            255.49,
+            -7.0,
+        ];
+        let mut out = Vec::new();
+        let mut s = 0x9e37_79b9u32;
+        for r in 0..64 {
+            let mut v = [0f32; 8];
+            for (l, x) in v.iter_mut().enumerate() {
+                s ^= s << 13;
+                s ^= s >> 17;
+                s ^= s << 5;
+                *x = if (r + l) % 3 == 0 {
+                    special[(s as usize) % special.len()]
+                } else {
+                    (s as f32 / u32::MAX as f32 - 0.5) * 600.0
+                };
+            }
+            out.push(v);
+        }
+        out
+    }
+
+    fn same_f(what: &str, a: F, b: f32x8) {
+        let (a, b) = (a.to_array(), FloatLanes::to_array(b));
+        for l in 0..8 {
+            assert!(
+                a[l].to_bits() == b[l].to_bits() || (a[l].is_nan() && b[l].is_nan()),
+                "{what}: lane {l}: avx2 {} wide {}",
+                a[l],
+                b[l]
+            );
+        }
+    }
+
+    #[test]
+    fn lanes_match_wide() {
+        if Avx2::detect().is_none() {
+            eprintln!("no AVX2 + FMA on this CPU: nothing to compare");
+            return;
+        }
+        let fs = floats();
+        for (x, y) in fs.iter().zip(fs.iter().skip(1)) {
+            let (a, b) = (F::from_array(*x), F::from_array(*y));
+            let (p, q) = (f32x8::new(*x), f32x8::new(*y));
+            same_f("add", a + b, p + q);
+            same_f("sub", a - b, p - q);
+            same_f("mul", a * b, p * q);
+            same_f("div", a / b, p / q);
+            same_f("max", a.max(b), FloatLanes::max(p, q));
+            same_f("min", a.min(b), FloatLanes::min(p, q));
+            same_f("floor", a.floor(), FloatLanes::floor(p));
+            same_f("sqrt", a.sqrt(), FloatLanes::sqrt(p));
+            same_f("abs", a.abs(), FloatLanes::abs(p));
+            for (name, m, n) in [
+                ("lt", a.cmp_lt(b), FloatLanes::cmp_lt(p, q)),
+                ("gt", a.cmp_gt(b), FloatLanes::cmp_gt(p, q)),
+                ("ge", a.cmp_ge(b), FloatLanes::cmp_ge(p, q)),
+                ("eq", a.cmp_eq(b), FloatLanes::cmp_eq(p, q)),
+            ] {
+                same_f(name, m, n);
+                same_f("blend", m.blend(a, b), FloatLanes::blend(n, p, q));
+            }
+            let fused = a.mul_add(b, a).to_array();
+            for l in 0..8 {
+                let want = x[l].mul_add(y[l], x[l]);
+                assert!(
+                    fused[l].to_bits() == want.to_bits() || (fused[l].is_nan() && want.is_nan()),
+                    "mul_add lane {l}"
+                );
+            }
+            // Integer lanes from finite, in-range floats.
+            let clamp = |v: [f32; 8]| {
+                v.map(|f| {
+                    if f.is_finite() {
+                        f.clamp(-1e6, 1e6)
+                    } else {
+                        1.0
+                    }
+                })
+            };
+            let (i, j) = (
+                F::from_array(clamp(*x)).fast_trunc_int(),
+                F::from_array(clamp(*y)).fast_trunc_int(),
+            );
+            let (u, w) = (
+                FloatLanes::fast_trunc_int(f32x8::new(clamp(*x))),
+                FloatLanes::fast_trunc_int(f32x8::new(clamp(*y))),
+            );
+            let same_i = |what: &str, a: I, b: i32x8| {
+                assert_eq!(a.to_array(), IntLanes::to_array(b), "{what}");
+            };
+            same_i("trunc", i, u);
+            same_i("iadd", i + j, u + w);
+            same_i("isub", i - j, u - w);
+            same_i("imul", i * 7, u * 7);
+            same_i("and", i & j, u & w);
+            same_i("or", i | j, u | w);
+            same_i("not", !i, !u);
+            same_i("shr", i >> 3, u >> 3);
+            same_i("shl", i << 2, u << 2);
+            same_i("imax", i.max(j), IntLanes::max(u, w));
+            same_i("imin", i.min(j), IntLanes::min(u, w));
+            for (name, m, n) in [
+                ("ilt", i.cmp_lt(j), IntLanes::cmp_lt(u, w)),
+                ("igt", i.cmp_gt(j), IntLanes::cmp_gt(u, w)),
+                ("ieq", i.cmp_eq(i), IntLanes::cmp_eq(u, u)),
+            ] {
+                same_i(name, m, n);
+                same_i("iblend", m.blend(i, j), IntLanes::blend(n, u, w));
+                assert_eq!(m.move_mask(), IntLanes::move_mask(n), "{name} mask");
+                assert_eq!(m.any(), IntLanes::any(n));
+            }
+            same_f("round_float", i.round_float(), IntLanes::round_float(u));
+        }
     }
 }

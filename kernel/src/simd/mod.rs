@@ -10,8 +10,10 @@
 //! exactly the scalar path's operations (no fused multiply-add), so both
 //! paths — and the ranks of a Kd split — agree on which sample is where.
 //! Interpolation, the transfer-function lookup, gradients and compositing
-//! use FMA where the build has it, which is why SIMD and scalar differ by
-//! rounding ([`crate::simd`] tests, `SIMD_TOL`).
+//! use FMA where the instruction set has it (the AVX2 path always; the
+//! portable path where `wide` is compiled for FMA), which is why SIMD and
+//! scalar, and the instruction sets among themselves, differ by rounding
+//! (`tests/simd.rs`, `SIMD_VS_SCALAR_MAX_ABS`, `ISA_MAX_ABS`).
 //!
 //! Per sample a packet does: position → cell → brick (one gather in the
 //! brick-offset table; −1 marks a brick empty-space skipping passes over)
@@ -24,19 +26,27 @@
 //! central difference of the trilinear field in fewer operations (see
 //! ARCHITECTURE.md for why not a precomputed gradient volume).
 //!
-//! The gathers live in one file per instruction set: [`avx2`] (hardware
-//! gathers, built with `-C target-cpu=x86-64-v3`) and [`portable`]
-//! (scalar loads, any x86-64). [`render`] picks the best one compiled in.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-pub mod avx2;
+//! One file per instruction set, behind the traits of [`lanes`]: the
+//! kernel below is written once, generic over its lanes and gathers, and
+//! compiled once per instruction set inside one binary (#16):
+//! [`portable`] (`wide`'s lanes, whatever the build targets, and scalar
+//! loads; the reference the others are tested against) and `avx2` (AVX2 +
+//! FMA lanes, with hardware gathers or scalar loads), which [`render`]
+//! enters only through an [`Avx2`] token made after checking the CPU.
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+pub mod lanes;
 pub mod portable;
+#[cfg(target_arch = "x86_64")]
+pub use avx2::Avx2;
 
 use crate::bricks::{Blocks, BrickGeom, Bricks, Gradients, APRON_LO};
 use crate::march::{setup_ray, RaySetup};
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
 use crate::{KernelError, Result, Rgba};
-use wide::{f32x8, i32x8, CmpEq, CmpGe, CmpGt, CmpLt};
+use lanes::{FloatLanes, IntLanes};
+use wide::{f32x8, i32x8};
 
 /// Lanes per packet.
 pub const LANES: usize = 8;
@@ -46,42 +56,107 @@ pub const PACKET_W: u32 = 4;
 /// See [`PACKET_W`].
 pub const PACKET_H: u32 = 2;
 
-/// Lane gathers, one implementation per instruction set.
-pub trait Gather: Copy + Send + Sync {
+/// Lane gathers over integer lanes `I`, one implementation per
+/// instruction set.
+pub trait Gather<I: IntLanes>: Copy + Send + Sync {
     /// Name reported in stats.
     const NAME: &'static str;
     /// Little-endian u32 of `data[i..i+4]` for each lane's i.
     ///
     /// # Safety
     /// Every lane must satisfy 0 ≤ i and i + 4 ≤ data.len().
-    unsafe fn bytes4(data: &[u8], idx: i32x8) -> i32x8;
+    unsafe fn bytes4(data: &[u8], idx: I) -> I;
     /// `table[i]` per lane.
     ///
     /// # Safety
     /// Every lane must satisfy 0 ≤ i < table.len().
-    unsafe fn f32s(table: &[f32], idx: i32x8) -> f32x8;
+    unsafe fn f32s(table: &[f32], idx: I) -> I::F;
     /// `table[i]` per lane.
     ///
     /// # Safety
     /// Every lane must satisfy 0 ≤ i < table.len().
-    unsafe fn i32s(table: &[i32], idx: i32x8) -> i32x8;
+    unsafe fn i32s(table: &[i32], idx: I) -> I;
 }
 
-/// The gather implementation this build uses by default.
-pub fn best() -> &'static str {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    return avx2::Avx2::NAME;
-    #[allow(unreachable_code)]
-    portable::Portable::NAME
-}
-
-/// Which gathers to use.
+/// Which instruction set and gathers the SIMD path uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Isa {
-    /// The best this build has.
+    /// The best this CPU has ([`chosen`]): AVX2 + FMA where present
+    /// (hardware gathers on Intel, scalar loads elsewhere: measured on
+    /// Zen 2, where hardware gathers were slower), else portable.
     Best,
-    /// Scalar loads (for testing the AVX2 build against itself).
+    /// `wide`'s lanes as the build targets them, scalar loads: the
+    /// reference path every build has.
     Portable,
+    /// AVX2 + FMA lanes with hardware gathers (an error without AVX2).
+    Avx2Gathers,
+    /// AVX2 + FMA lanes with scalar loads (an error without AVX2).
+    Avx2Loads,
+}
+
+impl Isa {
+    /// Every variant, for `--version` and the tests.
+    pub const ALL: [Isa; 4] = [Isa::Best, Isa::Portable, Isa::Avx2Gathers, Isa::Avx2Loads];
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Best => "best",
+            Isa::Portable => "portable",
+            Isa::Avx2Gathers => "avx2-gathers",
+            Isa::Avx2Loads => "avx2-loads",
+        }
+    }
+    /// Parses a command-line name.
+    pub fn parse(s: &str) -> Option<Isa> {
+        Isa::ALL.into_iter().find(|i| i.name() == s)
+    }
+}
+
+/// What `isa` runs on this CPU: `Best` resolved, or an error naming what
+/// the CPU lacks.
+pub fn resolve(isa: Isa) -> Result<Isa> {
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = Avx2::detect().is_some();
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx2 = false;
+    match isa {
+        Isa::Best if avx2 => Ok(if crate::isa::vendor() == "GenuineIntel" {
+            Isa::Avx2Gathers
+        } else {
+            Isa::Avx2Loads
+        }),
+        Isa::Best => Ok(Isa::Portable),
+        Isa::Avx2Gathers | Isa::Avx2Loads if !avx2 => Err(KernelError::BadParam(format!(
+            "--isa {}: this CPU has no AVX2 + FMA (use portable or best)",
+            isa.name()
+        ))),
+        other => Ok(other),
+    }
+}
+
+/// The name of what `isa` runs on this CPU (stats, `--version`).
+pub fn chosen(isa: Isa) -> &'static str {
+    match resolve(isa) {
+        Ok(Isa::Avx2Gathers) => "avx2+fma, hardware gathers",
+        Ok(Isa::Avx2Loads) => "avx2+fma, scalar loads",
+        Ok(_) => portable_name(),
+        Err(_) => "unavailable",
+    }
+}
+
+/// The portable path's name: what `wide` was compiled for.
+fn portable_name() -> &'static str {
+    if cfg!(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        target_feature = "fma"
+    )) {
+        "portable (wide: avx2+fma), scalar loads"
+    } else if cfg!(target_arch = "x86_64") {
+        "portable (wide: sse2), scalar loads"
+    } else {
+        "portable (wide), scalar loads"
+    }
 }
 
 /// Samples counted by a render.
@@ -250,32 +325,82 @@ impl<'a> Ctx<'a> {
     }
 }
 
+/// `[e(0), e(1), e(2)]` with `$a` the index, written out: the kernel has
+/// no closures, because a closure is a function of its own that is not
+/// compiled with the AVX2 kernel's target features, and the intrinsics in
+/// it would then stay calls (`avx2`).
+macro_rules! each3 {
+    ($a:ident => $e:expr) => {
+        [
+            {
+                let $a = 0usize;
+                $e
+            },
+            {
+                let $a = 1usize;
+                $e
+            },
+            {
+                let $a = 2usize;
+                $e
+            },
+        ]
+    };
+}
+
+/// `[e(0), …, e(7)]`, as [`each3`].
+macro_rules! each8 {
+    ($a:ident => $e:expr) => {{
+        let $a = 0usize;
+        let mut v = [$e; 8];
+        for $a in 1..8usize {
+            v[$a] = $e;
+        }
+        v
+    }};
+}
+
 #[inline(always)]
-fn lerp(a: f32x8, b: f32x8, t: f32x8) -> f32x8 {
+fn lerp<F: FloatLanes>(a: F, b: F, t: F) -> F {
     (b - a).mul_add(t, a)
 }
 
 /// Byte `i` of each lane's gathered word, as f32.
 #[inline(always)]
-fn byte<const I: i32>(w: i32x8) -> f32x8 {
-    ((w >> (8 * I)) & i32x8::splat(0xff)).round_float()
+fn byte<const B: i32, I: IntLanes>(w: I) -> I::F {
+    ((w >> (8 * B)) & I::splat(0xff)).round_float()
 }
 
 /// Row value at x + fx from a word holding samples x−1 … x+2.
 #[inline(always)]
-fn row(w: i32x8, fx: f32x8) -> f32x8 {
-    lerp(byte::<1>(w), byte::<2>(w), fx)
+fn row<I: IntLanes>(w: I, fx: I::F) -> I::F {
+    lerp(byte::<1, I>(w), byte::<2, I>(w), fx)
+}
+
+/// The x central difference at x + fx from a word holding samples
+/// x−1 … x+2: samples x+1 − x−1 and x+2 − x, interpolated.
+#[inline(always)]
+fn dx<I: IntLanes>(w: I, fx: I::F) -> I::F {
+    lerp(
+        byte::<2, I>(w) - byte::<0, I>(w),
+        byte::<3, I>(w) - byte::<1, I>(w),
+        fx,
+    )
 }
 
 /// x + fx interpolation of the difference of two rows.
 #[inline(always)]
-fn row_diff(a: i32x8, b: i32x8, fx: f32x8) -> f32x8 {
-    lerp(byte::<1>(a) - byte::<1>(b), byte::<2>(a) - byte::<2>(b), fx)
+fn row_diff<I: IntLanes>(a: I, b: I, fx: I::F) -> I::F {
+    lerp(
+        byte::<1, I>(a) - byte::<1, I>(b),
+        byte::<2, I>(a) - byte::<2, I>(b),
+        fx,
+    )
 }
 
 #[inline(always)]
-fn fmask(m: i32x8) -> f32x8 {
-    bytemuck::cast(m)
+fn fmask<I: IntLanes>(m: I) -> I::F {
+    m.to_bits()
 }
 
 /// Samples a lane may advance from a skipped brick without missing a
@@ -286,38 +411,38 @@ fn fmask(m: i32x8) -> f32x8 {
 /// jumps over a sample a visible brick owns (the skip on/off tests check
 /// identical bytes).
 #[inline(always)]
-fn brick_jump(
+fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>>(
     c: &Ctx,
-    b: &[i32x8; 3],
-    pos: &[f32x8; 3],
-    gd: &[f32x8; 3],
-    inv_dk: &[f32x8; 3],
-) -> i32x8 {
-    let mut m = f32x8::splat(16_777_216.0);
+    b: &[I; 3],
+    pos: &[F; 3],
+    gd: &[F; 3],
+    inv_dk: &[F; 3],
+) -> I {
+    let mut m = F::splat(16_777_216.0);
     for a in 0..3 {
         // Brick b spans global [origin + b·E·stride, origin + (b+1)·E·stride);
         // the first and last bricks extend to ∓∞ (clamped positions).
         let span = (c.emask + 1) << c.shift[a];
-        let lo = (b[a] * span + i32x8::splat(c.origin[a])).round_float();
-        let hi = lo + f32x8::splat(span as f32);
-        let lo = fmask(b[a].cmp_eq(i32x8::ZERO)).blend(f32x8::splat(f32::NEG_INFINITY), lo);
-        let hi = fmask(b[a].cmp_eq(i32x8::splat(c.nbm1[a]))).blend(f32x8::splat(f32::INFINITY), hi);
-        let bound = gd[a].cmp_gt(f32x8::ZERO).blend(hi, lo);
+        let lo = (b[a] * span + I::splat(c.origin[a])).round_float();
+        let hi = lo + F::splat(span as f32);
+        let lo = fmask(b[a].cmp_eq(I::splat(0))).blend(F::splat(f32::NEG_INFINITY), lo);
+        let hi = fmask(b[a].cmp_eq(I::splat(c.nbm1[a]))).blend(F::splat(f32::INFINITY), hi);
+        let bound = gd[a].cmp_gt(F::splat(0.0)).blend(hi, lo);
         let d = (bound - pos[a]) * inv_dk[a];
         // Parallel rays never leave through this axis.
         let d = gd[a]
-            .cmp_eq(f32x8::ZERO)
-            .blend(f32x8::splat(f32::INFINITY), d);
+            .cmp_eq(F::splat(0.0))
+            .blend(F::splat(f32::INFINITY), d);
         m = m.min(d);
     }
-    let m = m.max(f32x8::ZERO).floor().fast_trunc_int() - i32x8::splat(1);
-    m.max(i32x8::splat(1))
+    let m = m.max(F::splat(0.0)).floor().fast_trunc_int() - I::splat(1);
+    m.max(I::splat(1))
 }
 
 /// Trilinear interpolation of 8 corner values (x fastest), the same
 /// operation order as the row-based path.
 #[inline(always)]
-fn tri8(v: [f32x8; 8], f: &[f32x8; 3]) -> f32x8 {
+fn tri8<F: FloatLanes>(v: [F; 8], f: &[F; 3]) -> F {
     lerp(
         lerp(lerp(v[0], v[1], f[0]), lerp(v[2], v[3], f[0]), f[1]),
         lerp(lerp(v[4], v[5], f[0]), lerp(v[6], v[7], f[0]), f[1]),
@@ -328,10 +453,15 @@ fn tri8(v: [f32x8; 8], f: &[f32x8; 3]) -> f32x8 {
 /// Marches one packet. `UNIT` is true when every stride is 1 (whole
 /// volumes, i = 0), which drops the lattice arithmetic.
 #[inline(always)]
-fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
+fn march_packet<F, I, G, const UNIT: bool, const PRE: bool>(
     c: &Ctx,
     rays: &[Option<RaySetup>; LANES],
-) -> ([Rgba; LANES], Counts) {
+) -> ([Rgba; LANES], Counts)
+where
+    F: FloatLanes<I = I>,
+    I: IntLanes<F = F>,
+    G: Gather<I>,
+{
     // -- lane setup: inactive lanes sit at the origin with k = k1 = 0.
     let mut g0 = [[0f32; LANES]; 3];
     let mut gd = [[0f32; LANES]; 3];
@@ -350,59 +480,57 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
             k0 += r.k0 as i64;
         }
     }
-    let g0 = g0.map(f32x8::new);
-    let gd = gd.map(f32x8::new);
-    let eye = eye.map(f32x8::new);
-    let step = f32x8::new(step);
+    let g0 = each3!(a => F::from_array(g0[a]));
+    let gd = each3!(a => F::from_array(gd[a]));
+    let eye = each3!(a => F::from_array(eye[a]));
+    let step = F::from_array(step);
     // Samples per unit of global coordinate along each axis (±inf when
     // the ray is parallel to the axis).
-    let inv_dk = [0, 1, 2].map(|a| f32x8::ONE / (step * gd[a]));
-    let k1 = i32x8::new(k1);
-    let mut k = i32x8::new(k);
+    let inv_dk = each3!(a => F::splat(1.0) / (step * gd[a]));
+    let k1 = I::from_array(k1);
+    let mut k = I::from_array(k);
     let mut active = k.cmp_lt(k1);
-    let mut acc = [f32x8::ZERO; 4];
+    let mut acc = [F::splat(0.0); 4];
     let mut evaluated = 0u64;
-    let (zero, one, half) = (f32x8::ZERO, f32x8::ONE, f32x8::splat(0.5));
-    let ert = f32x8::splat(c.ert);
+    let (zero, one, half) = (F::splat(0.0), F::splat(1.0), F::splat(0.5));
+    let ert = F::splat(c.ert);
     let c0 = c.c0;
     let (sy, sz) = (c.sy, c.sz);
-    let eps2 = f32x8::splat((GRAD_EPS * GRAD_EPS) as f32);
+    let eps2 = F::splat((GRAD_EPS * GRAD_EPS) as f32);
     let (amb, dif, spc) = (
-        f32x8::splat(AMBIENT as f32),
-        f32x8::splat(DIFFUSE as f32),
-        f32x8::splat(SPECULAR as f32),
+        F::splat(AMBIENT as f32),
+        F::splat(DIFFUSE as f32),
+        F::splat(SPECULAR as f32),
     );
     debug_assert_eq!(APRON_LO, 1);
-    let (mut prev_bidx, mut prev_off) = (i32x8::splat(-1), i32x8::ZERO);
+    let (mut prev_bidx, mut prev_off) = (I::splat(-1), I::splat(0));
     while active.any() {
         // -- position: the scalar path's expression, operation for
         //    operation (RaySamplesF32::pos), so ownership agrees.
         let s = (k.round_float() + half) * step;
-        let mut n = [i32x8::ZERO; 3];
-        let mut f = [f32x8::ZERO; 3];
-        let mut pos = [f32x8::ZERO; 3];
+        let mut n = [I::splat(0); 3];
+        let mut f = [F::splat(0.0); 3];
+        let mut pos = [F::splat(0.0); 3];
         for a in 0..3 {
             pos[a] = g0[a] + s * gd[a];
-            let p = pos[a].max(zero).min(f32x8::splat(c.hi[a]));
+            let p = pos[a].max(zero).min(F::splat(c.hi[a]));
             let fl = p.floor();
             let gf = p - fl;
-            let d = fl.fast_trunc_int() - i32x8::splat(c.origin[a]);
+            let d = fl.fast_trunc_int() - I::splat(c.origin[a]);
             if UNIT {
                 n[a] = d;
                 f[a] = gf;
             } else {
                 // locate_f32: n = d div stride, f = (d mod stride + gf)/stride.
                 n[a] = d >> c.shift[a];
-                let r = d & i32x8::splat(c.rmask[a]);
-                f[a] = (r.round_float() + gf) * f32x8::splat(c.inv_stride[a]);
+                let r = d & I::splat(c.rmask[a]);
+                f[a] = (r.round_float() + gf) * F::splat(c.inv_stride[a]);
             }
         }
         // -- brick: offset table, −1 = skipped.
-        let b = [0, 1, 2].map(|a| {
-            (n[a] >> c.bshift)
-                .max(i32x8::ZERO)
-                .min(i32x8::splat(c.nbm1[a]))
-        });
+        let b = each3!(a => (n[a] >> c.bshift)
+            .max(I::splat(0))
+            .min(I::splat(c.nbm1[a])));
         let bidx = b[0] + (b[1] + b[2] * c.nb[1]) * c.nb[0];
         // Consecutive samples mostly stay in their block (16-64 cells):
         // gather the table only when some lane moved to another block.
@@ -413,47 +541,47 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
             prev_bidx = bidx;
         }
         let off = prev_off;
-        let live = active & off.cmp_gt(i32x8::splat(-1));
+        let live = active & off.cmp_gt(I::splat(-1));
         let live_bits = live.move_mask();
         // Lanes in skipped bricks jump to just before the brick's exit.
-        let mut adv = active & i32x8::splat(1);
+        let mut adv = active & I::splat(1);
         let empty = active & !live;
         if empty.any() {
             adv = empty.blend(brick_jump(c, &b, &pos, &gd, &inv_dk), adv);
         }
         if live_bits != 0 {
             evaluated += live_bits.count_ones() as u64;
-            let em = i32x8::splat(c.emask);
+            let em = I::splat(c.emask);
             let local = (n[0] & em) + (n[1] & em) * sy + (n[2] & em) * sz;
             // Dead lanes read a valid cell; the clamp is a no-op for live
             // lanes (their cell is inside the padded lattice or brick).
             let base = live
-                .blend(off + local + i32x8::splat(c0), i32x8::splat(c.base_lo))
-                .max(i32x8::splat(c.base_lo))
-                .min(i32x8::splat(c.base_hi));
+                .blend(off + local + I::splat(c0), I::splat(c.base_lo))
+                .max(I::splat(c.base_lo))
+                .min(I::splat(c.base_hi));
             // Safety (all gathers below): the lowest byte read is
             // base − 1 − sz ≥ 0 and the highest base + 2 + sy + 2·sz
             // < data.len(), by the clamp above.
-            let r0 = base - i32x8::splat(1);
+            let r0 = base - I::splat(1);
             // PRE: the 8 corners' packed words (value + gradient); else
             // the 4 rows x−1 … x+2 at (y, y+1) × (z, z+1).
-            let mut corners = [i32x8::ZERO; 8];
+            let mut corners = [I::splat(0); 8];
             let (mut w00, mut w10, mut w01, mut w11) =
-                (i32x8::ZERO, i32x8::ZERO, i32x8::ZERO, i32x8::ZERO);
+                (I::splat(0), I::splat(0), I::splat(0), I::splat(0));
             let v = if PRE {
                 let offs = [0, 1, sy, sy + 1, sz, sz + 1, sy + sz, sy + sz + 1];
                 // Safety: base + sy + sz + 1 < packed.len() by the clamp.
-                corners = offs.map(|o| unsafe { G::i32s(c.packed, base + i32x8::splat(o)) });
-                tri8(corners.map(|w| (w & i32x8::splat(0xff)).round_float()), &f)
+                corners = each8!(o => unsafe { G::i32s(c.packed, base + I::splat(offs[o])) });
+                tri8(each8!(o => (corners[o] & I::splat(0xff)).round_float()), &f)
             } else {
                 // Safety: r0 is clamped to [base_lo, base_hi] (above), and
                 // Ctx::new sets base_lo = 1 + sz, base_hi = len − 3 − sy − 2sz
                 // from this data's length, so r0 + sy + sz + 3 < len.
                 unsafe {
                     w00 = G::bytes4(c.data, r0);
-                    w10 = G::bytes4(c.data, r0 + i32x8::splat(sy));
-                    w01 = G::bytes4(c.data, r0 + i32x8::splat(sz));
-                    w11 = G::bytes4(c.data, r0 + i32x8::splat(sy + sz));
+                    w10 = G::bytes4(c.data, r0 + I::splat(sy));
+                    w01 = G::bytes4(c.data, r0 + I::splat(sz));
+                    w11 = G::bytes4(c.data, r0 + I::splat(sy + sz));
                 }
                 lerp(
                     lerp(row(w00, f[0]), row(w10, f[0]), f[1]),
@@ -462,32 +590,32 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
                 )
             };
             // -- classify: linear lookup, as the scalar path.
-            let i0 = v.fast_trunc_int().max(i32x8::ZERO).min(i32x8::splat(254));
+            let i0 = v.fast_trunc_int().max(I::splat(0)).min(I::splat(254));
             let t = v - i0.round_float();
-            let i1 = i0 + i32x8::splat(1);
+            let i1 = i0 + I::splat(1);
             // Safety: 0 ≤ i0 < i1 ≤ 255, and Ctx::new checked the table
             // holds at least 256 entries.
             let alpha = unsafe { lerp(G::f32s(&c.tf[3], i0), G::f32s(&c.tf[3], i1), t) };
-            let take = live & bytemuck::cast::<f32x8, i32x8>(alpha.cmp_gt(zero));
+            let take = live & alpha.cmp_gt(zero).to_bits();
             if take.any() {
                 // Safety: the same i0, i1 ≤ 255, and Ctx::new checked the
                 // classified table holds at least 256 entries per channel.
                 let mut col = unsafe {
-                    [0, 1, 2].map(|ch| lerp(G::f32s(&c.tf[ch], i0), G::f32s(&c.tf[ch], i1), t))
+                    each3!(ch => lerp(G::f32s(&c.tf[ch], i0), G::f32s(&c.tf[ch], i1), t))
                 };
                 if c.shading {
                     let (gx, gy, gz) = if PRE {
                         // Signed bytes 1..3, stored halved.
-                        let ch = |k: i32| {
+                        let [gx, gy, gz] = each3!(a => {
+                            let k = a as i32 + 1;
                             tri8(
-                                corners.map(|w: i32x8| {
-                                    ((w << (24 - 8 * k)) >> 24_i32).round_float()
-                                        * f32x8::splat(2.0)
-                                }),
+                                each8!(o => ((corners[o] << (24 - 8 * k)) >> 24_i32)
+                                    .round_float()
+                                    * F::splat(2.0)),
                                 &f,
                             )
-                        };
-                        (ch(1), ch(2), ch(3))
+                        });
+                        (gx, gy, gz)
                     } else {
                         // Safety: the gradient rows reach r0 − sz − sy at
                         // least and r0 + 2sz + sy + 3 at most, inside
@@ -495,27 +623,20 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
                         // by the bounds Ctx::new derives from the length.
                         let (wm0, wm1, wp0, wp1, zm0, zm1, zp0, zp1) = unsafe {
                             (
-                                G::bytes4(c.data, r0 - i32x8::splat(sy)),
-                                G::bytes4(c.data, r0 + i32x8::splat(sz - sy)),
-                                G::bytes4(c.data, r0 + i32x8::splat(2 * sy)),
-                                G::bytes4(c.data, r0 + i32x8::splat(2 * sy + sz)),
-                                G::bytes4(c.data, r0 - i32x8::splat(sz)),
-                                G::bytes4(c.data, r0 + i32x8::splat(sy - sz)),
-                                G::bytes4(c.data, r0 + i32x8::splat(2 * sz)),
-                                G::bytes4(c.data, r0 + i32x8::splat(sy + 2 * sz)),
+                                G::bytes4(c.data, r0 - I::splat(sy)),
+                                G::bytes4(c.data, r0 + I::splat(sz - sy)),
+                                G::bytes4(c.data, r0 + I::splat(2 * sy)),
+                                G::bytes4(c.data, r0 + I::splat(2 * sy + sz)),
+                                G::bytes4(c.data, r0 - I::splat(sz)),
+                                G::bytes4(c.data, r0 + I::splat(sy - sz)),
+                                G::bytes4(c.data, r0 + I::splat(2 * sz)),
+                                G::bytes4(c.data, r0 + I::splat(sy + 2 * sz)),
                             )
                         };
                         // x: samples x+1 − x−1 and x+2 − x from the value rows.
-                        let dx = |w: i32x8| {
-                            lerp(
-                                byte::<2>(w) - byte::<0>(w),
-                                byte::<3>(w) - byte::<1>(w),
-                                f[0],
-                            )
-                        };
                         let gx = lerp(
-                            lerp(dx(w00), dx(w10), f[1]),
-                            lerp(dx(w01), dx(w11), f[1]),
+                            lerp(dx(w00, f[0]), dx(w10, f[0]), f[1]),
+                            lerp(dx(w01, f[0]), dx(w11, f[0]), f[1]),
                             f[2],
                         );
                         let gy = lerp(
@@ -531,9 +652,9 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
                         (gx, gy, gz)
                     };
                     let g = [
-                        gx * f32x8::splat(c.gscale[0]),
-                        gy * f32x8::splat(c.gscale[1]),
-                        gz * f32x8::splat(c.gscale[2]),
+                        gx * F::splat(c.gscale[0]),
+                        gy * F::splat(c.gscale[1]),
+                        gz * F::splat(c.gscale[2]),
                     ];
                     // -- Phong, as shade::phong_f32.
                     let len2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
@@ -544,7 +665,9 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
                     let n8 = n4 * n4;
                     let factor = flat.blend(amb + dif, dif.mul_add(ndl, amb));
                     let spec = flat.blend(zero, spc * (n8 * n2));
-                    col = col.map(|cc| cc.mul_add(factor, alpha * spec));
+                    for cc in &mut col {
+                        *cc = cc.mul_add(factor, alpha * spec);
+                    }
                 }
                 // -- composite front to back; terminate per lane.
                 let w = one - acc[3];
@@ -553,7 +676,7 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
                     acc[ch] = tm.blend(w.mul_add(col[ch], acc[ch]), acc[ch]);
                 }
                 acc[3] = tm.blend(w.mul_add(alpha, acc[3]), acc[3]);
-                let done = take & bytemuck::cast::<f32x8, i32x8>(acc[3].cmp_ge(ert));
+                let done = take & acc[3].cmp_ge(ert).to_bits();
                 k = (k + adv).min(k1);
                 active = active & !done & k.cmp_lt(k1);
                 continue;
@@ -570,8 +693,16 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
         .map(|(_, kf)| kf as i64)
         .sum::<i64>()
         - k0;
-    let accs = acc.map(|v| v.to_array());
-    let out = std::array::from_fn(|l| [accs[0][l], accs[1][l], accs[2][l], accs[3][l]]);
+    let accs = [
+        acc[0].to_array(),
+        acc[1].to_array(),
+        acc[2].to_array(),
+        acc[3].to_array(),
+    ];
+    let mut out = [[0f32; 4]; LANES];
+    for (l, o) in out.iter_mut().enumerate() {
+        *o = [accs[0][l], accs[1][l], accs[2][l], accs[3][l]];
+    }
     (
         out,
         Counts {
@@ -581,11 +712,11 @@ fn march_packet<G: Gather, const UNIT: bool, const PRE: bool>(
     )
 }
 
-/// Renders a pixel set with the SIMD path. `skip` turns empty-space
-/// skipping on (it changes no pixel, see [`Bricks::offsets`]). The tile loop is
-/// [`crate::march::for_each_tile`]; inside a tile,
-/// rays go in 4×2 packets. Deterministic for any
-/// thread count.
+/// Renders a pixel set with the SIMD path on the instruction set `isa`
+/// resolves to on this CPU ([`resolve`]). `skip` turns empty-space
+/// skipping on (it changes no pixel, see [`Bricks::offsets`]). The tile
+/// loop is [`crate::march::for_each_tile`]; inside a tile, rays go in 4×2
+/// packets. Deterministic for any thread count.
 pub fn render(
     scene: &Scene,
     src: &Source,
@@ -595,33 +726,110 @@ pub fn render(
     out: &mut [Rgba],
 ) -> Result<Counts> {
     assert_eq!(out.len(), pixels.len());
+    let isa = resolve(isa)?;
     if pixels.pw == 0 || pixels.ph == 0 {
         return Ok(Counts::default());
     }
     let ctx = Ctx::new(scene, src, skip)?;
     let unit = scene.lattice.desc.stride == [1; 3];
     let pre = matches!(src, Source::Precomputed(_));
-    Ok(match (isa, unit, pre) {
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        (Isa::Best, true, false) => tiles::<avx2::Avx2, true, false>(scene, &ctx, pixels, out),
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        (Isa::Best, false, false) => tiles::<avx2::Avx2, false, false>(scene, &ctx, pixels, out),
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        (Isa::Best, true, true) => tiles::<avx2::Avx2, true, true>(scene, &ctx, pixels, out),
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        (Isa::Best, false, true) => tiles::<avx2::Avx2, false, true>(scene, &ctx, pixels, out),
-        (_, true, false) => tiles::<portable::Portable, true, false>(scene, &ctx, pixels, out),
-        (_, false, false) => tiles::<portable::Portable, false, false>(scene, &ctx, pixels, out),
-        (_, true, true) => tiles::<portable::Portable, true, true>(scene, &ctx, pixels, out),
-        (_, false, true) => tiles::<portable::Portable, false, true>(scene, &ctx, pixels, out),
-    })
+    #[cfg(target_arch = "x86_64")]
+    if let Some(t) = Avx2::detect() {
+        match isa {
+            Isa::Avx2Gathers => {
+                return Ok(run(
+                    Avx2Kernel::<avx2::Gathers>(t, Default::default()),
+                    scene,
+                    &ctx,
+                    (unit, pre),
+                    pixels,
+                    out,
+                ))
+            }
+            Isa::Avx2Loads => {
+                return Ok(run(
+                    Avx2Kernel::<portable::Loads>(t, Default::default()),
+                    scene,
+                    &ctx,
+                    (unit, pre),
+                    pixels,
+                    out,
+                ))
+            }
+            _ => {}
+        }
+    }
+    Ok(run(PortableKernel, scene, &ctx, (unit, pre), pixels, out))
 }
 
-fn tiles<G: Gather, const UNIT: bool, const PRE: bool>(
+/// One instantiation of the kernel: lanes, gathers and the target
+/// features it was compiled with.
+trait Kernel: Copy + Send + Sync {
+    fn march<const UNIT: bool, const PRE: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>; LANES],
+    ) -> ([Rgba; LANES], Counts);
+}
+
+/// `wide`'s lanes as the build targets them, scalar loads.
+#[derive(Clone, Copy)]
+struct PortableKernel;
+
+impl Kernel for PortableKernel {
+    #[inline]
+    fn march<const UNIT: bool, const PRE: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>; LANES],
+    ) -> ([Rgba; LANES], Counts) {
+        march_packet::<f32x8, i32x8, portable::Loads, UNIT, PRE>(c, rays)
+    }
+}
+
+/// AVX2 + FMA lanes with gathers `G`, entered through the CPU token.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Avx2Kernel<G>(Avx2, std::marker::PhantomData<G>);
+
+#[cfg(target_arch = "x86_64")]
+impl<G: Gather<avx2::I>> Kernel for Avx2Kernel<G> {
+    #[inline]
+    fn march<const UNIT: bool, const PRE: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>; LANES],
+    ) -> ([Rgba; LANES], Counts) {
+        self.0.march::<G, UNIT, PRE>(c, rays)
+    }
+}
+
+/// The tile loop for the lattice kind (unit strides, precomputed
+/// gradients) of this frame.
+fn run<K: Kernel>(
+    k: K,
+    scene: &Scene,
+    ctx: &Ctx,
+    (unit, pre): (bool, bool),
+    pixels: &PixelSet,
+    out: &mut [Rgba],
+) -> Counts {
+    match (unit, pre) {
+        (true, false) => tiles(scene, ctx, pixels, out, |c, r| k.march::<true, false>(c, r)),
+        (false, false) => tiles(scene, ctx, pixels, out, |c, r| {
+            k.march::<false, false>(c, r)
+        }),
+        (true, true) => tiles(scene, ctx, pixels, out, |c, r| k.march::<true, true>(c, r)),
+        (false, true) => tiles(scene, ctx, pixels, out, |c, r| k.march::<false, true>(c, r)),
+    }
+}
+
+fn tiles(
     scene: &Scene,
     ctx: &Ctx,
     pixels: &PixelSet,
     out: &mut [Rgba],
+    march: impl Fn(&Ctx, &[Option<RaySetup>; LANES]) -> ([Rgba; LANES], Counts) + Sync,
 ) -> Counts {
     let pw = pixels.pw as usize;
     crate::march::for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
@@ -639,7 +847,7 @@ fn tiles<G: Gather, const UNIT: bool, const PRE: bool>(
                     }
                 }
                 if rays.iter().any(|r| r.is_some()) {
-                    let (c, k) = march_packet::<G, UNIT, PRE>(ctx, &rays);
+                    let (c, k) = march(ctx, &rays);
                     for l in 0..LANES {
                         if rays[l].is_some() {
                             rows[at[l]] = c[l];

@@ -1,21 +1,24 @@
-//! Portable gathers: one scalar load per lane. This is what a baseline
-//! x86-64 (SSE2) build uses; `wide` still does the arithmetic in SSE2
-//! registers. The loads are unchecked, under the same index contract as
-//! the AVX2 gathers (the kernel clamps every index, `simd::Ctx::base_lo`
-//! and `base_hi`); debug builds check it.
+//! The portable instruction set: `wide`'s lanes (SSE2 in a baseline
+//! x86-64 build, AVX2 + FMA in an x86-64-v3 build, NEON on aarch64: `wide`
+//! decides when the crate is compiled) and gathers by one scalar load per
+//! lane. It is the path every build has and the one the others are
+//! tested against. The loads are unchecked, under the same index
+//! contract as the AVX2 gathers (the kernel clamps every index,
+//! `simd::Ctx::base_lo` and `base_hi`); debug builds check it.
+use super::lanes::{FloatLanes, IntLanes};
 use super::Gather;
-use wide::{f32x8, i32x8};
+use wide::{f32x8, i32x8, CmpEq, CmpGe, CmpGt, CmpLt};
 
-/// Scalar-load gathers for any target.
+/// Scalar-load gathers for any lanes.
 #[derive(Clone, Copy, Debug)]
-pub struct Portable;
+pub struct Loads;
 
-impl Gather for Portable {
-    const NAME: &'static str = "portable";
+impl<I: IntLanes> Gather<I> for Loads {
+    const NAME: &'static str = "scalar loads";
 
     #[inline(always)]
-    unsafe fn bytes4(data: &[u8], idx: i32x8) -> i32x8 {
-        i32x8::new(idx.to_array().map(|i| {
+    unsafe fn bytes4(data: &[u8], idx: I) -> I {
+        I::from_array(idx.to_array().map(|i| {
             let i = i as usize;
             debug_assert!(i + 4 <= data.len());
             // Safety: the caller guarantees i + 4 ≤ data.len().
@@ -24,8 +27,8 @@ impl Gather for Portable {
     }
 
     #[inline(always)]
-    unsafe fn f32s(table: &[f32], idx: i32x8) -> f32x8 {
-        f32x8::new(idx.to_array().map(|i| {
+    unsafe fn f32s(table: &[f32], idx: I) -> I::F {
+        <I::F as FloatLanes>::from_array(idx.to_array().map(|i| {
             debug_assert!((i as usize) < table.len());
             // Safety: the caller guarantees 0 ≤ i < table.len().
             unsafe { *table.get_unchecked(i as usize) }
@@ -33,11 +36,135 @@ impl Gather for Portable {
     }
 
     #[inline(always)]
-    unsafe fn i32s(table: &[i32], idx: i32x8) -> i32x8 {
-        i32x8::new(idx.to_array().map(|i| {
+    unsafe fn i32s(table: &[i32], idx: I) -> I {
+        I::from_array(idx.to_array().map(|i| {
             debug_assert!((i as usize) < table.len());
             // Safety: the caller guarantees 0 ≤ i < table.len().
             unsafe { *table.get_unchecked(i as usize) }
         }))
+    }
+}
+
+impl FloatLanes for f32x8 {
+    type I = i32x8;
+    #[inline(always)]
+    fn splat(v: f32) -> Self {
+        f32x8::splat(v)
+    }
+    #[inline(always)]
+    fn from_array(v: [f32; 8]) -> Self {
+        f32x8::new(v)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f32; 8] {
+        f32x8::to_array(self)
+    }
+    #[inline(always)]
+    fn mul_add(self, m: Self, a: Self) -> Self {
+        f32x8::mul_add(self, m, a)
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        f32x8::max(self, o)
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        f32x8::min(self, o)
+    }
+    #[inline(always)]
+    fn floor(self) -> Self {
+        f32x8::floor(self)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f32x8::sqrt(self)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f32x8::abs(self)
+    }
+    #[inline(always)]
+    fn cmp_lt(self, o: Self) -> Self {
+        CmpLt::cmp_lt(self, o)
+    }
+    #[inline(always)]
+    fn cmp_gt(self, o: Self) -> Self {
+        CmpGt::cmp_gt(self, o)
+    }
+    #[inline(always)]
+    fn cmp_ge(self, o: Self) -> Self {
+        CmpGe::cmp_ge(self, o)
+    }
+    #[inline(always)]
+    fn cmp_eq(self, o: Self) -> Self {
+        CmpEq::cmp_eq(self, o)
+    }
+    #[inline(always)]
+    fn blend(self, t: Self, f: Self) -> Self {
+        f32x8::blend(self, t, f)
+    }
+    #[inline(always)]
+    fn fast_trunc_int(self) -> i32x8 {
+        f32x8::fast_trunc_int(self)
+    }
+    #[inline(always)]
+    fn to_bits(self) -> i32x8 {
+        bytemuck::cast(self)
+    }
+}
+
+impl IntLanes for i32x8 {
+    type F = f32x8;
+    #[inline(always)]
+    fn splat(v: i32) -> Self {
+        i32x8::splat(v)
+    }
+    #[inline(always)]
+    fn from_array(v: [i32; 8]) -> Self {
+        i32x8::new(v)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [i32; 8] {
+        i32x8::to_array(self)
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        i32x8::max(self, o)
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        i32x8::min(self, o)
+    }
+    #[inline(always)]
+    fn cmp_lt(self, o: Self) -> Self {
+        CmpLt::cmp_lt(self, o)
+    }
+    #[inline(always)]
+    fn cmp_gt(self, o: Self) -> Self {
+        CmpGt::cmp_gt(self, o)
+    }
+    #[inline(always)]
+    fn cmp_eq(self, o: Self) -> Self {
+        CmpEq::cmp_eq(self, o)
+    }
+    #[inline(always)]
+    fn blend(self, t: Self, f: Self) -> Self {
+        i32x8::blend(self, t, f)
+    }
+    #[inline(always)]
+    fn move_mask(self) -> i32 {
+        i32x8::move_mask(self)
+    }
+    #[inline(always)]
+    fn any(self) -> bool {
+        i32x8::any(self)
+    }
+    #[inline(always)]
+    fn round_float(self) -> f32x8 {
+        i32x8::round_float(self)
+    }
+    #[inline(always)]
+    fn to_bits(self) -> f32x8 {
+        bytemuck::cast(self)
     }
 }
