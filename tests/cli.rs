@@ -1100,3 +1100,105 @@ fn tf_prints_a_readable_table_and_isa_picks_a_path() {
         "--isa sse9: want best, portable, avx2-gathers or avx2-loads",
     );
 }
+
+/// `ivr tune` (#16) writes a plan with this CPU's entry; `ivr render
+/// --plan` follows it where its flags leave the choice open, and flags
+/// given win; a file that is not a plan is one error.
+#[test]
+fn tune_writes_a_plan_that_render_follows() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let plan = p("plan.json");
+    let o = ivr()
+        .args(["tune", "--out", &plan, "--size", "64", "--repeat", "1"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8(o.stdout).unwrap();
+    // Every variant measured is a row: 8 per instruction set, then threads.
+    assert!(table.lines().count() > 8, "{table}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    assert_eq!(v["format"], "ivr-plan-1");
+    let e = &v["entries"][0];
+    let best = &e["best"];
+    let fastest = e["variants"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["frame_s"].as_f64().unwrap())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(
+        best["frame_s"].as_f64().unwrap(),
+        fastest,
+        "the plan keeps the fastest"
+    );
+    let (img, st) = (p("a.png"), p("a.json"));
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "48,40",
+        "--plan",
+        &plan,
+        "--out",
+        &img,
+        "--stats",
+        &st,
+    ]);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+    assert_eq!(s["brick"], best["brick"]);
+    assert_eq!(s["gathers"], best["path"]);
+    assert_eq!(s["threads"], best["threads"]);
+    assert_eq!(s["plan"], plan.as_str());
+    // A flag given wins over the plan.
+    let want = if best["brick"] == 0 { "32" } else { "0" };
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "48,40",
+        "--plan",
+        &plan,
+        "--brick",
+        want,
+        "--out",
+        &img,
+        "--stats",
+        &st,
+    ]);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+    assert_eq!(s["brick"].to_string(), want);
+    // Re-tuning keeps other CPUs' entries.
+    let mut other = v.clone();
+    other["entries"][0]["cpu"] = "Some Other CPU".into();
+    let mut both = v.clone();
+    both["entries"]
+        .as_array_mut()
+        .unwrap()
+        .push(other["entries"][0].clone());
+    std::fs::write(&plan, serde_json::to_string(&both).unwrap()).unwrap();
+    run_ok(&["tune", "--out", &plan, "--size", "64", "--repeat", "1"]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    assert_eq!(v["entries"].as_array().unwrap().len(), 2);
+    let bad = p("bad.json");
+    std::fs::write(&bad, "{}").unwrap();
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--plan",
+            &bad,
+            "--out",
+            &img,
+        ],
+        "not an ivr plan",
+    );
+    run_err(&["tune", "--out", &bad, "--size", "64"], "not an ivr plan");
+}

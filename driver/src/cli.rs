@@ -89,6 +89,22 @@ pub enum Command {
     /// Regenerate the charts from a sweep's results.csv and write the
     /// study's Markdown report.
     Report(ReportArgs),
+    /// Time the kernel's variants (instruction set and gathers, layout,
+    /// gradients, threads) on a standard scene and write the fastest to
+    /// a plan file under this CPU's name; `ivr render` follows it.
+    Tune {
+        /// The plan file (default: $IVR_PLAN, else
+        /// $XDG_CONFIG_HOME/ivr/plan.json or ~/.config/ivr/plan.json);
+        /// other CPUs' entries in it are kept.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Frames per variant (median kept).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        /// Image edge of the standard scene (the skull, view 30,20).
+        #[arg(long, default_value_t = 512)]
+        size: u32,
+    },
     /// Microbenchmarks (compositing on its own: `ivr bench composite`).
     Bench {
         #[command(subcommand)]
@@ -347,17 +363,25 @@ pub struct RenderArgs {
     pub skip: OnOff,
     /// Gradients of the SIMD path: on the fly (central differences of the
     /// trilinear field) or precomputed per voxel (4× the memory).
-    #[arg(long, value_enum, default_value = "on-the-fly")]
-    pub gradient: GradientArg,
+    /// (Default: the plan's, else on-the-fly.)
+    #[arg(long, value_enum)]
+    pub gradient: Option<GradientArg>,
     /// Instruction set and gathers of the SIMD path: best (chosen for
-    /// this CPU at run time), portable, avx2-gathers, avx2-loads.
-    #[arg(long, default_value = "best")]
-    pub isa: String,
+    /// this CPU at run time), portable, avx2-gathers, avx2-loads
+    /// (default: the plan's, else best).
+    #[arg(long)]
+    pub isa: Option<String>,
     /// Layout the SIMD path reads: 0 = the linear lattice (no copy; blocks
     /// of 16 cells for skipping), or a brick edge 16, 32, 64 (volumes
-    /// bricked in memory, rank files prepared on the fly).
-    #[arg(long, default_value_t = 0)]
-    pub brick: usize,
+    /// bricked in memory, rank files prepared on the fly); default: the
+    /// plan's, else 0.
+    #[arg(long)]
+    pub brick: Option<usize>,
+    /// A plan written by `ivr tune` (default: the one at $IVR_PLAN or
+    /// ~/.config/ivr/plan.json, if it exists): its entry for this CPU sets
+    /// --isa, --brick, --gradient and --threads where they are not given.
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
     /// Output PNG.
     #[arg(long)]
     pub out: PathBuf,
@@ -633,28 +657,41 @@ impl RenderArgs {
             ert: self.ert,
         };
         params.validate()?;
-        if self.brick != 0 && !kernel::bricks::EDGES.contains(&self.brick) {
+        // The plan fills what the flags leave open (#16).
+        let plan = crate::tune::for_this_cpu(self.plan.as_deref())?;
+        let planned = plan.as_ref().map(|p| &p.1);
+        let brick = self.brick.or(planned.map(|v| v.brick)).unwrap_or(0);
+        let isa_name = self
+            .isa
+            .clone()
+            .or(planned.map(|v| v.isa.clone()))
+            .unwrap_or_else(|| "best".into());
+        let precomputed = match self.gradient {
+            Some(g) => g == GradientArg::Precomputed,
+            None => planned.is_some_and(|v| v.gradient == "precomputed"),
+        };
+        let threads = self.threads.or(planned.map(|v| v.threads));
+        if brick != 0 && !kernel::bricks::EDGES.contains(&brick) {
             return Err(DriverError::Usage(format!(
                 "--brick {} must be 0 (linear) or one of {:?}",
-                self.brick,
+                brick,
                 kernel::bricks::EDGES
             )));
         }
         let kernel = kernel::paths::KernelOptions {
             path: self.path.kernel(),
             skip: self.skip == OnOff::On,
-            brick: self.brick,
+            brick,
             isa: {
-                let isa = kernel::simd::Isa::parse(&self.isa).ok_or_else(|| {
+                let isa = kernel::simd::Isa::parse(&isa_name).ok_or_else(|| {
                     DriverError::Usage(format!(
-                        "--isa {}: want best, portable, avx2-gathers or avx2-loads",
-                        self.isa
+                        "--isa {isa_name}: want best, portable, avx2-gathers or avx2-loads"
                     ))
                 })?;
                 kernel::simd::resolve(isa)?;
                 isa
             },
-            precomputed_gradients: self.gradient == GradientArg::Precomputed,
+            precomputed_gradients: precomputed,
         };
         let input = match &self.prepared {
             Some(d) => Input::Prepared(d.clone()),
@@ -666,8 +703,9 @@ impl RenderArgs {
             camera,
             params,
             kernel,
-            threads: self.threads,
+            threads,
             ranks: self.ranks,
+            plan: plan.map(|p| p.0),
             interleave: self.interleave,
             filter: Filter::parse(&self.filter)?,
             balance: self
@@ -894,6 +932,13 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Prepare(a) => crate::prepare::run(&a.job()?),
         Command::Sweep(a) => crate::study::sweep::run(&a.job()?),
         Command::Model(a) => crate::study::model::run(&a.job()?),
+        Command::Tune { out, repeat, size } => crate::tune::run(&crate::tune::TuneJob {
+            out: out.or_else(crate::tune::default_path).ok_or_else(|| {
+                DriverError::Usage("ivr tune: no --out and no HOME to put the plan in".into())
+            })?,
+            repeat,
+            size,
+        }),
         Command::Report(a) => crate::study::report::run(&ReportJob {
             dir: a.dir,
             out: a.out,

@@ -17,6 +17,7 @@ pub mod render;
 pub mod scene;
 pub mod stats;
 pub mod study;
+pub mod tune;
 
 use std::ffi::OsString;
 

@@ -32,6 +32,8 @@ pub struct RenderJob {
     pub params: RenderParams,
     pub kernel: KernelOptions,
     pub threads: Option<usize>,
+    /// The plan file whose entry for this CPU chose kernel options (#16).
+    pub plan: Option<PathBuf>,
     /// In-process ranks (under mpirun: must equal the world size).
     pub ranks: Option<usize>,
     pub interleave: u32,
@@ -533,6 +535,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         kernel::image::write_png(&out, spec.width, spec.height, &r.rgb)?;
         let mut st = stats::frame_stats(&m, &frame, r, threads, backend);
         st.split_s = split_s;
+        st.plan = plan_name(job);
         st.frame = f;
         st.overlap = opt.overlap;
         if let Some(Frames::Steps { .. }) = &job.frames {
@@ -738,6 +741,14 @@ impl frame::pipeline::Frames for RunFrames<'_> {
     }
 }
 
+/// The plan file a job follows, as the stats name it.
+fn plan_name(job: &RenderJob) -> String {
+    job.plan
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default()
+}
+
 /// The source of time step `n` of a `--volume` pattern.
 pub fn step_source(src: &VolumeSource, n: usize) -> Result<VolumeSource> {
     let path = |p: &PathBuf| numbered("--volume", "run/t%04d.raw", p, n);
@@ -825,6 +836,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         msamples_per_s_per_thread: counts.samples as f64 / med / 1e6 / threads as f64,
         backend: "local",
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
+        plan: plan_name(job),
     };
     eprintln!(
         "ivr: {} {}x{} in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",

@@ -21,7 +21,8 @@ pub struct SingleStats {
     pub threads: usize,
     pub path: &'static str,
     pub isa: &'static str,
-    /// Gathers of the SIMD path ("avx2" or "portable"), "none" otherwise.
+    /// The SIMD path this CPU ran (instruction set and gathers, as
+    /// `kernel::simd::chosen` names it), "none" for the other paths.
     pub gathers: &'static str,
     pub skip: bool,
     pub brick: usize,
@@ -42,6 +43,8 @@ pub struct SingleStats {
     pub backend: &'static str,
     /// Peak resident set of the process (VmHWM), bytes.
     pub peak_rss_bytes: u64,
+    /// The `ivr tune` plan that chose the kernel's options ("" if none).
+    pub plan: String,
 }
 
 /// Stats of a multi-rank frame (from rank 0).
@@ -143,6 +146,10 @@ pub struct FrameStats {
     /// Whether its render overlapped the previous frame's compositing.
     #[serde(default)]
     pub overlap: bool,
+    /// The `ivr tune` plan whose entry for this CPU chose the kernel's
+    /// options ("" when none did).
+    #[serde(default)]
+    pub plan: String,
 }
 
 /// The SIMD path (instruction set and gathers) a frame runs on this CPU.
@@ -275,5 +282,6 @@ pub fn frame_stats(
         frame: 0,
         time_step: None,
         overlap: false,
+        plan: String::new(),
     }
 }

@@ -1,0 +1,288 @@
+//! `ivr tune`: a measured plan per machine (#16), as FFTW keeps wisdom.
+//! The kernel's variants that change no pixel of a frame but its speed —
+//! instruction set and gathers, layout (linear or bricks of 16/32/64),
+//! gradients (on the fly or precomputed), thread count — are timed on a
+//! standard scene on this machine, and the fastest is written to a plan
+//! file under this CPU's model name. `ivr render` reads the plan (`--plan
+//! FILE`, else [`default_path`]) and takes from the entry of its own CPU
+//! whatever its flags leave open, so under MPI every rank follows its own
+//! node's plan even when the nodes share the file (a shared home).
+//! Without an entry the built-in choice holds: `--isa best`
+//! (`kernel::simd::resolve`: vendor and features), linear layout, gradients
+//! on the fly, one thread per core.
+//!
+//! Not tuned (said so in `ivr tune`'s output): the packet and tile shape
+//! (compile-time constants of the kernel) and transparent huge pages (not
+//! requested by ivr yet).
+use crate::{DriverError, Result};
+use kernel::camera::{CameraSpec, Projection};
+use kernel::paths::{KernelOptions, KernelPath};
+use kernel::reference::RenderParams;
+use kernel::simd::Isa;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// What `ivr tune` needs.
+#[derive(Clone, Debug)]
+pub struct TuneJob {
+    /// The plan file to write (merged: other CPUs' entries are kept).
+    pub out: PathBuf,
+    /// Frames per variant (the median is kept).
+    pub repeat: usize,
+    /// Edge of the standard scene's image.
+    pub size: u32,
+}
+
+/// One measured variant.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Variant {
+    pub isa: String,
+    /// What `isa` ran here (`kernel::simd::chosen`).
+    pub path: String,
+    pub brick: usize,
+    pub gradient: String,
+    pub threads: usize,
+    /// Median frame seconds.
+    pub frame_s: f64,
+    /// Cost per evaluated sample per core, in cycles at the clock
+    /// /proc/cpuinfo reports (0 where it reports none).
+    pub cycles_per_sample: f64,
+}
+
+/// The plan of one CPU model: the winner and every variant measured.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct PlanEntry {
+    pub cpu: String,
+    pub vendor: String,
+    pub cores: usize,
+    pub mhz: f64,
+    /// The standard scene it was measured on.
+    pub scene: String,
+    pub ivr_version: String,
+    pub best: Variant,
+    pub variants: Vec<Variant>,
+}
+
+/// A plan file: one entry per CPU model.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Plan {
+    pub format: String,
+    pub entries: Vec<PlanEntry>,
+}
+
+/// The format tag of plan files.
+pub const FORMAT: &str = "ivr-plan-1";
+
+/// Where `ivr render` looks for a plan without `--plan`: `$IVR_PLAN`, else
+/// `$XDG_CONFIG_HOME/ivr/plan.json`, else `~/.config/ivr/plan.json`.
+pub fn default_path() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("IVR_PLAN") {
+        return Some(PathBuf::from(p));
+    }
+    let base = std::env::var_os("XDG_CONFIG_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
+    Some(base.join("ivr").join("plan.json"))
+}
+
+/// Reads a plan file.
+pub fn read(path: &Path) -> Result<Plan> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| DriverError::Usage(format!("plan {}: {e}", path.display())))?;
+    let plan: Plan = serde_json::from_str(&text).map_err(|e| {
+        DriverError::Usage(format!("plan {}: not an ivr plan: {e}", path.display()))
+    })?;
+    if plan.format != FORMAT {
+        return Err(DriverError::Usage(format!(
+            "plan {}: format '{}', this ivr reads '{FORMAT}' (run ivr tune again)",
+            path.display(),
+            plan.format
+        )));
+    }
+    Ok(plan)
+}
+
+/// This CPU's entry of the plan `--plan` names (an error if it cannot be
+/// read), or of the default plan (None if there is none or it has no
+/// entry for this CPU).
+pub fn for_this_cpu(explicit: Option<&Path>) -> Result<Option<(PathBuf, Variant)>> {
+    let path = match explicit {
+        Some(p) => p.to_path_buf(),
+        None => match default_path() {
+            Some(p) if p.exists() => p,
+            _ => return Ok(None),
+        },
+    };
+    let plan = read(&path)?;
+    let cpu = crate::cpu_model();
+    let Some(e) = plan.entries.into_iter().find(|e| e.cpu == cpu) else {
+        if explicit.is_some() {
+            eprintln!(
+                "ivr: plan {} has no entry for this CPU ({cpu}); using the built-in choice",
+                path.display()
+            );
+        }
+        return Ok(None);
+    };
+    // A plan from a machine that had AVX2 must not break one without it
+    // (same model name, different virtualisation): fall back quietly.
+    let mut v = e.best;
+    let isa = Isa::parse(&v.isa).unwrap_or(Isa::Best);
+    if kernel::simd::resolve(isa).is_err() {
+        v.isa = Isa::Best.name().into();
+    }
+    Ok(Some((path, v)))
+}
+
+/// The clock /proc/cpuinfo reports, MHz (0 if none).
+fn mhz() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/cpuinfo") else {
+        return 0.0;
+    };
+    let v: Vec<f64> = s
+        .lines()
+        .filter(|l| l.starts_with("cpu MHz"))
+        .filter_map(|l| l.split(':').nth(1)?.trim().parse().ok())
+        .collect();
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// Runs `ivr tune`.
+pub fn run(job: &TuneJob) -> Result<()> {
+    if !(1..=50).contains(&job.repeat) {
+        return Err(DriverError::Usage(
+            "--repeat must be between 1 and 50".into(),
+        ));
+    }
+    if !(64..=4096).contains(&job.size) {
+        return Err(DriverError::Usage(
+            "--size must be between 64 and 4096".into(),
+        ));
+    }
+    if let Some(dir) = job.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| DriverError::Usage(format!("--out {}: {e}", job.out.display())))?;
+    }
+    // An existing plan must be readable before anything is measured: its
+    // other CPUs' entries are kept.
+    let mut plan = if job.out.exists() {
+        read(&job.out)?
+    } else {
+        Plan {
+            format: FORMAT.into(),
+            entries: vec![],
+        }
+    };
+    let vol = kernel::datasets::load("skull", None)?;
+    let tf = crate::scene::load_tf(None, &vol.name)?;
+    let spec = CameraSpec {
+        az_deg: 30.0,
+        el_deg: 20.0,
+        projection: Projection::Ortho,
+        width: job.size,
+        height: job.size,
+        zoom: 1.0,
+    };
+    let params = RenderParams {
+        step: 0.5,
+        shading: true,
+        ert: 0.99,
+    };
+    let scene = format!(
+        "skull {}x{}x{} at {}², view 30,20, step 0.5, shading on, ert 0.99",
+        vol.dims[0], vol.dims[1], vol.dims[2], job.size
+    );
+    let cores = crate::cores();
+    let mhz = mhz();
+    let t0 = std::time::Instant::now();
+    let measure = |isa: Isa, brick: usize, pre: bool, threads: usize| -> Result<Variant> {
+        let pool = crate::pool(Some(threads))?;
+        let k = KernelOptions {
+            path: KernelPath::Simd,
+            skip: true,
+            brick,
+            isa,
+            precomputed_gradients: pre,
+        };
+        let f = crate::frame::raycast::render_volume(
+            &vol, &tf, spec, params, &k, true, job.repeat, &pool,
+        )?;
+        let mut s = f.seconds.clone();
+        s.sort_by(f64::total_cmp);
+        let med = s[s.len() / 2];
+        Ok(Variant {
+            isa: isa.name().into(),
+            path: kernel::simd::chosen(isa).into(),
+            brick,
+            gradient: if pre { "precomputed" } else { "on-the-fly" }.into(),
+            threads,
+            frame_s: med,
+            cycles_per_sample: med * threads as f64 * mhz * 1e6 / f.counts.evaluated.max(1) as f64,
+        })
+    };
+    eprintln!(
+        "ivr tune: {} ({}, {cores} cores, {mhz:.0} MHz) on {scene}",
+        crate::cpu_model(),
+        kernel::isa::vendor()
+    );
+    println!("isa,path,brick,gradient,threads,frame s,cycles per evaluated sample per core");
+    let show = |v: &Variant| {
+        println!(
+            "{},{},{},{},{},{:.4},{:.1}",
+            v.isa, v.path, v.brick, v.gradient, v.threads, v.frame_s, v.cycles_per_sample
+        )
+    };
+    let mut variants = Vec::new();
+    for isa in [Isa::Portable, Isa::Avx2Gathers, Isa::Avx2Loads] {
+        if kernel::simd::resolve(isa).is_err() {
+            continue;
+        }
+        for brick in [0, 16, 32, 64] {
+            for pre in [false, true] {
+                let v = measure(isa, brick, pre, cores)?;
+                show(&v);
+                variants.push(v);
+            }
+        }
+    }
+    let pick = |vs: &[Variant]| {
+        vs.iter()
+            .min_by(|a, b| a.frame_s.total_cmp(&b.frame_s))
+            .cloned()
+            .expect("the portable path is always measured")
+    };
+    let mut best = pick(&variants);
+    // Threads: every count up to the cores for the winner (a VM's
+    // "cores" may be hyperthreads that do not pay).
+    for t in 1..cores {
+        let isa = Isa::parse(&best.isa).unwrap_or(Isa::Best);
+        let v = measure(isa, best.brick, best.gradient == "precomputed", t)?;
+        show(&v);
+        variants.push(v);
+    }
+    best = pick(&variants);
+    eprintln!(
+        "ivr tune: best {} (--isa {}), brick {}, gradients {}, {} threads: {:.4} s, {:.1} cycles per evaluated sample per core; {:.1} s of measuring. Not tuned: packet and tile shape (compile-time), huge pages (not requested by ivr)",
+        best.path, best.isa, best.brick, best.gradient, best.threads, best.frame_s, best.cycles_per_sample,
+        t0.elapsed().as_secs_f64()
+    );
+    let cpu = crate::cpu_model();
+    plan.entries.retain(|e| e.cpu != cpu);
+    plan.entries.push(PlanEntry {
+        cpu,
+        vendor: kernel::isa::vendor().into(),
+        cores,
+        mhz,
+        scene,
+        ivr_version: env!("CARGO_PKG_VERSION").into(),
+        best,
+        variants,
+    });
+    crate::output::write_json(&job.out, &plan)?;
+    eprintln!("ivr tune: plan -> {}", job.out.display());
+    Ok(())
+}
