@@ -3,7 +3,7 @@
 
     scripts/compare_vtk.py [--volume RAW --dims X,Y,Z] [--size W] [--view AZ,EL]
                            [--step S] [--shading on|off] [--tf PRESET] [--repeat R]
-                           [--threads T] [--ivr PATH] [--isa ISA] [--keep DIR]
+                           [--threads T] [--ivr PATH] [--isa ISA] [--plan PLAN] [--keep DIR]
 
 Renders one raw u8 volume with the same transfer function, camera and step
 twice: with `ivr render` and with VTK's vtkFixedPointVolumeRayCastMapper
@@ -155,7 +155,8 @@ def main():
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--threads", type=int, default=os.cpu_count())
     p.add_argument("--ivr", default=os.path.join(ROOT, "target", "release", "ivr"))
-    p.add_argument("--isa", default="best")
+    p.add_argument("--isa", help="ivr's --isa (default: the plan's, else best)")
+    p.add_argument("--plan", help="an `ivr tune` plan for ivr to follow")
     p.add_argument("--keep", help="keep both images in this folder")
     a = p.parse_args()
     a.view = [float(v) for v in a.view.split(",")]
@@ -172,8 +173,9 @@ def main():
         a.ivr, "render", "--volume", a.volume, "--dims", a.dims, "--tf", tf_file,
         "--size", f"{a.size},{a.size}", "--view", ",".join(str(v) for v in a.view),
         "--step", str(a.step), "--shading", a.shading, "--threads", str(a.threads),
-        "--repeat", str(a.repeat), "--isa", a.isa, "--out", ivr_png, "--stats", stats,
-    ]
+        "--repeat", str(a.repeat), "--out", ivr_png, "--stats", stats,
+    ] + (["--isa", a.isa] if a.isa else []) + (["--plan", a.plan] if a.plan else [])
+    # --threads is given to both renderers, so it wins over a plan's.
     subprocess.run(cmd, check=True, capture_output=True)
     st = json.load(open(stats))
     t_ivr = st["render_s"]

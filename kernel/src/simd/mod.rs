@@ -144,18 +144,13 @@ pub fn chosen(isa: Isa) -> &'static str {
     }
 }
 
-/// The portable path's name: what `wide` was compiled for.
+/// The portable path's name: what `wide` was compiled for (the short
+/// form of `crate::isa::name`, as the README's tables print it).
 fn portable_name() -> &'static str {
-    if cfg!(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        target_feature = "fma"
-    )) {
-        "portable (wide: avx2+fma), scalar loads"
-    } else if cfg!(target_arch = "x86_64") {
-        "portable (wide: sse2), scalar loads"
-    } else {
-        "portable (wide), scalar loads"
+    match crate::isa::name() {
+        "x86-64-avx512" | "x86-64-v3 (avx2+fma)" => "portable (wide: avx2+fma), scalar loads",
+        "x86-64 (sse2)" => "portable (wide: sse2), scalar loads",
+        _ => "portable (wide), scalar loads",
     }
 }
 
@@ -735,23 +730,24 @@ pub fn render(
     let pre = matches!(src, Source::Precomputed(_));
     #[cfg(target_arch = "x86_64")]
     if let Some(t) = Avx2::detect() {
+        let lattice = (unit, pre);
         match isa {
             Isa::Avx2Gathers => {
                 return Ok(run(
-                    Avx2Kernel::<avx2::Gathers>(t, Default::default()),
+                    Avx2Kernel::<avx2::Gathers>::new(t),
                     scene,
                     &ctx,
-                    (unit, pre),
+                    lattice,
                     pixels,
                     out,
                 ))
             }
             Isa::Avx2Loads => {
                 return Ok(run(
-                    Avx2Kernel::<portable::Loads>(t, Default::default()),
+                    Avx2Kernel::<portable::Loads>::new(t),
                     scene,
                     &ctx,
-                    (unit, pre),
+                    lattice,
                     pixels,
                     out,
                 ))
@@ -791,6 +787,13 @@ impl Kernel for PortableKernel {
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
 struct Avx2Kernel<G>(Avx2, std::marker::PhantomData<G>);
+
+#[cfg(target_arch = "x86_64")]
+impl<G> Avx2Kernel<G> {
+    fn new(t: Avx2) -> Self {
+        Avx2Kernel(t, std::marker::PhantomData)
+    }
+}
 
 #[cfg(target_arch = "x86_64")]
 impl<G: Gather<avx2::I>> Kernel for Avx2Kernel<G> {
