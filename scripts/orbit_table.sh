@@ -44,7 +44,11 @@ for cfg in "8 0" "8 3"; do
   done
 done
 if command -v mpirun >/dev/null 2>&1; then
-  for ov in off on; do
-    row mpi "$NP" 0 "$ov" mpirun --oversubscribe -np "$NP" "$IVR" render --threads 1
+  # i = 0 and the largest i the world allows (2 for 4 ranks).
+  IMAX=$(python3 -c "import sys; n=int(sys.argv[1]); print((n & -n).bit_length() - 1)" "$NP")
+  for i in 0 "$IMAX"; do
+    for ov in off on; do
+      row mpi "$NP" "$i" "$ov" mpirun --oversubscribe -np "$NP" "$IVR" render --threads 1
+    done
   done
 fi

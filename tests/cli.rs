@@ -1202,3 +1202,76 @@ fn tune_writes_a_plan_that_render_follows() {
     );
     run_err(&["tune", "--out", &bad, "--size", "64"], "not an ivr plan");
 }
+
+/// Small honest-output fixes of #12: `--spacing` where it cannot apply,
+/// or with a zero, is one error (it used to be accepted and ignored);
+/// `-o` is `--out`; the summary line shows the load time; singular
+/// counts read as English.
+#[test]
+fn spacing_that_cannot_apply_is_an_error_and_o_is_out() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let out = p("a.png");
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--spacing",
+            "1,1,2",
+            "--out",
+            &out,
+        ],
+        "--spacing applies to a raw --volume",
+    );
+    let raw = p("v.raw");
+    std::fs::write(&raw, vec![7u8; 8 * 8 * 8]).unwrap();
+    run_err(
+        &[
+            "render",
+            "--volume",
+            &raw,
+            "--dims",
+            "8,8,8",
+            "--spacing",
+            "1,1,0",
+            "--out",
+            &out,
+        ],
+        "positive finite",
+    );
+    assert!(!Path::new(&out).exists());
+    let o = ivr()
+        .args([
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "32,32",
+            "-o",
+            &out,
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(Path::new(&out).exists());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("loaded in") && err.contains("rendered in"),
+        "{err}"
+    );
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--interleave",
+            "1",
+            "--ranks",
+            "1",
+            "--out",
+            &out,
+        ],
+        "for 1 rank i must be 0",
+    );
+}

@@ -54,7 +54,8 @@ impl Layout {
                 format!("i can be 0 to {max}")
             };
             return Err(CommError::Partition(format!(
-                "interleaving factor {i} needs 2^{i} to divide the rank count {n}: for {n} ranks {valid}"
+                "interleaving factor {i} needs 2^{i} to divide the rank count {n}: for {n} rank{} {valid}",
+                if n == 1 { "" } else { "s" }
             )));
         }
         Ok(Layout { n, i })

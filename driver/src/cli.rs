@@ -266,7 +266,9 @@ pub struct VolumeArgs {
     /// Dimensions X,Y,Z of a raw file.
     #[arg(long)]
     pub dims: Option<String>,
-    /// Voxel spacing sx,sy,sz (default 1,1,1).
+    /// Voxel spacing sx,sy,sz of a raw file (default 1,1,1; built-in
+    /// datasets, NRRD and NIfTI files carry their own, and --spacing with
+    /// them is an error rather than silently ignored).
     #[arg(long)]
     pub spacing: Option<String>,
     /// Edge of a synthetic dataset (ml default 41, shockwave 128, skull 256).
@@ -383,7 +385,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub plan: Option<PathBuf>,
     /// Output PNG.
-    #[arg(long)]
+    #[arg(short = 'o', long)]
     pub out: PathBuf,
     /// Write frame statistics as one JSON object.
     #[arg(long)]
@@ -562,6 +564,14 @@ impl VolumeArgs {
                 "--range applies to u16/i16/f32 data of an NRRD or NIfTI file".into(),
             ));
         }
+        // --spacing applies where nothing else says the spacing (#12: it
+        // used to be accepted and ignored).
+        if self.spacing.is_some() && kind != Some("raw") {
+            return Err(DriverError::Usage(
+                "--spacing applies to a raw --volume; built-in datasets, NRRD and NIfTI files carry their own spacing"
+                    .into(),
+            ));
+        }
         match (&self.dataset, &self.volume) {
             (Some(name), None) => Ok(VolumeSource::Dataset {
                 name: name.clone(),
@@ -587,6 +597,12 @@ impl VolumeArgs {
                     Some(s) => parse_list("--spacing", s, 3)?,
                     None => vec![1.0; 3],
                 };
+                if s.iter().any(|v| !(v.is_finite() && *v > 0.0 && *v < 1e6)) {
+                    return Err(DriverError::Usage(format!(
+                        "--spacing {}: every spacing must be a positive finite number below 1e6",
+                        self.spacing.as_deref().unwrap_or("")
+                    )));
+                }
                 Ok(VolumeSource::Raw {
                     path: path.clone(),
                     dims: [d[0], d[1], d[2]],

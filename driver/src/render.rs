@@ -782,7 +782,9 @@ pub fn step_source(src: &VolumeSource, n: usize) -> Result<VolumeSource> {
 /// `ivr render` of a whole volume on one rank, without any partitioning.
 fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
     let spec = job.camera;
+    let t_load = std::time::Instant::now();
     let vol = scene::load_volume(src)?;
+    let load_s = t_load.elapsed().as_secs_f64();
     let tf = scene::load_tf(job.tf.as_deref(), &vol.name)?;
     let pool = crate::pool(job.threads)?;
     let kopt = job.kernel;
@@ -837,10 +839,12 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         backend: "local",
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
         plan: plan_name(job),
+        load_s,
     };
     eprintln!(
-        "ivr: {} {}x{} in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",
+        "ivr: {} loaded in {:.3} s; {}x{} rendered in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",
         vol.name,
+        load_s,
         spec.width,
         spec.height,
         med,

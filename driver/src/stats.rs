@@ -45,6 +45,8 @@ pub struct SingleStats {
     pub peak_rss_bytes: u64,
     /// The `ivr tune` plan that chose the kernel's options ("" if none).
     pub plan: String,
+    /// Seconds to load (read or generate) the volume, before rendering.
+    pub load_s: f64,
 }
 
 /// Stats of a multi-rank frame (from rank 0).

@@ -118,11 +118,12 @@ pub fn run(job: &PrepareJob) -> Result<()> {
     crate::emit(&csv)?;
     let d = src.dims();
     eprintln!(
-        "ivr: prepared {} for N={} i={} ({} groups of {}), filter {}, whole volume {} voxels, peak RSS {} -> {}",
+        "ivr: prepared {} for N={} i={} ({} group{} of {}), filter {}, whole volume {} voxels, peak RSS {} -> {}",
         src.name(),
         job.layout.n,
         job.layout.i,
         job.layout.g(),
+        if job.layout.g() == 1 { "" } else { "s" },
         job.layout.m(),
         job.filter.name(),
         d[0] as u64 * d[1] as u64 * d[2] as u64,
