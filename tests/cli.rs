@@ -1274,4 +1274,53 @@ fn spacing_that_cannot_apply_is_an_error_and_o_is_out() {
         ],
         "for 1 rank i must be 0",
     );
+    // Re-preparing a folder for fewer ranks leaves no stale rank file;
+    // --filter with prepared files is an error, not ignored.
+    let dir = p("prep");
+    run_ok(&[
+        "prepare",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "4",
+        "--out",
+        &dir,
+    ]);
+    run_ok(&[
+        "prepare",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "2",
+        "--out",
+        &dir,
+    ]);
+    let mut files: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".ivrb"))
+        .collect();
+    files.sort();
+    assert_eq!(files, ["rank00000.ivrb", "rank00001.ivrb"]);
+    run_ok(&[
+        "render",
+        "--prepared",
+        &dir,
+        "--size",
+        "32,32",
+        "--out",
+        &out,
+    ]);
+    run_err(
+        &[
+            "render",
+            "--prepared",
+            &dir,
+            "--filter",
+            "box",
+            "--out",
+            &out,
+        ],
+        "--filter box",
+    );
 }

@@ -397,9 +397,10 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 0)]
     pub interleave: u32,
     /// Interleaving prefilter when preparing on the fly: none, box, tent,
-    /// gauss, bspline, lanczos.
-    #[arg(long, default_value = "tent")]
-    pub filter: String,
+    /// gauss, bspline, lanczos (default tent; prepared files carry the
+    /// filter they were made with, so with --prepared it is an error).
+    #[arg(long)]
+    pub filter: Option<String>,
     /// Opacity correction for the step length and the interleaved
     /// lattice (off only to measure what it buys).
     #[arg(long, value_enum, default_value = "on")]
@@ -723,7 +724,15 @@ impl RenderArgs {
             ranks: self.ranks,
             plan: plan.map(|p| p.0),
             interleave: self.interleave,
-            filter: Filter::parse(&self.filter)?,
+            filter: {
+                if let (Some(f), Some(d)) = (&self.filter, &self.prepared) {
+                    return Err(DriverError::Usage(format!(
+                        "--filter {f}: {} was prepared with its own filter (its manifest says which); prepare again to change it",
+                        d.display()
+                    )));
+                }
+                Filter::parse(self.filter.as_deref().unwrap_or("tent"))?
+            },
             balance: self
                 .balance
                 .as_deref()

@@ -176,6 +176,7 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
         let rss = crate::peak_rss_bytes().unwrap_or(0);
         if let Some(all) = comm::gather::gather_pod(&c, rss)? {
             crate::output::write_json(&job.out.join(MANIFEST), &m)?;
+            remove_stale(&job.out, &m)?;
             if let Some(p) = &job.stats {
                 let s = PrepareStats::new(&m, job.brick, t.elapsed().as_secs_f64(), all);
                 crate::output::write_json(p, &s)?;
@@ -275,6 +276,27 @@ pub fn share_bytes(
     Ok(rankfile::encode(buf, &meta, edge)?)
 }
 
+/// Removes rank files a previous `ivr prepare` of more ranks left in the
+/// folder (#12: they used to stay beside the new manifest). Only names of
+/// the form ivr writes (`rankNNNNN.ivrb`) that the manifest does not list.
+fn remove_stale(dir: &Path, m: &Manifest) -> Result<()> {
+    let keep: std::collections::HashSet<&str> = m.entries.iter().map(|e| e.file.as_str()).collect();
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| DriverError::Usage(format!("{}: {e}", dir.display())))?;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ours = name.len() == "rank00000.ivrb".len()
+            && name.starts_with("rank")
+            && name.ends_with(".ivrb")
+            && name[4..9].bytes().all(|b| b.is_ascii_digit());
+        if ours && !keep.contains(name.as_str()) {
+            std::fs::remove_file(e.path())
+                .map_err(|err| DriverError::Usage(format!("{}: {err}", e.path().display())))?;
+        }
+    }
+    Ok(())
+}
+
 /// Checks a rank-file brick edge.
 pub fn check_edge(edge: usize) -> Result<()> {
     if edge != 0 && !kernel::bricks::EDGES.contains(&edge) {
@@ -340,6 +362,7 @@ pub fn prepare(
         }
     }
     crate::output::write_json(&dir.join(MANIFEST), &m)?;
+    remove_stale(dir, &m)?;
     Ok(m)
 }
 
