@@ -1324,3 +1324,26 @@ fn spacing_that_cannot_apply_is_an_error_and_o_is_out() {
         "--filter box",
     );
 }
+
+/// The help names every built-in dataset with its default transfer
+/// function, and shows the launcher placeholder literally (#12: clap reads
+/// `{n}` in help text as a line break).
+#[test]
+fn help_lists_every_dataset_and_the_launcher_placeholder() {
+    let o = ivr().args(["render", "--help"]).output().unwrap();
+    let help = String::from_utf8(o.stdout)
+        .unwrap()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    for name in kernel::datasets::NAMES {
+        let tf = kernel::datasets::default_tf(name);
+        assert!(
+            help.contains(&format!("{name} ({tf})")),
+            "{name} ({tf}) missing: {help}"
+        );
+    }
+    let o = ivr().args(["sweep", "--help"]).output().unwrap();
+    let help = String::from_utf8(o.stdout).unwrap();
+    assert!(help.contains("mpirun -np {ranks}"), "{help}");
+}

@@ -63,7 +63,7 @@ pub enum Command {
     /// Write a built-in dataset as a headerless raw u8 file (x fastest),
     /// for other tools (scripts/compare_vtk.py); prints its dims.
     Export {
-        /// hipip, head, ml, shockwave, skull, chest, brain.
+        /// hipip, head, chest, brain, ml, shockwave, skull, shell.
         #[arg(long)]
         dataset: String,
         /// Edge of a synthetic dataset (default: its own).
@@ -204,8 +204,9 @@ pub struct SweepArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Run every frame through MPI, e.g. "mpirun -np {n} --oversubscribe"
-    /// (needs a build with --features mpi).
+    /// Run every frame through MPI: a launcher command in which {ranks}
+    /// stands for the rank count, e.g. "mpirun -np {ranks}
+    /// --oversubscribe" (needs a build with --features mpi).
     #[arg(long)]
     pub mpi_launcher: Option<String>,
     /// Leave out the "where methods break" rows.
@@ -256,7 +257,9 @@ pub struct ReportArgs {
 /// Where the volume comes from.
 #[derive(Args, Debug, Clone)]
 pub struct VolumeArgs {
-    /// Built-in dataset: hipip, head, ml, shockwave, skull, chest, brain.
+    /// Built-in dataset (its default transfer function): hipip (hipip),
+    /// head (ct-bone), chest (ct-bone), brain (mri), ml (ml), shockwave
+    /// (shockwave), skull (skull), shell (shell).
     #[arg(long, conflicts_with = "volume")]
     pub dataset: Option<String>,
     /// Raw u8 file (with --dims), NRRD (.nhdr/.nrrd, raw or gzip) or

@@ -739,7 +739,12 @@ fn run_mpi(
     let stats_path = image.with_extension("json");
     let mut words: Vec<String> = launcher
         .split_whitespace()
-        .map(|w| w.replace("{n}", &job.n.to_string()))
+        // `{ranks}` is the spelling the help can show (clap reads `{n}` in
+        // help text as a line break); `{n}` keeps working.
+        .map(|w| {
+            w.replace("{n}", &job.n.to_string())
+                .replace("{ranks}", &job.n.to_string())
+        })
         .collect();
     if words.is_empty() {
         return Err(DriverError::Usage("--mpi-launcher is empty".into()));
