@@ -3,8 +3,19 @@ use std::path::Path;
 use std::process::Command;
 mod common;
 
+/// Where the tests' ivr looks for an `ivr tune` plan: nowhere, so a plan a
+/// developer tuned on this machine cannot change what the tests compare.
+const NO_PLAN: &str = "/nonexistent/ivr-tests-use-no-plan.json";
+
+/// The ivr binary, with no plan.
+fn common_cmd() -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_ivr"));
+    c.env("IVR_PLAN", NO_PLAN);
+    c
+}
+
 fn ivr() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ivr"))
+    common_cmd()
 }
 
 fn run_ok(args: &[&str]) {

@@ -6,6 +6,17 @@ use std::process::{Command, Stdio};
 mod common;
 use std::time::{Duration, Instant};
 
+/// Where the tests' ivr looks for an `ivr tune` plan: nowhere, so a plan a
+/// developer tuned on this machine cannot change what the tests compare.
+const NO_PLAN: &str = "/nonexistent/ivr-tests-use-no-plan.json";
+
+/// The ivr binary, with no plan.
+fn common_cmd() -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_ivr"));
+    c.env("IVR_PLAN", NO_PLAN);
+    c
+}
+
 /// `mpirun --oversubscribe -np n`, allowed to run as root, no stdin; the
 /// caller adds the program and its arguments.
 fn mpirun_cmd(n: usize) -> Command {
@@ -13,6 +24,7 @@ fn mpirun_cmd(n: usize) -> Command {
     c.args(["--oversubscribe", "-np", &n.to_string()])
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("IVR_PLAN", NO_PLAN)
         .stdin(Stdio::null());
     c
 }
@@ -45,10 +57,7 @@ fn mpirun(n: usize, args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, String
 }
 
 fn local(args: &[&str]) {
-    let o = Command::new(env!("CARGO_BIN_EXE_ivr"))
-        .args(args)
-        .output()
-        .unwrap();
+    let o = common_cmd().args(args).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
@@ -197,7 +206,7 @@ fn world_size_must_match_the_manifest() {
 fn sweep_through_the_mpi_launcher() {
     let d = tempfile::tempdir().unwrap();
     let run = |out: &str, mpi: bool| {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_ivr"));
+        let mut c = common_cmd();
         c.args([
             "sweep",
             "--datasets",
@@ -621,7 +630,7 @@ fn bench_composite_runs_under_mpirun() {
         .filter(|l| l.starts_with("6,"))
         .map(|l| l.split(',').nth(6).unwrap())
         .collect();
-    let o = Command::new(env!("CARGO_BIN_EXE_ivr"))
+    let o = common_cmd()
         .args(&a)
         .args(["--ranks", "6"])
         .output()
