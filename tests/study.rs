@@ -116,6 +116,12 @@ fn sweep_writes_rows_images_charts_and_a_report() {
         text.contains("](s/fig4_speedup_hipip.svg)"),
         "links are relative to the report"
     );
+    // It quotes the sweep that made the rows, not a preset it did not use.
+    assert!(
+        text.contains("sweep --datasets hipip --ranks 1,2"),
+        "the report names its sweep"
+    );
+    assert!(!text.contains("--preset full"));
 }
 
 #[test]

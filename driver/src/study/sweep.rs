@@ -543,6 +543,15 @@ pub fn run(a: &SweepJob) -> Result<()> {
     bar.finish_and_clear();
     let csv = out.join("results.csv");
     write_csv(&csv, &rows)?;
+    // The command that made the rows, for the report to quote (#12: it
+    // used to claim `--preset full` whatever the sweep was).
+    let cmd: Vec<String> = std::iter::once("ivr".to_string())
+        .chain(std::env::args().skip(1))
+        .collect();
+    kernel::image::write_atomic(
+        &out.join(SWEEP_COMMAND),
+        format!("{}\n", cmd.join(" ")).as_bytes(),
+    )?;
     let failed = rows.iter().filter(|r| r.status != "ok").count();
     eprintln!(
         "ivr sweep: {} rows ({} failed, each with its error) -> {}",
@@ -695,6 +704,9 @@ fn safe(s: &str) -> String {
         })
         .collect()
 }
+
+/// The file beside results.csv that holds the sweep's command line.
+pub const SWEEP_COMMAND: &str = "sweep-command.txt";
 
 /// R frames in process; the stats of the median one and the spread of
 /// the emulated frame time.
