@@ -651,7 +651,6 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             "stopped after {done} of {frames} frames; those {done} are written whole"
         )));
     }
-    let _ = ran.done;
     Ok(())
 }
 

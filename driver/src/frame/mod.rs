@@ -11,7 +11,9 @@
 //! 6. the per-rank [`figures`] travel to rank 0, which writes the image.
 //!
 //! [`run_rank`] is the same function on threads ([`render_local`]) and
-//! under MPI.
+//! under MPI: [`render_half`] then [`finish_half`]. `ivr render` runs its
+//! frames through [`pipeline`], which calls the same two halves, with or
+//! without overlap.
 pub mod composite;
 pub mod figures;
 pub mod gather;

@@ -111,8 +111,6 @@ pub struct RunOptions<'a> {
 
 /// What rank 0 has at the end of a run.
 pub struct Ran {
-    /// Frames composited and handed to the sink.
-    pub done: usize,
     /// Every rank's spans, by rank (with `trace`).
     pub spans: Option<Vec<Vec<Span>>>,
 }
@@ -134,7 +132,6 @@ pub fn run_frames(
     let rank = comm.rank();
     let count = frames.count();
     let mut spans: Vec<Span> = Vec::new();
-    let mut done = 0;
     let track = if opt.overlap && count > 1 {
         TRACK_RENDER
     } else {
@@ -162,7 +159,6 @@ pub fn run_frames(
                 spans.push(Span::stage(Stage::Write, f, TRACK_FRAME, t0, t1 - t0));
             }
         }
-        done = f + 1;
         Ok(true)
     };
     if track == TRACK_RENDER {
@@ -235,7 +231,7 @@ pub fn run_frames(
     } else {
         None
     };
-    Ok((rank == 0).then_some(Ran { done, spans }))
+    Ok((rank == 0).then_some(Ran { spans }))
 }
 
 /// Ping-pongs with rank 0 per clock estimate (the one with the shortest
