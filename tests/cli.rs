@@ -1358,3 +1358,180 @@ fn help_lists_every_dataset_and_the_launcher_placeholder() {
     let help = String::from_utf8(o.stdout).unwrap();
     assert!(help.contains("mpirun -np {ranks}"), "{help}");
 }
+
+/// `--rebalance` (#14): the planes move between frames from what the
+/// frames cost, every frame still equals the single-rank render within
+/// 1/255 at i = 0 without early termination (every sample still has one
+/// owner), `work` moves are the same with overlap on and off (they
+/// depend on frame numbers, not on timing), the stats say what moved and
+/// what the reload cost; what cannot re-balance is refused.
+#[test]
+fn rebalancing_moves_the_planes_and_keeps_every_image() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let views = p("views.txt");
+    // A view whose voxel split leaves the work 13 % uneven at N = 8
+    // (above the trigger, or nothing would move).
+    std::fs::write(&views, "0,0\n".repeat(7)).unwrap();
+    let single = p("single.png");
+    run_ok(&[
+        "render",
+        "--dataset",
+        "shockwave",
+        "--synth-size",
+        "64",
+        "--size",
+        "48,40",
+        "--view",
+        "0,0",
+        "--ert",
+        "1",
+        "--out",
+        &single,
+    ]);
+    let (_, _, want) = kernel::image::read_png(Path::new(&single)).unwrap();
+    let base = [
+        "render",
+        "--dataset",
+        "shockwave",
+        "--synth-size",
+        "64",
+        "--ranks",
+        "8",
+        "--size",
+        "48,40",
+        "--ert",
+        "1",
+        "--views",
+        &views,
+    ];
+    for ov in ["off", "on"] {
+        let (pat, st) = (p(&format!("{ov}%d.png")), p(&format!("{ov}.jsonl")));
+        let mut a = base.to_vec();
+        a.extend([
+            "--rebalance",
+            "work",
+            "--overlap",
+            ov,
+            "--out",
+            &pat,
+            "--stats",
+            &st,
+        ]);
+        run_ok(&a);
+        let lines: Vec<serde_json::Value> = std::fs::read_to_string(&st)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 7);
+        let moves: Vec<u64> = lines
+            .iter()
+            .map(|l| l["rebalances"].as_u64().unwrap())
+            .collect();
+        // A move made from frame k's costs applies from frame k + 2.
+        assert_eq!(&moves[..2], &[0, 0], "{moves:?}");
+        assert!(moves[6] >= 1, "the planes never moved: {moves:?}");
+        assert!(lines.iter().all(|l| l["rebalance"] == "work"));
+        for (f, l) in lines.iter().enumerate() {
+            let reload = l["reload_s_max"].as_f64().unwrap();
+            let moved = f > 0 && moves[f] != moves[f - 1];
+            assert_eq!(
+                reload > 0.0,
+                moved,
+                "frame {f}: reload {reload}, moves {moves:?}"
+            );
+        }
+        // The work the planes balance got more even.
+        let w = |l: &serde_json::Value| l["work_imbalance_pct"].as_f64().unwrap();
+        assert!(
+            w(&lines[6]) < w(&lines[0]),
+            "{} -> {}",
+            w(&lines[0]),
+            w(&lines[6])
+        );
+        for f in 0..7 {
+            let (_, _, got) =
+                kernel::image::read_png(&d.path().join(format!("{ov}{f}.png"))).unwrap();
+            let worst = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| a.abs_diff(*b))
+                .max()
+                .unwrap();
+            assert!(
+                worst <= 1,
+                "overlap {ov} frame {f}: {worst}/255 off the single-rank image"
+            );
+        }
+    }
+    for f in 0..7 {
+        assert_eq!(
+            std::fs::read(d.path().join(format!("on{f}.png"))).unwrap(),
+            std::fs::read(d.path().join(format!("off{f}.png"))).unwrap(),
+            "frame {f}"
+        );
+    }
+    // What cannot re-balance.
+    let out = p("x%d.png");
+    let mut a = base.to_vec();
+    a.extend(["--rebalance", "maybe", "--out", &out]);
+    run_err(&a, "--rebalance maybe: want off, time or work");
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--ranks",
+            "1",
+            "--orbit",
+            "4",
+            "--rebalance",
+            "time",
+            "--out",
+            &out,
+        ],
+        "no plane to move",
+    );
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--ranks",
+            "4",
+            "--orbit",
+            "2",
+            "--rebalance",
+            "time",
+            "--out",
+            &out,
+        ],
+        "applies from frame k + 2",
+    );
+    let prep = p("prep");
+    run_ok(&[
+        "prepare",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "2",
+        "--out",
+        &prep,
+    ]);
+    run_err(
+        &[
+            "render",
+            "--prepared",
+            &prep,
+            "--orbit",
+            "4",
+            "--rebalance",
+            "time",
+            "--out",
+            &out,
+        ],
+        "hold fixed boxes",
+    );
+    assert!(!d.path().join("x0.png").exists());
+}

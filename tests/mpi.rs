@@ -771,3 +771,54 @@ fn a_time_series_under_mpirun_equals_the_in_process_one() {
         std::fs::read(d.path().join("m2.png")).unwrap()
     );
 }
+
+/// `--rebalance work` under mpirun (#14): every rank learns every rank's
+/// work and moves the same planes, and each rank reads its moved box
+/// from the input itself: the frames are the in-process bytes.
+#[test]
+fn rebalancing_under_mpirun_equals_the_in_process_run() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let views = p("views.txt");
+    std::fs::write(&views, "0,0\n".repeat(6)).unwrap();
+    let common = [
+        "render",
+        "--dataset",
+        "shockwave",
+        "--synth-size",
+        "64",
+        "--size",
+        "48,40",
+        "--ert",
+        "1",
+        "--views",
+        &views,
+        "--rebalance",
+        "work",
+    ];
+    let (mp, ms) = (p("m%d.png"), p("m.jsonl"));
+    let mut a = common.to_vec();
+    a.extend(["--threads", "1", "--out", &mp, "--stats", &ms]);
+    let (code, text, _) = mpirun(8, &a, &[]);
+    assert_eq!(code, Some(0), "{text}");
+    let lp = p("l%d.png");
+    let mut b = common.to_vec();
+    b.extend(["--ranks", "8", "--precision", "u8", "--out", &lp]);
+    local(&b);
+    for f in 0..6 {
+        assert_eq!(
+            std::fs::read(d.path().join(format!("m{f}.png"))).unwrap(),
+            std::fs::read(d.path().join(format!("l{f}.png"))).unwrap(),
+            "frame {f}"
+        );
+    }
+    let last: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(&ms)
+            .unwrap()
+            .lines()
+            .last()
+            .unwrap(),
+    )
+    .unwrap();
+    assert!(last["rebalances"].as_u64().unwrap() >= 1, "{last}");
+}

@@ -11,7 +11,8 @@
 //!   gets the same share of cells to within two planes of its box
 //!   (`tests/partition.rs`). [`kd_tree_with`] places the planes where
 //!   estimated work is shared in proportion instead ([`Balance`]: the
-//!   paper's closing remark, section 5).
+//!   paper's closing remark, section 5), and [`kd_tree_toward`] moves
+//!   recorded planes part of the way there (re-balancing between frames).
 //! - [`pixel_pattern`]: the pixel set of a member: alternating columns and
 //!   rows by the bits of its local id, longest side first (3.5, Figure 2).
 //! - [`Rect`] and [`split_rows`]: the regions compositing hands out (3.7;
@@ -210,6 +211,13 @@ pub fn split_axis(b: &KdBox) -> usize {
 enum Planner<'a> {
     Choose(&'a Balance<'a>),
     Replay(&'a std::collections::HashMap<(usize, usize), Plane>),
+    /// Chosen by the balance, then moved from the recorded plane of the
+    /// node only this fraction of the way (a damped update, [`kd_tree_toward`]).
+    Toward(
+        &'a Balance<'a>,
+        &'a std::collections::HashMap<(usize, usize), Plane>,
+        f64,
+    ),
 }
 
 fn split_rec(
@@ -239,6 +247,24 @@ fn split_rec(
     let left = count / 2;
     let pos = match how {
         Planner::Choose(bal) => bal.plane(&b, axis, left, count),
+        Planner::Toward(bal, from, damping) => {
+            let target = bal.plane(&b, axis, left, count);
+            match from.get(&(g0, count)) {
+                // The node kept its axis and its old plane is still inside
+                // it: move part of the way, keeping a cell per group on
+                // each side where the extent allows (as `Balance::plane`).
+                Some(p) if p.axis == axis && p.pos > b.lo[axis] && p.pos < b.hi[axis] => {
+                    let moved = p.pos + ((target - p.pos) as f64 * damping).round() as i64;
+                    let (tmin, tmax) = (b.lo[axis] + left as i64, b.hi[axis] - (count - left) as i64);
+                    if tmin <= tmax {
+                        moved.clamp(tmin, tmax)
+                    } else {
+                        moved
+                    }
+                }
+                _ => target,
+            }
+        }
         Planner::Replay(rec) => match rec.get(&(g0, count)) {
             Some(p) if p.axis == axis => p.pos,
             Some(p) => {
@@ -258,7 +284,7 @@ fn split_rec(
     };
     if pos <= b.lo[axis] || pos >= b.hi[axis] {
         return Err(CommError::Partition(match how {
-            Planner::Choose(_) => format!(
+            Planner::Choose(_) | Planner::Toward(..) => format!(
                 "the volume is too small to split into this many groups (box {:?}..{:?})",
                 b.lo, b.hi
             ),
@@ -293,6 +319,30 @@ pub fn kd_tree_with(
     balance: &Balance,
 ) -> Result<(Vec<KdBox>, Planes)> {
     build(cells, groups, &Planner::Choose(balance))
+}
+
+/// [`kd_tree_with`] between two frames (#14, re-balancing): each node's
+/// plane goes where `balance` puts it, but from the node's plane in
+/// `from` only `damping` (0 < damping ≤ 1) of the way there, rounded to
+/// the voxel grid; a node that has no plane in `from` on the axis it now
+/// splits takes the balance's plane. Damped steps keep a cost estimate
+/// built from the last split's boxes from overshooting (the estimate is
+/// only right where it was measured).
+pub fn kd_tree_toward(
+    cells: [i64; 3],
+    groups: usize,
+    balance: &Balance,
+    from: &[(usize, usize, Plane)],
+    damping: f64,
+) -> Result<(Vec<KdBox>, Planes)> {
+    if !(damping > 0.0 && damping <= 1.0) {
+        return Err(CommError::Partition(format!(
+            "damping {damping}: must be in (0, 1]"
+        )));
+    }
+    let rec: std::collections::HashMap<(usize, usize), Plane> =
+        from.iter().map(|&(a, c, p)| ((a, c), p)).collect();
+    build(cells, groups, &Planner::Toward(balance, &rec, damping))
 }
 
 /// The tree of recorded planes (a manifest's), checked: one plane per

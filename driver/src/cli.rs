@@ -422,6 +422,14 @@ pub struct RenderArgs {
     /// (`cost`); default voxels. With --prepared, the manifest's.
     #[arg(long)]
     pub balance: Option<String>,
+    /// Move the Kd planes between frames (--orbit, --views, --frames,
+    /// --repeat) from what the frames cost: `time` (each rank's render
+    /// seconds), `work` (the kernel's sample counts: the same on every
+    /// run), or `off`. A move made from frame k applies from frame k + 2;
+    /// a rank whose box moved reads its new share from the input, so it
+    /// needs --volume or --dataset.
+    #[arg(long, default_value = "off")]
+    pub rebalance: String,
     /// A directory written by `ivr prepare` (instead of a volume).
     #[arg(long)]
     pub prepared: Option<PathBuf>,
@@ -741,6 +749,7 @@ impl RenderArgs {
                 .as_deref()
                 .map(BalanceMode::parse)
                 .transpose()?,
+            rebalance: crate::frame::rebalance::RebalanceMode::parse(&self.rebalance)?,
             precision: parse_precision(&self.precision)?,
             compositor: parse_compositor(&self.compositor)?,
             opacity_correction: self.opacity_correction == OnOff::On,

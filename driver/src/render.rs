@@ -41,6 +41,9 @@ pub struct RenderJob {
     /// How the Kd planes are placed (None: the default for a volume, the
     /// manifest's for prepared files).
     pub balance: Option<prepare::BalanceMode>,
+    /// Move the planes between frames from what the frames cost
+    /// (`frame::rebalance`; None: keep the first split).
+    pub rebalance: Option<frame::rebalance::RebalanceMode>,
     /// Wire precision; None: the backend's default.
     pub precision: Option<frame::Precision>,
     pub compositor: frame::Strategy,
@@ -281,8 +284,15 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     // Seconds spent placing the Kd planes (the cost pass of
     // `--balance cost`; nothing for prepared files or voxel splits).
     let mut split_s = 0.0;
-    let (m, loaded) = match &job.input {
+    let (m, loaded, source) = match &job.input {
         Input::Prepared(dir) => {
+            if let Some(r) = job.rebalance {
+                return Err(DriverError::Usage(format!(
+                    "--rebalance {}: the rank files of {} hold fixed boxes; re-balancing needs --volume or --dataset (each rank then builds its moved share from the input)",
+                    r.name(),
+                    dir.display()
+                )));
+            }
             let m = prepare::read_manifest(dir)?;
             let n = comm.map(|c| c.size()).unwrap_or(m.ranks);
             if n != m.ranks {
@@ -320,7 +330,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 .iter()
                 .map(|&r| timed(&|| frame::open_rank(dir, &m, r)))
                 .collect::<Result<Vec<_>>>()?;
-            (m, files)
+            (m, files, None)
         }
         Input::Volume(src) => {
             let n = match (comm, job.ranks) {
@@ -335,6 +345,25 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 (None, None) => 1,
             };
             let layout = comm::partition::Layout::new(n, job.interleave)?;
+            if let Some(r) = job.rebalance {
+                let count = job.frames.as_ref().map_or(1, Frames::len) * job.repeat;
+                if layout.g() < 2 {
+                    return Err(DriverError::Usage(format!(
+                        "--rebalance {}: {n} rank{} at i = {} make one group, so there is no plane to move",
+                        r.name(),
+                        if n == 1 { "" } else { "s" },
+                        job.interleave
+                    )));
+                }
+                if count <= frame::rebalance::LAG {
+                    return Err(DriverError::Usage(format!(
+                        "--rebalance {}: {count} frame{} in this run, but a move made from frame k's costs applies from frame k + {}; give --orbit, --views, --frames or --repeat for more",
+                        r.name(),
+                        if count == 1 { "" } else { "s" },
+                        frame::rebalance::LAG
+                    )));
+                }
+            }
             prepare::check_edge(job.kernel.brick)?;
             frame_memory(n)?;
             // A time series: every step's file must exist before the first
@@ -404,7 +433,9 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 .iter()
                 .map(|&r| timed(&|| frame::share(src.as_ref(), &m, r, job.kernel.brick)))
                 .collect::<Result<Vec<_>>>()?;
-            (m, files)
+            // Kept for the moved shares of a re-balancing run.
+            let keep = (job.rebalance.is_some() && series.is_none()).then_some(src);
+            (m, files, keep)
         }
     };
     let tf = scene::load_tf(job.tf.as_deref(), &m.volume)?;
@@ -461,6 +492,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             _ => None,
         },
         brick: job.kernel.brick,
+        source,
     };
     let bar = (job.frames.is_some() && rank == 0).then(|| {
         let b = indicatif::ProgressBar::new(frames as u64);
@@ -500,9 +532,11 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         epoch,
         stop: &STOP,
         render_token: None,
+        rebalance: job.rebalance,
     };
     let started = std::time::Instant::now();
     let (mut lines, mut frame_sum, mut done) = (String::new(), 0.0, 0);
+    let (mut moves, mut reload_sum) = (0, 0.0);
     let (mut ends, mut render_max, mut comp_max) = (Vec::new(), Vec::new(), Vec::new());
     let mut runs: Vec<frame::FrameResult> = Vec::with_capacity(job.repeat);
     let mut sink = |g: usize, r: frame::FrameResult| -> Result<()> {
@@ -533,8 +567,12 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             None => job.out.clone(),
         };
         kernel::image::write_png(&out, spec.width, spec.height, &r.rgb)?;
-        let mut st = stats::frame_stats(&m, &frame, r, threads, backend);
+        let mut st = stats::frame_stats(&r.manifest, &frame, r, threads, backend);
         st.split_s = split_s;
+        st.rebalance = job.rebalance.map_or("off", |r| r.name()).into();
+        st.rebalances = r.moves;
+        moves = r.moves;
+        reload_sum += st.reload_s_max;
         st.plan = plan_name(job);
         st.frame = f;
         st.overlap = opt.overlap;
@@ -558,7 +596,11 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 st.frame_s_emulated,
                 st.render_s_max,
                 st.load_imbalance_pct,
-                m.balance,
+                if r.moves > 0 {
+                    format!("{}, {} moves", m.balance, r.moves)
+                } else {
+                    m.balance.clone()
+                },
                 st.composite_s_max,
                 st.gather_s_max,
                 out.display()
@@ -622,6 +664,12 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             run.ready.iter().map(|l| l.seconds).fold(0.0, f64::max),
             job.out.display()
         );
+        if let Some(mode) = job.rebalance {
+            eprintln!(
+                "ivr: re-balancing by {}: {moves} plane moves reached the frames, their reloads {reload_sum:.3} s (the slowest rank's, summed over frames)",
+                mode.name()
+            );
+        }
         if let Some(t) = through {
             eprintln!(
                 "ivr: steady state {:.4} s per frame ({:.2} frames/s), overlap {}: render {} {:.4} s, composite + convert + gather max + rearrange {:.4} s (their sum {:.4} s); {:.0}% of the shorter half hidden",
@@ -677,6 +725,8 @@ struct RunFrames<'a> {
     /// A time series: the volume pattern and the first step number.
     series: Option<(VolumeSource, usize)>,
     brick: usize,
+    /// The input, kept when re-balancing moves the shares.
+    source: Option<Box<dyn kernel::source::VoxelSource>>,
 }
 
 impl frame::pipeline::Frames for RunFrames<'_> {
@@ -706,10 +756,26 @@ impl frame::pipeline::Frames for RunFrames<'_> {
         &self,
         rank: usize,
         step: usize,
+        m: &prepare::Manifest,
+        moved: bool,
         epoch: std::time::Instant,
     ) -> Result<frame::pipeline::LoadedShare<'_>> {
         use frame::pipeline::{LoadedShare, Share};
         let Some((src, first)) = &self.series else {
+            if moved {
+                // The planes moved (--rebalance): this rank reads its new
+                // box from the input (3.2), as it did its first.
+                let src = self.source.as_ref().ok_or_else(|| {
+                    DriverError::Usage("re-balancing needs the input volume".into())
+                })?;
+                let t0 = epoch.elapsed().as_secs_f64();
+                let file = frame::share(src.as_ref(), m, rank, self.brick)?;
+                return Ok(LoadedShare {
+                    share: Share::Loaded(Box::new(file)),
+                    seconds: epoch.elapsed().as_secs_f64() - t0,
+                    t0,
+                });
+            }
             let l = &self.ready[rank - self.first_rank];
             return Ok(LoadedShare {
                 share: Share::Ready(&l.file),
@@ -731,7 +797,7 @@ impl frame::pipeline::Frames for RunFrames<'_> {
                 self.m.dims
             )));
         }
-        let file = frame::share(vs.as_ref(), self.m, rank, self.brick)?;
+        let file = frame::share(vs.as_ref(), m, rank, self.brick)?;
         Ok(LoadedShare {
             share: Share::Loaded(Box::new(file)),
             seconds: epoch.elapsed().as_secs_f64() - t0,

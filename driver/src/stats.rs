@@ -66,6 +66,17 @@ pub struct FrameStats {
     /// came from a manifest or the voxel counts).
     #[serde(default)]
     pub split_s: f64,
+    /// Whether the planes move between frames (`--rebalance`: off, time
+    /// or work) and how many moves this frame's split is after the first
+    /// (#14). Absent in older stats (off, 0).
+    #[serde(default)]
+    pub rebalance: String,
+    #[serde(default)]
+    pub rebalances: usize,
+    /// Seconds the slowest rank spent loading a new share for this frame
+    /// because the planes moved (what moving data costs; 0 otherwise).
+    #[serde(default)]
+    pub reload_s_max: f64,
     pub width: u32,
     pub height: u32,
     pub view: [f64; 2],
@@ -231,6 +242,9 @@ pub fn frame_stats(
         filter: m.filter.clone(),
         balance: m.balance.clone(),
         split_s: 0.0,
+        rebalance: "off".into(),
+        rebalances: 0,
+        reload_s_max: max(&col(&|f| f.reload_s)),
         width: frame.camera.width,
         height: frame.camera.height,
         view: [frame.camera.az_deg, frame.camera.el_deg],

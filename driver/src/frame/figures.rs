@@ -11,6 +11,9 @@ pub struct RankFigures {
     /// Seconds to get the share: map the rank file, or read, prefilter and
     /// interleave it from the input (`load::share`).
     pub load_s: f64,
+    /// Seconds this frame spent loading a new share because the Kd planes
+    /// moved (`--rebalance`: what moving data between ranks costs).
+    pub reload_s: f64,
     pub render_s: f64,
     pub composite_s: f64,
     pub convert_s: f64,

@@ -21,6 +21,7 @@ pub mod load;
 pub mod pipeline;
 pub mod plan;
 pub mod raycast;
+pub mod rebalance;
 pub mod trace;
 
 use crate::prepare::Manifest;
@@ -36,7 +37,7 @@ use kernel::transfer::TransferFunction;
 pub use load::{open_rank, share};
 pub use plan::FramePlan;
 use std::path::Path;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use trace::{Span, Stage, TRACK_FRAME};
 
@@ -69,6 +70,10 @@ pub struct FrameResult {
     pub end_s: f64,
     /// Compositing rounds.
     pub rounds: u32,
+    /// The split this frame was rendered with.
+    pub manifest: Arc<Manifest>,
+    /// Plane moves behind that split (`--rebalance`; 0: the first split).
+    pub moves: usize,
 }
 
 /// What the render half of a frame hands the compositing half.
@@ -76,10 +81,18 @@ pub struct RenderedFrame {
     /// Index of the frame in the run.
     pub index: usize,
     pub spec: FrameSpec,
+    /// The split it renders with (it moves between frames with
+    /// `--rebalance`, `rebalance`).
+    pub manifest: Arc<Manifest>,
+    /// Plane moves behind that split.
+    pub moves: usize,
     pub plan: FramePlan,
     pub rendered: raycast::Rendered,
     /// Seconds it took to get the share this frame renders.
     pub load_s: f64,
+    /// Seconds this frame spent loading a new share because the planes
+    /// moved (0 when it renders the share of the frame before).
+    pub reload_s: f64,
     pub resident_voxels: u64,
     /// When the render started, seconds after the epoch.
     pub start_s: f64,
@@ -92,10 +105,10 @@ pub struct RenderedFrame {
 /// compositing of the previous frame (`pipeline`).
 #[allow(clippy::too_many_arguments)] // the rank's share and frame
 pub fn render_half(
-    m: &Manifest,
+    (m, moves): (&Arc<Manifest>, usize),
     file: &RankFile,
     rank: usize,
-    load_s: f64,
+    (load_s, reload_s): (f64, f64),
     (index, spec): (usize, FrameSpec),
     render_token: Option<&Mutex<()>>,
     pool: &rayon::ThreadPool,
@@ -138,9 +151,12 @@ pub fn render_half(
     Ok(RenderedFrame {
         index,
         spec,
+        manifest: m.clone(),
+        moves,
         plan,
         rendered,
         load_s,
+        reload_s,
         resident_voxels: file.header.desc().len() as u64,
         start_s: start,
         spans: vec![span],
@@ -152,7 +168,6 @@ pub fn render_half(
 /// `spans`, every stage (and every compositing exchange) is recorded.
 pub fn finish_half(
     comm: &dyn Communicator,
-    m: &Manifest,
     f: RenderedFrame,
     epoch: Instant,
     mut spans: Option<&mut Vec<Span>>,
@@ -161,13 +176,17 @@ pub fn finish_half(
     let RenderedFrame {
         index,
         spec: frame,
+        manifest,
+        moves,
         plan,
         rendered: mut r,
         load_s,
+        reload_s,
         resident_voxels,
         start_s,
         spans: first,
     } = f;
+    let m = manifest.as_ref();
     let now = || epoch.elapsed().as_secs_f64();
     let mut record = |s: Span| {
         if let Some(v) = spans.as_deref_mut() {
@@ -217,6 +236,7 @@ pub fn finish_half(
     let traffic = c.traffic + gathered;
     let mine = RankFigures {
         load_s,
+        reload_s,
         render_s: r.seconds,
         composite_s: c.seconds,
         convert_s,
@@ -247,6 +267,8 @@ pub fn finish_half(
         frame_s: end_s - start_s,
         end_s,
         rounds: c.rounds,
+        manifest,
+        moves,
     }))
 }
 
@@ -265,16 +287,16 @@ pub fn run_rank(
 ) -> Result<Option<FrameResult>> {
     let epoch = Instant::now();
     let f = render_half(
-        m,
+        (&Arc::new(m.clone()), 0),
         file,
         comm.rank(),
-        load_s,
+        (load_s, 0.0),
         (0, frame.clone()),
         render_token,
         pool,
         (epoch, TRACK_FRAME),
     )?;
-    finish_half(comm, m, f, epoch, None)
+    finish_half(comm, f, epoch, None)
 }
 
 /// Runs a frame with N threads as ranks (the default backend).

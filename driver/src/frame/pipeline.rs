@@ -11,6 +11,7 @@
 //! compete for the same cores (on a cluster node the compositing thread
 //! mostly waits on the network). Every frame's bytes are those of a frame
 //! rendered alone (tests/cli.rs).
+use super::rebalance::{RebalanceMode, Rebalancer, LAG};
 use super::trace::{Span, Stage, TRACK_FRAME, TRACK_RENDER};
 use super::{finish_half, render_half, FrameResult, FrameSpec, RenderedFrame};
 use crate::prepare::Manifest;
@@ -18,7 +19,7 @@ use crate::{DriverError, Result};
 use comm::Communicator;
 use kernel::rankfile::RankFile;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 
 /// The steady-state frame time of the two halves when they overlap
@@ -84,8 +85,17 @@ pub trait Frames: Sync {
     fn spec(&self, f: usize) -> FrameSpec;
     /// The time step frame `f` shows (0 for a fixed volume).
     fn step(&self, f: usize) -> usize;
-    /// Rank `rank`'s share of time step `step`.
-    fn share(&self, rank: usize, step: usize, epoch: Instant) -> Result<LoadedShare<'_>>;
+    /// Rank `rank`'s share of time step `step` under the split of `m`;
+    /// `moved`: `m` is not the split the run started with (its planes
+    /// moved, `--rebalance`), so a share loaded before the run is not it.
+    fn share(
+        &self,
+        rank: usize,
+        step: usize,
+        m: &Manifest,
+        moved: bool,
+        epoch: Instant,
+    ) -> Result<LoadedShare<'_>>;
     /// The frame number run index `f` shows in the timeline (repeats of
     /// one frame share it).
     fn shown(&self, f: usize) -> usize {
@@ -107,6 +117,71 @@ pub struct RunOptions<'a> {
     pub stop: &'a AtomicBool,
     /// In process: serializes the ranks' renders (`raycast::render_rank`).
     pub render_token: Option<&'a Mutex<()>>,
+    /// Move the Kd planes between frames from what the frames cost
+    /// (`rebalance`).
+    pub rebalance: Option<RebalanceMode>,
+}
+
+/// The splits of a run as the frames use them: the one the run started
+/// with, then each one the re-balancing made, with the frame it applies
+/// from. The compositing thread adds them; the render thread reads the
+/// one of the frame it renders.
+struct Splits {
+    state: Mutex<SplitsState>,
+    ready: Condvar,
+}
+
+struct SplitsState {
+    /// (first frame, plane moves so far, split).
+    list: Vec<(usize, usize, Arc<Manifest>)>,
+    /// Frames whose costs were folded in (every split they decide is in
+    /// `list`); usize::MAX once the compositing half has ended.
+    decided: usize,
+}
+
+impl Splits {
+    fn new(m: &Manifest) -> Self {
+        Splits {
+            state: Mutex::new(SplitsState {
+                list: vec![(0, 0, Arc::new(m.clone()))],
+                decided: 0,
+            }),
+            ready: Condvar::new(),
+        }
+    }
+    /// The split frame `f` renders with: the newest made from frames up
+    /// to f − LAG. Those are always decided by the time frame f starts to
+    /// render (with overlap the render thread hands over frame f − 1 only
+    /// once frame f − 2 is composited); the wait only makes it certain.
+    fn of(&self, f: usize) -> (usize, Arc<Manifest>) {
+        let need = (f + 1).saturating_sub(LAG);
+        let mut st = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        while st.decided < need {
+            st = self.ready.wait(st).unwrap_or_else(|e| e.into_inner());
+        }
+        let (_, moves, m) = st
+            .list
+            .iter()
+            .rev()
+            .find(|(from, _, _)| *from <= f)
+            .expect("the first split applies from frame 0");
+        (*moves, m.clone())
+    }
+    /// Frame `f`'s costs are folded in; `next` is the split they made.
+    fn decided(&self, f: usize, next: Option<(usize, Manifest)>) {
+        let mut st = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((moves, m)) = next {
+            st.list.push((f + LAG, moves, Arc::new(m)));
+        }
+        st.decided = st.decided.max(f + 1);
+        self.ready.notify_all();
+    }
+    /// No more decisions: nothing may wait for one.
+    fn close(&self) {
+        let mut st = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        st.decided = usize::MAX;
+        self.ready.notify_all();
+    }
 }
 
 /// What rank 0 has at the end of a run.
@@ -132,6 +207,8 @@ pub fn run_frames(
     let rank = comm.rank();
     let count = frames.count();
     let mut spans: Vec<Span> = Vec::new();
+    let splits = Splits::new(m);
+    let mut rebalancer = opt.rebalance.map(|mode| Rebalancer::new(mode, m.cells()));
     let track = if opt.overlap && count > 1 {
         TRACK_RENDER
     } else {
@@ -150,7 +227,31 @@ pub fn run_frames(
             }
         }
         let f = r.index;
-        let res = finish_half(comm, m, r, opt.epoch, opt.trace.then_some(&mut spans))?;
+        let (frame_m, frame_moves) = (r.manifest.clone(), r.moves);
+        let counts = (r.rendered.seconds, r.rendered.counts);
+        let res = finish_half(comm, r, opt.epoch, opt.trace.then_some(&mut spans))?;
+        // Every rank learns every rank's cost and makes the same move.
+        let next = match rebalancer.as_mut() {
+            Some(rb) => {
+                let mine = super::RankFigures {
+                    render_s: counts.0,
+                    samples: counts.1.samples,
+                    evaluated: counts.1.evaluated,
+                    ..Default::default()
+                };
+                let cost = rb.mode().cost(&mine);
+                let all =
+                    comm::gather::allgather(comm, &cost.to_le_bytes(), &vec![8; comm.size()])?;
+                let per_rank: Vec<f64> = all
+                    .chunks_exact(8)
+                    .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
+                    .collect();
+                rb.observe(&frame_m, frame_moves, &per_rank)?
+                    .map(|m| (rb.moves, m))
+            }
+            None => None,
+        };
+        splits.decided(f, next);
         if let (Some(res), Some(sink)) = (res, sink.as_mut()) {
             let t0 = opt.epoch.elapsed().as_secs_f64();
             sink(f, res)?;
@@ -167,6 +268,7 @@ pub fn run_frames(
         comm.wait_politely(true);
         std::thread::scope(|s| -> Result<()> {
             let (tx, rx) = std::sync::mpsc::sync_channel::<Result<RenderedFrame>>(0);
+            let splits = &splits;
             s.spawn(move || {
                 let mut cur = None;
                 for f in 0..count {
@@ -174,7 +276,7 @@ pub fn run_frames(
                     // error (a scoped thread's panic would otherwise end the
                     // whole process when the scope closes).
                     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        render_frame(m, frames, rank, f, &mut cur, pool, opt, track)
+                        render_frame(splits, frames, rank, f, &mut cur, pool, opt, track)
                     }))
                     .unwrap_or_else(|_| {
                         Err(DriverError::Usage(format!(
@@ -189,26 +291,41 @@ pub fn run_frames(
                     }
                 }
             });
-            for _ in 0..count {
-                let r = rx.recv().map_err(|_| {
-                    DriverError::Usage(format!("rank {rank}: the render thread ended early"))
-                })??;
-                if !finish(r)? {
-                    break;
+            let composited = (|| -> Result<()> {
+                for _ in 0..count {
+                    let r = rx.recv().map_err(|_| {
+                        DriverError::Usage(format!("rank {rank}: the render thread ended early"))
+                    })??;
+                    if !finish(r)? {
+                        break;
+                    }
                 }
-            }
-            // Dropping the receiver here (end of scope) releases a render
-            // thread waiting to hand over a frame nobody will composite.
+                Ok(())
+            })();
+            // Dropping the receiver here releases a render thread waiting
+            // to hand over a frame nobody will composite; closing the
+            // splits one waiting for a decision.
             drop(rx);
-            Ok(())
+            splits.close();
+            composited
         })?;
         comm.wait_politely(false);
     } else {
         let mut cur = None;
         for f in 0..count {
-            let r = render_frame(m, frames, rank, f, &mut cur, pool, opt, track)?;
+            let r = render_frame(&splits, frames, rank, f, &mut cur, pool, opt, track)?;
             if !finish(r)? {
                 break;
+            }
+            // In process the ranks share one machine and render in turn
+            // (the render token) so that each render is timed alone, as on
+            // its own node; without this barrier the first render of the
+            // next frame shared the cores with the other ranks' compositing
+            // and rank 0's write, and came out 10–15 ms (20 %) slower than
+            // the same rank's other frames (skull 1024², N = 8, seen on
+            // the timeline). With overlap that sharing is the point.
+            if opt.render_token.is_some() && count > 1 {
+                comm.barrier()?;
             }
         }
     }
@@ -272,33 +389,52 @@ fn clock_offset(comm: &dyn Communicator, epoch: Instant) -> Result<f64> {
     Ok(best.1)
 }
 
-/// The render half of frame f, loading the step's share first when it
-/// changes (the previous share is dropped before: one share in memory).
+/// A rank's current share: of which time step, under which split.
+type Current<'f> = Option<((usize, usize), LoadedShare<'f>)>;
+
+/// The render half of frame f, loading the step's share first when the
+/// step or the split changes (the previous share is dropped before: one
+/// share in memory).
 #[allow(clippy::too_many_arguments)] // the rank, its share and the frame
 fn render_frame<'f>(
-    m: &Manifest,
+    splits: &Splits,
     frames: &'f dyn Frames,
     rank: usize,
     f: usize,
-    cur: &mut Option<(usize, LoadedShare<'f>)>,
+    cur: &mut Current<'f>,
     pool: &rayon::ThreadPool,
     opt: RunOptions<'_>,
     track: u32,
 ) -> Result<RenderedFrame> {
     let step = frames.step(f);
+    let (moves, m) = splits.of(f);
     let mut load = None;
-    if cur.as_ref().map(|c| c.0) != Some(step) {
+    let mut reload_s = 0.0;
+    let was = cur.as_ref().map(|c| c.0);
+    if was != Some((step, moves)) {
         *cur = None;
-        let s = frames.share(rank, step, opt.epoch)?;
+        // In process a load is this rank's own work too (on a cluster it
+        // runs on the rank's node): it takes its turn with the renders,
+        // or it would slow down whichever rank is rendering.
+        let turn = opt
+            .render_token
+            .map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
+        let s = frames.share(rank, step, &m, moves > 0, opt.epoch)?;
+        drop(turn);
         load = Some(Span::stage(Stage::Load, f, track, s.t0, s.seconds));
-        *cur = Some((step, s));
+        // Only a move of the planes within one step is moving data; a
+        // new step loads its share anyway.
+        if was.is_some_and(|(st, _)| st == step) {
+            reload_s = s.seconds;
+        }
+        *cur = Some(((step, moves), s));
     }
     let (_, s) = cur.as_ref().expect("a share was loaded");
     let mut r = render_half(
-        m,
+        (&m, moves),
         &s.share,
         rank,
-        s.seconds,
+        (s.seconds, reload_s),
         (f, frames.spec(f)),
         opt.render_token,
         pool,

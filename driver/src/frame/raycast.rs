@@ -43,6 +43,10 @@ pub fn render_rank(
     render_token: Option<&Mutex<()>>,
     pool: &rayon::ThreadPool,
 ) -> Result<Rendered> {
+    // In process the token covers this rank's preparation too (the
+    // layout's block table, the scene, the partial image): done while
+    // another rank renders, it slowed that render down.
+    let _guard = render_token.map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
     let h = &file.header;
     let samples = Samples::for_path(file.storage(), &frame.kernel)?;
     let scene = Scene::new(
@@ -69,7 +73,17 @@ pub fn render_rank(
         y1: b1.max(b0),
     };
     let mut img: Vec<Rgba> = vec![[0.0; 4]; crop.len()];
-    let _guard = render_token.map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
+    if render_token.is_some() {
+        // In process the first rank to render after the previous frame's
+        // compositing found the pool's workers asleep and paid their
+        // wake-up (1–4 ms at 1024² on a 2-core VM, the ranks after it
+        // nothing; seen on the timeline, none with one thread): an
+        // imbalance of the emulation, not of the split. Waking them
+        // before the clock starts times every rank alike. (On its own
+        // node every rank pays that wake-up every frame; it is in the
+        // frame's wall time, not in `render_s`.)
+        pool.broadcast(|_| ());
+    }
     let t = Instant::now();
     let counts =
         pool.install(|| paths::render(&frame.kernel, &scene, &samples, &crop, &mut img))?;

@@ -1,0 +1,491 @@
+//! Re-balancing between frames (#14; Garcia & Shen 2002, section 5: "
+//! interleaving in conjunction with heuristics to better partition the
+//! data can present better load balancing"). A split placed before the
+//! first frame — the voxel medians, or `--balance cost`'s probe — is an
+//! estimate; the frames themselves measure what each group cost. Every
+//! rank keeps the same [`Rebalancer`]: after frame k it learns every
+//! rank's cost (render seconds, or the kernel's work counts, which are
+//! the same on every run), spreads each group's cost evenly over its box
+//! into a coarse [`CostField`] (smoothed over frames), and, when that
+//! field says the current boxes are uneven, moves every Kd plane part of
+//! the way toward where the field shares the cost in proportion
+//! ([`comm::partition::kd_tree_toward`]). Planes stay on the global voxel
+//! grid and on each node's longest axis, so every sample still belongs to
+//! exactly one box and the i = 0 image still equals the single-rank one.
+//!
+//! The new split is used from frame k + [`LAG`] on, on every rank and
+//! with or without overlap: with overlap, frame k + 1 is already
+//! rendering while frame k composites, so k + 2 is the first frame every
+//! rank can switch at without waiting (`pipeline`). A rank whose box
+//! moved builds its new share from the input (each rank reads only its
+//! box, `load::share`); that reload is what moving data costs, reported
+//! per frame as `reload_s`.
+use super::figures::RankFigures;
+use crate::prepare::balance::{Split, EMPTY_COST};
+use crate::prepare::{self, Manifest};
+use crate::{DriverError, Result};
+use comm::partition::{self, Balance, KdBox};
+use kernel::interleave::Filter;
+
+/// Frames between the one whose costs move the planes and the first one
+/// rendered with them (see the module doc).
+pub const LAG: usize = 2;
+
+/// Fraction of the way each plane moves toward the field's balance point
+/// per update. The field spreads a group's cost evenly over its box, so it
+/// is right about the boxes it measured and wrong inside them; half steps
+/// converge on the synthetic fields of the tests (`tests/rebalance.rs`)
+/// where full steps can overshoot and oscillate.
+pub const DAMPING: f64 = 0.5;
+
+/// Weight of the newest decision's costs in the cost field (an
+/// exponential moving average): the field remembers what earlier splits
+/// measured in places the current boxes average over.
+pub const SMOOTHING: f64 = 0.5;
+
+/// Rounds of fitting the averaged field to the costs just measured
+/// (`CostField::observe`): three bring every box within 0.05 % in the
+/// unit test. A box thinner than a field cell cannot be fitted exactly
+/// (the cell it shares with a neighbour has one density): 22 % off for a
+/// box of one cell there.
+pub const FIT_ROUNDS: usize = 3;
+
+/// Frames of one split whose per-rank median time a `time` decision uses.
+/// Measured in process on 2 cores (skull 1024², N = 8, AMD EPYC, seen on
+/// the timeline): a rank's render time is steady to a few percent from
+/// frame to frame, but the first render of each frame takes 6–8 ms
+/// (10 %) longer, and that is a different rank every frame; one frame's
+/// times would move the planes after every such frame, the median of
+/// three ignores it. Work counts are exact: one frame.
+pub const TIME_WINDOW: usize = 3;
+
+/// Planes move only when the groups' measured costs (the window's
+/// medians) are more uneven than this ((max − mean) / max): below it a
+/// move costs a reload of every share it touches and buys less than the
+/// timing noise. Measured as above: with 0.05 the planes kept moving
+/// every few frames at a split already within 2 % (9 moves in 48
+/// frames), with 0.08 they settled after 3 at the same balance.
+pub const TRIGGER: f64 = 0.08;
+
+/// Cells of the cost field per axis (at most; fewer for small volumes):
+/// at N = 64 a 256³ volume's boxes are 4 per axis, 8 field cells each.
+/// Every rank updates its own copy every frame, so it must stay small
+/// (32³ cells: a fraction of a millisecond).
+pub const FIELD_CELLS: usize = 32;
+
+/// What the planes balance (`--rebalance`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RebalanceMode {
+    /// Each rank's measured render seconds (what a frame waits for).
+    Time,
+    /// The kernel's work: evaluated samples plus [`EMPTY_COST`] of each
+    /// skipped one. Free of timing noise and the same on every run, so
+    /// MPI and in-process runs move their planes alike (tests/mpi.rs).
+    Work,
+}
+
+impl RebalanceMode {
+    /// Its name in flags and stats.
+    pub fn name(self) -> &'static str {
+        match self {
+            RebalanceMode::Time => "time",
+            RebalanceMode::Work => "work",
+        }
+    }
+    /// `--rebalance`: off, time or work.
+    pub fn parse(s: &str) -> Result<Option<Self>> {
+        match s {
+            "off" => Ok(None),
+            "time" => Ok(Some(RebalanceMode::Time)),
+            "work" => Ok(Some(RebalanceMode::Work)),
+            _ => Err(DriverError::Usage(format!(
+                "--rebalance {s}: want off, time or work"
+            ))),
+        }
+    }
+    /// Frames of one split a decision looks at.
+    pub fn window(self) -> usize {
+        match self {
+            RebalanceMode::Time => TIME_WINDOW,
+            RebalanceMode::Work => 1,
+        }
+    }
+    /// What one rank's frame cost under this mode.
+    pub fn cost(self, f: &RankFigures) -> f64 {
+        match self {
+            RebalanceMode::Time => f.render_s,
+            RebalanceMode::Work => work(f.samples, f.evaluated),
+        }
+    }
+}
+
+/// The work of `walked` samples of which `evaluated` were interpolated.
+pub fn work(walked: u64, evaluated: u64) -> f64 {
+    evaluated as f64 + EMPTY_COST * walked.saturating_sub(evaluated) as f64
+}
+
+/// A coarse, piecewise-constant density of cost over the volume's cells,
+/// with a summed table so the cost of any box (fractional edges
+/// included) is eight look-ups: the integral of a piecewise-constant
+/// density is multilinear inside each field cell, so interpolating the
+/// summed table there is exact.
+#[derive(Clone, Debug)]
+pub struct CostField {
+    cells: [i64; 3],
+    n: [usize; 3],
+    /// Cost per volume cell, per field cell (x fastest).
+    density: Vec<f64>,
+    /// Integral from the origin to every field-grid node, (n + 1)³.
+    summed: Vec<f64>,
+    observed: bool,
+}
+
+impl CostField {
+    /// An empty (uniform) field over a volume of `cells`.
+    pub fn new(cells: [i64; 3]) -> Self {
+        let cells = cells.map(|c| c.max(1));
+        let n = cells.map(|c| (c.max(1) as usize).min(FIELD_CELLS));
+        let mut f = CostField {
+            cells,
+            n,
+            density: vec![1.0; n[0] * n[1] * n[2]],
+            summed: Vec::new(),
+            observed: false,
+        };
+        f.sum();
+        f
+    }
+    /// Position of field-grid node `k` on `axis`, in volume cells.
+    fn edge(&self, axis: usize, k: usize) -> f64 {
+        self.cells[axis] as f64 * k as f64 / self.n[axis] as f64
+    }
+    /// Field cells [k0, k1) on `axis` that meet [lo, hi), each with the
+    /// fraction of it inside.
+    fn overlaps(&self, axis: usize, lo: i64, hi: i64) -> Vec<(usize, f64)> {
+        let n = self.n[axis];
+        let scale = n as f64 / self.cells[axis] as f64;
+        let k0 = ((lo as f64 * scale).floor().max(0.0) as usize).min(n);
+        let k1 = ((hi as f64 * scale).ceil().max(0.0) as usize).min(n);
+        (k0..k1)
+            .filter_map(|k| {
+                let (a, b) = (self.edge(axis, k), self.edge(axis, k + 1));
+                let o = (b.min(hi as f64) - a.max(lo as f64)).max(0.0) / (b - a);
+                (o > 0.0).then_some((k, o))
+            })
+            .collect()
+    }
+    /// Folds in one frame: group g's box `boxes[g]` cost `costs[g]`,
+    /// spread evenly over it. The boxes tile the volume, so every field
+    /// cell gets the cost density of the boxes that cover it, weighted by
+    /// how much of it each covers; the result is averaged with the field
+    /// so far ([`SMOOTHING`]) and fitted back to this frame's costs.
+    pub fn observe(&mut self, boxes: &[KdBox], costs: &[f64]) {
+        let mut fresh = vec![0.0; self.density.len()];
+        for (b, &c) in boxes.iter().zip(costs) {
+            let vol: f64 = (0..3).map(|a| (b.hi[a] - b.lo[a]) as f64).product();
+            if !(vol > 0.0 && c.is_finite() && c >= 0.0) {
+                continue;
+            }
+            let d = c / vol;
+            self.each_cell(b, |i, w| fresh[i] += d * w);
+        }
+        if fresh.iter().sum::<f64>() <= 0.0 {
+            return;
+        }
+        if self.observed {
+            for (d, f) in self.density.iter_mut().zip(&fresh) {
+                *d = SMOOTHING * f + (1.0 - SMOOTHING) * *d;
+            }
+            // The average keeps where inside a box the earlier splits
+            // found the cost, but it must give every box of this frame
+            // the cost just measured, or the planes would be placed for
+            // costs nobody measured (and could stay put while the frame
+            // is uneven): scale each box's cells to its measured cost,
+            // a cell that two boxes share by the mean of their factors
+            // (iterative proportional fitting, a few rounds).
+            let floor = 1e-9 * self.density.iter().sum::<f64>() / self.density.len() as f64;
+            for d in &mut self.density {
+                *d = d.max(floor);
+            }
+            for _ in 0..FIT_ROUNDS {
+                self.sum();
+                let mut factor = vec![0.0; self.density.len()];
+                let mut weight = vec![0.0; self.density.len()];
+                for (b, &c) in boxes.iter().zip(costs) {
+                    let have = self.cost(b);
+                    if !(have > 0.0 && c.is_finite() && c >= 0.0) {
+                        continue;
+                    }
+                    let s = c / have;
+                    self.each_cell(b, |i, w| {
+                        factor[i] += s * w;
+                        weight[i] += w;
+                    });
+                }
+                for ((d, f), w) in self.density.iter_mut().zip(&factor).zip(&weight) {
+                    if *w > 0.0 {
+                        *d *= f / w;
+                    }
+                }
+            }
+        } else {
+            self.density = fresh;
+            self.observed = true;
+        }
+        self.sum();
+    }
+    /// Calls `f(cell index, fraction of the cell inside b)` for every
+    /// field cell that meets box `b`.
+    fn each_cell(&self, b: &KdBox, mut f: impl FnMut(usize, f64)) {
+        let [nx, ny, _] = self.n;
+        let (ox, oy, oz) = (
+            self.overlaps(0, b.lo[0], b.hi[0]),
+            self.overlaps(1, b.lo[1], b.hi[1]),
+            self.overlaps(2, b.lo[2], b.hi[2]),
+        );
+        for &(z, wz) in &oz {
+            for &(y, wy) in &oy {
+                for &(x, wx) in &ox {
+                    f((z * ny + y) * nx + x, wx * wy * wz);
+                }
+            }
+        }
+    }
+    /// Rebuilds the summed table from the density.
+    fn sum(&mut self) {
+        let [nx, ny, nz] = self.n;
+        let (sx, sy) = (nx + 1, ny + 1);
+        let mut s = vec![0.0; sx * sy * (nz + 1)];
+        let cellvol: f64 = (0..3)
+            .map(|a| self.cells[a] as f64 / self.n[a] as f64)
+            .product();
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let m = self.density[(z * ny + y) * nx + x] * cellvol;
+                    let at = |x: usize, y: usize, z: usize| (z * sy + y) * sx + x;
+                    s[at(x + 1, y + 1, z + 1)] = m
+                        + s[at(x, y + 1, z + 1)]
+                        + s[at(x + 1, y, z + 1)]
+                        + s[at(x + 1, y + 1, z)]
+                        - s[at(x, y, z + 1)]
+                        - s[at(x, y + 1, z)]
+                        - s[at(x + 1, y, z)]
+                        + s[at(x, y, z)];
+                }
+            }
+        }
+        self.summed = s;
+    }
+    /// The integral from the origin to the point `p` (volume cells).
+    fn integral(&self, p: [f64; 3]) -> f64 {
+        let [nx, ny, _] = self.n;
+        let (sx, sy) = (nx + 1, ny + 1);
+        let mut k = [0usize; 3];
+        let mut t = [0.0; 3];
+        for a in 0..3 {
+            let u = (p[a] / self.cells[a] as f64 * self.n[a] as f64).clamp(0.0, self.n[a] as f64);
+            k[a] = (u.floor() as usize).min(self.n[a] - 1);
+            t[a] = u - k[a] as f64;
+        }
+        let mut v = 0.0;
+        for c in 0..8 {
+            let (dx, dy, dz) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
+            let w = [dx, dy, dz]
+                .iter()
+                .zip(t)
+                .map(|(&d, t)| if d == 1 { t } else { 1.0 - t })
+                .product::<f64>();
+            v += w * self.summed[((k[2] + dz) * sy + k[1] + dy) * sx + k[0] + dx];
+        }
+        v
+    }
+    /// The field's cost of box `b`.
+    pub fn cost(&self, b: &KdBox) -> f64 {
+        let (lo, hi) = (b.lo.map(|v| v as f64), b.hi.map(|v| v as f64));
+        let mut v = 0.0;
+        for c in 0..8 {
+            let p = [0, 1, 2].map(|a| if (c >> a) & 1 == 1 { hi[a] } else { lo[a] });
+            // Inclusion-exclusion: + where an even number of the
+            // coordinates are the box's low ones.
+            let lows = 3 - (c as u32).count_ones();
+            let sign = if lows.is_multiple_of(2) { 1.0 } else { -1.0 };
+            v += sign * self.integral(p);
+        }
+        v
+    }
+}
+
+/// (max − mean) / max of `v` (0 for no cost at all).
+pub fn imbalance(v: &[f64]) -> f64 {
+    let max = v.iter().cloned().fold(0.0, f64::max);
+    if max <= 0.0 {
+        return 0.0;
+    }
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    (max - mean) / max
+}
+
+/// Every rank's copy of the re-balancing state: the same inputs give the
+/// same planes on every rank (no float sum depends on timing or order).
+pub struct Rebalancer {
+    mode: RebalanceMode,
+    field: CostField,
+    /// Plane moves so far.
+    pub moves: usize,
+    /// Per-rank costs of the last frames rendered with the newest split.
+    window: Vec<Vec<f64>>,
+}
+
+impl Rebalancer {
+    /// For a volume of `cells`.
+    pub fn new(mode: RebalanceMode, cells: [i64; 3]) -> Self {
+        Rebalancer {
+            mode,
+            field: CostField::new(cells),
+            moves: 0,
+            window: Vec::new(),
+        }
+    }
+    /// What each group of `m` cost: the mean of its members' costs (they
+    /// render disjoint pixels of one box, 3.5).
+    pub fn group_costs(m: &Manifest, per_rank: &[f64]) -> Result<Vec<f64>> {
+        let layout = m.layout()?;
+        let mm = layout.m();
+        Ok((0..layout.g())
+            .map(|g| (0..mm).map(|l| per_rank[layout.rank(g, l)]).sum::<f64>() / mm as f64)
+            .collect())
+    }
+    /// Folds in a frame rendered with `m`, the split after `moves` plane
+    /// moves, whose ranks cost `per_rank` (this mode's
+    /// [`RebalanceMode::cost`] of every rank's figures, in rank order);
+    /// returns the manifest of the moved split when the planes should
+    /// move. Frames of an older split than the newest are ignored (with
+    /// the lag they still arrive after a move), and a decision waits for
+    /// [`RebalanceMode::window`] frames of the newest split: their
+    /// per-rank medians are the costs.
+    pub fn observe(
+        &mut self,
+        m: &Manifest,
+        moves: usize,
+        per_rank: &[f64],
+    ) -> Result<Option<Manifest>> {
+        if per_rank.len() != m.ranks {
+            return Err(DriverError::Usage(format!(
+                "re-balancing: {} costs for {} ranks",
+                per_rank.len(),
+                m.ranks
+            )));
+        }
+        if moves != self.moves {
+            return Ok(None);
+        }
+        self.window.push(per_rank.to_vec());
+        if self.window.len() < self.mode.window() {
+            return Ok(None);
+        }
+        let median: Vec<f64> = (0..m.ranks)
+            .map(|r| {
+                let mut v: Vec<f64> = self.window.iter().map(|w| w[r]).collect();
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            })
+            .collect();
+        // A rolling window while the split stays.
+        self.window.remove(0);
+        let (boxes, planes) = m.tree()?;
+        let costs = Self::group_costs(m, &median)?;
+        self.field.observe(&boxes, &costs);
+        // The trigger looks at what was measured, not at the smoothed
+        // field (which still averages in splits that were balanced).
+        if imbalance(&costs) < TRIGGER {
+            return Ok(None);
+        }
+        let field = &self.field;
+        let est = |b: &KdBox, _groups: usize| field.cost(b);
+        let (_, moved) = partition::kd_tree_toward(
+            m.cells(),
+            boxes.len(),
+            &Balance::Measure(&est),
+            &planes,
+            DAMPING,
+        )?;
+        if moved == planes {
+            return Ok(None);
+        }
+        self.moves += 1;
+        self.window.clear();
+        let split = Split {
+            mode: m.balance()?,
+            planes: moved,
+        };
+        Ok(Some(prepare::plan(
+            &m.volume,
+            m.dims,
+            m.spacing,
+            m.layout()?,
+            Filter::parse(&m.filter)?,
+            &split,
+        )?))
+    }
+    /// Its mode.
+    pub fn mode(&self) -> RebalanceMode {
+        self.mode
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bx(lo: [i64; 3], hi: [i64; 3]) -> KdBox {
+        KdBox { lo, hi }
+    }
+
+    #[test]
+    fn uniform_field_costs_are_volumes() {
+        let f = CostField::new([100, 50, 7]);
+        let c = f.cost(&bx([10, 5, 1], [33, 50, 6]));
+        assert!((c - 23.0 * 45.0 * 5.0).abs() < 1e-6, "{c}");
+    }
+
+    #[test]
+    fn observed_cost_of_each_box_comes_back() {
+        let cells = [64, 64, 64];
+        let (boxes, _) = partition::kd_tree(cells, 8).unwrap();
+        let costs: Vec<f64> = (0..8).map(|g| 1.0 + g as f64 * 3.0).collect();
+        let mut f = CostField::new(cells);
+        f.observe(&boxes, &costs);
+        for (b, c) in boxes.iter().zip(&costs) {
+            assert!((f.cost(b) - c).abs() < 1e-9 * c, "{} vs {c}", f.cost(b));
+        }
+        // Half of box 0 along x holds half its cost (the density is even
+        // inside a box).
+        let mut half = boxes[0];
+        half.hi[0] = (half.lo[0] + half.hi[0]) / 2;
+        assert!((f.cost(&half) - 0.5).abs() < 1e-9, "{}", f.cost(&half));
+    }
+
+    #[test]
+    fn the_averaged_field_gives_each_box_its_measured_cost() {
+        let cells = [60, 50, 40];
+        let (a, planes) = partition::kd_tree(cells, 6).unwrap();
+        let mut f = CostField::new(cells);
+        f.observe(&a, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        // A second split with planes off the first's and off the field's
+        // grid.
+        let est = |b: &KdBox, _: usize| {
+            (0..3).map(|x| (b.hi[x] - b.lo[x]) as f64).product::<f64>()
+                * (1.0 + 0.05 * b.lo[0] as f64)
+        };
+        let (b, _) =
+            partition::kd_tree_toward(cells, 6, &Balance::Measure(&est), &planes, 0.5).unwrap();
+        assert_ne!(a, b);
+        let costs = [6.0, 1.0, 5.0, 2.0, 4.0, 3.0];
+        f.observe(&b, &costs);
+        for (bx, c) in b.iter().zip(costs) {
+            let have = f.cost(bx);
+            assert!((have - c).abs() < 0.005 * c, "{bx:?}: {have} for {c}");
+        }
+    }
+}
