@@ -12,7 +12,9 @@
 # shares (summed over the frames).
 #
 #   scripts/rebalance_table.sh [F] [S] [DATASETS] [RANKS] [MODES] [EXTRA FLAGS...]
-#   e.g. scripts/rebalance_table.sh 48 16 "skull hipip shockwave" "8 64" "off time work"
+#   e.g. scripts/rebalance_table.sh 48 16 "skull hipip shockwave head" "8 64" "off time work"
+# With ORBIT=1 the F frames are an orbit (--orbit F, the view turning
+# 360/F degrees a frame) instead of one view: the split must follow.
 set -eu
 F=${1:-48}
 S=${2:-16}
@@ -24,13 +26,20 @@ IVR=${IVR:-$(cd "$(dirname "$0")/.." && pwd)/target/release/ivr}
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 for k in $(seq "$F"); do echo "30,20"; done >"$T/views.txt"
-echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'); in process, i = 0, 1024², view 30,20, $F frames, steady state after $S; extra flags: $*"
+if [ "${ORBIT:-0}" = 1 ]; then
+  FRAMES="--orbit $F --view 30,20"
+  WHAT="an orbit of $F frames from view 30,20"
+else
+  FRAMES="--views $T/views.txt"
+  WHAT="view 30,20 $F times"
+fi
+echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'); in process, i = 0, 1024², $WHAT, steady state after $S; extra flags: $*"
 echo "dataset,N,rebalance,imbalance per frame %,imbalance of rank medians %,render max ms,render mean ms,emulated frame ms,moves,reload s"
 for d in $DATASETS; do
   for n in $RANKS; do
     for m in $MODES; do
       rm -rf "$T/o" && mkdir "$T/o"
-      "$IVR" render --dataset "$d" --ranks "$n" --size 1024,1024 --views "$T/views.txt" \
+      "$IVR" render --dataset "$d" --ranks "$n" --size 1024,1024 $FRAMES \
         --rebalance "$m" "$@" --out "$T/o/%03d.png" --stats "$T/s.jsonl" >/dev/null 2>&1
       python3 - "$d" "$n" "$m" "$T/s.jsonl" "$S" <<'PY'
 import json, sys, statistics as st

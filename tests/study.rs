@@ -453,3 +453,67 @@ const STEP_ORDER_MIN: f64 = 0.5;
 const STEP_FIT: (f64, f64) = (0.9, 1.8);
 /// Finest-pair grid order with exact (f64) nodes: towards 2, not there.
 const GRID_ORDER: (f64, f64) = (1.5, 2.3);
+
+/// The model of a frame rendered with the cost split (#14): where the
+/// study's balance series measured both splits, ρ is the cost split's
+/// own; elsewhere the grid's ρ scaled by the dataset's cost/voxels ratio;
+/// the voxel split is the grid's. `ivr model --balance cost` names it in
+/// every row and refuses a split it does not know.
+#[test]
+fn the_model_uses_the_split_the_frames_use() {
+    let c = Calibration {
+        imbalance: vec![
+            ("skull".into(), 8, 0, 0.3),
+            ("skull".into(), 16, 0, 0.5),
+            ("hipip".into(), 8, 0, 0.2),
+        ],
+        balance_pairs: vec![
+            ("skull".into(), 8, 0, 0.3, 0.1),
+            ("skull".into(), 4, 0, 0.2, 0.1),
+        ],
+        ..Calibration::default()
+    };
+    let cost = c.with_split(driver::prepare::BalanceMode::Cost);
+    assert_eq!(c.with_split(driver::prepare::BalanceMode::Voxels), c);
+    let rho = |c: &Calibration, d: &str, n: usize| {
+        c.imbalance
+            .iter()
+            .find(|e| e.0 == d && e.1 == n)
+            .map(|e| e.3)
+            .unwrap()
+    };
+    assert!((rho(&cost, "skull", 8) - 0.1).abs() < 1e-12);
+    // skull's ratios are 1/3 and 1/2: the median of two is the upper.
+    assert!((rho(&cost, "skull", 16) - 0.5 * 0.5).abs() < 1e-12);
+    // hipip has no pair: all datasets' median ratio.
+    assert!((rho(&cost, "hipip", 8) - 0.2 * 0.5).abs() < 1e-12);
+    assert!((rho(&cost, "skull", 4) - 0.1).abs() < 1e-12);
+    let net = Network::preset("gige").unwrap();
+    let r = |c: &Calibration| model::predict(c, &net, "skull", [256; 3], 1024, 8, 0).render_s;
+    // render = mean / (1 − ρ): 0.9/0.7 of the voxel split's.
+    assert!((r(&c) / r(&cost) - 0.9 / 0.7).abs() < 1e-9);
+    let o = run(&[
+        "model",
+        "--networks",
+        "gige",
+        "--datasets",
+        "skull",
+        "--sizes",
+        "256",
+        "--max-ranks",
+        "4",
+        "--balance",
+        "cost",
+    ]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",compositor,balance"));
+    assert!(text.lines().skip(1).all(|l| l.ends_with(",cost")), "{text}");
+    let bad = run(&["model", "--balance", "even"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("expected voxels or cost"));
+}

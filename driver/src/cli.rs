@@ -237,6 +237,11 @@ pub struct ModelArgs {
     /// Largest N (a power of two).
     #[arg(long, default_value_t = 4096)]
     pub max_ranks: usize,
+    /// The Kd split of the predicted frames: voxels (the grid's), or cost
+    /// (the imbalance the study's balance series measured for
+    /// `--balance cost`).
+    #[arg(long, default_value = "voxels")]
+    pub balance: String,
 }
 
 /// `ivr report`.
@@ -958,6 +963,7 @@ impl ModelArgs {
                 })
                 .collect::<Result<_>>()?,
             max_ranks: self.max_ranks,
+            balance: BalanceMode::parse(&self.balance)?,
         })
     }
 }

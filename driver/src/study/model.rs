@@ -108,8 +108,12 @@ pub struct Calibration {
     /// each rank terminates its own rays early, so a split walks more
     /// samples than the whole (per-rank early termination).
     pub sample_growth: Vec<(String, usize, f64)>,
-    /// Load imbalance ρ (fraction) by dataset, N and i.
+    /// Load imbalance ρ (fraction) by dataset, N and i (the voxel
+    /// split of the grid).
     pub imbalance: Vec<(String, usize, u32, f64)>,
+    /// The study's `balance` series (#14): ρ of the voxel split and of
+    /// the cost split measured side by side, by dataset, N and i.
+    pub balance_pairs: Vec<(String, usize, u32, f64, f64)>,
     /// Fraction φ of the dense compositing and gather bytes that runs
     /// sent, by dataset (sparse images send only active pixels).
     pub active: Vec<(String, f64)>,
@@ -133,6 +137,7 @@ impl Default for Calibration {
             ],
             sample_growth: Vec::new(),
             imbalance: Vec::new(),
+            balance_pairs: Vec::new(),
             active: Vec::new(),
             t_over: 10e-9,
             t_convert: 3e-9,
@@ -217,6 +222,25 @@ impl Calibration {
                 (r.dataset.clone(), r.ranks, r.interleave, rho)
             })
             .collect();
+        // The balance series: each (dataset, N, i) rendered with both
+        // splits in one sweep.
+        let bal: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.status == "ok" && r.series == "balance")
+            .collect();
+        let mut balance_pairs = Vec::new();
+        for c in bal.iter().filter(|r| r.balance == "cost") {
+            let v = bal.iter().find(|r| {
+                r.balance == "voxels"
+                    && r.dataset == c.dataset
+                    && r.ranks == c.ranks
+                    && r.interleave == c.interleave
+            });
+            if let Some(v) = v {
+                let rho = |r: &Row| (r.load_imbalance_pct / 100.0).clamp(0.0, 0.95);
+                balance_pairs.push((c.dataset.clone(), c.ranks, c.interleave, rho(v), rho(c)));
+            }
+        }
         let mut gs: Vec<usize> = multi.iter().map(|r| groups(r)).collect();
         gs.sort_unstable();
         gs.dedup();
@@ -302,6 +326,7 @@ impl Calibration {
             samples_per_pixel,
             sample_growth,
             imbalance,
+            balance_pairs,
             active,
             t_over,
             t_convert,
@@ -355,6 +380,51 @@ impl Calibration {
             .map(|e| e.1)
             .or_else(|| median(self.active.iter().map(|e| e.1).collect()))
             .unwrap_or(1.0)
+    }
+
+    /// The calibration of a frame rendered with `split` (#14: "the cost
+    /// model of the renderer uses the balanced split"). The voxel split
+    /// is the grid's own. For the cost split ρ at (dataset, N, i) is the
+    /// cost split's measured there by the balance series, else the
+    /// grid's ρ scaled by the median ratio cost/voxels of that dataset's
+    /// balance pairs (of all datasets' where it has none); with no
+    /// balance series at all it stays the grid's (nothing says
+    /// otherwise).
+    pub fn with_split(&self, split: crate::prepare::BalanceMode) -> Calibration {
+        if split == crate::prepare::BalanceMode::Voxels || self.balance_pairs.is_empty() {
+            return self.clone();
+        }
+        let ratio = |d: Option<&str>| {
+            median(
+                self.balance_pairs
+                    .iter()
+                    .filter(|p| d.is_none_or(|d| p.0 == d) && p.3 > 0.0)
+                    .map(|p| p.4 / p.3)
+                    .collect(),
+            )
+        };
+        let all = ratio(None).unwrap_or(1.0);
+        let mut c = self.clone();
+        for e in &mut c.imbalance {
+            e.3 = match self
+                .balance_pairs
+                .iter()
+                .find(|p| p.0 == e.0 && p.1 == e.1 && p.2 == e.2)
+            {
+                Some(p) => p.4,
+                None => (e.3 * ratio(Some(&e.0)).unwrap_or(all)).clamp(0.0, 0.95),
+            };
+        }
+        for p in &self.balance_pairs {
+            if !c
+                .imbalance
+                .iter()
+                .any(|e| e.0 == p.0 && e.1 == p.1 && e.2 == p.2)
+            {
+                c.imbalance.push((p.0.clone(), p.1, p.2, p.4));
+            }
+        }
+        c
     }
 
     fn t_sample_at(&self, g: usize) -> f64 {
@@ -695,6 +765,8 @@ pub struct ModelJob {
     pub sizes: Vec<u32>,
     /// Largest N (predictions at the powers of two below it and at it).
     pub max_ranks: usize,
+    /// The Kd split the predicted frames use (`Calibration::with_split`).
+    pub balance: crate::prepare::BalanceMode,
 }
 
 /// `ivr model`: predictions as CSV.
@@ -702,7 +774,8 @@ pub fn run(a: &ModelJob) -> Result<()> {
     let cal = match &a.results {
         Some(p) => Calibration::from_rows(&super::results::read_csv(p)?),
         None => Calibration::default(),
-    };
+    }
+    .with_split(a.balance);
     if a.max_ranks == 0 || a.max_ranks > 1 << 20 {
         return Err(DriverError::Usage(format!(
             "--max-ranks {} must be between 1 and 2^20",
@@ -711,7 +784,7 @@ pub fn run(a: &ModelJob) -> Result<()> {
     }
     let (nets, datasets, sizes) = (&a.networks, &a.datasets, &a.sizes);
     let mut out = String::from(
-        "network,dataset,size,ranks,interleave,render_s,composite_s,convert_s,gather_s,rearrange_s,frame_s,frames_per_s,composite_bytes_per_rank,compositor\n",
+        "network,dataset,size,ranks,interleave,render_s,composite_s,convert_s,gather_s,rearrange_s,frame_s,frames_per_s,composite_bytes_per_rank,compositor,balance\n",
     );
     for net in nets {
         for d in datasets {
@@ -730,7 +803,7 @@ pub fn run(a: &ModelJob) -> Result<()> {
                         for c in Strategy::ALL {
                             let q = predict_for(&cal, net, d, dims, p, n, i, 16.0, c);
                             out += &format!(
-                                "{},{d},{p},{n},{i},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{:.0},{}\n",
+                                "{},{d},{p},{n},{i},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{:.0},{},{}\n",
                                 net.name,
                                 q.render_s,
                                 q.composite_s,
@@ -740,7 +813,8 @@ pub fn run(a: &ModelJob) -> Result<()> {
                                 q.frame_s(),
                                 1.0 / q.period_s().max(1e-12),
                                 q.composite_bytes_per_rank,
-                                c.name()
+                                c.name(),
+                                a.balance.name()
                             );
                         }
                     }
