@@ -1405,6 +1405,7 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
         "--views",
         &views,
     ];
+    let mut all_moves = Vec::new();
     for ov in ["off", "on"] {
         let (pat, st) = (p(&format!("{ov}%d.png")), p(&format!("{ov}.jsonl")));
         let mut a = base.to_vec();
@@ -1429,8 +1430,10 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
             .iter()
             .map(|l| l["rebalances"].as_u64().unwrap())
             .collect();
-        // A move made from frame k's costs applies from frame k + 2.
-        assert_eq!(&moves[..2], &[0, 0], "{moves:?}");
+        // A move made from frame k's costs applies from frame k + 2 (by
+        // work, frame 0 decides at once).
+        assert_eq!(&moves[..3], &[0, 0, 1], "{moves:?}");
+        all_moves.push(moves.clone());
         assert!(moves[6] >= 1, "the planes never moved: {moves:?}");
         assert!(lines.iter().all(|l| l["rebalance"] == "work"));
         for (f, l) in lines.iter().enumerate() {
@@ -1465,6 +1468,10 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
             );
         }
     }
+    assert_eq!(
+        all_moves[0], all_moves[1],
+        "the same moves with overlap off and on"
+    );
     for f in 0..7 {
         assert_eq!(
             std::fs::read(d.path().join(format!("on{f}.png"))).unwrap(),
@@ -1472,6 +1479,25 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
             "frame {f}"
         );
     }
+    // By time at i = 1 (groups of two members): it runs, every frame is
+    // written and says how it was balanced.
+    let (pat, st) = (p("t%d.png"), p("t.jsonl"));
+    let mut a = base.to_vec();
+    a.extend([
+        "--interleave",
+        "1",
+        "--rebalance",
+        "time",
+        "--out",
+        &pat,
+        "--stats",
+        &st,
+    ]);
+    run_ok(&a);
+    let text = std::fs::read_to_string(&st).unwrap();
+    assert_eq!(text.lines().count(), 7);
+    assert!(text.lines().all(|l| l.contains("\"rebalance\":\"time\"")));
+    assert!(d.path().join("t6.png").exists());
     // What cannot re-balance.
     let out = p("x%d.png");
     let mut a = base.to_vec();
@@ -1485,6 +1511,21 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
             "--ranks",
             "1",
             "--orbit",
+            "4",
+            "--rebalance",
+            "time",
+            "--out",
+            &out,
+        ],
+        "no plane to move",
+    );
+    // One rank without --ranks is refused too (not silently one render).
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--repeat",
             "4",
             "--rebalance",
             "time",

@@ -55,8 +55,8 @@ fn group_imbalance(m: &Manifest) -> f64 {
 
 /// Measure, move, measure: from the voxel split of a cost that is far
 /// from even, the planes reach a split whose imbalance is below the
-/// trigger (and then stop moving), for N not a power of two and i > 0
-/// too; every split still tiles the volume.
+/// trigger within 30 moves and then stop moving, for N not a power of two
+/// and i > 0 too; every split still tiles the volume.
 #[test]
 fn moves_converge_on_a_known_cost() {
     for (ranks, i) in [(8, 0), (6, 1), (12, 0)] {
@@ -89,9 +89,13 @@ fn moves_converge_on_a_known_cost() {
         let end = group_imbalance(&m);
         assert!(moves >= 2, "N={ranks}: {moves} moves");
         assert!(
-            end < TRIGGER + 0.02,
+            end < TRIGGER,
             "N={ranks} i={i}: imbalance {start:.3} -> {end:.3} after {moves} moves"
         );
+        // Balanced: more frames of the same costs move nothing.
+        for _ in 0..3 {
+            assert!(rb.observe(&m, rb.moves, &costs(&m)).unwrap().is_none());
+        }
         assert_eq!(rb.moves, moves);
         // The manifest names the split it started from and lists one
         // plane per node.

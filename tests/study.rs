@@ -4,6 +4,7 @@ use comm::strategy::{Precision, Strategy};
 use driver::study::charts::pareto;
 use driver::study::model::{self, Calibration, Network};
 use kernel::interleave::{Filter, FILTERS};
+use std::path::Path;
 use std::process::Command;
 
 /// Where the tests' ivr looks for an `ivr tune` plan: nowhere, so a plan a
@@ -492,27 +493,67 @@ fn the_model_uses_the_split_the_frames_use() {
     let r = |c: &Calibration| model::predict(c, &net, "skull", [256; 3], 1024, 8, 0).render_s;
     // render = mean / (1 − ρ): 0.9/0.7 of the voxel split's.
     assert!((r(&c) / r(&cost) - 0.9 / 0.7).abs() < 1e-9);
-    let o = run(&[
-        "model",
-        "--networks",
-        "gige",
-        "--datasets",
-        "skull",
-        "--sizes",
-        "256",
-        "--max-ranks",
-        "4",
-        "--balance",
-        "cost",
-    ]);
-    assert!(o.status.success());
-    let text = String::from_utf8(o.stdout).unwrap();
-    assert!(text
+    // Without a balance series nothing says what the cost split's
+    // imbalance is: refused rather than labelled.
+    let o = run(&["model", "--balance", "cost"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no balance series"));
+    // With one (the fixed grid plus a skull N = 8 pair measured 30 % and
+    // 10 %), every row says cost and the cost split's render is lower.
+    let d = tempfile::tempdir().unwrap();
+    let mut rows =
+        driver::study::results::read_csv(Path::new("tests/data/study_grid.csv")).unwrap();
+    let pick = rows
+        .iter()
+        .find(|r| r.ranks == 8 && r.interleave == 0 && r.dataset == "skull" && r.status == "ok")
+        .expect("a skull N=8 i=0 row")
+        .clone();
+    for (bal, pct) in [("voxels", 30.0), ("cost", 10.0)] {
+        let mut r = pick.clone();
+        r.series = "balance".into();
+        r.balance = bal.into();
+        r.load_imbalance_pct = pct;
+        rows.push(r);
+    }
+    let path = d.path().join("results.csv");
+    driver::study::results::write_csv(&path, &rows).unwrap();
+    let path = path.to_str().unwrap();
+    let model = |bal: &str| {
+        let o = run(&[
+            "model",
+            "--results",
+            path,
+            "--networks",
+            "gige",
+            "--datasets",
+            "skull",
+            "--sizes",
+            "1024",
+            "--max-ranks",
+            "8",
+            "--balance",
+            bal,
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let (vox, cost) = (model("voxels"), model("cost"));
+    assert!(cost
         .lines()
         .next()
         .unwrap()
         .ends_with(",compositor,balance"));
-    assert!(text.lines().skip(1).all(|l| l.ends_with(",cost")), "{text}");
+    assert!(cost.lines().skip(1).all(|l| l.ends_with(",cost")), "{cost}");
+    let render = |t: &str| -> f64 {
+        let l = t.lines().find(|l| l.contains(",1024,8,0,")).unwrap();
+        l.split(',').nth(5).unwrap().parse().unwrap()
+    };
+    assert!(
+        render(&cost) < render(&vox),
+        "{} vs {}",
+        render(&cost),
+        render(&vox)
+    );
     let bad = run(&["model", "--balance", "even"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("expected voxels or cost"));

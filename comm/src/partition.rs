@@ -259,7 +259,9 @@ fn split_rec(
                     if tmin <= tmax {
                         moved.clamp(tmin, tmax)
                     } else {
-                        moved
+                        // Fewer cells than groups: the balance's own
+                        // choice, which already handles that.
+                        target
                     }
                 }
                 _ => target,

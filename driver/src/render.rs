@@ -211,7 +211,8 @@ pub fn run(job: &RenderJob) -> Result<()> {
             if job.ranks.is_none()
                 && job.interleave == 0
                 && job.frames.is_none()
-                && job.trace.is_none() =>
+                && job.trace.is_none()
+                && job.rebalance.is_none() =>
         {
             run_single(job, src)
         }
@@ -423,9 +424,11 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 job.filter,
                 &split,
             )?;
-            // A series loads each step's shares as it renders it.
+            // A series loads each step's shares as it renders it, and so
+            // does a re-balancing run (its shares move).
             let mine: Vec<usize> = match (comm, &series) {
                 (_, Some(_)) => vec![],
+                _ if job.rebalance.is_some() => vec![],
                 (Some(_), None) => vec![rank],
                 (None, None) => (0..n).collect(),
             };
@@ -553,6 +556,9 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         // The compositing half as frame::pipeline::steady_period counts
         // it: rank 0's rearrange is on that thread too.
         comp_max.push(fmax(&|x| x.composite_s + x.convert_s + x.gather_s) + r.rearrange_s);
+        // Every run's moves and reloads (repeats included).
+        moves = moves.max(r.moves);
+        reload_sum += fmax(&|x| x.reload_s);
         runs.push(r);
         if runs.len() < job.repeat {
             return Ok(());
@@ -571,8 +577,6 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         st.split_s = split_s;
         st.rebalance = job.rebalance.map_or("off", |r| r.name()).into();
         st.rebalances = r.moves;
-        moves = r.moves;
-        reload_sum += st.reload_s_max;
         st.plan = plan_name(job);
         st.frame = f;
         st.overlap = opt.overlap;
@@ -651,6 +655,12 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
     // Only rank 0 writes; the others are done.
     let Some(ran) = ran else { return Ok(()) };
     let through = frame::trace::Throughput::new(&ends, &render_max, &comp_max);
+    if let Some(mode) = job.rebalance {
+        eprintln!(
+            "ivr: re-balancing by {}: {moves} plane moves reached the frames; reloading the moved shares took {reload_sum:.3} s (the slowest rank's, summed over the frames; not in the frame times)",
+            mode.name()
+        );
+    }
     if let Some(b) = bar {
         b.finish_and_clear();
         let wall = started.elapsed().as_secs_f64();
@@ -664,12 +674,6 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             run.ready.iter().map(|l| l.seconds).fold(0.0, f64::max),
             job.out.display()
         );
-        if let Some(mode) = job.rebalance {
-            eprintln!(
-                "ivr: re-balancing by {}: {moves} plane moves reached the frames, their reloads {reload_sum:.3} s (the slowest rank's, summed over frames)",
-                mode.name()
-            );
-        }
         if let Some(t) = through {
             eprintln!(
                 "ivr: steady state {:.4} s per frame ({:.2} frames/s), overlap {}: render {} {:.4} s, composite + convert + gather max + rearrange {:.4} s (their sum {:.4} s); {:.0}% of the shorter half hidden",
@@ -757,17 +761,14 @@ impl frame::pipeline::Frames for RunFrames<'_> {
         rank: usize,
         step: usize,
         m: &prepare::Manifest,
-        moved: bool,
         epoch: std::time::Instant,
     ) -> Result<frame::pipeline::LoadedShare<'_>> {
         use frame::pipeline::{LoadedShare, Share};
         let Some((src, first)) = &self.series else {
-            if moved {
-                // The planes moved (--rebalance): this rank reads its new
-                // box from the input (3.2), as it did its first.
-                let src = self.source.as_ref().ok_or_else(|| {
-                    DriverError::Usage("re-balancing needs the input volume".into())
-                })?;
+            if let Some(src) = &self.source {
+                // Re-balancing (the planes move between frames): this rank
+                // reads the box of `m` from the input (3.2), its first one
+                // included, so it never holds more than one share.
                 let t0 = epoch.elapsed().as_secs_f64();
                 let file = frame::share(src.as_ref(), m, rank, self.brick)?;
                 return Ok(LoadedShare {

@@ -74,7 +74,9 @@ pub struct FrameStats {
     #[serde(default)]
     pub rebalances: usize,
     /// Seconds the slowest rank spent loading a new share for this frame
-    /// because the planes moved (what moving data costs; 0 otherwise).
+    /// because the planes moved its box (what moving data costs; 0
+    /// otherwise). Before the render: not in `frame_s` or the emulated
+    /// frame time.
     #[serde(default)]
     pub reload_s_max: f64,
     pub width: u32,

@@ -85,15 +85,13 @@ pub trait Frames: Sync {
     fn spec(&self, f: usize) -> FrameSpec;
     /// The time step frame `f` shows (0 for a fixed volume).
     fn step(&self, f: usize) -> usize;
-    /// Rank `rank`'s share of time step `step` under the split of `m`;
-    /// `moved`: `m` is not the split the run started with (its planes
-    /// moved, `--rebalance`), so a share loaded before the run is not it.
+    /// Rank `rank`'s share of time step `step` under the split of `m`
+    /// (which moves between frames with `--rebalance`).
     fn share(
         &self,
         rank: usize,
         step: usize,
         m: &Manifest,
-        moved: bool,
         epoch: Instant,
     ) -> Result<LoadedShare<'_>>;
     /// The frame number run index `f` shows in the timeline (repeats of
@@ -246,6 +244,11 @@ pub fn run_frames(
                     .chunks_exact(8)
                     .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
                     .collect();
+                // In process every rank thread does this same work: with
+                // overlap it takes its turn with the renders.
+                let _turn = opt
+                    .render_token
+                    .map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
                 rb.observe(&frame_m, frame_moves, &per_rank)?
                     .map(|m| (rb.moves, m))
             }
@@ -389,12 +392,23 @@ fn clock_offset(comm: &dyn Communicator, epoch: Instant) -> Result<f64> {
     Ok(best.1)
 }
 
-/// A rank's current share: of which time step, under which split.
-type Current<'f> = Option<((usize, usize), LoadedShare<'f>)>;
+/// A rank's current share: of which time step, under which split (its
+/// plane moves), and what of that split it holds ([`share_key`]).
+type Current<'f> = Option<((usize, usize, ShareKey), LoadedShare<'f>)>;
+
+/// What a rank's share depends on in a split: its box, its member
+/// lattice and its file (the rest of the manifest is the volume's).
+type ShareKey = ([i64; 3], [i64; 3], [i64; 3], [i64; 3], String);
+
+fn share_key(m: &Manifest, rank: usize) -> ShareKey {
+    let e = &m.entries[rank];
+    (e.box_lo, e.box_hi, e.offset, e.stride, e.file.clone())
+}
 
 /// The render half of frame f, loading the step's share first when the
-/// step or the split changes (the previous share is dropped before: one
-/// share in memory).
+/// step changes or the split moved this rank's box (the previous share is
+/// dropped before: one share in memory, besides the ones a run loaded
+/// before its first frame, which stay).
 #[allow(clippy::too_many_arguments)] // the rank, its share and the frame
 fn render_frame<'f>(
     splits: &Splits,
@@ -410,24 +424,32 @@ fn render_frame<'f>(
     let (moves, m) = splits.of(f);
     let mut load = None;
     let mut reload_s = 0.0;
-    let was = cur.as_ref().map(|c| c.0);
-    if was != Some((step, moves)) {
-        *cur = None;
-        // In process a load is this rank's own work too (on a cluster it
-        // runs on the rank's node): it takes its turn with the renders,
-        // or it would slow down whichever rank is rendering.
-        let turn = opt
-            .render_token
-            .map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
-        let s = frames.share(rank, step, &m, moves > 0, opt.epoch)?;
-        drop(turn);
-        load = Some(Span::stage(Stage::Load, f, track, s.t0, s.seconds));
-        // Only a move of the planes within one step is moving data; a
-        // new step loads its share anyway.
-        if was.is_some_and(|(st, _)| st == step) {
-            reload_s = s.seconds;
+    let mine = share_key(&m, rank);
+    match cur {
+        // The same step under a split that left this rank's box, member
+        // lattice and file as they were: the share stays.
+        Some(((st, mv, key), _)) if *st == step && (*mv == moves || *key == mine) => {
+            *mv = moves;
         }
-        *cur = Some(((step, moves), s));
+        _ => {
+            let was = cur.as_ref().map(|c| c.0 .0);
+            *cur = None;
+            // In process a load is this rank's own work too (on a cluster
+            // it runs on the rank's node): it takes its turn with the
+            // renders, or it would slow down whichever rank is rendering.
+            let turn = opt
+                .render_token
+                .map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
+            let s = frames.share(rank, step, &m, opt.epoch)?;
+            drop(turn);
+            load = Some(Span::stage(Stage::Load, f, track, s.t0, s.seconds));
+            // Only a move of the planes within one step is moving data; a
+            // new step loads its share anyway.
+            if was == Some(step) {
+                reload_s = s.seconds;
+            }
+            *cur = Some(((step, moves, mine), s));
+        }
     }
     let (_, s) = cur.as_ref().expect("a share was loaded");
     let mut r = render_half(

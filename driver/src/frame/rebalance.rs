@@ -19,7 +19,9 @@
 //! rank can switch at without waiting (`pipeline`). A rank whose box
 //! moved builds its new share from the input (each rank reads only its
 //! box, `load::share`); that reload is what moving data costs, reported
-//! per frame as `reload_s`.
+//! per frame as `reload_s` (a rank whose box did not move keeps its
+//! share). Nothing weighs a move against the frames left: the window and
+//! [`TRIGGER`] keep noise from moving planes, not the cost of a reload.
 use super::figures::RankFigures;
 use crate::prepare::balance::{Split, EMPTY_COST};
 use crate::prepare::{self, Manifest};
@@ -33,9 +35,10 @@ pub const LAG: usize = 2;
 
 /// Fraction of the way each plane moves toward the field's balance point
 /// per update. The field spreads a group's cost evenly over its box, so it
-/// is right about the boxes it measured and wrong inside them; half steps
-/// converge on the synthetic fields of the tests (`tests/rebalance.rs`)
-/// where full steps can overshoot and oscillate.
+/// is right about the boxes it measured and only a guess inside them; a
+/// full step would trust that guess wholly. Half steps converge on the
+/// synthetic cost of `tests/rebalance.rs` and on the renders of the
+/// README's table.
 pub const DAMPING: f64 = 0.5;
 
 /// Weight of the newest decision's costs in the cost field (an
@@ -44,8 +47,8 @@ pub const DAMPING: f64 = 0.5;
 pub const SMOOTHING: f64 = 0.5;
 
 /// Rounds of fitting the averaged field to the costs just measured
-/// (`CostField::observe`): three bring every box within 0.05 % in the
-/// unit test. A box thinner than a field cell cannot be fitted exactly
+/// (`CostField::observe`): three bring every box within 0.5 % in the
+/// unit test (0.03 % measured). A box thinner than a field cell cannot be fitted exactly
 /// (the cell it shares with a neighbour has one density): 22 % off for a
 /// box of one cell there.
 pub const FIT_ROUNDS: usize = 3;
@@ -403,13 +406,18 @@ impl Rebalancer {
         }
         let field = &self.field;
         let est = |b: &KdBox, _groups: usize| field.cost(b);
-        let (_, moved) = partition::kd_tree_toward(
+        // A move that cannot be made (a node too small for its groups
+        // once its parent moved) is no move: the run goes on with the
+        // split it has.
+        let Ok((_, moved)) = partition::kd_tree_toward(
             m.cells(),
             boxes.len(),
             &Balance::Measure(&est),
             &planes,
             DAMPING,
-        )?;
+        ) else {
+            return Ok(None);
+        };
         if moved == planes {
             return Ok(None);
         }

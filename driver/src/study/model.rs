@@ -394,14 +394,18 @@ impl Calibration {
         if split == crate::prepare::BalanceMode::Voxels || self.balance_pairs.is_empty() {
             return self.clone();
         }
+        // A perfectly balanced cost split (ratio 0) counts too, which
+        // `median` (of positive figures) would drop.
         let ratio = |d: Option<&str>| {
-            median(
-                self.balance_pairs
-                    .iter()
-                    .filter(|p| d.is_none_or(|d| p.0 == d) && p.3 > 0.0)
-                    .map(|p| p.4 / p.3)
-                    .collect(),
-            )
+            let mut v: Vec<f64> = self
+                .balance_pairs
+                .iter()
+                .filter(|p| d.is_none_or(|d| p.0 == d) && p.3 > 0.0)
+                .map(|p| p.4 / p.3)
+                .filter(|r| r.is_finite() && *r >= 0.0)
+                .collect();
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied()
         };
         let all = ratio(None).unwrap_or(1.0);
         let mut c = self.clone();
@@ -774,8 +778,14 @@ pub fn run(a: &ModelJob) -> Result<()> {
     let cal = match &a.results {
         Some(p) => Calibration::from_rows(&super::results::read_csv(p)?),
         None => Calibration::default(),
+    };
+    if a.balance != crate::prepare::BalanceMode::Voxels && cal.balance_pairs.is_empty() {
+        return Err(DriverError::Usage(format!(
+            "--balance {}: the calibration has no balance series to say what that split's imbalance is; give --results with a sweep's results.csv that has one (every full sweep does)",
+            a.balance.name()
+        )));
     }
-    .with_split(a.balance);
+    let cal = cal.with_split(a.balance);
     if a.max_ranks == 0 || a.max_ranks > 1 << 20 {
         return Err(DriverError::Usage(format!(
             "--max-ranks {} must be between 1 and 2^20",
