@@ -1503,53 +1503,21 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
     let mut a = base.to_vec();
     a.extend(["--rebalance", "maybe", "--out", &out]);
     run_err(&a, "--rebalance maybe: want off, time or work");
-    run_err(
-        &[
-            "render",
-            "--dataset",
-            "hipip",
-            "--ranks",
-            "1",
-            "--orbit",
-            "4",
-            "--rebalance",
-            "time",
-            "--out",
-            &out,
-        ],
-        "no plane to move",
-    );
-    // One rank without --ranks is refused too (not silently one render).
-    run_err(
-        &[
-            "render",
-            "--dataset",
-            "hipip",
-            "--repeat",
-            "4",
-            "--rebalance",
-            "time",
-            "--out",
-            &out,
-        ],
-        "no plane to move",
-    );
-    run_err(
-        &[
-            "render",
-            "--dataset",
-            "hipip",
-            "--ranks",
-            "4",
-            "--orbit",
-            "2",
-            "--rebalance",
-            "time",
-            "--out",
-            &out,
-        ],
-        "applies from frame k + 2",
-    );
+    // One group, one rank without --ranks (refused, not silently one
+    // render), too few frames for a move to apply.
+    for (extra, needle) in [
+        (&["--ranks", "1", "--orbit", "4"][..], "no plane to move"),
+        (&["--repeat", "4"][..], "no plane to move"),
+        (
+            &["--ranks", "4", "--orbit", "2"][..],
+            "applies from frame k + 2",
+        ),
+    ] {
+        let mut a = vec!["render", "--dataset", "hipip", "--rebalance", "time"];
+        a.extend(extra);
+        a.extend(["--out", &out]);
+        run_err(&a, needle);
+    }
     let prep = p("prep");
     run_ok(&[
         "prepare",
