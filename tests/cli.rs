@@ -114,6 +114,61 @@ fn stats_json_has_the_documented_fields() {
     assert_eq!(v["path"].as_str(), Some("simd"));
     assert!(v["samples_evaluated"].as_u64() < v["samples_total"].as_u64());
     assert_eq!(v["width"].as_u64(), Some(64));
+    // What reproduces the image (#12), one rank and many alike: the
+    // dataset's default transfer function or the one given, the zoom,
+    // the field of view of a perspective view, the spacing, the version.
+    let want_version = format!("ivr {}", env!("CARGO_PKG_VERSION"));
+    let check = |v: &serde_json::Value, tf: &str, fov: Option<f64>| {
+        assert_eq!(v["tf"], tf, "{v}");
+        assert_eq!(v["zoom"].as_f64(), Some(1.5), "{v}");
+        assert_eq!(v["fov_deg"].as_f64(), fov, "{v}");
+        assert_eq!(v["spacing"], serde_json::json!([3.2, 3.2, 1.5]), "{v}");
+        assert_eq!(v["version"], want_version.as_str(), "{v}");
+    };
+    let (one, many) = (d.path().join("one.json"), d.path().join("many.json"));
+    let common = [
+        "render",
+        "--dataset",
+        "head",
+        "--size",
+        "32,32",
+        "--zoom",
+        "1.5",
+    ];
+    let mut a = common.to_vec();
+    a.extend([
+        "--out",
+        out.to_str().unwrap(),
+        "--stats",
+        one.to_str().unwrap(),
+    ]);
+    run_ok(&a);
+    check(
+        &serde_json::from_slice(&std::fs::read(&one).unwrap()).unwrap(),
+        "ct-bone",
+        None,
+    );
+    let mut b = common.to_vec();
+    b.extend([
+        "--ranks",
+        "2",
+        "--tf",
+        "gray",
+        "--projection",
+        "persp",
+        "--fov",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+        "--stats",
+        many.to_str().unwrap(),
+    ]);
+    run_ok(&b);
+    check(
+        &serde_json::from_slice(&std::fs::read(&many).unwrap()).unwrap(),
+        "gray",
+        Some(20.0),
+    );
 }
 
 #[test]
@@ -1543,4 +1598,187 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
         "hold fixed boxes",
     );
     assert!(!d.path().join("x0.png").exists());
+}
+
+/// Geometry that is never silently wrong (#12): an object sampled with
+/// anisotropic voxels, its spacing given by an NRRD `space directions`
+/// field (as 3D Slicer writes it), renders as the same object sampled
+/// isotropically; the same volume with its spacing dropped does not;
+/// `spacings:` and `space directions:` give the same bytes; a rotated
+/// frame or both fields at once are one clear error.
+#[test]
+fn anisotropic_voxels_render_the_same_object_as_isotropic_ones() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    // A smooth ball (radius 0.3 of the box, 0.1 of soft edge) and a
+    // slab, over a world box of 63³, sampled with `nz` planes along z.
+    let sample = |nz: usize| -> Vec<u8> {
+        let dz = 63.0 / (nz - 1) as f64;
+        let mut v = Vec::with_capacity(64 * 64 * nz);
+        for z in 0..nz {
+            for y in 0..64 {
+                for x in 0..64 {
+                    let (px, py, pz) = (x as f64, y as f64, z as f64 * dz);
+                    let r = ((px - 31.5).powi(2) + (py - 31.5).powi(2) + (pz - 40.0).powi(2))
+                        .sqrt()
+                        / 63.0;
+                    let ball = ((0.3 - r) / 0.1 + 0.5).clamp(0.0, 1.0);
+                    let slab = ((8.0 - (pz - 14.0).abs()) / 4.0).clamp(0.0, 1.0) * 0.6;
+                    v.push((255.0 * ball.max(slab)).round() as u8);
+                }
+            }
+        }
+        v
+    };
+    std::fs::write(p("iso.raw"), sample(64)).unwrap();
+    std::fs::write(p("aniso.raw"), sample(22)).unwrap();
+    let dz = 63.0 / 21.0;
+    // An empty line would end the header: a field only when given.
+    let header = |spacing: &str| {
+        let line = if spacing.is_empty() {
+            String::new()
+        } else {
+            format!("{spacing}\n")
+        };
+        format!(
+            "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 64 64 22\n{line}encoding: raw\ndata file: aniso.raw\n"
+        )
+    };
+    std::fs::write(
+        p("dirs.nhdr"),
+        header(&format!("space directions: (1,0,0) (0,1,0) (0,0,{dz})")),
+    )
+    .unwrap();
+    std::fs::write(
+        p("flip.nhdr"),
+        header(&format!("space directions: (-1,0,0) (0,-1,0) (0,0,{dz})")),
+    )
+    .unwrap();
+    std::fs::write(p("spacings.nhdr"), header(&format!("spacings: 1 1 {dz}"))).unwrap();
+    std::fs::write(p("plain.nhdr"), header("")).unwrap();
+    // Unshaded: what is compared is where the object is. (Shaded, the
+    // coarser z sampling also changes the gradients: 22.6 dB there.)
+    let view = [
+        "--size",
+        "64,64",
+        "--view",
+        "0,0",
+        "--tf",
+        "gray",
+        "--shading",
+        "off",
+    ];
+    let render = |input: &[&str], out: &str| {
+        let mut a = vec!["render"];
+        a.extend(input);
+        a.extend(view);
+        a.extend(["--out", out]);
+        run_ok(&a);
+        kernel::image::read_png(Path::new(out)).unwrap().2
+    };
+    let iso = render(
+        &["--volume", &p("iso.raw"), "--dims", "64,64,64"],
+        &p("iso.png"),
+    );
+    let aniso = render(&["--volume", &p("dirs.nhdr")], &p("dirs.png"));
+    let flat = render(&["--volume", &p("plain.nhdr")], &p("plain.png"));
+    let same = |a: &[u8], b: &[u8]| kernel::image::compare(64, 64, a, b);
+    let good = same(&iso, &aniso);
+    let bad = same(&iso, &flat);
+    // Seen from the side (view 0,0: the eye on +X, z up), the slab and
+    // the ball are where they are in the world only with the spacing.
+    // Measured: 39.3 dB, SSIM 0.996; with the spacing dropped 13.2 dB,
+    // SSIM 0.55.
+    assert!(
+        good.ssim > 0.98 && good.psnr_db > 33.0,
+        "anisotropic vs isotropic: {good:?}"
+    );
+    assert!(bad.ssim < 0.8, "the spacing dropped must show: {bad:?}");
+    assert_eq!(
+        aniso,
+        render(&["--volume", &p("spacings.nhdr")], &p("spacings.png")),
+        "spacings: and space directions: differ"
+    );
+    // A flipped axis keeps its length and is not mirrored (said in
+    // kernel::io::space_directions).
+    assert_eq!(
+        aniso,
+        render(&["--volume", &p("flip.nhdr")], &p("flip.png"))
+    );
+    std::fs::write(
+        p("rot.nhdr"),
+        header("space directions: (0.7071,0.7071,0) (-0.7071,0.7071,0) (0,0,3)"),
+    )
+    .unwrap();
+    run_err(
+        &["render", "--volume", &p("rot.nhdr"), "--out", &p("rot.png")],
+        "not along world axis 0",
+    );
+    std::fs::write(
+        p("both.nhdr"),
+        header("spacings: 1 1 3\nspace directions: (1,0,0) (0,1,0) (0,0,3)"),
+    )
+    .unwrap();
+    run_err(
+        &[
+            "render",
+            "--volume",
+            &p("both.nhdr"),
+            "--out",
+            &p("both.png"),
+        ],
+        "both 'spacings' and 'space directions'",
+    );
+    assert!(!Path::new(&p("rot.png")).exists() && !Path::new(&p("both.png")).exists());
+}
+
+/// `--background` (#12): the colour behind the volume, composited under
+/// it in every path: pixels no ray reached show it, every pixel is at
+/// least as bright as over black, N ranks at i = 0 without early
+/// termination equal one rank within 1/255; bad colours are refused.
+#[test]
+fn a_background_colour_shows_behind_the_volume() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let base = [
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "40,32",
+        "--ert",
+        "1",
+    ];
+    let img = |extra: &[&str], name: &str| {
+        let mut a = base.to_vec();
+        a.extend(extra);
+        let out = p(name);
+        a.extend(["--out", &out]);
+        run_ok(&a);
+        kernel::image::read_png(Path::new(&out)).unwrap().2
+    };
+    let black = img(&[], "black.png");
+    let white = img(&["--background", "white"], "white.png");
+    let many = img(&["--background", "white", "--ranks", "4"], "many.png");
+    let tint = img(&["--background", "0.2,0.4,0.6", "--ranks", "4"], "tint.png");
+    // The corner sees no volume.
+    assert_eq!(&white[..3], &[255, 255, 255]);
+    assert_eq!(&tint[..3], &[51, 102, 153]);
+    assert_eq!(&black[..3], &[0, 0, 0]);
+    assert!(white.iter().zip(&black).all(|(w, b)| w >= b));
+    assert!(white != black);
+    let worst = white
+        .iter()
+        .zip(&many)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .unwrap();
+    assert!(worst <= 1, "{worst}/255 between 1 and 4 ranks");
+    for bad in ["grey", "1,1", "0,0,2", "0,nan,0"] {
+        let mut a = base.to_vec();
+        let out = p("bad.png");
+        a.extend(["--background", bad, "--out", &out]);
+        run_err(&a, "--background");
+    }
+    assert!(!Path::new(&p("bad.png")).exists());
 }

@@ -666,6 +666,9 @@ fn an_orbit_under_mpirun_equals_the_in_process_orbit() {
         "40,32",
         "--orbit",
         "3",
+        // A background colour goes through convert and rearrange alike.
+        "--background",
+        "0.2,0.3,0.4",
     ];
     let (mp, ms) = (p("m%d.png"), p("m.jsonl"));
     let mut a = common.to_vec();

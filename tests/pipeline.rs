@@ -30,6 +30,7 @@ fn frame(name: &str, w: u32, h: u32, az: f64, el: f64, persp: bool, ert: f64) ->
         precision: frame::Precision::F32,
         compositor: Default::default(),
         opacity_correction: true,
+        background: [0.0; 3],
     }
 }
 
@@ -276,6 +277,7 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
         precision: frame::Precision::F32,
         compositor: Default::default(),
         opacity_correction: true,
+        background: [0.0; 3],
     };
     let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
     let want = single(&vol, &f);

@@ -11,22 +11,30 @@
 //! rank 0 needs no schedule to place it, and only the bounding rectangle
 //! of a band's active pixels travels: the rest of the band is black.
 use crate::partition::{PixelPattern, Rect};
-use crate::pixel::to_rgb8;
+use crate::pixel::to_rgb8_over;
 use crate::sparse::Tile;
 use crate::{CommError, Communicator, Result};
 
 /// Bytes before a tile's RGB pixels: rank, then x0 y0 x1 y1 (u32 LE).
 pub const TILE_HEADER: usize = 20;
 
-/// RGBA → RGB of a tile, behind its header: the message a rank sends.
+/// RGBA → RGB of a tile over black, behind its header: the message a
+/// rank sends.
 pub fn convert(rank: usize, tile: &Tile) -> Vec<u8> {
+    convert_over(rank, tile, [0.0; 3])
+}
+
+/// RGBA → RGB of a tile over a background colour, behind its header (the
+/// pixels outside every tile get the same colour in [`rearrange`]'s
+/// image, which starts filled with it).
+pub fn convert_over(rank: usize, tile: &Tile, background: [f32; 3]) -> Vec<u8> {
     let r = tile.rect;
     let mut out = Vec::with_capacity(TILE_HEADER + r.area() * 3);
     for v in [rank as u32, r.x0, r.y0, r.x1, r.y1] {
         out.extend_from_slice(&v.to_le_bytes());
     }
     for p in &tile.px {
-        out.extend_from_slice(&to_rgb8(*p));
+        out.extend_from_slice(&to_rgb8_over(*p, background));
     }
     out
 }
@@ -68,7 +76,7 @@ fn bad(msg: String) -> CommError {
 }
 
 /// Rank 0: places the gathered tiles (one per rank, in rank order) into
-/// a w×h RGB image that starts black. With `writes`, counts per pixel how
+/// a w×h RGB image (filled with the background by the caller). With `writes`, counts per pixel how
 /// many tiles wrote it (tests check no pixel is written twice).
 pub fn rearrange(
     map: &dyn TileMap,

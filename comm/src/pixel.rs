@@ -32,7 +32,33 @@ pub fn to_rgb8(p: Rgba) -> [u8; 3] {
     [0, 1, 2].map(|c| (p[c].clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
 }
 
+/// Premultiplied RGBA over a background colour (RGB in 0..1) to 8-bit
+/// RGB: C + (1 − α)·background. Over black it is [`to_rgb8`], bit for bit
+/// (the added terms are exact zeros).
+#[inline]
+pub fn to_rgb8_over(p: Rgba, background: [f32; 3]) -> [u8; 3] {
+    let t = 1.0 - p[3];
+    to_rgb8([
+        p[0] + t * background[0],
+        p[1] + t * background[1],
+        p[2] + t * background[2],
+        1.0,
+    ])
+}
+
 /// Converts a whole image.
 pub fn rgba_to_rgb8(img: &[Rgba]) -> Vec<u8> {
     img.iter().flat_map(|&p| to_rgb8(p)).collect()
+}
+
+/// Converts a whole image over a background colour.
+pub fn rgba_to_rgb8_over(img: &[Rgba], background: [f32; 3]) -> Vec<u8> {
+    img.iter()
+        .flat_map(|&p| to_rgb8_over(p, background))
+        .collect()
+}
+
+/// A background colour as 8-bit RGB (what a pixel no ray reached shows).
+pub fn background_rgb8(background: [f32; 3]) -> [u8; 3] {
+    to_rgb8_over([0.0; 4], background)
 }

@@ -181,11 +181,11 @@ fn bench_rank(comm: &dyn Communicator, job: &CompositeBenchJob) -> Result<Option
         let t = Instant::now();
         let done = c.composite(&counted, &cplan, tile)?;
         let composite_s = t.elapsed().as_secs_f64();
-        let (msg, convert_s) = gather::convert(rank, &done);
+        let (msg, convert_s) = gather::convert(rank, &done, [0.0; 3]);
         drop(done);
         let (tiles, gather_s, gathered) = gather::gather(comm, &plan, msg)?;
         let rearrange_s = match tiles {
-            Some(t) => gather::rearrange(&plan, &t)?.1,
+            Some(t) => gather::rearrange(&plan, &t, [0.0; 3])?.1,
             None => 0.0,
         };
         let traffic = counted.traffic() + gathered;

@@ -413,6 +413,11 @@ pub struct RenderArgs {
     /// lattice (off only to measure what it buys).
     #[arg(long, value_enum, default_value = "on")]
     pub opacity_correction: OnOff,
+    /// The colour behind the volume: black (the default), white, or
+    /// R,G,B with each in 0..1 (e.g. 0.1,0.1,0.15). The image stays RGB:
+    /// a transparent PNG is not written.
+    #[arg(long, default_value = "black")]
+    pub background: String,
     /// Partial-image precision on the wire while compositing: f32, u16,
     /// u8, or auto (f32 in process, where no byte travels; u8 under MPI,
     /// where it composites faster: README, "Compositing").
@@ -758,6 +763,7 @@ impl RenderArgs {
             precision: parse_precision(&self.precision)?,
             compositor: parse_compositor(&self.compositor)?,
             opacity_correction: self.opacity_correction == OnOff::On,
+            background: parse_background(&self.background)?,
             repeat: self.repeat,
             frames: {
                 let frames = match (self.orbit, &self.views) {
@@ -792,6 +798,28 @@ impl RenderArgs {
             out: self.out.clone(),
             stats: self.stats.clone(),
         })
+    }
+}
+
+/// `--background`: black, white or R,G,B in 0..1.
+fn parse_background(s: &str) -> Result<[f32; 3]> {
+    match s {
+        "black" => return Ok([0.0; 3]),
+        "white" => return Ok([1.0; 3]),
+        _ => {}
+    }
+    let bad = || {
+        DriverError::Usage(format!(
+            "--background {s}: want black, white or R,G,B with each in 0..1 (e.g. 0.1,0.1,0.15)"
+        ))
+    };
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|c| c.trim().parse::<f32>().map_err(|_| bad()))
+        .collect::<Result<_>>()?;
+    match v[..] {
+        [r, g, b] if [r, g, b].iter().all(|c| (0.0..=1.0).contains(c)) => Ok([r, g, b]),
+        _ => Err(bad()),
     }
 }
 

@@ -48,6 +48,8 @@ pub struct RenderJob {
     pub precision: Option<frame::Precision>,
     pub compositor: frame::Strategy,
     pub opacity_correction: bool,
+    /// The colour behind the volume, RGB in 0..1 (`--background`).
+    pub background: [f32; 3],
     pub repeat: usize,
     /// Many frames with the data loaded once (#10): an orbit of K, or
     /// the views of a file.
@@ -452,6 +454,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             .unwrap_or_else(|| frame::Precision::default_for(backend)),
         compositor: job.compositor,
         opacity_correction: job.opacity_correction,
+        background: job.background,
     };
     let frames = job.frames.as_ref().map_or(1, Frames::len);
     // Every view's transfer function and camera, checked before the
@@ -495,6 +498,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             _ => None,
         },
         brick: job.kernel.brick,
+        tf: job.tf.clone(),
         source,
     };
     let bar = (job.frames.is_some() && rank == 0).then(|| {
@@ -577,6 +581,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         st.split_s = split_s;
         st.rebalance = job.rebalance.map_or("off", |r| r.name()).into();
         st.rebalances = r.moves;
+        st.tf = run.tf_name(g);
         st.plan = plan_name(job);
         st.frame = f;
         st.overlap = opt.overlap;
@@ -729,8 +734,21 @@ struct RunFrames<'a> {
     /// A time series: the volume pattern and the first step number.
     series: Option<(VolumeSource, usize)>,
     brick: usize,
+    /// `--tf` (None: the volume's default).
+    tf: Option<String>,
     /// The input, kept when re-balancing moves the shares.
     source: Option<Box<dyn kernel::source::VoxelSource>>,
+}
+
+impl RunFrames<'_> {
+    /// The transfer function of run index `g` as `--tf` or a views line
+    /// named it (the volume's default when neither did).
+    fn tf_name(&self, g: usize) -> String {
+        match (&self.specs[g / self.repeat].1, &self.tf) {
+            (Some(t), _) | (None, Some(t)) => t.clone(),
+            (None, None) => kernel::datasets::default_tf(&self.m.volume).into(),
+        }
+    }
 }
 
 impl frame::pipeline::Frames for RunFrames<'_> {
@@ -867,7 +885,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
     let mut times = f.seconds.clone();
     times.sort_by(f64::total_cmp);
     let med = times[times.len() / 2];
-    let rgb = comm::pixel::rgba_to_rgb8(&f.img);
+    let rgb = comm::pixel::rgba_to_rgb8_over(&f.img, job.background);
     kernel::image::write_png(&job.out, spec.width, spec.height, &rgb)?;
     let threads = pool.current_num_threads();
     let counts = f.counts;
@@ -906,6 +924,15 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
         plan: plan_name(job),
         load_s,
+        tf: job
+            .tf
+            .clone()
+            .unwrap_or_else(|| kernel::datasets::default_tf(&vol.name).into()),
+        zoom: spec.zoom,
+        fov_deg: stats::fov_deg(&spec.projection),
+        spacing: vol.spacing,
+        version: stats::version(),
+        background: job.background,
     };
     eprintln!(
         "ivr: {} loaded in {:.3} s; {}x{} rendered in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",

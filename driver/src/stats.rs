@@ -47,6 +47,23 @@ pub struct SingleStats {
     pub plan: String,
     /// Seconds to load (read or generate) the volume, before rendering.
     pub load_s: f64,
+    /// What reproduces the image (#12): the transfer function (preset
+    /// or file), the zoom, the perspective field of view (absent for
+    /// orthographic views), the voxel spacing used and ivr's version.
+    #[serde(default)]
+    pub tf: String,
+    #[serde(default)]
+    pub zoom: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fov_deg: Option<f64>,
+    #[serde(default)]
+    pub spacing: [f64; 3],
+    #[serde(default)]
+    pub version: String,
+    /// The colour behind the volume (RGB in 0..1; absent in older stats:
+    /// black).
+    #[serde(default)]
+    pub background: [f32; 3],
 }
 
 /// Stats of a multi-rank frame (from rank 0).
@@ -165,6 +182,23 @@ pub struct FrameStats {
     /// options ("" when none did).
     #[serde(default)]
     pub plan: String,
+    /// What reproduces the image (#12): the transfer function (preset
+    /// or file), the zoom, the perspective field of view (absent for
+    /// orthographic views), the voxel spacing used and ivr's version.
+    #[serde(default)]
+    pub tf: String,
+    #[serde(default)]
+    pub zoom: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fov_deg: Option<f64>,
+    #[serde(default)]
+    pub spacing: [f64; 3],
+    #[serde(default)]
+    pub version: String,
+    /// The colour behind the volume (RGB in 0..1; absent in older stats:
+    /// black).
+    #[serde(default)]
+    pub background: [f32; 3],
 }
 
 /// The SIMD path (instruction set and gathers) a frame runs on this CPU.
@@ -301,5 +335,24 @@ pub fn frame_stats(
         time_step: None,
         overlap: false,
         plan: String::new(),
+        tf: String::new(),
+        zoom: frame.camera.zoom,
+        fov_deg: fov_deg(&frame.camera.projection),
+        spacing: m.spacing,
+        version: version(),
+        background: frame.background,
     }
+}
+
+/// The field of view of a perspective projection (None: orthographic).
+pub fn fov_deg(p: &Projection) -> Option<f64> {
+    match p {
+        Projection::Ortho => None,
+        Projection::Persp { fov_deg } => Some(*fov_deg),
+    }
+}
+
+/// ivr's version as the stats name it.
+pub fn version() -> String {
+    format!("ivr {}", env!("CARGO_PKG_VERSION"))
 }

@@ -43,6 +43,7 @@ pub fn open_nhdr(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
     }
     let (mut ty, mut sizes, mut spacings, mut enc, mut endian, mut file, mut dim) =
         (None, None, None, None, String::from("little"), None, None);
+    let mut directions = None;
     for line in lines {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -71,6 +72,7 @@ pub fn open_nhdr(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
                         .map_err(|_| bad(format!("bad spacings '{v}'")))?,
                 )
             }
+            "space directions" => directions = Some(v.to_string()),
             "encoding" => enc = Some(v.to_string()),
             "endian" => endian = v.to_string(),
             "data file" | "datafile" => file = Some(v.to_string()),
@@ -89,23 +91,33 @@ pub fn open_nhdr(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
     }
     let dims = [sizes[0], sizes[1], sizes[2]];
     check_dims(dims).map_err(|e| bad(e.to_string()))?;
-    let spacing = match spacings {
-        Some(s) if s.len() == 3 => [s[0], s[1], s[2]],
-        Some(s) => {
+    let spacing = match (spacings, directions) {
+        (Some(_), Some(_)) => {
+            return Err(bad(
+                "both 'spacings' and 'space directions' are given (NRRD allows one of them)".into(),
+            ))
+        }
+        (Some(s), None) if s.len() == 3 => [s[0], s[1], s[2]],
+        (Some(s), None) => {
             return Err(bad(format!(
                 "spacings must have 3 entries, got {}",
                 s.len()
             )))
         }
-        None => [1.0; 3],
+        (None, Some(d)) => space_directions(&d).map_err(bad)?,
+        (None, None) => [1.0; 3],
     };
     check_spacing(spacing).map_err(|e| bad(e.to_string()))?;
-    let gzip = enc.as_deref() != Some("raw");
-    if gzip && !matches!(enc.as_deref(), Some("gzip") | Some("gz")) {
-        return Err(bad(format!(
-            "encoding {enc:?} is not supported (raw or gzip)"
-        )));
-    }
+    let gzip = match enc.as_deref() {
+        Some("raw") => false,
+        Some("gzip") | Some("gz") => true,
+        Some(e) => {
+            return Err(bad(format!(
+                "encoding '{e}' is not supported (raw or gzip)"
+            )))
+        }
+        None => return Err(bad("no 'encoding' field (raw or gzip)".into())),
+    };
     let ty = ty.ok_or_else(|| bad("no 'type' field".into()))?;
     let sample = match ty.as_str() {
         "uchar" | "unsigned char" | "uint8" | "uint8_t" => Sample::U8,
@@ -273,4 +285,64 @@ pub fn open_nifti(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
         f
     };
     f.with_range(range)
+}
+
+/// The voxel spacing of an NRRD `space directions` field (#12; how 3D
+/// Slicer and ITK write it): one vector per axis, `(0.5,0,0) (0,0.5,0)
+/// (0,0,2)`. Only an axis-aligned frame can be rendered as it is: axis k's
+/// vector must lie along world axis k, and its length is the spacing. A
+/// negative direction (RAS/LPS flips, common in medical data) keeps the
+/// length: the image is then a mirror of the patient's view on that axis,
+/// as in every renderer that ignores orientation; a rotated or permuted
+/// frame is an error (resampling it is not done here).
+pub fn space_directions(v: &str) -> std::result::Result<[f64; 3], String> {
+    let mut vecs = Vec::new();
+    let mut rest = v.trim();
+    while !rest.is_empty() {
+        if rest.starts_with("none") {
+            return Err(format!(
+                "space directions '{v}': 'none' marks a non-spatial axis, but all 3 axes of a volume are spatial"
+            ));
+        }
+        let open = rest
+            .strip_prefix('(')
+            .ok_or_else(|| format!("space directions '{v}': want (x,y,z) (x,y,z) (x,y,z)"))?;
+        let close = open
+            .find(')')
+            .ok_or_else(|| format!("space directions '{v}': a '(' without ')'"))?;
+        let comps = open[..close]
+            .split(',')
+            .map(|c| c.trim().parse::<f64>())
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(|_| {
+                format!(
+                    "space directions '{v}': '{}' is not 3 numbers",
+                    &open[..close]
+                )
+            })?;
+        vecs.push(comps);
+        rest = open[close + 1..].trim_start();
+    }
+    if vecs.len() != 3 || vecs.iter().any(|c| c.len() != 3) {
+        return Err(format!(
+            "space directions '{v}': want 3 vectors of 3 components (a 3D volume in 3D space)"
+        ));
+    }
+    let mut spacing = [0.0; 3];
+    for (k, c) in vecs.iter().enumerate() {
+        if c.iter().any(|x| !x.is_finite()) {
+            return Err(format!("space directions '{v}': axis {k} is not finite"));
+        }
+        let off: f64 = (0..3).filter(|&a| a != k).map(|a| c[a].abs()).sum();
+        // Off-axis parts below a millionth of the length are rounding
+        // (a frame written as floats), not rotation.
+        if off > 1e-6 * c[k].abs() || c[k] == 0.0 {
+            return Err(format!(
+                "space directions '{v}': axis {k} is ({}, {}, {}), not along world axis {k}; rotated or permuted frames are not supported (resample the volume to an axis-aligned grid first)",
+                c[0], c[1], c[2]
+            ));
+        }
+        spacing[k] = c[k].abs();
+    }
+    Ok(spacing)
 }

@@ -10,9 +10,9 @@ use std::time::Instant;
 
 /// RGBA → RGB of the composited tile (the message to rank 0); returns it
 /// and the seconds.
-pub fn convert(rank: usize, tile: &Tile) -> (Vec<u8>, f64) {
+pub fn convert(rank: usize, tile: &Tile, background: [f32; 3]) -> (Vec<u8>, f64) {
     let t = Instant::now();
-    let msg = comm::gather::convert(rank, tile);
+    let msg = comm::gather::convert_over(rank, tile, background);
     (msg, t.elapsed().as_secs_f64())
 }
 
@@ -35,10 +35,16 @@ pub fn gather(
     Ok((all, t.elapsed().as_secs_f64(), counted.traffic()))
 }
 
-/// Rank 0: the final W×H RGB image from the gathered tiles.
-pub fn rearrange(plan: &FramePlan, tiles: &[Vec<u8>]) -> Result<(Vec<u8>, f64)> {
+/// Rank 0: the final W×H RGB image from the gathered tiles; pixels no
+/// tile covers show the background.
+pub fn rearrange(
+    plan: &FramePlan,
+    tiles: &[Vec<u8>],
+    background: [f32; 3],
+) -> Result<(Vec<u8>, f64)> {
     let t = Instant::now();
-    let mut rgb = vec![0u8; plan.width as usize * plan.height as usize * 3];
+    let bg = comm::pixel::background_rgb8(background);
+    let mut rgb = bg.repeat(plan.width as usize * plan.height as usize);
     comm::gather::rearrange(plan, plan.width, plan.height, tiles, &mut rgb, None)?;
     Ok((rgb, t.elapsed().as_secs_f64()))
 }

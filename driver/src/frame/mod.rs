@@ -55,6 +55,9 @@ pub struct FrameSpec {
     /// Opacity correction for the step and the lattice (3.6); off only to
     /// measure what it buys.
     pub opacity_correction: bool,
+    /// The colour behind the volume (RGB in 0..1; black by default, where
+    /// the image is the paper's).
+    pub background: [f32; 3],
 }
 
 /// What rank 0 ends a frame with.
@@ -221,7 +224,7 @@ pub fn finish_half(
     }
     // -- convert RGBA → RGB
     let t0 = now();
-    let (msg, convert_s) = gather::convert(rank, &c.tile);
+    let (msg, convert_s) = gather::convert(rank, &c.tile, frame.background);
     record(stage(Stage::Convert, t0, now() - t0));
     drop(c.tile);
     // -- gather to rank 0
@@ -257,7 +260,7 @@ pub fn finish_half(
     // -- rearrange (Figure 3)
     let tiles = tiles.expect("rank 0 holds every tile");
     let t0 = now();
-    let (rgb, rearrange_s) = gather::rearrange(&plan, &tiles)?;
+    let (rgb, rearrange_s) = gather::rearrange(&plan, &tiles, frame.background)?;
     record(stage(Stage::Rearrange, t0, now() - t0));
     let end_s = now();
     Ok(Some(FrameResult {
