@@ -19,6 +19,8 @@ fn view_at(az: f64, el: f64, step: f64, ert: f64) -> FrameView {
             width: 256,
             height: 256,
             zoom: 1.0,
+            up: kernel::camera::DEFAULT_UP,
+            roll_deg: 0.0,
         },
         step,
         ert,

@@ -1782,3 +1782,93 @@ fn a_background_colour_shows_behind_the_volume() {
     }
     assert!(!Path::new(&p("bad.png")).exists());
 }
+
+/// The camera's view-up and roll (#12): `--roll 180` and `--up 0,0,-1`
+/// show the side view upside down (each pixel where the other's point
+/// reflection is), `--roll 90` turns it clockwise; an up along the view
+/// direction or of zero length is refused; the stats say both.
+#[test]
+fn up_and_roll_turn_the_image() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let (w, h) = (32usize, 32usize);
+    let img = |extra: &[&str], name: &str| {
+        let mut a = vec![
+            "render",
+            "--dataset",
+            "head",
+            "--size",
+            "32,32",
+            "--view",
+            "30,20",
+        ];
+        a.extend(extra);
+        let out = p(name);
+        a.extend(["--out", &out]);
+        run_ok(&a);
+        kernel::image::read_png(Path::new(&out)).unwrap().2
+    };
+    let px = |v: &[u8], x: usize, y: usize| [0, 1, 2].map(|c| v[(y * w + x) * 3 + c]);
+    let near = |a: [u8; 3], b: [u8; 3]| a.iter().zip(&b).all(|(x, y)| x.abs_diff(*y) <= 1);
+    let plain = img(&[], "plain.png");
+    let flipped = img(&["--roll", "180"], "roll180.png");
+    let down = img(&["--up", "0,0,-1"], "down.png");
+    let turned = img(&["--roll", "90"], "roll90.png");
+    assert!(plain != flipped, "the roll changed nothing");
+    for y in 0..h {
+        for x in 0..w {
+            let want = px(&plain, w - 1 - x, h - 1 - y);
+            assert!(near(px(&flipped, x, y), want), "roll 180 at {x},{y}");
+            assert!(near(px(&down, x, y), want), "up 0,0,-1 at {x},{y}");
+            // Clockwise: the top row goes to the right column.
+            assert!(
+                near(px(&turned, x, y), px(&plain, y, h - 1 - x)),
+                "roll 90 at {x},{y}"
+            );
+        }
+    }
+    let st = p("s.json");
+    run_ok(&[
+        "render",
+        "--dataset",
+        "head",
+        "--size",
+        "16,16",
+        "--up",
+        "0,1,0",
+        "--roll",
+        "-30",
+        "--ranks",
+        "2",
+        "--out",
+        &p("s.png"),
+        "--stats",
+        &st,
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+    assert_eq!(v["up"], serde_json::json!([0.0, 1.0, 0.0]));
+    assert_eq!(v["roll_deg"].as_f64(), Some(-30.0));
+    for (up, needle) in [
+        ("0,0,0", "non-zero"),
+        ("1,0,0", "parallel"),
+        ("0,1", "--up"),
+    ] {
+        // View 0,0 looks along -X: an up of +X is along it.
+        run_err(
+            &[
+                "render",
+                "--dataset",
+                "head",
+                "--view",
+                "0,0",
+                "--up",
+                up,
+                "--out",
+                &p("bad.png"),
+            ],
+            needle,
+        );
+    }
+    assert!(!Path::new(&p("bad.png")).exists());
+}

@@ -140,6 +140,8 @@ fn render(m: &Manifest, files: &[RankFile], k: u64) -> Result<(), String> {
             width: 12,
             height: 12,
             zoom: 1.0,
+            up: kernel::camera::DEFAULT_UP,
+            roll_deg: 0.0,
         },
         params: kernel::reference::RenderParams::default(),
         tf: kernel::transfer::TransferFunction::preset("hipip").unwrap(),

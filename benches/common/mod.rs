@@ -25,6 +25,8 @@ pub fn scene<'a>(
         width: px,
         height: px,
         zoom: 1.0,
+        up: kernel::camera::DEFAULT_UP,
+        roll_deg: 0.0,
     };
     let cam = Camera::new(spec, glam::DVec3::ZERO, hi).unwrap();
     Scene::new(

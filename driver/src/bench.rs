@@ -99,6 +99,8 @@ impl CompositeBenchJob {
             width: self.width,
             height: self.height,
             zoom: 1.0,
+            up: kernel::camera::DEFAULT_UP,
+            roll_deg: 0.0,
         }
     }
 

@@ -342,9 +342,19 @@ pub struct RenderArgs {
     /// Image size W,H.
     #[arg(long, default_value = "512,512")]
     pub size: String,
-    /// View direction AZ,EL in degrees.
+    /// View direction AZ,EL in degrees: the eye looks at the volume's
+    /// centre from azimuth AZ around +Z (0 puts the eye on +X, 90 on +Y)
+    /// and elevation EL above the XY plane (90: from +Z).
     #[arg(long, default_value = "30,20", allow_hyphen_values = true)]
     pub view: String,
+    /// The world direction shown up on the screen, X,Y,Z (default +Z;
+    /// looking along Z, +Y). E.g. 0,0,-1 for data stored feet up.
+    #[arg(long, allow_hyphen_values = true)]
+    pub up: Option<String>,
+    /// Turn the camera about its view axis by DEG degrees (positive: the
+    /// image turns clockwise; 180 shows it upside down).
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
+    pub roll: f64,
     #[arg(long, value_enum, default_value = "ortho")]
     pub projection: Proj,
     /// Vertical field of view (perspective), degrees.
@@ -688,6 +698,14 @@ impl RenderArgs {
             width: size[0],
             height: size[1],
             zoom: self.zoom,
+            up: match &self.up {
+                Some(u) => {
+                    let v: Vec<f64> = parse_list("--up", u, 3)?;
+                    [v[0], v[1], v[2]]
+                }
+                None => kernel::camera::DEFAULT_UP,
+            },
+            roll_deg: self.roll,
         };
         let params = RenderParams {
             step: self.step,
@@ -878,6 +896,8 @@ impl PrepareArgs {
                         width: 1024,
                         height: 1024,
                         zoom: 1.0,
+                        up: kernel::camera::DEFAULT_UP,
+                        roll_deg: 0.0,
                     },
                     step: self.step,
                     ert: self.ert,

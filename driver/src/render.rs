@@ -932,6 +932,8 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         fov_deg: stats::fov_deg(&spec.projection),
         spacing: vol.spacing,
         version: stats::version(),
+        up: spec.up,
+        roll_deg: spec.roll_deg,
         background: job.background,
     };
     eprintln!(

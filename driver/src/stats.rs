@@ -60,6 +60,11 @@ pub struct SingleStats {
     pub spacing: [f64; 3],
     #[serde(default)]
     pub version: String,
+    /// The camera's view-up and roll (`--up`, `--roll`).
+    #[serde(default = "default_up")]
+    pub up: [f64; 3],
+    #[serde(default)]
+    pub roll_deg: f64,
     /// The colour behind the volume (RGB in 0..1; absent in older stats:
     /// black).
     #[serde(default)]
@@ -195,6 +200,11 @@ pub struct FrameStats {
     pub spacing: [f64; 3],
     #[serde(default)]
     pub version: String,
+    /// The camera's view-up and roll (`--up`, `--roll`).
+    #[serde(default = "default_up")]
+    pub up: [f64; 3],
+    #[serde(default)]
+    pub roll_deg: f64,
     /// The colour behind the volume (RGB in 0..1; absent in older stats:
     /// black).
     #[serde(default)]
@@ -340,6 +350,8 @@ pub fn frame_stats(
         fov_deg: fov_deg(&frame.camera.projection),
         spacing: m.spacing,
         version: version(),
+        up: frame.camera.up,
+        roll_deg: frame.camera.roll_deg,
         background: frame.background,
     }
 }
@@ -350,6 +362,10 @@ pub fn fov_deg(p: &Projection) -> Option<f64> {
         Projection::Ortho => None,
         Projection::Persp { fov_deg } => Some(*fov_deg),
     }
+}
+
+fn default_up() -> [f64; 3] {
+    kernel::camera::DEFAULT_UP
 }
 
 /// ivr's version as the stats name it.

@@ -186,6 +186,8 @@ pub fn run(job: &TuneJob) -> Result<()> {
         width: job.size,
         height: job.size,
         zoom: 1.0,
+        up: kernel::camera::DEFAULT_UP,
+        roll_deg: 0.0,
     };
     let params = RenderParams {
         step: 0.5,

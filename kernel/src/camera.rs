@@ -1,8 +1,11 @@
 //! The camera and the global sample lattice along each ray.
 //!
 //! Scene model (VTK/ParaView defaults): the camera looks at the box centre C
-//! from direction d = (cos el·cos az, cos el·sin az, sin el); view-up +Z
-//! (+Y when |el| > 89.9°); R = ½·|box diagonal|. Orthographic: half image
+//! from direction d = (cos el·cos az, cos el·sin az, sin el) (azimuth 0
+//! puts the eye on +X, elevation 90 on +Z); view-up +Z (+Y when
+//! |el| > 89.9°) unless `up` says otherwise (VTK's SetViewUp), then the
+//! camera turned `roll_deg` about its view axis (VTK's Roll; positive
+//! turns the image clockwise); R = ½·|box diagonal|. Orthographic: half image
 //! height = R/zoom world units, eye at C + 3R·d. Perspective: vertical field
 //! of view `fov`, eye at C + R/sin(fov/2)·d/zoom. Pixel centres at
 //! (i+½, j+½); row 0 is the top; screen right = forward × up.
@@ -32,7 +35,17 @@ pub struct CameraSpec {
     pub height: u32,
     /// Magnification (1 = the volume's bounding sphere fills the height).
     pub zoom: f64,
+    /// World direction that points up on the screen ([`DEFAULT_UP`]: +Z,
+    /// or +Y when looking along Z).
+    pub up: [f64; 3],
+    /// Turn of the camera about its view axis, degrees (positive: the
+    /// image turns clockwise).
+    pub roll_deg: f64,
 }
+
+/// The view-up of a camera that says none: +Z (ParaView's for a volume
+/// seen from the side).
+pub const DEFAULT_UP: [f64; 3] = [0.0, 0.0, 1.0];
 
 /// A validated camera for one volume box.
 #[derive(Clone, Copy, Debug)]
@@ -83,16 +96,36 @@ impl Camera {
                 return bad(format!("field of view {fov_deg}° must be in (0.01, 179)"));
             }
         }
+        let given = DVec3::from_array(spec.up);
+        if !(given.is_finite() && given.length() > 1e-12) {
+            return bad(format!(
+                "view-up ({}, {}, {}) must be a finite non-zero vector",
+                spec.up[0], spec.up[1], spec.up[2]
+            ));
+        }
+        if !spec.roll_deg.is_finite() {
+            return bad(format!("roll {} is not finite", spec.roll_deg));
+        }
         let (az, el) = (spec.az_deg.to_radians(), spec.el_deg.to_radians());
         let d = DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
-        let world_up = if spec.el_deg.abs() > 89.9 {
+        let world_up = if spec.up == DEFAULT_UP && spec.el_deg.abs() > 89.9 {
             DVec3::Y
         } else {
-            DVec3::Z
+            given.normalize()
         };
         let forward = -d;
-        let right = forward.cross(world_up).normalize();
+        let side = forward.cross(world_up);
+        // A view-up along the view direction leaves "up" undefined.
+        if side.length() < 1e-6 {
+            return bad(format!(
+                "view-up ({}, {}, {}) is parallel to the view direction {},{}: give another --up",
+                spec.up[0], spec.up[1], spec.up[2], spec.az_deg, spec.el_deg
+            ));
+        }
+        let right = side.normalize();
         let up = right.cross(forward);
+        let (s, c) = spec.roll_deg.to_radians().sin_cos();
+        let (right, up) = (c * right + s * up, c * up - s * right);
         let c = 0.5 * (lo + hi);
         let r = 0.5 * (hi - lo).length();
         if !(r.is_finite() && r > 0.0) {

@@ -124,6 +124,8 @@ impl Job {
             width: self.size,
             height: self.size,
             zoom: self.zoom,
+            up: kernel::camera::DEFAULT_UP,
+            roll_deg: 0.0,
         }
     }
 

@@ -176,6 +176,8 @@ fn frame(vol: &Volume, view: View, step: f64, field: &dyn Field) -> Result<Vec<R
         width: view.size,
         height: view.size,
         zoom: 1.0,
+        up: kernel::camera::DEFAULT_UP,
+        roll_deg: 0.0,
     };
     let lat = vol.whole_lattice();
     let sc = Scene::new(
