@@ -1694,6 +1694,19 @@ fn anisotropic_voxels_render_the_same_object_as_isotropic_ones() {
         "anisotropic vs isotropic: {good:?}"
     );
     assert!(bad.ssim < 0.8, "the spacing dropped must show: {bad:?}");
+    // Four ranks build their shares with the same spacing.
+    let four = render(
+        &["--volume", &p("dirs.nhdr"), "--ranks", "4", "--ert", "1"],
+        &p("four.png"),
+    );
+    let one = render(&["--volume", &p("dirs.nhdr"), "--ert", "1"], &p("one.png"));
+    let worst = one
+        .iter()
+        .zip(&four)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .unwrap();
+    assert!(worst <= 1, "{worst}/255 between 1 and 4 ranks");
     assert_eq!(
         aniso,
         render(&["--volume", &p("spacings.nhdr")], &p("spacings.png")),
@@ -1774,6 +1787,35 @@ fn a_background_colour_shows_behind_the_volume() {
         .max()
         .unwrap();
     assert!(worst <= 1, "{worst}/255 between 1 and 4 ranks");
+    // Per pixel, C + (1 − α)·bg: the tint adds bg_c of what white adds.
+    let tint1 = img(&["--background", "0.2,0.4,0.6"], "tint1.png");
+    for (k, ((t, w), b)) in tint1.iter().zip(&white).zip(&black).enumerate() {
+        let want = (*w as f64 - *b as f64) * [0.2, 0.4, 0.6][k % 3] + *b as f64;
+        assert!(
+            (*t as f64 - want).abs() <= 2.0,
+            "pixel {}: {t} for {want}",
+            k / 3
+        );
+    }
+    let st = p("bg.json");
+    let mut a = base.to_vec();
+    let bgp = p("bg.png");
+    a.extend(["--background", "0.2,0.4,0.6", "--out", &bgp, "--stats", &st]);
+    run_ok(&a);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+    let bg: Vec<f64> = v["background"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert!(
+        bg.iter()
+            .zip([0.2, 0.4, 0.6])
+            .all(|(a, b)| (a - b).abs() < 1e-6),
+        "{v}"
+    );
     for bad in ["grey", "1,1", "0,0,2", "0,nan,0"] {
         let mut a = base.to_vec();
         let out = p("bad.png");
@@ -1814,41 +1856,57 @@ fn up_and_roll_turn_the_image() {
     let flipped = img(&["--roll", "180"], "roll180.png");
     let down = img(&["--up", "0,0,-1"], "down.png");
     let turned = img(&["--roll", "90"], "roll90.png");
+    // A huge up is only a direction.
+    let huge = img(&["--up", "0,0,-1e300"], "huge.png");
     assert!(plain != flipped, "the roll changed nothing");
+    assert_eq!(down, huge);
     for y in 0..h {
         for x in 0..w {
             let want = px(&plain, w - 1 - x, h - 1 - y);
             assert!(near(px(&flipped, x, y), want), "roll 180 at {x},{y}");
             assert!(near(px(&down, x, y), want), "up 0,0,-1 at {x},{y}");
-            // Clockwise: the top row goes to the right column.
+            // Counter-clockwise (VTK's Roll): the top row goes to the
+            // left column.
             assert!(
-                near(px(&turned, x, y), px(&plain, y, h - 1 - x)),
+                near(px(&turned, x, y), px(&plain, w - 1 - y, x)),
                 "roll 90 at {x},{y}"
             );
         }
     }
-    let st = p("s.json");
-    run_ok(&[
-        "render",
-        "--dataset",
-        "head",
-        "--size",
-        "16,16",
-        "--up",
-        "0,1,0",
-        "--roll",
-        "-30",
-        "--ranks",
-        "2",
-        "--out",
-        &p("s.png"),
-        "--stats",
-        &st,
-    ]);
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
-    assert_eq!(v["up"], serde_json::json!([0.0, 1.0, 0.0]));
-    assert_eq!(v["roll_deg"].as_f64(), Some(-30.0));
+    // Four ranks turn alike (their tile rectangles follow the camera).
+    let one = img(&["--roll", "90", "--ert", "1"], "one.png");
+    let four = img(&["--roll", "90", "--ert", "1", "--ranks", "4"], "four.png");
+    let worst = one
+        .iter()
+        .zip(&four)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .unwrap();
+    assert!(worst <= 1, "roll 90: {worst}/255 between 1 and 4 ranks");
+    for ranks in ["1", "2"] {
+        let st = p(&format!("s{ranks}.json"));
+        run_ok(&[
+            "render",
+            "--dataset",
+            "head",
+            "--size",
+            "16,16",
+            "--up",
+            "0,1,0",
+            "--roll",
+            "-30",
+            "--ranks",
+            ranks,
+            "--out",
+            &p("s.png"),
+            "--stats",
+            &st,
+        ]);
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+        assert_eq!(v["up"], serde_json::json!([0.0, 1.0, 0.0]), "{ranks} ranks");
+        assert_eq!(v["roll_deg"].as_f64(), Some(-30.0), "{ranks} ranks");
+    }
     for (up, needle) in [
         ("0,0,0", "non-zero"),
         ("1,0,0", "parallel"),

@@ -686,6 +686,9 @@ fn an_orbit_under_mpirun_equals_the_in_process_orbit() {
             "frame {f}"
         );
     }
+    // The background itself arrived (a corner sees no volume).
+    let (_, _, m0) = kernel::image::read_png(&d.path().join("m0.png")).unwrap();
+    assert_eq!(&m0[..3], &[51, 77, 102]);
     let lines = std::fs::read_to_string(&ms).unwrap();
     assert_eq!(lines.lines().count(), 3);
     assert!(lines.lines().all(|l| l.contains("\"backend\":\"mpi\"")));

@@ -9,7 +9,8 @@
 //! into another's buffer: rank 0 keeps the N messages as received and
 //! places them all afterwards. A tile carries its rank and rectangle, so
 //! rank 0 needs no schedule to place it, and only the bounding rectangle
-//! of a band's active pixels travels: the rest of the band is black.
+//! of a band's active pixels travels: the rest of the band shows the
+//! background (black unless the frame says otherwise).
 use crate::partition::{PixelPattern, Rect};
 use crate::pixel::to_rgb8_over;
 use crate::sparse::Tile;

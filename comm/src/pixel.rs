@@ -33,8 +33,9 @@ pub fn to_rgb8(p: Rgba) -> [u8; 3] {
 }
 
 /// Premultiplied RGBA over a background colour (RGB in 0..1) to 8-bit
-/// RGB: C + (1 − α)·background. Over black it is [`to_rgb8`], bit for bit
-/// (the added terms are exact zeros).
+/// RGB: C + (1 − α)·background. Over black it is [`to_rgb8`], bit for bit,
+/// for every finite α (the added terms are exact zeros; a validated
+/// transfer function gives no other).
 #[inline]
 pub fn to_rgb8_over(p: Rgba, background: [f32; 3]) -> [u8; 3] {
     let t = 1.0 - p[3];

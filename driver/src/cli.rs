@@ -351,8 +351,9 @@ pub struct RenderArgs {
     /// looking along Z, +Y). E.g. 0,0,-1 for data stored feet up.
     #[arg(long, allow_hyphen_values = true)]
     pub up: Option<String>,
-    /// Turn the camera about its view axis by DEG degrees (positive: the
-    /// image turns clockwise; 180 shows it upside down).
+    /// Turn the camera about its view axis by DEG degrees, as VTK's Roll
+    /// (positive: the image turns counter-clockwise; 180 shows it upside
+    /// down).
     #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
     pub roll: f64,
     #[arg(long, value_enum, default_value = "ortho")]

@@ -807,6 +807,15 @@ impl frame::pipeline::Frames for RunFrames<'_> {
         let t0 = epoch.elapsed().as_secs_f64();
         let s = step_source(src, first + step)?;
         let vs = scene::open_source(&s)?;
+        if vs.spacing() != m.spacing {
+            return Err(DriverError::Usage(format!(
+                "--frames: time step {} ({}) has voxels of {:?}, the first step {:?}",
+                first + step,
+                vs.name(),
+                vs.spacing(),
+                m.spacing
+            )));
+        }
         if vs.dims() != self.m.dims {
             return Err(DriverError::Usage(format!(
                 "--frames: time step {} ({}) is {:?} voxels, the first step is {:?}",

@@ -4,8 +4,9 @@
 //! from direction d = (cos el·cos az, cos el·sin az, sin el) (azimuth 0
 //! puts the eye on +X, elevation 90 on +Z); view-up +Z (+Y when
 //! |el| > 89.9°) unless `up` says otherwise (VTK's SetViewUp), then the
-//! camera turned `roll_deg` about its view axis (VTK's Roll; positive
-//! turns the image clockwise); R = ½·|box diagonal|. Orthographic: half image
+//! camera turned `roll_deg` about its view axis (VTK's Roll: view-up
+//! rotated by +roll about the direction of projection, so the image turns
+//! counter-clockwise); R = ½·|box diagonal|. Orthographic: half image
 //! height = R/zoom world units, eye at C + 3R·d. Perspective: vertical field
 //! of view `fov`, eye at C + R/sin(fov/2)·d/zoom. Pixel centres at
 //! (i+½, j+½); row 0 is the top; screen right = forward × up.
@@ -38,8 +39,8 @@ pub struct CameraSpec {
     /// World direction that points up on the screen ([`DEFAULT_UP`]: +Z,
     /// or +Y when looking along Z).
     pub up: [f64; 3],
-    /// Turn of the camera about its view axis, degrees (positive: the
-    /// image turns clockwise).
+    /// Turn of the camera about its view axis, degrees (VTK's Roll:
+    /// positive turns the image counter-clockwise).
     pub roll_deg: f64,
 }
 
@@ -96,8 +97,11 @@ impl Camera {
                 return bad(format!("field of view {fov_deg}° must be in (0.01, 179)"));
             }
         }
+        // Scaled by its largest component first: only its direction
+        // counts, and a huge or tiny vector must not overflow or vanish.
         let given = DVec3::from_array(spec.up);
-        if !(given.is_finite() && given.length() > 1e-12) {
+        let given = given / given.abs().max_element();
+        if !(given.is_finite() && given.length() > 0.5) {
             return bad(format!(
                 "view-up ({}, {}, {}) must be a finite non-zero vector",
                 spec.up[0], spec.up[1], spec.up[2]
@@ -125,7 +129,7 @@ impl Camera {
         let right = side.normalize();
         let up = right.cross(forward);
         let (s, c) = spec.roll_deg.to_radians().sin_cos();
-        let (right, up) = (c * right + s * up, c * up - s * right);
+        let (right, up) = (c * right - s * up, c * up + s * right);
         let c = 0.5 * (lo + hi);
         let r = 0.5 * (hi - lo).length();
         if !(r.is_finite() && r > 0.0) {
