@@ -494,3 +494,64 @@ fn nifti_u8_i16_and_gzip_with_scaling() {
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("int16 value range [-200, 568]"), "{err}");
 }
+
+/// NIfTI geometry (#12): the sform's axes give the voxel size (NIfTI
+/// readers prefer it to pixdim), else the qform's rotation of pixdim;
+/// flips keep their lengths; a rotated frame and a voxel size of 0 are
+/// clear errors (pixdim 0 used to become 1 without a word).
+#[test]
+fn nifti_geometry_is_applied_or_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let vol = volume([6, 5, 4], 3);
+    let base = nifti([6, 5, 4], 2, 8, [1.0, 1.0, 1.0], 0.0, 0.0, &vol.data);
+    let put_i16 = |h: &mut Vec<u8>, o: usize, v: i16| h[o..o + 2].copy_from_slice(&v.to_le_bytes());
+    let put_f32 = |h: &mut Vec<u8>, o: usize, v: f32| h[o..o + 4].copy_from_slice(&v.to_le_bytes());
+    let open = |name: &str, h: &[u8]| {
+        let p = d.path().join(name);
+        std::fs::write(&p, h).unwrap();
+        kernel::io::open_nifti(&p, None)
+            .map(|f| f.spacing())
+            .map_err(|e| e.to_string())
+    };
+    // An sform of 0.5, 0.75, 2 (one axis flipped) wins over pixdim 1.
+    let mut s = base.clone();
+    put_i16(&mut s, 254, 1);
+    for (r, row) in [[-0.5f32, 0.0, 0.0], [0.0, 0.75, 0.0], [0.0, 0.0, 2.0]]
+        .iter()
+        .enumerate()
+    {
+        for (c, v) in row.iter().enumerate() {
+            put_f32(&mut s, 280 + 16 * r + 4 * c, *v);
+        }
+    }
+    assert_eq!(open("sform.nii", &s).unwrap(), [0.5, 0.75, 2.0]);
+    // An sform that swaps x and y: refused.
+    let mut p = s.clone();
+    put_f32(&mut p, 280, 0.0);
+    put_f32(&mut p, 284, 0.75);
+    put_f32(&mut p, 296, 0.5);
+    put_f32(&mut p, 300, 0.0);
+    let e = open("perm.nii", &p).unwrap_err();
+    assert!(
+        e.contains("sform") && e.contains("not along world axis"),
+        "{e}"
+    );
+    // A qform of 180° about x (b = 1): axis-aligned, pixdim kept.
+    let mut q = nifti([6, 5, 4], 2, 8, [0.5, 0.75, 2.0], 0.0, 0.0, &vol.data);
+    put_i16(&mut q, 252, 1);
+    put_f32(&mut q, 256, 1.0);
+    assert_eq!(open("q180.nii", &q).unwrap(), [0.5, 0.75, 2.0]);
+    // 45° about z: refused.
+    let h = (22.5f32).to_radians().sin();
+    put_f32(&mut q, 256, 0.0);
+    put_f32(&mut q, 264, h);
+    let e = open("q45.nii", &q).unwrap_err();
+    assert!(e.contains("qform") && e.contains("rotated"), "{e}");
+    // pixdim 0 (no sform or qform): the voxel size is unknown.
+    let z = nifti([6, 5, 4], 2, 8, [1.0, 0.0, 1.0], 0.0, 0.0, &vol.data);
+    let e = open("zero.nii", &z).unwrap_err();
+    assert!(e.contains("axis 1") && e.contains("positive"), "{e}");
+    // Without orientation, pixdim as it is.
+    let plain = nifti([6, 5, 4], 2, 8, [0.5, 0.75, 2.0], 0.0, 0.0, &vol.data);
+    assert_eq!(open("plain.nii", &plain).unwrap(), [0.5, 0.75, 2.0]);
+}

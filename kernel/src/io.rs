@@ -188,7 +188,8 @@ fn read_header(path: &Path) -> Result<(String, Option<u64>)> {
 }
 
 /// NIfTI-1 (`.nii`, `.nii.gz`): the 348-byte header (either byte order),
-/// datatype u8/i16/u16/f32, voxel size from pixdim, scl_slope/scl_inter
+/// datatype u8/i16/u16/f32, voxel size from the sform, the qform or
+/// pixdim ([`nifti_spacing`]), scl_slope/scl_inter
 /// applied before the range. A `.nii.gz` is decompressed once into a
 /// cache (`source::decompressed`).
 pub fn open_nifti(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
@@ -255,14 +256,13 @@ pub fn open_nifti(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
         }
     };
     let sp = [f32_at(80), f32_at(84), f32_at(88)];
-    // pixdim may be 0 or negative in careless writers: use |x|, else 1.
-    let spacing = sp.map(|v| {
-        if v.is_finite() && v != 0.0 {
-            v.abs()
-        } else {
-            1.0
-        }
-    });
+    let spacing = nifti_spacing(
+        sp,
+        (i16_at(252), i16_at(254)),
+        [f32_at(256), f32_at(260), f32_at(264)],
+        [0, 1, 2].map(|r| [0, 1, 2].map(|c| f32_at(280 + 16 * r + 4 * c))),
+    )
+    .map_err(bad)?;
     let vox_offset = f32_at(108);
     if !(vox_offset.is_finite() && vox_offset >= 348.0) {
         return Err(bad(format!("vox_offset {vox_offset} must be at least 348")));
@@ -343,6 +343,85 @@ pub fn space_directions(v: &str) -> std::result::Result<[f64; 3], String> {
             ));
         }
         spacing[k] = c[k].abs();
+    }
+    Ok(spacing)
+}
+
+/// Off-axis parts of a NIfTI axis (relative to its length) below which it
+/// counts as axis-aligned: the header stores f32, and a matrix computed
+/// from angles of 0 or 90° in single precision is off by about 1e-7.
+const NIFTI_AXIS_TOLERANCE: f64 = 1e-4;
+
+/// The voxel size of a NIfTI-1 header (#12: geometry never silently
+/// wrong). With an sform (sform_code > 0, which NIfTI readers prefer) its
+/// columns are the axes; else with a qform (qform_code > 0) the quaternion
+/// (b, c, d) rotates axes of the pixdim lengths; with neither, pixdim as
+/// it is (Analyze). The axes must be aligned with the world's, each along
+/// its own (a negative one, a flip, keeps its length: not mirrored, as an
+/// NRRD's); a rotated or permuted frame, and a voxel size that is zero,
+/// negative in an sform's length or not finite, are errors (not resampled,
+/// not guessed: pixdim 0 used to become 1).
+pub fn nifti_spacing(
+    pixdim: [f64; 3],
+    (qform, sform): (i16, i16),
+    quatern: [f64; 3],
+    srow: [[f64; 3]; 3],
+) -> std::result::Result<[f64; 3], String> {
+    let axes: [[f64; 3]; 3] = if sform > 0 {
+        // Column k of the 3×3 part is axis k in world units.
+        [0, 1, 2].map(|k| [srow[0][k], srow[1][k], srow[2][k]])
+    } else if qform > 0 {
+        let [b, c, d] = quatern;
+        let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+        let r = [
+            [
+                a * a + b * b - c * c - d * d,
+                2.0 * (b * c - a * d),
+                2.0 * (b * d + a * c),
+            ],
+            [
+                2.0 * (b * c + a * d),
+                a * a + c * c - b * b - d * d,
+                2.0 * (c * d - a * b),
+            ],
+            [
+                2.0 * (b * d - a * c),
+                2.0 * (c * d + a * b),
+                a * a + d * d - c * c - b * b,
+            ],
+        ];
+        [0, 1, 2].map(|k| [0, 1, 2].map(|i| r[i][k] * pixdim[k].abs()))
+    } else {
+        [0, 1, 2].map(|k| {
+            let mut v = [0.0; 3];
+            v[k] = pixdim[k];
+            v
+        })
+    };
+    let what = if sform > 0 {
+        "sform"
+    } else if qform > 0 {
+        "qform"
+    } else {
+        "pixdim"
+    };
+    let mut spacing = [0.0; 3];
+    for (k, v) in axes.iter().enumerate() {
+        let len = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if !(v.iter().all(|x| x.is_finite()) && len > 0.0) {
+            return Err(format!(
+                "the {what} gives axis {k} a voxel size of {len} ({:?}): it must be positive and finite",
+                v
+            ));
+        }
+        let off: f64 = (0..3).filter(|&a| a != k).map(|a| v[a].abs()).sum();
+        if off > NIFTI_AXIS_TOLERANCE * len {
+            return Err(format!(
+                "the {what} turns axis {k} to ({:.4}, {:.4}, {:.4}), not along world axis {k}; rotated or permuted frames are not supported (resample the volume to an axis-aligned grid first)",
+                v[0], v[1], v[2]
+            ));
+        }
+        spacing[k] = v[k].abs();
     }
     Ok(spacing)
 }
