@@ -581,7 +581,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         st.split_s = split_s;
         st.rebalance = job.rebalance.map_or("off", |r| r.name()).into();
         st.rebalances = r.moves;
-        st.tf = run.tf_name(g);
+        st.scene.tf = run.tf_name(g);
         st.plan = plan_name(job);
         st.frame = f;
         st.overlap = opt.overlap;
@@ -933,17 +933,14 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
         plan: plan_name(job),
         load_s,
-        tf: job
-            .tf
-            .clone()
-            .unwrap_or_else(|| kernel::datasets::default_tf(&vol.name).into()),
-        zoom: spec.zoom,
-        fov_deg: stats::fov_deg(&spec.projection),
-        spacing: vol.spacing,
-        version: stats::version(),
-        up: spec.up,
-        roll_deg: spec.roll_deg,
-        background: job.background,
+        scene: stats::Reproduce::of(
+            job.tf
+                .clone()
+                .unwrap_or_else(|| kernel::datasets::default_tf(&vol.name).into()),
+            &spec,
+            vol.spacing,
+            job.background,
+        ),
     };
     eprintln!(
         "ivr: {} loaded in {:.3} s; {}x{} rendered in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",

@@ -6,6 +6,62 @@ use crate::{DriverError, Result};
 use kernel::camera::Projection;
 use serde::{Deserialize, Serialize};
 
+/// What reproduces an image besides the volume (#12), in the stats of one
+/// rank and of N alike: the transfer function (preset or file), the zoom,
+/// the perspective field of view (absent for orthographic views), the
+/// camera's view-up and roll, the voxel spacing used, the background and
+/// ivr's version. Fields absent in older stats take their defaults.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(default)]
+pub struct Reproduce {
+    pub tf: String,
+    pub zoom: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fov_deg: Option<f64>,
+    pub up: [f64; 3],
+    pub roll_deg: f64,
+    pub spacing: [f64; 3],
+    /// RGB in 0..1 (black in older stats).
+    pub background: [f32; 3],
+    pub version: String,
+}
+
+impl Default for Reproduce {
+    fn default() -> Self {
+        Reproduce {
+            tf: String::new(),
+            zoom: 1.0,
+            fov_deg: None,
+            up: kernel::camera::DEFAULT_UP,
+            roll_deg: 0.0,
+            spacing: [1.0; 3],
+            background: [0.0; 3],
+            version: String::new(),
+        }
+    }
+}
+
+impl Reproduce {
+    /// The figures of a frame of `camera` over voxels of `spacing`.
+    pub fn of(
+        tf: String,
+        camera: &kernel::camera::CameraSpec,
+        spacing: [f64; 3],
+        background: [f32; 3],
+    ) -> Self {
+        Reproduce {
+            tf,
+            zoom: camera.zoom,
+            fov_deg: fov_deg(&camera.projection),
+            up: camera.up,
+            roll_deg: camera.roll_deg,
+            spacing,
+            background,
+            version: version(),
+        }
+    }
+}
+
 /// Stats of a single-rank frame.
 #[derive(Serialize, Debug)]
 pub struct SingleStats {
@@ -47,28 +103,9 @@ pub struct SingleStats {
     pub plan: String,
     /// Seconds to load (read or generate) the volume, before rendering.
     pub load_s: f64,
-    /// What reproduces the image (#12): the transfer function (preset
-    /// or file), the zoom, the perspective field of view (absent for
-    /// orthographic views), the voxel spacing used and ivr's version.
-    #[serde(default)]
-    pub tf: String,
-    #[serde(default)]
-    pub zoom: f64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fov_deg: Option<f64>,
-    #[serde(default)]
-    pub spacing: [f64; 3],
-    #[serde(default)]
-    pub version: String,
-    /// The camera's view-up and roll (`--up`, `--roll`).
-    #[serde(default = "default_up")]
-    pub up: [f64; 3],
-    #[serde(default)]
-    pub roll_deg: f64,
-    /// The colour behind the volume (RGB in 0..1; absent in older stats:
-    /// black).
-    #[serde(default)]
-    pub background: [f32; 3],
+    /// What reproduces the image (#12), the same fields in both stats.
+    #[serde(flatten, default)]
+    pub scene: Reproduce,
 }
 
 /// Stats of a multi-rank frame (from rank 0).
@@ -187,28 +224,9 @@ pub struct FrameStats {
     /// options ("" when none did).
     #[serde(default)]
     pub plan: String,
-    /// What reproduces the image (#12): the transfer function (preset
-    /// or file), the zoom, the perspective field of view (absent for
-    /// orthographic views), the voxel spacing used and ivr's version.
-    #[serde(default)]
-    pub tf: String,
-    #[serde(default)]
-    pub zoom: f64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fov_deg: Option<f64>,
-    #[serde(default)]
-    pub spacing: [f64; 3],
-    #[serde(default)]
-    pub version: String,
-    /// The camera's view-up and roll (`--up`, `--roll`).
-    #[serde(default = "default_up")]
-    pub up: [f64; 3],
-    #[serde(default)]
-    pub roll_deg: f64,
-    /// The colour behind the volume (RGB in 0..1; absent in older stats:
-    /// black).
-    #[serde(default)]
-    pub background: [f32; 3],
+    /// What reproduces the image (#12), the same fields in both stats.
+    #[serde(flatten, default)]
+    pub scene: Reproduce,
 }
 
 /// The SIMD path (instruction set and gathers) a frame runs on this CPU.
@@ -345,14 +363,7 @@ pub fn frame_stats(
         time_step: None,
         overlap: false,
         plan: String::new(),
-        tf: String::new(),
-        zoom: frame.camera.zoom,
-        fov_deg: fov_deg(&frame.camera.projection),
-        spacing: m.spacing,
-        version: version(),
-        up: frame.camera.up,
-        roll_deg: frame.camera.roll_deg,
-        background: frame.background,
+        scene: Reproduce::of(String::new(), &frame.camera, m.spacing, frame.background),
     }
 }
 
@@ -362,10 +373,6 @@ pub fn fov_deg(p: &Projection) -> Option<f64> {
         Projection::Ortho => None,
         Projection::Persp { fov_deg } => Some(*fov_deg),
     }
-}
-
-fn default_up() -> [f64; 3] {
-    kernel::camera::DEFAULT_UP
 }
 
 /// ivr's version as the stats name it.
