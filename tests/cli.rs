@@ -124,6 +124,7 @@ fn stats_json_has_the_documented_fields() {
         assert_eq!(v["fov_deg"].as_f64(), fov, "{v}");
         assert_eq!(v["spacing"], serde_json::json!([3.2, 3.2, 1.5]), "{v}");
         assert_eq!(v["version"], want_version.as_str(), "{v}");
+        assert!(!v["cpu"].as_str().unwrap().is_empty(), "{v}");
     };
     let (one, many) = (d.path().join("one.json"), d.path().join("many.json"));
     let common = [

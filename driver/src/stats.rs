@@ -24,6 +24,9 @@ pub struct Reproduce {
     /// RGB in 0..1 (black in older stats).
     pub background: [f32; 3],
     pub version: String,
+    /// The CPU model of the machine that wrote the stats (rank 0's under
+    /// MPI): every figure goes with the CPU it was measured on.
+    pub cpu: String,
 }
 
 impl Default for Reproduce {
@@ -37,6 +40,7 @@ impl Default for Reproduce {
             spacing: [1.0; 3],
             background: [0.0; 3],
             version: String::new(),
+            cpu: String::new(),
         }
     }
 }
@@ -58,6 +62,7 @@ impl Reproduce {
             spacing,
             background,
             version: version(),
+            cpu: crate::cpu_model(),
         }
     }
 }
