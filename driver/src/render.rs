@@ -387,12 +387,16 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                         // Headers (and raw sizes) are cheap to check; a
                         // gzip step is decompressed only when rendered.
                         if !p.to_string_lossy().ends_with(".gz") {
-                            let d = scene::open_source(&s)?.dims();
+                            let v = scene::open_source(&s)?;
+                            let d = (v.dims(), v.spacing());
                             if *dims.get_or_insert(d) != d {
                                 return Err(DriverError::Usage(format!(
-                                    "--frames {first}..{last}: time step {t} ({}) is {d:?} voxels, the steps before it {:?}",
+                                    "--frames {first}..{last}: time step {t} ({}) is {:?} voxels of {:?}, the steps before it {:?} of {:?}",
                                     p.display(),
-                                    dims.unwrap_or(d)
+                                    d.0,
+                                    d.1,
+                                    dims.unwrap_or(d).0,
+                                    dims.unwrap_or(d).1
                                 )));
                             }
                         }
@@ -744,10 +748,8 @@ impl RunFrames<'_> {
     /// The transfer function of run index `g` as `--tf` or a views line
     /// named it (the volume's default when neither did).
     fn tf_name(&self, g: usize) -> String {
-        match (&self.specs[g / self.repeat].1, &self.tf) {
-            (Some(t), _) | (None, Some(t)) => t.clone(),
-            (None, None) => kernel::datasets::default_tf(&self.m.volume).into(),
-        }
+        let given = self.specs[g / self.repeat].1.as_ref().or(self.tf.as_ref());
+        scene::tf_name(given.map(String::as_str), &self.m.volume).into()
     }
 }
 
@@ -934,9 +936,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         plan: plan_name(job),
         load_s,
         scene: stats::Reproduce::of(
-            job.tf
-                .clone()
-                .unwrap_or_else(|| kernel::datasets::default_tf(&vol.name).into()),
+            scene::tf_name(job.tf.as_deref(), &vol.name).into(),
             &spec,
             vol.spacing,
             job.background,

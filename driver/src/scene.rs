@@ -143,8 +143,12 @@ fn report_range(path: &std::path::Path, f: RawFile) -> Result<RawFile> {
 /// The transfer function: a preset or file, else the dataset's default
 /// preset.
 pub fn load_tf(arg: Option<&str>, volume_name: &str) -> Result<TransferFunction> {
-    let name = arg.unwrap_or(kernel::datasets::default_tf(volume_name));
-    Ok(TransferFunction::from_arg(name)?)
+    Ok(TransferFunction::from_arg(tf_name(arg, volume_name))?)
+}
+
+/// The transfer function `--tf` names, else the volume's default.
+pub fn tf_name<'a>(arg: Option<&'a str>, volume_name: &str) -> &'a str {
+    arg.unwrap_or(kernel::datasets::default_tf(volume_name))
 }
 
 /// Bytes a frame needs per pixel at most: an f32 RGBA partial image, a

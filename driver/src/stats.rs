@@ -272,7 +272,6 @@ pub fn frame_stats(
     let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
     let render_s = col(&|f| f.render_s);
     let rmax = max(&render_s);
-    let rmean = render_s.iter().sum::<f64>() / render_s.len() as f64;
     let (composite_s, convert_s, gather_s) = (
         col(&|f| f.composite_s),
         col(&|f| f.convert_s),
@@ -294,13 +293,8 @@ pub fn frame_stats(
     let work: Vec<f64> = r
         .figures
         .iter()
-        .map(|f| {
-            let skipped = f.samples.saturating_sub(f.evaluated) as f64;
-            f.evaluated as f64 + crate::prepare::balance::EMPTY_COST * skipped
-        })
+        .map(|f| crate::prepare::balance::kernel_work(f.samples, f.evaluated))
         .collect();
-    let wmax = max(&work);
-    let wmean = work.iter().sum::<f64>() / work.len().max(1) as f64;
     let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
     FrameStats {
         dataset: m.volume.clone(),
@@ -331,16 +325,8 @@ pub fn frame_stats(
         precision: frame.precision.name().into(),
         load_s: col(&|f| f.load_s),
         render_s_max: rmax,
-        load_imbalance_pct: if rmax > 0.0 {
-            100.0 * (rmax - rmean) / rmax
-        } else {
-            0.0
-        },
-        work_imbalance_pct: if wmax > 0.0 {
-            100.0 * (wmax - wmean) / wmax
-        } else {
-            0.0
-        },
+        load_imbalance_pct: 100.0 * crate::frame::rebalance::imbalance(&render_s),
+        work_imbalance_pct: 100.0 * crate::frame::rebalance::imbalance(&work),
         evaluated: per_rank,
         walked: r.figures.iter().map(|f| f.samples).collect(),
         composite_s_max: max(&composite_s),

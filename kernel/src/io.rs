@@ -328,29 +328,40 @@ pub fn space_directions(v: &str) -> std::result::Result<[f64; 3], String> {
             "space directions '{v}': want 3 vectors of 3 components (a 3D volume in 3D space)"
         ));
     }
+    let axes = [0, 1, 2].map(|k| [vecs[k][0], vecs[k][1], vecs[k][2]]);
+    aligned_spacing(&axes, &format!("space directions '{v}'"))
+}
+
+/// Off-axis parts of an axis (relative to its length) below which it
+/// counts as axis-aligned: NIfTI stores f32, and a matrix computed from
+/// angles of 0 or 90° in single precision is off by about 1e-7; NRRD
+/// writers print such floats too. A real rotation of 0.01° is 1.7e-4.
+const AXIS_TOLERANCE: f64 = 1e-4;
+
+/// The voxel spacing of three axis vectors in world units (NRRD space
+/// directions, NIfTI sform or qform axes): each must lie along its own
+/// world axis (a flip keeps its length) and have a positive finite
+/// length; `what` names the field in the error.
+fn aligned_spacing(axes: &[[f64; 3]; 3], what: &str) -> std::result::Result<[f64; 3], String> {
     let mut spacing = [0.0; 3];
-    for (k, c) in vecs.iter().enumerate() {
-        if c.iter().any(|x| !x.is_finite()) {
-            return Err(format!("space directions '{v}': axis {k} is not finite"));
-        }
-        let off: f64 = (0..3).filter(|&a| a != k).map(|a| c[a].abs()).sum();
-        // Off-axis parts below a millionth of the length are rounding
-        // (a frame written as floats), not rotation.
-        if off > 1e-6 * c[k].abs() || c[k] == 0.0 {
+    for (k, v) in axes.iter().enumerate() {
+        let len = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if !(v.iter().all(|x| x.is_finite()) && len > 0.0) {
             return Err(format!(
-                "space directions '{v}': axis {k} is ({}, {}, {}), not along world axis {k}; rotated or permuted frames are not supported (resample the volume to an axis-aligned grid first)",
-                c[0], c[1], c[2]
+                "{what} gives axis {k} a voxel size of {len} ({v:?}): it must be positive and finite"
             ));
         }
-        spacing[k] = c[k].abs();
+        let off: f64 = (0..3).filter(|&a| a != k).map(|a| v[a].abs()).sum();
+        if off > AXIS_TOLERANCE * len {
+            return Err(format!(
+                "{what} turns axis {k} to ({:.4}, {:.4}, {:.4}), not along world axis {k}; rotated or permuted frames are not supported (resample the volume to an axis-aligned grid first)",
+                v[0], v[1], v[2]
+            ));
+        }
+        spacing[k] = v[k].abs();
     }
     Ok(spacing)
 }
-
-/// Off-axis parts of a NIfTI axis (relative to its length) below which it
-/// counts as axis-aligned: the header stores f32, and a matrix computed
-/// from angles of 0 or 90° in single precision is off by about 1e-7.
-const NIFTI_AXIS_TOLERANCE: f64 = 1e-4;
 
 /// The voxel size of a NIfTI-1 header (#12: geometry never silently
 /// wrong). With an sform (sform_code > 0, which NIfTI readers prefer) its
@@ -405,23 +416,5 @@ pub fn nifti_spacing(
     } else {
         "pixdim"
     };
-    let mut spacing = [0.0; 3];
-    for (k, v) in axes.iter().enumerate() {
-        let len = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if !(v.iter().all(|x| x.is_finite()) && len > 0.0) {
-            return Err(format!(
-                "the {what} gives axis {k} a voxel size of {len} ({:?}): it must be positive and finite",
-                v
-            ));
-        }
-        let off: f64 = (0..3).filter(|&a| a != k).map(|a| v[a].abs()).sum();
-        if off > NIFTI_AXIS_TOLERANCE * len {
-            return Err(format!(
-                "the {what} turns axis {k} to ({:.4}, {:.4}, {:.4}), not along world axis {k}; rotated or permuted frames are not supported (resample the volume to an axis-aligned grid first)",
-                v[0], v[1], v[2]
-            ));
-        }
-        spacing[k] = v[k].abs();
-    }
-    Ok(spacing)
+    aligned_spacing(&axes, &format!("the {what}"))
 }

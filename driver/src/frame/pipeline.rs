@@ -226,18 +226,13 @@ pub fn run_frames(
         }
         let f = r.index;
         let (frame_m, frame_moves) = (r.manifest.clone(), r.moves);
-        let counts = (r.rendered.seconds, r.rendered.counts);
+        let cost = rebalancer
+            .as_ref()
+            .map(|rb| rb.mode().cost(r.rendered.seconds, &r.rendered.counts));
         let res = finish_half(comm, r, opt.epoch, opt.trace.then_some(&mut spans))?;
         // Every rank learns every rank's cost and makes the same move.
-        let next = match rebalancer.as_mut() {
-            Some(rb) => {
-                let mine = super::RankFigures {
-                    render_s: counts.0,
-                    samples: counts.1.samples,
-                    evaluated: counts.1.evaluated,
-                    ..Default::default()
-                };
-                let cost = rb.mode().cost(&mine);
+        let next = match (rebalancer.as_mut(), cost) {
+            (Some(rb), Some(cost)) => {
                 let all =
                     comm::gather::allgather(comm, &cost.to_le_bytes(), &vec![8; comm.size()])?;
                 let per_rank: Vec<f64> = all
@@ -252,7 +247,7 @@ pub fn run_frames(
                 rb.observe(&frame_m, frame_moves, &per_rank)?
                     .map(|m| (rb.moves, m))
             }
-            None => None,
+            _ => None,
         };
         splits.decided(f, next);
         if let (Some(res), Some(sink)) = (res, sink.as_mut()) {

@@ -22,8 +22,7 @@
 //! per frame as `reload_s` (a rank whose box did not move keeps its
 //! share). Nothing weighs a move against the frames left: the window and
 //! [`TRIGGER`] keep noise from moving planes, not the cost of a reload.
-use super::figures::RankFigures;
-use crate::prepare::balance::{Split, EMPTY_COST};
+use crate::prepare::balance::{kernel_work, Split};
 use crate::prepare::{self, Manifest};
 use crate::{DriverError, Result};
 use comm::partition::{self, Balance, KdBox};
@@ -54,20 +53,20 @@ pub const SMOOTHING: f64 = 0.5;
 pub const FIT_ROUNDS: usize = 3;
 
 /// Frames of one split whose per-rank median time a `time` decision uses.
-/// Measured in process on 2 cores (skull 1024², N = 8, AMD EPYC, seen on
-/// the timeline): a rank's render time is steady to a few percent from
-/// frame to frame, but the first render of each frame takes 6–8 ms
-/// (10 %) longer, and that is a different rank every frame; one frame's
-/// times would move the planes after every such frame, the median of
-/// three ignores it. Work counts are exact: one frame.
+/// Measured in process on 2 cores (AMD EPYC, 1024², README table): one
+/// frame's render times are 5–12 % uneven at N = 8 where each rank's
+/// median over the frames is within 1–4 %, a spike on some rank in most
+/// frames; planes moved from one frame's times would chase those, the
+/// median of three ignores one. Work counts are exact: one frame.
 pub const TIME_WINDOW: usize = 3;
 
 /// Planes move only when the groups' measured costs (the window's
 /// medians) are more uneven than this ((max − mean) / max): below it a
 /// move costs a reload of every share it touches and buys less than the
-/// timing noise. Measured as above: with 0.05 the planes kept moving
-/// every few frames at a split already within 2 % (9 moves in 48
-/// frames), with 0.08 they settled after 3 at the same balance.
+/// timing noise. Measured as above (skull, N = 8, 48 frames): with 0.05
+/// the planes kept moving every few frames at a split already within
+/// 2 % (9 moves); with 0.08 the README table has 5–8 moves at N = 8 for
+/// splits within 1.2–4.4 %.
 pub const TRIGGER: f64 = 0.08;
 
 /// Cells of the cost field per axis (at most; fewer for small volumes):
@@ -81,8 +80,9 @@ pub const FIELD_CELLS: usize = 32;
 pub enum RebalanceMode {
     /// Each rank's measured render seconds (what a frame waits for).
     Time,
-    /// The kernel's work: evaluated samples plus [`EMPTY_COST`] of each
-    /// skipped one. Free of timing noise and the same on every run, so
+    /// The kernel's work ([`kernel_work`]): evaluated samples plus
+    /// [`crate::prepare::balance::EMPTY_COST`] of each skipped one. Free
+    /// of timing noise and the same on every run, so
     /// MPI and in-process runs move their planes alike (tests/mpi.rs).
     Work,
 }
@@ -113,18 +113,14 @@ impl RebalanceMode {
             RebalanceMode::Work => 1,
         }
     }
-    /// What one rank's frame cost under this mode.
-    pub fn cost(self, f: &RankFigures) -> f64 {
+    /// What one rank's render cost under this mode: its seconds, or the
+    /// kernel's work for its sample counts.
+    pub fn cost(self, seconds: f64, counts: &kernel::simd::Counts) -> f64 {
         match self {
-            RebalanceMode::Time => f.render_s,
-            RebalanceMode::Work => work(f.samples, f.evaluated),
+            RebalanceMode::Time => seconds,
+            RebalanceMode::Work => kernel_work(counts.samples, counts.evaluated),
         }
     }
-}
-
-/// The work of `walked` samples of which `evaluated` were interpolated.
-pub fn work(walked: u64, evaluated: u64) -> f64 {
-    evaluated as f64 + EMPTY_COST * walked.saturating_sub(evaluated) as f64
 }
 
 /// A coarse, piecewise-constant density of cost over the volume's cells,

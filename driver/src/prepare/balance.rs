@@ -45,6 +45,13 @@ pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 /// is still stepped and tested for ownership and the exit.
 pub const EMPTY_COST: f64 = 0.25;
 
+/// The kernel's work for `walked` samples of which `evaluated` were
+/// interpolated: what `--balance cost` estimates, what the stats'
+/// `work_imbalance_pct` measures and what `--rebalance work` balances.
+pub fn kernel_work(walked: u64, evaluated: u64) -> f64 {
+    evaluated as f64 + EMPTY_COST * walked.saturating_sub(evaluated) as f64
+}
+
 /// Probe rays per side of the view's square over the volume (its
 /// bounding sphere): 64² rays put about 4 rays through every 16³ block
 /// face of a 256³ volume seen along an axis (and about 85 through each
