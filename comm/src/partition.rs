@@ -342,9 +342,16 @@ pub fn kd_tree_toward(
             "damping {damping}: must be in (0, 1]"
         )));
     }
-    let rec: std::collections::HashMap<(usize, usize), Plane> =
-        from.iter().map(|&(a, c, p)| ((a, c), p)).collect();
-    build(cells, groups, &Planner::Toward(balance, &rec, damping))
+    build(
+        cells,
+        groups,
+        &Planner::Toward(balance, &by_node(from), damping),
+    )
+}
+
+/// Planes by the node they split, (first group, group count).
+fn by_node(planes: &[(usize, usize, Plane)]) -> std::collections::HashMap<(usize, usize), Plane> {
+    planes.iter().map(|&(a, c, p)| ((a, c), p)).collect()
 }
 
 /// The tree of recorded planes (a manifest's), checked: one plane per
@@ -354,9 +361,7 @@ pub fn kd_tree_from_planes(
     groups: usize,
     planes: &[(usize, usize, Plane)],
 ) -> Result<(Vec<KdBox>, Planes)> {
-    let rec: std::collections::HashMap<(usize, usize), Plane> =
-        planes.iter().map(|&(a, c, p)| ((a, c), p)).collect();
-    let t = build(cells, groups, &Planner::Replay(&rec))?;
+    let t = build(cells, groups, &Planner::Replay(&by_node(planes)))?;
     if t.1.len() != planes.len() {
         return Err(CommError::Partition(format!(
             "{} planes given where a tree of {groups} groups has {}",
@@ -410,8 +415,7 @@ pub fn kd_order(
 ) -> Vec<usize> {
     // Planes by the node they split: O(G) for the whole walk, however
     // many groups (the walk runs on every rank every frame).
-    let by_node: std::collections::HashMap<(usize, usize), Plane> =
-        planes.iter().map(|&(a, c, p)| ((a, c), p)).collect();
+    let by_node = by_node(planes);
     fn rec(
         planes: &std::collections::HashMap<(usize, usize), Plane>,
         g0: usize,

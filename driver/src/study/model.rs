@@ -147,6 +147,12 @@ impl Default for Calibration {
     }
 }
 
+/// A row's load imbalance ρ as a fraction, kept below 0.95 (the model
+/// divides by 1 − ρ).
+fn row_rho(r: &Row) -> f64 {
+    (r.load_imbalance_pct / 100.0).clamp(0.0, 0.95)
+}
+
 fn median(mut v: Vec<f64>) -> Option<f64> {
     v.retain(|x| x.is_finite() && *x > 0.0);
     if v.is_empty() {
@@ -217,10 +223,7 @@ impl Calibration {
         let groups = |r: &Row| r.ranks >> r.interleave;
         let imbalance = multi
             .iter()
-            .map(|r| {
-                let rho = (r.load_imbalance_pct / 100.0).clamp(0.0, 0.95);
-                (r.dataset.clone(), r.ranks, r.interleave, rho)
-            })
+            .map(|r| (r.dataset.clone(), r.ranks, r.interleave, row_rho(r)))
             .collect();
         // The balance series: each (dataset, N, i) rendered with both
         // splits in one sweep.
@@ -237,8 +240,13 @@ impl Calibration {
                     && r.interleave == c.interleave
             });
             if let Some(v) = v {
-                let rho = |r: &Row| (r.load_imbalance_pct / 100.0).clamp(0.0, 0.95);
-                balance_pairs.push((c.dataset.clone(), c.ranks, c.interleave, rho(v), rho(c)));
+                balance_pairs.push((
+                    c.dataset.clone(),
+                    c.ranks,
+                    c.interleave,
+                    row_rho(v),
+                    row_rho(c),
+                ));
             }
         }
         let mut gs: Vec<usize> = multi.iter().map(|r| groups(r)).collect();
@@ -253,8 +261,8 @@ impl Calibration {
                         .iter()
                         .filter(|r| groups(r) == gc)
                         .map(|r| {
-                            let rho = (r.load_imbalance_pct / 100.0).clamp(0.0, 0.95);
-                            r.render_s_max * (1.0 - rho) / (r.samples_total as f64 / r.ranks as f64)
+                            r.render_s_max * (1.0 - row_rho(r))
+                                / (r.samples_total as f64 / r.ranks as f64)
                         })
                         .collect(),
                 )
