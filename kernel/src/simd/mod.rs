@@ -66,6 +66,23 @@ pub trait Gather<I: IntLanes>: Copy + Send + Sync {
     /// # Safety
     /// Every lane must satisfy 0 ≤ i and i + 4 ≤ data.len().
     unsafe fn bytes4(data: &[u8], idx: I) -> I;
+    /// `bytes4(data, idx + off[j])` for every j: the rows of one
+    /// neighbourhood, at constant offsets from one index per lane. Scalar
+    /// loads take each lane's index out of its register once for all N
+    /// rows instead of once per row.
+    ///
+    /// # Safety
+    /// Every lane and every j must satisfy 0 ≤ i + off[j] and
+    /// i + off[j] + 4 ≤ data.len().
+    #[inline(always)]
+    unsafe fn rows<const N: usize>(data: &[u8], idx: I, off: [i32; N]) -> [I; N] {
+        let mut out = [idx; N];
+        for j in 0..N {
+            // Safety: the caller's contract, row by row.
+            out[j] = unsafe { Self::bytes4(data, idx + I::splat(off[j])) };
+        }
+        out
+    }
     /// `table[i]` per lane.
     ///
     /// # Safety
@@ -572,12 +589,7 @@ where
                 // Safety: r0 is clamped to [base_lo, base_hi] (above), and
                 // Ctx::new sets base_lo = 1 + sz, base_hi = len − 3 − sy − 2sz
                 // from this data's length, so r0 + sy + sz + 3 < len.
-                unsafe {
-                    w00 = G::bytes4(c.data, r0);
-                    w10 = G::bytes4(c.data, r0 + I::splat(sy));
-                    w01 = G::bytes4(c.data, r0 + I::splat(sz));
-                    w11 = G::bytes4(c.data, r0 + I::splat(sy + sz));
-                }
+                [w00, w10, w01, w11] = unsafe { G::rows(c.data, r0, [0, sy, sz, sy + sz]) };
                 lerp(
                     lerp(row(w00, f[0]), row(w10, f[0]), f[1]),
                     lerp(row(w01, f[0]), row(w11, f[0]), f[1]),
@@ -616,16 +628,20 @@ where
                         // least and r0 + 2sz + sy + 3 at most, inside
                         // [base_lo − 1 − sz, base_hi + 3 + sy + 2sz] ⊂ [0, len)
                         // by the bounds Ctx::new derives from the length.
-                        let (wm0, wm1, wp0, wp1, zm0, zm1, zp0, zp1) = unsafe {
-                            (
-                                G::bytes4(c.data, r0 - I::splat(sy)),
-                                G::bytes4(c.data, r0 + I::splat(sz - sy)),
-                                G::bytes4(c.data, r0 + I::splat(2 * sy)),
-                                G::bytes4(c.data, r0 + I::splat(2 * sy + sz)),
-                                G::bytes4(c.data, r0 - I::splat(sz)),
-                                G::bytes4(c.data, r0 + I::splat(sy - sz)),
-                                G::bytes4(c.data, r0 + I::splat(2 * sz)),
-                                G::bytes4(c.data, r0 + I::splat(sy + 2 * sz)),
+                        let [wm0, wm1, wp0, wp1, zm0, zm1, zp0, zp1] = unsafe {
+                            G::rows(
+                                c.data,
+                                r0,
+                                [
+                                    -sy,
+                                    sz - sy,
+                                    2 * sy,
+                                    2 * sy + sz,
+                                    -sz,
+                                    sy - sz,
+                                    2 * sz,
+                                    sy + 2 * sz,
+                                ],
                             )
                         };
                         // x: samples x+1 − x−1 and x+2 − x from the value rows.

@@ -27,6 +27,24 @@ impl<I: IntLanes> Gather<I> for Loads {
     }
 
     #[inline(always)]
+    unsafe fn rows<const N: usize>(data: &[u8], idx: I, off: [i32; N]) -> [I; N] {
+        let ix = idx.to_array();
+        let p = data.as_ptr();
+        let mut out = [idx; N];
+        for j in 0..N {
+            let mut w = [0i32; 8];
+            for l in 0..8 {
+                let i = (ix[l] + off[j]) as usize;
+                debug_assert!(i + 4 <= data.len());
+                // Safety: the caller guarantees i + 4 ≤ data.len().
+                w[l] = unsafe { (p.add(i) as *const i32).read_unaligned() };
+            }
+            out[j] = I::from_array(w);
+        }
+        out
+    }
+
+    #[inline(always)]
     unsafe fn f32s(table: &[f32], idx: I) -> I::F {
         <I::F as FloatLanes>::from_array(idx.to_array().map(|i| {
             debug_assert!((i as usize) < table.len());
