@@ -237,6 +237,45 @@ impl FloatLanes for F {
     fn to_bits(self) -> I {
         I(unsafe { _mm256_castps_si256(self.0) })
     }
+    #[inline(always)]
+    unsafe fn rgba(table: &[[f32; 4]], idx: I) -> [F; 4] {
+        let ix = idx.to_array();
+        debug_assert!(ix.iter().all(|&i| i >= 0 && (i as usize) < table.len()));
+        let p = table.as_ptr() as *const f32;
+        // Safety: the caller guarantees every lane indexes `table`, whose
+        // entries are 4 f32 each; the CPU has AVX (module doc).
+        unsafe {
+            // Register j holds lane j's entry in its low half and lane
+            // j + 4's in its high half; the 4×4 transpose of each half
+            // then gives channel c of lanes 0..3 | 4..7, in lane order.
+            let r0 = _mm256_insertf128_ps::<1>(
+                _mm256_castps128_ps256(_mm_loadu_ps(p.add(4 * ix[0] as usize))),
+                _mm_loadu_ps(p.add(4 * ix[4] as usize)),
+            );
+            let r1 = _mm256_insertf128_ps::<1>(
+                _mm256_castps128_ps256(_mm_loadu_ps(p.add(4 * ix[1] as usize))),
+                _mm_loadu_ps(p.add(4 * ix[5] as usize)),
+            );
+            let r2 = _mm256_insertf128_ps::<1>(
+                _mm256_castps128_ps256(_mm_loadu_ps(p.add(4 * ix[2] as usize))),
+                _mm_loadu_ps(p.add(4 * ix[6] as usize)),
+            );
+            let r3 = _mm256_insertf128_ps::<1>(
+                _mm256_castps128_ps256(_mm_loadu_ps(p.add(4 * ix[3] as usize))),
+                _mm_loadu_ps(p.add(4 * ix[7] as usize)),
+            );
+            let t0 = _mm256_unpacklo_ps(r0, r1); // r0 r1 g0 g1
+            let t1 = _mm256_unpacklo_ps(r2, r3); // r2 r3 g2 g3
+            let t2 = _mm256_unpackhi_ps(r0, r1); // b0 b1 a0 a1
+            let t3 = _mm256_unpackhi_ps(r2, r3); // b2 b3 a2 a3
+            [
+                F(_mm256_shuffle_ps::<0x44>(t0, t1)),
+                F(_mm256_shuffle_ps::<0xee>(t0, t1)),
+                F(_mm256_shuffle_ps::<0x44>(t2, t3)),
+                F(_mm256_shuffle_ps::<0xee>(t2, t3)),
+            ]
+        }
+    }
 }
 
 impl IntLanes for I {

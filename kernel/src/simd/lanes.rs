@@ -43,6 +43,14 @@ pub trait FloatLanes:
     fn fast_trunc_int(self) -> Self::I;
     /// The same bits as integer lanes.
     fn to_bits(self) -> Self::I;
+    /// `table[i]` per lane's i, as four lanes (r, g, b, a): the classified
+    /// table is stored as one 16-byte entry per value, so a lookup is one
+    /// load per lane and a transpose, where four channel gathers would
+    /// each load every lane again (#16, "fewer gathers per sample").
+    ///
+    /// # Safety
+    /// Every lane must satisfy 0 ≤ i < table.len().
+    unsafe fn rgba(table: &[[f32; 4]], idx: Self::I) -> [Self; 4];
 }
 
 /// 8 i32 lanes.

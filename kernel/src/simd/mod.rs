@@ -220,8 +220,9 @@ struct Ctx<'a> {
     /// Packed value + gradient words ([`Source::Precomputed`] only).
     packed: &'a [i32],
     offsets: Vec<i32>,
-    /// Planar classified table: r, g, b, a, 257 entries each.
-    tf: [Vec<f32>; 4],
+    /// The classified table, one r, g, b, a entry per value
+    /// ([`FloatLanes::rgba`]); ≥ 256 entries.
+    rgba: &'a [[f32; 4]],
     origin: [i32; 3],
     shift: [i32; 3],
     rmask: [i32; 3],
@@ -245,7 +246,7 @@ struct Ctx<'a> {
 }
 
 impl<'a> Ctx<'a> {
-    fn new(scene: &Scene, src: &Source<'a>, skip: bool) -> Result<Self> {
+    fn new(scene: &'a Scene, src: &Source<'a>, skip: bool) -> Result<Self> {
         let d = &scene.lattice.desc;
         let g = src.geom();
         if g.desc != *d {
@@ -268,7 +269,7 @@ impl<'a> Ctx<'a> {
                 scene.tf32.len()
             )));
         }
-        let tf: [Vec<f32>; 4] = [0, 1, 2, 3].map(|c| scene.tf32.iter().map(|e| e[c]).collect());
+        let alpha: Vec<f32> = scene.tf32.iter().map(|e| e[3]).collect();
         let (dy, dz) = (d.dims[0] as i32, (d.dims[0] * d.dims[1]) as i32);
         let (data, packed, offsets, sy, sz, c0): (&[u8], &[i32], _, _, _, _) = match src {
             Source::Bricks(b) => {
@@ -276,14 +277,14 @@ impl<'a> Ctx<'a> {
                 (
                     b.data,
                     &[],
-                    b.offsets(&tf[3], skip),
+                    b.offsets(&alpha, skip),
                     s,
                     s * s,
                     1 + s + s * s,
                 )
             }
-            Source::Linear(b) => (b.lat.data, &[], b.offsets(&tf[3], skip), dy, dz, 0),
-            Source::Precomputed(b) => (&[], &b.packed, b.offsets(&tf[3], skip), dy, dz, 0),
+            Source::Linear(b) => (b.lat.data, &[], b.offsets(&alpha, skip), dy, dz, 0),
+            Source::Precomputed(b) => (&[], &b.packed, b.offsets(&alpha, skip), dy, dz, 0),
         };
         // Block indices are clamped to [0, nb) per axis, so the table must
         // hold one entry per block (its min/max are public fields).
@@ -315,7 +316,7 @@ impl<'a> Ctx<'a> {
             data,
             packed,
             offsets,
-            tf,
+            rgba: &scene.tf32,
             c0,
             base_lo,
             base_hi,
@@ -602,14 +603,11 @@ where
             let i1 = i0 + I::splat(1);
             // Safety: 0 ≤ i0 < i1 ≤ 255, and Ctx::new checked the table
             // holds at least 256 entries.
-            let alpha = unsafe { lerp(G::f32s(&c.tf[3], i0), G::f32s(&c.tf[3], i1), t) };
+            let (e0, e1) = unsafe { (F::rgba(c.rgba, i0), F::rgba(c.rgba, i1)) };
+            let alpha = lerp(e0[3], e1[3], t);
             let take = live & alpha.cmp_gt(zero).to_bits();
             if take.any() {
-                // Safety: the same i0, i1 ≤ 255, and Ctx::new checked the
-                // classified table holds at least 256 entries per channel.
-                let mut col = unsafe {
-                    each3!(ch => lerp(G::f32s(&c.tf[ch], i0), G::f32s(&c.tf[ch], i1), t))
-                };
+                let mut col = each3!(ch => lerp(e0[ch], e1[ch], t));
                 if c.shading {
                     let (gx, gy, gz) = if PRE {
                         // Signed bytes 1..3, stored halved.
