@@ -1219,7 +1219,49 @@ fn tune_writes_a_plan_that_render_follows() {
     assert_eq!(s["brick"], best["brick"]);
     assert_eq!(s["gathers"], best["path"]);
     assert_eq!(s["threads"], best["threads"]);
+    assert_eq!(s["packet"], best["packet"]);
+    assert_eq!(s["huge_pages"], best["huge_pages"]);
     assert_eq!(s["plan"], plan.as_str());
+    // Both packets and both huge-page settings were measured.
+    let vs = e["variants"].as_array().unwrap();
+    for (key, val) in [
+        ("packet", serde_json::json!(8)),
+        ("packet", serde_json::json!(16)),
+        ("huge_pages", serde_json::json!(true)),
+        ("huge_pages", serde_json::json!(false)),
+    ] {
+        assert!(
+            vs.iter().any(|x| x[key] == val),
+            "no variant with {key} {val}"
+        );
+    }
+    // A plan written before packets and huge pages were tuned reads as
+    // 8 rays and huge pages on.
+    let mut old = v.clone();
+    for x in ["best"] {
+        let o = old["entries"][0][x].as_object_mut().unwrap();
+        o.remove("packet");
+        o.remove("huge_pages");
+    }
+    let old_plan = p("old.json");
+    std::fs::write(&old_plan, serde_json::to_string(&old).unwrap()).unwrap();
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "48,40",
+        "--plan",
+        &old_plan,
+        "--out",
+        &img,
+        "--stats",
+        &st,
+    ]);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+    assert_eq!(s["packet"], 8);
+    assert_eq!(s["huge_pages"], true);
     // A flag given wins over the plan.
     let want = if best["brick"] == 0 { "32" } else { "0" };
     run_ok(&[
@@ -1930,4 +1972,73 @@ fn up_and_roll_turn_the_image() {
         );
     }
     assert!(!Path::new(&p("bad.png")).exists());
+}
+
+/// Whether this CPU runs the AVX2 + FMA paths.
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// `--packet 16` (two registers per packet) and `--huge-pages off` are
+/// speed choices (#16): the same PNG bytes as the defaults, on every
+/// instruction set this CPU has, in process with ranks too; the stats say
+/// which ran; a packet that does not exist is one error line.
+#[test]
+fn packet_and_huge_pages_change_no_byte() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let base = [
+        "render",
+        "--dataset",
+        "skull",
+        "--synth-size",
+        "48",
+        "--size",
+        "70,53",
+        "--view",
+        "30,20",
+    ];
+    for isa in ["portable", "avx2-loads", "avx2-gathers"] {
+        if isa != "portable" && !has_avx2() {
+            continue;
+        }
+        for ranks in [None, Some("4")] {
+            let mut shots = Vec::new();
+            for (packet, huge) in [("8", "on"), ("16", "on"), ("8", "off"), ("16", "off")] {
+                let (img, st) = (p(&format!("{isa}{packet}{huge}.png")), p("s.json"));
+                let mut a: Vec<&str> = base.to_vec();
+                a.extend(["--isa", isa, "--packet", packet, "--huge-pages", huge]);
+                if let Some(n) = ranks {
+                    a.extend(["--ranks", n]);
+                }
+                a.extend(["--out", &img, "--stats", &st]);
+                run_ok(&a);
+                if ranks.is_none() {
+                    let s: serde_json::Value =
+                        serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+                    assert_eq!(s["packet"].to_string(), packet);
+                    assert_eq!(s["huge_pages"], huge == "on");
+                }
+                shots.push((packet, huge, std::fs::read(&img).unwrap()));
+            }
+            for (packet, huge, bytes) in &shots[1..] {
+                assert!(
+                    *bytes == shots[0].2,
+                    "--isa {isa} --ranks {ranks:?}: --packet {packet} --huge-pages {huge} changed the image"
+                );
+            }
+        }
+    }
+    let img = p("bad.png");
+    let mut a: Vec<&str> = base.to_vec();
+    a.extend(["--packet", "12", "--out", &img]);
+    run_err(&a, "--packet 12: want 8 or 16");
+    assert!(!Path::new(&img).exists());
 }

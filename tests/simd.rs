@@ -7,7 +7,7 @@ use kernel::bricks::{BricksBuf, EDGES};
 use kernel::domain::Domain;
 use kernel::interleave;
 use kernel::reference::{RenderParams, Scene};
-use kernel::simd::Isa;
+use kernel::simd::{Isa, Packet};
 use kernel::transfer::TransferFunction;
 use kernel::volume::{LatticeBuf, Volume};
 
@@ -94,6 +94,26 @@ fn check_scene(what: &str, sc: &Scene) {
         assert!(
             bits(&render_simd_with(sc, skip, isa, edge)) == *want,
             "{what}: skip={skip} isa={isa:?} edge={edge} changed a pixel"
+        );
+    }
+    // 16 rays per packet (a pair of registers, #16) compute each lane as
+    // 8 do: the same bits on every instruction set and layout, including
+    // packets cut by the image edge (the scenes' widths are not multiples
+    // of 4).
+    for (isa, edge) in [
+        (Isa::Portable, 0),
+        (Isa::Best, 0),
+        (Isa::Best, 32),
+        (Isa::Avx2Gathers, 0),
+        (Isa::Avx2Loads, 16),
+    ] {
+        if kernel::simd::resolve(isa).is_err() {
+            continue;
+        }
+        let want = bits(&render_simd_with(sc, true, isa, edge));
+        assert!(
+            bits(&render_simd_packet(sc, true, isa, edge, Packet::Rays16)) == want,
+            "{what}: 16-ray packets isa={isa:?} edge={edge} changed a pixel"
         );
     }
     // Across instruction sets (#16): the AVX2 path (run-time dispatch)
@@ -226,14 +246,16 @@ fn skipping_skips_and_counts_the_same_samples() {
     let px = kernel::reference::PixelSet::full(96, 96);
     let mut o = vec![[0.0; 4]; px.len()];
     let src = kernel::simd::Source::Bricks(b.view());
-    let on = kernel::simd::render(&sc, &src, true, Isa::Best, &px, &mut o).unwrap();
-    let off = kernel::simd::render(&sc, &src, false, Isa::Best, &px, &mut o).unwrap();
+    let on = kernel::simd::render(&sc, &src, true, Isa::Best, Packet::Rays8, &px, &mut o).unwrap();
+    let off =
+        kernel::simd::render(&sc, &src, false, Isa::Best, Packet::Rays8, &px, &mut o).unwrap();
     let blocks = kernel::bricks::Blocks::new(lat.view(), 16).unwrap();
     let lin = kernel::simd::render(
         &sc,
         &kernel::simd::Source::Linear(&blocks),
         true,
         Isa::Best,
+        Packet::Rays8,
         &px,
         &mut o,
     )
@@ -397,6 +419,7 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
                 &kernel::simd::Source::Linear(&blocks),
                 true,
                 Isa::Best,
+                Packet::Rays8,
                 &px,
                 &mut a,
             )
@@ -406,6 +429,7 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
                 &kernel::simd::Source::Precomputed(&grads),
                 true,
                 Isa::Best,
+                Packet::Rays8,
                 &px,
                 &mut b,
             )
@@ -458,6 +482,7 @@ fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
         &kernel::simd::Source::Bricks(v),
         true,
         Isa::Best,
+        Packet::Rays8,
         &px,
         &mut out,
     )
@@ -470,6 +495,7 @@ fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
         &kernel::simd::Source::Bricks(b.view()),
         true,
         Isa::Best,
+        Packet::Rays8,
         &px,
         &mut out,
     )

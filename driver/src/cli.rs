@@ -398,9 +398,19 @@ pub struct RenderArgs {
     /// plan's, else 0.
     #[arg(long)]
     pub brick: Option<usize>,
+    /// Rays per packet of the SIMD path: 8 (one register) or 16 (two
+    /// registers driven together); the pixels are the same (default: the
+    /// plan's, else 8).
+    #[arg(long)]
+    pub packet: Option<usize>,
+    /// Ask for transparent huge pages for the sample buffers (madvise);
+    /// the pixels are the same (default: the plan's, else on).
+    #[arg(long, value_enum)]
+    pub huge_pages: Option<OnOff>,
     /// A plan written by `ivr tune` (default: the one at $IVR_PLAN or
     /// ~/.config/ivr/plan.json, if it exists): its entry for this CPU sets
-    /// --isa, --brick, --gradient and --threads where they are not given.
+    /// --isa, --brick, --gradient, --packet, --huge-pages and --threads
+    /// where they are not given.
     #[arg(long)]
     pub plan: Option<PathBuf>,
     /// Output PNG.
@@ -728,6 +738,19 @@ impl RenderArgs {
             None => planned.is_some_and(|v| v.gradient == "precomputed"),
         };
         let threads = self.threads.or(planned.map(|v| v.threads));
+        let packet_lanes = self.packet.or(planned.map(|v| v.packet)).unwrap_or(8);
+        let packet = kernel::simd::Packet::parse(&packet_lanes.to_string()).ok_or_else(|| {
+            let from = if self.packet.is_some() {
+                "--packet"
+            } else {
+                "the plan's packet"
+            };
+            DriverError::Usage(format!("{from} {packet_lanes}: want 8 or 16"))
+        })?;
+        let huge_pages = match self.huge_pages {
+            Some(h) => h == OnOff::On,
+            None => planned.is_none_or(|v| v.huge_pages),
+        };
         if brick != 0 && !kernel::bricks::EDGES.contains(&brick) {
             return Err(DriverError::Usage(format!(
                 "--brick {} must be 0 (linear) or one of {:?}",
@@ -749,6 +772,8 @@ impl RenderArgs {
                 isa
             },
             precomputed_gradients: precomputed,
+            packet,
+            huge_pages,
         };
         let input = match &self.prepared {
             Some(d) => Input::Prepared(d.clone()),

@@ -204,6 +204,9 @@ pub fn run(job: &RenderJob) -> Result<()> {
     if job.repeat == 0 {
         return Err(DriverError::Usage("--repeat must be at least 1".into()));
     }
+    // Before any sample buffer is made (huge pages are asked for as a
+    // buffer is allocated).
+    job.kernel.apply();
     #[cfg(feature = "mpi")]
     if comm::mpi_backend::launched_by_mpirun() {
         return run_mpi(job);
@@ -921,6 +924,8 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         } else {
             "on-the-fly"
         },
+        packet: kopt.packet.lanes(),
+        huge_pages: kopt.huge_pages,
         resident_bytes: f.resident_bytes,
         ranks: 1,
         samples_total: counts.samples,

@@ -89,6 +89,10 @@ pub struct SingleStats {
     pub brick: usize,
     /// "on-the-fly" or "precomputed".
     pub gradient: &'static str,
+    /// Rays per SIMD packet (8 or 16).
+    pub packet: usize,
+    /// Whether the sample buffers asked for transparent huge pages.
+    pub huge_pages: bool,
     /// Bytes held for the samples in the layout the path read.
     pub resident_bytes: usize,
     pub ranks: usize,

@@ -1,9 +1,13 @@
 //! `ivr tune`: a measured plan per machine (#16), as FFTW keeps wisdom.
 //! The kernel's variants that change no pixel of a frame but its speed —
 //! instruction set and gathers, layout (linear or bricks of 16/32/64),
-//! gradients (on the fly or precomputed), thread count — are timed on a
-//! standard scene on this machine, and the fastest is written to a plan
-//! file under this CPU's model name. `ivr render` reads the plan (`--plan
+//! gradients (on the fly or precomputed), rays per packet (8 or 16),
+//! transparent huge pages, thread count — are timed on a standard scene
+//! on this machine, and the fastest is written to a plan file under this
+//! CPU's model name. Every instruction set × layout × gradient is timed;
+//! packet, huge pages and threads are then tried one at a time on the
+//! winner so far (a coordinate search: the full product would take 8× as
+//! long for choices that, measured, barely interact). `ivr render` reads the plan (`--plan
 //! FILE`, else [`default_path`]) and takes from the entry of its own CPU
 //! whatever its flags leave open, so under MPI every rank follows its own
 //! node's plan even when the nodes share the file (a shared home).
@@ -11,14 +15,13 @@
 //! (`kernel::simd::resolve`: vendor and features), linear layout, gradients
 //! on the fly, one thread per core.
 //!
-//! Not tuned (said so in `ivr tune`'s output): the packet and tile shape
-//! (compile-time constants of the kernel) and transparent huge pages (not
-//! requested by ivr yet).
+//! Not tuned (said so in `ivr tune`'s output): the tile shape (a
+//! compile-time constant of the tile loop).
 use crate::{DriverError, Result};
 use kernel::camera::{CameraSpec, Projection};
 use kernel::paths::{KernelOptions, KernelPath};
 use kernel::reference::RenderParams;
-use kernel::simd::Isa;
+use kernel::simd::{Isa, Packet};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -41,6 +44,12 @@ pub struct Variant {
     pub path: String,
     pub brick: usize,
     pub gradient: String,
+    /// Rays per packet (plans written before it was tuned: 8).
+    #[serde(default = "eight")]
+    pub packet: usize,
+    /// Transparent huge pages asked for (older plans: on).
+    #[serde(default = "yes")]
+    pub huge_pages: bool,
     pub threads: usize,
     /// Median frame seconds.
     pub frame_s: f64,
@@ -68,6 +77,14 @@ pub struct PlanEntry {
 pub struct Plan {
     pub format: String,
     pub entries: Vec<PlanEntry>,
+}
+
+fn eight() -> usize {
+    8
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The format tag of plan files.
@@ -201,7 +218,13 @@ pub fn run(job: &TuneJob) -> Result<()> {
     let cores = crate::cores();
     let mhz = mhz();
     let t0 = std::time::Instant::now();
-    let measure = |isa: Isa, brick: usize, pre: bool, threads: usize| -> Result<Variant> {
+    let measure = |isa: Isa,
+                   brick: usize,
+                   pre: bool,
+                   packet: Packet,
+                   huge: bool,
+                   threads: usize|
+     -> Result<Variant> {
         let pool = crate::pool(Some(threads))?;
         let k = KernelOptions {
             path: KernelPath::Simd,
@@ -209,7 +232,11 @@ pub fn run(job: &TuneJob) -> Result<()> {
             brick,
             isa,
             precomputed_gradients: pre,
+            packet,
+            huge_pages: huge,
         };
+        // The lattice render_volume builds is made after this.
+        k.apply();
         let f = crate::frame::raycast::render_volume(
             &vol, &tf, spec, params, &k, true, job.repeat, &pool,
         )?;
@@ -221,6 +248,8 @@ pub fn run(job: &TuneJob) -> Result<()> {
             path: kernel::simd::chosen(isa).into(),
             brick,
             gradient: if pre { "precomputed" } else { "on-the-fly" }.into(),
+            packet: packet.lanes(),
+            huge_pages: huge,
             threads,
             frame_s: med,
             cycles_per_sample: med * threads as f64 * mhz * 1e6 / f.counts.evaluated.max(1) as f64,
@@ -231,11 +260,19 @@ pub fn run(job: &TuneJob) -> Result<()> {
         crate::cpu_model(),
         kernel::isa::vendor()
     );
-    println!("isa,path,brick,gradient,threads,frame s,cycles per evaluated sample per core");
+    println!("isa,path,brick,gradient,packet,huge pages,threads,frame s,cycles per evaluated sample per core");
     let show = |v: &Variant| {
         println!(
-            "{},{},{},{},{},{:.4},{:.1}",
-            v.isa, v.path, v.brick, v.gradient, v.threads, v.frame_s, v.cycles_per_sample
+            "{},{},{},{},{},{},{},{:.4},{:.1}",
+            v.isa,
+            v.path,
+            v.brick,
+            v.gradient,
+            v.packet,
+            if v.huge_pages { "on" } else { "off" },
+            v.threads,
+            v.frame_s,
+            v.cycles_per_sample
         )
     };
     let mut variants = Vec::new();
@@ -245,7 +282,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         }
         for brick in [0, 16, 32, 64] {
             for pre in [false, true] {
-                let v = measure(isa, brick, pre, cores)?;
+                let v = measure(isa, brick, pre, Packet::Rays8, true, cores)?;
                 show(&v);
                 variants.push(v);
             }
@@ -258,20 +295,62 @@ pub fn run(job: &TuneJob) -> Result<()> {
             .expect("the portable path is always measured")
     };
     let mut best = pick(&variants);
-    // Threads: every count up to the cores for the winner (a VM's
+    let isa_of = |v: &Variant| Isa::parse(&v.isa).unwrap_or(Isa::Best);
+    let pre_of = |v: &Variant| v.gradient == "precomputed";
+    // Then one choice at a time on the winner so far: 16 rays per packet,
+    // huge pages off, and every thread count below the cores (a VM's
     // "cores" may be hyperthreads that do not pay).
+    let v = measure(
+        isa_of(&best),
+        best.brick,
+        pre_of(&best),
+        Packet::Rays16,
+        true,
+        cores,
+    )?;
+    show(&v);
+    variants.push(v);
+    best = pick(&variants);
+    let packet = Packet::parse(&best.packet.to_string()).unwrap_or_default();
+    let v = measure(
+        isa_of(&best),
+        best.brick,
+        pre_of(&best),
+        packet,
+        false,
+        cores,
+    )?;
+    show(&v);
+    variants.push(v);
+    best = pick(&variants);
     for t in 1..cores {
-        let isa = Isa::parse(&best.isa).unwrap_or(Isa::Best);
-        let v = measure(isa, best.brick, best.gradient == "precomputed", t)?;
+        let v = measure(
+            isa_of(&best),
+            best.brick,
+            pre_of(&best),
+            packet,
+            best.huge_pages,
+            t,
+        )?;
         show(&v);
         variants.push(v);
     }
     best = pick(&variants);
     eprintln!(
-        "ivr tune: best {} (--isa {}), brick {}, gradients {}, {} threads: {:.4} s, {:.1} cycles per evaluated sample per core; {:.1} s of measuring. Not tuned: packet and tile shape (compile-time), huge pages (not requested by ivr)",
-        best.path, best.isa, best.brick, best.gradient, best.threads, best.frame_s, best.cycles_per_sample,
+        "ivr tune: best {} (--isa {}), brick {}, gradients {}, packet {}, huge pages {}, {} threads: {:.4} s, {:.1} cycles per evaluated sample per core; {:.1} s of measuring. Not tuned: the tile shape (compile-time)",
+        best.path,
+        best.isa,
+        best.brick,
+        best.gradient,
+        best.packet,
+        if best.huge_pages { "on" } else { "off" },
+        best.threads,
+        best.frame_s,
+        best.cycles_per_sample,
         t0.elapsed().as_secs_f64()
     );
+    // The process default again (the last variant may have turned it off).
+    kernel::huge::set(true);
     let cpu = crate::cpu_model();
     plan.entries.retain(|e| e.cpu != cpu);
     plan.entries.push(PlanEntry {

@@ -150,7 +150,7 @@ impl BricksBuf {
         let geom = BrickGeom::new(lat.desc, edge)?;
         let (s, e) = (geom.side(), edge as i64);
         let d = lat.desc.dims.map(|v| v as i64);
-        let mut data = vec![0u8; geom.data_len()];
+        let mut data = crate::huge::zeroed(geom.data_len());
         let mut minmax = vec![[255u8, 0u8]; geom.count()];
         for bz in 0..geom.nb[2] {
             for by in 0..geom.nb[1] {
@@ -337,7 +337,7 @@ impl Gradients {
     pub fn new(lat: &Lattice, edge: usize) -> Result<Self> {
         let b = Blocks::new(*lat, edge)?;
         let d = lat.desc.dims;
-        let mut packed = Vec::with_capacity(lat.desc.len());
+        let mut packed = crate::huge::with_capacity(lat.desc.len());
         let q = |a: u8, b: u8| (((a as i32 - b as i32) as f32 / 2.0).round() as i8) as u8;
         for z in 0..d[2] {
             for y in 0..d[1] {

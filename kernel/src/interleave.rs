@@ -233,6 +233,7 @@ pub fn member_from_source(
     let desc = LatticeDesc::covering(offset, stride, lo, hi);
     let pos = positions(&desc, src.dims());
     out.reserve(desc.len());
+    crate::huge::advise_capacity(out);
     if !filters_anything(filter, stride_max) {
         // Unfiltered (i = 0, or `none`): `prefilter` leaves every value as
         // it is (an integer in f32 rounds back to itself), so copy bytes.

@@ -25,6 +25,7 @@ pub mod camera;
 pub mod datasets;
 pub mod domain;
 pub mod error;
+pub mod huge;
 pub mod image;
 pub mod interleave;
 pub mod io;

@@ -13,7 +13,7 @@
 use crate::bricks::{Blocks, Bricks, BricksBuf, Gradients};
 use crate::rankfile::Storage;
 use crate::reference::{LatticeField, PixelSet, Scene};
-use crate::simd::{Counts, Isa, Source};
+use crate::simd::{Counts, Isa, Packet, Source};
 use crate::volume::{Lattice, LatticeBuf};
 use crate::{Result, Rgba};
 
@@ -51,6 +51,19 @@ pub struct KernelOptions {
     /// instead of central differences on the fly. Off by default; it is
     /// there to measure the trade-off (ARCHITECTURE.md, "Gradients").
     pub precomputed_gradients: bool,
+    /// Rays per packet of the SIMD path (changes no pixel).
+    pub packet: Packet,
+    /// Transparent huge pages for the sample buffers ([`crate::huge`];
+    /// process-wide, applied by [`KernelOptions::apply`]; changes no pixel).
+    pub huge_pages: bool,
+}
+
+impl KernelOptions {
+    /// Puts the process-wide parts of these options in force (huge pages
+    /// for buffers made from now on): call it before the samples are made.
+    pub fn apply(&self) {
+        crate::huge::set(self.huge_pages);
+    }
 }
 
 impl Default for KernelOptions {
@@ -61,6 +74,8 @@ impl Default for KernelOptions {
             brick: 0,
             isa: Isa::Best,
             precomputed_gradients: false,
+            packet: Packet::default(),
+            huge_pages: true,
         }
     }
 }
@@ -148,7 +163,7 @@ pub fn render(
     out: &mut [Rgba],
 ) -> Result<Counts> {
     if let Some(src) = samples.source() {
-        return crate::simd::render(scene, &src, o.skip, o.isa, pixels, out);
+        return crate::simd::render(scene, &src, o.skip, o.isa, o.packet, pixels, out);
     }
     let lat = samples.lattice();
     let n = match o.path {

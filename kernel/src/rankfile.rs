@@ -165,7 +165,7 @@ pub fn encode(mut buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Vec<u8>>
     } else {
         let b = BricksBuf::from_lattice(&Lattice::new(*desc, &buf[HEADER_LEN..])?, edge)?;
         let mm = minmax_len(b.geom.count());
-        let mut p = Vec::with_capacity(HEADER_LEN + mm + b.data.len());
+        let mut p = crate::huge::with_capacity(HEADER_LEN + mm + b.data.len());
         p.resize(HEADER_LEN, 0);
         p.extend(b.minmax.iter().flatten());
         p.resize(HEADER_LEN + mm, 0);
@@ -342,6 +342,7 @@ impl RankFile {
         // file in place (writes go to a temporary name and are renamed),
         // so the mapping does not change under us during a frame.
         let map = unsafe { memmap2::Mmap::map(&f) }.map_err(|e| KernelError::io(path, e))?;
+        crate::huge::advise_map(&map);
         let header = validate(&map, path)?;
         Ok(RankFile {
             header,

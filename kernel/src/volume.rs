@@ -174,7 +174,7 @@ impl LatticeDesc {
 
     /// Fills the stored samples from a global-index accessor.
     pub fn extract(&self, f: impl Fn(i64, i64, i64) -> u8) -> Vec<u8> {
-        let mut out = Vec::with_capacity(self.len());
+        let mut out = crate::huge::with_capacity(self.len());
         for c in 0..self.dims[2] as i64 {
             let k = self.origin[2] + c * self.stride[2];
             for b in 0..self.dims[1] as i64 {

@@ -81,16 +81,27 @@ pub fn render_simd(sc: &Scene) -> Vec<Rgba> {
 /// SIMD path with explicit skipping, gathers and brick edge (0: linear
 /// blocks).
 pub fn render_simd_with(sc: &Scene, skip: bool, isa: kernel::simd::Isa, edge: usize) -> Vec<Rgba> {
+    render_simd_packet(sc, skip, isa, edge, kernel::simd::Packet::Rays8)
+}
+
+/// [`render_simd_with`] in packets of `packet` rays.
+pub fn render_simd_packet(
+    sc: &Scene,
+    skip: bool,
+    isa: kernel::simd::Isa,
+    edge: usize,
+    packet: kernel::simd::Packet,
+) -> Vec<Rgba> {
     let px = PixelSet::full(sc.camera.spec.width, sc.camera.spec.height);
     let mut out = vec![[0.0; 4]; px.len()];
     if edge == 0 {
         let b = kernel::bricks::Blocks::new(sc.lattice, kernel::paths::LINEAR_BLOCK).unwrap();
         let src = kernel::simd::Source::Linear(&b);
-        kernel::simd::render(sc, &src, skip, isa, &px, &mut out).unwrap();
+        kernel::simd::render(sc, &src, skip, isa, packet, &px, &mut out).unwrap();
     } else {
         let b = kernel::bricks::BricksBuf::from_lattice(&sc.lattice, edge).unwrap();
         let src = kernel::simd::Source::Bricks(b.view());
-        kernel::simd::render(sc, &src, skip, isa, &px, &mut out).unwrap();
+        kernel::simd::render(sc, &src, skip, isa, packet, &px, &mut out).unwrap();
     }
     out
 }

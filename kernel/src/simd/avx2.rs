@@ -17,8 +17,8 @@
 //! every lane operation against `wide` below; whole frames against the
 //! portable path in `tests/simd.rs`). A baseline build's `wide` does not
 //! fuse `mul_add`, so there the two paths differ by that rounding.
-use super::lanes::{FloatLanes, IntLanes};
-use super::{Counts, Ctx, Gather, LANES};
+use super::lanes::{FloatLanes, IntLanes, Pair, MAX_LANES};
+use super::{Counts, Ctx, Gather};
 use crate::march::RaySetup;
 use crate::Rgba;
 use core::arch::x86_64::*;
@@ -34,25 +34,42 @@ impl Avx2 {
         (is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")).then_some(Avx2(()))
     }
 
-    /// Marches one packet with AVX2 + FMA lanes and gathers `G`.
+    /// Marches one packet of 8 rays with AVX2 + FMA lanes and gathers `G`.
     #[inline]
     pub(super) fn march<G: Gather<I>, const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
-        rays: &[Option<RaySetup>; LANES],
-    ) -> ([Rgba; LANES], Counts) {
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts) {
         // Safety: an Avx2 exists only where detect() found AVX2 and FMA.
-        unsafe { march_avx2::<G, UNIT, PRE>(c, rays) }
+        unsafe { march_avx2::<F, I, G, UNIT, PRE>(c, rays) }
+    }
+
+    /// Marches one packet of 16 rays (a [`Pair`] of registers).
+    #[inline]
+    pub(super) fn march16<G: Gather<Pair<I>>, const UNIT: bool, const PRE: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts) {
+        // Safety: an Avx2 exists only where detect() found AVX2 and FMA.
+        unsafe { march_avx2::<Pair<F>, Pair<I>, G, UNIT, PRE>(c, rays) }
     }
 }
 
-/// The kernel compiled for AVX2 + FMA.
+/// The kernel compiled for AVX2 + FMA, on 8 or 16 lanes made of this
+/// module's registers.
 #[target_feature(enable = "avx2,fma")]
-fn march_avx2<G: Gather<I>, const UNIT: bool, const PRE: bool>(
+fn march_avx2<FL, IL, G, const UNIT: bool, const PRE: bool>(
     c: &Ctx,
-    rays: &[Option<RaySetup>; LANES],
-) -> ([Rgba; LANES], Counts) {
-    super::march_packet::<F, I, G, UNIT, PRE>(c, rays)
+    rays: &[Option<RaySetup>],
+) -> ([Rgba; MAX_LANES], Counts)
+where
+    FL: FloatLanes<I = IL>,
+    IL: IntLanes<F = FL>,
+    G: Gather<IL>,
+{
+    super::march_packet::<FL, IL, G, UNIT, PRE>(c, rays)
 }
 
 /// Hardware gathers. `wide` has none; a dword gather at a byte address
@@ -94,6 +111,29 @@ impl Gather<I> for Gathers {
             .all(|&i| i >= 0 && (i as usize) < table.len()));
         // Safety: the caller guarantees every lane indexes `table`.
         I(unsafe { _mm256_i32gather_epi32::<4>(table.as_ptr(), idx.0) })
+    }
+}
+
+/// Hardware gathers on 16 lanes: one gather per register.
+impl Gather<Pair<I>> for Gathers {
+    const NAME: &'static str = "hardware gathers";
+
+    #[inline(always)]
+    unsafe fn bytes4(data: &[u8], idx: Pair<I>) -> Pair<I> {
+        // Safety: the caller's contract, half by half.
+        unsafe { Pair(Gathers::bytes4(data, idx.0), Gathers::bytes4(data, idx.1)) }
+    }
+
+    #[inline(always)]
+    unsafe fn f32s(table: &[f32], idx: Pair<I>) -> Pair<F> {
+        // Safety: the caller's contract, half by half.
+        unsafe { Pair(Gathers::f32s(table, idx.0), Gathers::f32s(table, idx.1)) }
+    }
+
+    #[inline(always)]
+    unsafe fn i32s(table: &[i32], idx: Pair<I>) -> Pair<I> {
+        // Safety: the caller's contract, half by half.
+        unsafe { Pair(Gathers::i32s(table, idx.0), Gathers::i32s(table, idx.1)) }
     }
 }
 
@@ -165,12 +205,8 @@ impl Shl<i32> for I {
     }
 }
 
-impl FloatLanes for F {
-    type I = I;
-    #[inline(always)]
-    fn splat(v: f32) -> F {
-        F(unsafe { _mm256_set1_ps(v) })
-    }
+#[cfg(test)]
+impl F {
     #[inline(always)]
     fn from_array(v: [f32; 8]) -> F {
         F(unsafe { _mm256_loadu_ps(v.as_ptr()) })
@@ -180,6 +216,41 @@ impl FloatLanes for F {
         let mut v = [0f32; 8];
         unsafe { _mm256_storeu_ps(v.as_mut_ptr(), self.0) };
         v
+    }
+}
+
+impl I {
+    #[cfg(test)]
+    #[inline(always)]
+    fn from_array(v: [i32; 8]) -> I {
+        I(unsafe { _mm256_loadu_si256(v.as_ptr() as *const __m256i) })
+    }
+    #[inline(always)]
+    fn to_array(self) -> [i32; 8] {
+        let mut v = [0i32; 8];
+        unsafe { _mm256_storeu_si256(v.as_mut_ptr() as *mut __m256i, self.0) };
+        v
+    }
+}
+
+impl FloatLanes for F {
+    type I = I;
+    const N: usize = 8;
+    #[inline(always)]
+    fn splat(v: f32) -> F {
+        F(unsafe { _mm256_set1_ps(v) })
+    }
+    #[inline(always)]
+    fn from_slice(v: &[f32]) -> F {
+        assert!(v.len() >= 8);
+        // Safety: 8 floats are readable (checked above).
+        F(unsafe { _mm256_loadu_ps(v.as_ptr()) })
+    }
+    #[inline(always)]
+    fn write(self, out: &mut [f32]) {
+        assert!(out.len() >= 8);
+        // Safety: 8 floats are writable (checked above).
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), self.0) };
     }
     #[inline(always)]
     fn mul_add(self, m: F, a: F) -> F {
@@ -285,14 +356,16 @@ impl IntLanes for I {
         I(unsafe { _mm256_set1_epi32(v) })
     }
     #[inline(always)]
-    fn from_array(v: [i32; 8]) -> I {
+    fn from_slice(v: &[i32]) -> I {
+        assert!(v.len() >= 8);
+        // Safety: 8 integers are readable (checked above).
         I(unsafe { _mm256_loadu_si256(v.as_ptr() as *const __m256i) })
     }
     #[inline(always)]
-    fn to_array(self) -> [i32; 8] {
-        let mut v = [0i32; 8];
-        unsafe { _mm256_storeu_si256(v.as_mut_ptr() as *mut __m256i, self.0) };
-        v
+    fn write(self, out: &mut [i32]) {
+        assert!(out.len() >= 8);
+        // Safety: 8 integers are writable (checked above).
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr() as *mut __m256i, self.0) };
     }
     #[inline(always)]
     fn max(self, o: I) -> I {
@@ -319,8 +392,8 @@ impl IntLanes for I {
         I(unsafe { _mm256_blendv_epi8(f.0, t.0, self.0) })
     }
     #[inline(always)]
-    fn move_mask(self) -> i32 {
-        unsafe { _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) }
+    fn move_mask(self) -> u32 {
+        unsafe { _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) as u32 }
     }
     #[inline(always)]
     fn round_float(self) -> F {
@@ -375,7 +448,7 @@ mod tests {
     }
 
     fn same_f(what: &str, a: F, b: f32x8) {
-        let (a, b) = (a.to_array(), FloatLanes::to_array(b));
+        let (a, b) = (a.to_array(), f32x8::to_array(b));
         for l in 0..8 {
             assert!(
                 a[l].to_bits() == b[l].to_bits() || (a[l].is_nan() && b[l].is_nan()),
@@ -441,7 +514,7 @@ mod tests {
                 FloatLanes::fast_trunc_int(f32x8::new(clamp(*y))),
             );
             let same_i = |what: &str, a: I, b: i32x8| {
-                assert_eq!(a.to_array(), IntLanes::to_array(b), "{what}");
+                assert_eq!(a.to_array(), i32x8::to_array(b), "{what}");
             };
             same_i("trunc", i, u);
             same_i("iadd", i + j, u + w);

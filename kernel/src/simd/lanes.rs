@@ -10,6 +10,9 @@
 //! only where `mul_add` is fused on one and not the other.
 use core::ops::{Add, BitAnd, BitAndAssign, BitOr, Div, Mul, Not, Shl, Shr, Sub};
 
+/// The most lanes any implementation has (a [`Pair`] of 8).
+pub const MAX_LANES: usize = 16;
+
 /// 8 f32 lanes. A mask is a lane of all ones (true) or zeros.
 pub trait FloatLanes:
     Copy
@@ -21,9 +24,13 @@ pub trait FloatLanes:
 {
     /// The integer lanes of the same width.
     type I: IntLanes<F = Self>;
+    /// Lanes: 8 (one register) or 16 ([`Pair`]).
+    const N: usize;
     fn splat(v: f32) -> Self;
-    fn from_array(v: [f32; 8]) -> Self;
-    fn to_array(self) -> [f32; 8];
+    /// Lanes from `v[..N]`.
+    fn from_slice(v: &[f32]) -> Self;
+    /// The lanes into `out[..N]`.
+    fn write(self, out: &mut [f32]);
     /// self · m + a (fused where the instruction set has FMA).
     fn mul_add(self, m: Self, a: Self) -> Self;
     /// `wide`'s max: `self` where `o` is NaN.
@@ -69,8 +76,10 @@ pub trait IntLanes:
     /// The float lanes of the same width.
     type F: FloatLanes<I = Self>;
     fn splat(v: i32) -> Self;
-    fn from_array(v: [i32; 8]) -> Self;
-    fn to_array(self) -> [i32; 8];
+    /// Lanes from `v[..N]`.
+    fn from_slice(v: &[i32]) -> Self;
+    /// The lanes into `out[..N]`.
+    fn write(self, out: &mut [i32]);
     fn max(self, o: Self) -> Self;
     fn min(self, o: Self) -> Self;
     fn cmp_lt(self, o: Self) -> Self;
@@ -78,12 +87,186 @@ pub trait IntLanes:
     fn cmp_eq(self, o: Self) -> Self;
     fn blend(self, t: Self, f: Self) -> Self;
     /// Bit l set when lane l's sign bit is.
-    fn move_mask(self) -> i32;
+    fn move_mask(self) -> u32;
     fn any(self) -> bool {
         self.move_mask() != 0
+    }
+    /// Every lane's sign bit set.
+    fn all(self) -> bool {
+        self.move_mask() == u32::MAX >> (32 - <Self::F as FloatLanes>::N)
     }
     /// Exact conversion to f32 (round to nearest for |v| > 2^24).
     fn round_float(self) -> Self::F;
     /// The same bits as float lanes.
     fn to_bits(self) -> Self::F;
+}
+
+/// Two sets of lanes driven as one: 16 rays per packet from two 8-lane
+/// registers. Every operation is issued once per half, back to back, so a
+/// packet step has two independent dependency chains where one register
+/// has one: the step's chain (position → cell → brick → rows → value →
+/// table → compositing) is long and serial, and a second chain keeps the
+/// core busy while the first waits (#16, "packet shape"). Each lane still
+/// computes exactly what it computes in an 8-lane packet: the halves never
+/// mix, so the pixels do not depend on the packet width.
+#[derive(Clone, Copy, Debug)]
+pub struct Pair<L>(pub L, pub L);
+
+macro_rules! pair_binop {
+    ($tr:ident, $m:ident) => {
+        impl<L: $tr<Output = L>> $tr for Pair<L> {
+            type Output = Pair<L>;
+            #[inline(always)]
+            fn $m(self, o: Pair<L>) -> Pair<L> {
+                Pair(self.0.$m(o.0), self.1.$m(o.1))
+            }
+        }
+    };
+}
+pair_binop!(Add, add);
+pair_binop!(Sub, sub);
+pair_binop!(Mul, mul);
+pair_binop!(Div, div);
+pair_binop!(BitAnd, bitand);
+pair_binop!(BitOr, bitor);
+
+macro_rules! pair_shift {
+    ($tr:ident, $m:ident) => {
+        impl<L: $tr<i32, Output = L>> $tr<i32> for Pair<L> {
+            type Output = Pair<L>;
+            #[inline(always)]
+            fn $m(self, n: i32) -> Pair<L> {
+                Pair(self.0.$m(n), self.1.$m(n))
+            }
+        }
+    };
+}
+pair_shift!(Shr, shr);
+pair_shift!(Shl, shl);
+
+impl<L: IntLanes> Mul<i32> for Pair<L> {
+    type Output = Pair<L>;
+    #[inline(always)]
+    fn mul(self, n: i32) -> Pair<L> {
+        Pair(self.0 * n, self.1 * n)
+    }
+}
+impl<L: BitAndAssign> BitAndAssign for Pair<L> {
+    #[inline(always)]
+    fn bitand_assign(&mut self, o: Pair<L>) {
+        self.0 &= o.0;
+        self.1 &= o.1;
+    }
+}
+impl<L: Not<Output = L>> Not for Pair<L> {
+    type Output = Pair<L>;
+    #[inline(always)]
+    fn not(self) -> Pair<L> {
+        Pair(!self.0, !self.1)
+    }
+}
+
+macro_rules! pair_un {
+    ($($m:ident),*) => {
+        $(
+            #[inline(always)]
+            fn $m(self) -> Self {
+                Pair(self.0.$m(), self.1.$m())
+            }
+        )*
+    };
+}
+macro_rules! pair_bin {
+    ($($m:ident),*) => {
+        $(
+            #[inline(always)]
+            fn $m(self, o: Self) -> Self {
+                Pair(self.0.$m(o.0), self.1.$m(o.1))
+            }
+        )*
+    };
+}
+
+impl<F: FloatLanes> FloatLanes for Pair<F> {
+    type I = Pair<F::I>;
+    const N: usize = 2 * F::N;
+    #[inline(always)]
+    fn splat(v: f32) -> Self {
+        Pair(F::splat(v), F::splat(v))
+    }
+    #[inline(always)]
+    fn from_slice(v: &[f32]) -> Self {
+        Pair(F::from_slice(v), F::from_slice(&v[F::N..]))
+    }
+    #[inline(always)]
+    fn write(self, out: &mut [f32]) {
+        self.0.write(out);
+        self.1.write(&mut out[F::N..]);
+    }
+    #[inline(always)]
+    fn mul_add(self, m: Self, a: Self) -> Self {
+        Pair(self.0.mul_add(m.0, a.0), self.1.mul_add(m.1, a.1))
+    }
+    pair_bin!(max, min, cmp_lt, cmp_gt, cmp_ge, cmp_eq);
+    pair_un!(floor, sqrt, abs);
+    #[inline(always)]
+    fn blend(self, t: Self, f: Self) -> Self {
+        Pair(self.0.blend(t.0, f.0), self.1.blend(t.1, f.1))
+    }
+    #[inline(always)]
+    fn fast_trunc_int(self) -> Pair<F::I> {
+        Pair(self.0.fast_trunc_int(), self.1.fast_trunc_int())
+    }
+    #[inline(always)]
+    fn to_bits(self) -> Pair<F::I> {
+        Pair(self.0.to_bits(), self.1.to_bits())
+    }
+    #[inline(always)]
+    unsafe fn rgba(table: &[[f32; 4]], idx: Pair<F::I>) -> [Self; 4] {
+        // Safety: the caller's contract, half by half.
+        let (a, b) = unsafe { (F::rgba(table, idx.0), F::rgba(table, idx.1)) };
+        [
+            Pair(a[0], b[0]),
+            Pair(a[1], b[1]),
+            Pair(a[2], b[2]),
+            Pair(a[3], b[3]),
+        ]
+    }
+}
+
+impl<I: IntLanes> IntLanes for Pair<I> {
+    type F = Pair<I::F>;
+    #[inline(always)]
+    fn splat(v: i32) -> Self {
+        Pair(I::splat(v), I::splat(v))
+    }
+    #[inline(always)]
+    fn from_slice(v: &[i32]) -> Self {
+        Pair(
+            I::from_slice(v),
+            I::from_slice(&v[<I::F as FloatLanes>::N..]),
+        )
+    }
+    #[inline(always)]
+    fn write(self, out: &mut [i32]) {
+        self.0.write(out);
+        self.1.write(&mut out[<I::F as FloatLanes>::N..]);
+    }
+    pair_bin!(max, min, cmp_lt, cmp_gt, cmp_eq);
+    #[inline(always)]
+    fn blend(self, t: Self, f: Self) -> Self {
+        Pair(self.0.blend(t.0, f.0), self.1.blend(t.1, f.1))
+    }
+    #[inline(always)]
+    fn move_mask(self) -> u32 {
+        self.0.move_mask() | self.1.move_mask() << <I::F as FloatLanes>::N
+    }
+    #[inline(always)]
+    fn round_float(self) -> Pair<I::F> {
+        Pair(self.0.round_float(), self.1.round_float())
+    }
+    #[inline(always)]
+    fn to_bits(self) -> Pair<I::F> {
+        Pair(self.0.to_bits(), self.1.to_bits())
+    }
 }

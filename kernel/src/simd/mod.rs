@@ -45,16 +45,44 @@ use crate::march::{setup_ray, RaySetup};
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
 use crate::{KernelError, Result, Rgba};
-use lanes::{FloatLanes, IntLanes};
+use lanes::{FloatLanes, IntLanes, Pair, MAX_LANES};
 use wide::{f32x8, i32x8};
 
-/// Lanes per packet.
-pub const LANES: usize = 8;
-/// Packet footprint on screen: 4 columns × 2 rows, so the 8 rays stay
-/// close in the volume and share cache lines.
-pub const PACKET_W: u32 = 4;
-/// See [`PACKET_W`].
-pub const PACKET_H: u32 = 2;
+/// Rays per packet: one register of 8 lanes, or a [`Pair`] of registers
+/// driven as 16 lanes (two dependency chains per step). Which is faster
+/// depends on the CPU (`ivr tune` measures it); the pixels do not.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Packet {
+    /// 8 rays, 4 columns × 2 rows on screen.
+    #[default]
+    Rays8,
+    /// 16 rays, 4 × 4 on screen.
+    Rays16,
+}
+
+impl Packet {
+    /// Every variant, for the tuner and the tests.
+    pub const ALL: [Packet; 2] = [Packet::Rays8, Packet::Rays16];
+    /// Rays per packet.
+    pub fn lanes(self) -> usize {
+        match self {
+            Packet::Rays8 => 8,
+            Packet::Rays16 => 16,
+        }
+    }
+    /// Footprint on screen (columns, rows): square-ish, so the rays stay
+    /// close in the volume and share cache lines.
+    pub fn shape(self) -> (u32, u32) {
+        match self {
+            Packet::Rays8 => (4, 2),
+            Packet::Rays16 => (4, 4),
+        }
+    }
+    /// Parses the command-line form: `8` or `16`.
+    pub fn parse(s: &str) -> Option<Packet> {
+        Packet::ALL.into_iter().find(|p| p.lanes().to_string() == s)
+    }
+}
 
 /// Lane gathers over integer lanes `I`, one implementation per
 /// instruction set.
@@ -468,19 +496,25 @@ fn tri8<F: FloatLanes>(v: [F; 8], f: &[F; 3]) -> F {
 #[inline(always)]
 fn march_packet<F, I, G, const UNIT: bool, const PRE: bool>(
     c: &Ctx,
-    rays: &[Option<RaySetup>; LANES],
-) -> ([Rgba; LANES], Counts)
+    rays: &[Option<RaySetup>],
+) -> ([Rgba; MAX_LANES], Counts)
 where
     F: FloatLanes<I = I>,
     I: IntLanes<F = F>,
     G: Gather<I>,
 {
     // -- lane setup: inactive lanes sit at the origin with k = k1 = 0.
-    let mut g0 = [[0f32; LANES]; 3];
-    let mut gd = [[0f32; LANES]; 3];
-    let mut eye = [[0f32; LANES]; 3];
-    let (mut step, mut k, mut k1, mut k0) = ([0f32; LANES], [0i32; LANES], [0i32; LANES], 0i64);
-    for (l, r) in rays.iter().enumerate() {
+    debug_assert_eq!(rays.len(), F::N);
+    let mut g0 = [[0f32; MAX_LANES]; 3];
+    let mut gd = [[0f32; MAX_LANES]; 3];
+    let mut eye = [[0f32; MAX_LANES]; 3];
+    let (mut step, mut k, mut k1, mut k0) = (
+        [0f32; MAX_LANES],
+        [0i32; MAX_LANES],
+        [0i32; MAX_LANES],
+        0i64,
+    );
+    for (l, r) in rays.iter().take(F::N).enumerate() {
         if let Some(r) = r {
             for a in 0..3 {
                 g0[a][l] = r.rs.g0[a];
@@ -493,15 +527,15 @@ where
             k0 += r.k0 as i64;
         }
     }
-    let g0 = each3!(a => F::from_array(g0[a]));
-    let gd = each3!(a => F::from_array(gd[a]));
-    let eye = each3!(a => F::from_array(eye[a]));
-    let step = F::from_array(step);
+    let g0 = each3!(a => F::from_slice(&g0[a]));
+    let gd = each3!(a => F::from_slice(&gd[a]));
+    let eye = each3!(a => F::from_slice(&eye[a]));
+    let step = F::from_slice(&step);
     // Samples per unit of global coordinate along each axis (±inf when
     // the ray is parallel to the axis).
     let inv_dk = each3!(a => F::splat(1.0) / (step * gd[a]));
-    let k1 = I::from_array(k1);
-    let mut k = I::from_array(k);
+    let k1 = I::from_slice(&k1);
+    let mut k = I::from_slice(&k);
     let mut active = k.cmp_lt(k1);
     let mut acc = [F::splat(0.0); 4];
     let mut evaluated = 0u64;
@@ -547,7 +581,7 @@ where
         let bidx = b[0] + (b[1] + b[2] * c.nb[1]) * c.nb[0];
         // Consecutive samples mostly stay in their block (16-64 cells):
         // gather the table only when some lane moved to another block.
-        if bidx.cmp_eq(prev_bidx).move_mask() != 0xff {
+        if !bidx.cmp_eq(prev_bidx).all() {
             // Safety: each b[a] is clamped to [0, nb[a]), so bidx < count,
             // and Ctx::new checked the table has count entries.
             prev_off = unsafe { G::i32s(&c.offsets, bidx) };
@@ -694,22 +728,22 @@ where
         k = (k + adv).min(k1);
         active &= k.cmp_lt(k1);
     }
-    let kk = k.to_array();
+    let mut kk = [0i32; MAX_LANES];
+    k.write(&mut kk);
     let samples = rays
         .iter()
+        .take(F::N)
         .zip(kk)
         .filter(|(r, _)| r.is_some())
         .map(|(_, kf)| kf as i64)
         .sum::<i64>()
         - k0;
-    let accs = [
-        acc[0].to_array(),
-        acc[1].to_array(),
-        acc[2].to_array(),
-        acc[3].to_array(),
-    ];
-    let mut out = [[0f32; 4]; LANES];
-    for (l, o) in out.iter_mut().enumerate() {
+    let mut accs = [[0f32; MAX_LANES]; 4];
+    for ch in 0..4 {
+        acc[ch].write(&mut accs[ch]);
+    }
+    let mut out = [[0f32; 4]; MAX_LANES];
+    for (l, o) in out.iter_mut().enumerate().take(F::N) {
         *o = [accs[0][l], accs[1][l], accs[2][l], accs[3][l]];
     }
     (
@@ -722,15 +756,17 @@ where
 }
 
 /// Renders a pixel set with the SIMD path on the instruction set `isa`
-/// resolves to on this CPU ([`resolve`]). `skip` turns empty-space
-/// skipping on (it changes no pixel, see [`Bricks::offsets`]). The tile
-/// loop is [`crate::march::for_each_tile`]; inside a tile, rays go in 4×2
-/// packets. Deterministic for any thread count.
+/// resolves to on this CPU ([`resolve`]), in packets of `packet` rays.
+/// `skip` turns empty-space skipping on (it changes no pixel, see
+/// [`Bricks::offsets`]). The tile loop is [`crate::march::for_each_tile`];
+/// inside a tile, rays go in packets of [`Packet::shape`]. Deterministic
+/// for any thread count, and the same pixels for either packet.
 pub fn render(
     scene: &Scene,
     src: &Source,
     skip: bool,
     isa: Isa,
+    packet: Packet,
     pixels: &PixelSet,
     out: &mut [Rgba],
 ) -> Result<Counts> {
@@ -742,102 +778,150 @@ pub fn render(
     let ctx = Ctx::new(scene, src, skip)?;
     let unit = scene.lattice.desc.stride == [1; 3];
     let pre = matches!(src, Source::Precomputed(_));
+    let job = Job {
+        scene,
+        ctx: &ctx,
+        lattice: (unit, pre),
+        pixels,
+    };
+    let wide = packet == Packet::Rays16;
     #[cfg(target_arch = "x86_64")]
     if let Some(t) = Avx2::detect() {
-        let lattice = (unit, pre);
-        match isa {
-            Isa::Avx2Gathers => {
-                return Ok(run(
-                    Avx2Kernel::<avx2::Gathers>::new(t),
-                    scene,
-                    &ctx,
-                    lattice,
-                    pixels,
-                    out,
-                ))
+        match (isa, wide) {
+            (Isa::Avx2Gathers, false) => {
+                return Ok(job.run(Avx2Kernel::<avx2::Gathers, 8>::new(t), out))
             }
-            Isa::Avx2Loads => {
-                return Ok(run(
-                    Avx2Kernel::<portable::Loads>::new(t),
-                    scene,
-                    &ctx,
-                    lattice,
-                    pixels,
-                    out,
-                ))
+            (Isa::Avx2Gathers, true) => {
+                return Ok(job.run(Avx2Kernel::<avx2::Gathers, 16>::new(t), out))
+            }
+            (Isa::Avx2Loads, false) => {
+                return Ok(job.run(Avx2Kernel::<portable::Loads, 8>::new(t), out))
+            }
+            (Isa::Avx2Loads, true) => {
+                return Ok(job.run(Avx2Kernel::<portable::Loads, 16>::new(t), out))
             }
             _ => {}
         }
     }
-    Ok(run(PortableKernel, scene, &ctx, (unit, pre), pixels, out))
+    Ok(if wide {
+        job.run(PortableKernel::<16>, out)
+    } else {
+        job.run(PortableKernel::<8>, out)
+    })
 }
 
 /// One instantiation of the kernel: lanes, gathers and the target
 /// features it was compiled with.
 trait Kernel: Copy + Send + Sync {
+    /// Rays per packet.
+    const N: usize;
     fn march<const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
-        rays: &[Option<RaySetup>; LANES],
-    ) -> ([Rgba; LANES], Counts);
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts);
 }
 
-/// `wide`'s lanes as the build targets them, scalar loads.
+/// `wide`'s lanes as the build targets them, scalar loads; `N` = 8 (one
+/// register) or 16 (a [`Pair`]).
 #[derive(Clone, Copy)]
-struct PortableKernel;
+struct PortableKernel<const N: usize>;
 
-impl Kernel for PortableKernel {
+impl Kernel for PortableKernel<8> {
+    const N: usize = 8;
     #[inline]
     fn march<const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
-        rays: &[Option<RaySetup>; LANES],
-    ) -> ([Rgba; LANES], Counts) {
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts) {
         march_packet::<f32x8, i32x8, portable::Loads, UNIT, PRE>(c, rays)
     }
 }
 
-/// AVX2 + FMA lanes with gathers `G`, entered through the CPU token.
+impl Kernel for PortableKernel<16> {
+    const N: usize = 16;
+    #[inline]
+    fn march<const UNIT: bool, const PRE: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts) {
+        march_packet::<Pair<f32x8>, Pair<i32x8>, portable::Loads, UNIT, PRE>(c, rays)
+    }
+}
+
+/// AVX2 + FMA lanes with gathers `G`, `N` rays per packet, entered
+/// through the CPU token.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
-struct Avx2Kernel<G>(Avx2, std::marker::PhantomData<G>);
+struct Avx2Kernel<G, const N: usize>(Avx2, std::marker::PhantomData<G>);
 
 #[cfg(target_arch = "x86_64")]
-impl<G> Avx2Kernel<G> {
+impl<G, const N: usize> Avx2Kernel<G, N> {
     fn new(t: Avx2) -> Self {
         Avx2Kernel(t, std::marker::PhantomData)
     }
 }
 
 #[cfg(target_arch = "x86_64")]
-impl<G: Gather<avx2::I>> Kernel for Avx2Kernel<G> {
+impl<G: Gather<avx2::I>> Kernel for Avx2Kernel<G, 8> {
+    const N: usize = 8;
     #[inline]
     fn march<const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
-        rays: &[Option<RaySetup>; LANES],
-    ) -> ([Rgba; LANES], Counts) {
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts) {
         self.0.march::<G, UNIT, PRE>(c, rays)
     }
 }
 
-/// The tile loop for the lattice kind (unit strides, precomputed
-/// gradients) of this frame.
-fn run<K: Kernel>(
-    k: K,
-    scene: &Scene,
-    ctx: &Ctx,
-    (unit, pre): (bool, bool),
-    pixels: &PixelSet,
-    out: &mut [Rgba],
-) -> Counts {
-    match (unit, pre) {
-        (true, false) => tiles(scene, ctx, pixels, out, |c, r| k.march::<true, false>(c, r)),
-        (false, false) => tiles(scene, ctx, pixels, out, |c, r| {
-            k.march::<false, false>(c, r)
-        }),
-        (true, true) => tiles(scene, ctx, pixels, out, |c, r| k.march::<true, true>(c, r)),
-        (false, true) => tiles(scene, ctx, pixels, out, |c, r| k.march::<false, true>(c, r)),
+#[cfg(target_arch = "x86_64")]
+impl<G: Gather<Pair<avx2::I>>> Kernel for Avx2Kernel<G, 16> {
+    const N: usize = 16;
+    #[inline]
+    fn march<const UNIT: bool, const PRE: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts) {
+        self.0.march16::<G, UNIT, PRE>(c, rays)
+    }
+}
+
+/// What one call of [`render`] renders.
+struct Job<'a> {
+    scene: &'a Scene<'a>,
+    ctx: &'a Ctx<'a>,
+    /// Unit strides, precomputed gradients.
+    lattice: (bool, bool),
+    pixels: &'a PixelSet,
+}
+
+impl Job<'_> {
+    /// The tile loop for the lattice kind of this frame.
+    fn run<K: Kernel>(&self, k: K, out: &mut [Rgba]) -> Counts {
+        let (scene, ctx, pixels) = (self.scene, self.ctx, self.pixels);
+        let shape = if K::N == 16 {
+            Packet::Rays16.shape()
+        } else {
+            Packet::Rays8.shape()
+        };
+        match self.lattice {
+            (true, false) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<true, false>(c, r)
+            }),
+            (false, false) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<false, false>(c, r)
+            }),
+            (true, true) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<true, true>(c, r)
+            }),
+            (false, true) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<false, true>(c, r)
+            }),
+        }
     }
 }
 
@@ -846,34 +930,36 @@ fn tiles(
     ctx: &Ctx,
     pixels: &PixelSet,
     out: &mut [Rgba],
-    march: impl Fn(&Ctx, &[Option<RaySetup>; LANES]) -> ([Rgba; LANES], Counts) + Sync,
+    (pw_, ph_): (u32, u32),
+    march: impl Fn(&Ctx, &[Option<RaySetup>]) -> ([Rgba; MAX_LANES], Counts) + Sync,
 ) -> Counts {
     let pw = pixels.pw as usize;
+    let n = (pw_ * ph_) as usize;
     crate::march::for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
-        let mut n = Counts::default();
-        for b in (y0..y1).step_by(PACKET_H as usize) {
-            for a in (x0..x1).step_by(PACKET_W as usize) {
-                let mut rays = [None; LANES];
-                let mut at = [usize::MAX; LANES];
-                for l in 0..LANES as u32 {
-                    let (pa, pb) = (a + l % PACKET_W, b + l / PACKET_W);
+        let mut counts = Counts::default();
+        for b in (y0..y1).step_by(ph_ as usize) {
+            for a in (x0..x1).step_by(pw_ as usize) {
+                let mut rays = [None; MAX_LANES];
+                let mut at = [usize::MAX; MAX_LANES];
+                for l in 0..n as u32 {
+                    let (pa, pb) = (a + l % pw_, b + l / pw_);
                     if pa < x1 && pb < y1 {
                         let (i, j) = pixels.screen(pa, pb);
                         rays[l as usize] = setup_ray(scene, i, j);
                         at[l as usize] = (pb - by0) as usize * pw + pa as usize;
                     }
                 }
-                if rays.iter().any(|r| r.is_some()) {
-                    let (c, k) = march(ctx, &rays);
-                    for l in 0..LANES {
+                if rays[..n].iter().any(|r| r.is_some()) {
+                    let (c, k) = march(ctx, &rays[..n]);
+                    for l in 0..n {
                         if rays[l].is_some() {
                             rows[at[l]] = c[l];
                         }
                     }
-                    n = n + k;
+                    counts = counts + k;
                 }
             }
         }
-        n
+        counts
     })
 }

@@ -5,7 +5,7 @@
 //! tested against. The loads are unchecked, under the same index
 //! contract as the AVX2 gathers (the kernel clamps every index,
 //! `simd::Ctx::base_lo` and `base_hi`); debug builds check it.
-use super::lanes::{FloatLanes, IntLanes};
+use super::lanes::{FloatLanes, IntLanes, MAX_LANES};
 use super::Gather;
 use wide::{f32x8, i32x8, CmpEq, CmpGe, CmpGt, CmpLt};
 
@@ -18,64 +18,74 @@ impl<I: IntLanes> Gather<I> for Loads {
 
     #[inline(always)]
     unsafe fn bytes4(data: &[u8], idx: I) -> I {
-        I::from_array(idx.to_array().map(|i| {
-            let i = i as usize;
-            debug_assert!(i + 4 <= data.len());
-            // Safety: the caller guarantees i + 4 ≤ data.len().
-            unsafe { (data.as_ptr().add(i) as *const i32).read_unaligned() }
-        }))
+        // Safety: the caller's contract is rows' with one offset 0.
+        let [w] = unsafe { Self::rows(data, idx, [0]) };
+        w
     }
 
     #[inline(always)]
     unsafe fn rows<const N: usize>(data: &[u8], idx: I, off: [i32; N]) -> [I; N] {
-        let ix = idx.to_array();
+        let n = <I::F as FloatLanes>::N;
+        let mut ix = [0i32; MAX_LANES];
+        idx.write(&mut ix);
         let p = data.as_ptr();
         let mut out = [idx; N];
         for j in 0..N {
-            let mut w = [0i32; 8];
-            for l in 0..8 {
+            let mut w = [0i32; MAX_LANES];
+            for l in 0..n {
                 let i = (ix[l] + off[j]) as usize;
                 debug_assert!(i + 4 <= data.len());
                 // Safety: the caller guarantees i + 4 ≤ data.len().
                 w[l] = unsafe { (p.add(i) as *const i32).read_unaligned() };
             }
-            out[j] = I::from_array(w);
+            out[j] = I::from_slice(&w);
         }
         out
     }
 
     #[inline(always)]
     unsafe fn f32s(table: &[f32], idx: I) -> I::F {
-        <I::F as FloatLanes>::from_array(idx.to_array().map(|i| {
-            debug_assert!((i as usize) < table.len());
+        let mut ix = [0i32; MAX_LANES];
+        idx.write(&mut ix);
+        let mut v = [0f32; MAX_LANES];
+        for l in 0..<I::F as FloatLanes>::N {
+            debug_assert!((ix[l] as usize) < table.len());
             // Safety: the caller guarantees 0 ≤ i < table.len().
-            unsafe { *table.get_unchecked(i as usize) }
-        }))
+            v[l] = unsafe { *table.get_unchecked(ix[l] as usize) };
+        }
+        <I::F as FloatLanes>::from_slice(&v)
     }
 
     #[inline(always)]
     unsafe fn i32s(table: &[i32], idx: I) -> I {
-        I::from_array(idx.to_array().map(|i| {
-            debug_assert!((i as usize) < table.len());
+        let mut ix = [0i32; MAX_LANES];
+        idx.write(&mut ix);
+        let mut v = [0i32; MAX_LANES];
+        for l in 0..<I::F as FloatLanes>::N {
+            debug_assert!((ix[l] as usize) < table.len());
             // Safety: the caller guarantees 0 ≤ i < table.len().
-            unsafe { *table.get_unchecked(i as usize) }
-        }))
+            v[l] = unsafe { *table.get_unchecked(ix[l] as usize) };
+        }
+        I::from_slice(&v)
     }
 }
 
 impl FloatLanes for f32x8 {
     type I = i32x8;
+    const N: usize = 8;
     #[inline(always)]
     fn splat(v: f32) -> Self {
         f32x8::splat(v)
     }
     #[inline(always)]
-    fn from_array(v: [f32; 8]) -> Self {
-        f32x8::new(v)
+    fn from_slice(v: &[f32]) -> Self {
+        let mut a = [0f32; 8];
+        a.copy_from_slice(&v[..8]);
+        f32x8::new(a)
     }
     #[inline(always)]
-    fn to_array(self) -> [f32; 8] {
-        f32x8::to_array(self)
+    fn write(self, out: &mut [f32]) {
+        out[..8].copy_from_slice(&f32x8::to_array(self));
     }
     #[inline(always)]
     fn mul_add(self, m: Self, a: Self) -> Self {
@@ -157,12 +167,14 @@ impl IntLanes for i32x8 {
         i32x8::splat(v)
     }
     #[inline(always)]
-    fn from_array(v: [i32; 8]) -> Self {
-        i32x8::new(v)
+    fn from_slice(v: &[i32]) -> Self {
+        let mut a = [0i32; 8];
+        a.copy_from_slice(&v[..8]);
+        i32x8::new(a)
     }
     #[inline(always)]
-    fn to_array(self) -> [i32; 8] {
-        i32x8::to_array(self)
+    fn write(self, out: &mut [i32]) {
+        out[..8].copy_from_slice(&i32x8::to_array(self));
     }
     #[inline(always)]
     fn max(self, o: Self) -> Self {
@@ -189,8 +201,8 @@ impl IntLanes for i32x8 {
         i32x8::blend(self, t, f)
     }
     #[inline(always)]
-    fn move_mask(self) -> i32 {
-        i32x8::move_mask(self)
+    fn move_mask(self) -> u32 {
+        i32x8::move_mask(self) as u32
     }
     #[inline(always)]
     fn any(self) -> bool {
