@@ -1238,11 +1238,9 @@ fn tune_writes_a_plan_that_render_follows() {
     // A plan written before packets and huge pages were tuned reads as
     // 8 rays and huge pages on.
     let mut old = v.clone();
-    for x in ["best"] {
-        let o = old["entries"][0][x].as_object_mut().unwrap();
-        o.remove("packet");
-        o.remove("huge_pages");
-    }
+    let o = old["entries"][0]["best"].as_object_mut().unwrap();
+    o.remove("packet");
+    o.remove("huge_pages");
     let old_plan = p("old.json");
     std::fs::write(&old_plan, serde_json::to_string(&old).unwrap()).unwrap();
     run_ok(&[
