@@ -438,6 +438,21 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
                 ca, cb,
                 "{name}: the same samples must be walked and evaluated"
             );
+            // 16-ray packets on both sources: the same bits and counts.
+            for (src, want, counts) in [
+                (kernel::simd::Source::Linear(&blocks), &a, ca),
+                (kernel::simd::Source::Precomputed(&grads), &b, cb),
+            ] {
+                let mut c = vec![[0.0; 4]; px.len()];
+                let cc =
+                    kernel::simd::render(&sc, &src, true, Isa::Best, Packet::Rays16, &px, &mut c)
+                        .unwrap();
+                assert_eq!(cc, counts, "{name}: 16-ray packets walked other samples");
+                assert!(
+                    bits(&c) == bits(want),
+                    "{name}: 16-ray packets changed a pixel"
+                );
+            }
             for (p, q) in a.iter().zip(&b) {
                 assert_eq!(
                     p[3].to_bits(),

@@ -398,9 +398,9 @@ pub struct RenderArgs {
     /// plan's, else 0.
     #[arg(long)]
     pub brick: Option<usize>,
-    /// Rays per packet of the SIMD path: 8 (one register) or 16 (two
-    /// registers driven together); the pixels are the same (default: the
-    /// plan's, else 8).
+    /// Rays per packet of the SIMD path: 8 or 16 (two sets of 8 lanes
+    /// driven together); the pixels are the same (default: the plan's,
+    /// else 8).
     #[arg(long)]
     pub packet: Option<usize>,
     /// Ask for transparent huge pages for the sample buffers (madvise);

@@ -6,7 +6,7 @@
 //! on this machine, and the fastest is written to a plan file under this
 //! CPU's model name. Every instruction set × layout × gradient is timed;
 //! packet, huge pages and threads are then tried one at a time on the
-//! winner so far (a coordinate search: the full product would take 8× as
+//! winner so far (a coordinate search: the full product would take 4× as
 //! long for choices that, measured, barely interact). `ivr render` reads the plan (`--plan
 //! FILE`, else [`default_path`]) and takes from the entry of its own CPU
 //! whatever its flags leave open, so under MPI every rank follows its own

@@ -10,15 +10,20 @@
 //! mapping asks (`/sys/kernel/mm/transparent_hugepage/enabled` =
 //! `madvise`). So every large buffer the kernel samples — the padded
 //! lattice of a volume or member, in-memory rank files, bricks in memory,
-//! precomputed gradients, memory-mapped rank files — is advised before its
-//! pages are first touched (a page is given its size when it is faulted
-//! in). Measured on the AMD EPYC (skull 1024², README "Kernel speed"); the
-//! pixels are the same either way (tests/simd.rs).
+//! precomputed gradients, memory-mapped rank files — is advised as it is
+//! allocated, before it is filled (a page is given its size when it is
+//! faulted in). A large allocation is fresh pages from the system (glibc
+//! maps it); memory the allocator hands out again keeps the pages it has
+//! (the advice then applies to pages faulted in later, and khugepaged may
+//! merge the rest). Measured on the AMD EPYC: within the noise at 256³ and
+//! 512³ (README, "A measured plan per machine"); the pixels are the same
+//! either way (tests/cli.rs).
 //!
 //! On or off for the whole process ([`set`]: `ivr render --huge-pages`, a
-//! variant `ivr tune` measures); on by default. Where the kernel does not
-//! support it (not Linux, THP `never`) the advice is refused and nothing
-//! changes.
+//! variant `ivr tune` measures); on by default; off advises
+//! `MADV_NOHUGEPAGE`, so it holds where THP is `always` too. Where the
+//! kernel does not support it (not Linux, THP `never`) the advice is
+//! refused and nothing changes.
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The size of a transparent huge page on x86-64 and most aarch64 kernels.
@@ -37,12 +42,10 @@ pub fn enabled() -> bool {
 }
 
 /// Asks for huge pages over the whole 2 MiB pages inside `[ptr, ptr +
-/// len)`; true when the kernel took the advice. Nothing is asked for a
-/// range that holds no whole huge page, or when [`enabled`] is off.
+/// len)` (or, when [`enabled`] is off, for none: `MADV_NOHUGEPAGE`, so
+/// that off is off even where THP is `always`); true when the kernel took
+/// the advice. Nothing is asked for a range that holds no whole huge page.
 fn advise_range(ptr: *const u8, len: usize) -> bool {
-    if !enabled() {
-        return false;
-    }
     let start = (ptr as usize).div_ceil(HUGE_PAGE) * HUGE_PAGE;
     let end = (ptr as usize).saturating_add(len) / HUGE_PAGE * HUGE_PAGE;
     if end <= start {
@@ -53,8 +56,13 @@ fn advise_range(ptr: *const u8, len: usize) -> bool {
         // Safety: madvise only changes how the kernel backs pages of this
         // process's own mapping (the range lies inside a live allocation
         // of `len` bytes at `ptr`, rounded inwards to whole huge pages);
-        // MADV_HUGEPAGE never changes their contents.
-        unsafe { libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE) == 0 }
+        // MADV_(NO)HUGEPAGE never changes their contents.
+        let advice = if enabled() {
+            libc::MADV_HUGEPAGE
+        } else {
+            libc::MADV_NOHUGEPAGE
+        };
+        unsafe { libc::madvise(start as *mut libc::c_void, end - start, advice) == 0 }
     }
     #[cfg(not(target_os = "linux"))]
     {
@@ -87,12 +95,17 @@ pub fn with_capacity<T>(n: usize) -> Vec<T> {
 /// Advises a read-only memory map (rank files). File-backed huge pages
 /// need a kernel built for them; where they are not, this is refused.
 pub fn advise_map(map: &memmap2::Mmap) -> bool {
-    if !enabled() || map.len() < HUGE_PAGE {
+    if map.len() < HUGE_PAGE {
         return false;
     }
     #[cfg(target_os = "linux")]
     {
-        map.advise(memmap2::Advice::HugePage).is_ok()
+        let advice = if enabled() {
+            memmap2::Advice::HugePage
+        } else {
+            memmap2::Advice::NoHugePage
+        };
+        map.advise(advice).is_ok()
     }
     #[cfg(not(target_os = "linux"))]
     {

@@ -459,6 +459,46 @@ mod tests {
         }
     }
 
+    /// The r,g,b,a lookup's transpose puts channel c of lane l where the
+    /// portable lookup does, for 8 lanes and for a Pair of them (whose
+    /// masks take the second register's lanes as bits 8..16).
+    #[test]
+    fn rgba_lookup_and_pair_masks_match_portable() {
+        if Avx2::detect().is_none() {
+            eprintln!("no AVX2 + FMA on this CPU: nothing to compare");
+            return;
+        }
+        let table: Vec<[f32; 4]> = (0..256)
+            .map(|i| {
+                [
+                    i as f32,
+                    1000.0 + i as f32,
+                    2000.0 + i as f32,
+                    3000.0 + i as f32,
+                ]
+            })
+            .collect();
+        let ix = [3, 250, 0, 17, 255, 128, 64, 9];
+        let (a, w) = unsafe {
+            (
+                F::rgba(&table, I::from_array(ix)),
+                <f32x8 as FloatLanes>::rgba(&table, i32x8::new(ix)),
+            )
+        };
+        for c in 0..4 {
+            same_f("rgba", a[c], w[c]);
+            assert_eq!(a[c].to_array()[1], table[250][c]);
+        }
+        let lo = I::from_array([0, 0, 0, 0, 0, 0, 0, 0]);
+        let hi = I::from_array([0, -1, 0, 0, 0, 0, 0, -1]);
+        let p = Pair(lo, hi);
+        assert_eq!(p.move_mask(), 0b1000_0010 << 8);
+        assert!(p.any() && !p.all());
+        let full = Pair(!lo, !lo);
+        assert!(full.all());
+        assert!(!Pair(!lo, hi).all());
+    }
+
     #[test]
     fn lanes_match_wide() {
         if Avx2::detect().is_none() {

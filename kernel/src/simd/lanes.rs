@@ -1,4 +1,4 @@
-//! The arithmetic of 8 lanes, as the kernel uses it: one trait pair that
+//! The arithmetic of a packet's lanes (8 per register, 16 as a [`Pair`]), as the kernel uses it: one trait pair that
 //! every instruction set implements ([`portable`](super::portable) with
 //! `wide`, which picks its instructions when the crate is compiled, and
 //! [`avx2`](super::avx2) with AVX2 + FMA intrinsics, chosen when the
@@ -13,7 +13,7 @@ use core::ops::{Add, BitAnd, BitAndAssign, BitOr, Div, Mul, Not, Shl, Shr, Sub};
 /// The most lanes any implementation has (a [`Pair`] of 8).
 pub const MAX_LANES: usize = 16;
 
-/// 8 f32 lanes. A mask is a lane of all ones (true) or zeros.
+/// [`FloatLanes::N`] f32 lanes. A mask is a lane of all ones (true) or zeros.
 pub trait FloatLanes:
     Copy
     + Add<Output = Self>
@@ -60,7 +60,7 @@ pub trait FloatLanes:
     unsafe fn rgba(table: &[[f32; 4]], idx: Self::I) -> [Self; 4];
 }
 
-/// 8 i32 lanes.
+/// i32 lanes, as many as their float lanes.
 pub trait IntLanes:
     Copy
     + Add<Output = Self>

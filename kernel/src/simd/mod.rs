@@ -1,5 +1,6 @@
-//! The SIMD path: packets of 8 rays in f32x8 lanes over bricked storage,
-//! with per-lane early termination and empty-space skipping.
+//! The SIMD path: packets of 8 rays in f32x8 lanes (or 16 in a
+//! [`Pair`] of them, [`Packet`]) over bricked storage, with per-lane early
+//! termination and empty-space skipping.
 //!
 //! Same scene model and sample positions as [`crate::march`] (the fast
 //! scalar path it is tested against): every lane walks its own ray's
@@ -17,11 +18,12 @@
 //!
 //! Per sample a packet does: position → cell → brick (one gather in the
 //! brick-offset table; −1 marks a brick empty-space skipping passes over)
-//! → four row gathers (x−1 … x+2 at y, y+1 and z, z+1) → trilinear value →
-//! opacity (two table gathers) → if any lane is visible: colour (six
-//! gathers), eight more row gathers for the y and z central differences
-//! (the x difference comes from the value rows), Phong, front-to-back
-//! compositing. Gradients are on the fly: the differences of the trilinear
+//! → four row gathers (x−1 … x+2 at y, y+1 and z, z+1; [`Gather::rows`],
+//! one index per lane for all four) → trilinear value → the classified
+//! table's two entries around it (one r,g,b,a load per lane and entry,
+//! [`FloatLanes::rgba`]) → opacity → if any lane is visible: colour, eight
+//! more row gathers for the y and z central differences (the x difference
+//! comes from the value rows), Phong, front-to-back compositing. Gradients are on the fly: the differences of the trilinear
 //! field, interpolated from corner differences, which is the reference's
 //! central difference of the trilinear field in fewer operations (see
 //! ARCHITECTURE.md for why not a precomputed gradient volume).
@@ -621,9 +623,10 @@ where
                 corners = each8!(o => unsafe { G::i32s(c.packed, base + I::splat(offs[o])) });
                 tri8(each8!(o => (corners[o] & I::splat(0xff)).round_float()), &f)
             } else {
-                // Safety: r0 is clamped to [base_lo, base_hi] (above), and
-                // Ctx::new sets base_lo = 1 + sz, base_hi = len − 3 − sy − 2sz
-                // from this data's length, so r0 + sy + sz + 3 < len.
+                // Safety: base is clamped to [base_lo, base_hi] (above) and
+                // r0 = base − 1; Ctx::new sets base_lo = 1 + sz and base_hi =
+                // len − 3 − sy − 2sz from this data's length, so every row
+                // read here, r0 … r0 + sy + sz + 3, lies in [0, len).
                 [w00, w10, w01, w11] = unsafe { G::rows(c.data, r0, [0, sy, sz, sy + sz]) };
                 lerp(
                     lerp(row(w00, f[0]), row(w10, f[0]), f[1]),
@@ -656,9 +659,9 @@ where
                         });
                         (gx, gy, gz)
                     } else {
-                        // Safety: the gradient rows reach r0 − sz − sy at
-                        // least and r0 + 2sz + sy + 3 at most, inside
-                        // [base_lo − 1 − sz, base_hi + 3 + sy + 2sz] ⊂ [0, len)
+                        // Safety: the gradient rows reach r0 − sz at least
+                        // (sy ≤ sz) and r0 + 2sz + sy + 3 at most, inside
+                        // [base_lo − 1 − sz, base_hi + 2 + sy + 2sz] ⊂ [0, len)
                         // by the bounds Ctx::new derives from the length.
                         let [wm0, wm1, wp0, wp1, zm0, zm1, zp0, zp1] = unsafe {
                             G::rows(
