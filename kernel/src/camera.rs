@@ -246,9 +246,46 @@ pub struct RaySamples {
 /// Intersects a ray with the volume box [0, cells] (voxel coordinates).
 /// Returns None when the ray misses the box or the box is behind the eye.
 pub fn ray_samples(ray: &Ray, spacing: [f64; 3], cells: [i64; 3], step: f64) -> Option<RaySamples> {
-    let s = DVec3::from_array(spacing);
-    let go = ray.origin / s;
-    let gd = ray.dir / s;
+    ray_samples_along(
+        ray.origin,
+        &RayDir::new(ray.dir, spacing),
+        spacing,
+        cells,
+        step,
+    )
+}
+
+/// A ray direction in voxel coordinates and its reciprocals: the same for
+/// every ray of an orthographic camera, so a frame computes it once
+/// ([`crate::march::SetupConsts`]) with the expressions [`ray_samples`]
+/// uses, and every ray gets the same bits.
+#[derive(Clone, Copy, Debug)]
+pub struct RayDir {
+    gd: DVec3,
+    inv: [f64; 3],
+}
+
+impl RayDir {
+    /// `dir` (world) over voxels of `spacing`.
+    pub fn new(dir: DVec3, spacing: [f64; 3]) -> Self {
+        let gd = dir / DVec3::from_array(spacing);
+        RayDir {
+            gd,
+            inv: [0, 1, 2].map(|a| 1.0 / gd[a]),
+        }
+    }
+}
+
+/// [`ray_samples`] of a ray from `origin` along `dir`.
+pub fn ray_samples_along(
+    origin: DVec3,
+    dir: &RayDir,
+    spacing: [f64; 3],
+    cells: [i64; 3],
+    step: f64,
+) -> Option<RaySamples> {
+    let go = origin / DVec3::from_array(spacing);
+    let gd = dir.gd;
     let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
     for a in 0..3 {
         let hi = cells[a] as f64;
@@ -257,7 +294,7 @@ pub fn ray_samples(ray: &Ray, spacing: [f64; 3], cells: [i64; 3], step: f64) -> 
                 return None;
             }
         } else {
-            let inv = 1.0 / gd[a];
+            let inv = dir.inv[a];
             let (ta, tb) = ((0.0 - go[a]) * inv, (hi - go[a]) * inv);
             t0 = t0.max(ta.min(tb));
             t1 = t1.min(ta.max(tb));
@@ -266,14 +303,18 @@ pub fn ray_samples(ray: &Ray, spacing: [f64; 3], cells: [i64; 3], step: f64) -> 
     if t1.is_nan() || t1 <= t0 {
         return None;
     }
-    let n = ((t1 - t0) / step + 0.5).floor();
-    if n < 1.0 {
+    // The samples are floor((t1 − t0)/step + 0.5): fewer than one exactly
+    // when x < 1, and for x ≥ 1 (or NaN) the conversion's truncation is
+    // the floor, without the libm call `floor` is on baseline x86-64 (no
+    // SSE4.1): this runs once per ray.
+    let x = (t1 - t0) / step + 0.5;
+    if x < 1.0 {
         return None;
     }
     Some(RaySamples {
         g0: go + t0 * gd,
         gd,
         step,
-        count: n.min(u32::MAX as f64) as u32,
+        count: x.min(u32::MAX as f64) as u32,
     })
 }

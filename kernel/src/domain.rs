@@ -93,8 +93,16 @@ impl Domain {
         if r.count == 0 {
             return (0, 0);
         }
+        // The whole volume owns every sample of a ray's own clip (its
+        // positions are finite): the settling below would find 0 and count.
+        // Set up once per ray, so this is most of a single rank's setup.
+        if *self == Domain::WHOLE && r.g0.iter().chain(&r.gd).all(|v| v.is_finite()) {
+            return (0, r.count);
+        }
         // Estimate from the slab intersection in f64, then settle the ends
-        // with the exact f32 test.
+        // with the exact f32 test. The estimate only has to be within the
+        // margins (−2, +3 samples) of the true ends, so it multiplies by
+        // reciprocals and truncates instead of dividing and calling floor.
         let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
         for a in 0..3 {
             let (g0, gd) = (r.g0[a] as f64, r.gd[a] as f64);
@@ -104,14 +112,18 @@ impl Domain {
                 }
                 continue;
             }
-            let (ta, tb) = ((self.lo[a] - g0) / gd, (self.hi[a] - g0) / gd);
+            let inv = 1.0 / gd;
+            let (ta, tb) = ((self.lo[a] - g0) * inv, (self.hi[a] - g0) * inv);
             t0 = t0.max(ta.min(tb));
             t1 = t1.min(ta.max(tb));
         }
         let n = r.count;
-        let kf = |t: f64| (t / r.step as f64 - 0.5).clamp(-4.0, n as f64 + 4.0);
-        let k0e = (kf(t0).floor() as i64 - 2).clamp(0, n as i64 - 1) as u32;
-        let k1e = (kf(t1).ceil() as i64 + 3).clamp(1, n as i64) as u32;
+        let inv_step = 1.0 / r.step as f64;
+        let kf = |t: f64| (t * inv_step - 0.5).clamp(-4.0, n as f64 + 4.0);
+        // In [−4, n + 4]: truncation toward zero is within one of the floor
+        // and the ceiling, inside the margins.
+        let k0e = (kf(t0) as i64 - 3).clamp(0, n as i64 - 1) as u32;
+        let k1e = (kf(t1) as i64 + 4).clamp(1, n as i64) as u32;
         let owns = |k: u32| self.owns_f32(r.pos(k));
         let mut k0 = k0e;
         if owns(k0) {
@@ -140,5 +152,60 @@ impl Domain {
             }
         }
         (k0, k1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The owned range against its definition: every k from 0 to count
+    /// tested one by one. Random rays (some parallel to an axis, some
+    /// through a split plane at a sample) against the whole volume and
+    /// boxes with open and inner faces; the estimate may be anything
+    /// within its margins, the range must be exact.
+    #[test]
+    fn owned_range_is_exactly_the_owned_samples() {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let cells = [64i64, 48, 80];
+        for case in 0..4000 {
+            let lo = [0, 1, 2].map(|a| (next() * cells[a] as f64) as i64);
+            let hi = [0, 1, 2].map(|a| lo[a] + 1 + (next() * (cells[a] - lo[a]) as f64) as i64);
+            let d = if case % 5 == 0 {
+                Domain::WHOLE
+            } else {
+                Domain::new(lo, hi, cells)
+            };
+            let mut gd = [0, 1, 2].map(|_| (next() - 0.5) as f32);
+            if case % 7 == 0 {
+                gd[case % 3] = 0.0;
+            }
+            let g0 = [0, 1, 2].map(|a| (next() * cells[a] as f64) as f32);
+            let r = RaySamplesF32 {
+                g0,
+                gd,
+                step: [0.25f32, 0.5, 1.0, 2.0][case % 4],
+                count: 1 + (next() * 300.0) as u32,
+            };
+            let owned: Vec<u32> = (0..r.count).filter(|&k| d.owns_f32(r.pos(k))).collect();
+            let want = match (owned.first(), owned.last()) {
+                (Some(&a), Some(&b)) => {
+                    assert_eq!(
+                        owned.len() as u32,
+                        b - a + 1,
+                        "owned samples are contiguous"
+                    );
+                    (a, b + 1)
+                }
+                _ => (0, 0),
+            };
+            assert_eq!(d.owned_range_f32(&r), want, "case {case}: {d:?} {r:?}");
+        }
     }
 }

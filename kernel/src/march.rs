@@ -4,7 +4,7 @@
 //!
 //! It is tested against [`crate::reference`] (tolerance in the tests); the
 //! SIMD path is tested against it.
-use crate::camera::ray_samples;
+use crate::camera::{ray_samples, ray_samples_along, Projection, RayDir, RaySamples};
 use crate::domain::RaySamplesF32;
 use crate::reference::{PixelSet, Scene};
 use crate::shade::phong_f32;
@@ -30,8 +30,44 @@ pub struct RaySetup {
 /// sample.
 #[inline]
 pub fn setup_ray(scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
-    let ray = scene.camera.ray(i, j);
-    let rs = ray_samples(&ray, scene.spacing, scene.cells, scene.step_world)?;
+    SetupConsts::new(scene).setup(scene, i, j)
+}
+
+/// What every ray of a frame shares in its setup: with an orthographic
+/// camera, the direction in voxel coordinates and its reciprocals (the
+/// same bits as computing them per ray, [`crate::camera::RayDir`]), which
+/// saves six of a ray's ten divisions. Ray setup runs once per pixel and
+/// was 13 % of a skull frame on the AMD EPYC.
+#[derive(Clone, Copy, Debug)]
+pub struct SetupConsts {
+    ortho: Option<RayDir>,
+}
+
+impl SetupConsts {
+    pub fn new(scene: &Scene) -> Self {
+        SetupConsts {
+            ortho: match scene.camera.spec.projection {
+                Projection::Ortho => Some(RayDir::new(scene.camera.forward, scene.spacing)),
+                Projection::Persp { .. } => None,
+            },
+        }
+    }
+
+    /// [`setup_ray`] with the frame's constants.
+    #[inline]
+    pub fn setup(&self, scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
+        let ray = scene.camera.ray(i, j);
+        let rs = match &self.ortho {
+            Some(d) => {
+                ray_samples_along(ray.origin, d, scene.spacing, scene.cells, scene.step_world)?
+            }
+            None => ray_samples(&ray, scene.spacing, scene.cells, scene.step_world)?,
+        };
+        finish_setup(scene, &ray, rs)
+    }
+}
+
+fn finish_setup(scene: &Scene, ray: &crate::camera::Ray, rs: RaySamples) -> Option<RaySetup> {
     let rs = RaySamplesF32::from(&rs);
     let (k0, k1) = scene.domain.owned_range_f32(&rs);
     if k0 >= k1 {
@@ -190,13 +226,14 @@ pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> u64 {
         return 0;
     }
     let lc = LatticeConsts::new(scene);
+    let setup = SetupConsts::new(scene);
     let pw = pixels.pw as usize;
     for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
         let mut n = 0;
         for b in y0..y1 {
             for a in x0..x1 {
                 let (i, j) = pixels.screen(a, b);
-                if let Some(r) = setup_ray(scene, i, j) {
+                if let Some(r) = setup.setup(scene, i, j) {
                     let (c, k) = march_ray(scene, &lc, &r);
                     rows[(b - by0) as usize * pw + a as usize] = c;
                     n += k;

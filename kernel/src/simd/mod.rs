@@ -43,7 +43,7 @@ pub mod portable;
 pub use avx2::Avx2;
 
 use crate::bricks::{Blocks, BrickGeom, Bricks, Gradients, APRON_LO};
-use crate::march::{setup_ray, RaySetup};
+use crate::march::{RaySetup, SetupConsts};
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
 use crate::{KernelError, Result, Rgba};
@@ -938,6 +938,7 @@ fn tiles(
 ) -> Counts {
     let pw = pixels.pw as usize;
     let n = (pw_ * ph_) as usize;
+    let setup = SetupConsts::new(scene);
     crate::march::for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
         let mut counts = Counts::default();
         for b in (y0..y1).step_by(ph_ as usize) {
@@ -948,7 +949,7 @@ fn tiles(
                     let (pa, pb) = (a + l % pw_, b + l / pw_);
                     if pa < x1 && pb < y1 {
                         let (i, j) = pixels.screen(pa, pb);
-                        rays[l as usize] = setup_ray(scene, i, j);
+                        rays[l as usize] = setup.setup(scene, i, j);
                         at[l as usize] = (pb - by0) as usize * pw + pa as usize;
                     }
                 }
