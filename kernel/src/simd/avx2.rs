@@ -309,43 +309,61 @@ impl FloatLanes for F {
         I(unsafe { _mm256_castps_si256(self.0) })
     }
     #[inline(always)]
-    unsafe fn rgba(table: &[[f32; 4]], idx: I) -> [F; 4] {
+    unsafe fn rgba2(table: &[[f32; 4]], idx: I) -> [[F; 4]; 2] {
         let ix = idx.to_array();
-        debug_assert!(ix.iter().all(|&i| i >= 0 && (i as usize) < table.len()));
+        debug_assert!(ix.iter().all(|&i| i >= 0 && (i as usize) + 1 < table.len()));
         let p = table.as_ptr() as *const f32;
-        // Safety: the caller guarantees every lane indexes `table`, whose
-        // entries are 4 f32 each; the CPU has AVX (module doc).
+        // Safety: the caller guarantees every lane's i and i + 1 index
+        // `table`, whose entries are 4 f32 each, so the 32 bytes from
+        // entry i are inside it; the CPU has AVX (module doc).
         unsafe {
-            // Register j holds lane j's entry in its low half and lane
-            // j + 4's in its high half; the 4×4 transpose of each half
-            // then gives channel c of lanes 0..3 | 4..7, in lane order.
-            let r0 = _mm256_insertf128_ps::<1>(
-                _mm256_castps128_ps256(_mm_loadu_ps(p.add(4 * ix[0] as usize))),
-                _mm_loadu_ps(p.add(4 * ix[4] as usize)),
-            );
-            let r1 = _mm256_insertf128_ps::<1>(
-                _mm256_castps128_ps256(_mm_loadu_ps(p.add(4 * ix[1] as usize))),
-                _mm_loadu_ps(p.add(4 * ix[5] as usize)),
-            );
-            let r2 = _mm256_insertf128_ps::<1>(
-                _mm256_castps128_ps256(_mm_loadu_ps(p.add(4 * ix[2] as usize))),
-                _mm_loadu_ps(p.add(4 * ix[6] as usize)),
-            );
-            let r3 = _mm256_insertf128_ps::<1>(
-                _mm256_castps128_ps256(_mm_loadu_ps(p.add(4 * ix[3] as usize))),
-                _mm_loadu_ps(p.add(4 * ix[7] as usize)),
-            );
-            let t0 = _mm256_unpacklo_ps(r0, r1); // r0 r1 g0 g1
-            let t1 = _mm256_unpacklo_ps(r2, r3); // r2 r3 g2 g3
-            let t2 = _mm256_unpackhi_ps(r0, r1); // b0 b1 a0 a1
-            let t3 = _mm256_unpackhi_ps(r2, r3); // b2 b3 a2 a3
+            // q[l] = [entry i | entry i + 1] of lane l; pairing lanes j and
+            // j + 4 by 128-bit halves gives [e0(j) | e0(j + 4)] and
+            // [e1(j) | e1(j + 4)], and a 4×4 transpose of each half gives
+            // channel c of lanes 0..3 | 4..7, in lane order.
+            let q0 = _mm256_loadu_ps(p.add(4 * ix[0] as usize));
+            let q1 = _mm256_loadu_ps(p.add(4 * ix[1] as usize));
+            let q2 = _mm256_loadu_ps(p.add(4 * ix[2] as usize));
+            let q3 = _mm256_loadu_ps(p.add(4 * ix[3] as usize));
+            let q4 = _mm256_loadu_ps(p.add(4 * ix[4] as usize));
+            let q5 = _mm256_loadu_ps(p.add(4 * ix[5] as usize));
+            let q6 = _mm256_loadu_ps(p.add(4 * ix[6] as usize));
+            let q7 = _mm256_loadu_ps(p.add(4 * ix[7] as usize));
             [
-                F(_mm256_shuffle_ps::<0x44>(t0, t1)),
-                F(_mm256_shuffle_ps::<0xee>(t0, t1)),
-                F(_mm256_shuffle_ps::<0x44>(t2, t3)),
-                F(_mm256_shuffle_ps::<0xee>(t2, t3)),
+                transpose4(
+                    _mm256_permute2f128_ps::<0x20>(q0, q4),
+                    _mm256_permute2f128_ps::<0x20>(q1, q5),
+                    _mm256_permute2f128_ps::<0x20>(q2, q6),
+                    _mm256_permute2f128_ps::<0x20>(q3, q7),
+                ),
+                transpose4(
+                    _mm256_permute2f128_ps::<0x31>(q0, q4),
+                    _mm256_permute2f128_ps::<0x31>(q1, q5),
+                    _mm256_permute2f128_ps::<0x31>(q2, q6),
+                    _mm256_permute2f128_ps::<0x31>(q3, q7),
+                ),
             ]
         }
+    }
+}
+
+/// The 4×4 transpose of each 128-bit half: rows r0..r3 of [r, g, b, a]
+/// (lane j in the low half, lane j + 4 in the high) become the r, g, b and
+/// a lanes.
+#[inline(always)]
+fn transpose4(r0: __m256, r1: __m256, r2: __m256, r3: __m256) -> [F; 4] {
+    // Safety: register operations; the CPU has AVX (module doc).
+    unsafe {
+        let t0 = _mm256_unpacklo_ps(r0, r1); // r0 r1 g0 g1
+        let t1 = _mm256_unpacklo_ps(r2, r3); // r2 r3 g2 g3
+        let t2 = _mm256_unpackhi_ps(r0, r1); // b0 b1 a0 a1
+        let t3 = _mm256_unpackhi_ps(r2, r3); // b2 b3 a2 a3
+        [
+            F(_mm256_shuffle_ps::<0x44>(t0, t1)),
+            F(_mm256_shuffle_ps::<0xee>(t0, t1)),
+            F(_mm256_shuffle_ps::<0x44>(t2, t3)),
+            F(_mm256_shuffle_ps::<0xee>(t2, t3)),
+        ]
     }
 }
 
@@ -479,15 +497,19 @@ mod tests {
             })
             .collect();
         let ix = [3, 250, 0, 17, 255, 128, 64, 9];
+        let ix = ix.map(|i: i32| i.min(254));
         let (a, w) = unsafe {
             (
-                F::rgba(&table, I::from_array(ix)),
-                <f32x8 as FloatLanes>::rgba(&table, i32x8::new(ix)),
+                F::rgba2(&table, I::from_array(ix)),
+                <f32x8 as FloatLanes>::rgba2(&table, i32x8::new(ix)),
             )
         };
-        for c in 0..4 {
-            same_f("rgba", a[c], w[c]);
-            assert_eq!(a[c].to_array()[1], table[250][c]);
+        for e in 0..2 {
+            for c in 0..4 {
+                same_f("rgba2", a[e][c], w[e][c]);
+                assert_eq!(a[e][c].to_array()[1], table[250 + e][c]);
+                assert_eq!(w[e][c].to_array()[4], table[254 + e][c]);
+            }
         }
         let lo = I::from_array([0, 0, 0, 0, 0, 0, 0, 0]);
         let hi = I::from_array([0, -1, 0, 0, 0, 0, 0, -1]);

@@ -50,14 +50,16 @@ pub trait FloatLanes:
     fn fast_trunc_int(self) -> Self::I;
     /// The same bits as integer lanes.
     fn to_bits(self) -> Self::I;
-    /// `table[i]` per lane's i, as four lanes (r, g, b, a): the classified
-    /// table is stored as one 16-byte entry per value, so a lookup is one
-    /// load per lane and a transpose, where four channel gathers would
-    /// each load every lane again (#16, "fewer gathers per sample").
+    /// `table[i]` and `table[i + 1]` per lane's i, each as four lanes (r,
+    /// g, b, a): the two entries a linear lookup interpolates. The
+    /// classified table is stored as one 16-byte entry per value, so both
+    /// are one 32-byte load per lane and a transpose, where eight channel
+    /// gathers would each load every lane again (#16, "fewer gathers per
+    /// sample").
     ///
     /// # Safety
-    /// Every lane must satisfy 0 ≤ i < table.len().
-    unsafe fn rgba(table: &[[f32; 4]], idx: Self::I) -> [Self; 4];
+    /// Every lane must satisfy 0 ≤ i and i + 1 < table.len().
+    unsafe fn rgba2(table: &[[f32; 4]], idx: Self::I) -> [[Self; 4]; 2];
 }
 
 /// i32 lanes, as many as their float lanes.
@@ -222,14 +224,22 @@ impl<F: FloatLanes> FloatLanes for Pair<F> {
         Pair(self.0.to_bits(), self.1.to_bits())
     }
     #[inline(always)]
-    unsafe fn rgba(table: &[[f32; 4]], idx: Pair<F::I>) -> [Self; 4] {
+    unsafe fn rgba2(table: &[[f32; 4]], idx: Pair<F::I>) -> [[Self; 4]; 2] {
         // Safety: the caller's contract, half by half.
-        let (a, b) = unsafe { (F::rgba(table, idx.0), F::rgba(table, idx.1)) };
+        let (a, b) = unsafe { (F::rgba2(table, idx.0), F::rgba2(table, idx.1)) };
         [
-            Pair(a[0], b[0]),
-            Pair(a[1], b[1]),
-            Pair(a[2], b[2]),
-            Pair(a[3], b[3]),
+            [
+                Pair(a[0][0], b[0][0]),
+                Pair(a[0][1], b[0][1]),
+                Pair(a[0][2], b[0][2]),
+                Pair(a[0][3], b[0][3]),
+            ],
+            [
+                Pair(a[1][0], b[1][0]),
+                Pair(a[1][1], b[1][1]),
+                Pair(a[1][2], b[1][2]),
+                Pair(a[1][3], b[1][3]),
+            ],
         ]
     }
 }

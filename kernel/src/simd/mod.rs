@@ -21,7 +21,7 @@
 //! → four row gathers (x−1 … x+2 at y, y+1 and z, z+1; [`Gather::rows`],
 //! one index per lane for all four) → trilinear value → the classified
 //! table's two entries around it (one r,g,b,a load per lane and entry,
-//! [`FloatLanes::rgba`]) → opacity → if any lane is visible: colour, eight
+//! [`FloatLanes::rgba2`]) → opacity → if any lane is visible: colour, eight
 //! more row gathers for the y and z central differences (the x difference
 //! comes from the value rows), Phong, front-to-back compositing. Gradients are on the fly: the differences of the trilinear
 //! field, interpolated from corner differences, which is the reference's
@@ -251,7 +251,7 @@ struct Ctx<'a> {
     packed: &'a [i32],
     offsets: Vec<i32>,
     /// The classified table, one r, g, b, a entry per value
-    /// ([`FloatLanes::rgba`]); ≥ 256 entries.
+    /// ([`FloatLanes::rgba2`]); ≥ 256 entries.
     rgba: &'a [[f32; 4]],
     origin: [i32; 3],
     shift: [i32; 3],
@@ -637,10 +637,9 @@ where
             // -- classify: linear lookup, as the scalar path.
             let i0 = v.fast_trunc_int().max(I::splat(0)).min(I::splat(254));
             let t = v - i0.round_float();
-            let i1 = i0 + I::splat(1);
-            // Safety: 0 ≤ i0 < i1 ≤ 255, and Ctx::new checked the table
-            // holds at least 256 entries.
-            let (e0, e1) = unsafe { (F::rgba(c.rgba, i0), F::rgba(c.rgba, i1)) };
+            // Safety: 0 ≤ i0 ≤ 254, so i0 + 1 ≤ 255, and Ctx::new checked
+            // the table holds at least 256 entries.
+            let [e0, e1] = unsafe { F::rgba2(c.rgba, i0) };
             let alpha = lerp(e0[3], e1[3], t);
             let take = live & alpha.cmp_gt(zero).to_bits();
             if take.any() {

@@ -140,24 +140,35 @@ impl FloatLanes for f32x8 {
         bytemuck::cast(self)
     }
     #[inline(always)]
-    unsafe fn rgba(table: &[[f32; 4]], idx: i32x8) -> [f32x8; 4] {
-        let ix = i32x8::to_array(idx);
-        let mut ch = [[0f32; 8]; 4];
-        for l in 0..8 {
-            debug_assert!((ix[l] as usize) < table.len());
-            // Safety: the caller guarantees 0 ≤ i < table.len().
-            let e = unsafe { *table.get_unchecked(ix[l] as usize) };
-            for c in 0..4 {
-                ch[c][l] = e[c];
-            }
-        }
-        [
-            f32x8::new(ch[0]),
-            f32x8::new(ch[1]),
-            f32x8::new(ch[2]),
-            f32x8::new(ch[3]),
-        ]
+    unsafe fn rgba2(table: &[[f32; 4]], idx: i32x8) -> [[f32x8; 4]; 2] {
+        // Safety: the caller guarantees 0 ≤ i and i + 1 < table.len().
+        unsafe { [entry(table, idx, 0), entry(table, idx, 1)] }
     }
+}
+
+/// `table[i + d]` per lane as channel lanes (scalar loads).
+///
+/// # Safety
+/// Every lane must satisfy 0 ≤ i + d < table.len().
+#[inline(always)]
+unsafe fn entry(table: &[[f32; 4]], idx: i32x8, d: usize) -> [f32x8; 4] {
+    let ix = i32x8::to_array(idx);
+    let mut ch = [[0f32; 8]; 4];
+    for l in 0..8 {
+        let i = ix[l] as usize + d;
+        debug_assert!(i < table.len());
+        // Safety: the caller guarantees i < table.len().
+        let e = unsafe { *table.get_unchecked(i) };
+        for c in 0..4 {
+            ch[c][l] = e[c];
+        }
+    }
+    [
+        f32x8::new(ch[0]),
+        f32x8::new(ch[1]),
+        f32x8::new(ch[2]),
+        f32x8::new(ch[3]),
+    ]
 }
 
 impl IntLanes for i32x8 {
