@@ -160,8 +160,25 @@ impl Camera {
     /// Ray through the centre of pixel (i, j), row 0 at the top.
     #[inline]
     pub fn ray(&self, i: u32, j: u32) -> Ray {
-        let u = ((i as f64 + 0.5) / self.spec.width as f64 * 2.0 - 1.0) * self.half_w;
-        let v = (1.0 - (j as f64 + 0.5) / self.spec.height as f64 * 2.0) * self.half_h;
+        self.ray_at(self.pixel_u(i), self.pixel_v(j))
+    }
+
+    /// The horizontal image-plane coordinate of pixel column i's centre.
+    #[inline]
+    pub fn pixel_u(&self, i: u32) -> f64 {
+        ((i as f64 + 0.5) / self.spec.width as f64 * 2.0 - 1.0) * self.half_w
+    }
+
+    /// The vertical image-plane coordinate of pixel row j's centre.
+    #[inline]
+    pub fn pixel_v(&self, j: u32) -> f64 {
+        (1.0 - (j as f64 + 0.5) / self.spec.height as f64 * 2.0) * self.half_h
+    }
+
+    /// The ray through image-plane point (u, v) ([`Camera::pixel_u`],
+    /// [`Camera::pixel_v`]).
+    #[inline]
+    pub fn ray_at(&self, u: f64, v: f64) -> Ray {
         match self.spec.projection {
             Projection::Ortho => Ray {
                 origin: self.eye + u * self.right + v * self.up,
@@ -284,7 +301,12 @@ pub fn ray_samples_along(
     cells: [i64; 3],
     step: f64,
 ) -> Option<RaySamples> {
-    let go = origin / DVec3::from_array(spacing);
+    // x / 1 is x exactly: unit spacing (most volumes) needs no division.
+    let go = if spacing == [1.0; 3] {
+        origin
+    } else {
+        origin / DVec3::from_array(spacing)
+    };
     let gd = dir.gd;
     let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
     for a in 0..3 {

@@ -33,30 +33,41 @@ pub fn setup_ray(scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
     SetupConsts::new(scene).setup(scene, i, j)
 }
 
-/// What every ray of a frame shares in its setup: with an orthographic
-/// camera, the direction in voxel coordinates and its reciprocals (the
-/// same bits as computing them per ray, [`crate::camera::RayDir`]), which
-/// saves six of a ray's ten divisions. Ray setup runs once per pixel and
-/// was 13 % of a skull frame on the AMD EPYC.
-#[derive(Clone, Copy, Debug)]
+/// What every ray of a frame shares in its setup: the image-plane
+/// coordinates of every pixel column and row, and with an orthographic
+/// camera the direction in voxel coordinates and its reciprocals — the
+/// same expressions as computing them per ray ([`crate::camera::Camera::
+/// ray`], [`crate::camera::RayDir`]), so the same bits, with eight of a
+/// ray's ten divisions done once per frame. Ray setup runs once per pixel
+/// and was 13 % of a skull frame on the AMD EPYC.
+#[derive(Clone, Debug)]
 pub struct SetupConsts {
     ortho: Option<RayDir>,
+    us: Vec<f64>,
+    vs: Vec<f64>,
 }
 
 impl SetupConsts {
     pub fn new(scene: &Scene) -> Self {
+        let c = &scene.camera;
         SetupConsts {
-            ortho: match scene.camera.spec.projection {
-                Projection::Ortho => Some(RayDir::new(scene.camera.forward, scene.spacing)),
+            ortho: match c.spec.projection {
+                Projection::Ortho => Some(RayDir::new(c.forward, scene.spacing)),
                 Projection::Persp { .. } => None,
             },
+            us: (0..c.spec.width).map(|i| c.pixel_u(i)).collect(),
+            vs: (0..c.spec.height).map(|j| c.pixel_v(j)).collect(),
         }
     }
 
     /// [`setup_ray`] with the frame's constants.
     #[inline]
     pub fn setup(&self, scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
-        let ray = scene.camera.ray(i, j);
+        let c = &scene.camera;
+        let ray = match (self.us.get(i as usize), self.vs.get(j as usize)) {
+            (Some(&u), Some(&v)) => c.ray_at(u, v),
+            _ => c.ray(i, j),
+        };
         let rs = match &self.ortho {
             Some(d) => {
                 ray_samples_along(ray.origin, d, scene.spacing, scene.cells, scene.step_world)?
