@@ -34,26 +34,21 @@ impl Avx2 {
         (is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")).then_some(Avx2(()))
     }
 
-    /// Marches one packet of 8 rays with AVX2 + FMA lanes and gathers `G`.
+    /// Marches one packet with AVX2 + FMA lanes `FL`, `IL` (this
+    /// module's registers, one or a [`Pair`]) and gathers `G`.
     #[inline]
-    pub(super) fn march<G: Gather<I>, const UNIT: bool, const PRE: bool>(
+    pub(super) fn march<FL, IL, G, const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],
-    ) -> ([Rgba; MAX_LANES], Counts) {
+    ) -> ([Rgba; MAX_LANES], Counts)
+    where
+        FL: FloatLanes<I = IL>,
+        IL: IntLanes<F = FL>,
+        G: Gather<IL>,
+    {
         // Safety: an Avx2 exists only where detect() found AVX2 and FMA.
-        unsafe { march_avx2::<F, I, G, UNIT, PRE>(c, rays) }
-    }
-
-    /// Marches one packet of 16 rays (a [`Pair`] of registers).
-    #[inline]
-    pub(super) fn march16<G: Gather<Pair<I>>, const UNIT: bool, const PRE: bool>(
-        self,
-        c: &Ctx,
-        rays: &[Option<RaySetup>],
-    ) -> ([Rgba; MAX_LANES], Counts) {
-        // Safety: an Avx2 exists only where detect() found AVX2 and FMA.
-        unsafe { march_avx2::<Pair<F>, Pair<I>, G, UNIT, PRE>(c, rays) }
+        unsafe { march_avx2::<FL, IL, G, UNIT, PRE>(c, rays) }
     }
 }
 

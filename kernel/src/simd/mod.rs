@@ -786,37 +786,46 @@ pub fn render(
         lattice: (unit, pre),
         pixels,
     };
+    let shape = packet.shape();
     let wide = packet == Packet::Rays16;
     #[cfg(target_arch = "x86_64")]
     if let Some(t) = Avx2::detect() {
+        use avx2::{Gathers, F as AF, I as AI};
+        use portable::Loads;
         match (isa, wide) {
             (Isa::Avx2Gathers, false) => {
-                return Ok(job.run(Avx2Kernel::<avx2::Gathers, 8>::new(t), out))
+                return Ok(job.run(Avx2Kernel::<Gathers, AF, AI>::new(t), shape, out))
             }
             (Isa::Avx2Gathers, true) => {
-                return Ok(job.run(Avx2Kernel::<avx2::Gathers, 16>::new(t), out))
+                return Ok(job.run(
+                    Avx2Kernel::<Gathers, Pair<AF>, Pair<AI>>::new(t),
+                    shape,
+                    out,
+                ))
             }
             (Isa::Avx2Loads, false) => {
-                return Ok(job.run(Avx2Kernel::<portable::Loads, 8>::new(t), out))
+                return Ok(job.run(Avx2Kernel::<Loads, AF, AI>::new(t), shape, out))
             }
             (Isa::Avx2Loads, true) => {
-                return Ok(job.run(Avx2Kernel::<portable::Loads, 16>::new(t), out))
+                return Ok(job.run(Avx2Kernel::<Loads, Pair<AF>, Pair<AI>>::new(t), shape, out))
             }
             _ => {}
         }
     }
     Ok(if wide {
-        job.run(PortableKernel::<16>, out)
+        job.run(
+            PortableKernel::<Pair<f32x8>, Pair<i32x8>>::new(),
+            shape,
+            out,
+        )
     } else {
-        job.run(PortableKernel::<8>, out)
+        job.run(PortableKernel::<f32x8, i32x8>::new(), shape, out)
     })
 }
 
 /// One instantiation of the kernel: lanes, gathers and the target
 /// features it was compiled with.
 trait Kernel: Copy + Send + Sync {
-    /// Rays per packet.
-    const N: usize;
     fn march<const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
@@ -824,71 +833,75 @@ trait Kernel: Copy + Send + Sync {
     ) -> ([Rgba; MAX_LANES], Counts);
 }
 
-/// `wide`'s lanes as the build targets them, scalar loads; `N` = 8 (one
-/// register) or 16 (a [`Pair`]).
-#[derive(Clone, Copy)]
-struct PortableKernel<const N: usize>;
+/// `wide`'s lanes (`F`, `I`: one register of 8, or a [`Pair`]) as the
+/// build targets them, scalar loads.
+struct PortableKernel<F, I>(std::marker::PhantomData<(F, I)>);
 
-impl Kernel for PortableKernel<8> {
-    const N: usize = 8;
+impl<F, I> PortableKernel<F, I> {
+    fn new() -> Self {
+        PortableKernel(std::marker::PhantomData)
+    }
+}
+
+// Copy without bounds on the lane types (a derive would ask for them).
+impl<F, I> Clone for PortableKernel<F, I> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<F, I> Copy for PortableKernel<F, I> {}
+
+impl<F, I> Kernel for PortableKernel<F, I>
+where
+    F: FloatLanes<I = I> + Send + Sync,
+    I: IntLanes<F = F> + Send + Sync,
+    portable::Loads: Gather<I>,
+{
     #[inline]
     fn march<const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],
     ) -> ([Rgba; MAX_LANES], Counts) {
-        march_packet::<f32x8, i32x8, portable::Loads, UNIT, PRE>(c, rays)
+        march_packet::<F, I, portable::Loads, UNIT, PRE>(c, rays)
     }
 }
 
-impl Kernel for PortableKernel<16> {
-    const N: usize = 16;
-    #[inline]
-    fn march<const UNIT: bool, const PRE: bool>(
-        self,
-        c: &Ctx,
-        rays: &[Option<RaySetup>],
-    ) -> ([Rgba; MAX_LANES], Counts) {
-        march_packet::<Pair<f32x8>, Pair<i32x8>, portable::Loads, UNIT, PRE>(c, rays)
-    }
-}
-
-/// AVX2 + FMA lanes with gathers `G`, `N` rays per packet, entered
-/// through the CPU token.
+/// AVX2 + FMA lanes (`F`, `I`: one register, or a [`Pair`]) with gathers
+/// `G`, entered through the CPU token.
 #[cfg(target_arch = "x86_64")]
-#[derive(Clone, Copy)]
-struct Avx2Kernel<G, const N: usize>(Avx2, std::marker::PhantomData<G>);
+struct Avx2Kernel<G, F, I>(Avx2, std::marker::PhantomData<(G, F, I)>);
 
 #[cfg(target_arch = "x86_64")]
-impl<G, const N: usize> Avx2Kernel<G, N> {
+impl<G, F, I> Avx2Kernel<G, F, I> {
     fn new(t: Avx2) -> Self {
         Avx2Kernel(t, std::marker::PhantomData)
     }
 }
 
 #[cfg(target_arch = "x86_64")]
-impl<G: Gather<avx2::I>> Kernel for Avx2Kernel<G, 8> {
-    const N: usize = 8;
-    #[inline]
-    fn march<const UNIT: bool, const PRE: bool>(
-        self,
-        c: &Ctx,
-        rays: &[Option<RaySetup>],
-    ) -> ([Rgba; MAX_LANES], Counts) {
-        self.0.march::<G, UNIT, PRE>(c, rays)
+impl<G, F, I> Clone for Avx2Kernel<G, F, I> {
+    fn clone(&self) -> Self {
+        *self
     }
 }
+#[cfg(target_arch = "x86_64")]
+impl<G, F, I> Copy for Avx2Kernel<G, F, I> {}
 
 #[cfg(target_arch = "x86_64")]
-impl<G: Gather<Pair<avx2::I>>> Kernel for Avx2Kernel<G, 16> {
-    const N: usize = 16;
+impl<G, F, I> Kernel for Avx2Kernel<G, F, I>
+where
+    F: FloatLanes<I = I> + Send + Sync,
+    I: IntLanes<F = F> + Send + Sync,
+    G: Gather<I>,
+{
     #[inline]
     fn march<const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],
     ) -> ([Rgba; MAX_LANES], Counts) {
-        self.0.march16::<G, UNIT, PRE>(c, rays)
+        self.0.march::<F, I, G, UNIT, PRE>(c, rays)
     }
 }
 
@@ -902,14 +915,10 @@ struct Job<'a> {
 }
 
 impl Job<'_> {
-    /// The tile loop for the lattice kind of this frame.
-    fn run<K: Kernel>(&self, k: K, out: &mut [Rgba]) -> Counts {
+    /// The tile loop for the lattice kind of this frame, in packets of
+    /// `shape` (as many rays as `k`'s lanes).
+    fn run<K: Kernel>(&self, k: K, shape: (u32, u32), out: &mut [Rgba]) -> Counts {
         let (scene, ctx, pixels) = (self.scene, self.ctx, self.pixels);
-        let shape = if K::N == 16 {
-            Packet::Rays16.shape()
-        } else {
-            Packet::Rays8.shape()
-        };
         match self.lattice {
             (true, false) => tiles(scene, ctx, pixels, out, shape, |c, r| {
                 k.march::<true, false>(c, r)
