@@ -2,14 +2,15 @@
 """ivr against VTK's CPU ray caster on the same scene (#16).
 
     scripts/compare_vtk.py [--volume RAW --dims X,Y,Z] [--size W] [--view AZ,EL]
-                           [--step S] [--shading on|off] [--tf PRESET] [--repeat R]
+                           [--step S] [--shading on|off] [--tf PRESET] [--repeat R] [--rounds K]
                            [--threads T] [--ivr PATH] [--isa ISA] [--plan PLAN] [--keep DIR]
 
 Renders one raw u8 volume with the same transfer function, camera and step
 twice: with `ivr render` and with VTK's vtkFixedPointVolumeRayCastMapper
-(PyPI `vtk`, offscreen). Prints both median frame times over R frames, their
-ratio, the CPU model, and the SSIM and PSNR between the two images (`ivr
-compare`). Without --volume it renders the shipped hipip (data/).
+(PyPI `vtk`, offscreen), in turn for --rounds rounds. Prints both median
+frame times (over R frames, then over the rounds), the median of the
+rounds' ratios with each round's, the CPU model, and the SSIM and PSNR
+between the two images (`ivr compare`). Without --volume it renders the shipped hipip (data/).
 
 The scene is ivr's (kernel/src/camera.rs): orthographic, focal point at the
 box centre C, eye at C + 3R·d with d = (cos el cos az, cos el sin az,
@@ -153,6 +154,9 @@ def main():
     p.add_argument("--shading", choices=["on", "off"], default="on")
     p.add_argument("--tf", default="hipip", help="an ivr preset or a 256-row r,g,b,a file")
     p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--rounds", type=int, default=3,
+                   help="ivr and VTK in turn this many times; the ratio is the median of the "
+                        "rounds' ratios, so a drift of the machine falls on both")
     p.add_argument("--threads", type=int, default=os.cpu_count())
     p.add_argument("--ivr", default=os.path.join(ROOT, "target", "release", "ivr"))
     p.add_argument("--isa", help="ivr's --isa (default: the plan's, else best)")
@@ -176,10 +180,15 @@ def main():
         "--repeat", str(a.repeat), "--out", ivr_png, "--stats", stats,
     ] + (["--isa", a.isa] if a.isa else []) + (["--plan", a.plan] if a.plan else [])
     # --threads is given to both renderers, so it wins over a plan's.
-    subprocess.run(cmd, check=True, capture_output=True)
-    st = json.load(open(stats))
-    t_ivr = st["render_s"]
-    t_vtk = render_vtk(a, table, dims, vtk_png)
+    rounds = []
+    for _ in range(max(a.rounds, 1)):
+        subprocess.run(cmd, check=True, capture_output=True)
+        st = json.load(open(stats))
+        rounds.append((st["render_s"], render_vtk(a, table, dims, vtk_png)))
+    med = lambda v: sorted(v)[len(v) // 2]
+    t_ivr = med([r[0] for r in rounds])
+    t_vtk = med([r[1] for r in rounds])
+    ratios = [v / i for i, v in rounds]
     cmp = subprocess.run([a.ivr, "compare", ivr_png, vtk_png, "--json"], check=True,
                          capture_output=True, text=True)
     m = json.loads(cmp.stdout)
@@ -188,7 +197,9 @@ def main():
           f"{a.view[0]:g},{a.view[1]:g}, step {a.step}, shading {a.shading}")
     print("renderer,frame s,vs VTK")
     print(f"VTK {__import__('vtk').vtkVersion.GetVTKVersion()} vtkFixedPointVolumeRayCastMapper,{t_vtk:.3f},1.00")
-    print(f"ivr ({st['gathers']}),{t_ivr:.3f},{t_vtk / t_ivr:.2f}")
+    print(f"ivr ({st['gathers']}),{t_ivr:.3f},{med(ratios):.2f}")
+    print(f"rounds {len(rounds)}: ratios " + " ".join(f"{r:.2f}" for r in ratios)
+          + f" (median {med(ratios):.2f})")
     print(f"ssim {m['ssim']:.4f}, psnr {m['psnr_db'] if m['psnr_db'] is not None else 'inf'} dB, "
           f"max_abs {m['max_abs']}")
 
