@@ -1,9 +1,11 @@
-//! Shaded ray casting throughput of the SIMD path (skipping on and off)
-//! and the scalar path, one thread and all threads:
-//! `cargo bench --bench kernel_raycast` (portable build), and with
-//! `RUSTFLAGS="-C target-cpu=x86-64-v3"` for the AVX2 build. Throughput is
-//! in ray samples walked (criterion prints samples/s; the frame time is
-//! the time per iteration).
+//! Shaded ray casting throughput of the SIMD path (the instruction set
+//! this CPU gets, chosen at run time; 8- and 16-ray packets; the portable
+//! path; skipping on and off) and the scalar path, one thread and all
+//! threads: `cargo bench --bench kernel_raycast`. Throughput is in
+//! *evaluated* samples (not in a skipped block; for the scalar path every
+//! sample walked), so criterion's elem/s converts to the figure
+//! (#16): cycles per evaluated sample per core = clock (Hz) × threads /
+//! (elem/s). Each benchmark's counts are printed on stderr first.
 mod common;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use kernel::paths::Samples;
@@ -20,11 +22,15 @@ fn bench(c: &mut Criterion) {
         for shading in [true, false] {
             let sc = common::scene(&vol, &lat, &tf, px, shading, 0.99);
             let mut out = vec![[0.0f32; 4]; (px * px) as usize];
-            for path in ["simd", "simd-noskip", "scalar"] {
+            for path in ["simd", "simd16", "simd-portable", "simd-noskip", "scalar"] {
                 let o = common::options(path);
                 let s = Samples::for_path(Storage::Linear(lat.view()), &o).unwrap();
-                let samples = common::render(&o, &sc, &s, &mut out);
-                g.throughput(Throughput::Elements(samples));
+                let n = common::render_counts(&o, &sc, &s, &mut out);
+                eprintln!(
+                    "{name}{px}/shading={shading}/{path}: {} samples walked, {} evaluated per frame",
+                    n.samples, n.evaluated
+                );
+                g.throughput(Throughput::Elements(n.evaluated));
                 for threads in [1usize, 2] {
                     // The scalar path at 1024² takes seconds per frame:
                     // one thread count is enough to compare against.

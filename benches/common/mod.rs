@@ -46,12 +46,16 @@ pub fn scene<'a>(
     .unwrap()
 }
 
-/// Kernel options for a path name: "simd" (skipping on), "simd-noskip"
-/// (the paper's setting), "scalar".
+/// Kernel options for a path name: "simd" (skipping on, the best
+/// instruction set of this CPU, 8-ray packets), "simd16" (16-ray packets),
+/// "simd-portable" (`wide` as the build targets it), "simd-noskip" (the
+/// paper's setting), "scalar".
 pub fn options(name: &str) -> KernelOptions {
     let mut o = KernelOptions::default();
     match name {
         "simd" => {}
+        "simd16" => o.packet = kernel::simd::Packet::Rays16,
+        "simd-portable" => o.isa = kernel::simd::Isa::Portable,
         "simd-noskip" => o.skip = false,
         "scalar" => o.path = KernelPath::Scalar,
         _ => panic!("unknown path {name}"),
@@ -61,8 +65,18 @@ pub fn options(name: &str) -> KernelOptions {
 
 /// Renders once; returns the samples walked.
 pub fn render(o: &KernelOptions, sc: &Scene, s: &Samples, out: &mut [kernel::Rgba]) -> u64 {
+    render_counts(o, sc, s, out).samples
+}
+
+/// Renders once; returns the samples walked and evaluated.
+pub fn render_counts(
+    o: &KernelOptions,
+    sc: &Scene,
+    s: &Samples,
+    out: &mut [kernel::Rgba],
+) -> kernel::simd::Counts {
     let px = PixelSet::full(sc.camera.spec.width, sc.camera.spec.height);
-    kernel::paths::render(o, sc, s, &px, out).unwrap().samples
+    kernel::paths::render(o, sc, s, &px, out).unwrap()
 }
 
 /// A rayon pool of n threads.
