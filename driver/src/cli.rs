@@ -291,7 +291,8 @@ pub struct VolumeArgs {
 /// Kernel paths.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum KernelPath {
-    /// 8-ray SIMD packets over bricks (AVX2 gathers in x86-64-v3 builds).
+    /// SIMD packets of 8 or 16 rays (--packet), AVX2 + FMA chosen at run
+    /// time where the CPU has it.
     #[value(alias = "fast")]
     Simd,
     /// The fast scalar f32 path, one ray at a time.

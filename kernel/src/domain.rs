@@ -93,15 +93,16 @@ impl Domain {
         if r.count == 0 {
             return (0, 0);
         }
-        // The whole volume owns every sample of a ray's own clip (its
-        // positions are finite): the settling below would find 0 and count.
-        // Set up once per ray, so this is most of a single rank's setup.
-        if *self == Domain::WHOLE && r.g0.iter().chain(&r.gd).all(|v| v.is_finite()) {
+        // The whole volume owns every finite position; positions are
+        // monotone in k, so when the first and last are owned all are, and
+        // the settling below would find 0 and count. Set up once per ray,
+        // so this is most of a single rank's setup.
+        if *self == Domain::WHOLE && self.owns_f32(r.pos(0)) && self.owns_f32(r.pos(r.count - 1)) {
             return (0, r.count);
         }
         // Estimate from the slab intersection in f64, then settle the ends
         // with the exact f32 test. The estimate only has to be within the
-        // margins (−2, +3 samples) of the true ends, so it multiplies by
+        // margins (−3, +4 samples) of the true ends, so it multiplies by
         // reciprocals and truncates instead of dividing and calling floor.
         let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
         for a in 0..3 {
@@ -160,8 +161,8 @@ mod tests {
     use super::*;
 
     /// The owned range against its definition: every k from 0 to count
-    /// tested one by one. Random rays (some parallel to an axis, some
-    /// through a split plane at a sample) against the whole volume and
+    /// tested one by one. Random rays (some parallel to an axis) against
+    /// the whole volume and
     /// boxes with open and inner faces; the estimate may be anything
     /// within its margins, the range must be exact.
     #[test]

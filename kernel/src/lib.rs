@@ -12,7 +12,7 @@
 //! - [`domain`]: which part of the volume a rank integrates (Kd boxes).
 //! - [`reference`]: the plain f64 renderer every fast path is tested against.
 //! - [`march`]: the fast scalar f32 path and the rayon tile loop.
-//! - [`simd`]: the SIMD path, 8-ray packets over [`bricks`], one file of
+//! - [`simd`]: the SIMD path, 8- or 16-ray packets over [`bricks`], one file of
 //!   gathers per instruction set; [`paths`] puts the three paths behind
 //!   one entry point.
 //! - [`rankfile`]: rank files (linear or bricked), memory-mapped; the

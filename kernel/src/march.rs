@@ -30,7 +30,9 @@ pub struct RaySetup {
 /// sample.
 #[inline]
 pub fn setup_ray(scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
-    SetupConsts::new(scene).setup(scene, i, j)
+    let ray = scene.camera.ray(i, j);
+    let rs = ray_samples(&ray, scene.spacing, scene.cells, scene.step_world)?;
+    finish_setup(scene, &ray, rs)
 }
 
 /// What every ray of a frame shares in its setup: the image-plane

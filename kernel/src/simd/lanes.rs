@@ -52,10 +52,10 @@ pub trait FloatLanes:
     fn to_bits(self) -> Self::I;
     /// `table[i]` and `table[i + 1]` per lane's i, each as four lanes (r,
     /// g, b, a): the two entries a linear lookup interpolates. The
-    /// classified table is stored as one 16-byte entry per value, so both
-    /// are one 32-byte load per lane and a transpose, where eight channel
-    /// gathers would each load every lane again (#16, "fewer gathers per
-    /// sample").
+    /// classified table is stored as one 16-byte entry per value, so on
+    /// AVX2 both are one 32-byte load per lane and a transpose, where eight
+    /// channel gathers would each load every lane again (#16, "fewer
+    /// gathers per sample"); the portable lanes load per lane and entry.
     ///
     /// # Safety
     /// Every lane must satisfy 0 ≤ i and i + 1 < table.len().

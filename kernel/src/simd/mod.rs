@@ -20,8 +20,8 @@
 //! brick-offset table; −1 marks a brick empty-space skipping passes over)
 //! → four row gathers (x−1 … x+2 at y, y+1 and z, z+1; [`Gather::rows`],
 //! one index per lane for all four) → trilinear value → the classified
-//! table's two entries around it (one r,g,b,a load per lane and entry,
-//! [`FloatLanes::rgba2`]) → opacity → if any lane is visible: colour, eight
+//! table's two entries around it (adjacent r,g,b,a entries: one 32-byte
+//! load per lane on AVX2, [`FloatLanes::rgba2`]) → opacity → if any lane is visible: colour, eight
 //! more row gathers for the y and z central differences (the x difference
 //! comes from the value rows), Phong, front-to-back compositing. Gradients are on the fly: the differences of the trilinear
 //! field, interpolated from corner differences, which is the reference's
@@ -826,6 +826,8 @@ pub fn render(
 /// One instantiation of the kernel: lanes, gathers and the target
 /// features it was compiled with.
 trait Kernel: Copy + Send + Sync {
+    /// Rays per packet (its lanes).
+    const N: usize;
     fn march<const UNIT: bool, const PRE: bool>(
         self,
         c: &Ctx,
@@ -857,6 +859,7 @@ where
     I: IntLanes<F = F> + Send + Sync,
     portable::Loads: Gather<I>,
 {
+    const N: usize = F::N;
     #[inline]
     fn march<const UNIT: bool, const PRE: bool>(
         self,
@@ -895,6 +898,7 @@ where
     I: IntLanes<F = F> + Send + Sync,
     G: Gather<I>,
 {
+    const N: usize = F::N;
     #[inline]
     fn march<const UNIT: bool, const PRE: bool>(
         self,
@@ -918,6 +922,8 @@ impl Job<'_> {
     /// The tile loop for the lattice kind of this frame, in packets of
     /// `shape` (as many rays as `k`'s lanes).
     fn run<K: Kernel>(&self, k: K, shape: (u32, u32), out: &mut [Rgba]) -> Counts {
+        // A packet of another size would drop rays or leave lanes unset.
+        assert_eq!((shape.0 * shape.1) as usize, K::N, "packet shape and lanes");
         let (scene, ctx, pixels) = (self.scene, self.ctx, self.pixels);
         match self.lattice {
             (true, false) => tiles(scene, ctx, pixels, out, shape, |c, r| {

@@ -149,7 +149,7 @@ impl FloatLanes for f32x8 {
 /// `table[i + d]` per lane as channel lanes (scalar loads).
 ///
 /// # Safety
-/// Every lane must satisfy 0 ≤ i + d < table.len().
+/// Every lane must satisfy 0 ≤ i and i + d < table.len().
 #[inline(always)]
 unsafe fn entry(table: &[[f32; 4]], idx: i32x8, d: usize) -> [f32x8; 4] {
     let ix = i32x8::to_array(idx);
