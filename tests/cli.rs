@@ -125,6 +125,10 @@ fn stats_json_has_the_documented_fields() {
         assert_eq!(v["spacing"], serde_json::json!([3.2, 3.2, 1.5]), "{v}");
         assert_eq!(v["version"], want_version.as_str(), "{v}");
         assert!(!v["cpu"].as_str().unwrap().is_empty(), "{v}");
+        // The input as the flags that name it again, and the opacity
+        // correction (on by default).
+        assert_eq!(v["input"], "--dataset head", "{v}");
+        assert_eq!(v["opacity_correction"], true, "{v}");
     };
     let (one, many) = (d.path().join("one.json"), d.path().join("many.json"));
     let common = [

@@ -589,6 +589,8 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         st.rebalance = job.rebalance.map_or("off", |r| r.name()).into();
         st.rebalances = r.moves;
         st.scene.tf = run.tf_name(g);
+        st.scene.input = input_flags(&job.input);
+        st.scene.opacity_correction = job.opacity_correction;
         st.plan = plan_name(job);
         st.frame = f;
         st.overlap = opt.overlap;
@@ -839,6 +841,14 @@ impl frame::pipeline::Frames for RunFrames<'_> {
     }
 }
 
+/// The flags that name a job's input again (the stats' `input`).
+fn input_flags(input: &Input) -> String {
+    match input {
+        Input::Volume(v) => v.flags(),
+        Input::Prepared(d) => format!("--prepared {}", d.display()),
+    }
+}
+
 /// The plan file a job follows, as the stats name it.
 fn plan_name(job: &RenderJob) -> String {
     job.plan
@@ -940,12 +950,16 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
         plan: plan_name(job),
         load_s,
-        scene: stats::Reproduce::of(
-            scene::tf_name(job.tf.as_deref(), &vol.name).into(),
-            &spec,
-            vol.spacing,
-            job.background,
-        ),
+        scene: stats::Reproduce {
+            input: input_flags(&job.input),
+            opacity_correction: job.opacity_correction,
+            ..stats::Reproduce::of(
+                scene::tf_name(job.tf.as_deref(), &vol.name).into(),
+                &spec,
+                vol.spacing,
+                job.background,
+            )
+        },
     };
     eprintln!(
         "ivr: {} loaded in {:.3} s; {}x{} rendered in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",

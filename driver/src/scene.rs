@@ -34,6 +34,37 @@ pub enum VolumeSource {
 }
 
 impl VolumeSource {
+    /// The `ivr render` flags that name this input again (the stats'
+    /// `input`, #12): `--dataset NAME [--synth-size N]`, `--volume PATH
+    /// --dims X,Y,Z --spacing A,B,C` for raw bytes, `--volume PATH
+    /// [--range LO,HI]` for NRRD and NIfTI (their headers give the rest).
+    pub fn flags(&self) -> String {
+        let list = |v: &[String]| v.join(",");
+        let range = |r: &Option<(f64, f64)>| match r {
+            Some((lo, hi)) => format!(" --range {lo},{hi}"),
+            None => String::new(),
+        };
+        match self {
+            VolumeSource::Dataset { name, size } => match size {
+                Some(n) => format!("--dataset {name} --synth-size {n}"),
+                None => format!("--dataset {name}"),
+            },
+            VolumeSource::Raw {
+                path,
+                dims,
+                spacing,
+            } => format!(
+                "--volume {} --dims {} --spacing {}",
+                path.display(),
+                list(&dims.map(|d| d.to_string())),
+                list(&spacing.map(|s| s.to_string()))
+            ),
+            VolumeSource::Nhdr { path, range: r } | VolumeSource::Nifti { path, range: r } => {
+                format!("--volume {}{}", path.display(), range(r))
+            }
+        }
+    }
+
     /// The file it reads (None for a built-in dataset).
     pub fn path(&self) -> Option<&std::path::Path> {
         match self {

@@ -27,6 +27,12 @@ pub struct Reproduce {
     /// The CPU model of the machine that wrote the stats (rank 0's under
     /// MPI): every figure goes with the CPU it was measured on.
     pub cpu: String,
+    /// The flags that name the input again (`scene::VolumeSource::flags`,
+    /// or `--prepared DIR`; "" in older stats).
+    pub input: String,
+    /// Whether opacity was corrected for the step (`--opacity-correction`;
+    /// on in older stats, the default).
+    pub opacity_correction: bool,
 }
 
 impl Default for Reproduce {
@@ -41,6 +47,8 @@ impl Default for Reproduce {
             background: [0.0; 3],
             version: String::new(),
             cpu: String::new(),
+            input: String::new(),
+            opacity_correction: true,
         }
     }
 }
@@ -63,6 +71,8 @@ impl Reproduce {
             background,
             version: version(),
             cpu: crate::cpu_model(),
+            input: String::new(),
+            opacity_correction: true,
         }
     }
 }
