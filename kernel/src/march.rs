@@ -26,15 +26,6 @@ pub struct RaySetup {
     pub to_eye: [f32; 3],
 }
 
-/// Sets up the ray through screen pixel (i, j), or None if it owns no
-/// sample.
-#[inline]
-pub fn setup_ray(scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
-    let ray = scene.camera.ray(i, j);
-    let rs = ray_samples(&ray, scene.spacing, scene.cells, scene.step_world)?;
-    finish_setup(scene, &ray, rs)
-}
-
 /// What every ray of a frame shares in its setup: the image-plane
 /// coordinates of every pixel column and row, and with an orthographic
 /// camera the direction in voxel coordinates and its reciprocals — the
@@ -62,7 +53,8 @@ impl SetupConsts {
         }
     }
 
-    /// [`setup_ray`] with the frame's constants.
+    /// Sets up the ray through screen pixel (i, j) with the frame's
+    /// constants, or None if it owns no sample.
     #[inline]
     pub fn setup(&self, scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
         let c = &scene.camera;

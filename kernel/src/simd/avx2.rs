@@ -1,6 +1,6 @@
 //! AVX2 + FMA, chosen when the program starts (#16): lanes over `__m256`
 //! / `__m256i` with `core::arch` intrinsics, and hardware gathers
-//! (`vpgatherdd`, `vgatherdps`). `wide` picks its instructions when the
+//! (`vpgatherdd`: sample rows and the block table). `wide` picks its instructions when the
 //! crate is compiled, so a baseline build's `wide` never uses AVX2; these
 //! lanes let the one kernel ([`super::march_packet`]) be compiled a second
 //! time, for AVX2 + FMA, inside the same binary.
@@ -89,16 +89,6 @@ impl Gather<I> for Gathers {
     }
 
     #[inline(always)]
-    unsafe fn f32s(table: &[f32], idx: I) -> F {
-        debug_assert!(idx
-            .to_array()
-            .iter()
-            .all(|&i| i >= 0 && (i as usize) < table.len()));
-        // Safety: the caller guarantees every lane indexes `table`.
-        F(unsafe { _mm256_i32gather_ps::<4>(table.as_ptr(), idx.0) })
-    }
-
-    #[inline(always)]
     unsafe fn i32s(table: &[i32], idx: I) -> I {
         debug_assert!(idx
             .to_array()
@@ -117,12 +107,6 @@ impl Gather<Pair<I>> for Gathers {
     unsafe fn bytes4(data: &[u8], idx: Pair<I>) -> Pair<I> {
         // Safety: the caller's contract, half by half.
         unsafe { Pair(Gathers::bytes4(data, idx.0), Gathers::bytes4(data, idx.1)) }
-    }
-
-    #[inline(always)]
-    unsafe fn f32s(table: &[f32], idx: Pair<I>) -> Pair<F> {
-        // Safety: the caller's contract, half by half.
-        unsafe { Pair(Gathers::f32s(table, idx.0), Gathers::f32s(table, idx.1)) }
     }
 
     #[inline(always)]

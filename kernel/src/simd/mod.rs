@@ -117,11 +117,6 @@ pub trait Gather<I: IntLanes>: Copy + Send + Sync {
     ///
     /// # Safety
     /// Every lane must satisfy 0 ≤ i < table.len().
-    unsafe fn f32s(table: &[f32], idx: I) -> I::F;
-    /// `table[i]` per lane.
-    ///
-    /// # Safety
-    /// Every lane must satisfy 0 ≤ i < table.len().
     unsafe fn i32s(table: &[i32], idx: I) -> I;
 }
 

@@ -44,19 +44,6 @@ impl<I: IntLanes> Gather<I> for Loads {
     }
 
     #[inline(always)]
-    unsafe fn f32s(table: &[f32], idx: I) -> I::F {
-        let mut ix = [0i32; MAX_LANES];
-        idx.write(&mut ix);
-        let mut v = [0f32; MAX_LANES];
-        for l in 0..<I::F as FloatLanes>::N {
-            debug_assert!((ix[l] as usize) < table.len());
-            // Safety: the caller guarantees 0 ≤ i < table.len().
-            v[l] = unsafe { *table.get_unchecked(ix[l] as usize) };
-        }
-        <I::F as FloatLanes>::from_slice(&v)
-    }
-
-    #[inline(always)]
     unsafe fn i32s(table: &[i32], idx: I) -> I {
         let mut ix = [0i32; MAX_LANES];
         idx.write(&mut ix);
