@@ -440,12 +440,26 @@ fn prepare_prints_a_well_formed_csv() {
             "4",
             "--interleave",
             "1",
-            "--out",
+            "--stats",
         ])
+        .arg(d.path().join("s.json"))
+        .arg("--out")
         .arg(d.path().join("p"))
         .output()
         .unwrap();
     assert!(out.status.success());
+    // The stats name the copy of the row loops that ran, as --version does.
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("s.json")).unwrap()).unwrap();
+    let loops = v["row_loops"].as_str().unwrap();
+    assert!(loops == "avx2" || loops.starts_with("baseline ("), "{v}");
+    let version = ivr().arg("--version").output().unwrap();
+    let version = String::from_utf8(version.stdout).unwrap();
+    assert!(
+        version.contains(&format!("prepare row loops: {loops})")),
+        "{version}"
+    );
+    assert!(v["input_mb_per_s"].as_f64().unwrap() > 0.0, "{v}");
     let text = String::from_utf8(out.stdout).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

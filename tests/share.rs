@@ -95,21 +95,32 @@ fn streamed_share_equals_in_memory_prepare_on_a_larger_odd_volume() {
 fn group_pass_prepare_equals_in_memory_prepare_for_every_filter() {
     let vol = volume([37, 23, 41], 6);
     let d = tempfile::tempdir().unwrap();
+    // Both copies of the row loops (kernel/src/rows.rs): the AVX2 one
+    // where this CPU has it, and the baseline; the only test that
+    // switches them.
+    for baseline in [false, true] {
+        kernel::rows::force_baseline(baseline);
+        group_pass_every_filter(&vol, &d.path().join(format!("b{baseline}")));
+    }
+    kernel::rows::force_baseline(false);
+}
+
+fn group_pass_every_filter(vol: &Volume, dir: &std::path::Path) {
     for f in FILTERS {
         for i in 1..=3 {
-            let out = d.path().join(format!("{}{i}", f.name()));
+            let out = dir.join(format!("{}{i}", f.name()));
             let l = Layout::new(8, i).unwrap();
-            let m = driver::prepare::prepare(&vol, l, f, 0, &vsplit(&vol, l), &out).unwrap();
+            let m = driver::prepare::prepare(vol, l, f, 0, &vsplit(vol, l), &out).unwrap();
             for rank in 0..8 {
                 let file = kernel::rankfile::RankFile::open(&out.join(&m.entries[rank].file))
                     .unwrap_or_else(|e| panic!("{f:?} i={i} rank {rank}: {e}"));
                 assert_eq!(
                     file.bytes()[kernel::rankfile::HEADER_LEN..],
-                    in_memory(&vol, &m, rank),
+                    in_memory(vol, &m, rank),
                     "{f:?} i={i} rank {rank}"
                 );
                 // And the header equals the one built in memory.
-                let mem = driver::prepare::share_bytes(&vol, &m, rank, 0).unwrap();
+                let mem = driver::prepare::share_bytes(vol, &m, rank, 0).unwrap();
                 assert!(file.bytes() == mem, "{f:?} i={i} rank {rank}: file differs");
             }
             let left: Vec<_> = std::fs::read_dir(&out)

@@ -35,12 +35,13 @@ fn version_string() -> &'static str {
             .map(|&i| format!("{} ({})", i.name(), kernel::simd::chosen(i)))
             .collect();
         format!(
-            "{} (build target: {}; simd paths: {}; this CPU ({}) runs: {})",
+            "{} (build target: {}; simd paths: {}; this CPU ({}) runs: {}; prepare row loops: {})",
             env!("CARGO_PKG_VERSION"),
             kernel::isa::name(),
             paths.join(", "),
             kernel::isa::vendor(),
-            kernel::simd::chosen(kernel::simd::Isa::Best)
+            kernel::simd::chosen(kernel::simd::Isa::Best),
+            kernel::rows::name()
         )
     })
 }

@@ -254,8 +254,21 @@ pub fn member_from_source(
         }
         return Ok(desc);
     }
-    stream_planes(src, filter, stride_max, &pos, &mut |_, plane| {
-        out.extend(plane.iter().map(|&v| to_u8(v)));
+    stream_planes(src, filter, stride_max, &pos, &mut |_, zp| {
+        use rayon::prelude::*;
+        // Each row is z-filtered and rounded while it is in cache.
+        let start = out.len();
+        out.resize(start + zp.nx * zp.ny, 0);
+        out[start..]
+            .par_chunks_mut(zp.nx)
+            .enumerate()
+            .for_each_init(
+                || vec![0f32; zp.nx],
+                |vals, (iy, o)| {
+                    zp.row(iy, vals);
+                    crate::rows::round(vals, o);
+                },
+            );
         Ok(())
     })?;
     Ok(desc)
@@ -283,7 +296,7 @@ pub fn group_from_source(
     members: &[([i64; 3], [i64; 3])],
     lo: [i64; 3],
     hi: [i64; 3],
-    sink: &mut dyn FnMut(&[Vec<u8>]) -> Result<()>,
+    sink: &mut (dyn FnMut(&[Vec<u8>]) -> Result<()> + Send),
 ) -> Result<Vec<LatticeDesc>> {
     let d = src.dims();
     let descs: Vec<LatticeDesc> = members
@@ -306,45 +319,110 @@ pub fn group_from_source(
     zs.sort_unstable();
     zs.dedup();
     let upos = [range(0), range(1), zs];
-    let (ux0, uy0, unx) = (upos[0][0], upos[1][0], upos[0].len());
-    let mut rounded = Vec::new();
-    let mut bytes: Vec<Vec<u8>> = vec![Vec::new(); members.len()];
-    stream_planes(src, filter, stride_max, &upos, &mut |c, plane| {
-        use rayon::prelude::*;
-        let z = upos[2][c];
-        // Round the plane once, in parallel; members then copy bytes.
-        rounded.resize(plane.len(), 0u8);
-        rounded
-            .par_chunks_mut(unx)
-            .zip(plane.par_chunks(unx))
-            .for_each(|(o, v)| o.iter_mut().zip(v).for_each(|(o, &v)| *o = to_u8(v)));
-        bytes.par_iter_mut().zip(&mpos).for_each(|(b, p)| {
-            b.clear();
-            // A member may store one plane twice (its clamped padding).
-            for _ in p[2].iter().filter(|&&q| q == z) {
-                for &y in &p[1] {
-                    let row = &rounded[(y - uy0) * unx..][..unx];
-                    b.extend(p[0].iter().map(|&x| row[x - ux0]));
-                }
-            }
-        });
-        sink(&bytes)
+    let (ux0, uy0) = (upos[0][0], upos[1][0]);
+    let picks: Vec<Picks> = descs
+        .iter()
+        .zip(&mpos)
+        .map(|(de, p)| Picks::new(de, &p[0], ux0, d[0]))
+        .collect();
+    // This plane's bytes are made while the previous plane's are hashed
+    // and written.
+    let mut cur: Vec<Vec<u8>> = vec![Vec::new(); members.len()];
+    let mut prev: Vec<Vec<u8>> = vec![Vec::new(); members.len()];
+    let mut pending = false;
+    stream_planes(src, filter, stride_max, &upos, &mut |c, zp| {
+        let (sunk, ()) = rayon::join(
+            || if pending { sink(&prev) } else { Ok(()) },
+            || members_plane(&mut cur, &mpos, &picks, upos[2][c], uy0, zp),
+        );
+        sunk?;
+        std::mem::swap(&mut cur, &mut prev);
+        pending = true;
+        Ok(())
     })?;
+    if pending {
+        sink(&prev)?;
+    }
     Ok(descs)
 }
 
-/// The one rounding of [`prefilter`] (`v.round().clamp(0, 255) as u8`:
-/// half away from zero, NaN → 0), without a libm call so it vectorises:
-/// below 0.5 is 0; else the truncation plus one where the (exact)
-/// fraction is at least one half.
-#[inline]
-fn to_u8(v: f32) -> u8 {
-    if v >= 0.5 {
-        let t = v.min(256.0) as i32;
-        let r = t + (v - t as f32 >= 0.5) as i32;
-        r.min(255) as u8
-    } else {
-        0
+/// Each member's bytes of plane `z` (empty where a member does not store
+/// it), from the output plane `zp` of the members' union (rows from
+/// `uy0`).
+fn members_plane(
+    bytes: &mut [Vec<u8>],
+    mpos: &[[Vec<usize>; 3]],
+    picks: &[Picks],
+    z: usize,
+    uy0: usize,
+    zp: &ZPlane,
+) {
+    use rayon::prelude::*;
+    // Every row a member stores from this plane, by the union row it
+    // comes from (a member may store one plane twice, and one row twice:
+    // its clamped padding).
+    let mut targets: Vec<(usize, usize, &mut [u8])> = Vec::new();
+    for (m, (b, p)) in bytes.iter_mut().zip(mpos).enumerate() {
+        let copies = p[2].iter().filter(|&&q| q == z).count();
+        let nx = p[0].len();
+        // Every byte is overwritten below.
+        b.resize(copies * p[1].len() * nx, 0);
+        let ys = (0..copies).flat_map(|_| p[1].iter());
+        targets.extend(ys.zip(b.chunks_mut(nx)).map(|(&y, row)| (y - uy0, m, row)));
+    }
+    targets.sort_by_key(|t| t.0);
+    // One z pass and one rounding per union row, then each member takes
+    // its samples of it.
+    targets.par_chunk_by_mut(|a, b| a.0 == b.0).for_each_init(
+        || (vec![0f32; zp.nx], vec![0u8; zp.nx]),
+        |(vals, row), group| {
+            zp.row(group[0].0, vals);
+            crate::rows::round(vals, row);
+            for (_, m, out) in group.iter_mut() {
+                picks[*m].take(row, out);
+            }
+        },
+    );
+}
+
+/// Which bytes of a union row a member keeps: positions `origin + n·stride`
+/// clamped to the volume, relative to the union's first x. The clamped
+/// ends are read one by one, the middle (consecutive multiples of the
+/// stride) as a strided run that the compiler vectorises.
+struct Picks {
+    idx: Vec<usize>,
+    mid: Range<usize>,
+    step: usize,
+}
+
+impl Picks {
+    fn new(desc: &LatticeDesc, pos: &[usize], ux0: usize, d: usize) -> Self {
+        let (o, s) = (desc.origin[0], desc.stride[0]);
+        let inside = |n: usize| (0..d as i64).contains(&(o + n as i64 * s));
+        let a = (0..pos.len()).find(|&n| inside(n)).unwrap_or(pos.len());
+        let b = (a..pos.len()).find(|&n| !inside(n)).unwrap_or(pos.len());
+        Picks {
+            idx: pos.iter().map(|&x| x - ux0).collect(),
+            mid: a..b,
+            step: s as usize,
+        }
+    }
+
+    /// out[n] = row[idx[n]].
+    #[inline]
+    fn take(&self, row: &[u8], out: &mut [u8]) {
+        let (a, b) = (self.mid.start, self.mid.end);
+        for n in (0..a).chain(b..out.len()) {
+            out[n] = row[self.idx[n]];
+        }
+        if a == b {
+            return;
+        }
+        crate::rows::pick(
+            &mut out[a..b],
+            &row[self.idx[a]..=self.idx[b - 1]],
+            self.step,
+        );
     }
 }
 
@@ -360,7 +438,8 @@ fn positions(desc: &LatticeDesc, d: [usize; 3]) -> [Vec<usize>; 3] {
 
 /// The streaming core: the [`prefilter`]ed volume at the positions
 /// `pos[0] × pos[1]` (ascending) of every plane `pos[2][c]` (ascending),
-/// handed to `emit(c, plane)` as f32 rows of `pos[0].len()` values.
+/// handed to `emit(c, plane)` as a [`ZPlane`] of `pos[0].len()` × `pos[1].len()`
+/// values whose z pass runs row by row as the caller asks for them.
 ///
 /// For each source plane needed, the x pass runs on the rows the y pass
 /// reads (as whole shifted rows over an edge-replicated pad, which is
@@ -374,7 +453,7 @@ fn stream_planes(
     filter: Filter,
     stride_max: [i64; 3],
     pos: &[Vec<usize>; 3],
-    emit: &mut dyn FnMut(usize, &[f32]) -> Result<()>,
+    emit: &mut dyn FnMut(usize, &ZPlane) -> Result<()>,
 ) -> Result<()> {
     use rayon::prelude::*;
     let d = src.dims();
@@ -450,60 +529,90 @@ fn stream_planes(
     let mut row0 = vec![0f32; nx * yr.len()];
     let mut window: std::collections::VecDeque<(usize, Vec<f32>)> = Default::default();
     let mut spare: Vec<Vec<f32>> = Vec::new();
-    let mut vals = vec![0f32; nx * ny];
     let mut next = 0; // next output plane
-    for &z in &planes {
-        src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
-        // x pass on the rows the y pass reads: filtered, at every x
-        // between the first and last position as whole shifted rows
-        // (vectorisable), then the positions are kept.
-        row0.par_chunks_mut(nx)
-            .zip(block.par_chunks(w))
-            .zip(need_y.par_iter())
-            .filter(|(_, &need)| need)
-            .for_each_init(
-                || (Vec::new(), Vec::new()),
-                |(pad, full): &mut (Vec<f32>, Vec<f32>), ((r0, row), _)| match &xw {
-                    None => {
-                        for (o, &p) in r0.iter_mut().zip(&pos[0]) {
-                            *o = row[p - xr.start] as f32;
-                        }
-                    }
-                    Some(wt) => {
-                        // Edge-replicated left, the contiguous middle
-                        // converted as one run, edge-replicated right.
-                        pad.clear();
-                        pad.extend(xpad[..xmid.start].iter().map(|&i| row[i] as f32));
-                        let m0 = xpad[xmid.start];
-                        pad.extend(row[m0..m0 + xmid.len()].iter().map(|&v| v as f32));
-                        pad.extend(xpad[xmid.end..].iter().map(|&i| row[i] as f32));
-                        full.resize(xfull, 0.0);
-                        let pad = &*pad;
-                        combine_rows(full, |t| &pad[xshift[t]..xshift[t] + xfull], Some(wt));
-                        for (o, &p) in r0.iter_mut().zip(&pos[0]) {
-                            *o = full[p - pos[0][0]];
-                        }
-                    }
-                },
-            );
-        // y pass at the y positions: whole rows at a time.
+                      // The x positions as one run (the union of a group's members): the x
+                      // pass then writes its rows in place.
+    let contiguous = pos[0].windows(2).all(|p| p[1] == p[0] + 1);
+    // The next plane is read while this one is filtered.
+    let mut ahead = vec![0u8; block.len()];
+    if let Some(&z0) = planes.first() {
+        src.read_block(z0, yr.clone(), xr.clone(), &mut block)?;
+    }
+    for (j, &z) in planes.iter().enumerate() {
         // Every row is overwritten, so a plane that left the window can
         // be reused as it is.
         let mut p1 = spare.pop().unwrap_or_else(|| vec![0f32; nx * ny]);
-        p1.par_chunks_mut(nx)
-            .zip(yi.par_chunks(yw.as_ref().map_or(1, |w| w.len())))
-            .for_each(|(o, idx)| combine_rows(o, |t| &row0[idx[t] * nx..][..nx], yw.as_deref()));
+        let (read, ()) = rayon::join(
+            || match planes.get(j + 1) {
+                Some(&zn) => src.read_block(zn, yr.clone(), xr.clone(), &mut ahead),
+                None => Ok(()),
+            },
+            || {
+                // x pass on the rows the y pass reads: filtered, at every
+                // x between the first and last position as whole shifted
+                // rows (vectorisable), then the positions are kept.
+                row0.par_chunks_mut(nx)
+                    .zip(block.par_chunks(w))
+                    .zip(need_y.par_iter())
+                    .filter(|(_, &need)| need)
+                    .for_each_init(
+                        || (Vec::new(), Vec::new()),
+                        |(pad, full): &mut (Vec<f32>, Vec<f32>), ((r0, row), _)| match &xw {
+                            None => {
+                                for (o, &p) in r0.iter_mut().zip(&pos[0]) {
+                                    *o = row[p - xr.start] as f32;
+                                }
+                            }
+                            Some(wt) => {
+                                // Edge-replicated left, the contiguous
+                                // middle converted as one run,
+                                // edge-replicated right.
+                                pad.resize(xpad.len(), 0.0);
+                                let m0 = xpad[xmid.start];
+                                crate::rows::widen(
+                                    &mut pad[xmid.clone()],
+                                    &row[m0..m0 + xmid.len()],
+                                );
+                                for k in (0..xmid.start).chain(xmid.end..xpad.len()) {
+                                    pad[k] = row[xpad[k]] as f32;
+                                }
+                                let pad = &*pad;
+                                let shifted = |t: usize| &pad[xshift[t]..xshift[t] + xfull];
+                                if contiguous {
+                                    combine_rows(r0, shifted, Some(wt));
+                                } else {
+                                    full.resize(xfull, 0.0);
+                                    combine_rows(full, shifted, Some(wt));
+                                    for (o, &p) in r0.iter_mut().zip(&pos[0]) {
+                                        *o = full[p - pos[0][0]];
+                                    }
+                                }
+                            }
+                        },
+                    );
+                // y pass at the y positions: whole rows at a time.
+                p1.par_chunks_mut(nx)
+                    .zip(yi.par_chunks(yw.as_ref().map_or(1, |w| w.len())))
+                    .for_each(|(o, idx)| {
+                        combine_rows(o, |t| &row0[idx[t] * nx..][..nx], yw.as_deref())
+                    });
+            },
+        );
+        read?;
+        std::mem::swap(&mut block, &mut ahead);
         window.push_back((z, p1));
         // z pass for every output plane whose taps are all in the window.
         while next < zreach.len() && zreach[next].iter().all(|&q| q <= z) {
             let get = |q: usize| -> &[f32] {
                 &window.iter().find(|e| e.0 == q).expect("plane in window").1
             };
-            let planes_of: Vec<&[f32]> = zreach[next].iter().map(|&q| get(q)).collect();
-            vals.par_chunks_mut(nx).enumerate().for_each(|(iy, o)| {
-                combine_rows(o, |t| &planes_of[t][iy * nx..][..nx], zw.as_deref());
-            });
-            emit(next, &vals)?;
+            let zp = ZPlane {
+                planes: zreach[next].iter().map(|&q| get(q)).collect(),
+                w: zw.as_deref(),
+                nx,
+                ny,
+            };
+            emit(next, &zp)?;
             next += 1;
             // Planes no later output plane reads leave the window.
             if let Some(keep) = zreach.get(next).and_then(|r| r.iter().min().copied()) {
@@ -517,6 +626,26 @@ fn stream_planes(
     Ok(())
 }
 
+/// One output plane of [`stream_planes`] before its z pass: the
+/// y-filtered planes its z taps read. [`ZPlane::row`] finishes one row,
+/// so a caller rounds and stores it while it is still in cache instead of
+/// writing and reading back a whole f32 plane.
+struct ZPlane<'a> {
+    planes: Vec<&'a [f32]>,
+    w: Option<&'a [f32]>,
+    nx: usize,
+    ny: usize,
+}
+
+impl ZPlane<'_> {
+    /// Row `iy` of the plane, filtered along z.
+    #[inline]
+    fn row(&self, iy: usize, out: &mut [f32]) {
+        let nx = self.nx;
+        combine_rows(out, |t| &self.planes[t][iy * nx..][..nx], self.w);
+    }
+}
+
 /// out[x] = Σ_t w[t]·row(t)[x], the sum taken in tap order starting from
 /// the first product — the same float operations, in the same order, as
 /// `prefilter`'s per-voxel iterator sum (so the bytes match); without
@@ -526,51 +655,6 @@ fn stream_planes(
 fn combine_rows<'a>(out: &mut [f32], row: impl Fn(usize) -> &'a [f32], w: Option<&[f32]>) {
     match w {
         None => out.copy_from_slice(row(0)),
-        Some(w) => {
-            for (o, &r) in out.iter_mut().zip(row(0)) {
-                *o = w[0] * r;
-            }
-            for (t, &wt) in w.iter().enumerate().skip(1) {
-                for (o, &r) in out.iter_mut().zip(row(t)) {
-                    *o += wt * r;
-                }
-            }
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::to_u8;
-
-    /// The vectorisable rounding equals `prefilter`'s on every value that
-    /// matters: halves, their f32 neighbours, the ends, NaN and infinities.
-    #[test]
-    fn to_u8_rounds_like_round_clamp() {
-        let mut vs = vec![
-            f32::NAN,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            -0.0,
-            0.0,
-            1e9,
-            -1e9,
-        ];
-        for k in -4..=1040 {
-            let h = k as f32 * 0.25;
-            vs.extend([
-                h,
-                f32::from_bits(h.to_bits() + 1),
-                f32::from_bits(h.to_bits().max(1) - 1),
-            ]);
-        }
-        for v in vs {
-            assert_eq!(
-                to_u8(v),
-                v.round().clamp(0.0, 255.0) as u8,
-                "v = {v:e} ({:#x})",
-                v.to_bits()
-            );
-        }
+        Some(w) => crate::rows::combine(out, row, w),
     }
 }

@@ -35,6 +35,7 @@ pub mod paths;
 pub mod ranges;
 pub mod rankfile;
 pub mod reference;
+pub mod rows;
 pub mod shade;
 pub mod simd;
 pub mod source;

@@ -96,9 +96,62 @@ const FNV_OFFSET: u64 = 0xcbf29ce484222325;
 pub fn fnv1a_update(mut h: u64, bytes: &[u8]) -> u64 {
     for &b in bytes {
         h ^= b as u64;
-        h = h.wrapping_mul(0x100000001b3);
+        h = h.wrapping_mul(FNV_PRIME);
     }
     h
+}
+
+const FNV_PRIME: u64 = 0x100000001b3;
+
+/// [`fnv1a_update`] of several byte strings at once: `hs[k]` continued
+/// over `bufs[k]`, the same values as one call per string. One FNV-1a
+/// chain is a serial xor and 64-bit multiply per byte (about 4 cycles);
+/// four chains advanced in one loop keep the multiplier busy with the
+/// others' work while each waits, so hashing takes about a quarter of the
+/// time on one core.
+pub fn fnv1a_update_many(hs: &mut [u64], bufs: &[&[u8]]) {
+    assert_eq!(hs.len(), bufs.len(), "one hash per string");
+    for (h4, b4) in hs.chunks_mut(4).zip(bufs.chunks(4)) {
+        if let ([h0, h1, h2, h3], [b0, b1, b2, b3]) = (&mut *h4, b4) {
+            let n = b0.len().min(b1.len()).min(b2.len()).min(b3.len());
+            let (mut a, mut b, mut c, mut d) = (*h0, *h1, *h2, *h3);
+            for k in 0..n {
+                a = (a ^ b0[k] as u64).wrapping_mul(FNV_PRIME);
+                b = (b ^ b1[k] as u64).wrapping_mul(FNV_PRIME);
+                c = (c ^ b2[k] as u64).wrapping_mul(FNV_PRIME);
+                d = (d ^ b3[k] as u64).wrapping_mul(FNV_PRIME);
+            }
+            *h0 = fnv1a_update(a, &b0[n..]);
+            *h1 = fnv1a_update(b, &b1[n..]);
+            *h2 = fnv1a_update(c, &b2[n..]);
+            *h3 = fnv1a_update(d, &b3[n..]);
+        } else {
+            for (h, b) in h4.iter_mut().zip(b4) {
+                *h = fnv1a_update(*h, b);
+            }
+        }
+    }
+}
+
+/// The (min, max) of `range` and every byte: lane-wise over 32-byte
+/// chunks, which the compiler turns into vector min/max (an iterator's
+/// `min()` and a fold of the pair stay one byte at a time).
+fn value_range(range: (u8, u8), bytes: &[u8]) -> (u8, u8) {
+    let (mut lo, mut hi) = ([range.0; 32], [range.1; 32]);
+    let chunks = bytes.chunks_exact(32);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..32 {
+            lo[k] = lo[k].min(c[k]);
+            hi[k] = hi[k].max(c[k]);
+        }
+    }
+    let fold = |r: (u8, u8), v: &u8| (r.0.min(*v), r.1.max(*v));
+    let r = lo
+        .iter()
+        .zip(&hi)
+        .fold(range, |r, (l, h)| (r.0.min(*l), r.1.max(*h)));
+    rest.iter().fold(r, fold)
 }
 
 impl RankHeader {
@@ -259,12 +312,27 @@ impl LinearWriter {
 
     /// Appends samples in storage order.
     pub fn write(&mut self, bytes: &[u8]) -> Result<()> {
-        use std::io::Write;
         self.hash = fnv1a_update(self.hash, bytes);
+        self.append(bytes)
+    }
+
+    /// [`LinearWriter::write`] of `bufs[k]` to `writers[k]` for every k,
+    /// the files hashed together ([`fnv1a_update_many`]): the same files.
+    pub fn write_many(writers: &mut [LinearWriter], bufs: &[&[u8]]) -> Result<()> {
+        let mut hs: Vec<u64> = writers.iter().map(|w| w.hash).collect();
+        fnv1a_update_many(&mut hs, bufs);
+        for ((w, h), b) in writers.iter_mut().zip(hs).zip(bufs) {
+            w.hash = h;
+            w.append(b)?;
+        }
+        Ok(())
+    }
+
+    /// Everything of a write but the hash.
+    fn append(&mut self, bytes: &[u8]) -> Result<()> {
+        use std::io::Write;
         self.len += bytes.len() as u64;
-        self.range = bytes
-            .iter()
-            .fold(self.range, |(a, b), &v| (a.min(v), b.max(v)));
+        self.range = value_range(self.range, bytes);
         let tmp = &self.tmp;
         self.file
             .as_mut()

@@ -53,6 +53,8 @@ pub struct PrepareStats {
     /// Peak resident set per process (one entry, or one per MPI process).
     pub peak_rss_bytes: Vec<u64>,
     pub processes: usize,
+    /// Which copy of the prefilter's row loops ran (`kernel::rows`).
+    pub row_loops: String,
 }
 
 impl PrepareStats {
@@ -70,6 +72,7 @@ impl PrepareStats {
             input_mb_per_s: input_voxels as f64 / seconds.max(1e-9) / 1e6,
             processes: peak_rss_bytes.len(),
             peak_rss_bytes,
+            row_loops: kernel::rows::name(),
         }
     }
 }
@@ -345,11 +348,17 @@ pub fn prepare(
             let (lo, hi) = (ranks[0].box_lo, ranks[0].box_hi);
             interleave::group_from_source(src, filter, stride, &members, lo, hi, &mut |bytes| {
                 use rayon::prelude::*;
-                // Each member's file is hashed and written on its own.
+                // Up to four files hashed together per task (their FNV
+                // chains interleaved), as many tasks as threads.
+                let per = writers
+                    .len()
+                    .div_ceil(rayon::current_num_threads())
+                    .clamp(1, 4);
+                let bufs: Vec<&[u8]> = bytes.iter().map(|b| b.as_slice()).collect();
                 writers
-                    .par_iter_mut()
-                    .zip(bytes)
-                    .try_for_each(|(w, b)| w.write(b))
+                    .par_chunks_mut(per)
+                    .zip(bufs.par_chunks(per))
+                    .try_for_each(|(w, b)| rankfile::LinearWriter::write_many(w, b))
             })?;
             for w in writers {
                 w.finish()?;

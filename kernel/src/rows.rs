@@ -1,0 +1,211 @@
+//! The prefilter's row loops ([`crate::interleave`]: the tap sums, the
+//! u8 → f32 widening, the rounding back to u8 and the strided picks),
+//! compiled twice into one binary: for the build's baseline (SSE2 on
+//! x86-64) and with AVX2 enabled, the second chosen at run time where the
+//! CPU has it — the default build then prepares with the vector width of
+//! the machine it runs on, as the ray caster does (issue #16).
+//!
+//! Both copies are the same plain Rust, vectorised by the compiler, so they
+//! do the same IEEE operations in the same order (Rust never fuses a
+//! multiply and an add into an FMA), and give the same bits:
+//! `tests/share.rs` compares the streamed prepare with each copy against
+//! the per-voxel `interleave::prefilter`. One file holds both because
+//! there is no hand-written instruction in either; the ray caster's
+//! hand-written paths keep one file per instruction set (`simd/`).
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static BASELINE_ONLY: AtomicBool = AtomicBool::new(false);
+
+/// Makes every later call take the baseline copies even where the CPU has
+/// AVX2 (for tests that compare the two; process-wide).
+pub fn force_baseline(on: bool) {
+    BASELINE_ONLY.store(on, Ordering::Relaxed);
+}
+
+/// Whether the AVX2 copies run here.
+pub fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        !BASELINE_ONLY.load(Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The copy the row loops take here (`--version`, `ivr prepare --stats`).
+pub fn name() -> String {
+    if avx2() {
+        "avx2".into()
+    } else {
+        format!("baseline ({})", crate::isa::name())
+    }
+}
+
+/// Defines `pub fn NAME(args)` whose body is compiled twice: inline for
+/// the baseline and inside a `#[target_feature(enable = "avx2")]` copy,
+/// the copy taken when [`avx2`] says so.
+macro_rules! twice {
+    ($(#[$m:meta])* pub fn $name:ident $(<$lt:lifetime>)? ($($a:ident : $t:ty),* $(,)?) $body:block) => {
+        $(#[$m])*
+        #[inline]
+        pub fn $name $(<$lt>)? ($($a: $t),*) {
+            #[inline(always)]
+            fn body $(<$lt>)? ($($a: $t),*) $body
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2")]
+            fn wide $(<$lt>)? ($($a: $t),*) {
+                body($($a),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            if avx2() {
+                // SAFETY: `wide` needs AVX2, which `avx2()` has just found
+                // on this CPU.
+                return unsafe { wide($($a),*) };
+            }
+            body($($a),*)
+        }
+    };
+}
+
+twice! {
+    /// out[x] = Σ_t w[t]·row(t)[x], summed in tap order from the first
+    /// product: `interleave::prefilter`'s per-voxel iterator sum, whose
+    /// −0.0 start adds nothing (−0.0 + x = x), so the bits match.
+    pub fn combine<'a>(out: &mut [f32], row: impl Fn(usize) -> &'a [f32], w: &[f32]) {
+        for (o, &r) in out.iter_mut().zip(row(0)) {
+            *o = w[0] * r;
+        }
+        for (t, &wt) in w.iter().enumerate().skip(1) {
+            for (o, &r) in out.iter_mut().zip(row(t)) {
+                *o += wt * r;
+            }
+        }
+    }
+}
+
+twice! {
+    /// out[x] = src[x] as f32.
+    pub fn widen(out: &mut [f32], src: &[u8]) {
+        for (o, &v) in out.iter_mut().zip(src) {
+            *o = v as f32;
+        }
+    }
+}
+
+twice! {
+    /// out[x] = [`to_u8`]`(vals[x])`.
+    pub fn round(vals: &[f32], out: &mut [u8]) {
+        for (o, &v) in out.iter_mut().zip(vals) {
+            *o = to_u8(v);
+        }
+    }
+}
+
+twice! {
+    /// out[n] = src[n·step] (src ends on the last sample taken).
+    pub fn pick(out: &mut [u8], src: &[u8], step: usize) {
+        match step {
+            1 => out.copy_from_slice(&src[..out.len()]),
+            2 => {
+                // Pairs, then the last sample.
+                if let Some((last, head)) = out.split_last_mut() {
+                    for (o, pair) in head.iter_mut().zip(src.chunks_exact(2)) {
+                        *o = pair[0];
+                    }
+                    *last = src[2 * head.len()];
+                }
+            }
+            s => {
+                for (o, &v) in out.iter_mut().zip(src.iter().step_by(s)) {
+                    *o = v;
+                }
+            }
+        }
+    }
+}
+
+/// The one rounding of `interleave::prefilter`
+/// (`v.round().clamp(0, 255) as u8`: half away from zero, NaN → 0),
+/// without a branch or a libm call so it vectorises: clamp to [0, 255]
+/// first (NaN fails `v > 0` and becomes 0), then the truncation plus one
+/// where the (exact, by Sterbenz) fraction is at least one half. Adding
+/// 0.5 and truncating would not do: (0.5 − 2⁻²⁵) + 0.5 rounds to 1 in f32.
+#[inline(always)]
+pub fn to_u8(v: f32) -> u8 {
+    let c = if v > 0.0 { v } else { 0.0 };
+    let c = if c < 255.0 { c } else { 255.0 };
+    // SAFETY: c is in [0, 255], so its truncation fits an i32.
+    let t = unsafe { c.to_int_unchecked::<i32>() };
+    (t + (c - t as f32 >= 0.5) as i32) as u8
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The vectorisable rounding equals `round().clamp()` on every value
+    /// that matters: halves, their f32 neighbours, the ends, NaN and
+    /// infinities.
+    #[test]
+    fn to_u8_rounds_like_round_clamp() {
+        let mut vs = vec![
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -0.0,
+            0.0,
+            1e9,
+            -1e9,
+        ];
+        for k in -4..=1040 {
+            let h = k as f32 * 0.25;
+            vs.extend([
+                h,
+                f32::from_bits(h.to_bits() + 1),
+                f32::from_bits(h.to_bits().max(1) - 1),
+            ]);
+        }
+        for v in vs {
+            assert_eq!(
+                to_u8(v),
+                v.round().clamp(0.0, 255.0) as u8,
+                "v = {v:e} ({:#x})",
+                v.to_bits()
+            );
+        }
+    }
+
+    /// Both copies of every loop give the same values as a plain loop, on
+    /// lengths around the vector widths.
+    #[test]
+    fn both_copies_agree_with_plain_loops() {
+        let src: Vec<u8> = (0..203u32).map(|k| (k * 37 % 256) as u8).collect();
+        let f: Vec<f32> = src.iter().map(|&v| v as f32 * 0.731 - 3.0).collect();
+        let w = [0.25f32, 0.5, 0.25];
+        for baseline in [true, false] {
+            force_baseline(baseline);
+            for n in [0, 1, 7, 8, 31, 33, 64, 65, 100] {
+                let mut o = vec![0f32; n];
+                combine(&mut o, |t| &f[t..t + n], &w);
+                for x in 0..n {
+                    let e = w[0] * f[x] + w[1] * f[x + 1] + w[2] * f[x + 2];
+                    assert_eq!(o[x].to_bits(), e.to_bits(), "combine n={n} x={x}");
+                }
+                widen(&mut o, &src[..n]);
+                assert!(o.iter().zip(&src).all(|(&a, &b)| a == b as f32));
+                let mut u = vec![0u8; n];
+                round(&f[..n], &mut u);
+                assert!(u.iter().zip(&f).all(|(&a, &b)| a == to_u8(b)));
+                for step in 1..=3 {
+                    if n > 0 && (n - 1) * step < src.len() {
+                        pick(&mut u, &src[..(n - 1) * step + 1], step);
+                        assert!((0..n).all(|k| u[k] == src[k * step]), "pick {step} n={n}");
+                    }
+                }
+            }
+        }
+        force_baseline(false);
+    }
+}
