@@ -241,15 +241,18 @@ pub fn member_from_source(
         let (xr, yr) = (span(0), span(1));
         let w = xr.len();
         let mut block = vec![0u8; w * yr.len()];
+        let picks = Picks::new(&desc, &pos[0], xr.start, src.dims()[0]);
+        let nx = pos[0].len();
         let mut last = None;
         for &z in &pos[2] {
             if last != Some(z) {
                 src.read_block(z, yr.clone(), xr.clone(), &mut block)?;
                 last = Some(z);
             }
-            for &y in &pos[1] {
-                let row = &block[(y - yr.start) * w..][..w];
-                out.extend(pos[0].iter().map(|&x| row[x - xr.start]));
+            let start = out.len();
+            out.resize(start + pos[1].len() * nx, 0);
+            for (&y, o) in pos[1].iter().zip(out[start..].chunks_mut(nx)) {
+                picks.take(&block[(y - yr.start) * w..][..w], o);
             }
         }
         return Ok(desc);

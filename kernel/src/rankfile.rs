@@ -210,9 +210,7 @@ pub fn write(path: &Path, meta: &RankMeta, data: &[u8], edge: usize) -> Result<(
 pub fn encode(mut buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Vec<u8>> {
     let desc = &meta.desc;
     assert_eq!(desc.len() + HEADER_LEN, buf.len());
-    let (mn, mx) = buf[HEADER_LEN..]
-        .iter()
-        .fold((255u8, 0u8), |(a, b), &v| (a.min(v), b.max(v)));
+    let (mn, mx) = value_range((255, 0), &buf[HEADER_LEN..]);
     let layout = if edge == 0 {
         LAYOUT_LINEAR
     } else {

@@ -22,6 +22,11 @@ use std::ops::Range;
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 
+/// A raw file's block is read as whole rows (one read) when it spans at
+/// least 1/`WHOLE_ROWS_BELOW` of a row: reading up to 4× the bytes costs
+/// less than a system call per row.
+const WHOLE_ROWS_BELOW: usize = 4;
+
 /// 8-bit voxels by blocks of rows, x fastest.
 pub trait VoxelSource: Sync {
     /// Name of the volume (file stem or dataset).
@@ -327,6 +332,19 @@ impl VoxelSource for RawFile {
             if w == d[0] {
                 // Whole rows are contiguous: one read for the block.
                 return self.file.read_exact_at(out, at(y.start, 0)).map_err(io);
+            }
+            if w * WHOLE_ROWS_BELOW >= d[0] {
+                // Most of each row: whole rows in one read, then the part
+                // kept, instead of one system call per row (a Kd box of
+                // half the width read 512 bytes a call).
+                let mut rows = vec![0u8; d[0] * y.len()];
+                self.file
+                    .read_exact_at(&mut rows, at(y.start, 0))
+                    .map_err(io)?;
+                for (o, r) in out.chunks_exact_mut(w).zip(rows.chunks_exact(d[0])) {
+                    o.copy_from_slice(&r[x.clone()]);
+                }
+                return Ok(());
             }
             for (r, yy) in y.enumerate() {
                 self.file
