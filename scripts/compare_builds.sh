@@ -1,5 +1,7 @@
 #!/bin/sh
 # Two ivr binaries side by side (#16): the median render_s of ROUNDS runs
+# (a number in the stats of binaries before the one-schema commit, a
+# one-entry array after: both are read)
 # of `--repeat 7` each, A and B alternating so that the machine's drift
 # falls on both, on the issue's three scenes, and whether their images are
 # the same bytes. For a before/after figure build the old commit in a
@@ -23,10 +25,10 @@ for sc in "skull 256³ at 1024²|--dataset skull --size 1024,1024 --view 30,20" 
   for _ in $(seq "$N"); do
     # shellcheck disable=SC2086
     "$A" render $args --isa "$ISA" --repeat 7 --out "$tmp/a.png" --stats "$tmp/a.json" 2>/dev/null
-    ra="$ra $(python3 -c "import json,sys;print(json.load(open(sys.argv[1]))['render_s'])" "$tmp/a.json")"
+    ra="$ra $(python3 -c "import json,sys;r=json.load(open(sys.argv[1]))['render_s'];print(r[0] if isinstance(r,list) else r)" "$tmp/a.json")"
     # shellcheck disable=SC2086
     "$B" render $args --isa "$ISA" $EXTRA --repeat 7 --out "$tmp/b.png" --stats "$tmp/b.json" 2>/dev/null
-    rb="$rb $(python3 -c "import json,sys;print(json.load(open(sys.argv[1]))['render_s'])" "$tmp/b.json")"
+    rb="$rb $(python3 -c "import json,sys;r=json.load(open(sys.argv[1]))['render_s'];print(r[0] if isinstance(r,list) else r)" "$tmp/b.json")"
   done
   same=$(cmp -s "$tmp/a.png" "$tmp/b.png" && echo same || echo differ)
   python3 - "$label" "$ra" "$rb" "$same" <<'PY'

@@ -184,7 +184,7 @@ def main():
     for _ in range(max(a.rounds, 1)):
         subprocess.run(cmd, check=True, capture_output=True)
         st = json.load(open(stats))
-        rounds.append((st["render_s"], render_vtk(a, table, dims, vtk_png)))
+        rounds.append((st["render_s_max"], render_vtk(a, table, dims, vtk_png)))
     med = lambda v: sorted(v)[len(v) // 2]
     t_ivr = med([r[0] for r in rounds])
     t_vtk = med([r[1] for r in rounds])

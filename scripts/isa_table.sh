@@ -32,8 +32,8 @@ for sc in "skull 256³ at 1024²|--dataset skull --size 1024,1024 --view 30,20" 
 import json, sys
 s = json.load(open(sys.argv[1]))
 label, isa, t, mhz = sys.argv[2], sys.argv[3], int(sys.argv[4]), float(sys.argv[5])
-ns = s["render_s"] * t * 1e9 / max(s["samples_evaluated"], 1)
-print(f"{label},{isa},{s['gathers']},{s['render_s']:.3f},{s['msamples_per_s']:.1f},{ns:.2f},{ns * mhz / 1e3:.1f}")
+ns = s["render_s_max"] * t * 1e9 / max(s["samples_evaluated"], 1)
+print(f"{label},{isa},{s['gathers']},{s['render_s_max']:.3f},{s['msamples_per_s']:.1f},{ns:.2f},{ns * mhz / 1e3:.1f}")
 PY
   done
 done

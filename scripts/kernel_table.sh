@@ -20,7 +20,7 @@ import json, sys
 s = json.load(open(sys.argv[1]))
 b, label, path, skip, t = sys.argv[2:]
 ev = 100.0 * s["samples_evaluated"] / max(s["samples_total"], 1)
-print(f"| {b} | {label} | {path} | {skip} | {t} | {s['render_s']:.3f} | {s['msamples_per_s']:.1f} | {s['msamples_per_s_per_thread']:.1f} | {ev:.0f} |")
+print(f"| {b} | {label} | {path} | {skip} | {t} | {s['render_s_max']:.3f} | {s['msamples_per_s']:.1f} | {s['msamples_per_s_per_thread']:.1f} | {ev:.0f} |")
 PY
 }
 for build in portable v3; do

@@ -129,6 +129,21 @@ fn stats_json_has_the_documented_fields() {
         // correction (on by default).
         assert_eq!(v["input"], "--dataset head", "{v}");
         assert_eq!(v["opacity_correction"], true, "{v}");
+        // One schema for one rank and N: per-rank figures are arrays of
+        // one entry per rank, and the maximum is over them.
+        let ranks = v["ranks"].as_u64().unwrap() as usize;
+        for k in ["load_s", "render_s", "resident_bytes", "peak_rss_bytes"] {
+            let a = v[k]
+                .as_array()
+                .unwrap_or_else(|| panic!("{k} is not an array: {v}"));
+            assert_eq!(a.len(), ranks, "{k}: {v}");
+        }
+        let times: Vec<f64> = serde_json::from_value(v["render_s"].clone()).unwrap();
+        assert_eq!(
+            v["render_s_max"].as_f64().unwrap(),
+            times.iter().cloned().fold(0.0, f64::max),
+            "{v}"
+        );
     };
     let (one, many) = (d.path().join("one.json"), d.path().join("many.json"));
     let common = [
@@ -174,6 +189,49 @@ fn stats_json_has_the_documented_fields() {
         "gray",
         Some(20.0),
     );
+    // The PNG carries the parameters that decide its pixels (#12), the
+    // same fields as the stats.
+    let text = kernel::image::read_png_text(&out).unwrap();
+    let get = |k: &str| {
+        text.iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, t)| t.clone())
+            .unwrap_or_else(|| panic!("no {k} chunk in {text:?}"))
+    };
+    assert_eq!(get("Software"), want_version);
+    let p: serde_json::Value = serde_json::from_str(&get("ivr:parameters")).unwrap();
+    let st: serde_json::Value = serde_json::from_slice(&std::fs::read(&many).unwrap()).unwrap();
+    for k in [
+        "input",
+        "dataset",
+        "dims",
+        "width",
+        "height",
+        "view",
+        "projection",
+        "step",
+        "shading",
+        "ert",
+        "ranks",
+        "interleave",
+        "filter",
+        "tf",
+        "zoom",
+        "fov_deg",
+        "up",
+        "roll_deg",
+        "spacing",
+        "background",
+        "opacity_correction",
+        "version",
+    ] {
+        assert_eq!(p[k], st[k], "{k}: png {p} stats {st}");
+    }
+    assert_eq!(p["fov_deg"].as_f64(), Some(20.0));
+    // Nothing that leaves the pixels as they are (timings, the CPU).
+    for k in ["render_s", "cpu", "threads", "frame_s"] {
+        assert!(p.get(k).is_none(), "{k} in {p}");
+    }
 }
 
 #[test]
@@ -744,7 +802,7 @@ fn cost_balance_is_recorded_and_followed() {
     let pb = p("b.png");
     b.extend(["--out", &pb]);
     run_ok(&b);
-    assert_eq!(std::fs::read(&pa).unwrap(), std::fs::read(&pb).unwrap());
+    assert_eq!(common::pixels(&pa), common::pixels(&pb));
     run_err(
         &[
             "render",
@@ -1094,8 +1152,8 @@ fn a_time_series_renders_each_step_as_its_own_render_would() {
         let mut b = common.to_vec();
         b.extend(["--volume", &step, "--out", &one]);
         run_ok(&b);
-        let got = std::fs::read(d.path().join(format!("f{t:03}.png"))).unwrap();
-        assert_eq!(std::fs::read(&one).unwrap(), got, "step {t}");
+        let got = common::pixels(d.path().join(format!("f{t:03}.png")));
+        assert_eq!(common::pixels(&one), got, "step {t}");
         frames.push(got);
     }
     assert!(frames[0] != frames[2], "the steps differ");
@@ -1148,7 +1206,7 @@ fn tf_prints_a_readable_table_and_isa_picks_a_path() {
     let mut b = base.to_vec();
     b.extend(["--tf", &tf, "--out", &file]);
     run_ok(&b);
-    assert_eq!(std::fs::read(&pre).unwrap(), std::fs::read(&file).unwrap());
+    assert_eq!(common::pixels(&pre), common::pixels(&file));
     run_err(&["tf", "nope"], "neither a preset");
     let portable = p("portable.png");
     let mut c = base.to_vec();

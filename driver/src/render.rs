@@ -583,7 +583,6 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             Some(fr) => frame_path(&job.out, fr.number(f))?,
             None => job.out.clone(),
         };
-        kernel::image::write_png(&out, spec.width, spec.height, &r.rgb)?;
         let mut st = stats::frame_stats(&r.manifest, &frame, r, threads, backend);
         st.split_s = split_s;
         st.rebalance = job.rebalance.map_or("off", |r| r.name()).into();
@@ -597,6 +596,8 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         if let Some(Frames::Steps { .. }) = &job.frames {
             st.time_step = job.frames.as_ref().map(|fr| fr.number(f));
         }
+        let text = stats::ImageParams::of_frame(&st).png_text();
+        kernel::image::write_png_text(&out, spec.width, spec.height, &r.rgb, &text)?;
         frame_sum += st.frame_s;
         done = f + 1;
         match &bar {
@@ -910,7 +911,6 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
     times.sort_by(f64::total_cmp);
     let med = times[times.len() / 2];
     let rgb = comm::pixel::rgba_to_rgb8_over(&f.img, job.background);
-    kernel::image::write_png(&job.out, spec.width, spec.height, &rgb)?;
     let threads = pool.current_num_threads();
     let counts = f.counts;
     let st = SingleStats {
@@ -936,20 +936,21 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         },
         packet: kopt.packet.lanes(),
         huge_pages: kopt.huge_pages,
-        resident_bytes: f.resident_bytes,
+        resident_bytes: vec![f.resident_bytes as u64],
         ranks: 1,
         samples_total: counts.samples,
         samples_evaluated: counts.evaluated,
-        render_s: med,
-        render_s_min: times[0],
-        render_s_max: times[times.len() - 1],
+        render_s: vec![med],
+        render_s_max: med,
+        repeat_render_s_min: times[0],
+        repeat_render_s_max: times[times.len() - 1],
         repeat: job.repeat,
         msamples_per_s: counts.samples as f64 / med / 1e6,
         msamples_per_s_per_thread: counts.samples as f64 / med / 1e6 / threads as f64,
         backend: "local",
-        peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
+        peak_rss_bytes: vec![crate::peak_rss_bytes().unwrap_or(0)],
         plan: plan_name(job),
-        load_s,
+        load_s: vec![load_s],
         scene: stats::Reproduce {
             input: input_flags(&job.input),
             opacity_correction: job.opacity_correction,
@@ -961,6 +962,8 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
             )
         },
     };
+    let text = stats::ImageParams::of_single(&st).png_text();
+    kernel::image::write_png_text(&job.out, spec.width, spec.height, &rgb, &text)?;
     eprintln!(
         "ivr: {} loaded in {:.3} s; {}x{} rendered in {:.3} s ({:.1} Msamples/s, {} threads, {}) -> {}",
         vol.name,

@@ -77,7 +77,10 @@ impl Reproduce {
     }
 }
 
-/// Stats of a single-rank frame.
+/// Stats of a single-rank frame. Every field it shares with
+/// [`FrameStats`] has the same type and meaning there: per-rank figures
+/// are arrays (of one entry here), maxima are named `_max` and are over
+/// ranks; the spread over `--repeat` is `repeat_render_s_min/max`.
 #[derive(Serialize, Debug)]
 pub struct SingleStats {
     pub dataset: String,
@@ -103,25 +106,33 @@ pub struct SingleStats {
     pub packet: usize,
     /// Whether the sample buffers asked for transparent huge pages.
     pub huge_pages: bool,
-    /// Bytes held for the samples in the layout the path read.
-    pub resident_bytes: usize,
+    /// Bytes held for the samples in the layout the path read (per rank:
+    /// one entry).
+    pub resident_bytes: Vec<u64>,
     pub ranks: usize,
     pub samples_total: u64,
     /// Samples interpolated (the rest were in skipped bricks).
     pub samples_evaluated: u64,
-    pub render_s: f64,
-    pub render_s_min: f64,
+    /// Per rank, as in [`FrameStats`] (one entry): the median over the
+    /// repeats.
+    pub render_s: Vec<f64>,
+    /// The maximum over ranks of `render_s`, as in [`FrameStats`].
     pub render_s_max: f64,
+    /// The fastest and slowest of the `repeat` renders.
+    pub repeat_render_s_min: f64,
+    pub repeat_render_s_max: f64,
     pub repeat: usize,
     pub msamples_per_s: f64,
     pub msamples_per_s_per_thread: f64,
     pub backend: &'static str,
-    /// Peak resident set of the process (VmHWM), bytes.
-    pub peak_rss_bytes: u64,
+    /// Peak resident set of the process (VmHWM), bytes (per rank: one
+    /// entry).
+    pub peak_rss_bytes: Vec<u64>,
     /// The `ivr tune` plan that chose the kernel's options ("" if none).
     pub plan: String,
-    /// Seconds to load (read or generate) the volume, before rendering.
-    pub load_s: f64,
+    /// Seconds to load (read or generate) the volume, before rendering
+    /// (per rank: one entry).
+    pub load_s: Vec<f64>,
     /// What reproduces the image (#12), the same fields in both stats.
     #[serde(flatten, default)]
     pub scene: Reproduce,
@@ -247,6 +258,153 @@ pub struct FrameStats {
     #[serde(flatten, default)]
     pub scene: Reproduce,
 }
+
+/// The render parameters a PNG carries (#12), as one JSON object in its
+/// `ivr:parameters` text chunk: what in the stats decides the pixels —
+/// the input, the image, the camera, the sampling, the transfer function,
+/// the split — and not what leaves them as they are (timings, the CPU,
+/// the kernel's path, packet, threads, backend: tests/simd.rs and
+/// tests/cli.rs show the same bytes across those), so one image has one
+/// text wherever it was rendered.
+#[derive(Serialize, Debug)]
+pub struct ImageParams<'a> {
+    pub input: &'a str,
+    pub dataset: &'a str,
+    pub dims: [usize; 3],
+    pub width: u32,
+    pub height: u32,
+    pub view: [f64; 2],
+    pub projection: &'a str,
+    pub step: f64,
+    pub shading: bool,
+    pub ert: f64,
+    pub ranks: usize,
+    pub interleave: u32,
+    pub filter: &'a str,
+    pub balance: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_step: Option<usize>,
+    pub tf: &'a str,
+    pub zoom: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fov_deg: Option<f64>,
+    pub up: [f64; 3],
+    pub roll_deg: f64,
+    pub spacing: [f64; 3],
+    pub background: [f32; 3],
+    pub opacity_correction: bool,
+    pub version: &'a str,
+}
+
+impl<'a> ImageParams<'a> {
+    fn with_scene(self, r: &'a Reproduce) -> Self {
+        ImageParams {
+            input: &r.input,
+            tf: &r.tf,
+            zoom: r.zoom,
+            fov_deg: r.fov_deg,
+            up: r.up,
+            roll_deg: r.roll_deg,
+            spacing: r.spacing,
+            background: r.background,
+            opacity_correction: r.opacity_correction,
+            version: &r.version,
+            ..self
+        }
+    }
+
+    /// The parameters of a one-rank image.
+    pub fn of_single(s: &'a SingleStats) -> Self {
+        ImageParams {
+            dataset: &s.dataset,
+            dims: s.dims,
+            width: s.width,
+            height: s.height,
+            view: s.view,
+            projection: &s.projection,
+            step: s.step,
+            shading: s.shading,
+            ert: s.ert,
+            ranks: 1,
+            interleave: 0,
+            filter: "none",
+            balance: "voxels",
+            time_step: None,
+            ..Self::blank()
+        }
+        .with_scene(&s.scene)
+    }
+
+    /// The parameters of an N-rank image.
+    pub fn of_frame(s: &'a FrameStats) -> Self {
+        ImageParams {
+            dataset: &s.dataset,
+            dims: s.dims,
+            width: s.width,
+            height: s.height,
+            view: s.view,
+            projection: &s.projection,
+            step: s.step,
+            shading: s.shading,
+            ert: s.ert,
+            ranks: s.ranks,
+            interleave: s.interleave,
+            filter: &s.filter,
+            balance: if s.balance.is_empty() {
+                "voxels"
+            } else {
+                &s.balance
+            },
+            time_step: s.time_step,
+            ..Self::blank()
+        }
+        .with_scene(&s.scene)
+    }
+
+    fn blank() -> Self {
+        ImageParams {
+            input: "",
+            dataset: "",
+            dims: [0; 3],
+            width: 0,
+            height: 0,
+            view: [0.0; 2],
+            projection: "",
+            step: 0.0,
+            shading: false,
+            ert: 0.0,
+            ranks: 0,
+            interleave: 0,
+            filter: "",
+            balance: "",
+            time_step: None,
+            tf: "",
+            zoom: 0.0,
+            fov_deg: None,
+            up: [0.0; 3],
+            roll_deg: 0.0,
+            spacing: [0.0; 3],
+            background: [0.0; 3],
+            opacity_correction: false,
+            version: "",
+        }
+    }
+
+    /// The PNG text chunks: `Software` (the PNG keyword for the program)
+    /// and `ivr:parameters` (this, as JSON).
+    pub fn png_text(&self) -> Vec<(String, String)> {
+        vec![
+            ("Software".into(), self.version.to_string()),
+            (
+                PARAMETERS_KEY.into(),
+                serde_json::to_string(self).expect("plain fields serialise"),
+            ),
+        ]
+    }
+}
+
+/// The keyword of the PNG text chunk that holds [`ImageParams`].
+pub const PARAMETERS_KEY: &str = "ivr:parameters";
 
 /// The SIMD path (instruction set and gathers) a frame runs on this CPU.
 pub fn gathers(k: &kernel::paths::KernelOptions) -> &'static str {

@@ -7,12 +7,32 @@ use std::path::Path;
 /// temporary file beside `path` and renamed ([`write_atomic`]), so a failed
 /// run never leaves a half-written image.
 pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
+    write_png_text(path, w, h, rgb, &[])
+}
+
+/// [`write_png`] with text chunks (keyword, text): `tEXt` where the text
+/// is ASCII, else `iTXt` (UTF-8; `tEXt` is Latin-1 only), before the image
+/// data, so a reader finds them without decoding the pixels.
+pub fn write_png_text(
+    path: &Path,
+    w: u32,
+    h: u32,
+    rgb: &[u8],
+    text: &[(String, String)],
+) -> Result<()> {
     assert_eq!(rgb.len(), w as usize * h as usize * 3);
     let mut bytes = Vec::with_capacity(rgb.len() / 2 + 1024);
     let enc = (|| -> std::result::Result<(), png::EncodingError> {
         let mut enc = png::Encoder::new(&mut bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
+        for (k, t) in text {
+            if t.is_ascii() {
+                enc.add_text_chunk(k.clone(), t.clone())?;
+            } else {
+                enc.add_itxt_chunk(k.clone(), t.clone())?;
+            }
+        }
         let mut wr = enc.write_header()?;
         wr.write_image_data(rgb)?;
         wr.finish()
@@ -48,6 +68,31 @@ pub fn temp_beside(path: &Path) -> std::path::PathBuf {
             .unwrap_or_default(),
         std::process::id()
     ))
+}
+
+/// The text chunks of a PNG (`tEXt`, `zTXt`, `iTXt`), keyword and text.
+pub fn read_png_text(path: &Path) -> Result<Vec<(String, String)>> {
+    let f = std::fs::File::open(path).map_err(|e| KernelError::io(path, e))?;
+    let rd = png::Decoder::new(std::io::BufReader::new(f))
+        .read_info()
+        .map_err(|e| KernelError::bad_file(path, format!("not a PNG: {e}")))?;
+    let info = rd.info();
+    let mut out: Vec<(String, String)> = info
+        .uncompressed_latin1_text
+        .iter()
+        .map(|c| (c.keyword.clone(), c.text.clone()))
+        .collect();
+    for c in &info.compressed_latin1_text {
+        if let Ok(t) = c.get_text() {
+            out.push((c.keyword.clone(), t));
+        }
+    }
+    for c in &info.utf8_text {
+        if let Ok(t) = c.get_text() {
+            out.push((c.keyword.clone(), t));
+        }
+    }
+    Ok(out)
 }
 
 /// Reads an 8-bit PNG as RGB (grey and alpha are converted).

@@ -296,3 +296,11 @@ pub fn check_trace(path: &std::path::Path, ranks: usize, frames: usize) -> Vec<s
     }
     spans
 }
+
+/// A PNG's size and decoded RGB pixels: how two renders whose parameters
+/// differ in a way that must not change the image (a file for a preset,
+/// a prepared folder for its volume, a time step for its own render) are
+/// compared, since each PNG carries its own parameters in a text chunk.
+pub fn pixels(path: impl AsRef<std::path::Path>) -> (u32, u32, Vec<u8>) {
+    kernel::image::read_png(path.as_ref()).unwrap()
+}
