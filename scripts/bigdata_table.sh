@@ -14,10 +14,13 @@ work=${IVR_BIG_DIR:-/tmp/ivr-big}
 rounds=${ROUNDS:-1}
 mkdir -p "$work"
 echo "CPU: $(lscpu | grep 'Model name' | sed 's/.*: *//'); $(target/release/ivr --version | sed 's/.*prepare row loops: /prepare row loops: /; s/)$//')"
-run() { # BIN OUT RAW EDGE I -> "seconds peak_kb"
+run() { # BIN OUT RAW EDGE I -> "seconds peak_kb"; a failed prepare stops the script
   rm -rf "$2"
-  /usr/bin/time -f "%e %M" -o "$work/t" "$1" prepare --volume "$3" \
-    --dims "$4,$4,$4" --ranks 8 --interleave "$5" --filter tent --out "$2" >/dev/null 2>&1
+  if ! /usr/bin/time -f "%e %M" -o "$work/t" "$1" prepare --volume "$3" \
+    --dims "$4,$4,$4" --ranks 8 --interleave "$5" --filter tent --out "$2" >/dev/null 2>"$work/err"; then
+    echo "prepare failed: $1 $3 i=$5: $(tail -1 "$work/err")" >&2
+    kill -TERM $$
+  fi
   cat "$work/t"
 }
 mbs() { awk -v m="$1" -v s="$2" 'BEGIN{printf "%.0f", m/s}'; }
@@ -39,6 +42,7 @@ for e in "$@"; do
       if [ -n "${BEFORE:-}" ]; then
         read -r bs bkb <<< "$(run "$BEFORE" "$work/b$e-$i" "$raw" "$e" "$i")"
         same=yes
+        [ "$(ls "$work/b$e-$i")" = "$(ls "$work/p$e-$i")" ] || same=NO
         for f in "$work/b$e-$i"/*; do cmp -s "$f" "$work/p$e-$i/$(basename "$f")" || same=NO; done
         rm -rf "$work/b$e-$i"
         echo "| $e³ u8 ($mb MB) | 8 | $i | tent | $bs | $(mbs "$mb" "$bs") | $(mbk "$bkb") | $s | $(mbs "$mb" "$s") | $(mbk "$kb") | $same |"

@@ -71,11 +71,13 @@ fn check_all_ranks(vol: &Volume, src: &dyn VoxelSource, n: usize, i: u32, f: Fil
 #[test]
 fn streamed_share_equals_in_memory_prepare_for_every_filter_and_i() {
     let vol = volume([37, 23, 41], 9);
-    for f in FILTERS {
-        for i in 0..=3 {
-            check_all_ranks(&vol, &vol, 8, i, f);
+    with_each_row_copy(|| {
+        for f in FILTERS {
+            for i in 0..=3 {
+                check_all_ranks(&vol, &vol, 8, i, f);
+            }
         }
-    }
+    });
 }
 
 #[test]
@@ -95,12 +97,22 @@ fn streamed_share_equals_in_memory_prepare_on_a_larger_odd_volume() {
 fn group_pass_prepare_equals_in_memory_prepare_for_every_filter() {
     let vol = volume([37, 23, 41], 6);
     let d = tempfile::tempdir().unwrap();
-    // Both copies of the row loops (kernel/src/rows.rs): the AVX2 one
-    // where this CPU has it, and the baseline; the only test that
-    // switches them.
+    let k = std::sync::atomic::AtomicUsize::new(0);
+    with_each_row_copy(|| {
+        let n = k.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        group_pass_every_filter(&vol, &d.path().join(format!("c{n}")));
+    });
+}
+
+/// Runs `f` with each copy of the row loops (kernel/src/rows.rs): the
+/// AVX2 one where this CPU has it, then the baseline. The switch is
+/// process-wide, so the tests that flip it take turns.
+fn with_each_row_copy(f: impl Fn()) {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     for baseline in [false, true] {
         kernel::rows::force_baseline(baseline);
-        group_pass_every_filter(&vol, &d.path().join(format!("b{baseline}")));
+        f();
     }
     kernel::rows::force_baseline(false);
 }
@@ -117,6 +129,14 @@ fn group_pass_every_filter(vol: &Volume, dir: &std::path::Path) {
                 assert_eq!(
                     file.bytes()[kernel::rankfile::HEADER_LEN..],
                     in_memory(vol, &m, rank),
+                    "{f:?} i={i} rank {rank}"
+                );
+                // The header's value range is the samples' own.
+                let data = &file.bytes()[kernel::rankfile::HEADER_LEN..];
+                let h = &file.header;
+                assert_eq!(
+                    (h.value_min, h.value_max),
+                    (*data.iter().min().unwrap(), *data.iter().max().unwrap()),
                     "{f:?} i={i} rank {rank}"
                 );
                 // And the header equals the one built in memory.
@@ -175,9 +195,29 @@ fn raw_file_read_in_place_equals_the_volume_in_memory() {
     std::fs::write(&p, &vol.data).unwrap();
     let raw = RawFile::open(&p, vol.dims, vol.spacing, Sample::U8, false, 0).unwrap();
     assert_eq!(raw.read_all().unwrap().data, vol.data);
-    // N = 8 splits x too (rows read one by one) and i = 3 reads whole rows.
+    // Every box here spans over a quarter of a row, so blocks are read as
+    // whole rows (`RawFile::read_block`).
     for (n, i) in [(8, 0), (8, 1), (8, 3), (2, 0)] {
         check_all_ranks(&vol, &raw, n, i, Filter::Tent);
+    }
+    // Long in x: N = 8 cuts x into eighths, narrower than a quarter of a
+    // row, so each row is read on its own.
+    let long = volume([400, 9, 11], 8);
+    let p = d.path().join("long.raw");
+    std::fs::write(&p, &long.data).unwrap();
+    let raw = RawFile::open(&p, long.dims, long.spacing, Sample::U8, false, 0).unwrap();
+    for (n, i) in [(8, 0), (8, 2)] {
+        check_all_ranks(&long, &raw, n, i, Filter::Tent);
+    }
+}
+
+/// Strides of 4 (i = 4: two halvings of one axis) take the general
+/// strided pick and taps of 7.
+#[test]
+fn streamed_share_equals_in_memory_prepare_at_stride_four() {
+    let vol = volume([29, 31, 27], 10);
+    for f in [Filter::Tent, Filter::Lanczos, Filter::Box] {
+        with_each_row_copy(|| check_all_ranks(&vol, &vol, 16, 4, f));
     }
 }
 

@@ -543,3 +543,42 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
     }
     Ok(h)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four chains at a time give each string's own FNV-1a, for any
+    /// count of strings (groups of four and the rest) and unequal or
+    /// empty lengths.
+    #[test]
+    fn interleaved_fnv_chains_equal_one_chain_each() {
+        let data: Vec<u8> = (0..5000u32).map(|k| (k * 131 % 251) as u8).collect();
+        for n in 0..=9 {
+            let bufs: Vec<&[u8]> = (0..n)
+                .map(|k| &data[k * 7..k * 7 + (k * 613) % 4000])
+                .collect();
+            let start: Vec<u64> = (0..n).map(|k| FNV_OFFSET ^ k as u64).collect();
+            let mut hs = start.clone();
+            fnv1a_update_many(&mut hs, &bufs);
+            for k in 0..n {
+                assert_eq!(
+                    hs[k],
+                    fnv1a_update(start[k], bufs[k]),
+                    "{n} strings, string {k}"
+                );
+            }
+        }
+    }
+
+    /// The lane-wise range equals a plain fold, chunks and remainder.
+    #[test]
+    fn value_range_is_the_min_and_max() {
+        let data: Vec<u8> = (0..300u32).map(|k| (k * 97 % 200 + 20) as u8).collect();
+        for n in [0, 1, 31, 32, 33, 64, 299] {
+            let b = &data[..n];
+            let want = b.iter().fold((250, 30), |(a, c), &v| (a.min(v), c.max(v)));
+            assert_eq!(value_range((250, 30), b), want, "n = {n}");
+        }
+    }
+}

@@ -8,8 +8,9 @@
 //! Both copies are the same plain Rust, vectorised by the compiler, so they
 //! do the same IEEE operations in the same order (Rust never fuses a
 //! multiply and an add into an FMA), and give the same bits:
-//! `tests/share.rs` compares the streamed prepare with each copy against
-//! the per-voxel `interleave::prefilter`. One file holds both because
+//! `tests/share.rs` runs the group pass of `ivr prepare` and each rank's
+//! streamed share (i = 0..4, every filter) with each copy against the
+//! per-voxel `interleave::prefilter`, and the unit tests below each loop. One file holds both because
 //! there is no hand-written instruction in either; the ray caster's
 //! hand-written paths keep one file per instruction set (`simd/`).
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -167,7 +168,7 @@ mod tests {
                 f32::from_bits(h.to_bits().max(1) - 1),
             ]);
         }
-        for v in vs {
+        for &v in &vs {
             assert_eq!(
                 to_u8(v),
                 v.round().clamp(0.0, 255.0) as u8,
@@ -175,6 +176,20 @@ mod tests {
                 v.to_bits()
             );
         }
+        // The same values through both copies of the vector loop.
+        for baseline in [true, false] {
+            force_baseline(baseline);
+            let mut out = vec![0u8; vs.len()];
+            round(&vs, &mut out);
+            for (&o, &v) in out.iter().zip(&vs) {
+                assert_eq!(
+                    o,
+                    v.round().clamp(0.0, 255.0) as u8,
+                    "v = {v:e}, baseline {baseline}"
+                );
+            }
+        }
+        force_baseline(false);
     }
 
     /// Both copies of every loop give the same values as a plain loop, on
