@@ -21,6 +21,8 @@ fn view_at(az: f64, el: f64, step: f64, ert: f64) -> FrameView {
             zoom: 1.0,
             up: kernel::camera::DEFAULT_UP,
             roll_deg: 0.0,
+            focal: None,
+            position: None,
         },
         step,
         ert,

@@ -2116,3 +2116,145 @@ fn packet_and_huge_pages_change_no_byte() {
     run_err(&a, "--packet 12: want 8 or 16");
     assert!(!Path::new(&img).exists());
 }
+
+/// `--position` and `--focal-point` (#12, VTK's camera): a position along
+/// the `--view` direction gives that view's image (orthographic: any
+/// distance; perspective: at the default eye distance), a focal point
+/// moved by three pixel widths to the right moves the image three pixels
+/// left; the stats and the PNG's parameters record both; a position at
+/// the focal point, a position with --view or --orbit, and a bad point
+/// are refused.
+#[test]
+fn position_and_focal_point_place_the_camera() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let (w, h) = (32usize, 32usize);
+    let img = |extra: &[&str], name: &str| {
+        let mut a = vec![
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "32,32",
+            "--ert",
+            "1",
+        ];
+        a.extend(extra);
+        let out = p(name);
+        a.extend(["--out", &out]);
+        run_ok(&a);
+        kernel::image::read_png(Path::new(&out)).unwrap().2
+    };
+    let worst = |a: &[u8], b: &[u8]| a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max().unwrap();
+    // hipip: 68³ voxels of spacing 1, so the world box is [0, 67]³.
+    let c = [33.5f64; 3];
+    let r = 0.5 * 67.0 * 3f64.sqrt();
+    let (az, el) = (30f64.to_radians(), 20f64.to_radians());
+    let dir = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
+    let at = |dist: f64| {
+        let q: Vec<String> = (0..3)
+            .map(|k| format!("{}", c[k] + dist * dir[k]))
+            .collect();
+        q.join(",")
+    };
+    let plain = img(&["--view", "30,20"], "plain.png");
+    let far = at(500.0);
+    let placed = img(&["--position", &far], "placed.png");
+    assert!(worst(&plain, &placed) <= 1, "ortho position");
+    let persp = ["--projection", "persp", "--fov", "30"];
+    let mut a = persp.to_vec();
+    a.extend(["--view", "30,20"]);
+    let pplain = img(&a, "pplain.png");
+    let eye = at(r / 15f64.to_radians().sin());
+    let mut b = persp.to_vec();
+    b.extend(["--position", &eye]);
+    let pplaced = img(&b, "pplaced.png");
+    assert!(worst(&pplain, &pplaced) <= 1, "persp position");
+    // Nearer in perspective is a bigger image, not the same one.
+    let near = at(0.6 * r / 15f64.to_radians().sin());
+    let mut b = persp.to_vec();
+    b.extend(["--position", &near]);
+    assert!(
+        worst(&pplain, &img(&b, "pnear.png")) > 10,
+        "a nearer eye changed nothing"
+    );
+    // Screen right = forward × up: forward = −dir, up +Z.
+    let right = {
+        let f = [-dir[0], -dir[1], -dir[2]];
+        let v = [f[1], -f[0], 0.0];
+        let n = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        [v[0] / n, v[1] / n, 0.0]
+    };
+    let px = 2.0 * r / h as f64;
+    let f: Vec<String> = (0..3)
+        .map(|k| format!("{}", c[k] + 3.0 * px * right[k]))
+        .collect();
+    let focal = f.join(",");
+    let moved = img(&["--view", "30,20", "--focal-point", &focal], "moved.png");
+    let at_px = |v: &[u8], x: usize, y: usize, k: usize| v[(y * w + x) * 3 + k];
+    let mut diff = 0;
+    for y in 0..h {
+        for x in 0..w - 3 {
+            for k in 0..3 {
+                diff = diff.max(at_px(&moved, x, y, k).abs_diff(at_px(&plain, x + 3, y, k)));
+            }
+        }
+    }
+    assert!(diff <= 1, "focal point 3 px right: {diff}/255");
+    assert!(plain != moved);
+    // Recorded in the stats and the PNG, one rank and two.
+    for ranks in ["1", "2"] {
+        let (png, st) = (p(&format!("r{ranks}.png")), p(&format!("r{ranks}.json")));
+        run_ok(&[
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "16,16",
+            "--position",
+            "100,0,40",
+            "--focal-point",
+            "30,30,30",
+            "--ranks",
+            ranks,
+            "--out",
+            &png,
+            "--stats",
+            &st,
+        ]);
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+        assert_eq!(v["position"], serde_json::json!([100.0, 0.0, 40.0]), "{v}");
+        assert_eq!(
+            v["focal_point"],
+            serde_json::json!([30.0, 30.0, 30.0]),
+            "{v}"
+        );
+        let text = kernel::image::read_png_text(Path::new(&png)).unwrap();
+        let params = &text.iter().find(|t| t.0 == "ivr:parameters").unwrap().1;
+        assert!(params.contains("\"position\":[100.0,0.0,40.0]"), "{params}");
+    }
+    let base = ["render", "--dataset", "hipip", "--size", "16,16", "--out"];
+    for (extra, needle) in [
+        (vec!["--position", "33.5,33.5,33.5"], "is the focal point"),
+        (
+            vec!["--position", "1,2,3", "--focal-point", "1,2,3"],
+            "is the focal point",
+        ),
+        (vec!["--position", "1,2"], "--position"),
+        (
+            vec!["--position", "nan,0,0"],
+            "position (NaN, 0, 0) must be finite",
+        ),
+        (vec!["--focal-point", "1e300,0,0"], "focal point"),
+        (vec!["--position", "100,0,0", "--view", "10,10"], "--view"),
+        (vec!["--position", "100,0,0", "--orbit", "3"], "--orbit"),
+    ] {
+        let mut a = base.to_vec();
+        let out = p("bad.png");
+        a.push(&out);
+        a.extend(extra);
+        run_err(&a, needle);
+        assert!(!Path::new(&out).exists(), "{needle}");
+    }
+}

@@ -142,6 +142,8 @@ fn render(m: &Manifest, files: &[RankFile], k: u64) -> Result<(), String> {
             zoom: 1.0,
             up: kernel::camera::DEFAULT_UP,
             roll_deg: 0.0,
+            focal: None,
+            position: None,
         },
         params: kernel::reference::RenderParams::default(),
         tf: kernel::transfer::TransferFunction::preset("hipip").unwrap(),

@@ -38,6 +38,8 @@ fn a_thousand_frames_keep_memory_flat() {
                 zoom: 1.0 + (k % 5) as f64 * 0.25,
                 up: kernel::camera::DEFAULT_UP,
                 roll_deg: 0.0,
+                focal: None,
+                position: None,
             },
             params: kernel::reference::RenderParams::default(),
             tf: kernel::transfer::TransferFunction::preset("hipip").unwrap(),

@@ -27,6 +27,8 @@ pub fn scene<'a>(
         zoom: 1.0,
         up: kernel::camera::DEFAULT_UP,
         roll_deg: 0.0,
+        focal: None,
+        position: None,
     };
     let cam = Camera::new(spec, glam::DVec3::ZERO, hi).unwrap();
     Scene::new(

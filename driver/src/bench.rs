@@ -101,6 +101,8 @@ impl CompositeBenchJob {
             zoom: 1.0,
             up: kernel::camera::DEFAULT_UP,
             roll_deg: 0.0,
+            focal: None,
+            position: None,
         }
     }
 

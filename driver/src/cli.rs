@@ -358,6 +358,17 @@ pub struct RenderArgs {
     /// down).
     #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
     pub roll: f64,
+    /// The world point the camera looks at, X,Y,Z (VTK's focal point;
+    /// world coordinates are voxel index × spacing, so the volume spans
+    /// 0..(dims − 1) × spacing). Default: the volume's centre.
+    #[arg(long, allow_hyphen_values = true)]
+    pub focal_point: Option<String>,
+    /// The eye's world position X,Y,Z (VTK's position) instead of --view:
+    /// the camera looks from it to the focal point. In perspective the eye
+    /// is exactly there and --zoom narrows the field of view; orthographic
+    /// views take only the direction.
+    #[arg(long, allow_hyphen_values = true, conflicts_with_all = ["view", "orbit", "views"])]
+    pub position: Option<String>,
     #[arg(long, value_enum, default_value = "ortho")]
     pub projection: Proj,
     /// Vertical field of view (perspective), degrees.
@@ -700,6 +711,11 @@ impl RenderArgs {
         }
         let size: Vec<u32> = parse_list("--size", &self.size, 2)?;
         let view: Vec<f64> = parse_list("--view", &self.view, 2)?;
+        let point = |flag: &str, v: &Option<String>| -> Result<Option<[f64; 3]>> {
+            v.as_ref()
+                .map(|s| parse_list(flag, s, 3).map(|p: Vec<f64>| [p[0], p[1], p[2]]))
+                .transpose()
+        };
         crate::scene::check_image_memory(size[0], size[1])?;
         let camera = CameraSpec {
             az_deg: view[0],
@@ -719,6 +735,8 @@ impl RenderArgs {
                 None => kernel::camera::DEFAULT_UP,
             },
             roll_deg: self.roll,
+            focal: point("--focal-point", &self.focal_point)?,
+            position: point("--position", &self.position)?,
         };
         let params = RenderParams {
             step: self.step,
@@ -926,6 +944,8 @@ impl PrepareArgs {
                         zoom: 1.0,
                         up: kernel::camera::DEFAULT_UP,
                         roll_deg: 0.0,
+                        focal: None,
+                        position: None,
                     },
                     step: self.step,
                     ert: self.ert,

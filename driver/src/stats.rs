@@ -33,6 +33,11 @@ pub struct Reproduce {
     /// Whether opacity was corrected for the step (`--opacity-correction`;
     /// on in older stats, the default).
     pub opacity_correction: bool,
+    /// `--focal-point` and `--position` as given (absent when not).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub focal_point: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f64; 3]>,
 }
 
 impl Default for Reproduce {
@@ -49,6 +54,8 @@ impl Default for Reproduce {
             cpu: String::new(),
             input: String::new(),
             opacity_correction: true,
+            focal_point: None,
+            position: None,
         }
     }
 }
@@ -73,6 +80,8 @@ impl Reproduce {
             cpu: crate::cpu_model(),
             input: String::new(),
             opacity_correction: true,
+            focal_point: camera.focal,
+            position: camera.position,
         }
     }
 }
@@ -293,6 +302,10 @@ pub struct ImageParams<'a> {
     pub spacing: [f64; 3],
     pub background: [f32; 3],
     pub opacity_correction: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub focal_point: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f64; 3]>,
     pub version: &'a str,
 }
 
@@ -308,6 +321,8 @@ impl<'a> ImageParams<'a> {
             spacing: r.spacing,
             background: r.background,
             opacity_correction: r.opacity_correction,
+            focal_point: r.focal_point,
+            position: r.position,
             version: &r.version,
             ..self
         }
@@ -386,6 +401,8 @@ impl<'a> ImageParams<'a> {
             spacing: [0.0; 3],
             background: [0.0; 3],
             opacity_correction: false,
+            focal_point: None,
+            position: None,
             version: "",
         }
     }

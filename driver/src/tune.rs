@@ -205,6 +205,8 @@ pub fn run(job: &TuneJob) -> Result<()> {
         zoom: 1.0,
         up: kernel::camera::DEFAULT_UP,
         roll_deg: 0.0,
+        focal: None,
+        position: None,
     };
     let params = RenderParams {
         step: 0.5,

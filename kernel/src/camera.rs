@@ -10,6 +10,12 @@
 //! height = R/zoom world units, eye at C + 3R·d. Perspective: vertical field
 //! of view `fov`, eye at C + R/sin(fov/2)·d/zoom. Pixel centres at
 //! (i+½, j+½); row 0 is the top; screen right = forward × up.
+//!
+//! A `focal` point replaces C (the orthographic eye then steps back by
+//! its distance from the centre too, so the box stays in front), and a
+//! `position` replaces d by the unit vector from the focal point to it:
+//! a perspective eye sits exactly there with the half-angle tangent
+//! tan(fov/2)/zoom (VTK's Zoom); an orthographic one keeps its rule.
 use crate::{KernelError, Result};
 use glam::DVec3;
 
@@ -42,7 +48,19 @@ pub struct CameraSpec {
     /// Turn of the camera about its view axis, degrees (VTK's Roll:
     /// positive turns the image counter-clockwise).
     pub roll_deg: f64,
+    /// The world point the camera looks at (VTK's focal point; world
+    /// coordinates are voxel index × spacing). None: the volume's centre.
+    pub focal: Option<[f64; 3]>,
+    /// The eye's world position (VTK's position), in place of `az_deg` and
+    /// `el_deg`: the view direction is from it to the focal point; a
+    /// perspective eye sits exactly there (and `zoom` narrows its field of
+    /// view, as VTK's Zoom), an orthographic one only takes the direction.
+    pub position: Option<[f64; 3]>,
 }
+
+/// The largest world coordinate a focal point or position may have (far
+/// beyond any volume; keeps every product finite).
+pub const MAX_WORLD: f64 = 1e12;
 
 /// The view-up of a camera that says none: +Z (ParaView's for a volume
 /// seen from the side).
@@ -110,9 +128,44 @@ impl Camera {
         if !spec.roll_deg.is_finite() {
             return bad(format!("roll {} is not finite", spec.roll_deg));
         }
-        let (az, el) = (spec.az_deg.to_radians(), spec.el_deg.to_radians());
-        let d = DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
-        let world_up = if spec.up == DEFAULT_UP && spec.el_deg.abs() > 89.9 {
+        let c_box = 0.5 * (lo + hi);
+        let point = |name: &str, p: [f64; 3]| {
+            let v = DVec3::from_array(p);
+            if v.is_finite() && v.abs().max_element() < MAX_WORLD {
+                Ok(v)
+            } else {
+                Err(KernelError::BadCamera(format!(
+                    "{name} ({}, {}, {}) must be finite, each coordinate below {MAX_WORLD:e}",
+                    p[0], p[1], p[2]
+                )))
+            }
+        };
+        let c = match spec.focal {
+            Some(f) => point("focal point", f)?,
+            None => c_box,
+        };
+        // From the eye's position or from azimuth and elevation; "steep"
+        // (within 0.1° of a pole) picks +Y as the default view-up.
+        let (d, steep) = match spec.position {
+            Some(p) => {
+                let v = point("position", p)? - c;
+                let len = v.length();
+                if len <= 1e-9 * (1.0 + c.abs().max_element()) {
+                    return bad(format!(
+                        "position ({}, {}, {}) is the focal point: the view direction is undefined",
+                        p[0], p[1], p[2]
+                    ));
+                }
+                let d = v / len;
+                (d, d.z.abs() > 89.9f64.to_radians().sin())
+            }
+            None => {
+                let (az, el) = (spec.az_deg.to_radians(), spec.el_deg.to_radians());
+                let d = DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+                (d, spec.el_deg.abs() > 89.9)
+            }
+        };
+        let world_up = if spec.up == DEFAULT_UP && steep {
             DVec3::Y
         } else {
             given.normalize()
@@ -128,23 +181,29 @@ impl Camera {
         }
         let right = side.normalize();
         let up = right.cross(forward);
-        let (s, c) = spec.roll_deg.to_radians().sin_cos();
-        let (right, up) = (c * right - s * up, c * up + s * right);
-        let c = 0.5 * (lo + hi);
+        let (sr, cr) = spec.roll_deg.to_radians().sin_cos();
+        let (right, up) = (cr * right - sr * up, cr * up + sr * right);
         let r = 0.5 * (hi - lo).length();
         if !(r.is_finite() && r > 0.0) {
             return bad("the volume box is empty".into());
         }
         let aspect = spec.width as f64 / spec.height as f64;
-        let (eye, half_h) = match spec.projection {
-            Projection::Ortho => (c + 3.0 * r * d, r / spec.zoom),
-            Projection::Persp { fov_deg } => {
+        let (eye, half_h) = match (spec.projection, spec.position) {
+            // Far enough back that the whole box is in front of the rays'
+            // origins, wherever the focal point is (the offset is 0 for
+            // the centre, so the default view keeps its bits).
+            (Projection::Ortho, _) => (c + (3.0 * r + (c - c_box).length()) * d, r / spec.zoom),
+            (Projection::Persp { fov_deg }, None) => {
                 let half = (fov_deg.to_radians() * 0.5).tan();
                 (
                     c + r / (fov_deg.to_radians() * 0.5).sin() / spec.zoom * d,
                     half,
                 )
             }
+            (Projection::Persp { fov_deg }, Some(p)) => (
+                DVec3::from_array(p),
+                (fov_deg.to_radians() * 0.5).tan() / spec.zoom,
+            ),
         };
         Ok(Camera {
             spec,

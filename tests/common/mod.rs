@@ -21,6 +21,8 @@ pub fn spec(w: u32, h: u32, az: f64, el: f64, persp: bool) -> CameraSpec {
         zoom: 1.0,
         up: kernel::camera::DEFAULT_UP,
         roll_deg: 0.0,
+        focal: None,
+        position: None,
     }
 }
 

@@ -126,6 +126,8 @@ impl Job {
             zoom: self.zoom,
             up: kernel::camera::DEFAULT_UP,
             roll_deg: 0.0,
+            focal: None,
+            position: None,
         }
     }
 

@@ -178,6 +178,8 @@ fn frame(vol: &Volume, view: View, step: f64, field: &dyn Field) -> Result<Vec<R
         zoom: 1.0,
         up: kernel::camera::DEFAULT_UP,
         roll_deg: 0.0,
+        focal: None,
+        position: None,
     };
     let lat = vol.whole_lattice();
     let sc = Scene::new(
