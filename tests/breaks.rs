@@ -33,7 +33,7 @@ fn frame(spec: CameraSpec, tf: &str, step: f64, ert: f64, correct: bool) -> Fram
         precision: Precision::F32,
         compositor: Default::default(),
         opacity_correction: correct,
-        background: [0.0; 3],
+        background: comm::pixel::Background::BLACK,
     }
 }
 

@@ -2258,3 +2258,127 @@ fn position_and_focal_point_place_the_camera() {
         assert!(!Path::new(&out).exists(), "{needle}");
     }
 }
+
+/// `--background transparent` (#12): an RGBA PNG with straight alpha whose
+/// alpha is what the black and white renders say it is (1 − (white −
+/// black)/255) and whose colour composites over black and over white to
+/// those renders; no volume, no alpha; four ranks (the gather carries 4
+/// bytes a pixel) agree with one; the stats and parameters say so.
+#[test]
+fn a_transparent_background_writes_rgba() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let decode = |path: &str| {
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+        let mut rd = dec.read_info().unwrap();
+        let mut buf = vec![0; rd.output_buffer_size()];
+        let info = rd.next_frame(&mut buf).unwrap();
+        buf.truncate(info.buffer_size());
+        (info.color_type, buf)
+    };
+    let img = |extra: &[&str], name: &str| {
+        let mut a = vec![
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "40,32",
+            "--ert",
+            "1",
+        ];
+        a.extend(extra);
+        let out = p(name);
+        a.extend(["--out", &out]);
+        run_ok(&a);
+        decode(&out)
+    };
+    let (_, black) = img(&[], "black.png");
+    let (_, white) = img(&["--background", "white"], "white.png");
+    let (kind, clear) = img(&["--background", "transparent"], "clear.png");
+    assert_eq!(kind, png::ColorType::Rgba);
+    assert_eq!(clear.len(), 40 * 32 * 4);
+    let (mut seen, mut partial) = (0, 0);
+    for k in 0..40 * 32 {
+        let a = clear[4 * k + 3] as i32;
+        let want_a = 255
+            - (0..3)
+                .map(|c| white[3 * k + c] as i32 - black[3 * k + c] as i32)
+                .sum::<i32>()
+                / 3;
+        assert!(
+            (a - want_a).abs() <= 2,
+            "pixel {k}: alpha {a}, black/white say {want_a}"
+        );
+        for c in 0..3 {
+            // Straight colour times alpha is the render over black; plus
+            // (1 − alpha)·255 it is the render over white.
+            let over_black = (clear[4 * k + c] as i32 * a + 127) / 255;
+            assert!(
+                (over_black - black[3 * k + c] as i32).abs() <= 2,
+                "pixel {k} channel {c}"
+            );
+            let over_white = over_black + 255 - a;
+            assert!(
+                (over_white - white[3 * k + c] as i32).abs() <= 3,
+                "pixel {k} channel {c}"
+            );
+        }
+        if a == 0 {
+            assert_eq!(
+                &clear[4 * k..4 * k + 3],
+                &[0, 0, 0],
+                "pixel {k}: no alpha, colour"
+            );
+        } else {
+            seen += 1;
+            partial += (a < 255) as usize;
+        }
+    }
+    assert!(
+        seen > 100 && partial > 50,
+        "too few translucent pixels to tell: {seen}, {partial}"
+    );
+    assert_eq!(&clear[..4], &[0, 0, 0, 0], "the corner shows the volume?");
+    // Four ranks: the same alpha and premultiplied colour within a level.
+    let (_, four) = img(&["--background", "transparent", "--ranks", "4"], "four.png");
+    for k in 0..40 * 32 {
+        let (a1, a4) = (clear[4 * k + 3] as i32, four[4 * k + 3] as i32);
+        assert!(
+            (a1 - a4).abs() <= 1,
+            "pixel {k}: alpha {a1} vs {a4} on 4 ranks"
+        );
+        for c in 0..3 {
+            let pm = |v: &[u8], a: i32| (v[4 * k + c] as i32 * a + 127) / 255;
+            assert!(
+                (pm(&clear, a1) - pm(&four, a4)).abs() <= 2,
+                "pixel {k} channel {c}"
+            );
+        }
+    }
+    let st = p("t.json");
+    for ranks in ["1", "2"] {
+        run_ok(&[
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "16,16",
+            "--background",
+            "transparent",
+            "--ranks",
+            ranks,
+            "--out",
+            &p("t.png"),
+            "--stats",
+            &st,
+        ]);
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+        assert_eq!(v["transparent"], true, "{v}");
+        let text = kernel::image::read_png_text(Path::new(&p("t.png"))).unwrap();
+        assert!(
+            text.iter().any(|t| t.1.contains("\"transparent\":true")),
+            "{text:?}"
+        );
+    }
+}

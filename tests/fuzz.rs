@@ -154,7 +154,7 @@ fn render(m: &Manifest, files: &[RankFile], k: u64) -> Result<(), String> {
         precision: driver::frame::Precision::F32,
         compositor: Default::default(),
         opacity_correction: true,
-        background: [0.0; 3],
+        background: comm::pixel::Background::BLACK,
     };
     let pool = driver::pool(Some(1)).unwrap();
     let load = vec![0.0; files.len()];

@@ -692,6 +692,29 @@ fn an_orbit_under_mpirun_equals_the_in_process_orbit() {
     let lines = std::fs::read_to_string(&ms).unwrap();
     assert_eq!(lines.lines().count(), 3);
     assert!(lines.lines().all(|l| l.contains("\"backend\":\"mpi\"")));
+    // A transparent background: 4 bytes a pixel through the gather, the
+    // in-process RGBA bytes.
+    let one = [
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "40,32",
+        "--background",
+        "transparent",
+    ];
+    let (mt, lt) = (p("mt.png"), p("lt.png"));
+    let mut a = one.to_vec();
+    a.extend(["--threads", "1", "--out", &mt]);
+    let (code, text, _) = mpirun(4, &a, &[]);
+    assert_eq!(code, Some(0), "{text}");
+    let mut b = one.to_vec();
+    b.extend(["--ranks", "4", "--precision", "u8", "--out", &lt]);
+    local(&b);
+    let (m, l) = (std::fs::read(&mt).unwrap(), std::fs::read(&lt).unwrap());
+    assert_eq!(m, l, "transparent frame");
+    // Colour type 6 (RGBA) in the IHDR chunk.
+    assert_eq!(m[25], 6);
 }
 
 /// `--trace` under mpirun (#10): rank 0 writes one timeline with every

@@ -30,7 +30,7 @@ fn frame(name: &str, w: u32, h: u32, az: f64, el: f64, persp: bool, ert: f64) ->
         precision: frame::Precision::F32,
         compositor: Default::default(),
         opacity_correction: true,
-        background: [0.0; 3],
+        background: comm::pixel::Background::BLACK,
     }
 }
 
@@ -152,7 +152,8 @@ fn stage_counts_voxels_and_pixels_written_once() {
                 .collect();
             let mut img = vec![0u8; 40 * 30 * 3];
             let mut writes = vec![0u8; 40 * 30];
-            comm::gather::rearrange(&plan, 40, 30, &tiles, &mut img, Some(&mut writes)).unwrap();
+            comm::gather::rearrange(&plan, (40, 30, 3), &tiles, &mut img, Some(&mut writes))
+                .unwrap();
             assert!(
                 writes.iter().all(|&w| w == 1),
                 "N={n} i={i}: some pixel not written exactly once"
@@ -277,7 +278,7 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
         precision: frame::Precision::F32,
         compositor: Default::default(),
         opacity_correction: true,
-        background: [0.0; 3],
+        background: comm::pixel::Background::BLACK,
     };
     let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
     let want = single(&vol, &f);

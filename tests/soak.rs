@@ -51,7 +51,7 @@ fn a_thousand_frames_keep_memory_flat() {
             ][(k % 3) as usize],
             compositor: Default::default(),
             opacity_correction: true,
-            background: [0.0; 3],
+            background: comm::pixel::Background::BLACK,
         };
         let r = driver::frame::render_local(prep.path(), &prep.manifest, &frame, &pool).unwrap();
         assert_eq!(r.rgb.len(), 48 * 40 * 3);

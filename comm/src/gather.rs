@@ -12,7 +12,7 @@
 //! of a band's active pixels travels: the rest of the band shows the
 //! background (black unless the frame says otherwise).
 use crate::partition::{PixelPattern, Rect};
-use crate::pixel::to_rgb8_over;
+use crate::pixel::Background;
 use crate::sparse::Tile;
 use crate::{CommError, Communicator, Result};
 
@@ -22,27 +22,29 @@ pub const TILE_HEADER: usize = 20;
 /// RGBA → RGB of a tile over black, behind its header: the message a
 /// rank sends.
 pub fn convert(rank: usize, tile: &Tile) -> Vec<u8> {
-    convert_over(rank, tile, [0.0; 3])
+    convert_over(rank, tile, Background::BLACK)
 }
 
-/// RGBA → RGB of a tile over a background colour, behind its header (the
-/// pixels outside every tile get the same colour in [`rearrange`]'s
-/// image, which starts filled with it).
-pub fn convert_over(rank: usize, tile: &Tile, background: [f32; 3]) -> Vec<u8> {
+/// RGBA → RGB of a tile over a background colour (or RGBA8 for a
+/// transparent one), behind its header (the pixels outside every tile get
+/// the same background in [`rearrange`]'s image, which starts filled with
+/// it).
+pub fn convert_over(rank: usize, tile: &Tile, background: Background) -> Vec<u8> {
     let r = tile.rect;
-    let mut out = Vec::with_capacity(TILE_HEADER + r.area() * 3);
+    let mut out = Vec::with_capacity(TILE_HEADER + r.area() * background.channels());
     for v in [rank as u32, r.x0, r.y0, r.x1, r.y1] {
         out.extend_from_slice(&v.to_le_bytes());
     }
     for p in &tile.px {
-        out.extend_from_slice(&to_rgb8_over(*p, background));
+        background.push8(*p, &mut out);
     }
     out
 }
 
-/// Largest tile message of a partial image of `pw`×`ph` pixels.
-pub fn max_tile_bytes(pw: u32, ph: u32) -> usize {
-    TILE_HEADER + pw as usize * ph as usize * 3
+/// Largest tile message of a partial image of `pw`×`ph` pixels of
+/// `channels` bytes.
+pub fn max_tile_bytes(pw: u32, ph: u32, channels: usize) -> usize {
+    TILE_HEADER + pw as usize * ph as usize * channels
 }
 
 /// Gathers one message per rank to rank 0, which gets them indexed by
@@ -77,17 +79,18 @@ fn bad(msg: String) -> CommError {
 }
 
 /// Rank 0: places the gathered tiles (one per rank, in rank order) into
-/// a w×h RGB image (filled with the background by the caller). With `writes`, counts per pixel how
-/// many tiles wrote it (tests check no pixel is written twice).
+/// a w×h image of `channels` bytes a pixel (filled with the background by
+/// the caller). With `writes`, counts per pixel how many tiles wrote it
+/// (tests check no pixel is written twice).
 pub fn rearrange(
     map: &dyn TileMap,
-    w: u32,
-    h: u32,
+    (w, h, channels): (u32, u32, usize),
     tiles: &[Vec<u8>],
     image: &mut [u8],
     writes: Option<&mut [u8]>,
 ) -> Result<()> {
     let mut writes = writes;
+    let c = channels;
     for (rank, t) in tiles.iter().enumerate() {
         if t.len() < TILE_HEADER {
             return Err(bad(format!("tile of rank {rank} has {} bytes", t.len())));
@@ -104,7 +107,7 @@ pub fn rearrange(
         let ok = u(0) as usize == rank
             && (r.is_empty() || (r.x0 < r.x1 && r.y0 < r.y1))
             && Rect::of_size(pw, ph).contains(&r)
-            && t.len() == TILE_HEADER + if r.is_empty() { 0 } else { r.area() * 3 };
+            && t.len() == TILE_HEADER + if r.is_empty() { 0 } else { r.area() * c };
         if !ok {
             return Err(bad(format!(
                 "tile of rank {rank} (rank field {}, rectangle {r:?}, {} bytes) does not fit its {pw}×{ph} partial image",
@@ -120,11 +123,11 @@ pub fn rearrange(
             let y = p.oy + b * p.sy;
             for a in r.x0..r.x1 {
                 let o = (y * w + p.ox + a * p.sx) as usize;
-                image[o * 3..o * 3 + 3].copy_from_slice(&t[at..at + 3]);
+                image[o * c..o * c + c].copy_from_slice(&t[at..at + c]);
                 if let Some(wr) = writes.as_deref_mut() {
                     wr[o] = wr[o].saturating_add(1);
                 }
-                at += 3;
+                at += c;
             }
         }
     }

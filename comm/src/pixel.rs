@@ -8,7 +8,7 @@
 //!
 //! Garcia & Shen 2002, 3.7: after compositing each rank converts its tile
 //! from RGBA to RGB ([`to_rgb8`]) before gathering, so the gather moves 3
-//! bytes a pixel instead of 16.
+//! bytes a pixel instead of 16 (4, RGBA8, for a transparent background).
 
 /// One premultiplied RGBA pixel.
 pub type Rgba = [f32; 4];
@@ -62,4 +62,77 @@ pub fn rgba_to_rgb8_over(img: &[Rgba], background: [f32; 3]) -> Vec<u8> {
 /// A background colour as 8-bit RGB (what a pixel no ray reached shows).
 pub fn background_rgb8(background: [f32; 3]) -> [u8; 3] {
     to_rgb8_over([0.0; 4], background)
+}
+
+/// Premultiplied RGBA to 8-bit RGBA with straight alpha, as PNG stores it:
+/// α rounded to 1/255, colour C/α (all 0 where α rounds to 0). A viewer's
+/// C8·α8 + (1 − α8)·background then shows what [`to_rgb8_over`] would,
+/// within the rounding of the two.
+#[inline]
+pub fn to_rgba8(p: Rgba) -> [u8; 4] {
+    let a = p[3].clamp(0.0, 1.0);
+    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+    // A pixel whose alpha rounds to 0 shows nothing: all zero (its colour
+    // C/α would be noise).
+    match q(a) {
+        0 => [0; 4],
+        a8 => [q(p[0] / a), q(p[1] / a), q(p[2] / a), a8],
+    }
+}
+
+/// What shows behind the volume: an opaque colour (RGB images, 3 bytes a
+/// pixel, the paper's conversion) or nothing (RGBA images, 4 bytes a
+/// pixel, straight alpha: `--background transparent`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Background {
+    /// RGB in 0..1.
+    Colour([f32; 3]),
+    Transparent,
+}
+
+impl Background {
+    /// Black, the paper's.
+    pub const BLACK: Background = Background::Colour([0.0; 3]);
+
+    /// Bytes per converted pixel.
+    pub fn channels(self) -> usize {
+        match self {
+            Background::Colour(_) => 3,
+            Background::Transparent => 4,
+        }
+    }
+
+    /// Appends one converted pixel.
+    #[inline]
+    pub fn push8(self, p: Rgba, out: &mut Vec<u8>) {
+        match self {
+            Background::Colour(c) => out.extend_from_slice(&to_rgb8_over(p, c)),
+            Background::Transparent => out.extend_from_slice(&to_rgba8(p)),
+        }
+    }
+
+    /// What a pixel no ray reached shows, in [`Background::channels`] bytes.
+    pub fn empty8(self) -> Vec<u8> {
+        match self {
+            Background::Colour(c) => background_rgb8(c).to_vec(),
+            Background::Transparent => vec![0; 4],
+        }
+    }
+
+    /// The colour (black when transparent).
+    pub fn rgb(self) -> [f32; 3] {
+        match self {
+            Background::Colour(c) => c,
+            Background::Transparent => [0.0; 3],
+        }
+    }
+
+    /// Converts a whole image.
+    pub fn convert(self, img: &[Rgba]) -> Vec<u8> {
+        let mut out = Vec::with_capacity(img.len() * self.channels());
+        for &p in img {
+            self.push8(p, &mut out);
+        }
+        out
+    }
 }

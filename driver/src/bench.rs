@@ -23,6 +23,7 @@ use crate::frame::{gather, FramePlan};
 use crate::{DriverError, Result};
 use comm::counting::Counting;
 use comm::partition::{Layout, Rect, MAX_RANKS};
+use comm::pixel::Background;
 use comm::sparse::Tile;
 use comm::strategy::{Precision, Strategy};
 use comm::Communicator;
@@ -185,11 +186,11 @@ fn bench_rank(comm: &dyn Communicator, job: &CompositeBenchJob) -> Result<Option
         let t = Instant::now();
         let done = c.composite(&counted, &cplan, tile)?;
         let composite_s = t.elapsed().as_secs_f64();
-        let (msg, convert_s) = gather::convert(rank, &done, [0.0; 3]);
+        let (msg, convert_s) = gather::convert(rank, &done, Background::BLACK);
         drop(done);
-        let (tiles, gather_s, gathered) = gather::gather(comm, &plan, msg)?;
+        let (tiles, gather_s, gathered) = gather::gather(comm, &plan, msg, Background::BLACK)?;
         let rearrange_s = match tiles {
-            Some(t) => gather::rearrange(&plan, &t, [0.0; 3])?.1,
+            Some(t) => gather::rearrange(&plan, &t, Background::BLACK)?.1,
             None => 0.0,
         };
         let traffic = counted.traffic() + gathered;

@@ -11,6 +11,7 @@ use crate::study::sweep::{PresetName, SweepJob};
 use crate::{DriverError, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use comm::partition::Layout;
+use comm::pixel::Background;
 use comm::strategy::{Precision, Strategy};
 use kernel::camera::{CameraSpec, Projection};
 use kernel::interleave::Filter;
@@ -447,9 +448,9 @@ pub struct RenderArgs {
     /// lattice (off only to measure what it buys).
     #[arg(long, value_enum, default_value = "on")]
     pub opacity_correction: OnOff,
-    /// The colour behind the volume: black (the default), white, or
-    /// R,G,B with each in 0..1 (e.g. 0.1,0.1,0.15). The image stays RGB:
-    /// a transparent PNG is not written.
+    /// The colour behind the volume: black (the default), white, R,G,B
+    /// with each in 0..1 (e.g. 0.1,0.1,0.15), or transparent (an RGBA PNG
+    /// with straight alpha; the gather then moves 4 bytes a pixel).
     #[arg(long, default_value = "black")]
     pub background: String,
     /// Partial-image precision on the wire while compositing: f32, u16,
@@ -865,16 +866,17 @@ impl RenderArgs {
     }
 }
 
-/// `--background`: black, white or R,G,B in 0..1.
-fn parse_background(s: &str) -> Result<[f32; 3]> {
+/// `--background`: black, white, transparent or R,G,B in 0..1.
+fn parse_background(s: &str) -> Result<Background> {
     match s {
-        "black" => return Ok([0.0; 3]),
-        "white" => return Ok([1.0; 3]),
+        "black" => return Ok(Background::BLACK),
+        "white" => return Ok(Background::Colour([1.0; 3])),
+        "transparent" => return Ok(Background::Transparent),
         _ => {}
     }
     let bad = || {
         DriverError::Usage(format!(
-            "--background {s}: want black, white or R,G,B with each in 0..1 (e.g. 0.1,0.1,0.15)"
+            "--background {s}: want black, white, transparent or R,G,B with each in 0..1 (e.g. 0.1,0.1,0.15)"
         ))
     };
     let v: Vec<f32> = s
@@ -882,7 +884,9 @@ fn parse_background(s: &str) -> Result<[f32; 3]> {
         .map(|c| c.trim().parse::<f32>().map_err(|_| bad()))
         .collect::<Result<_>>()?;
     match v[..] {
-        [r, g, b] if [r, g, b].iter().all(|c| (0.0..=1.0).contains(c)) => Ok([r, g, b]),
+        [r, g, b] if [r, g, b].iter().all(|c| (0.0..=1.0).contains(c)) => {
+            Ok(Background::Colour([r, g, b]))
+        }
         _ => Err(bad()),
     }
 }

@@ -48,8 +48,8 @@ pub struct RenderJob {
     pub precision: Option<frame::Precision>,
     pub compositor: frame::Strategy,
     pub opacity_correction: bool,
-    /// The colour behind the volume, RGB in 0..1 (`--background`).
-    pub background: [f32; 3],
+    /// What shows behind the volume (`--background`).
+    pub background: comm::pixel::Background,
     pub repeat: usize,
     /// Many frames with the data loaded once (#10): an orbit of K, or
     /// the views of a file.
@@ -910,7 +910,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
     let mut times = f.seconds.clone();
     times.sort_by(f64::total_cmp);
     let med = times[times.len() / 2];
-    let rgb = comm::pixel::rgba_to_rgb8_over(&f.img, job.background);
+    let rgb = job.background.convert(&f.img);
     let threads = pool.current_num_threads();
     let counts = f.counts;
     let st = SingleStats {

@@ -21,8 +21,10 @@ pub struct Reproduce {
     pub up: [f64; 3],
     pub roll_deg: f64,
     pub spacing: [f64; 3],
-    /// RGB in 0..1 (black in older stats).
+    /// RGB in 0..1 (black in older stats, and when transparent).
     pub background: [f32; 3],
+    /// `--background transparent`: an RGBA image (false in older stats).
+    pub transparent: bool,
     pub version: String,
     /// The CPU model of the machine that wrote the stats (rank 0's under
     /// MPI): every figure goes with the CPU it was measured on.
@@ -50,6 +52,7 @@ impl Default for Reproduce {
             roll_deg: 0.0,
             spacing: [1.0; 3],
             background: [0.0; 3],
+            transparent: false,
             version: String::new(),
             cpu: String::new(),
             input: String::new(),
@@ -66,7 +69,7 @@ impl Reproduce {
         tf: String,
         camera: &kernel::camera::CameraSpec,
         spacing: [f64; 3],
-        background: [f32; 3],
+        background: comm::pixel::Background,
     ) -> Self {
         Reproduce {
             tf,
@@ -75,7 +78,8 @@ impl Reproduce {
             up: camera.up,
             roll_deg: camera.roll_deg,
             spacing,
-            background,
+            background: background.rgb(),
+            transparent: background == comm::pixel::Background::Transparent,
             version: version(),
             cpu: crate::cpu_model(),
             input: String::new(),
@@ -301,6 +305,7 @@ pub struct ImageParams<'a> {
     pub roll_deg: f64,
     pub spacing: [f64; 3],
     pub background: [f32; 3],
+    pub transparent: bool,
     pub opacity_correction: bool,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub focal_point: Option<[f64; 3]>,
@@ -320,6 +325,7 @@ impl<'a> ImageParams<'a> {
             roll_deg: r.roll_deg,
             spacing: r.spacing,
             background: r.background,
+            transparent: r.transparent,
             opacity_correction: r.opacity_correction,
             focal_point: r.focal_point,
             position: r.position,
@@ -400,6 +406,7 @@ impl<'a> ImageParams<'a> {
             roll_deg: 0.0,
             spacing: [0.0; 3],
             background: [0.0; 3],
+            transparent: false,
             opacity_correction: false,
             focal_point: None,
             position: None,

@@ -12,7 +12,8 @@ pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
 
 /// [`write_png`] with text chunks (keyword, text): `tEXt` where the text
 /// is ASCII, else `iTXt` (UTF-8; `tEXt` is Latin-1 only), before the image
-/// data, so a reader finds them without decoding the pixels.
+/// data, so a reader finds them without decoding the pixels. `rgb` holds
+/// 3 bytes a pixel (RGB) or 4 (RGBA, straight alpha).
 pub fn write_png_text(
     path: &Path,
     w: u32,
@@ -20,11 +21,17 @@ pub fn write_png_text(
     rgb: &[u8],
     text: &[(String, String)],
 ) -> Result<()> {
-    assert_eq!(rgb.len(), w as usize * h as usize * 3);
+    let px = w as usize * h as usize;
+    let color = if rgb.len() == px * 4 {
+        png::ColorType::Rgba
+    } else {
+        assert_eq!(rgb.len(), px * 3, "RGB or RGBA, 8 bits a channel");
+        png::ColorType::Rgb
+    };
     let mut bytes = Vec::with_capacity(rgb.len() / 2 + 1024);
     let enc = (|| -> std::result::Result<(), png::EncodingError> {
         let mut enc = png::Encoder::new(&mut bytes, w, h);
-        enc.set_color(png::ColorType::Rgb);
+        enc.set_color(color);
         enc.set_depth(png::BitDepth::Eight);
         for (k, t) in text {
             if t.is_ascii() {

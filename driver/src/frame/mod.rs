@@ -55,9 +55,9 @@ pub struct FrameSpec {
     /// Opacity correction for the step and the lattice (3.6); off only to
     /// measure what it buys.
     pub opacity_correction: bool,
-    /// The colour behind the volume (RGB in 0..1; black by default, where
-    /// the image is the paper's).
-    pub background: [f32; 3],
+    /// What shows behind the volume (black by default, where the image is
+    /// the paper's; transparent: RGBA images).
+    pub background: comm::pixel::Background,
 }
 
 /// What rank 0 ends a frame with.
@@ -229,7 +229,7 @@ pub fn finish_half(
     drop(c.tile);
     // -- gather to rank 0
     let t0 = now();
-    let (tiles, gather_s, gathered) = gather::gather(comm, &plan, msg)?;
+    let (tiles, gather_s, gathered) = gather::gather(comm, &plan, msg, frame.background)?;
     record(Span {
         bytes_sent: gathered.bytes_sent,
         bytes_received: gathered.bytes_received,

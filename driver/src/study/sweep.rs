@@ -678,7 +678,7 @@ fn run_job(
         precision: job.precision,
         compositor: job.compositor,
         opacity_correction: job.opacity_correction,
-        background: [0.0; 3],
+        background: comm::pixel::Background::BLACK,
     };
     let image = format!("{}.png", job.id());
     let repeat = a.repeat.unwrap_or(1);
