@@ -1971,17 +1971,21 @@ fn up_and_roll_turn_the_image() {
     let near = |a: [u8; 3], b: [u8; 3]| a.iter().zip(&b).all(|(x, y)| x.abs_diff(*y) <= 1);
     let plain = img(&[], "plain.png");
     let flipped = img(&["--roll", "180"], "roll180.png");
-    let down = img(&["--up", "0,0,-1"], "down.png");
+    // The head's default view-up is −Z (it is stored feet up), so +Z
+    // turns it over.
+    let down = img(&["--up", "0,0,1"], "down.png");
     let turned = img(&["--roll", "90"], "roll90.png");
     // A huge up is only a direction.
-    let huge = img(&["--up", "0,0,-1e300"], "huge.png");
+    let huge = img(&["--up", "0,0,1e300"], "huge.png");
     assert!(plain != flipped, "the roll changed nothing");
+    // The head is shown right side up by default: VTK's view-up for it.
+    assert_eq!(plain, img(&["--up", "0,0,-1"], "vtk.png"));
     assert_eq!(down, huge);
     for y in 0..h {
         for x in 0..w {
             let want = px(&plain, w - 1 - x, h - 1 - y);
             assert!(near(px(&flipped, x, y), want), "roll 180 at {x},{y}");
-            assert!(near(px(&down, x, y), want), "up 0,0,-1 at {x},{y}");
+            assert!(near(px(&down, x, y), want), "up 0,0,1 at {x},{y}");
             // Counter-clockwise (VTK's Roll): the top row goes to the
             // left column.
             assert!(

@@ -351,7 +351,8 @@ pub struct RenderArgs {
     #[arg(long, default_value = "30,20", allow_hyphen_values = true)]
     pub view: String,
     /// The world direction shown up on the screen, X,Y,Z (default +Z;
-    /// looking along Z, +Y). E.g. 0,0,-1 for data stored feet up.
+    /// looking along Z, +Y; the built-in CT head, stored feet up, −Z).
+    /// E.g. 0,0,-1 for other data stored feet up.
     #[arg(long, allow_hyphen_values = true)]
     pub up: Option<String>,
     /// Turn the camera about its view axis by DEG degrees, as VTK's Roll
@@ -733,7 +734,11 @@ impl RenderArgs {
                     let v: Vec<f64> = parse_list("--up", u, 3)?;
                     [v[0], v[1], v[2]]
                 }
-                None => kernel::camera::DEFAULT_UP,
+                // A built-in dataset shown the way its modality usually is.
+                None => match &self.vol.dataset {
+                    Some(name) => kernel::datasets::default_up(name),
+                    None => kernel::camera::DEFAULT_UP,
+                },
             },
             roll_deg: self.roll,
             focal: point("--focal-point", &self.focal_point)?,

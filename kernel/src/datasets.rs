@@ -51,6 +51,18 @@ pub fn default_tf(name: &str) -> &'static str {
     }
 }
 
+/// The view-up a dataset is shown with when `--up` is not given: the way
+/// its modality is usually shown. The CT head is stored feet up (VTK's
+/// headsq, whose examples view it with view-up (0, 0, −1)), so −Z shows
+/// it right side up; every other dataset keeps +Z
+/// ([`crate::camera::DEFAULT_UP`]).
+pub fn default_up(name: &str) -> [f64; 3] {
+    match name {
+        "head" => [0.0, 0.0, -1.0],
+        _ => crate::camera::DEFAULT_UP,
+    }
+}
+
 fn generate(dims: [usize; 3], f: impl Fn(usize, usize, usize) -> u8 + Sync) -> Vec<u8> {
     let mut data = vec![0u8; dims[0] * dims[1] * dims[2]];
     data.par_chunks_mut(dims[0] * dims[1])
