@@ -2386,3 +2386,168 @@ fn a_transparent_background_writes_rgba() {
         );
     }
 }
+
+/// A transfer function in the data's own units (#12): control points
+/// `value,r,g,b,a` on an i16 CT-like volume mapped from [−1000, 2000] give
+/// the pixels of the 256-row table those values land on ("bone above 300"
+/// is voxel 111 and up), on one rank, on two and from prepared files; on
+/// u8 data the points are the 8-bit values (a file of the `gray` preset's
+/// points renders as `--tf gray`); bad point files are refused.
+#[test]
+fn a_transfer_function_in_data_units() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    // A ball of 1200 "HU" in −1000 air, with a soft 200 "HU" shell.
+    let n = 24usize;
+    let mut raw = Vec::with_capacity(n * n * n * 2);
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let r = [x, y, z]
+                    .iter()
+                    .map(|&c| (c as f64 - 11.5).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let v: i16 = if r < 6.0 {
+                    1200
+                } else if r < 9.0 {
+                    200
+                } else {
+                    -1000
+                };
+                raw.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(p("v.raw"), &raw).unwrap();
+    std::fs::write(
+        p("v.nhdr"),
+        format!("NRRD0004\ntype: short\ndimension: 3\nsizes: {n} {n} {n}\nencoding: raw\nendian: little\ndata file: v.raw\n"),
+    )
+    .unwrap();
+    std::fs::write(
+        p("bone.tf"),
+        "# value r g b a, in HU\n-1000,0,0,0,0\n299,0,0,0,0\n300,1,0.9,0.8,0.8\n2000,1,0.9,0.8,0.8\n",
+    )
+    .unwrap();
+    // The same function as 256 rows: voxel k is −1000 + k·3000/255, so 110
+    // (294 HU) is clear and 111 (306 HU) is bone.
+    let rows: String = (0..256)
+        .map(|k| {
+            if k <= 110 {
+                "0,0,0,0\n".to_string()
+            } else {
+                "1,0.9,0.8,0.8\n".to_string()
+            }
+        })
+        .collect();
+    std::fs::write(p("rows.tf"), rows).unwrap();
+    let vol = p("v.nhdr");
+    let render = |tf: &str, extra: &[&str], out: &str| {
+        let mut a = vec![
+            "render",
+            "--volume",
+            &vol,
+            "--range",
+            "-1000,2000",
+            "--size",
+            "32,32",
+        ];
+        a.extend(["--tf", tf]);
+        a.extend(extra);
+        let o = p(out);
+        a.extend(["--out", &o]);
+        run_ok(&a);
+        common::pixels(&o)
+    };
+    let want = render(&p("rows.tf"), &[], "rows.png");
+    assert!(want.2.iter().any(|&v| v > 100), "the bone is not visible");
+    assert_eq!(render(&p("bone.tf"), &[], "bone.png"), want);
+    assert_eq!(
+        render(&p("bone.tf"), &["--ranks", "2"], "bone2.png"),
+        render(&p("rows.tf"), &["--ranks", "2"], "rows2.png")
+    );
+    // Prepared files remember what the voxels stand for.
+    run_ok(&[
+        "prepare",
+        "--volume",
+        &p("v.nhdr"),
+        "--range",
+        "-1000,2000",
+        "--ranks",
+        "2",
+        "--out",
+        &p("prep"),
+    ]);
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p("prep/manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["data_units"], serde_json::json!([-1000.0, 2000.0]), "{m}");
+    for (tf, out) in [(p("bone.tf"), "pb.png"), (p("rows.tf"), "pr.png")] {
+        run_ok(&[
+            "render",
+            "--prepared",
+            &p("prep"),
+            "--size",
+            "32,32",
+            "--tf",
+            &tf,
+            "--out",
+            &p(out),
+        ]);
+    }
+    assert_eq!(common::pixels(p("pb.png")), common::pixels(p("pr.png")));
+    // u8 data: the values are the voxels themselves.
+    std::fs::write(p("gray.tf"), "0 0 0 0 0\n255 1 1 1 0.1\n").unwrap();
+    let a = p("g1.png");
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "32,32",
+        "--tf",
+        &p("gray.tf"),
+        "--out",
+        &a,
+    ]);
+    let b = p("g2.png");
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "32,32",
+        "--tf",
+        "gray",
+        "--out",
+        &b,
+    ]);
+    let (ga, gb) = (common::pixels(&a).2, common::pixels(&b).2);
+    assert!(ga.iter().zip(&gb).all(|(x, y)| x.abs_diff(*y) <= 1));
+    for (text, needle) in [
+        (
+            "0,0,0,0,0\n10,1,1,1,1\n5,1,1,1,1\n",
+            "above the previous point",
+        ),
+        ("0,0,0,0,0\n10,1,1,1,2\n", "a is 2"),
+        ("0,0,0,0,0\n10,1,1,1\n", "expected 5 values"),
+        ("0,0,0,0,0\nnan,1,1,1,1\n", "must be finite"),
+    ] {
+        std::fs::write(p("bad.tf"), text).unwrap();
+        run_err(
+            &[
+                "render",
+                "--dataset",
+                "hipip",
+                "--size",
+                "8,8",
+                "--tf",
+                &p("bad.tf"),
+                "--out",
+                &p("bad.png"),
+            ],
+            needle,
+        );
+        assert!(!Path::new(&p("bad.png")).exists());
+    }
+}

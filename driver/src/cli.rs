@@ -285,8 +285,9 @@ pub struct VolumeArgs {
     #[arg(long)]
     pub synth_size: Option<usize>,
     /// Value range lo,hi of u16/i16/f32 data mapped onto 0..255 (default:
-    /// the data's min and max, found in one streaming pass).
-    #[arg(long)]
+    /// the data's min and max, found in one streaming pass). A negative
+    /// low end is taken as written: --range -1000,2000.
+    #[arg(long, allow_hyphen_values = true)]
     pub range: Option<String>,
 }
 
@@ -339,7 +340,10 @@ pub enum Proj {
 pub struct RenderArgs {
     #[command(flatten)]
     pub vol: VolumeArgs,
-    /// Transfer function: a preset name or a file of 256 rows r,g,b,a.
+    /// Transfer function: a preset name, or a file of 256 rows r,g,b,a
+    /// (one per 8-bit voxel value) or of control points value,r,g,b,a in
+    /// the data's own units (for u16/i16/f32 input, the units --range
+    /// maps onto 0..255).
     #[arg(long)]
     pub tf: Option<String>,
     /// Image size W,H.

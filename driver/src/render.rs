@@ -409,7 +409,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 _ => None,
             };
             let src = scene::open_source(series.as_ref().unwrap_or(src))?;
-            let tf = scene::load_tf(job.tf.as_deref(), src.name())?;
+            let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
             let t = std::time::Instant::now();
             let split = prepare::balance::split(
                 src.as_ref(),
@@ -425,7 +425,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 comm,
             )?;
             split_s = t.elapsed().as_secs_f64();
-            let m = prepare::plan(
+            let mut m = prepare::plan(
                 src.name(),
                 src.dims(),
                 src.spacing(),
@@ -433,6 +433,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 job.filter,
                 &split,
             )?;
+            m.data_units = src.data_units().map(|u| [u.min, u.max]);
             // A series loads each step's shares as it renders it, and so
             // does a re-balancing run (its shares move).
             let mine: Vec<usize> = match (comm, &series) {
@@ -450,7 +451,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             (m, files, keep)
         }
     };
-    let tf = scene::load_tf(job.tf.as_deref(), &m.volume)?;
+    let tf = scene::load_tf(job.tf.as_deref(), &m.volume, m.units())?;
     let base = FrameSpec {
         camera: job.camera,
         params: job.params,
@@ -481,7 +482,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                     c.zoom = v.zoom.unwrap_or(c.zoom);
                     if let Some(t) = &v.tf {
                         if !tfs.contains_key(t) {
-                            tfs.insert(t.clone(), scene::load_tf(Some(t), &m.volume)?);
+                            tfs.insert(t.clone(), scene::load_tf(Some(t), &m.volume, m.units())?);
                         }
                         tf = Some(t.clone());
                     }
@@ -892,9 +893,9 @@ pub fn step_source(src: &VolumeSource, n: usize) -> Result<VolumeSource> {
 fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
     let spec = job.camera;
     let t_load = std::time::Instant::now();
-    let vol = scene::load_volume(src)?;
+    let (vol, units) = scene::load_volume_in_units(src)?;
     let load_s = t_load.elapsed().as_secs_f64();
-    let tf = scene::load_tf(job.tf.as_deref(), &vol.name)?;
+    let tf = scene::load_tf(job.tf.as_deref(), &vol.name, units)?;
     let pool = crate::pool(job.threads)?;
     let kopt = job.kernel;
     let f = raycast::render_volume(

@@ -102,6 +102,14 @@ fn whole_volume(path: &std::path::Path) -> String {
 
 /// Loads the whole volume a source names (one rank rendering it all).
 pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
+    Ok(load_volume_in_units(src)?.0)
+}
+
+/// [`load_volume`], and what its voxels stand for in the data's units when
+/// its values were mapped onto 0..255 (`VoxelSource::data_units`).
+pub fn load_volume_in_units(
+    src: &VolumeSource,
+) -> Result<(Volume, Option<kernel::transfer::DataUnits>)> {
     if let VolumeSource::Raw { path, dims, .. } = src {
         let n = kernel::source::checked_bytes(*dims, 1, &path.display().to_string())?;
         check_memory(&whole_volume(path), n)?;
@@ -113,13 +121,13 @@ pub fn load_volume(src: &VolumeSource) -> Result<Volume> {
                 let v = (n as u64).saturating_pow(3);
                 check_memory(&format!("--synth-size {n}"), v.saturating_mul(3))?;
             }
-            Ok(kernel::datasets::load(name, *size)?)
+            Ok((kernel::datasets::load(name, *size)?, None))
         }
         VolumeSource::Raw {
             path,
             dims,
             spacing,
-        } => Ok(kernel::io::read_raw(path, *dims, *spacing)?),
+        } => Ok((kernel::io::read_raw(path, *dims, *spacing)?, None)),
         VolumeSource::Nhdr { path, range } => whole(open_nhdr(path, *range)?),
         VolumeSource::Nifti { path, range } => whole(open_nifti(path, *range)?),
     }
@@ -143,10 +151,10 @@ pub fn open_source(src: &VolumeSource) -> Result<Box<dyn VoxelSource>> {
 }
 
 /// Reads all of a file source, if memory allows.
-fn whole(f: RawFile) -> Result<Volume> {
+fn whole(f: RawFile) -> Result<(Volume, Option<kernel::transfer::DataUnits>)> {
     let n = kernel::source::checked_bytes(f.dims(), 1, &f.path.display().to_string())?;
     check_memory(&whole_volume(&f.path), n)?;
-    Ok(f.read_all()?)
+    Ok((f.read_all()?, f.data_units()))
 }
 
 fn open_nhdr(path: &std::path::Path, range: Option<(f64, f64)>) -> Result<RawFile> {
@@ -173,8 +181,15 @@ fn report_range(path: &std::path::Path, f: RawFile) -> Result<RawFile> {
 
 /// The transfer function: a preset or file, else the dataset's default
 /// preset.
-pub fn load_tf(arg: Option<&str>, volume_name: &str) -> Result<TransferFunction> {
-    Ok(TransferFunction::from_arg(tf_name(arg, volume_name))?)
+pub fn load_tf(
+    arg: Option<&str>,
+    volume_name: &str,
+    units: Option<kernel::transfer::DataUnits>,
+) -> Result<TransferFunction> {
+    Ok(TransferFunction::from_arg_in(
+        tf_name(arg, volume_name),
+        units,
+    )?)
 }
 
 /// The transfer function `--tf` names, else the volume's default.

@@ -195,7 +195,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         }
     };
     let vol = kernel::datasets::load("skull", None)?;
-    let tf = crate::scene::load_tf(None, &vol.name)?;
+    let tf = crate::scene::load_tf(None, &vol.name, None)?;
     let spec = CameraSpec {
         az_deg: 30.0,
         el_deg: 20.0,

@@ -38,6 +38,11 @@ pub trait VoxelSource: Sync {
     /// Copies voxels `x` of rows `y` of plane `z`, row after row, into
     /// `out` (length `x.len() · y.len()`).
     fn read_block(&self, z: usize, y: Range<usize>, x: Range<usize>, out: &mut [u8]) -> Result<()>;
+    /// What a voxel stands for in the data's units when the stored values
+    /// were mapped onto 0..255 (None: they are the 8-bit values).
+    fn data_units(&self) -> Option<crate::transfer::DataUnits> {
+        None
+    }
 }
 
 impl VoxelSource for Volume {
@@ -315,6 +320,12 @@ impl RawFile {
 impl VoxelSource for RawFile {
     fn name(&self) -> &str {
         &self.name
+    }
+    fn data_units(&self) -> Option<crate::transfer::DataUnits> {
+        self.rescale.map(|r| crate::transfer::DataUnits {
+            min: r.min,
+            max: r.max,
+        })
     }
     fn dims(&self) -> [usize; 3] {
         self.dims

@@ -16,6 +16,23 @@
 use crate::{KernelError, Result};
 use std::path::Path;
 
+/// What an 8-bit voxel stands for in the data's own units: inputs of
+/// u16, i16 or f32 are mapped onto 0..255 linearly from `min` (→ 0) to
+/// `max` (→ 255) (`source::Rescale`), so voxel k is the value
+/// min + k·(max − min)/255. Data stored as u8 need none: voxel k is k.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DataUnits {
+    pub min: f64,
+    pub max: f64,
+}
+
+impl DataUnits {
+    /// The data value of voxel `k`.
+    pub fn value(&self, k: u8) -> f64 {
+        self.min + k as f64 * (self.max - self.min) / 255.0
+    }
+}
+
 /// 256 RGBA entries, straight (not premultiplied) colour, alpha per voxel.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TransferFunction {
@@ -168,9 +185,25 @@ impl TransferFunction {
         Ok(Self::from_points(&pts))
     }
 
-    /// Reads 256 rows `r,g,b,a` (commas or blanks; '#' starts a comment).
-    pub fn load(path: &Path) -> Result<Self> {
+    /// Reads a transfer-function file (commas or blanks; '#' starts a
+    /// comment): 256 rows `r,g,b,a`, one per 8-bit voxel value, or control
+    /// points `value,r,g,b,a` in the data's own units ([`Self::from_units`]:
+    /// `units` maps them onto the 8-bit voxels).
+    pub fn load(path: &Path, units: Option<DataUnits>) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| KernelError::io(path, e))?;
+        let five = text
+            .lines()
+            .map(|l| l.split('#').next().unwrap_or("").trim())
+            .find(|l| !l.is_empty())
+            .is_some_and(|l| {
+                l.split(|c: char| c == ',' || c.is_whitespace())
+                    .filter(|s| !s.is_empty())
+                    .count()
+                    == 5
+            });
+        if five {
+            return Self::load_points(path, &text, units);
+        }
         let mut table = Vec::with_capacity(256);
         for (ln, line) in text.lines().enumerate() {
             let line = line.split('#').next().unwrap_or("").trim();
@@ -202,12 +235,95 @@ impl TransferFunction {
         TransferFunction::new(table).map_err(|e| KernelError::bad_file(path, e.to_string()))
     }
 
+    /// Control points `value,r,g,b,a`, values strictly increasing.
+    fn load_points(path: &Path, text: &str, units: Option<DataUnits>) -> Result<Self> {
+        let bad =
+            |ln: usize, m: String| KernelError::bad_file(path, format!("line {}: {m}", ln + 1));
+        let mut pts: Vec<(f64, [f32; 4])> = Vec::new();
+        for (ln, line) in text.lines().enumerate() {
+            let line = line.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            let vals: Vec<&str> = line
+                .split(|c: char| c == ',' || c.is_whitespace())
+                .filter(|s| !s.is_empty())
+                .collect();
+            if vals.len() != 5 {
+                return Err(bad(
+                    ln,
+                    format!("expected 5 values value,r,g,b,a, got {}", vals.len()),
+                ));
+            }
+            let num = |v: &str| {
+                v.parse::<f64>()
+                    .map_err(|_| bad(ln, format!("'{v}' is not a number")))
+            };
+            let x = num(vals[0])?;
+            let mut c = [0.0f32; 4];
+            for k in 0..4 {
+                let v = num(vals[k + 1])?;
+                if !(0.0..=1.0).contains(&v) {
+                    return Err(bad(
+                        ln,
+                        format!(
+                            "{} is {v}; colour and opacity must be in [0,1]",
+                            ["r", "g", "b", "a"][k]
+                        ),
+                    ));
+                }
+                c[k] = v as f32;
+            }
+            if !x.is_finite() || pts.last().is_some_and(|p| p.0 >= x) {
+                return Err(bad(
+                    ln,
+                    format!("value {x} must be finite and above the previous point's"),
+                ));
+            }
+            pts.push((x, c));
+        }
+        if pts.is_empty() {
+            return Err(KernelError::bad_file(path, "no control points"));
+        }
+        Ok(Self::from_units(&pts, units))
+    }
+
+    /// The 256-entry table of control points in data units, piecewise
+    /// linear between them and constant beyond the ends: entry k holds the
+    /// function at the data value voxel k stands for ([`DataUnits`]; with
+    /// none, the 8-bit value k itself). The table's resolution stays one
+    /// entry per 8-bit voxel value, linearly interpolated.
+    pub fn from_units(points: &[(f64, [f32; 4])], units: Option<DataUnits>) -> Self {
+        let value = |k: usize| units.map_or(k as f64, |u| u.value(k as u8));
+        let table = (0..256)
+            .map(|k| {
+                let x = value(k);
+                let j = points.partition_point(|p| p.0 <= x);
+                if j == 0 {
+                    points[0].1
+                } else if j == points.len() {
+                    points[j - 1].1
+                } else {
+                    let ((x0, c0), (x1, c1)) = (points[j - 1], points[j]);
+                    let t = ((x - x0) / (x1 - x0)) as f32;
+                    [0, 1, 2, 3].map(|c| c0[c] + t * (c1[c] - c0[c]))
+                }
+            })
+            .collect();
+        TransferFunction { table }
+    }
+
     /// Preset name or file path.
     pub fn from_arg(arg: &str) -> Result<Self> {
+        Self::from_arg_in(arg, None)
+    }
+
+    /// Preset name or file path, a control-point file's values in `units`.
+    pub fn from_arg_in(arg: &str, units: Option<DataUnits>) -> Result<Self> {
         if PRESETS.contains(&arg) {
             Self::preset(arg)
         } else if Path::new(arg).exists() {
-            Self::load(Path::new(arg))
+            Self::load(Path::new(arg), units)
         } else {
             Err(KernelError::BadTransfer(format!(
                 "'{arg}' is neither a preset ({}) nor an existing file",

@@ -47,6 +47,11 @@ pub struct Manifest {
     #[serde(default)]
     pub planes: Vec<PlaneRecord>,
     pub entries: Vec<RankEntry>,
+    /// The data values voxels 0 and 255 stand for, when the input's values
+    /// were mapped onto 0..255 (u16, i16, f32; absent for u8 data and in
+    /// older manifests): what a control-point `--tf` in data units needs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data_units: Option<[f64; 2]>,
 }
 
 fn voxels() -> String {
@@ -54,6 +59,11 @@ fn voxels() -> String {
 }
 
 impl Manifest {
+    /// [`Manifest::data_units`] as the kernel takes it.
+    pub fn units(&self) -> Option<kernel::transfer::DataUnits> {
+        self.data_units
+            .map(|[min, max]| kernel::transfer::DataUnits { min, max })
+    }
     /// The layout it describes.
     pub fn layout(&self) -> Result<Layout> {
         Ok(Layout::new(self.ranks, self.interleave)?)

@@ -86,7 +86,7 @@ pub fn run(job: &PrepareJob) -> Result<()> {
     }
     let t = std::time::Instant::now();
     let src = scene::open_source(&job.source)?;
-    let tf = scene::load_tf(job.tf.as_deref(), src.name())?;
+    let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
     let split = balance::split(src.as_ref(), job.layout, job.balance, &tf, &job.view, None)?;
     let m = prepare(
         src.as_ref(),
@@ -150,7 +150,7 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
     let go = || -> Result<()> {
         check_edge(job.brick)?;
         let src = scene::open_source(&job.source)?;
-        let tf = scene::load_tf(job.tf.as_deref(), src.name())?;
+        let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
         let split = balance::split(
             src.as_ref(),
             job.layout,
@@ -254,6 +254,7 @@ pub fn plan(
         balance: split.mode.name().into(),
         planes: balance::PlaneRecord::of(&split.planes),
         entries,
+        data_units: None,
     })
 }
 
@@ -325,7 +326,8 @@ pub fn prepare(
     dir: &Path,
 ) -> Result<Manifest> {
     check_edge(edge)?;
-    let m = plan(src.name(), src.dims(), src.spacing(), layout, filter, split)?;
+    let mut m = plan(src.name(), src.dims(), src.spacing(), layout, filter, split)?;
+    m.data_units = src.data_units().map(|u| [u.min, u.max]);
     std::fs::create_dir_all(dir)
         .map_err(|e| DriverError::Usage(format!("{}: cannot create: {e}", dir.display())))?;
     let stride = m.entries[0].stride;
