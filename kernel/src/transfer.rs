@@ -16,6 +16,21 @@
 use crate::{KernelError, Result};
 use std::path::Path;
 
+/// The rows of a transfer-function file: (line index, its values split at
+/// commas and blanks), '#' comments and empty lines skipped.
+fn rows(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
+    text.lines().enumerate().filter_map(|(ln, line)| {
+        let line = line.split('#').next().unwrap_or("").trim();
+        (!line.is_empty()).then(|| {
+            let vals = line
+                .split(|c: char| c == ',' || c.is_whitespace())
+                .filter(|s| !s.is_empty())
+                .collect();
+            (ln, vals)
+        })
+    })
+}
+
 /// What an 8-bit voxel stands for in the data's own units: inputs of
 /// u16, i16 or f32 are mapped onto 0..255 linearly from `min` (→ 0) to
 /// `max` (→ 255) (`source::Rescale`), so voxel k is the value
@@ -191,29 +206,12 @@ impl TransferFunction {
     /// `units` maps them onto the 8-bit voxels).
     pub fn load(path: &Path, units: Option<DataUnits>) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| KernelError::io(path, e))?;
-        let five = text
-            .lines()
-            .map(|l| l.split('#').next().unwrap_or("").trim())
-            .find(|l| !l.is_empty())
-            .is_some_and(|l| {
-                l.split(|c: char| c == ',' || c.is_whitespace())
-                    .filter(|s| !s.is_empty())
-                    .count()
-                    == 5
-            });
+        let five = rows(&text).next().is_some_and(|(_, v)| v.len() == 5);
         if five {
             return Self::load_points(path, &text, units);
         }
         let mut table = Vec::with_capacity(256);
-        for (ln, line) in text.lines().enumerate() {
-            let line = line.split('#').next().unwrap_or("").trim();
-            if line.is_empty() {
-                continue;
-            }
-            let vals: Vec<&str> = line
-                .split(|c: char| c == ',' || c.is_whitespace())
-                .filter(|s| !s.is_empty())
-                .collect();
+        for (ln, vals) in rows(&text) {
             if vals.len() != 4 {
                 return Err(KernelError::bad_file(
                     path,
@@ -240,15 +238,7 @@ impl TransferFunction {
         let bad =
             |ln: usize, m: String| KernelError::bad_file(path, format!("line {}: {m}", ln + 1));
         let mut pts: Vec<(f64, [f32; 4])> = Vec::new();
-        for (ln, line) in text.lines().enumerate() {
-            let line = line.split('#').next().unwrap_or("").trim();
-            if line.is_empty() {
-                continue;
-            }
-            let vals: Vec<&str> = line
-                .split(|c: char| c == ',' || c.is_whitespace())
-                .filter(|s| !s.is_empty())
-                .collect();
+        for (ln, vals) in rows(text) {
             if vals.len() != 5 {
                 return Err(bad(
                     ln,
