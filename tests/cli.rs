@@ -168,6 +168,7 @@ fn stats_json_has_the_documented_fields() {
         "ct-bone",
         None,
     );
+    let one_text = kernel::image::read_png_text(&out).unwrap();
     let mut b = common.to_vec();
     b.extend([
         "--ranks",
@@ -214,7 +215,6 @@ fn stats_json_has_the_documented_fields() {
         "ert",
         "ranks",
         "interleave",
-        "filter",
         "tf",
         "zoom",
         "fov_deg",
@@ -228,10 +228,23 @@ fn stats_json_has_the_documented_fields() {
         assert_eq!(p[k], st[k], "{k}: png {p} stats {st}");
     }
     assert_eq!(p["fov_deg"].as_f64(), Some(20.0));
+    // At i = 0 nothing is filtered, whatever --filter says.
+    assert_eq!(p["filter"], "none");
     // Nothing that leaves the pixels as they are (timings, the CPU).
     for k in ["render_s", "cpu", "threads", "frame_s"] {
         assert!(p.get(k).is_none(), "{k} in {p}");
     }
+    // The one-rank PNG too, against its own stats.
+    let st1: serde_json::Value = serde_json::from_slice(&std::fs::read(&one).unwrap()).unwrap();
+    let p1 = &one_text.iter().find(|t| t.0 == "ivr:parameters").unwrap().1;
+    let p1: serde_json::Value = serde_json::from_str(p1).unwrap();
+    for k in [
+        "input", "width", "view", "tf", "zoom", "spacing", "path", "gradient",
+    ] {
+        assert_eq!(p1[k], st1[k], "{k}: png {p1} stats {st1}");
+    }
+    assert_eq!(p1["ranks"], 1);
+    assert_eq!(p["precision"], st["precision"]);
 }
 
 #[test]
@@ -1980,6 +1993,33 @@ fn up_and_roll_turn_the_image() {
     assert!(plain != flipped, "the roll changed nothing");
     // The head is shown right side up by default: VTK's view-up for it.
     assert_eq!(plain, img(&["--up", "0,0,-1"], "vtk.png"));
+    // Looking along Z its −Z up becomes −Y (+Z's becomes +Y): the view
+    // from above is the one from +Z up turned half a turn.
+    let above = |extra: &[&str], name: &str| {
+        let mut a = vec![
+            "render",
+            "--dataset",
+            "head",
+            "--size",
+            "32,32",
+            "--view",
+            "0,90",
+        ];
+        a.extend(extra);
+        let out = p(name);
+        a.extend(["--out", &out]);
+        run_ok(&a);
+        kernel::image::read_png(Path::new(&out)).unwrap().2
+    };
+    let (top, top_plus) = (above(&[], "top.png"), above(&["--up", "0,0,1"], "topz.png"));
+    for y in 0..h {
+        for x in 0..w {
+            assert!(
+                near(px(&top, x, y), px(&top_plus, w - 1 - x, h - 1 - y)),
+                "top at {x},{y}"
+            );
+        }
+    }
     assert_eq!(down, huge);
     for y in 0..h {
         for x in 0..w {
@@ -2162,9 +2202,17 @@ fn position_and_focal_point_place_the_camera() {
         q.join(",")
     };
     let plain = img(&["--view", "30,20"], "plain.png");
-    let far = at(500.0);
-    let placed = img(&["--position", &far], "placed.png");
-    assert!(worst(&plain, &placed) <= 1, "ortho position");
+    // Along another view than the default (30,20), so an ignored
+    // --position would show.
+    let (az2, el2) = (75f64.to_radians(), -35f64.to_radians());
+    let dir2 = [el2.cos() * az2.cos(), el2.cos() * az2.sin(), el2.sin()];
+    let far: Vec<String> = (0..3)
+        .map(|k| format!("{}", c[k] + 500.0 * dir2[k]))
+        .collect();
+    let placed = img(&["--position", &far.join(",")], "placed.png");
+    let other = img(&["--view", "75,-35"], "other.png");
+    assert!(worst(&other, &placed) <= 1, "ortho position");
+    assert!(worst(&plain, &placed) > 10, "the position changed nothing");
     let persp = ["--projection", "persp", "--fov", "30"];
     let mut a = persp.to_vec();
     a.extend(["--view", "30,20"]);

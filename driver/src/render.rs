@@ -279,10 +279,10 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             )));
         }
         let px = job.camera.width as u64 * job.camera.height as u64;
-        let per_rank = px.saturating_mul(scene::FRAME_BYTES_PER_PIXEL - 3);
+        let per_rank = px.saturating_mul(scene::FRAME_BYTES_PER_PIXEL - 4);
         scene::check_memory(
             &format!("{ranks} in-process ranks' frame buffers"),
-            per_rank.saturating_mul(ranks as u64).saturating_add(3 * px),
+            per_rank.saturating_mul(ranks as u64).saturating_add(4 * px),
         )
     };
     // The ranks this process holds: all of them in process, its own
@@ -425,15 +425,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 comm,
             )?;
             split_s = t.elapsed().as_secs_f64();
-            let mut m = prepare::plan(
-                src.name(),
-                src.dims(),
-                src.spacing(),
-                layout,
-                job.filter,
-                &split,
-            )?;
-            m.data_units = src.data_units().map(|u| [u.min, u.max]);
+            let m = prepare::plan_for(src.as_ref(), layout, job.filter, &split)?;
             // A series loads each step's shares as it renders it, and so
             // does a re-balancing run (its shares move).
             let mine: Vec<usize> = match (comm, &series) {
@@ -930,11 +922,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         gathers: stats::gathers(&kopt),
         skip: kopt.skip,
         brick: kopt.brick,
-        gradient: if kopt.precomputed_gradients {
-            "precomputed"
-        } else {
-            "on-the-fly"
-        },
+        gradient: stats::gradient_name(&kopt),
         packet: kopt.packet.lanes(),
         huge_pages: kopt.huge_pages,
         resident_bytes: vec![f.resident_bytes as u64],

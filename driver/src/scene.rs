@@ -198,8 +198,9 @@ pub fn tf_name<'a>(arg: Option<&'a str>, volume_name: &str) -> &'a str {
 }
 
 /// Bytes a frame needs per pixel at most: an f32 RGBA partial image, a
-/// scratch copy for compositing, and the RGB result.
-pub const FRAME_BYTES_PER_PIXEL: u64 = 16 + 16 + 3;
+/// scratch copy for compositing, and the RGB (RGBA when transparent)
+/// result.
+pub const FRAME_BYTES_PER_PIXEL: u64 = 16 + 16 + 4;
 
 /// Refuses images whose buffers would not fit in the memory available now
 /// (MemAvailable), instead of dying in the allocator.

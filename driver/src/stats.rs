@@ -191,6 +191,9 @@ pub struct FrameStats {
     pub threads: usize,
     pub isa: String,
     pub path: String,
+    /// "on-the-fly" or "precomputed" (absent in older stats: on-the-fly).
+    #[serde(default = "on_the_fly")]
+    pub gradient: String,
     pub gathers: String,
     pub skip: bool,
     pub backend: String,
@@ -276,9 +279,9 @@ pub struct FrameStats {
 /// `ivr:parameters` text chunk: what in the stats decides the pixels —
 /// the input, the image, the camera, the sampling, the transfer function,
 /// the split — and not what leaves them as they are (timings, the CPU,
-/// the kernel's path, packet, threads, backend: tests/simd.rs and
-/// tests/cli.rs show the same bytes across those), so one image has one
-/// text wherever it was rendered.
+/// the instruction set, gathers, brick layout, packet, huge pages,
+/// threads, backend: tests/simd.rs and tests/cli.rs show the same bytes
+/// across those), so one image has one text wherever it was rendered.
 #[derive(Serialize, Debug)]
 pub struct ImageParams<'a> {
     pub input: &'a str,
@@ -293,8 +296,15 @@ pub struct ImageParams<'a> {
     pub ert: f64,
     pub ranks: usize,
     pub interleave: u32,
+    /// The prefilter ("none" at i = 0, where it filters nothing).
     pub filter: &'a str,
     pub balance: &'a str,
+    /// The kernel's path, gradients and the compositing precision: each
+    /// changes pixels (within the tolerances tests/simd.rs and
+    /// tests/composite.rs allow), so each is recorded.
+    pub path: &'a str,
+    pub gradient: &'a str,
+    pub precision: &'a str,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub time_step: Option<usize>,
     pub tf: &'a str,
@@ -350,6 +360,9 @@ impl<'a> ImageParams<'a> {
             interleave: 0,
             filter: "none",
             balance: "voxels",
+            path: s.path,
+            gradient: s.gradient,
+            precision: "none",
             time_step: None,
             ..Self::blank()
         }
@@ -370,7 +383,10 @@ impl<'a> ImageParams<'a> {
             ert: s.ert,
             ranks: s.ranks,
             interleave: s.interleave,
-            filter: &s.filter,
+            filter: if s.interleave == 0 { "none" } else { &s.filter },
+            path: &s.path,
+            gradient: &s.gradient,
+            precision: &s.precision,
             balance: if s.balance.is_empty() {
                 "voxels"
             } else {
@@ -398,6 +414,9 @@ impl<'a> ImageParams<'a> {
             interleave: 0,
             filter: "",
             balance: "",
+            path: "",
+            gradient: "",
+            precision: "",
             time_step: None,
             tf: "",
             zoom: 0.0,
@@ -429,6 +448,19 @@ impl<'a> ImageParams<'a> {
 
 /// The keyword of the PNG text chunk that holds [`ImageParams`].
 pub const PARAMETERS_KEY: &str = "ivr:parameters";
+
+fn on_the_fly() -> String {
+    "on-the-fly".into()
+}
+
+/// How gradients are taken: "on-the-fly" or "precomputed".
+pub fn gradient_name(k: &kernel::paths::KernelOptions) -> &'static str {
+    if k.precomputed_gradients {
+        "precomputed"
+    } else {
+        "on-the-fly"
+    }
+}
 
 /// The SIMD path (instruction set and gathers) a frame runs on this CPU.
 pub fn gathers(k: &kernel::paths::KernelOptions) -> &'static str {
@@ -514,6 +546,7 @@ pub fn frame_stats(
         threads,
         isa: kernel::isa::name().into(),
         path: frame.kernel.path.name().into(),
+        gradient: gradient_name(&frame.kernel).into(),
         gathers: gathers(&frame.kernel).into(),
         skip: frame.kernel.skip,
         backend: backend.into(),

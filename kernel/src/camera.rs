@@ -165,8 +165,15 @@ impl Camera {
                 (d, spec.el_deg.abs() > 89.9)
             }
         };
-        let world_up = if spec.up == DEFAULT_UP && steep {
-            DVec3::Y
+        // Looking along Z, an up of +Z (the default) or −Z (the CT head's)
+        // says nothing: +Y, or −Y for −Z, stands in.
+        let minus_z = spec.up == [0.0, 0.0, -1.0];
+        let world_up = if (spec.up == DEFAULT_UP || minus_z) && steep {
+            if minus_z {
+                -DVec3::Y
+            } else {
+                DVec3::Y
+            }
         } else {
             given.normalize()
         };
@@ -175,8 +182,8 @@ impl Camera {
         // A view-up along the view direction leaves "up" undefined.
         if side.length() < 1e-6 {
             return bad(format!(
-                "view-up ({}, {}, {}) is parallel to the view direction {},{}: give another --up",
-                spec.up[0], spec.up[1], spec.up[2], spec.az_deg, spec.el_deg
+                "view-up ({}, {}, {}) is parallel to the view direction ({:.3}, {:.3}, {:.3}): give another --up",
+                spec.up[0], spec.up[1], spec.up[2], forward.x, forward.y, forward.z
             ));
         }
         let right = side.normalize();

@@ -256,9 +256,16 @@ impl RawFile {
 
     /// Fixes the range of non-8-bit samples: the given one (checked), else
     /// the data's min and max from one streaming pass. 8-bit data keep
-    /// their values and ignore it.
+    /// their values; a range given for them is an error (it would change
+    /// nothing).
     pub fn with_range(mut self, range: Option<(f64, f64)>) -> Result<Self> {
         if self.plain_bytes() {
+            if let Some((lo, hi)) = range {
+                return Err(KernelError::BadParam(format!(
+                    "--range {lo},{hi}: {} holds 8-bit values, used as they are; --range maps u16, i16 and f32 data onto 0..255",
+                    self.path.display()
+                )));
+            }
             return Ok(self);
         }
         self.rescale = Some(match range {

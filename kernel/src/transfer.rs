@@ -358,3 +358,42 @@ pub fn classified_alpha_zero(alpha: &[f32], mn: u8, mx: u8) -> bool {
     let hi = (mx as usize).min(254) + 1;
     alpha[lo..=hi].iter().all(|&a| a <= 0.0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Control points in data units land where `source::Rescale::to_u8`
+    /// puts their values: a ramp from min to max is k/255 at entry k
+    /// (255ths, not 256ths), a ramp over part of the range is linear
+    /// inside and constant beyond, and without units the values are the
+    /// 8-bit voxels.
+    #[test]
+    fn points_in_data_units_follow_the_rescale() {
+        let u = DataUnits {
+            min: -1000.0,
+            max: 2000.0,
+        };
+        let ramp = [(-1000.0, [0.0; 4]), (2000.0, [1.0; 4])];
+        let t = TransferFunction::from_units(&ramp, Some(u));
+        for k in 0..256 {
+            assert!((t.table[k][3] - k as f32 / 255.0).abs() < 1e-6, "entry {k}");
+        }
+        // 0 → 100 HU: voxel k stands for −1000 + k·3000/255.
+        let part = [(0.0, [0.0; 4]), (100.0, [1.0; 4])];
+        let t = TransferFunction::from_units(&part, Some(u));
+        for k in 0..256 {
+            let v = -1000.0 + k as f64 * 3000.0 / 255.0;
+            let want = (v / 100.0).clamp(0.0, 1.0) as f32;
+            assert!((t.table[k][3] - want).abs() < 1e-6, "entry {k} ({v} HU)");
+            let r = crate::source::Rescale {
+                min: -1000.0,
+                max: 2000.0,
+            };
+            assert_eq!(r.to_u8(v), k as u8, "the voxel of {v} HU");
+        }
+        let t = TransferFunction::from_units(&[(10.0, [0.0; 4]), (20.0, [1.0; 4])], None);
+        assert_eq!(t.table[15][3], 0.5);
+        assert_eq!((t.table[5][3], t.table[30][3]), (0.0, 1.0));
+    }
+}

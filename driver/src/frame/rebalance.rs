@@ -423,14 +423,16 @@ impl Rebalancer {
             mode: m.balance()?,
             planes: moved,
         };
-        Ok(Some(prepare::plan(
+        let mut moved = prepare::plan(
             &m.volume,
             m.dims,
             m.spacing,
             m.layout()?,
             Filter::parse(&m.filter)?,
             &split,
-        )?))
+        )?;
+        moved.data_units = m.data_units;
+        Ok(Some(moved))
     }
     /// Its mode.
     pub fn mode(&self) -> RebalanceMode {

@@ -159,14 +159,7 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
             &job.view,
             Some(&c),
         )?;
-        let m = plan(
-            src.name(),
-            src.dims(),
-            src.spacing(),
-            job.layout,
-            job.filter,
-            &split,
-        )?;
+        let m = plan_for(src.as_ref(), job.layout, job.filter, &split)?;
         std::fs::create_dir_all(&job.out).map_err(|e| {
             DriverError::Usage(format!("{}: cannot create: {e}", job.out.display()))
         })?;
@@ -202,6 +195,19 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
             c.abort(crate::EXIT_USAGE)
         }
     }
+}
+
+/// [`plan`] of a source, with what its voxels stand for in the data's
+/// units (`Manifest::data_units`): every manifest written for a source.
+pub fn plan_for(
+    src: &dyn VoxelSource,
+    layout: Layout,
+    filter: Filter,
+    split: &Split,
+) -> Result<Manifest> {
+    let mut m = plan(src.name(), src.dims(), src.spacing(), layout, filter, split)?;
+    m.data_units = src.data_units().map(|u| [u.min, u.max]);
+    Ok(m)
 }
 
 /// The partition of a volume among N ranks at factor i, as a manifest:
@@ -326,8 +332,7 @@ pub fn prepare(
     dir: &Path,
 ) -> Result<Manifest> {
     check_edge(edge)?;
-    let mut m = plan(src.name(), src.dims(), src.spacing(), layout, filter, split)?;
-    m.data_units = src.data_units().map(|u| [u.min, u.max]);
+    let m = plan_for(src, layout, filter, split)?;
     std::fs::create_dir_all(dir)
         .map_err(|e| DriverError::Usage(format!("{}: cannot create: {e}", dir.display())))?;
     let stride = m.entries[0].stride;
