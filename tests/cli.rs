@@ -2544,6 +2544,25 @@ fn a_transfer_function_in_data_units() {
         ]);
     }
     assert_eq!(common::pixels(p("pb.png")), common::pixels(p("pr.png")));
+    // A time series maps each step's own range unless --range fixes one:
+    // points in data units then need --range.
+    let header = std::fs::read_to_string(p("v.nhdr")).unwrap();
+    for t in 1..=2 {
+        std::fs::write(p(&format!("t{t}.nhdr")), &header).unwrap();
+    }
+    let series = p("t%d.nhdr");
+    let frames = p("f%d.png");
+    let run = [
+        "render", "--volume", &series, "--frames", "1..2", "--size", "16,16",
+    ];
+    let bone = p("bone.tf");
+    let mut a = run.to_vec();
+    a.extend(["--tf", &bone, "--out", &frames]);
+    run_err(&a, "give --range");
+    assert!(!Path::new(&p("f1.png")).exists());
+    a.extend(["--range", "-1000,2000"]);
+    run_ok(&a);
+    assert!(Path::new(&p("f2.png")).exists());
     // u8 data: the values are the voxels themselves.
     std::fs::write(p("gray.tf"), "0 0 0 0 0\n255 1 1 1 0.1\n").unwrap();
     let a = p("g1.png");

@@ -408,7 +408,20 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                 }
                 _ => None,
             };
+            let given = src;
             let src = scene::open_source(series.as_ref().unwrap_or(src))?;
+            // Each step of a series maps its own min and max onto 0..255
+            // unless --range fixes one mapping: points in data units would
+            // then mean another value in every step.
+            if let (Some(_), Some(_), None, Some(tf)) =
+                (&series, src.data_units(), given.range(), job.tf.as_deref())
+            {
+                if kernel::transfer::TransferFunction::in_data_units(tf) {
+                    return Err(DriverError::Usage(format!(
+                        "--tf {tf} is in data units, and the time steps of --frames each map their own value range onto 0..255: give --range lo,hi"
+                    )));
+                }
+            }
             let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
             let t = std::time::Instant::now();
             let split = prepare::balance::split(

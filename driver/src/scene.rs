@@ -65,6 +65,15 @@ impl VolumeSource {
         }
     }
 
+    /// The `--range` given (None: the data's own min and max, or 8-bit
+    /// data).
+    pub fn range(&self) -> Option<(f64, f64)> {
+        match self {
+            VolumeSource::Nhdr { range, .. } | VolumeSource::Nifti { range, .. } => *range,
+            _ => None,
+        }
+    }
+
     /// The file it reads (None for a built-in dataset).
     pub fn path(&self) -> Option<&std::path::Path> {
         match self {

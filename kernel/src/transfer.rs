@@ -303,6 +303,14 @@ impl TransferFunction {
         TransferFunction { table }
     }
 
+    /// Whether `arg` names a file of control points in data units (rather
+    /// than a preset or a 256-row table).
+    pub fn in_data_units(arg: &str) -> bool {
+        !PRESETS.contains(&arg)
+            && std::fs::read_to_string(arg)
+                .is_ok_and(|t| rows(&t).next().is_some_and(|(_, v)| v.len() == 5))
+    }
+
     /// Preset name or file path.
     pub fn from_arg(arg: &str) -> Result<Self> {
         Self::from_arg_in(arg, None)
