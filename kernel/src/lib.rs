@@ -22,6 +22,7 @@
 
 pub mod bricks;
 pub mod camera;
+pub mod colormaps;
 pub mod datasets;
 pub mod domain;
 pub mod error;

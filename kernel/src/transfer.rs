@@ -67,7 +67,17 @@ pub const PRESETS: &[&str] = &[
     "gray",
     "opaque",
     "transparent",
+    "viridis",
+    "inferno",
+    "cool-to-warm",
+    "grayscale",
 ];
+
+/// The opacity a named colour map ramps up to at voxel value 255, from 0 at
+/// 0 (linear): thin enough that inner structure shows through a 256-voxel
+/// path, as the `gray` preset's 0.1; a colour map says nothing of opacity
+/// (ParaView keeps a separate opacity function too).
+pub const COLORMAP_ALPHA_MAX: f32 = 0.2;
 
 impl TransferFunction {
     /// Validates 256 finite entries in [0,1].
@@ -117,6 +127,23 @@ impl TransferFunction {
 
     /// A named preset.
     pub fn preset(name: &str) -> Result<Self> {
+        use crate::colormaps::{COOL_TO_WARM, INFERNO, VIRIDIS};
+        let map: Option<&dyn Fn(usize) -> [f32; 3]> = match name {
+            "viridis" => Some(&|k| VIRIDIS[k]),
+            "inferno" => Some(&|k| INFERNO[k]),
+            "cool-to-warm" => Some(&|k| COOL_TO_WARM[k]),
+            "grayscale" => Some(&|k| [k as f32 / 255.0; 3]),
+            _ => None,
+        };
+        if let Some(colour) = map {
+            let table = (0..256)
+                .map(|k| {
+                    let [r, g, b] = colour(k);
+                    [r, g, b, COLORMAP_ALPHA_MAX * k as f32 / 255.0]
+                })
+                .collect();
+            return Ok(TransferFunction { table });
+        }
         let p = |v: f32, r: f32, g: f32, b: f32, a: f32| (v, [r, g, b, a]);
         let pts: Vec<(f32, [f32; 4])> = match name {
             // Electron density: a soft orange shell around the lobes, a
@@ -400,6 +427,38 @@ mod tests {
             };
             assert_eq!(r.to_u8(v), k as u8, "the voxel of {v} HU");
         }
+        let t = TransferFunction::from_units(&[(10.0, [0.0; 4]), (20.0, [1.0; 4])], None);
+        assert_eq!(t.table[15][3], 0.5);
+        assert_eq!((t.table[5][3], t.table[30][3]), (0.0, 1.0));
+    }
+
+    /// Every preset is a valid table; the named colour maps hold their
+    /// published end colours (matplotlib's viridis and inferno tables,
+    /// scripts/colormaps.py) and the stated opacity ramp.
+    #[test]
+    fn presets_and_colour_maps() {
+        for name in PRESETS {
+            let t = TransferFunction::preset(name).unwrap();
+            TransferFunction::new(t.table.clone()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+        let v = TransferFunction::preset("viridis").unwrap();
+        assert_eq!(v.table[0], [0.267004, 0.004874, 0.329415, 0.0]);
+        assert_eq!(&v.table[255][..3], &[0.993248, 0.906157, 0.143936]);
+        assert_eq!(v.table[255][3], COLORMAP_ALPHA_MAX);
+        let i = TransferFunction::preset("inferno").unwrap();
+        assert_eq!(&i.table[0][..3], &[0.001462, 0.000466, 0.013866]);
+        let g = TransferFunction::preset("grayscale").unwrap();
+        for k in 0..256 {
+            assert_eq!(g.table[k][0], k as f32 / 255.0);
+            assert!((g.table[k][3] - COLORMAP_ALPHA_MAX * k as f32 / 255.0).abs() < 1e-7);
+        }
+        // Cool to warm: blue at the low end, red at the high end.
+        let c = TransferFunction::preset("cool-to-warm").unwrap();
+        assert!(c.table[0][2] > c.table[0][0] && c.table[255][0] > c.table[255][2]);
+    }
+
+    #[test]
+    fn points_without_units_are_the_voxels() {
         let t = TransferFunction::from_units(&[(10.0, [0.0; 4]), (20.0, [1.0; 4])], None);
         assert_eq!(t.table[15][3], 0.5);
         assert_eq!((t.table[5][3], t.table[30][3]), (0.0, 1.0));
