@@ -233,6 +233,12 @@ impl TransferFunction {
     /// `units` maps them onto the 8-bit voxels).
     pub fn load(path: &Path, units: Option<DataUnits>) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| KernelError::io(path, e))?;
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+        {
+            return Self::load_paraview(path, &text);
+        }
         let five = rows(&text).next().is_some_and(|(_, v)| v.len() == 5);
         if five {
             return Self::load_points(path, &text, units);
@@ -258,6 +264,134 @@ impl TransferFunction {
             table.push(e);
         }
         TransferFunction::new(table).map_err(|e| KernelError::bad_file(path, e.to_string()))
+    }
+
+    /// A ParaView colour-map file (the JSON its preset manager exports: a
+    /// list of maps, the first one read): `RGBPoints` (x, r, g, b, ...)
+    /// and, if present, the opacity `Points` (x, opacity, midpoint,
+    /// sharpness, ...). As ParaView applies a preset to the data range,
+    /// the points' x from the first to the last RGB point are spread over
+    /// the 8-bit values 0..255, and colour is interpolated linearly in RGB
+    /// (ParaView interpolates some maps in other colour spaces: between
+    /// points the two may differ). Without `Points` the opacity is the
+    /// colour maps' ramp to [`COLORMAP_ALPHA_MAX`]; opacity points with a
+    /// midpoint other than 0.5 or a sharpness other than 0 are refused.
+    fn load_paraview(path: &Path, text: &str) -> Result<Self> {
+        let bad = |m: String| KernelError::bad_file(path, m);
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| bad(format!("not JSON: {e}")))?;
+        let map = match &v {
+            serde_json::Value::Array(a) => a
+                .first()
+                .ok_or_else(|| bad("an empty list of colour maps".into()))?,
+            o => o,
+        };
+        let nums = |key: &str, per: usize| -> Result<Option<Vec<f64>>> {
+            let Some(a) = map.get(key) else {
+                return Ok(None);
+            };
+            let a = a
+                .as_array()
+                .ok_or_else(|| bad(format!("{key} is not a list of numbers")))?;
+            let n: Vec<f64> = a
+                .iter()
+                .map(|x| x.as_f64().filter(|x| x.is_finite()))
+                .collect::<Option<_>>()
+                .ok_or_else(|| bad(format!("{key} holds something other than finite numbers")))?;
+            if n.is_empty() || !n.len().is_multiple_of(per) {
+                return Err(bad(format!(
+                    "{key} has {} numbers, not a multiple of {per}",
+                    n.len()
+                )));
+            }
+            Ok(Some(n))
+        };
+        let rgb = nums("RGBPoints", 4)?
+            .ok_or_else(|| bad("no RGBPoints: not a ParaView colour map".into()))?;
+        let (x0, x1) = (rgb[0], rgb[rgb.len() - 4]);
+        let spread = |x: f64| {
+            if x1 > x0 {
+                255.0 * (x - x0) / (x1 - x0)
+            } else {
+                0.0
+            }
+        };
+        let increasing = |xs: &[f64]| xs.windows(2).all(|w| w[1] >= w[0]);
+        let xs: Vec<f64> = rgb.chunks(4).map(|c| c[0]).collect();
+        if !increasing(&xs) {
+            return Err(bad("RGBPoints' x values decrease".into()));
+        }
+        let unit = |v: f64, what: &str| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(v as f32)
+            } else {
+                Err(bad(format!("{what} {v} is outside [0,1]")))
+            }
+        };
+        let colours: Vec<(f64, [f32; 3])> = rgb
+            .chunks(4)
+            .map(|c| {
+                Ok((
+                    spread(c[0]),
+                    [
+                        unit(c[1], "colour")?,
+                        unit(c[2], "colour")?,
+                        unit(c[3], "colour")?,
+                    ],
+                ))
+            })
+            .collect::<Result<_>>()?;
+        let alphas: Option<Vec<(f64, f32)>> = match nums("Points", 4)? {
+            None => None,
+            Some(p) => {
+                if !increasing(&p.chunks(4).map(|c| c[0]).collect::<Vec<_>>()) {
+                    return Err(bad("Points' x values decrease".into()));
+                }
+                Some(
+                    p.chunks(4)
+                        .map(|c| {
+                            if c[2] != 0.5 || c[3] != 0.0 {
+                                return Err(bad(format!(
+                                    "opacity point at {} has midpoint {} and sharpness {}: only linear segments (0.5, 0) are read",
+                                    c[0], c[2], c[3]
+                                )));
+                            }
+                            Ok((spread(c[0]), unit(c[1], "opacity")?))
+                        })
+                        .collect::<Result<_>>()?,
+                )
+            }
+        };
+        // Piecewise linear over (x, value) points, constant beyond the ends.
+        fn at<const N: usize>(pts: &[(f64, [f32; N])], x: f64) -> [f32; N] {
+            let j = pts.partition_point(|p| p.0 <= x);
+            if j == 0 {
+                pts[0].1
+            } else if j == pts.len() {
+                pts[j - 1].1
+            } else {
+                let ((a, ca), (b, cb)) = (pts[j - 1], pts[j]);
+                let t = if b > a {
+                    ((x - a) / (b - a)) as f32
+                } else {
+                    1.0
+                };
+                std::array::from_fn(|c| ca[c] + t * (cb[c] - ca[c]))
+            }
+        }
+        let alphas: Option<Vec<(f64, [f32; 1])>> =
+            alphas.map(|v| v.into_iter().map(|(x, a)| (x, [a])).collect());
+        let table = (0..256)
+            .map(|k| {
+                let [r, g, b] = at(&colours, k as f64);
+                let a = match &alphas {
+                    Some(p) => at(p, k as f64)[0],
+                    None => COLORMAP_ALPHA_MAX * k as f32 / 255.0,
+                };
+                [r, g, b, a]
+            })
+            .collect();
+        TransferFunction::new(table).map_err(|e| bad(e.to_string()))
     }
 
     /// Control points `value,r,g,b,a`, values strictly increasing.
@@ -455,6 +589,60 @@ mod tests {
         // Cool to warm: blue at the low end, red at the high end.
         let c = TransferFunction::preset("cool-to-warm").unwrap();
         assert!(c.table[0][2] > c.table[0][0] && c.table[255][0] > c.table[255][2]);
+    }
+
+    /// A ParaView colour-map file: RGB points spread over 0..255, linear in
+    /// between; its opacity points, else the ramp; what it cannot say
+    /// exactly is refused.
+    #[test]
+    fn paraview_colour_maps() {
+        let dir = std::env::temp_dir().join(format!("ivr-pv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let load = |name: &str, json: &str| {
+            let p = dir.join(name);
+            std::fs::write(&p, json).unwrap();
+            TransferFunction::load(&p, None)
+        };
+        let cw = r#"[{"ColorSpace": "Diverging", "Name": "Cool to Warm",
+            "RGBPoints": [-1, 0.23, 0.299, 0.754, 0, 0.865, 0.865, 0.865, 1, 0.706, 0.016, 0.15]}]"#;
+        let t = load("cw.json", cw).unwrap();
+        assert_eq!(t.table[0], [0.23, 0.299, 0.754, 0.0]);
+        assert_eq!(&t.table[255][..3], &[0.706, 0.016, 0.15]);
+        assert_eq!(t.table[255][3], COLORMAP_ALPHA_MAX);
+        // x = 0 lands on voxel 127.5: entries 127 and 128 straddle the
+        // middle colour.
+        for k in [127, 128] {
+            assert!(
+                (t.table[k][0] - 0.865).abs() < 0.01,
+                "entry {k}: {:?}",
+                t.table[k]
+            );
+        }
+        let with_opacity = r#"{"RGBPoints": [0, 1, 1, 1, 10, 1, 1, 1],
+            "Points": [0, 0, 0.5, 0, 10, 1, 0.5, 0]}"#;
+        let t = load("op.json", with_opacity).unwrap();
+        for k in 0..256 {
+            assert!((t.table[k][3] - k as f32 / 255.0).abs() < 1e-6, "entry {k}");
+        }
+        for (json, needle) in [
+            (r#"{"Points": [0, 0, 0.5, 0]}"#, "no RGBPoints"),
+            (r#"{"RGBPoints": [0, 1, 1]}"#, "multiple of 4"),
+            (
+                r#"{"RGBPoints": [0, 2, 1, 1, 1, 1, 1, 1]}"#,
+                "outside [0,1]",
+            ),
+            (r#"{"RGBPoints": [1, 0, 0, 0, 0, 1, 1, 1]}"#, "decrease"),
+            (
+                r#"{"RGBPoints": [0, 0, 0, 0, 1, 1, 1, 1], "Points": [0, 0, 0.3, 0, 1, 1, 0.5, 0]}"#,
+                "midpoint",
+            ),
+            ("[]", "empty list"),
+            ("{", "not JSON"),
+        ] {
+            let e = load("bad.json", json).unwrap_err().to_string();
+            assert!(e.contains(needle), "{json}: {e}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
