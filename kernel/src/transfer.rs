@@ -16,6 +16,25 @@
 use crate::{KernelError, Result};
 use std::path::Path;
 
+/// The piecewise-linear function through (x, value) points (x
+/// increasing) at x, constant beyond the ends.
+fn piecewise<const N: usize>(pts: &[(f64, [f32; N])], x: f64) -> [f32; N] {
+    let j = pts.partition_point(|p| p.0 <= x);
+    if j == 0 {
+        pts[0].1
+    } else if j == pts.len() {
+        pts[j - 1].1
+    } else {
+        let ((a, ca), (b, cb)) = (pts[j - 1], pts[j]);
+        let t = if b > a {
+            ((x - a) / (b - a)) as f32
+        } else {
+            1.0
+        };
+        std::array::from_fn(|c| ca[c] + t * (cb[c] - ca[c]))
+    }
+}
+
 /// The rows of a transfer-function file: (line index, its values split at
 /// commas and blanks), '#' comments and empty lines skipped.
 fn rows(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
@@ -362,30 +381,13 @@ impl TransferFunction {
                 )
             }
         };
-        // Piecewise linear over (x, value) points, constant beyond the ends.
-        fn at<const N: usize>(pts: &[(f64, [f32; N])], x: f64) -> [f32; N] {
-            let j = pts.partition_point(|p| p.0 <= x);
-            if j == 0 {
-                pts[0].1
-            } else if j == pts.len() {
-                pts[j - 1].1
-            } else {
-                let ((a, ca), (b, cb)) = (pts[j - 1], pts[j]);
-                let t = if b > a {
-                    ((x - a) / (b - a)) as f32
-                } else {
-                    1.0
-                };
-                std::array::from_fn(|c| ca[c] + t * (cb[c] - ca[c]))
-            }
-        }
         let alphas: Option<Vec<(f64, [f32; 1])>> =
             alphas.map(|v| v.into_iter().map(|(x, a)| (x, [a])).collect());
         let table = (0..256)
             .map(|k| {
-                let [r, g, b] = at(&colours, k as f64);
+                let [r, g, b] = piecewise(&colours, k as f64);
                 let a = match &alphas {
-                    Some(p) => at(p, k as f64)[0],
+                    Some(p) => piecewise(p, k as f64)[0],
                     None => COLORMAP_ALPHA_MAX * k as f32 / 255.0,
                 };
                 [r, g, b, a]
@@ -446,21 +448,7 @@ impl TransferFunction {
     /// entry per 8-bit voxel value, linearly interpolated.
     pub fn from_units(points: &[(f64, [f32; 4])], units: Option<DataUnits>) -> Self {
         let value = |k: usize| units.map_or(k as f64, |u| u.value(k as u8));
-        let table = (0..256)
-            .map(|k| {
-                let x = value(k);
-                let j = points.partition_point(|p| p.0 <= x);
-                if j == 0 {
-                    points[0].1
-                } else if j == points.len() {
-                    points[j - 1].1
-                } else {
-                    let ((x0, c0), (x1, c1)) = (points[j - 1], points[j]);
-                    let t = ((x - x0) / (x1 - x0)) as f32;
-                    [0, 1, 2, 3].map(|c| c0[c] + t * (c1[c] - c0[c]))
-                }
-            })
-            .collect();
+        let table = (0..256).map(|k| piecewise(points, value(k))).collect();
         TransferFunction { table }
     }
 
