@@ -527,7 +527,7 @@ fn prepare_prints_a_well_formed_csv() {
     let version = ivr().arg("--version").output().unwrap();
     let version = String::from_utf8(version.stdout).unwrap();
     assert!(
-        version.contains(&format!("prepare row loops: {loops})")),
+        version.contains(&format!("prepare row loops: {loops};")),
         "{version}"
     );
     assert!(v["input_mb_per_s"].as_f64().unwrap() > 0.0, "{v}");

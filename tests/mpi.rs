@@ -1,6 +1,9 @@
 //! The MPI backend under a real `mpirun` (feature `mpi`; `.ci/run`
-//! installs OpenMPI). Each test launches the `ivr` binary and checks its
-//! output against the in-process backend.
+//! installs OpenMPI and MPICH and runs these tests against each). Each
+//! test launches the `ivr` binary and checks its output against the
+//! in-process backend. `IVR_TEST_MPIRUN` names the launcher (default
+//! `mpirun`; `mpirun.mpich` for MPICH's Hydra): it must be the launcher of
+//! the MPI the binary was linked with (`MPICC` at build time).
 #![cfg(feature = "mpi")]
 use std::process::{Command, Stdio};
 mod common;
@@ -17,11 +20,53 @@ fn common_cmd() -> std::process::Command {
     c
 }
 
-/// `mpirun --oversubscribe -np n`, allowed to run as root, no stdin; the
-/// caller adds the program and its arguments.
+/// The launcher under test and whether it is MPICH's Hydra (which takes
+/// more ranks than cores without `--oversubscribe`, an OpenMPI flag it
+/// refuses, and names a rank in `PMI_RANK` rather than
+/// `OMPI_COMM_WORLD_RANK`).
+fn launcher() -> &'static (String, bool) {
+    static L: std::sync::OnceLock<(String, bool)> = std::sync::OnceLock::new();
+    L.get_or_init(|| {
+        let exe = std::env::var("IVR_TEST_MPIRUN").unwrap_or_else(|_| "mpirun".into());
+        let v = Command::new(&exe)
+            .arg("--version")
+            .output()
+            .unwrap_or_else(|e| panic!("{exe} not found ({e}): install openmpi-bin or mpich"));
+        let text =
+            String::from_utf8_lossy(&v.stdout).into_owned() + &String::from_utf8_lossy(&v.stderr);
+        (exe, text.contains("HYDRA"))
+    })
+}
+
+/// The launch template for `--mpi-launcher`.
+fn launcher_template() -> String {
+    let (exe, hydra) = launcher();
+    if *hydra {
+        format!("{exe} -np {{n}}")
+    } else {
+        format!("{exe} -np {{n}} --oversubscribe")
+    }
+}
+
+/// The environment variable in which the launcher gives each process its
+/// rank.
+fn rank_var() -> &'static str {
+    if launcher().1 {
+        "PMI_RANK"
+    } else {
+        "OMPI_COMM_WORLD_RANK"
+    }
+}
+
+/// `mpirun -np n` (`--oversubscribe` with OpenMPI), allowed to run as
+/// root, no stdin; the caller adds the program and its arguments.
 fn mpirun_cmd(n: usize) -> Command {
-    let mut c = Command::new("mpirun");
-    c.args(["--oversubscribe", "-np", &n.to_string()])
+    let (exe, hydra) = launcher();
+    let mut c = Command::new(exe);
+    if !hydra {
+        c.arg("--oversubscribe");
+    }
+    c.args(["-np", &n.to_string()])
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
         .env("IVR_PLAN", NO_PLAN)
@@ -39,7 +84,7 @@ fn mpirun(n: usize, args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, String
         c.env(k, v);
     }
     let t = Instant::now();
-    let mut child = c.spawn().expect("mpirun not found: install openmpi-bin");
+    let mut child = c.spawn().expect("the MPI launcher could not be started");
     // Never hang the test suite: kill after two minutes.
     loop {
         if let Some(st) = child.try_wait().unwrap() {
@@ -167,6 +212,48 @@ fn a_panicking_rank_ends_the_job_quickly() {
     assert!(!out.exists());
 }
 
+/// A compositing message one byte longer than its receiver expects
+/// (injected by `IVR_TEST_LONG_MESSAGE_RANK`) is an error ivr names — the
+/// receive is sized by a probe first — not MPI's fatal MPI_ERR_TRUNCATE;
+/// the job ends non-zero with no image.
+#[test]
+fn a_longer_message_than_expected_is_an_error_ivr_names() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("l.png");
+    let (code, text, _) = mpirun(
+        2,
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "32,32",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[("IVR_TEST_LONG_MESSAGE_RANK", "1")],
+    );
+    assert_ne!(code, Some(0), "{text}");
+    assert!(text.contains("ivr: error: "), "{text}");
+    assert!(text.contains("bytes"), "{text}");
+    assert!(!text.contains("MPI_ERR_TRUNCATE"), "{text}");
+    assert!(!out.exists());
+}
+
+/// `ivr --version` names the MPI library the binary is linked with, and it
+/// is the launcher's (a binary linked with one MPI and started by the
+/// other's launcher runs as N single-rank jobs: every test here would then
+/// test the wrong thing).
+#[test]
+fn the_binary_is_linked_with_the_launchers_mpi() {
+    let o = common_cmd().arg("--version").output().unwrap();
+    let v = String::from_utf8_lossy(&o.stdout);
+    let want = if launcher().1 { "MPICH" } else { "Open MPI" };
+    assert!(v.contains(&format!("mpi: {want}")), "{v}");
+}
+
 #[test]
 fn world_size_must_match_the_manifest() {
     let d = tempfile::tempdir().unwrap();
@@ -232,7 +319,7 @@ fn sweep_through_the_mpi_launcher() {
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
         if mpi {
-            c.args(["--mpi-launcher", "mpirun -np {n} --oversubscribe"]);
+            c.args(["--mpi-launcher", &launcher_template()]);
         }
         let o = c.output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -265,15 +352,16 @@ fn mpirun_private_tmp(n: usize, base: &std::path::Path, args: &[&str]) -> (Optio
         std::fs::create_dir_all(base.join(format!("node{r}"))).unwrap();
     }
     let wrapper = format!(
-        "TMPDIR={}/node$OMPI_COMM_WORLD_RANK exec \"$0\" \"$@\"",
-        base.display()
+        "TMPDIR={}/node${} exec \"$0\" \"$@\"",
+        base.display(),
+        rank_var()
     );
     let o = mpirun_cmd(n)
         .args(["sh", "-c", &wrapper])
         .arg(env!("CARGO_BIN_EXE_ivr"))
         .args(args)
         .output()
-        .expect("mpirun not found: install openmpi-bin");
+        .expect("the MPI launcher could not be started");
     (
         o.status.code(),
         String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout),
@@ -481,7 +569,7 @@ fn rank_pids(exe: &str, tag: &str) -> Vec<(usize, u32)> {
             continue;
         }
         for kv in env.split(|&b| b == 0) {
-            if let Some(r) = kv.strip_prefix(b"OMPI_COMM_WORLD_RANK=") {
+            if let Some(r) = kv.strip_prefix(format!("{}=", rank_var()).as_bytes()) {
                 if let Ok(r) = String::from_utf8_lossy(r).parse::<usize>() {
                     out.push((r, pid));
                 }
@@ -522,7 +610,7 @@ fn a_rank_killed_mid_frame_ends_the_job_quickly_with_no_output() {
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("mpirun not found");
+        .expect("the MPI launcher could not be started");
     // Wait until the ranks are up and rendering, then SIGKILL rank 1.
     let t = Instant::now();
     let victim = loop {

@@ -5,7 +5,7 @@
 //! `ivr prepare` writes; NRRD u16/f32 inputs map their range as stated.
 mod common;
 use comm::partition::Layout;
-use common::{ivr, Rng};
+use common::{ivr, nifti, Rng};
 use kernel::interleave::{self, Filter, FILTERS};
 use kernel::source::{RawFile, Sample, VoxelSource};
 use kernel::volume::Volume;
@@ -453,37 +453,6 @@ fn gzip_and_attached_nrrd_read_like_raw() {
     let e = kernel::io::open_nhdr(&d.path().join("bad.nhdr"), None).unwrap_err();
     assert!(e.to_string().contains("gzip"), "{e}");
     assert!(!d.path().join("bad.raw.gz.ivr-cache").exists());
-}
-
-/// A NIfTI-1 single file: header fields at their offsets of the standard.
-fn nifti(
-    dims: [i16; 3],
-    datatype: i16,
-    bitpix: i16,
-    pixdim: [f32; 3],
-    slope: f32,
-    inter: f32,
-    data: &[u8],
-) -> Vec<u8> {
-    let mut h = vec![0u8; 352];
-    h[0..4].copy_from_slice(&348i32.to_le_bytes());
-    for (k, v) in [3i16, dims[0], dims[1], dims[2], 1, 1, 1, 1]
-        .iter()
-        .enumerate()
-    {
-        h[40 + 2 * k..42 + 2 * k].copy_from_slice(&v.to_le_bytes());
-    }
-    h[70..72].copy_from_slice(&datatype.to_le_bytes());
-    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
-    for (k, v) in [1.0f32, pixdim[0], pixdim[1], pixdim[2]].iter().enumerate() {
-        h[76 + 4 * k..80 + 4 * k].copy_from_slice(&v.to_le_bytes());
-    }
-    h[108..112].copy_from_slice(&352f32.to_le_bytes());
-    h[112..116].copy_from_slice(&slope.to_le_bytes());
-    h[116..120].copy_from_slice(&inter.to_le_bytes());
-    h[344..348].copy_from_slice(b"n+1\0");
-    h.extend_from_slice(data);
-    h
 }
 
 #[test]

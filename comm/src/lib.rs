@@ -11,6 +11,14 @@ pub mod gather;
 pub mod local;
 #[cfg(feature = "mpi")]
 pub mod mpi_backend;
+
+/// The MPI library of this build (`None` without the `mpi` feature).
+pub fn mpi_library() -> Option<String> {
+    #[cfg(feature = "mpi")]
+    return Some(mpi_backend::library());
+    #[cfg(not(feature = "mpi"))]
+    None
+}
 pub mod partition;
 pub mod pixel;
 pub mod sparse;

@@ -38,6 +38,15 @@ fn back_off(tries: &mut u32) {
 /// The MPI universe; finalizes MPI when dropped.
 pub struct MpiUniverse(pub mpi::environment::Universe);
 
+/// The MPI library this binary is linked with, as it names itself (the
+/// first line of `MPI_Get_library_version`, which the standard allows
+/// before `MPI_Init`): "Open MPI v4.1.4, ..." or "MPICH Version: 4.0.2".
+pub fn library() -> String {
+    mpi::environment::library_version()
+        .map(|v| v.lines().next().unwrap_or("").trim().to_string())
+        .unwrap_or_else(|_| "an MPI library whose version is not UTF-8".into())
+}
+
 /// True when this process was started by an MPI launcher.
 pub fn launched_by_mpirun() -> bool {
     [
@@ -80,6 +89,21 @@ pub fn init() -> Result<(MpiUniverse, MpiComm)> {
             polite: false.into(),
         },
     ))
+}
+
+/// Fault injection for `tests/mpi.rs` (issue #15): with
+/// `IVR_TEST_LONG_MESSAGE_RANK=R` in its environment, rank R sends its first
+/// compositing message one byte longer than it should, so the test can
+/// show that the receiver names the size instead of MPI failing with
+/// MPI_ERR_TRUNCATE. Read once; no effect without the variable.
+fn long_message_fault(rank: usize) -> bool {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    static ARMED: std::sync::OnceLock<AtomicBool> = std::sync::OnceLock::new();
+    let armed = ARMED.get_or_init(|| {
+        let r = std::env::var("IVR_TEST_LONG_MESSAGE_RANK").ok();
+        AtomicBool::new(r.and_then(|v| v.parse::<usize>().ok()) == Some(rank))
+    });
+    armed.swap(false, Ordering::Relaxed)
 }
 
 impl MpiComm {
@@ -168,6 +192,12 @@ impl Communicator for MpiComm {
         // vector where it lies; the receive is sized by a matched probe,
         // so a longer message is an error ivr names, not MPI_ERR_TRUNCATE.
         let rank = self.rank;
+        let mut send = send;
+        if let Some((_, msg)) = &mut send {
+            if long_message_fault(rank) {
+                msg.push(0);
+            }
+        }
         // MPI counts in i32: a longer message is an error ivr names.
         if let Some((to, msg)) = &send {
             if msg.len() > i32::MAX as usize {

@@ -36,13 +36,14 @@ fn version_string() -> &'static str {
             .map(|&i| format!("{} ({})", i.name(), kernel::simd::chosen(i)))
             .collect();
         format!(
-            "{} (build target: {}; simd paths: {}; this CPU ({}) runs: {}; prepare row loops: {})",
+            "{} (build target: {}; simd paths: {}; this CPU ({}) runs: {}; prepare row loops: {}; mpi: {})",
             env!("CARGO_PKG_VERSION"),
             kernel::isa::name(),
             paths.join(", "),
             kernel::isa::vendor(),
             kernel::simd::chosen(kernel::simd::Isa::Best),
-            kernel::rows::name()
+            kernel::rows::name(),
+            comm::mpi_library().unwrap_or_else(|| "not built (--features mpi)".into())
         )
     })
 }

@@ -100,14 +100,38 @@ pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 }
 
 /// Parses the arguments, runs the command, returns the process exit code.
+/// A clap usage error as the one line every other error is: its message
+/// lines joined (the required arguments it lists included), without the
+/// "error: " prefix, the usage block and the tips, ending in where to look.
+fn one_line(rendered: &str) -> String {
+    let msg: Vec<&str> = rendered
+        .lines()
+        .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
+        .collect();
+    let msg = msg.join(" ");
+    let msg = msg.strip_prefix("error: ").unwrap_or(&msg);
+    format!("{msg} (see --help)")
+}
+
 pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
     use clap::Parser;
     let cli = match cli::Cli::try_parse_from(args) {
         Ok(c) => c,
-        Err(e) => {
-            let code = if e.use_stderr() { EXIT_USAGE } else { 0 };
+        Err(e) if !e.use_stderr() => {
+            // --help and --version: clap's text on stdout, exit 0.
             let _ = e.print();
-            return code;
+            return 0;
+        }
+        Err(e) if e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            // `ivr` alone: the help, on stderr, as a usage error.
+            let _ = e.print();
+            return EXIT_USAGE;
+        }
+        Err(e) => {
+            eprintln!("ivr: error: {}", one_line(&e.render().to_string()));
+            return EXIT_USAGE;
         }
     };
     match cli::run(cli) {

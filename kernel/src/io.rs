@@ -80,7 +80,8 @@ pub fn open_nhdr(path: &Path, range: Option<(f64, f64)>) -> Result<RawFile> {
         }
     }
     if dim != Some(3) {
-        return Err(bad(format!("dimension must be 3, header says {dim:?}")));
+        let said = dim.map_or("nothing".to_string(), |d| d.to_string());
+        return Err(bad(format!("dimension must be 3, header says {said}")));
     }
     let sizes = sizes.ok_or_else(|| bad("no 'sizes' field".into()))?;
     if sizes.len() != 3 {

@@ -251,7 +251,16 @@ impl TransferFunction {
     /// points `value,r,g,b,a` in the data's own units ([`Self::from_units`]:
     /// `units` maps them onto the 8-bit voxels).
     pub fn load(path: &Path, units: Option<DataUnits>) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| KernelError::io(path, e))?;
+        let bytes = std::fs::read(path).map_err(|e| KernelError::io(path, e))?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            KernelError::bad_file(
+                path,
+                format!(
+                    "not a text file (byte {} is not UTF-8): a transfer function is rows of numbers",
+                    e.utf8_error().valid_up_to()
+                ),
+            )
+        })?;
         if path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("json"))

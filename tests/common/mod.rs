@@ -306,3 +306,34 @@ pub fn check_trace(path: &std::path::Path, ranks: usize, frames: usize) -> Vec<s
 pub fn pixels(path: impl AsRef<std::path::Path>) -> (u32, u32, Vec<u8>) {
     kernel::image::read_png(path.as_ref()).unwrap()
 }
+
+/// A NIfTI-1 single file: header fields at their offsets of the standard.
+pub fn nifti(
+    dims: [i16; 3],
+    datatype: i16,
+    bitpix: i16,
+    pixdim: [f32; 3],
+    slope: f32,
+    inter: f32,
+    data: &[u8],
+) -> Vec<u8> {
+    let mut h = vec![0u8; 352];
+    h[0..4].copy_from_slice(&348i32.to_le_bytes());
+    for (k, v) in [3i16, dims[0], dims[1], dims[2], 1, 1, 1, 1]
+        .iter()
+        .enumerate()
+    {
+        h[40 + 2 * k..42 + 2 * k].copy_from_slice(&v.to_le_bytes());
+    }
+    h[70..72].copy_from_slice(&datatype.to_le_bytes());
+    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
+    for (k, v) in [1.0f32, pixdim[0], pixdim[1], pixdim[2]].iter().enumerate() {
+        h[76 + 4 * k..80 + 4 * k].copy_from_slice(&v.to_le_bytes());
+    }
+    h[108..112].copy_from_slice(&352f32.to_le_bytes());
+    h[112..116].copy_from_slice(&slope.to_le_bytes());
+    h[116..120].copy_from_slice(&inter.to_le_bytes());
+    h[344..348].copy_from_slice(b"n+1\0");
+    h.extend_from_slice(data);
+    h
+}

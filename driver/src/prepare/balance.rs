@@ -430,6 +430,25 @@ pub struct PlaneRecord {
     pub pos: i64,
 }
 
+impl std::fmt::Display for PlaneRecord {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        let axis = ["x", "y", "z"].get(self.axis).copied().unwrap_or("?");
+        write!(
+            f,
+            "{axis} = {} for groups {}..{}",
+            self.pos,
+            self.first,
+            self.first + self.count
+        )
+    }
+}
+
+/// Planes as an error message lists them: "x = 33 for groups 0..2; ...".
+pub fn planes_text(planes: &[PlaneRecord]) -> String {
+    let v: Vec<String> = planes.iter().map(|p| p.to_string()).collect();
+    v.join("; ")
+}
+
 impl PlaneRecord {
     /// The records of a tree's planes.
     pub fn of(planes: &Planes) -> Vec<PlaneRecord> {

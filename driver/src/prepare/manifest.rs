@@ -2,7 +2,7 @@
 //! rank's share (Garcia & Shen 2002, 3.2–3.4), written by
 //! [`crate::prepare::prepare`] beside the rank files and read by every
 //! rank before it loads its own.
-use super::balance::{BalanceMode, PlaneRecord, Split};
+use super::balance::{planes_text, BalanceMode, PlaneRecord, Split};
 use crate::{DriverError, Result};
 use comm::partition::Layout;
 use kernel::domain::Domain;
@@ -162,14 +162,14 @@ fn check_against_plan(m: &Manifest) -> std::result::Result<(), String> {
         };
         if sorted(&want.planes) != sorted(&split.planes) {
             return Err(format!(
-                "planes are {:?}, but a voxel split of {}x{}x{} at N={} i={} gives {:?}",
-                m.planes,
+                "planes are {}, but a voxel split of {}x{}x{} at N={} i={} gives {}",
+                planes_text(&m.planes),
                 m.dims[0],
                 m.dims[1],
                 m.dims[2],
                 m.ranks,
                 m.interleave,
-                PlaneRecord::of(&want.planes)
+                planes_text(&PlaneRecord::of(&want.planes))
             ));
         }
     }
