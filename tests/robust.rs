@@ -53,7 +53,11 @@ fn prepared(dir: &Path, ranks: &str) {
 type HeaderEdit = (&'static str, fn(&mut RankHeader));
 type ManifestEdit = (&'static str, fn(&mut serde_json::Value));
 /// (row, the text the error must contain, header fields replaced).
-type NrrdCase = (&'static str, &'static str, Vec<(&'static str, &'static str)>);
+type NrrdCase = (
+    &'static str,
+    &'static str,
+    Vec<(&'static str, &'static str)>,
+);
 /// (row, the text the error must contain, an edit of the file's bytes).
 type NiftiEdit = (&'static str, &'static str, fn(&mut Vec<u8>));
 
