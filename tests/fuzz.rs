@@ -462,8 +462,29 @@ fn transfer_files(r: &mut Rng, n: u64, t: &mut Tally, progress: &AtomicU64) {
 }
 
 /// Flag values: each render flag given an edge value, through the same
-/// parse and validation `ivr render` runs before it renders.
+/// parse and validation `ivr render` runs before it renders. Each flag is
+/// given with an input it applies to (`--dims` and `--spacing` a raw
+/// volume, `--range` a u16 NRRD, `--synth-size` a synthetic dataset) and
+/// an output in a folder that exists, so a refusal is the value's, not the
+/// context's (with `--dataset hipip` and a missing folder every case was
+/// refused before its value was looked at).
 fn flags(r: &mut Rng, n: u64, t: &mut Tally, progress: &AtomicU64) {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("v.raw");
+    std::fs::write(&raw, vec![60u8; 16 * 16 * 16]).unwrap();
+    std::fs::write(dir.path().join("w.raw"), vec![7u8; 2 * 16 * 16 * 16]).unwrap();
+    let nhdr = dir.path().join("w.nhdr");
+    std::fs::write(
+        &nhdr,
+        "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 16 16 16\nendian: little\nencoding: raw\ndata file: w.raw\n",
+    )
+    .unwrap();
+    let out = dir.path().join("o.png");
+    let (raw, nhdr, out) = (
+        raw.to_str().unwrap().to_string(),
+        nhdr.to_str().unwrap().to_string(),
+        out.to_str().unwrap().to_string(),
+    );
     let names = [
         "--size",
         "--view",
@@ -492,16 +513,15 @@ fn flags(r: &mut Rng, n: u64, t: &mut Tally, progress: &AtomicU64) {
             2 => format!("{},{}", special_i64(r), special_f64(r)),
             _ => format!("{},{},{}", special_i64(r), special_i64(r), special_f64(r)),
         };
-        let args = vec![
-            "ivr",
-            "render",
-            "--dataset",
-            "hipip",
-            "--out",
-            "/nonexistent/o.png",
-            name,
-            &val,
-        ];
+        let mut args = vec!["ivr", "render", "--out", &out];
+        args.extend_from_slice(&match name {
+            "--dims" => vec!["--volume", raw.as_str()],
+            "--spacing" => vec!["--volume", raw.as_str(), "--dims", "16,16,16"],
+            "--range" => vec!["--volume", nhdr.as_str()],
+            "--synth-size" => vec!["--dataset", "skull"],
+            _ => vec!["--dataset", "hipip"],
+        });
+        args.extend_from_slice(&[name, &val]);
         t.run(
             || format!("flag case {c}: {name} {val}"),
             || {
@@ -581,6 +601,18 @@ fn fuzz_campaign() {
             t.refused,
             t.panics.len()
         ));
+        // A category whose every case is refused tests only its context
+        // (this happened to the flags when output folders began to be
+        // checked first): some mutations must be valid and run.
+        if t.cases >= 100 {
+            assert!(
+                t.accepted > 0 && t.refused > 0,
+                "{name}: {} accepted, {} refused of {}: the mutations do not reach the checks",
+                t.accepted,
+                t.refused,
+                t.cases
+            );
+        }
         all_panics.extend(t.panics);
     }
     let _ = std::panic::take_hook();

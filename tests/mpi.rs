@@ -212,7 +212,7 @@ fn a_panicking_rank_ends_the_job_quickly() {
     assert!(!out.exists());
 }
 
-/// A compositing message one byte longer than its receiver expects
+/// A compositing message longer than its receiver expects
 /// (injected by `IVR_TEST_LONG_MESSAGE_RANK`) is an error ivr names — the
 /// receive is sized by a probe first — not MPI's fatal MPI_ERR_TRUNCATE;
 /// the job ends non-zero with no image.
@@ -237,8 +237,40 @@ fn a_longer_message_than_expected_is_an_error_ivr_names() {
     );
     assert_ne!(code, Some(0), "{text}");
     assert!(text.contains("ivr: error: "), "{text}");
-    assert!(text.contains("bytes"), "{text}");
+    assert!(text.contains("message from rank 1 has"), "{text}");
     assert!(!text.contains("MPI_ERR_TRUNCATE"), "{text}");
+    assert!(!out.exists());
+}
+
+/// The memory check counts every process of the node: 4 ranks of a
+/// 16384² frame need 4 × 9.7 GB, refused before anything is allocated
+/// even where one rank's 9.7 GB would fit.
+#[test]
+fn the_memory_check_counts_every_rank_of_the_node() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("m.png");
+    let (code, text, _) = mpirun(
+        4,
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "16384,16384",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert_ne!(code, Some(0), "{text}");
+    assert!(
+        text.contains(
+            "ivr: error: 4 processes on this node with image 16384x16384's frame buffers needs"
+        ),
+        "{text}"
+    );
     assert!(!out.exists());
 }
 

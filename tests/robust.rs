@@ -26,6 +26,34 @@ fn edit_header(dir: &Path, edit: impl Fn(&mut RankHeader)) {
     std::fs::write(p, b).unwrap();
 }
 
+/// Rewrites rank 1's samples with `edit`, both checksums recomputed.
+fn edit_body(dir: &Path, edit: impl Fn(&mut [u8])) {
+    let p = dir.join("rank00001.ivrb");
+    let mut b = std::fs::read(&p).unwrap();
+    edit(&mut b[HEADER_LEN..]);
+    let mut h: RankHeader = bytemuck::pod_read_unaligned(&b[..HEADER_LEN]);
+    h.data_checksum = kernel::rankfile::fnv1a(&b[HEADER_LEN..]);
+    h.header_checksum = h.checksum();
+    b[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
+    std::fs::write(p, b).unwrap();
+}
+
+/// Every path under `dir` (files and folders), relative to it.
+fn listing(dir: &Path) -> std::collections::BTreeSet<PathBuf> {
+    let mut out = std::collections::BTreeSet::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                todo.push(p.clone());
+            }
+            out.insert(p.strip_prefix(dir).unwrap().to_path_buf());
+        }
+    }
+    out
+}
+
 fn edit_manifest(dir: &Path, edit: impl Fn(&mut serde_json::Value)) {
     let p = dir.join("manifest.json");
     let mut v: serde_json::Value =
@@ -278,7 +306,7 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
 
     // Rank-file headers that disagree with the manifest: the issue's hangs
     // (lattice step), panics (origin) and silent acceptances.
-    let headers: [HeaderEdit; 16] = [
+    let headers: [HeaderEdit; 19] = [
         ("lattice_step", |h| h.lattice_step = 0.0),
         ("lattice_step", |h| h.lattice_step = 1e-9),
         ("lattice_step", |h| h.lattice_step = f64::NAN),
@@ -290,11 +318,18 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         ("owned_hi", |h| h.owned_hi = [i64::MAX; 3]),
         ("value range", |h| (h.value_min, h.value_max) = (200, 10)),
         ("volume_dims", |h| h.volume_dims[1] = 67),
-        ("rank", |h| h.rank = 0),
-        ("dims", |h| h.dims = [1 << 24; 3]),
+        ("header rank is 0", |h| h.rank = 0),
+        ("reaches outside the volume", |h| h.dims = [1 << 24; 3]),
         ("stride", |h| h.stride = [0; 3]),
         ("layout", |h| h.layout = 7),
         ("version", |h| h.version = 99),
+        // Edits each consistent within the file (it opens on its own), so
+        // only the comparison with the manifest can refuse them.
+        ("header origin is", |h| h.origin[0] += h.stride[0]),
+        ("header spacing is", |h| h.spacing = [1.0, 1.0, 2.0]),
+        ("header value range 0..254", |h| {
+            (h.value_min, h.value_max) = (0, 254)
+        }),
     ];
     let header_what = [
         "lattice_step 0 (a hang)",
@@ -313,6 +348,9 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         "stride 0,0,0",
         "layout 7",
         "version 99",
+        "origin.x one stride off the manifest's",
+        "spacing 1,1,2, not the manifest's",
+        "value range 0..254, not its samples'",
     ];
     for ((needle, edit), what) in headers.iter().zip(header_what) {
         cs.header(what, needle, *edit);
@@ -436,13 +474,19 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
     );
     cs.render(
         "--ranks 1024 --size 4096,4096 (an abort)",
-        "frame buffers",
+        "in-process ranks' frame buffers",
         &["--ranks", "1024", "--size", "4096,4096"],
     );
     cs.render(
         "--ranks 64 --size 16384,16384 (an abort)",
-        "frame buffers",
+        "frame buffers needs",
         &["--ranks", "64", "--size", "16384,16384"],
+    );
+    // One image fits under the cap, 64 ranks' buffers do not.
+    cs.render(
+        "--ranks 64 --size 2048,2048 under the 3 GiB ulimit",
+        "64 in-process ranks' frame buffers",
+        &["--ranks", "64", "--size", "2048,2048"],
     );
     cs.render(
         "--ranks 4096 (an abort)",
@@ -480,10 +524,30 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         &["--ranks", "4", "--interleave", "3"],
     );
     cs.render("--ranks 0", "ranks", &["--ranks", "0"]);
-    cs.render("--up 0,0,0", "up", &["--up", "0,0,0"]);
+    cs.render(
+        "--ranks 4096 --size 4096,4096 (an abort)",
+        "at most 1024",
+        &["--ranks", "4096", "--size", "4096,4096"],
+    );
+    cs.render(
+        "--size 12000,12000 under the 3 GiB ulimit (an abort)",
+        "frame buffers needs",
+        &["--size", "12000,12000"],
+    );
+    cs.render(
+        "--repeat 10^12",
+        "--repeat 1000000000000",
+        &["--repeat", "1000000000000"],
+    );
+    cs.render(
+        "--dims with a built-in dataset",
+        "--dims applies",
+        &["--dims", "4,4,4"],
+    );
+    cs.render("--up 0,0,0", "view-up (0, 0, 0)", &["--up", "0,0,0"]);
     cs.render(
         "--up along the view",
-        "up",
+        "is parallel to the view direction",
         &["--view", "0,0", "--up", "1,0,0"],
     );
     cs.render(
@@ -781,7 +845,7 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
     );
     cs.file(
         "gzip NIfTI: corrupt stream",
-        "gz",
+        "not valid gzip data",
         "v.nii.gz",
         b"\x1f\x8b\x08\x00garbage",
         &[
@@ -795,6 +859,114 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         ],
     );
 
+    cs.file(
+        "raw --spacing 1e-300,1,1 (a hang)",
+        "largest / smallest",
+        "v.raw",
+        &raw,
+        &[
+            "render",
+            "--volume",
+            "{d}/v.raw",
+            "--dims",
+            "4,4,4",
+            "--spacing",
+            "1e-300,1,1",
+            "--out",
+            "{d}/o.png",
+        ],
+    );
+    cs.file(
+        "raw --spacing 1,1,5000",
+        "largest / smallest",
+        "v.raw",
+        &raw,
+        &[
+            "render",
+            "--volume",
+            "{d}/v.raw",
+            "--dims",
+            "4,4,4",
+            "--spacing",
+            "1,1,5000",
+            "--out",
+            "{d}/o.png",
+        ],
+    );
+    cs.file(
+        "--synth-size with a raw volume",
+        "--synth-size applies",
+        "v.raw",
+        &raw,
+        &[
+            "render",
+            "--volume",
+            "{d}/v.raw",
+            "--dims",
+            "4,4,4",
+            "--synth-size",
+            "64",
+            "--out",
+            "{d}/o.png",
+        ],
+    );
+    {
+        let d = cs.dir();
+        std::fs::write(d.join("v.raw"), &raw).unwrap();
+        std::fs::write(d.join("v.nhdr"), nhdr(&[("spacings", "1e-300 1 1")])).unwrap();
+        cs.push(
+            "NRRD: spacings 1e-300 1 1 (a hang)",
+            "largest / smallest",
+            &nhdr_args,
+        );
+        let mut b = good_nii.clone();
+        b[80..84].copy_from_slice(&1e-30f32.to_le_bytes());
+        cs.file(
+            "NIfTI: pixdim 1e-30,1,1 (a hang)",
+            "largest / smallest",
+            "v.nii",
+            &b,
+            &nii_args,
+        );
+    }
+    // A bricked rank file whose block min/max table is rewritten (its
+    // checksums recomputed): a range too narrow would let empty-space
+    // skipping drop visible samples; an empty one used to panic.
+    let bricked = tmp.path().join("bricked");
+    let (code, err) = ivr(&[
+        "prepare",
+        "--dataset",
+        "hipip",
+        "--ranks",
+        "2",
+        "--brick",
+        "16",
+        "--out",
+        bricked.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for (what, mm) in [
+        ("brick 0's min/max 0..0", [0u8, 0]),
+        ("brick 0's min/max 200..10", [200, 10]),
+    ] {
+        let d = cs.dir();
+        copy_dir(&bricked, &d.join("r"));
+        edit_body(&d.join("r"), |body| body[..2].copy_from_slice(&mm));
+        cs.push(
+            format!("bricked rank file, checksums recomputed: {what}"),
+            "brick 0's min/max",
+            &[
+                "render",
+                "--prepared",
+                "{d}/r",
+                "--size",
+                "32,32",
+                "--out",
+                "{d}/o.png",
+            ],
+        );
+    }
+
     // Run every case; collect every failure before asserting.
     let mut table = String::from(
         "| # | crafted input | exit | first line of output | s |\n|---|---|---|---|---|\n",
@@ -802,6 +974,7 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
     let mut bad = Vec::new();
     for (k, c) in cs.list.iter().enumerate() {
         let dir = cs.base.join(k.to_string());
+        let before = listing(&dir);
         let (code, err, secs) = run_case(c, &dir);
         let first = err.lines().next().unwrap_or("").to_string();
         table += &format!(
@@ -814,10 +987,7 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
                 .replace('|', "\\|"),
             secs
         );
-        let left: Vec<_> = ["o.png", "o.jpg", "p/manifest.json", "nodir"]
-            .iter()
-            .filter(|f| dir.join(f).exists())
-            .collect();
+        let left: Vec<_> = listing(&dir).difference(&before).cloned().collect();
         let mut why = Vec::new();
         if code != "2" {
             why.push(format!("exit {code}"));

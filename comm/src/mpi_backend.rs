@@ -93,7 +93,7 @@ pub fn init() -> Result<(MpiUniverse, MpiComm)> {
 
 /// Fault injection for `tests/mpi.rs` (issue #15): with
 /// `IVR_TEST_LONG_MESSAGE_RANK=R` in its environment, rank R sends its first
-/// compositing message one byte longer than it should, so the test can
+/// compositing message 1 MiB longer than it should, so the test can
 /// show that the receiver names the size instead of MPI failing with
 /// MPI_ERR_TRUNCATE. Read once; no effect without the variable.
 fn long_message_fault(rank: usize) -> bool {
@@ -195,7 +195,9 @@ impl Communicator for MpiComm {
         let mut send = send;
         if let Some((_, msg)) = &mut send {
             if long_message_fault(rank) {
-                msg.push(0);
+                // Longer than any receiver's bound at the test's image size
+                // (a sparse message's bound assumes its worst run count).
+                msg.resize(msg.len() + (1 << 20), 0);
             }
         }
         // MPI counts in i32: a longer message is an error ivr names.
@@ -224,6 +226,11 @@ impl Communicator for MpiComm {
                     // Refused before anything is allocated for it (the job
                     // then ends: a rank that returns an error aborts it).
                     if n > max {
+                        // The matched message is left unreceived: rsmpi's
+                        // Message panics when dropped unreceived, and a
+                        // receive would need its n bytes. The job ends on
+                        // this error, so the handle is forgotten.
+                        std::mem::forget(msg);
                         Err(CommError::Size {
                             rank,
                             from,

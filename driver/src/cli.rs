@@ -636,6 +636,18 @@ impl VolumeArgs {
                     .into(),
             ));
         }
+        // --dims and --synth-size likewise apply to one kind of input each.
+        if self.dims.is_some() && kind != Some("raw") {
+            return Err(DriverError::Usage(
+                "--dims applies to a raw --volume; built-in datasets, NRRD and NIfTI files carry their own dims"
+                    .into(),
+            ));
+        }
+        if self.synth_size.is_some() && self.dataset.is_none() {
+            return Err(DriverError::Usage(
+                "--synth-size applies to a synthetic --dataset (ml, shockwave, skull)".into(),
+            ));
+        }
         match (&self.dataset, &self.volume) {
             (Some(name), None) => Ok(VolumeSource::Dataset {
                 name: name.clone(),

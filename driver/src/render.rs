@@ -201,8 +201,11 @@ fn numbered(flag: &str, example: &str, pattern: &Path, f: usize) -> Result<PathB
 
 /// Runs `ivr render`.
 pub fn run(job: &RenderJob) -> Result<()> {
-    if job.repeat == 0 {
-        return Err(DriverError::Usage("--repeat must be at least 1".into()));
+    if !(1..=MAX_FRAMES).contains(&job.repeat) {
+        return Err(DriverError::Usage(format!(
+            "--repeat {} must be between 1 and {MAX_FRAMES}",
+            job.repeat
+        )));
     }
     // Before any sample buffer is made (huge pages are asked for as a
     // buffer is allocated).
@@ -352,7 +355,11 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             };
             let layout = comm::partition::Layout::new(n, job.interleave)?;
             if let Some(r) = job.rebalance {
-                let count = job.frames.as_ref().map_or(1, Frames::len) * job.repeat;
+                let count = job
+                    .frames
+                    .as_ref()
+                    .map_or(1, Frames::len)
+                    .saturating_mul(job.repeat);
                 if layout.g() < 2 {
                     return Err(DriverError::Usage(format!(
                         "--rebalance {}: {n} rank{} at i = {} make one group, so there is no plane to move",

@@ -211,17 +211,68 @@ pub fn tf_name<'a>(arg: Option<&'a str>, volume_name: &str) -> &'a str {
 /// result.
 pub const FRAME_BYTES_PER_PIXEL: u64 = 16 + 16 + 4;
 
-/// Refuses images whose buffers would not fit in the memory available now
-/// (MemAvailable), instead of dying in the allocator.
-pub fn check_image_memory(w: u32, h: u32) -> Result<()> {
-    let need = w as u64 * h as u64 * FRAME_BYTES_PER_PIXEL;
-    check_memory(&format!("image {w}x{h}'s frame buffers"), need)
+/// Processes of this job on this node: under an MPI launcher its
+/// node-local size (`OMPI_COMM_WORLD_LOCAL_SIZE`, MPICH's
+/// `MPI_LOCALNRANKS`), else 1. They share the node's memory and cores.
+pub fn node_local_processes() -> u64 {
+    ["OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS"]
+        .iter()
+        .find_map(|v| std::env::var(v).ok()?.parse::<u64>().ok())
+        .filter(|&n| n >= 1)
+        .unwrap_or(1)
 }
 
-/// MemAvailable from /proc/meminfo, in bytes.
+/// Refuses images whose buffers would not fit in the memory available now
+/// ([`mem_available`]), instead of dying in the allocator. Under MPI every
+/// process of this node makes its own buffers, so the need is theirs
+/// together (issue #15: 64 ranks of 16384² on one node each passed a
+/// check of one image).
+pub fn check_image_memory(w: u32, h: u32) -> Result<()> {
+    let local = node_local_processes();
+    let need = (w as u64 * h as u64 * FRAME_BYTES_PER_PIXEL).saturating_mul(local);
+    let what = if local > 1 {
+        format!("{local} processes on this node with image {w}x{h}'s frame buffers")
+    } else {
+        format!("image {w}x{h}'s frame buffers")
+    };
+    check_memory(&what, need)
+}
+
+/// The memory this process may still take, in bytes: the least of the
+/// machine's MemAvailable, its cgroup's limit less its usage (v2
+/// `memory.max`, v1 `memory.limit_in_bytes`: a container's own limit,
+/// which MemAvailable does not show), and its address-space limit
+/// (`ulimit -v`) less what it has mapped. None if none is known.
 pub fn mem_available() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    let read = |p: &str| std::fs::read_to_string(p).ok();
+    let num = |p: &str| read(p)?.trim().parse::<u64>().ok();
+    let meminfo = read("/proc/meminfo").and_then(|s| {
+        let line = s
+            .lines()
+            .find(|l| l.starts_with("MemAvailable:"))?
+            .to_string();
+        Some(line.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024)
+    });
+    let cgroup = [
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        (
+            "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+            "/sys/fs/cgroup/memory/memory.usage_in_bytes",
+        ),
+    ]
+    .iter()
+    .find_map(|(max, cur)| Some(num(max)?.saturating_sub(num(cur).unwrap_or(0))));
+    let address_space = read("/proc/self/limits").and_then(|s| {
+        let line = s
+            .lines()
+            .find(|l| l.starts_with("Max address space"))?
+            .to_string();
+        let limit: u64 = line.split_whitespace().nth(3)?.parse().ok()?;
+        let mapped = read("/proc/self/status").and_then(|st| {
+            let l = st.lines().find(|l| l.starts_with("VmSize:"))?.to_string();
+            Some(l.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024)
+        });
+        Some(limit.saturating_sub(mapped.unwrap_or(0)))
+    });
+    [meminfo, cgroup, address_space].into_iter().flatten().min()
 }

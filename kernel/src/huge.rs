@@ -54,9 +54,12 @@ fn advise_range(ptr: *const u8, len: usize) -> bool {
     #[cfg(target_os = "linux")]
     {
         // Safety: madvise only changes how the kernel backs pages of this
-        // process's own mapping (the range lies inside a live allocation
-        // of `len` bytes at `ptr`, rounded inwards to whole huge pages);
-        // MADV_(NO)HUGEPAGE never changes their contents.
+        // process's own mapping, and MADV_(NO)HUGEPAGE never changes their
+        // contents: even a range that were not mapped would get ENOMEM,
+        // not undefined behaviour. The callers (`advise_capacity` on a
+        // Vec's spare capacity, `advise_map` on a live mapping) pass a
+        // live allocation of `len` bytes at `ptr`; it is rounded inwards
+        // to whole huge pages.
         let advice = if enabled() {
             libc::MADV_HUGEPAGE
         } else {

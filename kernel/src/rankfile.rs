@@ -406,7 +406,11 @@ impl RankFile {
         let f = std::fs::File::open(path).map_err(|e| KernelError::io(path, e))?;
         // Safety: the file is opened read-only and ivr never writes a rank
         // file in place (writes go to a temporary name and are renamed),
-        // so the mapping does not change under us during a frame.
+        // so the mapping does not change under us during a frame. What
+        // ivr cannot rule out is another program truncating the file
+        // while it is mapped: reads past the new end then raise SIGBUS
+        // (the process dies; no wrong pixel is produced), as with any
+        // memory-mapped reader.
         let map = unsafe { memmap2::Mmap::map(&f) }.map_err(|e| KernelError::io(path, e))?;
         crate::huge::advise_map(&map);
         let header = validate(&map, path)?;
@@ -540,6 +544,39 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
         return Err(bad(
             "data checksum mismatch: the voxel data is corrupted".into()
         ));
+    }
+    // The value ranges are derived data the renderer trusts: a brick's
+    // min/max decides whether empty-space skipping passes over it, so one
+    // too narrow would drop visible samples with no error (issue #15; a
+    // header rewritten with its checksums recomputed passes every check
+    // above). Recomputed from the samples and compared.
+    let body = &map[HEADER_LEN..];
+    let range = if h.layout == LAYOUT_LINEAR {
+        value_range((255, 0), body)
+    } else {
+        let g = BrickGeom::new(h.desc(), h.brick as usize).map_err(|e| bad(e.to_string()))?;
+        let (mm, data) = body.split_at(minmax_len(g.count()));
+        let mut all = (255, 0);
+        for (b, bytes) in data.chunks_exact(g.brick_len()).enumerate() {
+            let r = value_range((255, 0), bytes);
+            if [r.0, r.1] != [mm[2 * b], mm[2 * b + 1]] {
+                return Err(bad(format!(
+                    "brick {b}'s min/max {}..{} is not its samples' range {}..{}",
+                    mm[2 * b],
+                    mm[2 * b + 1],
+                    r.0,
+                    r.1
+                )));
+            }
+            all = (all.0.min(r.0), all.1.max(r.1));
+        }
+        all
+    };
+    if (h.value_min, h.value_max) != range {
+        return Err(bad(format!(
+            "header value range {}..{} is not its samples' range {}..{}",
+            h.value_min, h.value_max, range.0, range.1
+        )));
     }
     Ok(h)
 }

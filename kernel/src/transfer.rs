@@ -520,6 +520,10 @@ impl TransferFunction {
 /// min(mn, 254) ..= min(mx, 254) + 1 are the ones in play. Used by
 /// empty-space skipping ([`crate::bricks::Bricks::offsets`]).
 pub fn classified_alpha_zero(alpha: &[f32], mn: u8, mx: u8) -> bool {
+    // An empty range (min > max) comes from no real samples: never skip.
+    if mn > mx || alpha.len() < 256 {
+        return false;
+    }
     let lo = (mn as usize).min(254);
     let hi = (mx as usize).min(254) + 1;
     alpha[lo..=hi].iter().all(|&a| a <= 0.0)

@@ -122,10 +122,28 @@ pub(crate) fn check_dims(dims: [usize; 3]) -> Result<()> {
     }
 }
 
+/// Largest ratio of the largest to the smallest voxel spacing. The ray
+/// step is a fraction of the smallest spacing, so samples per ray grow
+/// with this ratio: at 10^6 (spacing 1e-6,1,1) a 512² frame of a 68³
+/// volume would take hours, not a clean error (issue #15). Real data stays
+/// far below it (thick-slice CT: 0.5 mm in-plane by 5 mm slices, 10).
+pub const MAX_ANISOTROPY: f64 = 1000.0;
+
 pub(crate) fn check_spacing(s: [f64; 3]) -> Result<()> {
     if s.iter().any(|&v| !v.is_finite() || v <= 0.0 || v > 1e6) {
         return Err(KernelError::BadVolume(format!(
             "spacing {s:?} must be finite and positive"
+        )));
+    }
+    let (lo, hi) = (
+        s.iter().cloned().fold(f64::MAX, f64::min),
+        s.iter().cloned().fold(0.0, f64::max),
+    );
+    if hi / lo > MAX_ANISOTROPY {
+        return Err(KernelError::BadVolume(format!(
+            "spacing {s:?}: largest / smallest is {:.3e}, more than the {MAX_ANISOTROPY} a ray can \
+             step through in reasonable time (resample the volume)",
+            hi / lo
         )));
     }
     Ok(())

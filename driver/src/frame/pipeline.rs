@@ -40,10 +40,7 @@ pub fn steady_period(render_s: f64, rest_s: f64) -> f64 {
 /// renders take turns, so one pool's threads are what matter.
 pub fn core_to_spare(pool_threads: usize, mpi: bool) -> bool {
     let local = if mpi {
-        ["OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS"]
-            .iter()
-            .find_map(|v| std::env::var(v).ok()?.parse::<usize>().ok())
-            .unwrap_or(1)
+        crate::scene::node_local_processes() as usize
     } else {
         1
     };

@@ -125,8 +125,11 @@ pub struct I(__m256i);
 
 // Safety of every `unsafe` block below: F and I are made only inside the
 // kernel that an Avx2 token runs (this module's items are not reachable
-// otherwise), so the CPU has AVX2 and FMA; the intrinsics are pure
-// register operations.
+// otherwise; the token comes only from `Avx2::detect`, which checked the
+// CPU), so the CPU has AVX2 and FMA. The intrinsics are register
+// operations, except the unaligned loads and stores of `from_array`,
+// `to_array` and `from_slice`, which touch exactly 8 lanes of an array of
+// 8 (or a slice checked to hold 8) that they borrow.
 macro_rules! binop {
     ($t:ident, $tr:ident, $m:ident, $f:ident) => {
         impl $tr for $t {

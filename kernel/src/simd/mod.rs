@@ -287,7 +287,24 @@ impl<'a> Ctx<'a> {
             )));
         }
         // The loads below are unchecked; these are the lengths they rely on
-        // (issue #15: no safe call may reach them with a bad index).
+        // (issue #15: no safe call may reach them with a bad index). The
+        // geometry's fields are public, so it is checked against the rule
+        // of its constructors (`BrickGeom::new`/`blocks`, `Lattice::new`):
+        // every axis at least 4 samples (so a row offset sy never exceeds a
+        // plane offset sz, which the clamp to `base_hi` relies on) and the
+        // brick counts the dims give.
+        if d.dims.iter().any(|&n| n < 4) {
+            return Err(KernelError::BadParam(format!(
+                "lattice dims {:?}: the SIMD path needs at least 4 samples per axis",
+                d.dims
+            )));
+        }
+        if !crate::bricks::EDGES.contains(&g.edge) || g.nb != d.dims.map(|n| n.div_ceil(g.edge)) {
+            return Err(KernelError::BadParam(format!(
+                "block geometry {:?} of edge {} does not cover lattice dims {:?}",
+                g.nb, g.edge, d.dims
+            )));
+        }
         if scene.tf32.len() < 256 {
             return Err(KernelError::BadParam(format!(
                 "classified table has {} entries, the SIMD path reads 256 (0..=255)",
