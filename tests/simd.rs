@@ -487,74 +487,41 @@ fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
         RenderParams::default(),
     );
     let px = kernel::reference::PixelSet::full(16, 16);
-    let mut out = vec![[0.0; 4]; px.len()];
+    // The error a render of `src` under `sc` must end in.
+    let refused = |sc: &kernel::reference::Scene, src: kernel::simd::Source| {
+        let mut out = vec![[0.0; 4]; px.len()];
+        kernel::simd::render(sc, &src, true, Isa::Best, Packet::Rays8, &px, &mut out)
+            .unwrap_err()
+            .to_string()
+    };
     let b = BricksBuf::from_lattice(&sc.lattice, 16).unwrap();
     // A brick view whose min/max table is one brick short.
     let mut v = b.view();
     v.minmax = &v.minmax[..v.minmax.len() - 1];
-    let e = kernel::simd::render(
-        &sc,
-        &kernel::simd::Source::Bricks(v),
-        true,
-        Isa::Best,
-        Packet::Rays8,
-        &px,
-        &mut out,
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("block table"), "{e}");
+    let e = refused(&sc, kernel::simd::Source::Bricks(v));
+    assert!(e.contains("block table"), "{e}");
     // Block counts that do not come from the dims (with a table that
     // matches them): zero blocks on one axis, and a count that would wrap.
     for nb in [[2, 0, 1], [usize::MAX, 2, 1]] {
         let mut v = b.view();
         v.geom.nb = nb;
         v.minmax = &[];
-        let e = kernel::simd::render(
-            &sc,
-            &kernel::simd::Source::Bricks(v),
-            true,
-            Isa::Best,
-            Packet::Rays8,
-            &px,
-            &mut out,
-        )
-        .unwrap_err();
-        assert!(e.to_string().contains("does not cover"), "{nb:?}: {e}");
+        let e = refused(&sc, kernel::simd::Source::Bricks(v));
+        assert!(e.contains("does not cover"), "{nb:?}: {e}");
     }
     // A lattice with an axis of fewer than 4 samples (a row offset then
     // exceeds a plane offset, which the index clamp relies on).
-    {
-        let mut flat = sc.clone();
-        flat.lattice.desc.dims[1] = 0;
-        let blocks = kernel::bricks::Blocks::new(sc.lattice, 16).unwrap();
-        let mut bl = blocks.clone();
-        bl.lat.desc.dims[1] = 0;
-        bl.geom.desc = flat.lattice.desc;
-        bl.geom.nb = [2, 0, 1];
-        bl.minmax.clear();
-        let e = kernel::simd::render(
-            &flat,
-            &kernel::simd::Source::Linear(&bl),
-            true,
-            Isa::Best,
-            Packet::Rays8,
-            &px,
-            &mut out,
-        )
-        .unwrap_err();
-        assert!(e.to_string().contains("at least 4 samples"), "{e}");
-    }
+    let mut flat = sc.clone();
+    flat.lattice.desc.dims[1] = 0;
+    let mut bl = kernel::bricks::Blocks::new(sc.lattice, 16).unwrap();
+    bl.lat.desc.dims[1] = 0;
+    bl.geom.desc = flat.lattice.desc;
+    bl.geom.nb = [2, 0, 1];
+    bl.minmax.clear();
+    let e = refused(&flat, kernel::simd::Source::Linear(&bl));
+    assert!(e.contains("at least 4 samples"), "{e}");
     // A classified table that is not 256 entries long.
     sc.tf32.truncate(100);
-    let e = kernel::simd::render(
-        &sc,
-        &kernel::simd::Source::Bricks(b.view()),
-        true,
-        Isa::Best,
-        Packet::Rays8,
-        &px,
-        &mut out,
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("256"), "{e}");
+    let e = refused(&sc, kernel::simd::Source::Bricks(b.view()));
+    assert!(e.contains("256"), "{e}");
 }
