@@ -1542,6 +1542,14 @@ fn help_lists_every_dataset_and_the_launcher_placeholder() {
     let o = ivr().args(["sweep", "--help"]).output().unwrap();
     let help = String::from_utf8(o.stdout).unwrap();
     assert!(help.contains("mpirun -np {ranks}"), "{help}");
+    // `ivr` alone: the command list on stderr, a usage error (exit 2).
+    let o = ivr().output().unwrap();
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("Usage: ivr <COMMAND>") && err.contains("render"),
+        "{err}"
+    );
 }
 
 /// `--rebalance` (#14): the planes move between frames from what the

@@ -540,6 +540,11 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         &["--repeat", "1000000000000"],
     );
     cs.render(
+        "--synth-size with a stored dataset",
+        "hipip is a stored volume",
+        &["--synth-size", "64"],
+    );
+    cs.render(
         "--dims with a built-in dataset",
         "--dims applies",
         &["--dims", "4,4,4"],

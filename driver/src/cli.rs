@@ -644,9 +644,10 @@ impl VolumeArgs {
             ));
         }
         if self.synth_size.is_some() && self.dataset.is_none() {
-            return Err(DriverError::Usage(
-                "--synth-size applies to a synthetic --dataset (ml, shockwave, skull)".into(),
-            ));
+            return Err(DriverError::Usage(format!(
+                "--synth-size applies to a synthetic --dataset ({})",
+                kernel::datasets::SYNTHETIC.join(", ")
+            )));
         }
         match (&self.dataset, &self.volume) {
             (Some(name), None) => Ok(VolumeSource::Dataset {

@@ -222,9 +222,20 @@ pub fn shell(n: usize) -> Result<Volume> {
 /// come from `scripts/big_volume.sh`).
 pub const MAX_SYNTH: usize = 2048;
 
+/// The built-in datasets made in code, whose edge `--synth-size` sets (the
+/// others are stored volumes of fixed dims).
+pub const SYNTHETIC: &[&str] = &["ml", "shockwave", "skull", "shell"];
+
 /// Loads a built-in dataset by name; `size` overrides the edge of the
-/// synthetic ones.
+/// synthetic ones (and is an error with a stored one: it used to be
+/// ignored).
 pub fn load(name: &str, size: Option<usize>) -> Result<Volume> {
+    if size.is_some() && NAMES.contains(&name) && !SYNTHETIC.contains(&name) {
+        return Err(KernelError::BadParam(format!(
+            "--synth-size applies to the synthetic datasets ({}); {name} is a stored volume of fixed dims",
+            SYNTHETIC.join(", ")
+        )));
+    }
     if let Some(n) = size {
         // Generation allocates n³ voxels (and the skull's smoothing twice
         // that) before anything else could check them.

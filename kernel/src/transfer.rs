@@ -570,6 +570,19 @@ mod tests {
     /// Every preset is a valid table; the named colour maps hold their
     /// published end colours (matplotlib's viridis and inferno tables,
     /// scripts/colormaps.py) and the stated opacity ramp.
+    /// An empty range (min > max, from a block table no sample made) and
+    /// a short table are never skippable and never panic.
+    #[test]
+    fn alpha_zero_of_an_empty_range_or_short_table_is_false() {
+        let zero = vec![0.0f32; 256];
+        assert!(classified_alpha_zero(&zero, 10, 20));
+        assert!(!classified_alpha_zero(&zero, 200, 10));
+        assert!(!classified_alpha_zero(&zero[..100], 10, 20));
+        let mut one = zero.clone();
+        one[21] = 0.5;
+        assert!(!classified_alpha_zero(&one, 10, 20));
+    }
+
     #[test]
     fn presets_and_colour_maps() {
         for name in PRESETS {
