@@ -138,6 +138,12 @@ pub fn max_spans_per_frame(ranks: usize) -> usize {
 
 /// The Chrome trace-event document of every rank's spans (index = rank).
 pub fn chrome_json(ranks: &[Vec<Span>], title: &str) -> Value {
+    // The timeline starts at rank 0's epoch, or at the earliest span when
+    // one began before it: under MPI a rank that left the epoch barrier
+    // before rank 0 (or the offset's error of half a round trip) places
+    // its first span slightly before rank 0's zero, and trace times are
+    // never negative (found by tests/mpi.rs on an oversubscribed node).
+    let origin = ranks.iter().flatten().map(|s| s.t0).fold(0.0, f64::min);
     let mut ev = Vec::new();
     for (r, spans) in ranks.iter().enumerate() {
         ev.push(
@@ -178,7 +184,7 @@ pub fn chrome_json(ranks: &[Vec<Span>], title: &str) -> Value {
                 "ph": "X",
                 // Microseconds, as the format wants; fractions keep
                 // sub-microsecond exchanges visible.
-                "ts": s.t0 * 1e6,
+                "ts": (s.t0 - origin) * 1e6,
                 "dur": s.dur * 1e6,
                 "pid": r,
                 "tid": s.track,
@@ -301,5 +307,19 @@ mod tests {
         assert_eq!(x[1]["args"]["bytes_sent"], 64);
         assert!(x[1]["args"].get("from").is_none());
         assert_eq!(x[1]["args"]["frame"], 2);
+        // A span before rank 0's epoch moves the origin: every time stays
+        // non-negative, and the gaps between spans are kept.
+        let mut early = s.clone();
+        early[0].t0 = -0.25;
+        let doc = chrome_json(&[early], "t");
+        let ts: Vec<f64> = doc["traceEvents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|e| e["ph"] == "X")
+            .map(|e| e["ts"].as_f64().unwrap())
+            .collect();
+        assert_eq!(ts[0], 0.0);
+        assert!((ts[1] - 1.25e6).abs() < 1e-6, "{ts:?}");
     }
 }
