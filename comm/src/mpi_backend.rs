@@ -35,6 +35,13 @@ fn back_off(tries: &mut u32) {
     }
 }
 
+/// How long a rank waits between writing its error and `MPI_Abort`:
+/// MPICH's Hydra tears the job down at the abort and dropped the error
+/// line a rank had just written to stderr (`tests/mpi.rs` saw an empty
+/// output once in CI); OpenMPI forwarded it. A tenth of a second is
+/// nothing beside a job that is ending anyway.
+pub const ABORT_GRACE: std::time::Duration = std::time::Duration::from_millis(100);
+
 /// The MPI universe; finalizes MPI when dropped.
 pub struct MpiUniverse(pub mpi::environment::Universe);
 
@@ -74,6 +81,7 @@ pub fn init() -> Result<(MpiUniverse, MpiComm)> {
     std::panic::set_hook(Box::new(move |info| {
         prev(info);
         eprintln!("ivr: rank {rank} panicked; aborting the MPI job");
+        std::thread::sleep(ABORT_GRACE);
         // Safety: MPI_Abort on MPI_COMM_WORLD is callable from any thread
         // once MPI is initialized, and it does not return.
         unsafe {
@@ -139,8 +147,10 @@ impl MpiComm {
             back_off(&mut tries);
         }
     }
-    /// Aborts every rank of the job with an exit code.
+    /// Aborts every rank of the job with an exit code, after
+    /// [`ABORT_GRACE`] so the launcher has forwarded what this rank wrote.
     pub fn abort(&self, code: i32) -> ! {
+        std::thread::sleep(ABORT_GRACE);
         self.world.abort(code)
     }
 }
