@@ -192,7 +192,7 @@ fn rank_files(r: &mut Rng, n: u64, t: &mut Tally, dir: &Path, progress: &AtomicU
                 8 => h.owned_lo[r.below(3) as usize] = special_i64(r),
                 9 => h.owned_hi[r.below(3) as usize] = special_i64(r),
                 10 => h.lattice_step = special_f64(r),
-                11 => (h.value_min, h.value_max) = (r.next() as u8, r.next() as u8),
+                11 => (h.value_min, h.value_max) = (r.next() as u16, r.next() as u16),
                 12 => h.data_len = special_i64(r) as u64,
                 _ => h.version = special_i64(r) as u32,
             },

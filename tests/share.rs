@@ -136,7 +136,10 @@ fn group_pass_every_filter(vol: &Volume, dir: &std::path::Path) {
                 let h = &file.header;
                 assert_eq!(
                     (h.value_min, h.value_max),
-                    (*data.iter().min().unwrap(), *data.iter().max().unwrap()),
+                    (
+                        *data.iter().min().unwrap() as u16,
+                        *data.iter().max().unwrap() as u16
+                    ),
                     "{f:?} i={i} rank {rank}"
                 );
                 // And the header equals the one built in memory.

@@ -188,11 +188,149 @@ fn simd_matches_on_odd_random_volumes() {
     }
 }
 
+/// A control-point transfer function over 8-bit levels whose features
+/// fall between levels (a 16-bit table places them; an 8-bit one cannot).
+fn fine_tf() -> TransferFunction {
+    TransferFunction::from_units(
+        &[
+            (0.0, [0.0; 4]),
+            (60.3, [0.0, 0.0, 0.0, 0.0]),
+            (60.9, [1.0, 0.5, 0.2, 0.6]),
+            (120.0, [0.2, 0.8, 0.4, 0.05]),
+            (200.5, [0.9, 0.9, 1.0, 0.0]),
+            (201.0, [0.9, 0.9, 1.0, 0.9]),
+        ],
+        None,
+    )
+}
+
+/// 16-bit samples (#12) pass every check 8-bit ones do — SIMD vs scalar vs
+/// reference within the same budgets, skipping, layouts, packets and
+/// instruction sets bit for bit — on built-ins widened to u16, with their
+/// presets (a 4081-entry table interpolated from 256) and with a table
+/// evaluated from control points between 8-bit levels, and on a random
+/// full-range 16-bit volume of odd dims.
+#[test]
+fn simd_matches_on_sixteen_bit_volumes() {
+    let hipip = kernel::datasets::load("hipip", None).unwrap();
+    sweep("hipip u16", &widened(&hipip), &TransferFunction::preset("hipip").unwrap());
+    sweep("hipip u16 fine tf", &widened(&hipip), &fine_tf());
+    let head = kernel::datasets::load("head", None).unwrap();
+    sweep("head u16", &widened(&head), &TransferFunction::preset("ct-skin").unwrap());
+    sweep("random16", &random_volume16([37, 23, 19], 11), &fine_tf());
+}
+
+/// The budget between an 8-bit volume and the same levels stored as u16
+/// (v·257), both through the SIMD path: the values sit at the same table
+/// positions (u16 entry 16k is u8 entry k), but the 16-bit table is
+/// classified (opacity-corrected and premultiplied) at every 16th of a
+/// level and interpolated from there, where the 8-bit one interpolates
+/// the classified entries of whole levels: the curvature of 1 − (1 − α)^s
+/// and of α·colour between two levels. Measured worst at 45×37: 0.28
+/// levels (ml, perspective); one level of the output.
+const U16_OF_U8_MAX_ABS: f32 = 1.0 / 255.0;
+
+/// The same 8-bit data stored as u16 render the same image within
+/// [`U16_OF_U8_MAX_ABS`]: the 16-bit path adds no error of its own.
+#[test]
+fn sixteen_bit_samples_of_8_bit_data_render_like_8_bit() {
+    for (name, vol, tf) in builtins(40) {
+        let wide = widened(&vol);
+        let (l8, l16) = (vol.whole_lattice(), wide.whole_lattice());
+        assert_eq!(l16.desc.voxel, kernel::volume::Voxel::U16);
+        for (persp, shading) in [(false, true), (true, false)] {
+            let p = RenderParams {
+                shading,
+                ert: 1.0,
+                ..RenderParams::default()
+            };
+            let s8 = scene(&vol, &l8, &tf, spec(45, 37, 30.0, 20.0, persp), p);
+            let s16 = scene(&wide, &l16, &tf, spec(45, 37, 30.0, 20.0, persp), p);
+            let (a, b) = (render_simd(&s16), render_simd(&s8));
+            eprintln!(
+                "{name} persp={persp} shading={shading}: u16 vs u8 {:.2} levels",
+                worst(&a, &b).0 * 255.0
+            );
+            assert_close(
+                &format!("{name} u16 vs u8 persp={persp} shading={shading}"),
+                &a,
+                &b,
+                45,
+                U16_OF_U8_MAX_ABS,
+            );
+        }
+    }
+}
+
+/// 16 bits keep what 8 lose: a smooth 16-bit field under a transfer
+/// function narrower than one 8-bit level renders far closer to the f64
+/// reference of the 16-bit data than the same field quantized to 8 bits
+/// (the PSNR gain the closing note of #12 measures on the CT head).
+#[test]
+fn sixteen_bits_resolve_a_transfer_function_narrower_than_an_8_bit_level() {
+    let d = [40usize, 40, 40];
+    let mut w = Vec::with_capacity(d[0] * d[1] * d[2]);
+    for z in 0..d[2] {
+        for y in 0..d[1] {
+            for x in 0..d[0] {
+                let r = ((x as f64 - 19.5).powi(2) + (y as f64 - 19.5).powi(2) + (z as f64 - 19.5).powi(2)).sqrt();
+                w.push((65535.0 * (1.0 - r / 40.0)).clamp(0.0, 65535.0).round() as u16);
+            }
+        }
+    }
+    let v16 = Volume::new_u16("ball", d, [1.0; 3], &w).unwrap();
+    let v8 = Volume::new(
+        "ball8",
+        d,
+        [1.0; 3],
+        w.iter().map(|&v| (v as f64 / 257.0).round() as u8).collect(),
+    )
+    .unwrap();
+    // A shell 0.4 of an 8-bit level wide, at level 180.3.
+    let tf = TransferFunction::from_units(
+        &[
+            (180.1, [0.0; 4]),
+            (180.3, [1.0, 0.9, 0.8, 0.8]),
+            (180.5, [0.0; 4]),
+        ],
+        None,
+    );
+    let p = RenderParams {
+        ert: 1.0,
+        ..RenderParams::default()
+    };
+    let (l8, l16) = (v8.whole_lattice(), v16.whole_lattice());
+    let s16 = scene(&v16, &l16, &tf, spec(64, 64, 30.0, 20.0, false), p);
+    let s8 = scene(&v8, &l8, &tf, spec(64, 64, 30.0, 20.0, false), p);
+    let truth = render_ref(&s16);
+    let psnr = |img: &[kernel::Rgba]| {
+        let mse: f64 = img
+            .iter()
+            .zip(&truth)
+            .map(|(a, b)| (0..3).map(|c| ((a[c] - b[c]) as f64).powi(2)).sum::<f64>())
+            .sum::<f64>()
+            / (3 * img.len()) as f64;
+        10.0 * (1.0 / mse.max(1e-30)).log10()
+    };
+    let (p16, p8) = (psnr(&render_simd(&s16)), psnr(&render_simd(&s8)));
+    eprintln!("narrow shell: PSNR u16 {p16:.1} dB, u8 {p8:.1} dB");
+    assert!(truth.iter().any(|px| px[3] > 0.1), "the shell shows");
+    assert!(p16 > 60.0 && p16 > p8 + 20.0, "PSNR u16 {p16:.1} dB, u8 {p8:.1} dB");
+}
+
 /// The interleaved lattices of the pipeline (stride 2 and 4 along some
-/// axes, samples at their original positions, a Kd piece's domain).
+/// axes, samples at their original positions, a Kd piece's domain), in
+/// 8 and 16 bits.
 #[test]
 fn simd_matches_on_interleaved_lattices() {
-    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let hipip = kernel::datasets::load("hipip", None).unwrap();
+    for vol in [hipip.clone(), widened(&hipip)] {
+        interleaved_lattices(&vol);
+    }
+}
+
+fn interleaved_lattices(vol: &Volume) {
+    let vol = vol.clone();
     let tf = TransferFunction::preset("hipip").unwrap();
     let cells = vol.cells();
     let order = interleave::axis_order([0; 3], cells);
@@ -221,7 +359,8 @@ fn simd_matches_on_interleaved_lattices() {
                 .unwrap();
                 check_scene(
                     &format!(
-                        "hipip i={i} member {local} stride {stride:?} persp={persp} ert={ert}"
+                        "{} i={i} member {local} stride {stride:?} persp={persp} ert={ert}",
+                        vol.name
                     ),
                     &sc,
                 );
@@ -302,8 +441,16 @@ fn all_transparent_is_black_and_all_skipped() {
 
 #[test]
 fn bricks_round_trip_every_sample() {
-    for (seed, dims) in [(5u64, [37usize, 23, 41]), (6, [5, 70, 9])] {
-        let vol = random_volume(dims, seed);
+    for (seed, dims, w16) in [
+        (5u64, [37usize, 23, 41], false),
+        (6, [5, 70, 9], false),
+        (7, [37, 23, 41], true),
+    ] {
+        let vol = if w16 {
+            random_volume16(dims, seed)
+        } else {
+            random_volume(dims, seed)
+        };
         let lat = vol.whole_lattice();
         for edge in EDGES {
             let b = BricksBuf::from_lattice(&lat.view(), edge).unwrap();
@@ -317,11 +464,15 @@ fn bricks_round_trip_every_sample() {
                 }
             }
             assert_eq!(v.to_linear().data, lat.data);
-            // Every brick's range covers its samples.
+            // Every brick's range is its samples'.
             let bl = b.geom.brick_len();
+            let voxel = lat.desc.voxel;
             for (i, mm) in b.minmax.iter().enumerate() {
-                let s = &b.data[i * bl..(i + 1) * bl];
-                assert_eq!(*mm, [*s.iter().min().unwrap(), *s.iter().max().unwrap()]);
+                let s: Vec<u32> = (i * bl..(i + 1) * bl)
+                    .map(|k| voxel.read(&b.data, k))
+                    .collect();
+                let (lo, hi) = (*s.iter().min().unwrap(), *s.iter().max().unwrap());
+                assert_eq!(*mm, [lo as u16, hi as u16]);
             }
         }
     }
@@ -332,8 +483,12 @@ fn bricks_round_trip_every_sample() {
 
 #[test]
 fn bricked_rank_file_round_trips_and_rejects_damage() {
+    rank_file_round_trip(&random_volume([37, 23, 41], 9));
+    rank_file_round_trip(&random_volume16([37, 23, 41], 9));
+}
+
+fn rank_file_round_trip(vol: &Volume) {
     use kernel::rankfile::{self, RankFile, RankHeader, Storage, HEADER_LEN};
-    let vol = random_volume([37, 23, 41], 9);
     let lat = vol.whole_lattice();
     let d = tempfile::tempdir().unwrap();
     let write = |name: &str, edge: usize| {
@@ -357,9 +512,12 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
             (e, Storage::Bricked(b)) if e > 0 => {
                 assert_eq!(b.geom.edge, e);
                 assert_eq!(b.to_linear().data, lat.data);
+                assert_eq!(b.minmax.len(), b.geom.count());
             }
             (e, _) => panic!("edge {e}: wrong layout read back"),
         }
+        assert_eq!(f.header.desc(), lat.desc, "edge {edge}: the sample width is kept");
+        assert_eq!(f.header.voxel_bytes as usize, vol.voxel.bytes());
     }
     let good = std::fs::read(write("g.ivrb", 32)).unwrap();
     let fail = |name: &str, bytes: &[u8], needle: &str| {
@@ -387,6 +545,16 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
     let mut b = good.clone();
     b[..8].copy_from_slice(b"NOTIVRBR");
     fail("magic.ivrb", &b, "bad magic");
+    // A width the format does not know, or the other width (the lengths
+    // then disagree), with valid checksums.
+    for (bytes, needle) in [(3u16, "voxel_bytes 3"), (3 - vol.voxel.bytes() as u16, "data bytes")] {
+        let mut h: RankHeader = bytemuck::pod_read_unaligned(&good[..HEADER_LEN]);
+        h.voxel_bytes = bytes;
+        h.header_checksum = kernel::rankfile::fnv1a(&bytemuck::bytes_of(&h)[..HEADER_LEN - 8]);
+        let mut b = good.clone();
+        b[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
+        fail("width.ivrb", &b, needle);
+    }
 }
 
 /// Precomputed gradients halve and round each central difference to an

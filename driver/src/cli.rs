@@ -290,6 +290,12 @@ pub struct VolumeArgs {
     /// low end is taken as written: --range -1000,2000.
     #[arg(long, allow_hyphen_values = true)]
     pub range: Option<String>,
+    /// Stored sample width of an NRRD or NIfTI input: u8 or u16. Default:
+    /// u16 where 8 bits would lose values (u16/i16 data spanning more than
+    /// 256 levels, f32 data), else u8. 16-bit samples take twice the
+    /// memory; their transfer-function table has 4081 entries.
+    #[arg(long)]
+    pub voxel: Option<String>,
 }
 
 /// Kernel paths.
@@ -649,6 +655,18 @@ impl VolumeArgs {
                 kernel::datasets::SYNTHETIC.join(", ")
             )));
         }
+        let voxel = match &self.voxel {
+            None => None,
+            Some(v) => Some(kernel::volume::Voxel::parse(v).ok_or_else(|| {
+                DriverError::Usage(format!("--voxel '{v}' must be u8 or u16"))
+            })?),
+        };
+        if voxel.is_some() && !matches!(kind, Some("nrrd") | Some("nifti")) {
+            return Err(DriverError::Usage(
+                "--voxel applies to an NRRD or NIfTI --volume (built-in datasets and raw files are 8-bit)"
+                    .into(),
+            ));
+        }
         match (&self.dataset, &self.volume) {
             (Some(name), None) => Ok(VolumeSource::Dataset {
                 name: name.clone(),
@@ -657,10 +675,12 @@ impl VolumeArgs {
             (None, Some(path)) if kind == Some("nrrd") => Ok(VolumeSource::Nhdr {
                 path: path.clone(),
                 range,
+                voxel,
             }),
             (None, Some(path)) if kind == Some("nifti") => Ok(VolumeSource::Nifti {
                 path: path.clone(),
                 range,
+                voxel,
             }),
             (None, Some(path)) => {
                 let dims = self.dims.as_ref().ok_or_else(|| {

@@ -884,13 +884,23 @@ pub fn step_source(src: &VolumeSource, n: usize) -> Result<VolumeSource> {
             dims: *dims,
             spacing: *spacing,
         },
-        VolumeSource::Nhdr { path: p, range } => VolumeSource::Nhdr {
+        VolumeSource::Nhdr {
+            path: p,
+            range,
+            voxel,
+        } => VolumeSource::Nhdr {
             path: path(p)?,
             range: *range,
+            voxel: *voxel,
         },
-        VolumeSource::Nifti { path: p, range } => VolumeSource::Nifti {
+        VolumeSource::Nifti {
+            path: p,
+            range,
+            voxel,
+        } => VolumeSource::Nifti {
             path: path(p)?,
             range: *range,
+            voxel: *voxel,
         },
         VolumeSource::Dataset { .. } => {
             return Err(DriverError::Usage(

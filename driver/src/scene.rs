@@ -6,7 +6,7 @@
 use crate::{DriverError, Result};
 use kernel::source::{RawFile, Sample, VoxelSource};
 use kernel::transfer::TransferFunction;
-use kernel::volume::Volume;
+use kernel::volume::{Volume, Voxel};
 use std::path::PathBuf;
 
 /// Where a volume comes from.
@@ -21,15 +21,18 @@ pub enum VolumeSource {
         spacing: [f64; 3],
     },
     /// An NRRD header (`.nhdr` detached or `.nrrd` attached, raw or
-    /// gzip); `range` maps non-8-bit data onto 0..255.
+    /// gzip); `range` maps non-8-bit data onto the stored range, `voxel`
+    /// forces the stored width (None: `RawFile::with_voxel`'s rule).
     Nhdr {
         path: PathBuf,
         range: Option<(f64, f64)>,
+        voxel: Option<Voxel>,
     },
     /// A NIfTI-1 file (`.nii` or `.nii.gz`).
     Nifti {
         path: PathBuf,
         range: Option<(f64, f64)>,
+        voxel: Option<Voxel>,
     },
 }
 
@@ -59,9 +62,21 @@ impl VolumeSource {
                 list(&dims.map(|d| d.to_string())),
                 list(&spacing.map(|s| s.to_string()))
             ),
-            VolumeSource::Nhdr { path, range: r } | VolumeSource::Nifti { path, range: r } => {
-                format!("--volume {}{}", path.display(), range(r))
+            VolumeSource::Nhdr {
+                path,
+                range: r,
+                voxel,
             }
+            | VolumeSource::Nifti {
+                path,
+                range: r,
+                voxel,
+            } => format!(
+                "--volume {}{}{}",
+                path.display(),
+                range(r),
+                voxel.map_or(String::new(), |v| format!(" --voxel {}", v.name()))
+            ),
         }
     }
 
@@ -137,8 +152,8 @@ pub fn load_volume_in_units(
             dims,
             spacing,
         } => Ok((kernel::io::read_raw(path, *dims, *spacing)?, None)),
-        VolumeSource::Nhdr { path, range } => whole(open_nhdr(path, *range)?),
-        VolumeSource::Nifti { path, range } => whole(open_nifti(path, *range)?),
+        VolumeSource::Nhdr { path, range, voxel } => whole(open_nhdr(path, *range, *voxel)?),
+        VolumeSource::Nifti { path, range, voxel } => whole(open_nifti(path, *range, *voxel)?),
     }
 }
 
@@ -154,35 +169,58 @@ pub fn open_source(src: &VolumeSource) -> Result<Box<dyn VoxelSource>> {
             dims,
             spacing,
         } => Box::new(RawFile::open(path, *dims, *spacing, Sample::U8, false, 0)?),
-        VolumeSource::Nhdr { path, range } => Box::new(open_nhdr(path, *range)?),
-        VolumeSource::Nifti { path, range } => Box::new(open_nifti(path, *range)?),
+        VolumeSource::Nhdr { path, range, voxel } => Box::new(open_nhdr(path, *range, *voxel)?),
+        VolumeSource::Nifti { path, range, voxel } => {
+            Box::new(open_nifti(path, *range, *voxel)?)
+        }
     })
 }
 
 /// Reads all of a file source, if memory allows.
 fn whole(f: RawFile) -> Result<(Volume, Option<kernel::transfer::DataUnits>)> {
-    let n = kernel::source::checked_bytes(f.dims(), 1, &f.path.display().to_string())?;
+    let n = kernel::source::checked_bytes(
+        f.dims(),
+        f.voxel.bytes(),
+        &f.path.display().to_string(),
+    )?;
     check_memory(&whole_volume(&f.path), n)?;
     Ok((f.read_all()?, f.data_units()))
 }
 
-fn open_nhdr(path: &std::path::Path, range: Option<(f64, f64)>) -> Result<RawFile> {
-    report_range(path, kernel::io::open_nhdr(path, range)?)
+fn open_nhdr(
+    path: &std::path::Path,
+    range: Option<(f64, f64)>,
+    voxel: Option<Voxel>,
+) -> Result<RawFile> {
+    report_range(path, kernel::io::open_nhdr(path, range)?, voxel)
 }
 
-fn open_nifti(path: &std::path::Path, range: Option<(f64, f64)>) -> Result<RawFile> {
-    report_range(path, kernel::io::open_nifti(path, range)?)
+fn open_nifti(
+    path: &std::path::Path,
+    range: Option<(f64, f64)>,
+    voxel: Option<Voxel>,
+) -> Result<RawFile> {
+    report_range(path, kernel::io::open_nifti(path, range)?, voxel)
 }
 
-/// Says which range of the stored values becomes 0..255.
-fn report_range(path: &std::path::Path, f: RawFile) -> Result<RawFile> {
+/// Chooses the stored width and says which range of the stored values
+/// becomes 0..255 or 0..65535.
+fn report_range(path: &std::path::Path, f: RawFile, voxel: Option<Voxel>) -> Result<RawFile> {
+    let f = f.with_voxel(voxel);
     if let Some(r) = f.rescale {
         eprintln!(
-            "ivr: {}: {} value range [{}, {}] mapped to 0..255",
+            "ivr: {}: {} value range [{}, {}] mapped to 0..{} ({}{})",
             path.display(),
             f.sample.name(),
             r.min,
-            r.max
+            r.max,
+            f.voxel.max(),
+            f.voxel.name(),
+            if voxel.is_some() {
+                ", --voxel"
+            } else {
+                ", chosen: see --voxel"
+            }
         );
     }
     Ok(f)

@@ -20,7 +20,7 @@
 //! It is reported as `resident_bytes` in the stats, next to the voxel
 //! count, so the "no more than the scene needs" budget stays visible.
 use crate::transfer::classified_alpha_zero;
-use crate::volume::{Lattice, LatticeBuf, LatticeDesc};
+use crate::volume::{Lattice, LatticeBuf, LatticeDesc, Voxel};
 use crate::{KernelError, Result};
 
 /// Samples of apron below a brick's cells.
@@ -34,8 +34,8 @@ pub const EDGES: [usize; 3] = [16, 32, 64];
 /// the apron costs 31 %. (The default layout is linear: on this machine
 /// bricks measured no faster, README "Kernel speed".)
 pub const DEFAULT_EDGE: usize = 32;
-/// Largest bricked payload the SIMD kernel addresses: AVX2 gathers take
-/// signed 32-bit byte offsets.
+/// Largest bricked payload (in bytes) the SIMD kernel addresses: AVX2
+/// gathers take signed 32-bit byte offsets.
 pub const MAX_BYTES: usize = i32::MAX as usize - 4096;
 
 /// Where every brick of a lattice sits.
@@ -79,11 +79,11 @@ impl BrickGeom {
                 "block edge {edge} must be one of {EDGES:?}"
             )));
         }
-        if desc.len() > MAX_BYTES {
+        if desc.data_len() > MAX_BYTES {
             return Err(KernelError::BadVolume(format!(
-                "lattice of {} samples exceeds the {MAX_BYTES} one rank can hold \
+                "lattice of {} bytes exceeds the {MAX_BYTES} one rank can hold \
                  (32-bit gather offsets): use more ranks",
-                desc.len()
+                desc.data_len()
             )));
         }
         Ok(BrickGeom {
@@ -96,9 +96,13 @@ impl BrickGeom {
     pub fn side(&self) -> usize {
         self.edge + APRON_LO + APRON_HI
     }
-    /// Bytes of one brick.
+    /// Samples of one brick.
     pub fn brick_len(&self) -> usize {
         self.side().pow(3)
+    }
+    /// Bytes of one brick.
+    pub fn brick_bytes(&self) -> usize {
+        self.brick_len() * self.desc.voxel.bytes()
     }
     /// Number of bricks.
     pub fn count(&self) -> usize {
@@ -106,7 +110,7 @@ impl BrickGeom {
     }
     /// Bytes of all bricks.
     pub fn data_len(&self) -> usize {
-        self.count() * self.brick_len()
+        self.count() * self.brick_bytes()
     }
     /// log2 of the edge.
     pub fn shift(&self) -> u32 {
@@ -116,7 +120,7 @@ impl BrickGeom {
     pub fn index(&self, b: [usize; 3]) -> usize {
         b[0] + self.nb[0] * (b[1] + self.nb[1] * b[2])
     }
-    /// Brick and byte offset inside it of stored sample n, as the kernel
+    /// Brick and sample offset inside it of stored sample n, as the kernel
     /// finds them for a cell whose lower corner is n.
     pub fn locate(&self, n: [usize; 3]) -> (usize, usize) {
         let s = self.side();
@@ -130,8 +134,9 @@ impl BrickGeom {
 #[derive(Clone, Copy, Debug)]
 pub struct Bricks<'a> {
     pub geom: BrickGeom,
-    /// (min, max) per brick, apron included.
-    pub minmax: &'a [[u8; 2]],
+    /// (min, max) per brick, apron included (stored values; u16 for either
+    /// width).
+    pub minmax: &'a [[u16; 2]],
     /// The bricks, brick after brick, each x fastest.
     pub data: &'a [u8],
 }
@@ -140,7 +145,7 @@ pub struct Bricks<'a> {
 #[derive(Clone, Debug)]
 pub struct BricksBuf {
     pub geom: BrickGeom,
-    pub minmax: Vec<[u8; 2]>,
+    pub minmax: Vec<[u16; 2]>,
     pub data: Vec<u8>,
 }
 
@@ -150,25 +155,26 @@ impl BricksBuf {
         let geom = BrickGeom::new(lat.desc, edge)?;
         let (s, e) = (geom.side(), edge as i64);
         let d = lat.desc.dims.map(|v| v as i64);
+        let voxel = lat.desc.voxel;
+        let bb = geom.brick_bytes();
         let mut data = crate::huge::zeroed(geom.data_len());
-        let mut minmax = vec![[255u8, 0u8]; geom.count()];
+        let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
         for bz in 0..geom.nb[2] {
             for by in 0..geom.nb[1] {
                 for bx in 0..geom.nb[0] {
                     let b = geom.index([bx, by, bz]);
-                    let out = &mut data[b * geom.brick_len()..(b + 1) * geom.brick_len()];
+                    let out = &mut data[b * bb..(b + 1) * bb];
                     let lo = [bx, by, bz].map(|v| v as i64 * e - APRON_LO as i64);
-                    let mut mm = [255u8, 0u8];
+                    let mut mm = [u16::MAX, 0u16];
                     let c = |v: i64, a: usize| v.clamp(0, d[a] - 1) as usize;
                     for k in 0..s {
                         let z = c(lo[2] + k as i64, 2);
                         for j in 0..s {
                             let y = c(lo[1] + j as i64, 1);
-                            let row = &mut out[s * (j + s * k)..s * (j + s * k) + s];
-                            for (i, o) in row.iter_mut().enumerate() {
+                            for i in 0..s {
                                 let v = lat.at(c(lo[0] + i as i64, 0), y, z);
-                                *o = v;
-                                mm = [mm[0].min(v), mm[1].max(v)];
+                                voxel.write(out, s * (j + s * k) + i, v);
+                                mm = [mm[0].min(v as u16), mm[1].max(v as u16)];
                             }
                         }
                     }
@@ -191,12 +197,12 @@ impl BricksBuf {
 
 impl<'a> Bricks<'a> {
     /// Wraps bricks; checks every length against the geometry.
-    pub fn new(geom: BrickGeom, minmax: &'a [[u8; 2]], data: &'a [u8]) -> Result<Self> {
+    pub fn new(geom: BrickGeom, minmax: &'a [[u16; 2]], data: &'a [u8]) -> Result<Self> {
         if minmax.len() != geom.count() || data.len() != geom.data_len() {
             return Err(KernelError::BadVolume(format!(
                 "{} bricks of {} bytes need {} bytes and {} ranges, got {} and {}",
                 geom.count(),
-                geom.brick_len(),
+                geom.brick_bytes(),
                 geom.data_len(),
                 geom.count(),
                 data.len(),
@@ -207,19 +213,23 @@ impl<'a> Bricks<'a> {
     }
 
     /// Stored sample n (local lattice indices), read through its brick.
-    pub fn at(&self, n: [usize; 3]) -> u8 {
+    pub fn at(&self, n: [usize; 3]) -> u32 {
         let (b, o) = self.geom.locate(n);
-        self.data[b * self.geom.brick_len() + o]
+        self.geom
+            .desc
+            .voxel
+            .read(self.data, b * self.geom.brick_len() + o)
     }
 
     /// The linear lattice (a copy: for the scalar and reference paths).
     pub fn to_linear(&self) -> LatticeBuf {
         let d = self.geom.desc.dims;
-        let mut data = Vec::with_capacity(self.geom.desc.len());
+        let voxel = self.geom.desc.voxel;
+        let mut data = Vec::with_capacity(self.geom.desc.data_len());
         for z in 0..d[2] {
             for y in 0..d[1] {
                 for x in 0..d[0] {
-                    data.push(self.at([x, y, z]));
+                    voxel.push(&mut data, self.at([x, y, z]));
                 }
             }
         }
@@ -229,7 +239,7 @@ impl<'a> Bricks<'a> {
         }
     }
 
-    /// Byte offset of every brick, or −1 for a brick that empty-space
+    /// Sample offset of every brick, or −1 for a brick that empty-space
     /// skipping may pass over: one whose value range [min, max] maps to
     /// zero opacity everywhere in the classified table `alpha` (linear
     /// lookup, so the entries floor(min) … floor(max)+1 are the ones a
@@ -239,11 +249,12 @@ impl<'a> Bricks<'a> {
     /// exactly and contributed nothing: skipping changes no pixel.
     pub fn offsets(&self, alpha: &[f32], skip: bool) -> Vec<i32> {
         let bl = self.geom.brick_len();
+        let voxel = self.geom.desc.voxel;
         self.minmax
             .iter()
             .enumerate()
             .map(|(b, &[mn, mx])| {
-                if skip && classified_alpha_zero(alpha, mn, mx) {
+                if skip && classified_alpha_zero(alpha, mn, mx, voxel) {
                     -1
                 } else {
                     (b * bl) as i32
@@ -262,7 +273,7 @@ impl<'a> Bricks<'a> {
 pub struct Blocks<'a> {
     pub lat: Lattice<'a>,
     pub geom: BrickGeom,
-    pub minmax: Vec<[u8; 2]>,
+    pub minmax: Vec<[u16; 2]>,
 }
 
 impl<'a> Blocks<'a> {
@@ -270,23 +281,23 @@ impl<'a> Blocks<'a> {
     pub fn new(lat: Lattice<'a>, edge: usize) -> Result<Self> {
         let geom = BrickGeom::blocks(lat.desc, edge)?;
         let d = lat.desc.dims;
-        let mut minmax = vec![[255u8, 0u8]; geom.count()];
+        let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
+        let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
         for bz in 0..geom.nb[2] {
             for by in 0..geom.nb[1] {
                 for bx in 0..geom.nb[0] {
                     let r = |b: usize, a: usize| {
                         (b * edge).saturating_sub(APRON_LO)..((b + 1) * edge + APRON_HI).min(d[a])
                     };
-                    let mut mm = [255u8, 0u8];
+                    let mut mm = (u16::MAX as u32, 0u32);
                     for z in r(bz, 2) {
                         for y in r(by, 1) {
                             let row = d[0] * (y + d[1] * z);
-                            for &v in &lat.data[row + r(bx, 0).start..row + r(bx, 0).end] {
-                                mm = [mm[0].min(v), mm[1].max(v)];
-                            }
+                            let xs = r(bx, 0);
+                            mm = voxel.range(mm, &lat.data[(row + xs.start) * w..(row + xs.end) * w]);
                         }
                     }
-                    minmax[geom.index([bx, by, bz])] = mm;
+                    minmax[geom.index([bx, by, bz])] = [mm.0 as u16, mm.1 as u16];
                 }
             }
         }
@@ -300,7 +311,8 @@ impl<'a> Blocks<'a> {
     }
 }
 
-fn linear_offsets(geom: &BrickGeom, minmax: &[[u8; 2]], alpha: &[f32], skip: bool) -> Vec<i32> {
+fn linear_offsets(geom: &BrickGeom, minmax: &[[u16; 2]], alpha: &[f32], skip: bool) -> Vec<i32> {
+    let voxel = geom.desc.voxel;
     let e = geom.edge;
     let (dy, dz) = (geom.desc.dims[0], geom.desc.dims[0] * geom.desc.dims[1]);
     let mut out = Vec::with_capacity(geom.count());
@@ -308,7 +320,7 @@ fn linear_offsets(geom: &BrickGeom, minmax: &[[u8; 2]], alpha: &[f32], skip: boo
         for by in 0..geom.nb[1] {
             for bx in 0..geom.nb[0] {
                 let [mn, mx] = minmax[geom.index([bx, by, bz])];
-                out.push(if skip && classified_alpha_zero(alpha, mn, mx) {
+                out.push(if skip && classified_alpha_zero(alpha, mn, mx, voxel) {
                     -1
                 } else {
                     (bx * e + by * e * dy + bz * e * dz) as i32
@@ -324,21 +336,28 @@ fn linear_offsets(geom: &BrickGeom, minmax: &[[u8; 2]], alpha: &[f32], skip: boo
 /// one u32 per stored sample, the value in byte 0 and the central
 /// differences v[n+1] − v[n−1] along x, y, z, halved and rounded to i8,
 /// in bytes 1–3. Four times the memory of the lattice; the differences
-/// lose their lowest bit.
+/// lose their lowest bit. 8-bit samples only (a 16-bit value and three
+/// differences do not fit a word; the on-the-fly gradients serve u16).
 #[derive(Clone, Debug)]
 pub struct Gradients {
     pub geom: BrickGeom,
-    pub minmax: Vec<[u8; 2]>,
+    pub minmax: Vec<[u16; 2]>,
     pub packed: Vec<i32>,
 }
 
 impl Gradients {
     /// Packs a lattice (blocks of `edge` cells for skipping).
     pub fn new(lat: &Lattice, edge: usize) -> Result<Self> {
+        if lat.desc.voxel != Voxel::U8 {
+            return Err(KernelError::BadParam(
+                "precomputed gradients hold 8-bit samples only (use on-the-fly gradients for u16)"
+                    .into(),
+            ));
+        }
         let b = Blocks::new(*lat, edge)?;
         let d = lat.desc.dims;
         let mut packed = crate::huge::with_capacity(lat.desc.len());
-        let q = |a: u8, b: u8| (((a as i32 - b as i32) as f32 / 2.0).round() as i8) as u8;
+        let q = |a: u32, b: u32| (((a as i32 - b as i32) as f32 / 2.0).round() as i8) as u8;
         for z in 0..d[2] {
             for y in 0..d[1] {
                 for x in 0..d[0] {
@@ -347,7 +366,7 @@ impl Gradients {
                     let (ym, yp) = (y.saturating_sub(1), (y + 1).min(d[1] - 1));
                     let (zm, zp) = (z.saturating_sub(1), (z + 1).min(d[2] - 1));
                     let w = u32::from_le_bytes([
-                        at(x, y, z),
+                        at(x, y, z) as u8,
                         q(at(xp, y, z), at(xm, y, z)),
                         q(at(x, yp, z), at(x, ym, z)),
                         q(at(x, y, zp), at(x, y, zm)),

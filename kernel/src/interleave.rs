@@ -33,7 +33,7 @@
 //! gets a filter centred on its own sample positions; weights are
 //! normalised to sum to 1.
 use crate::source::VoxelSource;
-use crate::volume::{LatticeBuf, LatticeDesc, Volume};
+use crate::volume::{LatticeBuf, LatticeDesc, Volume, Voxel};
 use crate::{KernelError, Result};
 use std::ops::Range;
 
@@ -165,7 +165,8 @@ pub fn lattice_step(stride: [i64; 3]) -> f64 {
 
 /// Filters a volume along each axis whose stride is > 1.
 pub fn prefilter(vol: &Volume, filter: Filter, stride: [i64; 3]) -> Volume {
-    let mut cur: Vec<f32> = vol.data.iter().map(|&v| v as f32).collect();
+    let voxel = vol.voxel;
+    let mut cur: Vec<f32> = (0..vol.len()).map(|i| voxel.read(&vol.data, i) as f32).collect();
     let d = vol.dims;
     let st = [1usize, d[0], d[0] * d[1]];
     for a in 0..3 {
@@ -185,14 +186,16 @@ pub fn prefilter(vol: &Volume, filter: Filter, stride: [i64; 3]) -> Volume {
                 .sum();
         });
     }
-    let data = cur
-        .iter()
-        .map(|&v| v.round().clamp(0.0, 255.0) as u8)
-        .collect();
+    let top = voxel.max() as f32;
+    let mut data = Vec::with_capacity(vol.data.len());
+    for &v in &cur {
+        voxel.push(&mut data, v.round().clamp(0.0, top) as u32);
+    }
     Volume {
         name: vol.name.clone(),
         dims: vol.dims,
         spacing: vol.spacing,
+        voxel,
         data,
     }
 }
@@ -206,7 +209,7 @@ pub fn extract(
     lo: [i64; 3],
     hi: [i64; 3],
 ) -> LatticeBuf {
-    let desc = LatticeDesc::covering(offset, stride, lo, hi);
+    let desc = LatticeDesc::covering(offset, stride, lo, hi).with_voxel(filtered.voxel);
     let data = desc.extract(|i, j, k| filtered.get_clamped(i, j, k));
     LatticeBuf { desc, data }
 }
@@ -230,19 +233,21 @@ pub fn member_from_source(
     hi: [i64; 3],
     out: &mut Vec<u8>,
 ) -> Result<LatticeDesc> {
-    let desc = LatticeDesc::covering(offset, stride, lo, hi);
+    let voxel = src.voxel();
+    let bw = voxel.bytes();
+    let desc = LatticeDesc::covering(offset, stride, lo, hi).with_voxel(voxel);
     let pos = positions(&desc, src.dims());
-    out.reserve(desc.len());
+    out.reserve(desc.data_len());
     crate::huge::advise_capacity(out);
     if !filters_anything(filter, stride_max) {
         // Unfiltered (i = 0, or `none`): `prefilter` leaves every value as
         // it is (an integer in f32 rounds back to itself), so copy bytes.
         let span = |a: usize| pos[a][0]..pos[a][pos[a].len() - 1] + 1;
         let (xr, yr) = (span(0), span(1));
-        let w = xr.len();
+        let w = xr.len() * bw;
         let mut block = vec![0u8; w * yr.len()];
         let picks = Picks::new(&desc, &pos[0], xr.start, src.dims()[0]);
-        let nx = pos[0].len();
+        let nx = pos[0].len() * bw;
         let mut last = None;
         for &z in &pos[2] {
             if last != Some(z) {
@@ -261,15 +266,15 @@ pub fn member_from_source(
         use rayon::prelude::*;
         // Each row is z-filtered and rounded while it is in cache.
         let start = out.len();
-        out.resize(start + zp.nx * zp.ny, 0);
+        out.resize(start + zp.nx * zp.ny * bw, 0);
         out[start..]
-            .par_chunks_mut(zp.nx)
+            .par_chunks_mut(zp.nx * bw)
             .enumerate()
             .for_each_init(
                 || vec![0f32; zp.nx],
                 |vals, (iy, o)| {
                     zp.row(iy, vals);
-                    crate::rows::round(vals, o);
+                    crate::rows::round_w(voxel, vals, o);
                 },
             );
         Ok(())
@@ -302,9 +307,10 @@ pub fn group_from_source(
     sink: &mut (dyn FnMut(&[Vec<u8>]) -> Result<()> + Send),
 ) -> Result<Vec<LatticeDesc>> {
     let d = src.dims();
+    let voxel = src.voxel();
     let descs: Vec<LatticeDesc> = members
         .iter()
-        .map(|&(o, s)| LatticeDesc::covering(o, s, lo, hi))
+        .map(|&(o, s)| LatticeDesc::covering(o, s, lo, hi).with_voxel(voxel))
         .collect();
     let mpos: Vec<[Vec<usize>; 3]> = descs.iter().map(|de| positions(de, d)).collect();
     // The union: every x and y between the lowest and highest member
@@ -336,7 +342,7 @@ pub fn group_from_source(
     stream_planes(src, filter, stride_max, &upos, &mut |c, zp| {
         let (sunk, ()) = rayon::join(
             || if pending { sink(&prev) } else { Ok(()) },
-            || members_plane(&mut cur, &mpos, &picks, upos[2][c], uy0, zp),
+            || members_plane(voxel, &mut cur, &mpos, &picks, upos[2][c], uy0, zp),
         );
         sunk?;
         std::mem::swap(&mut cur, &mut prev);
@@ -353,6 +359,7 @@ pub fn group_from_source(
 /// it), from the output plane `zp` of the members' union (rows from
 /// `uy0`).
 fn members_plane(
+    voxel: Voxel,
     bytes: &mut [Vec<u8>],
     mpos: &[[Vec<usize>; 3]],
     picks: &[Picks],
@@ -367,7 +374,7 @@ fn members_plane(
     let mut targets: Vec<(usize, usize, &mut [u8])> = Vec::new();
     for (m, (b, p)) in bytes.iter_mut().zip(mpos).enumerate() {
         let copies = p[2].iter().filter(|&&q| q == z).count();
-        let nx = p[0].len();
+        let nx = p[0].len() * voxel.bytes();
         // Every byte is overwritten below.
         b.resize(copies * p[1].len() * nx, 0);
         let ys = (0..copies).flat_map(|_| p[1].iter());
@@ -377,10 +384,10 @@ fn members_plane(
     // One z pass and one rounding per union row, then each member takes
     // its samples of it.
     targets.par_chunk_by_mut(|a, b| a.0 == b.0).for_each_init(
-        || (vec![0f32; zp.nx], vec![0u8; zp.nx]),
+        || (vec![0f32; zp.nx], vec![0u8; zp.nx * voxel.bytes()]),
         |(vals, row), group| {
             zp.row(group[0].0, vals);
-            crate::rows::round(vals, row);
+            crate::rows::round_w(voxel, vals, row);
             for (_, m, out) in group.iter_mut() {
                 picks[*m].take(row, out);
             }
@@ -396,6 +403,7 @@ struct Picks {
     idx: Vec<usize>,
     mid: Range<usize>,
     step: usize,
+    voxel: Voxel,
 }
 
 impl Picks {
@@ -408,22 +416,27 @@ impl Picks {
             idx: pos.iter().map(|&x| x - ux0).collect(),
             mid: a..b,
             step: s as usize,
+            voxel: desc.voxel,
         }
     }
 
-    /// out[n] = row[idx[n]].
+    /// Sample n of out = sample idx[n] of row (samples of `voxel`'s
+    /// width).
     #[inline]
     fn take(&self, row: &[u8], out: &mut [u8]) {
         let (a, b) = (self.mid.start, self.mid.end);
-        for n in (0..a).chain(b..out.len()) {
-            out[n] = row[self.idx[n]];
+        let w = self.voxel.bytes();
+        for n in (0..a).chain(b..out.len() / w) {
+            let i = self.idx[n];
+            out[n * w..(n + 1) * w].copy_from_slice(&row[i * w..(i + 1) * w]);
         }
         if a == b {
             return;
         }
-        crate::rows::pick(
-            &mut out[a..b],
-            &row[self.idx[a]..=self.idx[b - 1]],
+        crate::rows::pick_w(
+            self.voxel,
+            &mut out[a * w..b * w],
+            &row[self.idx[a] * w..(self.idx[b - 1] + 1) * w],
             self.step,
         );
     }
@@ -479,7 +492,9 @@ fn stream_planes(
     };
     let (xr, yr) = (span(0), span(1));
     let (nx, ny) = (pos[0].len(), pos[1].len());
-    let w = xr.len();
+    let voxel = src.voxel();
+    let bw = voxel.bytes();
+    let w = xr.len() * bw;
     let mut block = vec![0u8; w * yr.len()];
     // Source rows the y pass reads (others in the span are not decoded).
     let mut need_y = vec![false; yr.len()];
@@ -563,7 +578,7 @@ fn stream_planes(
                         |(pad, full): &mut (Vec<f32>, Vec<f32>), ((r0, row), _)| match &xw {
                             None => {
                                 for (o, &p) in r0.iter_mut().zip(&pos[0]) {
-                                    *o = row[p - xr.start] as f32;
+                                    *o = voxel.read(row, p - xr.start) as f32;
                                 }
                             }
                             Some(wt) => {
@@ -572,12 +587,13 @@ fn stream_planes(
                                 // edge-replicated right.
                                 pad.resize(xpad.len(), 0.0);
                                 let m0 = xpad[xmid.start];
-                                crate::rows::widen(
+                                crate::rows::widen_w(
+                                    voxel,
                                     &mut pad[xmid.clone()],
-                                    &row[m0..m0 + xmid.len()],
+                                    &row[m0 * bw..(m0 + xmid.len()) * bw],
                                 );
                                 for k in (0..xmid.start).chain(xmid.end..xpad.len()) {
-                                    pad[k] = row[xpad[k]] as f32;
+                                    pad[k] = voxel.read(row, xpad[k]) as f32;
                                 }
                                 let pad = &*pad;
                                 let shifted = |t: usize| &pad[xshift[t]..xshift[t] + xfull];

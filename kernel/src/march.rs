@@ -96,8 +96,13 @@ pub struct LatticeConsts {
     pub dz: usize,
     /// Clamp bounds of global positions (the whole volume box).
     pub hi: [f32; 3],
-    /// Central-difference denominators 1/(2·stride·spacing).
+    /// Central-difference denominators 1/(2·stride·spacing), times the
+    /// sample width's gradient unit (1 for u8).
     pub gscale: [f32; 3],
+    /// Table position per stored unit and the last entry a lookup starts
+    /// at (1 and 254 for u8).
+    pub scale: f32,
+    pub last: usize,
 }
 
 impl LatticeConsts {
@@ -109,7 +114,12 @@ impl LatticeConsts {
             dy: d.dims[0],
             dz: d.dims[0] * d.dims[1],
             hi: scene.cells.map(|c| c as f32),
-            gscale: [0, 1, 2].map(|a| (1.0 / (2.0 * d.stride[a] as f64 * scene.spacing[a])) as f32),
+            gscale: [0, 1, 2].map(|a| {
+                (1.0 / (2.0 * d.stride[a] as f64 * scene.spacing[a]) * d.voxel.gradient_unit())
+                    as f32
+            }),
+            scale: d.voxel.table_scale() as f32,
+            last: d.voxel.table_entries() - 2,
         }
     }
 }
@@ -119,10 +129,20 @@ fn lerp(a: f32, b: f32, t: f32) -> f32 {
     a + t * (b - a)
 }
 
+/// Stored sample `i` as f32: a byte, or a little-endian u16 (`W16`).
+#[inline(always)]
+fn sample<const W16: bool>(data: &[u8], i: usize) -> f32 {
+    if W16 {
+        u16::from_le_bytes([data[2 * i], data[2 * i + 1]]) as f32
+    } else {
+        data[i] as f32
+    }
+}
+
 /// Trilinear interpolation at stored index `base` with fractions f.
 #[inline(always)]
-fn tri(data: &[u8], base: usize, lc: &LatticeConsts, f: [f32; 3]) -> f32 {
-    let v = |o: usize| data[base + o] as f32;
+fn tri<const W16: bool>(data: &[u8], base: usize, lc: &LatticeConsts, f: [f32; 3]) -> f32 {
+    let v = |o: usize| sample::<W16>(data, base + o);
     let (dy, dz) = (lc.dy, lc.dz);
     let x00 = lerp(v(0), v(1), f[0]);
     let x10 = lerp(v(dy), v(dy + 1), f[0]);
@@ -135,6 +155,15 @@ fn tri(data: &[u8], base: usize, lc: &LatticeConsts, f: [f32; 3]) -> f32 {
 /// RGBA and the samples evaluated.
 #[inline]
 pub fn march_ray(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64) {
+    match scene.lattice.desc.voxel {
+        crate::volume::Voxel::U8 => march_ray_w::<false>(scene, lc, r),
+        crate::volume::Voxel::U16 => march_ray_w::<true>(scene, lc, r),
+    }
+}
+
+/// [`march_ray`] for one sample width.
+#[inline]
+fn march_ray_w<const W16: bool>(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64) {
     let data = scene.lattice.data;
     let tf = &scene.tf32;
     let ert = scene.params.ert as f32;
@@ -153,8 +182,10 @@ pub fn march_ray(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64)
         }
         let base = n[0] as usize + lc.dy * n[1] as usize + lc.dz * n[2] as usize;
         // -- classify: linear lookup in the corrected, premultiplied table.
-        let v = tri(data, base, lc, f);
-        let i0 = (v as usize).min(254);
+        let v = tri::<W16>(data, base, lc, f);
+        // Table position: v itself for u8 (scale 1 leaves its bits).
+        let v = if W16 { v * lc.scale } else { v };
+        let i0 = (v as usize).min(lc.last);
         let t = v - i0 as f32;
         let (e0, e1) = (tf[i0], tf[i0 + 1]);
         let mut c = [
@@ -169,9 +200,12 @@ pub fn march_ray(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64)
         // -- shade: central differences one stored sample either side.
         if scene.params.shading {
             let g = [
-                (tri(data, base + 1, lc, f) - tri(data, base - 1, lc, f)) * lc.gscale[0],
-                (tri(data, base + lc.dy, lc, f) - tri(data, base - lc.dy, lc, f)) * lc.gscale[1],
-                (tri(data, base + lc.dz, lc, f) - tri(data, base - lc.dz, lc, f)) * lc.gscale[2],
+                (tri::<W16>(data, base + 1, lc, f) - tri::<W16>(data, base - 1, lc, f))
+                    * lc.gscale[0],
+                (tri::<W16>(data, base + lc.dy, lc, f) - tri::<W16>(data, base - lc.dy, lc, f))
+                    * lc.gscale[1],
+                (tri::<W16>(data, base + lc.dz, lc, f) - tri::<W16>(data, base - lc.dz, lc, f))
+                    * lc.gscale[2],
             ];
             c = phong_f32(c, g, r.to_eye);
         }

@@ -16,8 +16,8 @@ pub struct BlockRanges {
     pub edge: usize,
     pub blocks: [usize; 3],
     pub bz: Range<usize>,
-    /// [min, max] per block.
-    pub minmax: Vec<[u8; 2]>,
+    /// [min, max] per block (stored values, 8- or 16-bit).
+    pub minmax: Vec<[u16; 2]>,
 }
 
 /// Blocks per axis of a volume of `dims` voxels at edge `edge` (a volume
@@ -35,26 +35,26 @@ pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Res
     let blocks = block_counts(d, edge);
     let voxels = |b: usize, a: usize| b * edge..((b + 1) * edge).min(d[a] - 1) + 1;
     let per_row = blocks[0] * blocks[1];
-    let rows: Vec<Result<Vec<[u8; 2]>>> = bz
+    let (voxel, bw) = (src.voxel(), src.voxel().bytes());
+    let rows: Vec<Result<Vec<[u16; 2]>>> = bz
         .clone()
         .into_par_iter()
         .map(|z_block| {
-            let mut mm = vec![[u8::MAX, u8::MIN]; per_row];
+            let mut mm = vec![[u16::MAX, u16::MIN]; per_row];
             let mut band = Vec::new();
             for z in voxels(z_block, 2) {
                 for by in 0..blocks[1] {
                     let ys = voxels(by, 1);
-                    band.resize(ys.len() * d[0], 0);
+                    band.resize(ys.len() * d[0] * bw, 0);
                     src.read_block(z, ys, 0..d[0], &mut band)?;
-                    for row in band.chunks_exact(d[0]) {
+                    for row in band.chunks_exact(d[0] * bw) {
                         for bx in 0..blocks[0] {
                             let xs = voxels(bx, 0);
-                            let (lo, hi) = row[xs]
-                                .iter()
-                                .fold((u8::MAX, u8::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+                            let (lo, hi) =
+                                voxel.range((u32::MAX, 0), &row[xs.start * bw..xs.end * bw]);
                             let m = &mut mm[by * blocks[0] + bx];
-                            m[0] = m[0].min(lo);
-                            m[1] = m[1].max(hi);
+                            m[0] = m[0].min(lo.min(u16::MAX as u32) as u16);
+                            m[1] = m[1].max(hi as u16);
                         }
                     }
                 }

@@ -14,24 +14,27 @@
 //! checksum.
 use crate::bricks::{BrickGeom, Bricks, BricksBuf};
 use crate::domain::Domain;
-use crate::volume::{Lattice, LatticeDesc};
+use crate::volume::{Lattice, LatticeDesc, Voxel};
 use crate::{KernelError, Result};
 use bytemuck::{Pod, Zeroable};
 use std::path::Path;
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"IVRBRICK";
-/// Format version.
-pub const VERSION: u32 = 1;
+/// Format version: 2 added 16-bit samples (`voxel_bytes`, 16-bit value
+/// ranges and brick tables); version 1 files are refused with a message
+/// to prepare again.
+pub const VERSION: u32 = 2;
 /// Linear layout.
 pub const LAYOUT_LINEAR: u32 = 0;
 /// Bricked layout.
 pub const LAYOUT_BRICKED: u32 = 1;
 
-/// Bytes of the (min, max) table of `count` bricks, padded so the bricks
-/// start 64-byte aligned in the file.
+/// Bytes of the (min, max) table of `count` bricks (two little-endian u16
+/// per brick, whatever the sample width), padded so the bricks start
+/// 64-byte aligned in the file.
 pub fn minmax_len(count: usize) -> usize {
-    (2 * count).div_ceil(64) * 64
+    (4 * count).div_ceil(64) * 64
 }
 
 /// What a rank file holds, borrowed from its mapping.
@@ -73,9 +76,12 @@ pub struct RankHeader {
     pub owned_lo: [i64; 3],
     pub owned_hi: [i64; 3],
     pub lattice_step: f64,
-    pub value_min: u8,
-    pub value_max: u8,
-    pub _pad: [u8; 6],
+    /// The samples' range (stored values).
+    pub value_min: u16,
+    pub value_max: u16,
+    /// 1 (u8 samples) or 2 (u16, little endian).
+    pub voxel_bytes: u16,
+    pub _pad: [u8; 2],
     pub data_len: u64,
     pub data_checksum: u64,
     pub header_checksum: u64,
@@ -133,27 +139,6 @@ pub fn fnv1a_update_many(hs: &mut [u64], bufs: &[&[u8]]) {
     }
 }
 
-/// The (min, max) of `range` and every byte: lane-wise over 32-byte
-/// chunks, which the compiler turns into vector min/max (an iterator's
-/// `min()` and a fold of the pair stay one byte at a time).
-fn value_range(range: (u8, u8), bytes: &[u8]) -> (u8, u8) {
-    let (mut lo, mut hi) = ([range.0; 32], [range.1; 32]);
-    let chunks = bytes.chunks_exact(32);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for k in 0..32 {
-            lo[k] = lo[k].min(c[k]);
-            hi[k] = hi[k].max(c[k]);
-        }
-    }
-    let fold = |r: (u8, u8), v: &u8| (r.0.min(*v), r.1.max(*v));
-    let r = lo
-        .iter()
-        .zip(&hi)
-        .fold(range, |r, (l, h)| (r.0.min(*l), r.1.max(*h)));
-    rest.iter().fold(r, fold)
-}
-
 impl RankHeader {
     /// The rank's domain.
     pub fn domain(&self) -> Domain {
@@ -174,6 +159,16 @@ impl RankHeader {
             dims: self.dims.map(|v| v as usize),
             origin: self.origin,
             stride: self.stride,
+            voxel: self.voxel(),
+        }
+    }
+    /// The sample width (validated to be 1 or 2 bytes when the file is
+    /// opened).
+    pub fn voxel(&self) -> Voxel {
+        if self.voxel_bytes == 2 {
+            Voxel::U16
+        } else {
+            Voxel::U8
         }
     }
     /// The header checksum (FNV-1a of every byte before it).
@@ -209,8 +204,8 @@ pub fn write(path: &Path, meta: &RankMeta, data: &[u8], edge: usize) -> Result<(
 /// new buffer).
 pub fn encode(mut buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Vec<u8>> {
     let desc = &meta.desc;
-    assert_eq!(desc.len() + HEADER_LEN, buf.len());
-    let (mn, mx) = value_range((255, 0), &buf[HEADER_LEN..]);
+    assert_eq!(desc.data_len() + HEADER_LEN, buf.len());
+    let (mn, mx) = desc.voxel.range((u32::MAX, 0), &buf[HEADER_LEN..]);
     let layout = if edge == 0 {
         LAYOUT_LINEAR
     } else {
@@ -218,7 +213,7 @@ pub fn encode(mut buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Vec<u8>>
         let mm = minmax_len(b.geom.count());
         let mut p = crate::huge::with_capacity(HEADER_LEN + mm + b.data.len());
         p.resize(HEADER_LEN, 0);
-        p.extend(b.minmax.iter().flatten());
+        p.extend(b.minmax.iter().flatten().flat_map(|v| v.to_le_bytes()));
         p.resize(HEADER_LEN + mm, 0);
         p.extend_from_slice(&b.data);
         buf = p;
@@ -240,7 +235,7 @@ fn header(
     meta: &RankMeta,
     (layout, edge): (u32, usize),
     (len, sum): (u64, u64),
-    (mn, mx): (u8, u8),
+    (mn, mx): (u32, u32),
 ) -> RankHeader {
     let (desc, domain) = (&meta.desc, &meta.domain);
     let enc = |v: f64, open: i64| if v.is_finite() { v as i64 } else { open };
@@ -258,9 +253,10 @@ fn header(
         owned_lo: domain.lo.map(|v| enc(v, i64::MIN)),
         owned_hi: domain.hi.map(|v| enc(v, i64::MAX)),
         lattice_step: meta.lattice_step,
-        value_min: mn,
-        value_max: mx,
-        _pad: [0; 6],
+        value_min: mn.min(u16::MAX as u32) as u16,
+        value_max: mx as u16,
+        voxel_bytes: desc.voxel.bytes() as u16,
+        _pad: [0; 2],
         data_len: len,
         data_checksum: sum,
         header_checksum: 0,
@@ -281,7 +277,7 @@ pub struct LinearWriter {
     meta: RankMeta,
     hash: u64,
     len: u64,
-    range: (u8, u8),
+    range: (u32, u32),
 }
 
 impl LinearWriter {
@@ -297,7 +293,7 @@ impl LinearWriter {
             meta,
             hash: FNV_OFFSET,
             len: 0,
-            range: (255, 0),
+            range: (u32::MAX, 0),
         };
         let placeholder = [0u8; HEADER_LEN];
         w.file
@@ -330,7 +326,7 @@ impl LinearWriter {
     fn append(&mut self, bytes: &[u8]) -> Result<()> {
         use std::io::Write;
         self.len += bytes.len() as u64;
-        self.range = value_range(self.range, bytes);
+        self.range = self.meta.desc.voxel.range(self.range, bytes);
         let tmp = &self.tmp;
         self.file
             .as_mut()
@@ -342,12 +338,12 @@ impl LinearWriter {
     /// Writes the header and renames the file into place.
     pub fn finish(mut self) -> Result<()> {
         use std::io::{Seek, SeekFrom, Write};
-        if self.len != self.meta.desc.len() as u64 {
+        if self.len != self.meta.desc.data_len() as u64 {
             return Err(KernelError::BadVolume(format!(
-                "rank {}: {} samples written for a lattice of {}",
+                "rank {}: {} bytes of samples written for a lattice of {}",
                 self.meta.rank,
                 self.len,
-                self.meta.desc.len()
+                self.meta.desc.data_len()
             )));
         }
         let h = header(
@@ -445,7 +441,9 @@ impl RankFile {
         let mm = minmax_len(geom.count());
         Storage::Bricked(Bricks {
             geom,
-            minmax: bytemuck::cast_slice(&body[..2 * geom.count()]),
+            // The table starts at HEADER_LEN (a multiple of 4) of a page-
+            // aligned mapping or an 8-aligned Vec: aligned for u16.
+            minmax: bytemuck::cast_slice(&body[..4 * geom.count()]),
             data: &body[mm..],
         })
     }
@@ -468,6 +466,12 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
         return Err(bad(format!(
             "rank file version {} is not supported (this ivr reads version {VERSION})",
             h.version
+        )));
+    }
+    if h.voxel_bytes != 1 && h.voxel_bytes != 2 || h._pad != [0; 2] {
+        return Err(bad(format!(
+            "header voxel_bytes {} must be 1 (u8) or 2 (u16)",
+            h.voxel_bytes
         )));
     }
     if h.header_checksum != h.checksum() {
@@ -517,7 +521,7 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
         .try_fold(1u64, |a, &d| a.checked_mul(d as u64))
         .ok_or_else(|| bad(format!("dims {:?} overflow 64 bits", h.dims)))?;
     let expect = match h.layout {
-        LAYOUT_LINEAR if h.brick == 0 => n,
+        LAYOUT_LINEAR if h.brick == 0 => n * h.voxel_bytes as u64,
         LAYOUT_BRICKED => {
             let g = BrickGeom::new(h.desc(), h.brick as usize).map_err(|e| bad(e.to_string()))?;
             (minmax_len(g.count()) + g.data_len()) as u64
@@ -551,28 +555,31 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
     // header rewritten with its checksums recomputed passes every check
     // above). Recomputed from the samples and compared.
     let body = &map[HEADER_LEN..];
+    let voxel = h.voxel();
+    let empty = (u32::MAX, 0);
     let range = if h.layout == LAYOUT_LINEAR {
-        value_range((255, 0), body)
+        voxel.range(empty, body)
     } else {
         let g = BrickGeom::new(h.desc(), h.brick as usize).map_err(|e| bad(e.to_string()))?;
         let (mm, data) = body.split_at(minmax_len(g.count()));
-        let mut all = (255, 0);
-        for (b, bytes) in data.chunks_exact(g.brick_len()).enumerate() {
-            let r = value_range((255, 0), bytes);
-            if [r.0, r.1] != [mm[2 * b], mm[2 * b + 1]] {
+        let u16_at = |i: usize| u16::from_le_bytes([mm[2 * i], mm[2 * i + 1]]) as u32;
+        let mut all = empty;
+        for (b, bytes) in data.chunks_exact(g.brick_bytes()).enumerate() {
+            let r = voxel.range(empty, bytes);
+            let (lo, hi) = (u16_at(2 * b), u16_at(2 * b + 1));
+            if (r.0, r.1) != (lo, hi) {
                 return Err(bad(format!(
-                    "brick {b}'s min/max {}..{} is not its samples' range {}..{}",
-                    mm[2 * b],
-                    mm[2 * b + 1],
-                    r.0,
-                    r.1
+                    "brick {b}'s min/max {lo}..{hi} is not its samples' range {}..{}",
+                    r.0, r.1
                 )));
             }
             all = (all.0.min(r.0), all.1.max(r.1));
         }
         all
     };
-    if (h.value_min, h.value_max) != range {
+    // An empty range would be stored as (65535, 0) in u16 fields.
+    let range = (range.0.min(u16::MAX as u32), range.1);
+    if (h.value_min as u32, h.value_max as u32) != range {
         return Err(bad(format!(
             "header value range {}..{} is not its samples' range {}..{}",
             h.value_min, h.value_max, range.0, range.1
@@ -608,14 +615,23 @@ mod tests {
         }
     }
 
-    /// The lane-wise range equals a plain fold, chunks and remainder.
+    /// The lane-wise range equals a plain fold, chunks and remainder, for
+    /// either sample width.
     #[test]
     fn value_range_is_the_min_and_max() {
-        let data: Vec<u8> = (0..300u32).map(|k| (k * 97 % 200 + 20) as u8).collect();
+        let data: Vec<u8> = (0..600u32).map(|k| (k * 97 % 200 + 20) as u8).collect();
         for n in [0, 1, 31, 32, 33, 64, 299] {
             let b = &data[..n];
-            let want = b.iter().fold((250, 30), |(a, c), &v| (a.min(v), c.max(v)));
-            assert_eq!(value_range((250, 30), b), want, "n = {n}");
+            let want = b.iter().fold((250, 30), |(a, c), &v| (a.min(v as u32), c.max(v as u32)));
+            assert_eq!(Voxel::U8.range((250, 30), b), want, "n = {n}");
+        }
+        for n in [0, 1, 15, 16, 17, 40, 299] {
+            let b = &data[..2 * n];
+            let want = b.chunks_exact(2).fold((60000, 30), |(a, c), w| {
+                let v = u16::from_le_bytes([w[0], w[1]]) as u32;
+                (a.min(v), c.max(v))
+            });
+            assert_eq!(Voxel::U16.range((60000, 30), b), want, "n = {n}");
         }
     }
 }

@@ -95,6 +95,9 @@ impl<'a> Scene<'a> {
         params.validate()?;
         let s = params.step * lattice_step;
         let min_sp = spacing.iter().cloned().fold(f64::INFINITY, f64::min);
+        // The table at the resolution of the lattice's samples (256
+        // entries for u8, 4081 for u16: `volume::TABLE_ENTRIES_U16`).
+        let table = tf.table_for(lattice.desc.voxel);
         Ok(Scene {
             lattice,
             domain,
@@ -103,8 +106,8 @@ impl<'a> Scene<'a> {
             cells,
             params,
             step_world: s * min_sp,
-            tf64: tf.classify_f64(s),
-            tf32: tf.classify_f32(s),
+            tf64: TransferFunction::classify_table_f64(&table, s),
+            tf32: TransferFunction::classify_table_f32(&table, s),
         })
     }
 }
@@ -115,8 +118,9 @@ impl Scene<'_> {
     /// interleaved lattice's coarsening). Wrong on purpose: the study
     /// (issue #5) measures what the correction buys at large steps.
     pub fn without_opacity_correction(mut self, tf: &TransferFunction) -> Self {
-        self.tf64 = tf.classify_f64(1.0);
-        self.tf32 = tf.classify_f32(1.0);
+        let table = tf.table_for(self.lattice.desc.voxel);
+        self.tf64 = TransferFunction::classify_table_f64(&table, 1.0);
+        self.tf32 = TransferFunction::classify_table_f32(&table, 1.0);
         self
     }
 }
@@ -189,9 +193,11 @@ impl PixelSet {
 
 /// A scalar field the reference can integrate, in global voxel coordinates.
 pub trait Field: Sync {
-    /// Value in [0, 255] at g.
+    /// Value in stored units at g: [0, 255] for 8-bit samples (analytic
+    /// fields too), [0, 65535] for 16-bit ones (the scene's
+    /// `lattice.desc.voxel`).
     fn value(&self, g: [f64; 3]) -> f64;
-    /// Gradient in value units per world unit at g.
+    /// Gradient in stored units per world unit at g.
     fn gradient(&self, g: [f64; 3], spacing: [f64; 3]) -> [f64; 3];
 }
 
@@ -259,6 +265,13 @@ pub fn render_pixel(scene: &Scene, field: &dyn Field, i: u32, j: u32) -> ([f64; 
     };
     let to_eye = (-ray.dir).to_array();
     let hi = scene.cells.map(|c| c as f64);
+    let voxel = scene.lattice.desc.voxel;
+    let (vmax, scale, last) = (
+        voxel.max() as f64,
+        voxel.table_scale(),
+        voxel.table_entries() - 2,
+    );
+    let unit = voxel.gradient_unit();
     let mut acc = [0.0f64; 4];
     let mut n = 0;
     for k in 0..rs.count {
@@ -270,8 +283,9 @@ pub fn render_pixel(scene: &Scene, field: &dyn Field, i: u32, j: u32) -> ([f64; 
         n += 1;
         // Rounding can put the first or last sample a hair outside the box.
         let g = [0, 1, 2].map(|a| g[a].clamp(0.0, hi[a]));
-        let v = field.value(g).clamp(0.0, 255.0);
-        let i0 = (v.floor() as usize).min(254);
+        // Table position (the stored value itself for u8, scale = 1).
+        let v = field.value(g).clamp(0.0, vmax) * scale;
+        let i0 = (v.floor() as usize).min(last);
         let f = v - i0 as f64;
         let (e0, e1) = (scene.tf64[i0], scene.tf64[i0 + 1]);
         let mut c = [0, 1, 2, 3].map(|ch| e0[ch] * (1.0 - f) + e1[ch] * f);
@@ -279,7 +293,8 @@ pub fn render_pixel(scene: &Scene, field: &dyn Field, i: u32, j: u32) -> ([f64; 
             continue;
         }
         if scene.params.shading {
-            c = phong_f64(c, field.gradient(g, scene.spacing), to_eye);
+            let gr = field.gradient(g, scene.spacing).map(|d| d * unit);
+            c = phong_f64(c, gr, to_eye);
         }
         let t = 1.0 - acc[3];
         for ch in 0..4 {

@@ -13,6 +13,7 @@
 //! per-voxel `interleave::prefilter`, and the unit tests below each loop. One file holds both because
 //! there is no hand-written instruction in either; the ray caster's
 //! hand-written paths keep one file per instruction set (`simd/`).
+use crate::volume::Voxel;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 static BASELINE_ONLY: AtomicBool = AtomicBool::new(false);
@@ -127,6 +128,67 @@ twice! {
     }
 }
 
+twice! {
+    /// out[x] = the little-endian u16 at src[2x..2x+2], as f32.
+    pub fn widen16(out: &mut [f32], src: &[u8]) {
+        for (o, v) in out.iter_mut().zip(src.chunks_exact(2)) {
+            *o = u16::from_le_bytes([v[0], v[1]]) as f32;
+        }
+    }
+}
+
+twice! {
+    /// out[2x..2x+2] = [`to_u16`]`(vals[x])`, little endian.
+    pub fn round16(vals: &[f32], out: &mut [u8]) {
+        for (o, &v) in out.chunks_exact_mut(2).zip(vals) {
+            o.copy_from_slice(&to_u16(v).to_le_bytes());
+        }
+    }
+}
+
+/// [`widen`] or [`widen16`]: samples of width `voxel` to f32.
+#[inline]
+pub fn widen_w(voxel: Voxel, out: &mut [f32], src: &[u8]) {
+    match voxel {
+        Voxel::U8 => widen(out, src),
+        Voxel::U16 => widen16(out, src),
+    }
+}
+
+/// [`round`] or [`round16`]: f32 to samples of width `voxel`.
+#[inline]
+pub fn round_w(voxel: Voxel, vals: &[f32], out: &mut [u8]) {
+    match voxel {
+        Voxel::U8 => round(vals, out),
+        Voxel::U16 => round16(vals, out),
+    }
+}
+
+/// [`pick`] of samples of width `voxel`: out's samples n = src's
+/// samples n·step.
+#[inline]
+pub fn pick_w(voxel: Voxel, out: &mut [u8], src: &[u8], step: usize) {
+    match voxel {
+        Voxel::U8 => pick(out, src, step),
+        Voxel::U16 => {
+            for (n, o) in out.chunks_exact_mut(2).enumerate() {
+                o.copy_from_slice(&src[2 * n * step..2 * n * step + 2]);
+            }
+        }
+    }
+}
+
+/// The 16-bit rounding of `interleave::prefilter`
+/// (`v.round().clamp(0, 65535) as u16`), as [`to_u8`].
+#[inline(always)]
+pub fn to_u16(v: f32) -> u16 {
+    let c = if v > 0.0 { v } else { 0.0 };
+    let c = if c < 65535.0 { c } else { 65535.0 };
+    // SAFETY: c is in [0, 65535], so its truncation fits an i32.
+    let t = unsafe { c.to_int_unchecked::<i32>() };
+    (t + (c - t as f32 >= 0.5) as i32) as u16
+}
+
 /// The one rounding of `interleave::prefilter`
 /// (`v.round().clamp(0, 255) as u8`: half away from zero, NaN → 0),
 /// without a branch or a libm call so it vectorises: clamp to [0, 255]
@@ -190,6 +252,11 @@ mod tests {
             }
         }
         force_baseline(false);
+        for &v in &vs {
+            let want = v.round().clamp(0.0, 65535.0) as u16;
+            assert_eq!(to_u16(v), want, "v = {v:e}");
+            assert_eq!(to_u16(v * 64.0), (v * 64.0).round().clamp(0.0, 65535.0) as u16);
+        }
     }
 
     /// Both copies of every loop give the same values as a plain loop, on
@@ -218,6 +285,17 @@ mod tests {
                         pick(&mut u, &src[..(n - 1) * step + 1], step);
                         assert!((0..n).all(|k| u[k] == src[k * step]), "pick {step} n={n}");
                     }
+                }
+                // 16 bits: n samples of src's bytes taken two by two.
+                if 2 * n <= src.len() {
+                    widen16(&mut o, &src[..2 * n]);
+                    let at = |k: usize| u16::from_le_bytes([src[2 * k], src[2 * k + 1]]);
+                    assert!((0..n).all(|k| o[k] == at(k) as f32), "widen16 n={n}");
+                    let g: Vec<f32> = f[..n].iter().map(|v| v * 300.0).collect();
+                    let mut u2 = vec![0u8; 2 * n];
+                    round16(&g, &mut u2);
+                    assert!((0..n).all(|k| u16::from_le_bytes([u2[2 * k], u2[2 * k + 1]])
+                        == to_u16(g[k])));
                 }
             }
         }

@@ -15,7 +15,7 @@
 //! NaN or infinite voxel is an error that names it: a volume with holes is
 //! more often a broken export than an intent, and mapping it to
 //! transparent would hide that.
-use crate::volume::{check_dims, check_spacing, Volume};
+use crate::volume::{check_dims, check_spacing, Volume, Voxel};
 use crate::{KernelError, Result};
 use std::fs::File;
 use std::ops::Range;
@@ -27,7 +27,8 @@ use std::path::{Path, PathBuf};
 /// less than a system call per row.
 const WHOLE_ROWS_BELOW: usize = 4;
 
-/// 8-bit voxels by blocks of rows, x fastest.
+/// Stored voxels (8- or 16-bit, [`VoxelSource::voxel`]) by blocks of
+/// rows, x fastest.
 pub trait VoxelSource: Sync {
     /// Name of the volume (file stem or dataset).
     fn name(&self) -> &str;
@@ -35,8 +36,13 @@ pub trait VoxelSource: Sync {
     fn dims(&self) -> [usize; 3];
     /// World size of a voxel.
     fn spacing(&self) -> [f64; 3];
+    /// The width of the voxels [`VoxelSource::read_block`] hands out.
+    fn voxel(&self) -> Voxel {
+        Voxel::U8
+    }
     /// Copies voxels `x` of rows `y` of plane `z`, row after row, into
-    /// `out` (length `x.len() · y.len()`).
+    /// `out` (length `x.len() · y.len() · voxel().bytes()`; u16 little
+    /// endian).
     fn read_block(&self, z: usize, y: Range<usize>, x: Range<usize>, out: &mut [u8]) -> Result<()>;
     /// What a voxel stands for in the data's units when the stored values
     /// were mapped onto 0..255 (None: they are the 8-bit values).
@@ -55,11 +61,15 @@ impl VoxelSource for Volume {
     fn spacing(&self) -> [f64; 3] {
         self.spacing
     }
+    fn voxel(&self) -> Voxel {
+        self.voxel
+    }
     fn read_block(&self, z: usize, y: Range<usize>, x: Range<usize>, out: &mut [u8]) -> Result<()> {
         let d = self.dims;
-        let w = x.len();
+        let b = self.voxel.bytes();
+        let w = x.len() * b;
         for (r, yy) in y.enumerate() {
-            let s = (z * d[1] + yy) * d[0] + x.start;
+            let s = ((z * d[1] + yy) * d[0] + x.start) * b;
             out[r * w..(r + 1) * w].copy_from_slice(&self.data[s..s + w]);
         }
         Ok(())
@@ -124,6 +134,31 @@ impl Rescale {
         };
         ((v - self.min) * scale).round().clamp(0.0, 255.0) as u8
     }
+
+    /// The 16-bit voxel of value v (min → 0, max → 65535; a flat range
+    /// → 0). The quantization error is at most (max − min)/131070 in data
+    /// units: under 0.03 HU for a 4000 HU CT range.
+    #[inline]
+    pub fn to_u16(&self, v: f64) -> u16 {
+        let scale = if self.max > self.min {
+            65535.0 / (self.max - self.min)
+        } else {
+            0.0
+        };
+        ((v - self.min) * scale).round().clamp(0.0, 65535.0) as u16
+    }
+
+    /// Whether 8 bits would lose values of data of type `sample` in this
+    /// range: more than 256 integer levels, or any real-valued data (f32,
+    /// or integers under a non-integer slope) over a non-flat range.
+    pub fn needs_16_bits(&self, sample: Sample, scale: (f64, f64)) -> bool {
+        let integer = sample != Sample::F32 && scale.0.fract() == 0.0 && scale.1.fract() == 0.0;
+        if integer {
+            self.max - self.min > 255.0
+        } else {
+            self.max > self.min
+        }
+    }
 }
 
 /// Bytes a streaming pass or a block read asks for at once: large enough
@@ -145,8 +180,11 @@ pub struct RawFile {
     /// Value = slope·stored + intercept (NIfTI's scl_slope/scl_inter;
     /// (1, 0) elsewhere), before the range is applied.
     pub scale: (f64, f64),
-    /// For non-8-bit (or scaled) samples: the range mapped onto 0..255.
+    /// For non-8-bit (or scaled) samples: the range mapped onto 0..255
+    /// (or 0..65535).
     pub rescale: Option<Rescale>,
+    /// The width voxels are stored at ([`RawFile::with_voxel`]).
+    pub voxel: Voxel,
 }
 
 /// `a·b·…` in u64, or an error naming what overflowed.
@@ -218,6 +256,7 @@ impl RawFile {
             offset,
             scale: (1.0, 0.0),
             rescale: None,
+            voxel: Voxel::U8,
         })
     }
 
@@ -282,6 +321,20 @@ impl RawFile {
         Ok(self)
     }
 
+    /// Chooses the stored width: `voxel` when given, else the automatic
+    /// rule — 16 bits where 8 would lose values
+    /// ([`Rescale::needs_16_bits`]: integer data spanning more than 256
+    /// levels, real-valued data), 8 otherwise (8-bit data, narrow integer
+    /// ranges). Call after [`RawFile::with_range`]. 8-bit data stored as
+    /// u16 are v·257 (0 → 0, 255 → 65535: the same levels).
+    pub fn with_voxel(mut self, voxel: Option<Voxel>) -> Self {
+        self.voxel = voxel.unwrap_or(match self.rescale {
+            Some(r) if r.needs_16_bits(self.sample, self.scale) => Voxel::U16,
+            _ => Voxel::U8,
+        });
+        self
+    }
+
     /// Min and max of every voxel, streaming (bounded memory); a voxel
     /// that is not finite is an error naming its index.
     pub fn scan_range(&self) -> Result<Rescale> {
@@ -314,13 +367,21 @@ impl RawFile {
     /// Reads the whole volume into memory (the single-machine path).
     pub fn read_all(&self) -> Result<Volume> {
         let d = self.dims;
-        let mut data = vec![0u8; d[0] * d[1] * d[2]];
-        let plane = d[0] * d[1];
+        let bw = self.voxel.bytes();
+        let mut data = vec![0u8; d[0] * d[1] * d[2] * bw];
+        let plane = d[0] * d[1] * bw;
         for z in 0..d[2] {
             self.read_block(z, 0..d[1], 0..d[0], &mut data[z * plane..(z + 1) * plane])?;
         }
-        Volume::new(self.name.clone(), d, self.spacing, data)
-            .map_err(|e| KernelError::bad_file(&self.path, e.to_string()))
+        let bad = |e: KernelError| KernelError::bad_file(&self.path, e.to_string());
+        if self.voxel == Voxel::U8 {
+            return Volume::new(self.name.clone(), d, self.spacing, data).map_err(bad);
+        }
+        let words: Vec<u16> = data
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect();
+        Volume::new_u16(self.name.clone(), d, self.spacing, &words).map_err(bad)
     }
 }
 
@@ -340,12 +401,28 @@ impl VoxelSource for RawFile {
     fn spacing(&self) -> [f64; 3] {
         self.spacing
     }
+    fn voxel(&self) -> Voxel {
+        self.voxel
+    }
     fn read_block(&self, z: usize, y: Range<usize>, x: Range<usize>, out: &mut [u8]) -> Result<()> {
         let d = self.dims;
         let b = self.sample.bytes();
         let w = x.len();
         let at = |yy: usize, xx: usize| self.offset + (((z * d[1] + yy) * d[0] + xx) * b) as u64;
         let io = |e| KernelError::io(&self.path, e);
+        if self.plain_bytes() && self.voxel == Voxel::U16 {
+            // 8-bit values widened: v·257.
+            let mut bytes = vec![0u8; w * y.len()];
+            for (r, yy) in y.clone().enumerate() {
+                self.file
+                    .read_exact_at(&mut bytes[r * w..(r + 1) * w], at(yy, x.start))
+                    .map_err(io)?;
+            }
+            for (o, &v) in out.chunks_exact_mut(2).zip(&bytes) {
+                o.copy_from_slice(&(v as u16 * 257).to_le_bytes());
+            }
+            return Ok(());
+        }
         if self.plain_bytes() {
             if w == d[0] {
                 // Whole rows are contiguous: one read for the block.
@@ -379,11 +456,14 @@ impl VoxelSource for RawFile {
             ))
         })?;
         let mut raw = vec![0u8; w * b];
+        let ob = self.voxel.bytes();
         for (r, yy) in y.enumerate() {
             self.file
                 .read_exact_at(&mut raw, at(yy, x.start))
                 .map_err(io)?;
-            let row = out[r * w..(r + 1) * w].iter_mut().zip(raw.chunks_exact(b));
+            let row = out[r * w * ob..(r + 1) * w * ob]
+                .chunks_exact_mut(ob)
+                .zip(raw.chunks_exact(b));
             for (k, (o, c)) in row.enumerate() {
                 let v = self.value(c);
                 if !v.is_finite() {
@@ -392,7 +472,10 @@ impl VoxelSource for RawFile {
                         format!("voxel ({}, {yy}, {z}) is not finite", x.start + k),
                     ));
                 }
-                *o = rs.to_u8(v);
+                match self.voxel {
+                    Voxel::U8 => o[0] = rs.to_u8(v),
+                    Voxel::U16 => o.copy_from_slice(&rs.to_u16(v).to_le_bytes()),
+                }
             }
         }
         Ok(())

@@ -68,9 +68,15 @@ impl DataUnits {
 }
 
 /// 256 RGBA entries, straight (not premultiplied) colour, alpha per voxel.
+/// A function given by control points in data units also keeps them, so
+/// a 16-bit table is evaluated at every one of its entries
+/// ([`TransferFunction::table_for`]) rather than interpolated from 256.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TransferFunction {
     pub table: Vec<[f32; 4]>,
+    /// The control points and the units they were read in, when the
+    /// function came from them.
+    pub points: Option<(Vec<(f64, [f32; 4])>, Option<DataUnits>)>,
 }
 
 /// Names of the built-in presets.
@@ -117,7 +123,10 @@ impl TransferFunction {
                 }
             }
         }
-        Ok(TransferFunction { table })
+        Ok(TransferFunction {
+            table,
+            points: None,
+        })
     }
 
     /// Piecewise-linear table from control points (value, r, g, b, a),
@@ -141,7 +150,10 @@ impl TransferFunction {
                 [0, 1, 2, 3].map(|c| c0[c] + t * (c1[c] - c0[c]))
             };
         }
-        TransferFunction { table }
+        TransferFunction {
+            table,
+            points: None,
+        }
     }
 
     /// A named preset.
@@ -161,7 +173,10 @@ impl TransferFunction {
                     [r, g, b, COLORMAP_ALPHA_MAX * k as f32 / 255.0]
                 })
                 .collect();
-            return Ok(TransferFunction { table });
+            return Ok(TransferFunction {
+                table,
+                points: None,
+            });
         }
         let p = |v: f32, r: f32, g: f32, b: f32, a: f32| (v, [r, g, b, a]);
         let pts: Vec<(f32, [f32; 4])> = match name {
@@ -458,7 +473,42 @@ impl TransferFunction {
     pub fn from_units(points: &[(f64, [f32; 4])], units: Option<DataUnits>) -> Self {
         let value = |k: usize| units.map_or(k as f64, |u| u.value(k as u8));
         let table = (0..256).map(|k| piecewise(points, value(k))).collect();
-        TransferFunction { table }
+        TransferFunction {
+            table,
+            points: Some((points.to_vec(), units)),
+        }
+    }
+
+    /// The straight-colour table for samples of width `voxel`: the 256
+    /// entries for u8; for u16 [`crate::volume::TABLE_ENTRIES_U16`] entries,
+    /// entry j standing for 8-bit level j·255/(entries − 1): the control
+    /// points evaluated there (in data units, the value that level stands
+    /// for), or the 256 entries interpolated linearly (presets and 256-row
+    /// files, whose resolution is 8 bits).
+    pub fn table_for(&self, voxel: crate::volume::Voxel) -> Vec<[f32; 4]> {
+        let n = voxel.table_entries();
+        if n == self.table.len() {
+            return self.table.clone();
+        }
+        let level = |j: usize| j as f64 * 255.0 / (n - 1) as f64;
+        match &self.points {
+            Some((pts, units)) => (0..n)
+                .map(|j| {
+                    let x = level(j);
+                    let v = units.map_or(x, |u| u.min + x * (u.max - u.min) / 255.0);
+                    piecewise(pts, v)
+                })
+                .collect(),
+            None => (0..n)
+                .map(|j| {
+                    let x = level(j);
+                    let i0 = (x.floor() as usize).min(254);
+                    let t = (x - i0 as f64) as f32;
+                    let (a, b) = (self.table[i0], self.table[i0 + 1]);
+                    std::array::from_fn(|c| a[c] + t * (b[c] - a[c]))
+                })
+                .collect(),
+        }
     }
 
     /// Whether `arg` names a file of control points in data units (rather
@@ -491,7 +541,13 @@ impl TransferFunction {
     /// The step-corrected, premultiplied table for a step of `s` voxels,
     /// in f64 (reference) precision.
     pub fn classify_f64(&self, s: f64) -> Vec<[f64; 4]> {
-        self.table
+        Self::classify_table_f64(&self.table, s)
+    }
+
+    /// [`Self::classify_f64`] of any straight-colour table (the one
+    /// [`Self::table_for`] gives a sample width).
+    pub fn classify_table_f64(table: &[[f32; 4]], s: f64) -> Vec<[f64; 4]> {
+        table
             .iter()
             .map(|e| {
                 let a = 1.0 - (1.0 - e[3] as f64).powf(s);
@@ -504,34 +560,58 @@ impl TransferFunction {
     /// the last) so the fast paths can read entry i+1 for i = 255 without a
     /// branch.
     pub fn classify_f32(&self, s: f64) -> Vec<[f32; 4]> {
-        let mut t: Vec<[f32; 4]> = self
-            .classify_f64(s)
+        Self::classify_table_f32(&self.table, s)
+    }
+
+    /// [`Self::classify_f32`] of any straight-colour table.
+    pub fn classify_table_f32(table: &[[f32; 4]], s: f64) -> Vec<[f32; 4]> {
+        let mut t: Vec<[f32; 4]> = Self::classify_table_f64(table, s)
             .iter()
             .map(|e| e.map(|v| v as f32))
             .collect();
-        t.push(t[255]);
+        t.push(t[t.len() - 1]);
         t
     }
 }
 
-/// Is every entry of a classified opacity table that a sample with value
-/// in [mn, mx] can touch exactly zero? The fast paths look up linearly
-/// between entries i0 = min(floor(v), 254) and i0 + 1, so the entries
-/// min(mn, 254) ..= min(mx, 254) + 1 are the ones in play. Used by
-/// empty-space skipping ([`crate::bricks::Bricks::offsets`]).
-pub fn classified_alpha_zero(alpha: &[f32], mn: u8, mx: u8) -> bool {
-    // An empty range (min > max) comes from no real samples: never skip.
-    if mn > mx || alpha.len() < 256 {
+/// Table positions a stored value is computed within, beyond its exact
+/// position v·scale: the fast paths compute it in f32 (a trilinear value
+/// then a multiply), a few ulp from exact; 10⁻³ of an entry is far above
+/// that and far below an entry, so [`classified_alpha_zero`] never
+/// misses an entry a sample can touch.
+pub const TABLE_POSITION_SLACK: f64 = 1e-3;
+
+/// Is every entry of a classified opacity table that a sample with stored
+/// value in [mn, mx] can touch exactly zero? A value v sits at table
+/// position v·scale ([`crate::volume::Voxel::table_scale`]: 1 for u8);
+/// the fast paths look up linearly between entries i0 = min(floor(p),
+/// len − 2) and i0 + 1, so the entries from floor(mn·scale) to
+/// floor(mx·scale) + 1 (clamped the same way, widened by
+/// [`TABLE_POSITION_SLACK`]) are the ones in play. Used by empty-space
+/// skipping ([`crate::bricks::Bricks::offsets`]).
+pub fn classified_alpha_zero(
+    alpha: &[f32],
+    mn: u16,
+    mx: u16,
+    voxel: crate::volume::Voxel,
+) -> bool {
+    // An empty range (min > max) comes from no real samples: never skip;
+    // nor with a table shorter than the width's.
+    if mn > mx || alpha.len() < voxel.table_entries() {
         return false;
     }
-    let lo = (mn as usize).min(254);
-    let hi = (mx as usize).min(254) + 1;
+    let (scale, last) = (voxel.table_scale(), voxel.table_entries() - 2);
+    let pos = |v: u16, d: f64| ((v as f64 * scale + d).floor().max(0.0) as usize).min(last);
+    let lo = pos(mn, -TABLE_POSITION_SLACK);
+    let hi = pos(mx, TABLE_POSITION_SLACK) + 1;
     alpha[lo..=hi].iter().all(|&a| a <= 0.0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::volume::Voxel::{U16, U8};
+    use crate::volume::TABLE_ENTRIES_U16;
 
     /// Control points in data units land where `source::Rescale::to_u8`
     /// puts their values: a ramp from min to max is k/255 at entry k
@@ -575,12 +655,45 @@ mod tests {
     #[test]
     fn alpha_zero_of_an_empty_range_or_short_table_is_false() {
         let zero = vec![0.0f32; 256];
-        assert!(classified_alpha_zero(&zero, 10, 20));
-        assert!(!classified_alpha_zero(&zero, 200, 10));
-        assert!(!classified_alpha_zero(&zero[..100], 10, 20));
+        assert!(classified_alpha_zero(&zero, 10, 20, U8));
+        assert!(!classified_alpha_zero(&zero, 200, 10, U8));
+        assert!(!classified_alpha_zero(&zero[..100], 10, 20, U8));
         let mut one = zero.clone();
         one[21] = 0.5;
-        assert!(!classified_alpha_zero(&one, 10, 20));
+        assert!(!classified_alpha_zero(&one, 10, 20, U8));
+        // u16: value 2570 (8-bit level 10) sits at entry 160 exactly, so
+        // a sample up to it reads entry 161; 2552 sits at 158.9.
+        let mut t16 = vec![0.0f32; TABLE_ENTRIES_U16 + 1];
+        t16[161] = 0.5;
+        assert!(!classified_alpha_zero(&t16, 0, 2570, U16));
+        assert!(classified_alpha_zero(&t16, 0, 2552, U16));
+        assert!(classified_alpha_zero(&t16, 2620, 65535, U16));
+        assert!(!classified_alpha_zero(&t16, 2560, 65535, U16));
+        assert!(!classified_alpha_zero(&t16[..4000], 0, 10, U16));
+    }
+
+    /// A 16-bit table keeps an 8-bit table's knots at every 16th entry and
+    /// is linear between them; control points are evaluated at each entry
+    /// (a step at 8-bit level 10.5 lands between entries 168 and 169,
+    /// which the 8-bit table cannot place).
+    #[test]
+    fn sixteen_bit_tables() {
+        let t = TransferFunction::preset("ct-skin").unwrap();
+        let w = t.table_for(U16);
+        assert_eq!(w.len(), TABLE_ENTRIES_U16);
+        for k in 0..256 {
+            for c in 0..4 {
+                assert!((w[16 * k][c] - t.table[k][c]).abs() < 1e-6, "level {k}");
+            }
+        }
+        for c in 0..4 {
+            let mid = (t.table[100][c] + t.table[101][c]) / 2.0;
+            assert!((w[1608][c] - mid).abs() < 1e-6);
+        }
+        assert_eq!(t.table_for(U8), t.table);
+        let p = TransferFunction::from_units(&[(10.5, [0.0; 4]), (10.5001, [1.0; 4])], None);
+        let w = p.table_for(U16);
+        assert_eq!((w[168][3], w[169][3]), (0.0, 1.0));
     }
 
     #[test]

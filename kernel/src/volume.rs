@@ -27,12 +27,164 @@ pub const PAD_HI: i64 = 2;
 /// anything bigger is a typo in `--dims`).
 pub const MAX_DIM: usize = 65536;
 
-/// A whole volume in memory: 8-bit voxels, x fastest.
+/// Entries of the classified table for 16-bit voxels: 16 per 8-bit level
+/// plus one (4081), so entry 16·k sits exactly at 8-bit level k (a u16
+/// voxel 257·k) and a table resampled from an 8-bit one keeps its knots
+/// (the u8 and u16 images of the same 8-bit data then differ only by the
+/// opacity correction between knots, `tests/voxel16.rs`). Linear lookup
+/// between entries: a transfer-function feature narrower than 1/4080 of
+/// the value range (under 1 HU of a 4000 HU CT range) is smoothed over one
+/// entry; 65 536 entries would cost 1 MiB of table per frame for no
+/// feature a CT transfer function has.
+pub const TABLE_ENTRIES_U16: usize = 4081;
+
+/// How many bits a stored sample has: 8 where they are enough, 16 where 8
+/// would lose the scene (u16, i16 or f32 input spanning more than 256
+/// levels; `source::RawFile::auto_voxel`). A u16 sample is stored little
+/// endian; the full range 0..65535 is the input's value range, as 0..255 is
+/// for u8.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Voxel {
+    #[default]
+    U8,
+    U16,
+}
+
+impl Voxel {
+    /// Every width, for the tests.
+    pub const ALL: [Voxel; 2] = [Voxel::U8, Voxel::U16];
+    /// Bytes per stored sample.
+    #[inline(always)]
+    pub const fn bytes(self) -> usize {
+        match self {
+            Voxel::U8 => 1,
+            Voxel::U16 => 2,
+        }
+    }
+    /// The largest stored value (the top of the value range).
+    #[inline(always)]
+    pub const fn max(self) -> u32 {
+        match self {
+            Voxel::U8 => 255,
+            Voxel::U16 => 65535,
+        }
+    }
+    /// The command-line and stats name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Voxel::U8 => "u8",
+            Voxel::U16 => "u16",
+        }
+    }
+    /// Parses `u8` or `u16`.
+    pub fn parse(s: &str) -> Option<Voxel> {
+        Voxel::ALL.into_iter().find(|v| v.name() == s)
+    }
+    /// Entries of the classified table: one per 8-bit value, or
+    /// [`TABLE_ENTRIES_U16`].
+    pub const fn table_entries(self) -> usize {
+        match self {
+            Voxel::U8 => 256,
+            Voxel::U16 => TABLE_ENTRIES_U16,
+        }
+    }
+    /// Table position per stored unit: (entries − 1) / max, exactly 1 for
+    /// u8 (so 8-bit renders keep their bits).
+    pub fn table_scale(self) -> f64 {
+        (self.table_entries() - 1) as f64 / self.max() as f64
+    }
+    /// Gradients are shaded in 8-bit units whatever the width (the
+    /// flat-gradient threshold `shade::GRAD_EPS` keeps its meaning): a
+    /// stored difference times 255 / max, exactly 1 for u8.
+    pub fn gradient_unit(self) -> f64 {
+        255.0 / self.max() as f64
+    }
+    /// Stored sample `i` (in samples, not bytes) of `data`.
+    #[inline(always)]
+    pub fn read(self, data: &[u8], i: usize) -> u32 {
+        match self {
+            Voxel::U8 => data[i] as u32,
+            Voxel::U16 => u16::from_le_bytes([data[2 * i], data[2 * i + 1]]) as u32,
+        }
+    }
+    /// Appends one sample (`v` ≤ [`Voxel::max`]).
+    #[inline(always)]
+    pub fn push(self, out: &mut Vec<u8>, v: u32) {
+        match self {
+            Voxel::U8 => out.push(v as u8),
+            Voxel::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
+        }
+    }
+    /// Writes sample `i` of `out`.
+    #[inline(always)]
+    pub fn write(self, out: &mut [u8], i: usize, v: u32) {
+        match self {
+            Voxel::U8 => out[i] = v as u8,
+            Voxel::U16 => out[2 * i..2 * i + 2].copy_from_slice(&(v as u16).to_le_bytes()),
+        }
+    }
+    /// The (min, max) of `range` and every sample of `bytes`.
+    pub fn range(self, range: (u32, u32), bytes: &[u8]) -> (u32, u32) {
+        match self {
+            Voxel::U8 => {
+                let r = value_range_u8((range.0.min(255) as u8, range.1.min(255) as u8), bytes);
+                (r.0 as u32, r.1 as u32)
+            }
+            Voxel::U16 => {
+                let (mut lo, mut hi) = ([range.0.min(65535) as u16; 16], [range.1 as u16; 16]);
+                let chunks = bytes.chunks_exact(32);
+                let rest = chunks.remainder();
+                for c in chunks {
+                    for k in 0..16 {
+                        let v = u16::from_le_bytes([c[2 * k], c[2 * k + 1]]);
+                        lo[k] = lo[k].min(v);
+                        hi[k] = hi[k].max(v);
+                    }
+                }
+                let mut r = (range.0.min(65535), range.1);
+                for k in 0..16 {
+                    r = (r.0.min(lo[k] as u32), r.1.max(hi[k] as u32));
+                }
+                for c in rest.chunks_exact(2) {
+                    let v = u16::from_le_bytes([c[0], c[1]]) as u32;
+                    r = (r.0.min(v), r.1.max(v));
+                }
+                r
+            }
+        }
+    }
+}
+
+/// The (min, max) of `range` and every byte: lane-wise over 32-byte
+/// chunks, which the compiler turns into vector min/max (an iterator's
+/// `min()` and a fold of the pair stay one byte at a time).
+fn value_range_u8(range: (u8, u8), bytes: &[u8]) -> (u8, u8) {
+    let (mut lo, mut hi) = ([range.0; 32], [range.1; 32]);
+    let chunks = bytes.chunks_exact(32);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..32 {
+            lo[k] = lo[k].min(c[k]);
+            hi[k] = hi[k].max(c[k]);
+        }
+    }
+    let fold = |r: (u8, u8), v: &u8| (r.0.min(*v), r.1.max(*v));
+    let r = lo
+        .iter()
+        .zip(&hi)
+        .fold(range, |r, (l, h)| (r.0.min(*l), r.1.max(*h)));
+    rest.iter().fold(r, fold)
+}
+
+/// A whole volume in memory, x fastest: 8-bit voxels, or 16-bit ones
+/// stored little endian ([`Voxel`]).
 #[derive(Clone, Debug)]
 pub struct Volume {
     pub name: String,
     pub dims: [usize; 3],
     pub spacing: [f64; 3],
+    pub voxel: Voxel,
+    /// The samples' bytes (`voxel.bytes()` per voxel).
     pub data: Vec<u8>,
 }
 
@@ -60,8 +212,22 @@ impl Volume {
             name: name.into(),
             dims,
             spacing,
+            voxel: Voxel::U8,
             data,
         })
+    }
+
+    /// A volume of 16-bit voxels.
+    pub fn new_u16(
+        name: impl Into<String>,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        data: &[u16],
+    ) -> Result<Self> {
+        let mut v = Volume::new(name, dims, spacing, vec![0; data.len()])?;
+        v.voxel = Voxel::U16;
+        v.data = data.iter().flat_map(|s| s.to_le_bytes()).collect();
+        Ok(v)
     }
 
     /// Checks dims and spacing as [`Volume::new`] does, without data (a
@@ -73,7 +239,7 @@ impl Volume {
 
     /// Voxel count.
     pub fn len(&self) -> usize {
-        self.data.len()
+        self.data.len() / self.voxel.bytes()
     }
 
     /// Never true for a validated volume; here for clippy's sake.
@@ -83,15 +249,17 @@ impl Volume {
 
     /// Voxel at a global index, clamped to the edge.
     #[inline]
-    pub fn get_clamped(&self, i: i64, j: i64, k: i64) -> u8 {
+    pub fn get_clamped(&self, i: i64, j: i64, k: i64) -> u32 {
         let c = |v: i64, n: usize| v.clamp(0, n as i64 - 1) as usize;
         let (x, y, z) = (c(i, self.dims[0]), c(j, self.dims[1]), c(k, self.dims[2]));
-        self.data[x + self.dims[0] * (y + self.dims[1] * z)]
+        self.voxel
+            .read(&self.data, x + self.dims[0] * (y + self.dims[1] * z))
     }
 
     /// The whole volume as a padded stride-1 lattice (owned storage).
     pub fn whole_lattice(&self) -> LatticeBuf {
-        let desc = LatticeDesc::covering([0; 3], [1; 3], [0; 3], self.cells());
+        let desc =
+            LatticeDesc::covering([0; 3], [1; 3], [0; 3], self.cells()).with_voxel(self.voxel);
         let data = desc.extract(|i, j, k| self.get_clamped(i, j, k));
         LatticeBuf { desc, data }
     }
@@ -158,6 +326,8 @@ pub struct LatticeDesc {
     pub origin: [i64; 3],
     /// Global voxel step between neighbouring stored samples (1, 2, 4, ...).
     pub stride: [i64; 3],
+    /// Bits per stored sample.
+    pub voxel: Voxel,
 }
 
 impl LatticeDesc {
@@ -177,7 +347,19 @@ impl LatticeDesc {
             dims,
             origin,
             stride,
+            voxel: Voxel::U8,
         }
+    }
+
+    /// The same lattice with `voxel` samples.
+    pub fn with_voxel(mut self, voxel: Voxel) -> Self {
+        self.voxel = voxel;
+        self
+    }
+
+    /// Bytes of the stored samples.
+    pub fn data_len(&self) -> usize {
+        self.len() * self.voxel.bytes()
     }
 
     /// Stored sample count.
@@ -191,14 +373,15 @@ impl LatticeDesc {
     }
 
     /// Fills the stored samples from a global-index accessor.
-    pub fn extract(&self, f: impl Fn(i64, i64, i64) -> u8) -> Vec<u8> {
-        let mut out = crate::huge::with_capacity(self.len());
+    pub fn extract(&self, f: impl Fn(i64, i64, i64) -> u32) -> Vec<u8> {
+        let mut out = crate::huge::with_capacity(self.data_len());
         for c in 0..self.dims[2] as i64 {
             let k = self.origin[2] + c * self.stride[2];
             for b in 0..self.dims[1] as i64 {
                 let j = self.origin[1] + b * self.stride[1];
                 for a in 0..self.dims[0] as i64 {
-                    out.push(f(self.origin[0] + a * self.stride[0], j, k));
+                    self.voxel
+                        .push(&mut out, f(self.origin[0] + a * self.stride[0], j, k));
                 }
             }
         }
@@ -238,12 +421,12 @@ pub struct Lattice<'a> {
 impl<'a> Lattice<'a> {
     /// Wraps stored samples; checks the length.
     pub fn new(desc: LatticeDesc, data: &'a [u8]) -> Result<Self> {
-        if desc.len() != data.len()
+        if desc.data_len() != data.len()
             || desc.dims.iter().any(|&d| d < 4)
             || desc.stride.iter().any(|&s| s < 1)
         {
             return Err(KernelError::BadVolume(format!(
-                "lattice {:?} does not match {} stored samples",
+                "lattice {:?} does not match {} bytes of stored samples",
                 desc,
                 data.len()
             )));
@@ -260,8 +443,10 @@ impl<'a> Lattice<'a> {
 
     /// Stored sample (a,b,c), local indices.
     #[inline]
-    pub fn at(&self, a: usize, b: usize, c: usize) -> u8 {
-        self.data[a + self.desc.dims[0] * (b + self.desc.dims[1] * c)]
+    pub fn at(&self, a: usize, b: usize, c: usize) -> u32 {
+        self.desc
+            .voxel
+            .read(self.data, a + self.desc.dims[0] * (b + self.desc.dims[1] * c))
     }
 }
 

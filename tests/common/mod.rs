@@ -150,6 +150,29 @@ pub fn random_volume(dims: [usize; 3], seed: u64) -> Volume {
     Volume::new("random", dims, [1.0; 3], data).unwrap()
 }
 
+/// The same volume with 16-bit samples v·257: the 8-bit levels exactly
+/// (0 → 0, 255 → 65535), as `RawFile::with_voxel` widens 8-bit data.
+pub fn widened(vol: &Volume) -> Volume {
+    let w: Vec<u16> = vol.data.iter().map(|&v| v as u16 * 257).collect();
+    Volume::new_u16(format!("{}16", vol.name), vol.dims, vol.spacing, &w).unwrap()
+}
+
+/// A random smooth-ish 16-bit volume over the whole range 0..65535 (low
+/// bits random too, so no value is an 8-bit level by construction).
+pub fn random_volume16(dims: [usize; 3], seed: u64) -> Volume {
+    let mut r = Rng(seed);
+    let n = dims[0] * dims[1] * dims[2];
+    let raw: Vec<u32> = (0..n).map(|_| r.below(65536) as u32).collect();
+    let data: Vec<u16> = (0..n)
+        .map(|i| {
+            let x = i % dims[0];
+            let nb = if x + 1 < dims[0] { raw[i + 1] } else { raw[i] };
+            ((raw[i] + nb) / 2) as u16
+        })
+        .collect();
+    Volume::new_u16("random16", dims, [1.0; 3], &data).unwrap()
+}
+
 /// The built-in datasets every fast path is checked on, with their
 /// default transfer functions; the skull at an odd edge (`skull_edge`) so
 /// blocks and bricks leave partial ones.

@@ -201,7 +201,10 @@ impl Probe {
         comm: Option<&dyn Communicator>,
     ) -> Result<Self> {
         let dims = src.dims();
-        let alpha: Vec<f32> = tf.table.iter().map(|e| e[3]).collect();
+        // The table at the source's sample width; a stored value v is
+        // entry v·scale (v itself for u8).
+        let voxel = src.voxel();
+        let alpha: Vec<f32> = tf.table_for(voxel).iter().map(|e| e[3]).collect();
         // Process p of W reads block rows [p·B/W, (p+1)·B/W), then
         // voxel planes [p·Z/W, (p+1)·Z/W).
         let (p, w) = comm.map(|c| (c.rank(), c.size())).unwrap_or((0, 1));
@@ -213,10 +216,10 @@ impl Probe {
             Some(_) => {
                 let per_row = blocks[0] * blocks[1];
                 let mine = kernel::ranges::block_ranges(src, edge, share(p, blocks[2]))?;
-                let minmax: Vec<[u8; 2]> = match comm {
+                let minmax: Vec<[u16; 2]> = match comm {
                     Some(c) if w > 1 => {
                         let lens: Vec<usize> = (0..w)
-                            .map(|q| share(q, blocks[2]).len() * per_row * 2)
+                            .map(|q| share(q, blocks[2]).len() * per_row * 4)
                             .collect();
                         let all =
                             comm::gather::allgather(c, bytemuck::cast_slice(&mine.minmax), &lens)?;
@@ -226,7 +229,7 @@ impl Probe {
                 };
                 minmax
                     .iter()
-                    .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx))
+                    .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx, voxel))
                     .collect()
             }
         };
@@ -274,7 +277,8 @@ impl Probe {
             .map(|&a| -h * vox * (1.0 - (a as f64).min(1.0 - 1e-12)).ln())
             .collect();
         let mut local = vec![0f32; 2 * origins.len() * k];
-        let mut plane = vec![0u8; dims[0] * dims[1]];
+        let mut plane = vec![0u8; dims[0] * dims[1] * voxel.bytes()];
+        let (scale, last) = (voxel.table_scale(), depth_of.len() - 1);
         for z in share(p, dims[2]) {
             src.read_block(z, 0..dims[1], 0..dims[0], &mut plane)?;
             for (ri, o) in origins.iter().enumerate() {
@@ -284,7 +288,8 @@ impl Probe {
                     if x < 0.0 || y < 0.0 || x > cells[0] as f64 || y > cells[1] as f64 {
                         continue;
                     }
-                    let val = plane[y as usize * dims[0] + x as usize];
+                    let val = voxel.read(&plane, y as usize * dims[0] + x as usize);
+                    let entry = ((val as f64 * scale).round() as usize).min(last);
                     let cell = [q.x, q.y, q.z].map(|v| v.floor().max(0.0) as usize / edge);
                     let bk = [0, 1, 2].map(|a| cell[a].min(blocks[a] - 1));
                     let skip = empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]];
@@ -292,7 +297,7 @@ impl Probe {
                     local[at] = if skip {
                         0.0
                     } else {
-                        depth_of[val as usize] as f32
+                        depth_of[entry] as f32
                     };
                     local[at + 1] = if skip { 1.0 } else { 0.0 };
                 }

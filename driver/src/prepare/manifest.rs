@@ -7,7 +7,7 @@ use crate::{DriverError, Result};
 use comm::partition::Layout;
 use kernel::domain::Domain;
 use kernel::rankfile::RankMeta;
-use kernel::volume::LatticeDesc;
+use kernel::volume::{LatticeDesc, Voxel};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -52,10 +52,18 @@ pub struct Manifest {
     /// older manifests): what a control-point `--tf` in data units needs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub data_units: Option<[f64; 2]>,
+    /// The width of the stored samples: "u8" or "u16" (#12; older
+    /// manifests say nothing and mean u8).
+    #[serde(default = "u8_name")]
+    pub voxel: String,
 }
 
 fn voxels() -> String {
     BalanceMode::Voxels.name().into()
+}
+
+fn u8_name() -> String {
+    Voxel::U8.name().into()
 }
 
 impl Manifest {
@@ -63,6 +71,10 @@ impl Manifest {
     pub fn units(&self) -> Option<kernel::transfer::DataUnits> {
         self.data_units
             .map(|[min, max]| kernel::transfer::DataUnits { min, max })
+    }
+    /// The width of its samples (checked by [`read_manifest`]).
+    pub fn voxel(&self) -> Voxel {
+        Voxel::parse(&self.voxel).unwrap_or_default()
     }
     /// The layout it describes.
     pub fn layout(&self) -> Result<Layout> {
@@ -101,7 +113,8 @@ impl Manifest {
     pub fn meta(&self, rank: usize) -> RankMeta {
         let e = &self.entries[rank];
         RankMeta {
-            desc: LatticeDesc::covering(e.offset, e.stride, e.box_lo, e.box_hi),
+            desc: LatticeDesc::covering(e.offset, e.stride, e.box_lo, e.box_hi)
+                .with_voxel(self.voxel()),
             volume_dims: self.dims,
             spacing: self.spacing,
             domain: Domain::new(e.box_lo, e.box_hi, self.cells()),
@@ -145,6 +158,9 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
 /// render silently).
 fn check_against_plan(m: &Manifest) -> std::result::Result<(), String> {
     kernel::volume::Volume::check(m.dims, m.spacing).map_err(|e| e.to_string())?;
+    if Voxel::parse(&m.voxel).is_none() {
+        return Err(format!("voxel is '{}', not u8 or u16", m.voxel));
+    }
     let filter = kernel::interleave::Filter::parse(&m.filter).map_err(|e| e.to_string())?;
     let layout = m.layout().map_err(|e| e.to_string())?;
     // Voxel planes are a function of the dims; cost planes of the data,

@@ -207,6 +207,7 @@ pub fn plan_for(
 ) -> Result<Manifest> {
     let mut m = plan(src.name(), src.dims(), src.spacing(), layout, filter, split)?;
     m.data_units = src.data_units().map(|u| [u.min, u.max]);
+    m.voxel = src.voxel().name().into();
     Ok(m)
 }
 
@@ -261,6 +262,7 @@ pub fn plan(
         planes: balance::PlaneRecord::of(&split.planes),
         entries,
         data_units: None,
+        voxel: kernel::volume::Voxel::U8.name().into(),
     })
 }
 
@@ -275,8 +277,17 @@ pub fn share_bytes(
 ) -> Result<Vec<u8>> {
     let e = &m.entries[rank];
     let filter = Filter::parse(&m.filter)?;
-    scene::check_memory(&format!("rank {rank}'s share"), e.voxels as u64)?;
-    let mut buf = Vec::with_capacity(rankfile::HEADER_LEN + e.voxels);
+    if src.voxel() != m.voxel() {
+        return Err(DriverError::Usage(format!(
+            "{} holds {} samples, the manifest {}",
+            src.name(),
+            src.voxel().name(),
+            m.voxel
+        )));
+    }
+    let bytes = e.voxels * src.voxel().bytes();
+    scene::check_memory(&format!("rank {rank}'s share"), bytes as u64)?;
+    let mut buf = Vec::with_capacity(rankfile::HEADER_LEN + bytes);
     buf.resize(rankfile::HEADER_LEN, 0);
     // All members share one stride, so it is the prefilter's too.
     let meta = m.meta(rank);

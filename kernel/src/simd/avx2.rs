@@ -37,7 +37,7 @@ impl Avx2 {
     /// Marches one packet with AVX2 + FMA lanes `FL`, `IL` (this
     /// module's registers, one or a [`Pair`]) and gathers `G`.
     #[inline]
-    pub(super) fn march<FL, IL, G, const UNIT: bool, const PRE: bool>(
+    pub(super) fn march<FL, IL, G, const UNIT: bool, const PRE: bool, const W16: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],
@@ -48,14 +48,14 @@ impl Avx2 {
         G: Gather<IL>,
     {
         // Safety: an Avx2 exists only where detect() found AVX2 and FMA.
-        unsafe { march_avx2::<FL, IL, G, UNIT, PRE>(c, rays) }
+        unsafe { march_avx2::<FL, IL, G, UNIT, PRE, W16>(c, rays) }
     }
 }
 
 /// The kernel compiled for AVX2 + FMA, on 8 or 16 lanes made of this
 /// module's registers.
 #[target_feature(enable = "avx2,fma")]
-fn march_avx2<FL, IL, G, const UNIT: bool, const PRE: bool>(
+fn march_avx2<FL, IL, G, const UNIT: bool, const PRE: bool, const W16: bool>(
     c: &Ctx,
     rays: &[Option<RaySetup>],
 ) -> ([Rgba; MAX_LANES], Counts)
@@ -64,7 +64,7 @@ where
     IL: IntLanes<F = FL>,
     G: Gather<IL>,
 {
-    super::march_packet::<FL, IL, G, UNIT, PRE>(c, rays)
+    super::march_packet::<FL, IL, G, UNIT, PRE, W16>(c, rays)
 }
 
 /// Hardware gathers. `wide` has none; a dword gather at a byte address

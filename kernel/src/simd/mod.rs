@@ -245,9 +245,13 @@ struct Ctx<'a> {
     /// Packed value + gradient words ([`Source::Precomputed`] only).
     packed: &'a [i32],
     offsets: Vec<i32>,
-    /// The classified table, one r, g, b, a entry per value
-    /// ([`FloatLanes::rgba2`]); ≥ 256 entries.
+    /// The classified table, one r, g, b, a entry per table position
+    /// ([`FloatLanes::rgba2`]); ≥ the sample width's entries.
     rgba: &'a [[f32; 4]],
+    /// Table position per stored unit (16-bit samples; 8-bit values are
+    /// their positions) and the last entry a lookup starts at.
+    scale: f32,
+    imax: i32,
     origin: [i32; 3],
     shift: [i32; 3],
     rmask: [i32; 3],
@@ -305,11 +309,19 @@ impl<'a> Ctx<'a> {
                 g.nb, g.edge, d.dims
             )));
         }
-        if scene.tf32.len() < 256 {
+        let voxel = d.voxel;
+        let entries = voxel.table_entries();
+        if scene.tf32.len() < entries {
             return Err(KernelError::BadParam(format!(
-                "classified table has {} entries, the SIMD path reads 256 (0..=255)",
-                scene.tf32.len()
+                "classified table has {} entries, the SIMD path reads {entries} for {} samples",
+                scene.tf32.len(),
+                voxel.name()
             )));
+        }
+        if voxel != crate::volume::Voxel::U8 && matches!(src, Source::Precomputed(_)) {
+            return Err(KernelError::BadParam(
+                "precomputed gradients hold 8-bit samples only".into(),
+            ));
         }
         let alpha: Vec<f32> = scene.tf32.iter().map(|e| e[3]).collect();
         let (dy, dz) = (d.dims[0] as i32, (d.dims[0] * d.dims[1]) as i32);
@@ -345,7 +357,8 @@ impl<'a> Ctx<'a> {
                 data.len().max(packed.len())
             )));
         }
-        let len = data.len().max(packed.len()) as i32;
+        // In samples: a u16 sample's bytes are at 2i, 2i + 1.
+        let len = (data.len() / voxel.bytes()).max(packed.len()) as i32;
         let base_lo = 1 + sz;
         let base_hi = len - 3 - sy - 2 * sz;
         if base_hi < base_lo {
@@ -359,6 +372,8 @@ impl<'a> Ctx<'a> {
             packed,
             offsets,
             rgba: &scene.tf32,
+            scale: voxel.table_scale() as f32,
+            imax: entries as i32 - 2,
             c0,
             base_lo,
             base_hi,
@@ -367,7 +382,9 @@ impl<'a> Ctx<'a> {
             rmask: d.stride.map(|v| v as i32 - 1),
             inv_stride: d.stride.map(|v| 1.0 / v as f32),
             hi: scene.cells.map(|c| c as f32),
-            gscale: [0, 1, 2].map(|a| (1.0 / (2.0 * d.stride[a] as f64 * scene.spacing[a])) as f32),
+            gscale: [0, 1, 2].map(|a| {
+                (1.0 / (2.0 * d.stride[a] as f64 * scene.spacing[a]) * voxel.gradient_unit()) as f32
+            }),
             bshift: g.shift() as i32,
             emask: g.edge as i32 - 1,
             nbm1: g.nb.map(|v| v as i32 - 1),
@@ -420,35 +437,85 @@ fn lerp<F: FloatLanes>(a: F, b: F, t: F) -> F {
     (b - a).mul_add(t, a)
 }
 
-/// Byte `i` of each lane's gathered word, as f32.
-#[inline(always)]
-fn byte<const B: i32, I: IntLanes>(w: I) -> I::F {
-    ((w >> (8 * B)) & I::splat(0xff)).round_float()
+/// The samples x−1 … x+2 of one row, per lane: one gathered word of four
+/// bytes (8-bit samples; `hi` is unused), or two words of two
+/// little-endian u16 each (`lo`: x−1, x; `hi`: x+1, x+2).
+#[derive(Clone, Copy)]
+struct Row<I> {
+    lo: I,
+    hi: I,
 }
 
-/// Row value at x + fx from a word holding samples x−1 … x+2.
+/// Sample `B` (0 … 3 for x−1 … x+2) of each lane's row, as f32.
 #[inline(always)]
-fn row<I: IntLanes>(w: I, fx: I::F) -> I::F {
-    lerp(byte::<1, I>(w), byte::<2, I>(w), fx)
+fn byte<const B: i32, const W16: bool, I: IntLanes>(w: Row<I>) -> I::F {
+    if W16 {
+        let word = if B < 2 { w.lo } else { w.hi };
+        ((word >> (16 * (B & 1))) & I::splat(0xffff)).round_float()
+    } else {
+        ((w.lo >> (8 * B)) & I::splat(0xff)).round_float()
+    }
 }
 
-/// The x central difference at x + fx from a word holding samples
-/// x−1 … x+2: samples x+1 − x−1 and x+2 − x, interpolated.
+/// The rows x−1 … x+2 at offsets `off` (in samples) from the sample index
+/// `r0` of each lane: one gather per row for 8-bit samples, two (at byte
+/// 2i and 2i + 4) for 16-bit ones.
+///
+/// # Safety
+/// As [`Gather::rows`] for every row's samples r0 + off[j] … + 3.
 #[inline(always)]
-fn dx<I: IntLanes>(w: I, fx: I::F) -> I::F {
+unsafe fn rows<I: IntLanes, G: Gather<I>, const W16: bool, const N: usize>(
+    data: &[u8],
+    r0: I,
+    off: [i32; N],
+) -> [Row<I>; N] {
+    if W16 {
+        let mut off2 = off;
+        for j in 0..N {
+            off2[j] = 2 * off[j];
+        }
+        let b = r0 + r0;
+        // Safety: sample i + 3 < len samples ⇔ byte 2i + 8 ≤ 2·len.
+        let (lo, hi) = unsafe { (G::rows(data, b, off2), G::rows(data, b + I::splat(4), off2)) };
+        let mut out = [Row { lo: lo[0], hi: hi[0] }; N];
+        for j in 0..N {
+            out[j] = Row { lo: lo[j], hi: hi[j] };
+        }
+        out
+    } else {
+        // Safety: the caller's contract.
+        let w = unsafe { G::rows(data, r0, off) };
+        let mut out = [Row { lo: w[0], hi: w[0] }; N];
+        for j in 0..N {
+            out[j] = Row { lo: w[j], hi: w[j] };
+        }
+        out
+    }
+}
+
+/// Row value at x + fx from the samples x−1 … x+2.
+#[inline(always)]
+fn row<const W: bool, I: IntLanes>(w: Row<I>, fx: I::F) -> I::F {
+    lerp(byte::<1, W, I>(w), byte::<2, W, I>(w), fx)
+}
+
+/// The x central difference at x + fx from the samples x−1 … x+2:
+/// samples x+1 − x−1 and x+2 − x, interpolated.
+#[inline(always)]
+fn dx<const W: bool, I: IntLanes>(w: Row<I>, fx: I::F) -> I::F {
     lerp(
-        byte::<2, I>(w) - byte::<0, I>(w),
-        byte::<3, I>(w) - byte::<1, I>(w),
+        byte::<2, W, I>(w) - byte::<0, W, I>(w),
+        byte::<3, W, I>(w) - byte::<1, W, I>(w),
         fx,
     )
 }
 
 /// x + fx interpolation of the difference of two rows.
 #[inline(always)]
-fn row_diff<I: IntLanes>(a: I, b: I, fx: I::F) -> I::F {
+fn row_diff<const W: bool, I: IntLanes>(a: Row<I>, b: Row<I>, fx: I::F) -> I::F {
     lerp(
-        byte::<1, I>(a) - byte::<1, I>(b),
-        byte::<2, I>(a) - byte::<2, I>(b),
+        byte::<1, W, I>(a) - byte::<1, W, I>(b),
+        byte::<2, W, I>(a) - byte::<2, W, I>(b),
         fx,
     )
 }
@@ -506,9 +573,10 @@ fn tri8<F: FloatLanes>(v: [F; 8], f: &[F; 3]) -> F {
 }
 
 /// Marches one packet. `UNIT` is true when every stride is 1 (whole
-/// volumes, i = 0), which drops the lattice arithmetic.
+/// volumes, i = 0), which drops the lattice arithmetic; `PRE` reads
+/// precomputed gradients; `W16` 16-bit samples.
 #[inline(always)]
-fn march_packet<F, I, G, const UNIT: bool, const PRE: bool>(
+fn march_packet<F, I, G, const UNIT: bool, const PRE: bool, const W16: bool>(
     c: &Ctx,
     rays: &[Option<RaySetup>],
 ) -> ([Rgba; MAX_LANES], Counts)
@@ -627,8 +695,11 @@ where
             // PRE: the 8 corners' packed words (value + gradient); else
             // the 4 rows x−1 … x+2 at (y, y+1) × (z, z+1).
             let mut corners = [I::splat(0); 8];
-            let (mut w00, mut w10, mut w01, mut w11) =
-                (I::splat(0), I::splat(0), I::splat(0), I::splat(0));
+            let z4 = Row {
+                lo: I::splat(0),
+                hi: I::splat(0),
+            };
+            let (mut w00, mut w10, mut w01, mut w11) = (z4, z4, z4, z4);
             let v = if PRE {
                 let offs = [0, 1, sy, sy + 1, sz, sz + 1, sy + sz, sy + sz + 1];
                 // Safety: base + sy + sz + 1 < packed.len() by the clamp.
@@ -639,18 +710,25 @@ where
                 // r0 = base − 1; Ctx::new sets base_lo = 1 + sz and base_hi =
                 // len − 3 − sy − 2sz from this data's length, so every row
                 // read here, r0 … r0 + sy + sz + 3, lies in [0, len).
-                [w00, w10, w01, w11] = unsafe { G::rows(c.data, r0, [0, sy, sz, sy + sz]) };
-                lerp(
-                    lerp(row(w00, f[0]), row(w10, f[0]), f[1]),
-                    lerp(row(w01, f[0]), row(w11, f[0]), f[1]),
+                [w00, w10, w01, w11] =
+                    unsafe { rows::<I, G, W16, 4>(c.data, r0, [0, sy, sz, sy + sz]) };
+                let v = lerp(
+                    lerp(row::<W16, I>(w00, f[0]), row::<W16, I>(w10, f[0]), f[1]),
+                    lerp(row::<W16, I>(w01, f[0]), row::<W16, I>(w11, f[0]), f[1]),
                     f[2],
-                )
+                );
+                // Table position (8-bit values are theirs).
+                if W16 {
+                    v * F::splat(c.scale)
+                } else {
+                    v
+                }
             };
             // -- classify: linear lookup, as the scalar path.
-            let i0 = v.fast_trunc_int().max(I::splat(0)).min(I::splat(254));
+            let i0 = v.fast_trunc_int().max(I::splat(0)).min(I::splat(c.imax));
             let t = v - i0.round_float();
-            // Safety: 0 ≤ i0 ≤ 254, so i0 + 1 ≤ 255, and Ctx::new checked
-            // the table holds at least 256 entries.
+            // Safety: 0 ≤ i0 ≤ imax = entries − 2, so i0 + 1 < entries,
+            // and Ctx::new checked the table holds that many.
             let [e0, e1] = unsafe { F::rgba2(c.rgba, i0) };
             let alpha = lerp(e0[3], e1[3], t);
             let take = live & alpha.cmp_gt(zero).to_bits();
@@ -675,7 +753,7 @@ where
                         // [base_lo − 1 − sz, base_hi + 2 + sy + 2sz] ⊂ [0, len)
                         // by the bounds Ctx::new derives from the length.
                         let [wm0, wm1, wp0, wp1, zm0, zm1, zp0, zp1] = unsafe {
-                            G::rows(
+                            rows::<I, G, W16, 8>(
                                 c.data,
                                 r0,
                                 [
@@ -692,18 +770,19 @@ where
                         };
                         // x: samples x+1 − x−1 and x+2 − x from the value rows.
                         let gx = lerp(
-                            lerp(dx(w00, f[0]), dx(w10, f[0]), f[1]),
-                            lerp(dx(w01, f[0]), dx(w11, f[0]), f[1]),
+                            lerp(dx::<W16, I>(w00, f[0]), dx::<W16, I>(w10, f[0]), f[1]),
+                            lerp(dx::<W16, I>(w01, f[0]), dx::<W16, I>(w11, f[0]), f[1]),
                             f[2],
                         );
+                        let rd = row_diff::<W16, I>;
                         let gy = lerp(
-                            lerp(row_diff(w10, wm0, f[0]), row_diff(wp0, w00, f[0]), f[1]),
-                            lerp(row_diff(w11, wm1, f[0]), row_diff(wp1, w01, f[0]), f[1]),
+                            lerp(rd(w10, wm0, f[0]), rd(wp0, w00, f[0]), f[1]),
+                            lerp(rd(w11, wm1, f[0]), rd(wp1, w01, f[0]), f[1]),
                             f[2],
                         );
                         let gz = lerp(
-                            lerp(row_diff(w01, zm0, f[0]), row_diff(w11, zm1, f[0]), f[1]),
-                            lerp(row_diff(zp0, w00, f[0]), row_diff(zp1, w10, f[0]), f[1]),
+                            lerp(rd(w01, zm0, f[0]), rd(w11, zm1, f[0]), f[1]),
+                            lerp(rd(zp0, w00, f[0]), rd(zp1, w10, f[0]), f[1]),
                             f[2],
                         );
                         (gx, gy, gz)
@@ -792,10 +871,11 @@ pub fn render(
     let ctx = Ctx::new(scene, src, skip)?;
     let unit = scene.lattice.desc.stride == [1; 3];
     let pre = matches!(src, Source::Precomputed(_));
+    let w16 = scene.lattice.desc.voxel == crate::volume::Voxel::U16;
     let job = Job {
         scene,
         ctx: &ctx,
-        lattice: (unit, pre),
+        lattice: (unit, pre, w16),
         pixels,
     };
     let shape = packet.shape();
@@ -840,7 +920,7 @@ pub fn render(
 trait Kernel: Copy + Send + Sync {
     /// Rays per packet (its lanes).
     const N: usize;
-    fn march<const UNIT: bool, const PRE: bool>(
+    fn march<const UNIT: bool, const PRE: bool, const W16: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],
@@ -873,12 +953,12 @@ where
 {
     const N: usize = F::N;
     #[inline]
-    fn march<const UNIT: bool, const PRE: bool>(
+    fn march<const UNIT: bool, const PRE: bool, const W16: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],
     ) -> ([Rgba; MAX_LANES], Counts) {
-        march_packet::<F, I, portable::Loads, UNIT, PRE>(c, rays)
+        march_packet::<F, I, portable::Loads, UNIT, PRE, W16>(c, rays)
     }
 }
 
@@ -912,12 +992,12 @@ where
 {
     const N: usize = F::N;
     #[inline]
-    fn march<const UNIT: bool, const PRE: bool>(
+    fn march<const UNIT: bool, const PRE: bool, const W16: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],
     ) -> ([Rgba; MAX_LANES], Counts) {
-        self.0.march::<F, I, G, UNIT, PRE>(c, rays)
+        self.0.march::<F, I, G, UNIT, PRE, W16>(c, rays)
     }
 }
 
@@ -925,8 +1005,8 @@ where
 struct Job<'a> {
     scene: &'a Scene<'a>,
     ctx: &'a Ctx<'a>,
-    /// Unit strides, precomputed gradients.
-    lattice: (bool, bool),
+    /// Unit strides, precomputed gradients, 16-bit samples.
+    lattice: (bool, bool, bool),
     pixels: &'a PixelSet,
 }
 
@@ -937,18 +1017,25 @@ impl Job<'_> {
         // A packet of another size would drop rays or leave lanes unset.
         assert_eq!((shape.0 * shape.1) as usize, K::N, "packet shape and lanes");
         let (scene, ctx, pixels) = (self.scene, self.ctx, self.pixels);
+        // Precomputed gradients are 8-bit only (Ctx::new).
         match self.lattice {
-            (true, false) => tiles(scene, ctx, pixels, out, shape, |c, r| {
-                k.march::<true, false>(c, r)
+            (true, false, false) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<true, false, false>(c, r)
             }),
-            (false, false) => tiles(scene, ctx, pixels, out, shape, |c, r| {
-                k.march::<false, false>(c, r)
+            (false, false, false) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<false, false, false>(c, r)
             }),
-            (true, true) => tiles(scene, ctx, pixels, out, shape, |c, r| {
-                k.march::<true, true>(c, r)
+            (true, false, true) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<true, false, true>(c, r)
             }),
-            (false, true) => tiles(scene, ctx, pixels, out, shape, |c, r| {
-                k.march::<false, true>(c, r)
+            (false, false, true) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<false, false, true>(c, r)
+            }),
+            (true, true, _) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<true, true, false>(c, r)
+            }),
+            (false, true, _) => tiles(scene, ctx, pixels, out, shape, |c, r| {
+                k.march::<false, true, false>(c, r)
             }),
         }
     }
