@@ -16,14 +16,25 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("kernel_raycast");
     g.sample_size(10);
     for (name, size, px) in [("hipip", None, 512u32), ("skull", Some(256), 1024)] {
-        let vol = kernel::datasets::load(name, size).unwrap();
-        let lat = vol.whole_lattice();
+        let vol8 = kernel::datasets::load(name, size).unwrap();
+        // The same levels as 16-bit samples (v·257, #12): what the second
+        // gathered word per row and the 4081-entry table cost.
+        let w: Vec<u16> = vol8.data.iter().map(|&v| v as u16 * 257).collect();
+        let vol16 = kernel::volume::Volume::new_u16(name, vol8.dims, vol8.spacing, &w).unwrap();
         let tf = TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap();
+        let mut runs = Vec::new();
         for shading in [true, false] {
-            let sc = common::scene(&vol, &lat, &tf, px, shading, 0.99);
-            let mut out = vec![[0.0f32; 4]; (px * px) as usize];
             for path in ["simd", "simd16", "simd-portable", "simd-noskip", "scalar"] {
-                let o = common::options(path);
+                runs.push((&vol8, path, shading));
+            }
+            runs.push((&vol16, "simd/u16", shading));
+        }
+        for (vol, path, shading) in runs {
+            let lat = vol.whole_lattice();
+            let sc = common::scene(vol, &lat, &tf, px, shading, 0.99);
+            let mut out = vec![[0.0f32; 4]; (px * px) as usize];
+            {
+                let o = common::options(path.trim_end_matches("/u16"));
                 let s = Samples::for_path(Storage::Linear(lat.view()), &o).unwrap();
                 let n = common::render_counts(&o, &sc, &s, &mut out);
                 eprintln!(

@@ -2444,9 +2444,11 @@ fn a_transparent_background_writes_rgba() {
 }
 
 /// A transfer function in the data's own units (#12): control points
-/// `value,r,g,b,a` on an i16 CT-like volume mapped from [−1000, 2000] give
-/// the pixels of the 256-row table those values land on ("bone above 300"
-/// is voxel 111 and up), on one rank, on two and from prepared files; on
+/// `value,r,g,b,a` on an i16 CT-like volume mapped from [−1000, 2000] onto
+/// 8 bits (`--voxel u8`) give the pixels of the 256-row table those values
+/// land on ("bone above 300" is voxel 111 and up), on one rank, on two and
+/// from prepared files (16-bit storage, the default for these data,
+/// places the step at 300 itself: tests/voxel16.rs); on
 /// u8 data the points are the 8-bit values (a file of the `gray` preset's
 /// points renders as `--tf gray`); bad point files are refused.
 #[test]
@@ -2506,6 +2508,8 @@ fn a_transfer_function_in_data_units() {
             &vol,
             "--range",
             "-1000,2000",
+            "--voxel",
+            "u8",
             "--size",
             "32,32",
         ];
@@ -2530,6 +2534,8 @@ fn a_transfer_function_in_data_units() {
         &p("v.nhdr"),
         "--range",
         "-1000,2000",
+        "--voxel",
+        "u8",
         "--ranks",
         "2",
         "--out",

@@ -306,7 +306,7 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
 
     // Rank-file headers that disagree with the manifest: the issue's hangs
     // (lattice step), panics (origin) and silent acceptances.
-    let headers: [HeaderEdit; 19] = [
+    let headers: [HeaderEdit; 21] = [
         ("lattice_step", |h| h.lattice_step = 0.0),
         ("lattice_step", |h| h.lattice_step = 1e-9),
         ("lattice_step", |h| h.lattice_step = f64::NAN),
@@ -323,6 +323,9 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         ("stride", |h| h.stride = [0; 3]),
         ("layout", |h| h.layout = 7),
         ("version", |h| h.version = 99),
+        ("voxel_bytes 3", |h| h.voxel_bytes = 3),
+        // The other width: the lengths then disagree.
+        ("data bytes", |h| h.voxel_bytes = 2),
         // Edits each consistent within the file (it opens on its own), so
         // only the comparison with the manifest can refuse them.
         ("header origin is", |h| h.origin[0] += h.stride[0]),
@@ -348,6 +351,8 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         "stride 0,0,0",
         "layout 7",
         "version 99",
+        "voxel_bytes 3 (no such width)",
+        "voxel_bytes 2 on an 8-bit file",
         "origin.x one stride off the manifest's",
         "spacing 1,1,2, not the manifest's",
         "value range 0..254, not its samples'",
@@ -379,7 +384,7 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
     });
 
     // Manifests that disagree with themselves or with the volume.
-    let manifests: [ManifestEdit; 16] = [
+    let manifests: [ManifestEdit; 18] = [
         ("spacing", |v| {
             v["spacing"] = serde_json::json!([0.0, 1.0, 1.0])
         }),
@@ -418,6 +423,9 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         ("3 rank files for 4 ranks", |v| {
             v["entries"].as_array_mut().unwrap().pop();
         }),
+        ("voxel is 'u32'", |v| v["voxel"] = "u32".into()),
+        // The files hold u8 samples: each header's width disagrees.
+        ("voxel_bytes", |v| v["voxel"] = "u16".into()),
     ];
     let manifest_what = [
         "spacing 0,1,1 (a hang)",
@@ -436,6 +444,8 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
         "ranks 3 for 4 entries",
         "interleave 9 for 4 ranks",
         "an entry removed",
+        "voxel \"u32\"",
+        "voxel \"u16\" over 8-bit rank files",
     ];
     for ((needle, edit), what) in manifests.iter().zip(manifest_what) {
         cs.manifest(what, needle, *edit);
@@ -951,12 +961,14 @@ fn crafted_bad_inputs_each_end_in_one_clean_error() {
     ]);
     assert_eq!(code, 0, "{err}");
     for (what, mm) in [
-        ("brick 0's min/max 0..0", [0u8, 0]),
+        ("brick 0's min/max 0..0", [0u16, 0]),
         ("brick 0's min/max 200..10", [200, 10]),
     ] {
         let d = cs.dir();
         copy_dir(&bricked, &d.join("r"));
-        edit_body(&d.join("r"), |body| body[..2].copy_from_slice(&mm));
+        // The table: two little-endian u16 per brick (format version 2).
+        let bytes = [mm[0].to_le_bytes(), mm[1].to_le_bytes()].concat();
+        edit_body(&d.join("r"), |body| body[..4].copy_from_slice(&bytes));
         cs.push(
             format!("bricked rank file, checksums recomputed: {what}"),
             "brick 0's min/max",

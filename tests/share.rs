@@ -23,6 +23,19 @@ fn volume(dims: [usize; 3], seed: u64) -> Volume {
     Volume::new("t", dims, [1.0; 3], data).unwrap()
 }
 
+/// The same with 16-bit voxels over most of 0..65535 (low bits random),
+/// so every filter's rounding and the clamps at both ends are exercised.
+fn volume16(dims: [usize; 3], seed: u64) -> Volume {
+    let mut r = Rng(seed);
+    let data: Vec<u16> = (0..dims[0] * dims[1] * dims[2])
+        .map(|i| {
+            let x = (i % dims[0]) as f64;
+            ((x * 7.3).sin() * 30000.0 + 32000.0 + (r.next() % 8192) as f64).min(65535.0) as u16
+        })
+        .collect();
+    Volume::new_u16("t", dims, [1.0; 3], &data).unwrap()
+}
+
 /// The in-memory path the streamed one must equal: prefilter the whole
 /// volume (none at i = 0), then extract the member's lattice.
 fn in_memory(vol: &Volume, m: &driver::prepare::Manifest, rank: usize) -> Vec<u8> {
@@ -57,7 +70,7 @@ fn check_all_ranks(vol: &Volume, src: &dyn VoxelSource, n: usize, i: u32, f: Fil
     let m = driver::prepare::plan("t", vol.dims, vol.spacing, l, f, &vsplit(vol, l)).unwrap();
     for rank in 0..n {
         let (a, b) = (in_memory(vol, &m, rank), streamed(src, &m, rank));
-        assert_eq!(a.len(), m.entries[rank].voxels);
+        assert_eq!(a.len(), m.entries[rank].voxels * vol.voxel.bytes());
         if let Some(k) = (0..a.len()).find(|&k| a[k] != b[k]) {
             panic!(
                 "{:?} N={n} i={i} {f:?} rank {rank}: sample {k} streamed {} in memory {}",
@@ -78,6 +91,25 @@ fn streamed_share_equals_in_memory_prepare_for_every_filter_and_i() {
             }
         }
     });
+}
+
+/// 16-bit voxels (#12) stream through the same passes: the shares equal
+/// the per-voxel prefilter's, byte for byte, for every filter, every i
+/// and both copies of the row loops, and the group pass of `ivr prepare`
+/// writes them.
+#[test]
+fn sixteen_bit_shares_equal_the_in_memory_prepare() {
+    let vol = volume16([37, 23, 41], 12);
+    with_each_row_copy(|| {
+        for f in FILTERS {
+            for i in 0..=3 {
+                check_all_ranks(&vol, &vol, 8, i, f);
+            }
+        }
+        check_all_ranks(&vol, &vol, 16, 4, Filter::Lanczos);
+    });
+    let d = tempfile::tempdir().unwrap();
+    group_pass_every_filter(&vol, &d.path().join("g16"));
 }
 
 #[test]
@@ -131,17 +163,21 @@ fn group_pass_every_filter(vol: &Volume, dir: &std::path::Path) {
                     in_memory(vol, &m, rank),
                     "{f:?} i={i} rank {rank}"
                 );
-                // The header's value range is the samples' own.
+                // The header's value range is the samples' own, and its
+                // width the volume's.
                 let data = &file.bytes()[kernel::rankfile::HEADER_LEN..];
                 let h = &file.header;
+                let w = vol.voxel.bytes();
+                let vals: Vec<u32> = (0..data.len() / w)
+                    .map(|k| vol.voxel.read(data, k))
+                    .collect();
                 assert_eq!(
-                    (h.value_min, h.value_max),
-                    (
-                        *data.iter().min().unwrap() as u16,
-                        *data.iter().max().unwrap() as u16
-                    ),
+                    (h.value_min as u32, h.value_max as u32),
+                    (*vals.iter().min().unwrap(), *vals.iter().max().unwrap()),
                     "{f:?} i={i} rank {rank}"
                 );
+                assert_eq!(h.voxel_bytes as usize, w);
+                assert_eq!(m.voxel, vol.voxel.name());
                 // And the header equals the one built in memory.
                 let mem = driver::prepare::share_bytes(vol, &m, rank, 0).unwrap();
                 assert!(file.bytes() == mem, "{f:?} i={i} rank {rank}: file differs");

@@ -213,10 +213,18 @@ fn fine_tf() -> TransferFunction {
 #[test]
 fn simd_matches_on_sixteen_bit_volumes() {
     let hipip = kernel::datasets::load("hipip", None).unwrap();
-    sweep("hipip u16", &widened(&hipip), &TransferFunction::preset("hipip").unwrap());
+    sweep(
+        "hipip u16",
+        &widened(&hipip),
+        &TransferFunction::preset("hipip").unwrap(),
+    );
     sweep("hipip u16 fine tf", &widened(&hipip), &fine_tf());
     let head = kernel::datasets::load("head", None).unwrap();
-    sweep("head u16", &widened(&head), &TransferFunction::preset("ct-skin").unwrap());
+    sweep(
+        "head u16",
+        &widened(&head),
+        &TransferFunction::preset("ct-skin").unwrap(),
+    );
     sweep("random16", &random_volume16([37, 23, 19], 11), &fine_tf());
 }
 
@@ -273,7 +281,10 @@ fn sixteen_bits_resolve_a_transfer_function_narrower_than_an_8_bit_level() {
     for z in 0..d[2] {
         for y in 0..d[1] {
             for x in 0..d[0] {
-                let r = ((x as f64 - 19.5).powi(2) + (y as f64 - 19.5).powi(2) + (z as f64 - 19.5).powi(2)).sqrt();
+                let r = ((x as f64 - 19.5).powi(2)
+                    + (y as f64 - 19.5).powi(2)
+                    + (z as f64 - 19.5).powi(2))
+                .sqrt();
                 w.push((65535.0 * (1.0 - r / 40.0)).clamp(0.0, 65535.0).round() as u16);
             }
         }
@@ -283,7 +294,9 @@ fn sixteen_bits_resolve_a_transfer_function_narrower_than_an_8_bit_level() {
         "ball8",
         d,
         [1.0; 3],
-        w.iter().map(|&v| (v as f64 / 257.0).round() as u8).collect(),
+        w.iter()
+            .map(|&v| (v as f64 / 257.0).round() as u8)
+            .collect(),
     )
     .unwrap();
     // A shell 0.4 of an 8-bit level wide, at level 180.3.
@@ -315,7 +328,10 @@ fn sixteen_bits_resolve_a_transfer_function_narrower_than_an_8_bit_level() {
     let (p16, p8) = (psnr(&render_simd(&s16)), psnr(&render_simd(&s8)));
     eprintln!("narrow shell: PSNR u16 {p16:.1} dB, u8 {p8:.1} dB");
     assert!(truth.iter().any(|px| px[3] > 0.1), "the shell shows");
-    assert!(p16 > 60.0 && p16 > p8 + 20.0, "PSNR u16 {p16:.1} dB, u8 {p8:.1} dB");
+    assert!(
+        p16 > 60.0 && p16 > p8 + 20.0,
+        "PSNR u16 {p16:.1} dB, u8 {p8:.1} dB"
+    );
 }
 
 /// The interleaved lattices of the pipeline (stride 2 and 4 along some
@@ -516,7 +532,11 @@ fn rank_file_round_trip(vol: &Volume) {
             }
             (e, _) => panic!("edge {e}: wrong layout read back"),
         }
-        assert_eq!(f.header.desc(), lat.desc, "edge {edge}: the sample width is kept");
+        assert_eq!(
+            f.header.desc(),
+            lat.desc,
+            "edge {edge}: the sample width is kept"
+        );
         assert_eq!(f.header.voxel_bytes as usize, vol.voxel.bytes());
     }
     let good = std::fs::read(write("g.ivrb", 32)).unwrap();
@@ -547,7 +567,10 @@ fn rank_file_round_trip(vol: &Volume) {
     fail("magic.ivrb", &b, "bad magic");
     // A width the format does not know, or the other width (the lengths
     // then disagree), with valid checksums.
-    for (bytes, needle) in [(3u16, "voxel_bytes 3"), (3 - vol.voxel.bytes() as u16, "data bytes")] {
+    for (bytes, needle) in [
+        (3u16, "voxel_bytes 3"),
+        (3 - vol.voxel.bytes() as u16, "data bytes"),
+    ] {
         let mut h: RankHeader = bytemuck::pod_read_unaligned(&good[..HEADER_LEN]);
         h.voxel_bytes = bytes;
         h.header_checksum = kernel::rankfile::fnv1a(&bytemuck::bytes_of(&h)[..HEADER_LEN - 8]);

@@ -285,9 +285,10 @@ pub struct VolumeArgs {
     /// Edge of a synthetic dataset (ml default 41, shockwave 128, skull 256).
     #[arg(long)]
     pub synth_size: Option<usize>,
-    /// Value range lo,hi of u16/i16/f32 data mapped onto 0..255 (default:
-    /// the data's min and max, found in one streaming pass). A negative
-    /// low end is taken as written: --range -1000,2000.
+    /// Value range lo,hi of u16/i16/f32 data mapped onto the stored range,
+    /// 0..255 or 0..65535 (--voxel) (default: the data's min and max, found
+    /// in one streaming pass). A negative low end is taken as written:
+    /// --range -1000,2000.
     #[arg(long, allow_hyphen_values = true)]
     pub range: Option<String>,
     /// Stored sample width of an NRRD or NIfTI input: u8 or u16. Default:
@@ -655,12 +656,13 @@ impl VolumeArgs {
                 kernel::datasets::SYNTHETIC.join(", ")
             )));
         }
-        let voxel = match &self.voxel {
-            None => None,
-            Some(v) => Some(kernel::volume::Voxel::parse(v).ok_or_else(|| {
-                DriverError::Usage(format!("--voxel '{v}' must be u8 or u16"))
-            })?),
-        };
+        let voxel =
+            match &self.voxel {
+                None => None,
+                Some(v) => Some(kernel::volume::Voxel::parse(v).ok_or_else(|| {
+                    DriverError::Usage(format!("--voxel '{v}' must be u8 or u16"))
+                })?),
+            };
         if voxel.is_some() && !matches!(kind, Some("nrrd") | Some("nifti")) {
             return Err(DriverError::Usage(
                 "--voxel applies to an NRRD or NIfTI --volume (built-in datasets and raw files are 8-bit)"

@@ -973,6 +973,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         scene: stats::Reproduce {
             input: input_flags(&job.input),
             opacity_correction: job.opacity_correction,
+            voxel: vol.voxel.name().into(),
             ..stats::Reproduce::of(
                 scene::tf_name(job.tf.as_deref(), &vol.name).into(),
                 &spec,

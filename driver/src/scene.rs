@@ -170,19 +170,14 @@ pub fn open_source(src: &VolumeSource) -> Result<Box<dyn VoxelSource>> {
             spacing,
         } => Box::new(RawFile::open(path, *dims, *spacing, Sample::U8, false, 0)?),
         VolumeSource::Nhdr { path, range, voxel } => Box::new(open_nhdr(path, *range, *voxel)?),
-        VolumeSource::Nifti { path, range, voxel } => {
-            Box::new(open_nifti(path, *range, *voxel)?)
-        }
+        VolumeSource::Nifti { path, range, voxel } => Box::new(open_nifti(path, *range, *voxel)?),
     })
 }
 
 /// Reads all of a file source, if memory allows.
 fn whole(f: RawFile) -> Result<(Volume, Option<kernel::transfer::DataUnits>)> {
-    let n = kernel::source::checked_bytes(
-        f.dims(),
-        f.voxel.bytes(),
-        &f.path.display().to_string(),
-    )?;
+    let n =
+        kernel::source::checked_bytes(f.dims(), f.voxel.bytes(), &f.path.display().to_string())?;
     check_memory(&whole_volume(&f.path), n)?;
     Ok((f.read_all()?, f.data_units()))
 }

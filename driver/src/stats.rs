@@ -40,6 +40,8 @@ pub struct Reproduce {
     pub focal_point: Option<[f64; 3]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub position: Option<[f64; 3]>,
+    /// The stored sample width, "u8" or "u16" (#12; u8 in older stats).
+    pub voxel: String,
 }
 
 impl Default for Reproduce {
@@ -59,6 +61,7 @@ impl Default for Reproduce {
             opacity_correction: true,
             focal_point: None,
             position: None,
+            voxel: kernel::volume::Voxel::U8.name().into(),
         }
     }
 }
@@ -86,6 +89,7 @@ impl Reproduce {
             opacity_correction: true,
             focal_point: camera.focal,
             position: camera.position,
+            voxel: kernel::volume::Voxel::U8.name().into(),
         }
     }
 }
@@ -321,6 +325,7 @@ pub struct ImageParams<'a> {
     pub focal_point: Option<[f64; 3]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub position: Option<[f64; 3]>,
+    pub voxel: &'a str,
     pub version: &'a str,
 }
 
@@ -339,6 +344,7 @@ impl<'a> ImageParams<'a> {
             opacity_correction: r.opacity_correction,
             focal_point: r.focal_point,
             position: r.position,
+            voxel: &r.voxel,
             version: &r.version,
             ..self
         }
@@ -429,6 +435,7 @@ impl<'a> ImageParams<'a> {
             opacity_correction: false,
             focal_point: None,
             position: None,
+            voxel: "u8",
             version: "",
         }
     }
@@ -583,7 +590,10 @@ pub fn frame_stats(
         time_step: None,
         overlap: false,
         plan: String::new(),
-        scene: Reproduce::of(String::new(), &frame.camera, m.spacing, frame.background),
+        scene: Reproduce {
+            voxel: m.voxel.clone(),
+            ..Reproduce::of(String::new(), &frame.camera, m.spacing, frame.background)
+        },
     }
 }
 

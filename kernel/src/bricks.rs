@@ -294,7 +294,8 @@ impl<'a> Blocks<'a> {
                         for y in r(by, 1) {
                             let row = d[0] * (y + d[1] * z);
                             let xs = r(bx, 0);
-                            mm = voxel.range(mm, &lat.data[(row + xs.start) * w..(row + xs.end) * w]);
+                            mm = voxel
+                                .range(mm, &lat.data[(row + xs.start) * w..(row + xs.end) * w]);
                         }
                     }
                     minmax[geom.index([bx, by, bz])] = [mm.0 as u16, mm.1 as u16];

@@ -166,7 +166,9 @@ pub fn lattice_step(stride: [i64; 3]) -> f64 {
 /// Filters a volume along each axis whose stride is > 1.
 pub fn prefilter(vol: &Volume, filter: Filter, stride: [i64; 3]) -> Volume {
     let voxel = vol.voxel;
-    let mut cur: Vec<f32> = (0..vol.len()).map(|i| voxel.read(&vol.data, i) as f32).collect();
+    let mut cur: Vec<f32> = (0..vol.len())
+        .map(|i| voxel.read(&vol.data, i) as f32)
+        .collect();
     let d = vol.dims;
     let st = [1usize, d[0], d[0] * d[1]];
     for a in 0..3 {

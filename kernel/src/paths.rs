@@ -130,15 +130,17 @@ impl<'a> Samples<'a> {
         }
     }
 
-    /// Bytes held for the samples in this layout.
+    /// Bytes held for the samples in this layout (the samples at their
+    /// width, and the block tables of two u16 per block).
     pub fn resident_bytes(&self) -> usize {
+        let t = |m: &[[u16; 2]]| std::mem::size_of_val(m);
         match self {
             Samples::Linear(l) => l.data.len(),
             Samples::LinearOwned(l) => l.data.len(),
-            Samples::LinearBlocks(b) => b.lat.data.len() + 2 * b.minmax.len(),
-            Samples::Bricked(b) => b.data.len() + 2 * b.minmax.len(),
-            Samples::BrickedOwned(b) => b.data.len() + 2 * b.minmax.len(),
-            Samples::Precomputed(b) => 4 * b.packed.len() + 2 * b.minmax.len(),
+            Samples::LinearBlocks(b) => b.lat.data.len() + t(&b.minmax),
+            Samples::Bricked(b) => b.data.len() + t(b.minmax),
+            Samples::BrickedOwned(b) => b.data.len() + t(&b.minmax),
+            Samples::Precomputed(b) => 4 * b.packed.len() + t(&b.minmax),
         }
     }
 

@@ -622,7 +622,9 @@ mod tests {
         let data: Vec<u8> = (0..600u32).map(|k| (k * 97 % 200 + 20) as u8).collect();
         for n in [0, 1, 31, 32, 33, 64, 299] {
             let b = &data[..n];
-            let want = b.iter().fold((250, 30), |(a, c), &v| (a.min(v as u32), c.max(v as u32)));
+            let want = b
+                .iter()
+                .fold((250, 30), |(a, c), &v| (a.min(v as u32), c.max(v as u32)));
             assert_eq!(Voxel::U8.range((250, 30), b), want, "n = {n}");
         }
         for n in [0, 1, 15, 16, 17, 40, 299] {

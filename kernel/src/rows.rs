@@ -255,7 +255,10 @@ mod tests {
         for &v in &vs {
             let want = v.round().clamp(0.0, 65535.0) as u16;
             assert_eq!(to_u16(v), want, "v = {v:e}");
-            assert_eq!(to_u16(v * 64.0), (v * 64.0).round().clamp(0.0, 65535.0) as u16);
+            assert_eq!(
+                to_u16(v * 64.0),
+                (v * 64.0).round().clamp(0.0, 65535.0) as u16
+            );
         }
     }
 
@@ -294,8 +297,8 @@ mod tests {
                     let g: Vec<f32> = f[..n].iter().map(|v| v * 300.0).collect();
                     let mut u2 = vec![0u8; 2 * n];
                     round16(&g, &mut u2);
-                    assert!((0..n).all(|k| u16::from_le_bytes([u2[2 * k], u2[2 * k + 1]])
-                        == to_u16(g[k])));
+                    assert!((0..n)
+                        .all(|k| u16::from_le_bytes([u2[2 * k], u2[2 * k + 1]]) == to_u16(g[k])));
                 }
             }
         }

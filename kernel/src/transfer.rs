@@ -76,8 +76,11 @@ pub struct TransferFunction {
     pub table: Vec<[f32; 4]>,
     /// The control points and the units they were read in, when the
     /// function came from them.
-    pub points: Option<(Vec<(f64, [f32; 4])>, Option<DataUnits>)>,
+    pub points: Option<(ControlPoints, Option<DataUnits>)>,
 }
+
+/// Control points (value, r, g, b, a), values increasing.
+pub type ControlPoints = Vec<(f64, [f32; 4])>;
 
 /// Names of the built-in presets.
 pub const PRESETS: &[&str] = &[
@@ -589,12 +592,7 @@ pub const TABLE_POSITION_SLACK: f64 = 1e-3;
 /// floor(mx·scale) + 1 (clamped the same way, widened by
 /// [`TABLE_POSITION_SLACK`]) are the ones in play. Used by empty-space
 /// skipping ([`crate::bricks::Bricks::offsets`]).
-pub fn classified_alpha_zero(
-    alpha: &[f32],
-    mn: u16,
-    mx: u16,
-    voxel: crate::volume::Voxel,
-) -> bool {
+pub fn classified_alpha_zero(alpha: &[f32], mn: u16, mx: u16, voxel: crate::volume::Voxel) -> bool {
     // An empty range (min > max) comes from no real samples: never skip;
     // nor with a table shorter than the width's.
     if mn > mx || alpha.len() < voxel.table_entries() {

@@ -444,9 +444,10 @@ impl<'a> Lattice<'a> {
     /// Stored sample (a,b,c), local indices.
     #[inline]
     pub fn at(&self, a: usize, b: usize, c: usize) -> u32 {
-        self.desc
-            .voxel
-            .read(self.data, a + self.desc.dims[0] * (b + self.desc.dims[1] * c))
+        self.desc.voxel.read(
+            self.data,
+            a + self.desc.dims[0] * (b + self.desc.dims[1] * c),
+        )
     }
 }
 

@@ -55,7 +55,11 @@ pub fn check_header(h: &RankHeader, m: &Manifest, rank: usize) -> std::result::R
         field("owned_lo", &h.owned_lo, &lo),
         field("owned_hi", &h.owned_hi, &hi),
         field("lattice_step", &h.lattice_step, &w.lattice_step),
-        field("voxel_bytes", &(h.voxel_bytes as usize), &w.desc.voxel.bytes()),
+        field(
+            "voxel_bytes",
+            &(h.voxel_bytes as usize),
+            &w.desc.voxel.bytes(),
+        ),
     ];
     if let Some((f, have, want)) = first_difference(&fields) {
         return Err(format!("header {f} is {have}, the manifest gives {want}"));

@@ -294,11 +294,7 @@ impl Probe {
                     let bk = [0, 1, 2].map(|a| cell[a].min(blocks[a] - 1));
                     let skip = empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]];
                     let at = 2 * (ri * k + ks);
-                    local[at] = if skip {
-                        0.0
-                    } else {
-                        depth_of[entry] as f32
-                    };
+                    local[at] = if skip { 0.0 } else { depth_of[entry] as f32 };
                     local[at + 1] = if skip { 1.0 } else { 0.0 };
                 }
             }

@@ -477,9 +477,15 @@ unsafe fn rows<I: IntLanes, G: Gather<I>, const W16: bool, const N: usize>(
         let b = r0 + r0;
         // Safety: sample i + 3 < len samples ⇔ byte 2i + 8 ≤ 2·len.
         let (lo, hi) = unsafe { (G::rows(data, b, off2), G::rows(data, b + I::splat(4), off2)) };
-        let mut out = [Row { lo: lo[0], hi: hi[0] }; N];
+        let mut out = [Row {
+            lo: lo[0],
+            hi: hi[0],
+        }; N];
         for j in 0..N {
-            out[j] = Row { lo: lo[j], hi: hi[j] };
+            out[j] = Row {
+                lo: lo[j],
+                hi: hi[j],
+            };
         }
         out
     } else {
