@@ -1369,6 +1369,48 @@ fn tune_writes_a_plan_that_render_follows() {
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
     assert_eq!(s["brick"].to_string(), want);
+    // A plan's precomputed gradients (8-bit words) give way to on-the-fly
+    // ones for 16-bit data; asked for with --gradient, they are an error.
+    let mut pre = v.clone();
+    pre["entries"][0]["best"]["gradient"] = "precomputed".into();
+    let pre_plan = p("pre.json");
+    std::fs::write(&pre_plan, serde_json::to_string(&pre).unwrap()).unwrap();
+    let raw: Vec<u8> = (0..16 * 16 * 16)
+        .flat_map(|k: i32| ((k * 7 % 1000) as i16).to_le_bytes())
+        .collect();
+    std::fs::write(p("w.raw"), raw).unwrap();
+    std::fs::write(
+        p("w.nhdr"),
+        "NRRD0004\ntype: short\ndimension: 3\nsizes: 16 16 16\nencoding: raw\nendian: little\ndata file: w.raw\n",
+    )
+    .unwrap();
+    let wide = p("w.nhdr");
+    for (input, gradient) in [(&wide, "on-the-fly"), (&"hipip".to_string(), "precomputed")] {
+        let src = if input.ends_with(".nhdr") {
+            "--volume"
+        } else {
+            "--dataset"
+        };
+        run_ok(&[
+            "render", src, input, "--size", "24,24", "--plan", &pre_plan, "--out", &img, "--stats",
+            &st,
+        ]);
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&st).unwrap()).unwrap();
+        assert_eq!(s["gradient"], gradient, "{input}");
+    }
+    run_err(
+        &[
+            "render",
+            "--volume",
+            &wide,
+            "--gradient",
+            "precomputed",
+            "--out",
+            &img,
+        ],
+        "precomputed gradients hold 8-bit samples only",
+    );
     // Re-tuning keeps other CPUs' entries.
     let mut other = v.clone();
     other["entries"][0]["cpu"] = "Some Other CPU".into();

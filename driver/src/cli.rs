@@ -855,6 +855,7 @@ impl RenderArgs {
             threads,
             ranks: self.ranks,
             plan: plan.map(|p| p.0),
+            gradient_planned: self.gradient.is_none() && precomputed,
             interleave: self.interleave,
             filter: {
                 if let (Some(f), Some(d)) = (&self.filter, &self.prepared) {

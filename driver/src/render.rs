@@ -34,6 +34,10 @@ pub struct RenderJob {
     pub threads: Option<usize>,
     /// The plan file whose entry for this CPU chose kernel options (#16).
     pub plan: Option<PathBuf>,
+    /// The plan (not `--gradient`) chose precomputed gradients: they hold
+    /// 8-bit samples only, so 16-bit data take on-the-fly ones instead
+    /// ([`kernel_for`]); asked for explicitly with u16 data, an error.
+    pub gradient_planned: bool,
     /// In-process ranks (under mpirun: must equal the world size).
     pub ranks: Option<usize>,
     pub interleave: u32,
@@ -468,7 +472,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         camera: job.camera,
         params: job.params,
         tf,
-        kernel: job.kernel,
+        kernel: kernel_for(job, m.voxel()),
         precision: job
             .precision
             .unwrap_or_else(|| frame::Precision::default_for(backend)),
@@ -919,7 +923,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
     let load_s = t_load.elapsed().as_secs_f64();
     let tf = scene::load_tf(job.tf.as_deref(), &vol.name, units)?;
     let pool = crate::pool(job.threads)?;
-    let kopt = job.kernel;
+    let kopt = kernel_for(job, vol.voxel);
     let f = raycast::render_volume(
         &vol,
         &tf,
@@ -1000,4 +1004,15 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         crate::output::write_json(p, &st)?;
     }
     Ok(())
+}
+
+/// The kernel options a job renders samples of `voxel` with: a plan's
+/// precomputed gradients give way to on-the-fly ones for 16-bit samples
+/// (`kernel::bricks::Gradients` packs 8-bit values).
+fn kernel_for(job: &RenderJob, voxel: kernel::volume::Voxel) -> KernelOptions {
+    let mut k = job.kernel;
+    if job.gradient_planned && voxel != kernel::volume::Voxel::U8 {
+        k.precomputed_gradients = false;
+    }
+    k
 }
