@@ -481,6 +481,96 @@ fn ranks_with_private_scratch_read_their_share_from_a_shared_input() {
     }
 }
 
+/// 16-bit voxels (#12) under MPI: an int16 NRRD spanning 3000 levels is
+/// stored as u16 by every rank, and the PNG equals the in-process one byte
+/// for byte, built on the fly (linear and bricked) and from prepared
+/// files.
+#[test]
+fn sixteen_bit_voxels_under_mpirun_equal_the_in_process_bytes() {
+    let d = tempfile::tempdir().unwrap();
+    let n = 29usize;
+    let mut raw = Vec::with_capacity(n * n * n * 2);
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let r = ((i as f64 - 14.0).powi(2)
+                    + (j as f64 - 13.0).powi(2)
+                    + (k as f64 - 15.0).powi(2))
+                .sqrt();
+                let v = (2000.0 - 150.0 * r + 40.0 * (0.9 * i as f64).sin()).max(-1000.0);
+                raw.extend_from_slice(&(v as i16).to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(d.path().join("v.raw"), raw).unwrap();
+    let h = d.path().join("v.nhdr");
+    std::fs::write(
+        &h,
+        format!("NRRD0004\ntype: short\ndimension: 3\nsizes: {n} {n} {n}\nencoding: raw\nendian: little\ndata file: v.raw\n"),
+    )
+    .unwrap();
+    std::fs::write(
+        d.path().join("t.tf"),
+        "900,0,0,0,0\n905,1,0.7,0.4,0.7\n910,0,0,0,0\n",
+    )
+    .unwrap();
+    let (hs, tf) = (
+        h.to_string_lossy().into_owned(),
+        d.path().join("t.tf").to_string_lossy().into_owned(),
+    );
+    let prep = d.path().join("prep").to_string_lossy().into_owned();
+    local(&[
+        "prepare",
+        "--volume",
+        &hs,
+        "--ranks",
+        "4",
+        "--interleave",
+        "1",
+        "--out",
+        &prep,
+    ]);
+    for (tag, extra) in [
+        ("fly", vec!["--volume", hs.as_str(), "--interleave", "1"]),
+        ("brick", vec!["--volume", hs.as_str(), "--brick", "16"]),
+        ("prep", vec!["--prepared", prep.as_str()]),
+    ] {
+        let (m, l, st) = (
+            d.path().join(format!("m{tag}.png")),
+            d.path().join(format!("l{tag}.png")),
+            d.path().join(format!("m{tag}.json")),
+        );
+        let mut a = vec![
+            "render",
+            "--tf",
+            tf.as_str(),
+            "--size",
+            "48,40",
+            "--precision",
+            "u8",
+        ];
+        a.extend(extra.iter().copied());
+        let mut am = a.clone();
+        am.extend([
+            "--out",
+            m.to_str().unwrap(),
+            "--stats",
+            st.to_str().unwrap(),
+        ]);
+        let (code, out, _) = mpirun(4, &am, &[]);
+        assert_eq!(code, Some(0), "{tag}: {out}");
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&st).unwrap()).unwrap();
+        assert_eq!(v["voxel"], "u16", "{tag}: {v}");
+        let mut al = a.clone();
+        al.extend(["--ranks", "4", "--out", l.to_str().unwrap()]);
+        local(&al);
+        assert!(
+            std::fs::read(&m).unwrap() == std::fs::read(&l).unwrap(),
+            "{tag}: MPI and in-process PNGs differ"
+        );
+    }
+}
+
 /// Slack on a rank's peak RSS beyond twice its share: the executable,
 /// MPI's libraries and shared-memory transport, frame buffers (measured:
 /// peak RSS = share + 19 MB per rank, 704³, N = 4, i = 0 and 2).
