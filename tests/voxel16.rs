@@ -247,3 +247,81 @@ fn bad_voxel_flags_are_one_error_line() {
         assert!(!out.exists(), "{a:?} wrote an image");
     }
 }
+
+/// Presets in Hounsfield units (#12) are control points in the data's
+/// units: on an HU volume they render what the same points in a file
+/// render, whatever `--range` stores (bone stays bone), at either width;
+/// on 8-bit data, which carry no units, they are an error.
+#[test]
+fn hounsfield_presets_are_points_in_data_units() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    // Air (−1000 HU) around soft tissue (40 HU) around bone (1200 HU).
+    let n = 24usize;
+    let mut raw = Vec::new();
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let r = [x, y, z]
+                    .iter()
+                    .map(|&c| (c as f64 - 11.5).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let v: i16 = if r < 5.0 {
+                    1200
+                } else if r < 9.0 {
+                    40
+                } else {
+                    -1000
+                };
+                raw.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(p("hu.raw"), raw).unwrap();
+    std::fs::write(
+        p("hu.nhdr"),
+        format!("NRRD0004\ntype: short\ndimension: 3\nsizes: {n} {n} {n}\nencoding: raw\nendian: little\ndata file: hu.raw\n"),
+    )
+    .unwrap();
+    // ct-bone-hu's points, as a file.
+    std::fs::write(
+        p("bone.tf"),
+        "150,0,0,0,0\n300,0.9,0.6,0.5,0.15\n1000,1,0.95,0.85,0.9\n3000,1,1,1,0.95\n",
+    )
+    .unwrap();
+    let vol = p("hu.nhdr");
+    let img = |tf: &str, extra: &[&str], out: &str| {
+        let o = p(out);
+        let mut a = vec![
+            "render", "--volume", &vol, "--size", "32,32", "--tf", tf, "-o", &o,
+        ];
+        a.extend_from_slice(extra);
+        run(&a);
+        pixels(&o).2
+    };
+    for (extra, tag) in [
+        (vec![], "own range"),
+        (vec!["--range", "-1024,3071"], "CT range"),
+        (vec!["--voxel", "u8"], "8 bits"),
+    ] {
+        let a = img("ct-bone-hu", &extra, "a.png");
+        let b = img(&p("bone.tf"), &extra, "b.png");
+        assert!(a == b, "{tag}: preset and file differ");
+        assert!(a.iter().any(|&v| v > 100), "{tag}: the bone shows");
+    }
+    // Soft tissue only: the 40 HU shell shows, the image differs from bone's.
+    assert!(img("ct-soft-hu", &[], "s.png") != img("ct-bone-hu", &[], "a.png"));
+    let (code, err) = ivr(&[
+        "render",
+        "--dataset",
+        "head",
+        "--tf",
+        "ct-bone-hu",
+        "-o",
+        &p("h.png"),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("Hounsfield units"), "{err}");
+    assert!(!Path::new(&p("h.png")).exists());
+}

@@ -348,11 +348,13 @@ pub enum Proj {
 pub struct RenderArgs {
     #[command(flatten)]
     pub vol: VolumeArgs,
-    /// Transfer function: a preset name (colour maps viridis, inferno,
-    /// cool-to-warm, grayscale among them), a ParaView colour-map .json,
-    /// or a file of 256 rows r,g,b,a (one per 8-bit voxel value) or of
-    /// control points value,r,g,b,a in the data's own units (for
-    /// u16/i16/f32 input, the units --range maps onto 0..255).
+    /// Transfer function: a preset name over the value range (colour maps
+    /// viridis, inferno, cool-to-warm, grayscale among them), a preset in
+    /// Hounsfield units for HU-calibrated u16/i16/f32 CT (ct-bone-hu,
+    /// ct-skin-hu, ct-soft-hu), a ParaView colour-map .json, or a file of
+    /// 256 rows r,g,b,a (one per 8-bit voxel value) or of control points
+    /// value,r,g,b,a in the data's own units (for u16/i16/f32 input, the
+    /// units --range maps onto the stored range).
     #[arg(long)]
     pub tf: Option<String>,
     /// Image size W,H.

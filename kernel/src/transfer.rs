@@ -101,6 +101,50 @@ pub const PRESETS: &[&str] = &[
     "grayscale",
 ];
 
+/// Presets in Hounsfield units (#12): control points in the data's own
+/// units, for CT data calibrated in HU (u16, i16 or f32 input, whose
+/// values ivr keeps as data units; `--range` does not move them). The
+/// presets of [`PRESETS`] are over the value range instead (0..255 is
+/// its low to high end, whatever the data's units), so they fit any
+/// volume, and these fit any HU CT whatever its range. Values from the
+/// standard HU scale: air −1000, fat about −100, water 0, soft tissue
+/// 20–80, cancellous bone from about 300, cortical bone above 1000.
+pub const HU_PRESETS: &[&str] = &["ct-bone-hu", "ct-skin-hu", "ct-soft-hu"];
+
+/// The control points of a preset of [`HU_PRESETS`].
+fn hu_points(name: &str) -> Option<Vec<(f64, [f32; 4])>> {
+    let p = |v: f64, r: f32, g: f32, b: f32, a: f32| (v, [r, g, b, a]);
+    Some(match name {
+        // Bone: clear below 150 HU, a faint ramp through cancellous bone,
+        // opaque ivory from cortical bone up.
+        "ct-bone-hu" => vec![
+            p(150.0, 0.0, 0.0, 0.0, 0.0),
+            p(300.0, 0.9, 0.6, 0.5, 0.15),
+            p(1000.0, 1.0, 0.95, 0.85, 0.9),
+            p(3000.0, 1.0, 1.0, 1.0, 0.95),
+        ],
+        // Skin: the air–tissue boundary (−500 HU, halfway between air and
+        // water) as an opaque surface, bone brighter beneath.
+        "ct-skin-hu" => vec![
+            p(-600.0, 0.0, 0.0, 0.0, 0.0),
+            p(-400.0, 0.95, 0.7, 0.6, 0.6),
+            p(300.0, 0.95, 0.75, 0.65, 0.6),
+            p(1000.0, 1.0, 1.0, 0.95, 0.95),
+        ],
+        // Soft tissue: fat faint yellow, muscle and organs (20–80 HU)
+        // translucent red, bone clear so it does not hide them.
+        "ct-soft-hu" => vec![
+            p(-200.0, 0.0, 0.0, 0.0, 0.0),
+            p(-100.0, 0.9, 0.8, 0.4, 0.02),
+            p(0.0, 0.9, 0.8, 0.4, 0.0),
+            p(20.0, 0.8, 0.3, 0.25, 0.05),
+            p(80.0, 0.9, 0.4, 0.3, 0.1),
+            p(150.0, 0.0, 0.0, 0.0, 0.0),
+        ],
+        _ => return None,
+    })
+}
+
 /// The opacity a named colour map ramps up to at voxel value 255, from 0 at
 /// 0 (linear): thin enough that inner structure shows through a 256-voxel
 /// path, as the `gray` preset's 0.1; a colour map says nothing of opacity
@@ -515,11 +559,12 @@ impl TransferFunction {
     }
 
     /// Whether `arg` names a file of control points in data units (rather
-    /// than a preset or a 256-row table).
+    /// than a preset or a 256-row table), or a preset in Hounsfield units.
     pub fn in_data_units(arg: &str) -> bool {
-        !PRESETS.contains(&arg)
-            && std::fs::read_to_string(arg)
-                .is_ok_and(|t| rows(&t).next().is_some_and(|(_, v)| v.len() == 5))
+        HU_PRESETS.contains(&arg)
+            || (!PRESETS.contains(&arg)
+                && std::fs::read_to_string(arg)
+                    .is_ok_and(|t| rows(&t).next().is_some_and(|(_, v)| v.len() == 5)))
     }
 
     /// Preset name or file path.
@@ -529,14 +574,23 @@ impl TransferFunction {
 
     /// Preset name or file path, a control-point file's values in `units`.
     pub fn from_arg_in(arg: &str, units: Option<DataUnits>) -> Result<Self> {
-        if PRESETS.contains(&arg) {
+        if let Some(points) = hu_points(arg) {
+            match units {
+                Some(u) => Ok(Self::from_units(&points, Some(u))),
+                None => Err(KernelError::BadTransfer(format!(
+                    "preset '{arg}' is in Hounsfield units: it needs CT data stored as u16, i16 \
+                     or f32 (8-bit data carry no units; use ct-bone or ct-skin)"
+                ))),
+            }
+        } else if PRESETS.contains(&arg) {
             Self::preset(arg)
         } else if Path::new(arg).exists() {
             Self::load(Path::new(arg), units)
         } else {
             Err(KernelError::BadTransfer(format!(
-                "'{arg}' is neither a preset ({}) nor an existing file",
-                PRESETS.join(", ")
+                "'{arg}' is neither a preset ({}, {}) nor an existing file",
+                PRESETS.join(", "),
+                HU_PRESETS.join(", ")
             )))
         }
     }
