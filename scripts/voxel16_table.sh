@@ -17,17 +17,24 @@ field() { python3 -c "import json,sys; v=json.load(open(sys.argv[1]))[sys.argv[2
 psnr() { $IVR compare "$1" "$2" | sed -n 's/^psnr_db=//p'; }
 
 echo "## CT head (data/headsq_64x64x93_int16.nhdr), 512², view 90,0, up 0,0,-1"
-echo "| tf | voxel | render s | Msamples/s | PSNR vs f64 reference of u16 (dB) |"
-echo "|---|---|---|---|---|"
+echo "| tf | voxel | render s (median of 5) | Msamples/s | resident bytes | PSNR vs f64 reference of u16 (dB) |"
+echo "|---|---|---|---|---|---|"
 HEAD=data/headsq_64x64x93_int16.nhdr
 for tf in head_band head_skin; do
   common=(render --volume "$HEAD" --tf "scripts/tf/$tf.tf" --view 90,0 --up 0,0,-1 --size 512,512)
   $IVR "${common[@]}" --voxel u16 --path reference -o "$OUT/head_${tf}_ref.png" 2>/dev/null
   for v in u8 u16; do
     $IVR "${common[@]}" --voxel "$v" --repeat 5 -o "$OUT/head_${tf}_$v.png" --stats "$OUT/head_${tf}_$v.json" 2>/dev/null
-    echo "| $tf | $v | $(field "$OUT/head_${tf}_$v.json" render_s) | $(field "$OUT/head_${tf}_$v.json" msamples_per_s) | $(psnr "$OUT/head_${tf}_$v.png" "$OUT/head_${tf}_ref.png") |"
+    echo "| $tf | $v | $(field "$OUT/head_${tf}_$v.json" render_s) | $(field "$OUT/head_${tf}_$v.json" msamples_per_s) | $(field "$OUT/head_${tf}_$v.json" resident_bytes) | $(psnr "$OUT/head_${tf}_$v.png" "$OUT/head_${tf}_ref.png") |"
   done
 done
+# The skin's rings (docs/voxel16_head_skin.png): the same at both widths,
+# the thin ones gone at a tenth of the step.
+$IVR render --volume "$HEAD" --tf scripts/tf/head_skin.tf --view 90,0 --up 0,0,-1 --size 512,512 \
+  --voxel u16 --step 0.05 -o "$OUT/head_skin_fine.png" 2>/dev/null
+echo
+echo "skin rings: u8 vs u16 at step 0.5: PSNR $(psnr "$OUT/head_head_skin_u8.png" "$OUT/head_head_skin_u16.png") dB;" \
+  "u16 step 0.5 vs step 0.05: PSNR $(psnr "$OUT/head_head_skin_u16.png" "$OUT/head_skin_fine.png") dB"
 
 echo
 echo "## procedural ${EDGE}³ u16 (scripts/big_volume.sh $EDGE OUT u16), view 30,20"

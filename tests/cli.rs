@@ -129,6 +129,8 @@ fn stats_json_has_the_documented_fields() {
         // correction (on by default).
         assert_eq!(v["input"], "--dataset head", "{v}");
         assert_eq!(v["opacity_correction"], true, "{v}");
+        // The stored sample width (#12: 8 bits for the built-in head).
+        assert_eq!(v["voxel"], "u8", "{v}");
         // One schema for one rank and N: per-rank figures are arrays of
         // one entry per rank, and the maximum is over them.
         let ranks = v["ranks"].as_u64().unwrap() as usize;

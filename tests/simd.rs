@@ -431,6 +431,32 @@ fn skipping_skips_and_counts_the_same_samples() {
     // The scalar path walks the same samples.
     let scalar = kernel::march::render(&sc, &px, &mut o);
     assert_eq!(scalar, on.samples);
+    // 16-bit samples skip the same background (the same levels, v·257):
+    // the table positions of a block's range are those of the 8-bit one.
+    let vol16 = widened(&vol);
+    let lat16 = vol16.whole_lattice();
+    let sc16 = scene(
+        &vol16,
+        &lat16,
+        &tf,
+        spec(96, 96, 30.0, 20.0, false),
+        RenderParams::default(),
+    );
+    let b16 = BricksBuf::from_lattice(&lat16.view(), 16).unwrap();
+    let src16 = kernel::simd::Source::Bricks(b16.view());
+    let on16 =
+        kernel::simd::render(&sc16, &src16, true, Isa::Best, Packet::Rays8, &px, &mut o).unwrap();
+    let off16 =
+        kernel::simd::render(&sc16, &src16, false, Isa::Best, Packet::Rays8, &px, &mut o).unwrap();
+    assert_eq!(on16.samples, off16.samples);
+    assert!(
+        on16.evaluated < off16.evaluated * 9 / 10,
+        "u16 hipip's background should be skipped: {on16:?}"
+    );
+    assert!(
+        on16.evaluated.abs_diff(on.evaluated) * 100 < on.evaluated,
+        "u16 skips what u8 skips, within 1 %: {on16:?} vs {on:?}"
+    );
 }
 
 #[test]
@@ -711,6 +737,29 @@ fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
     bl.minmax.clear();
     let e = refused(&flat, kernel::simd::Source::Linear(&bl));
     assert!(e.contains("at least 4 samples"), "{e}");
+    // 16-bit samples (#12) with an 8-bit table (257 entries, not 4081).
+    let mut wide = sc.clone();
+    wide.lattice.desc.voxel = kernel::volume::Voxel::U16;
+    let mut v = b.view();
+    v.geom.desc.voxel = kernel::volume::Voxel::U16;
+    let e = refused(&wide, kernel::simd::Source::Bricks(v));
+    assert!(e.contains("4081"), "{e}");
+    // A 16-bit geometry over bricks of half the bytes it implies (public
+    // fields): every load stays inside the data (the index clamp is
+    // derived from the data's length in samples), so it renders.
+    wide.tf32 = vec![[0.1, 0.1, 0.1, 0.1]; 4082];
+    let mut out = vec![[0.0; 4]; px.len()];
+    kernel::simd::render(
+        &wide,
+        &kernel::simd::Source::Bricks(v),
+        true,
+        Isa::Best,
+        Packet::Rays8,
+        &px,
+        &mut out,
+    )
+    .unwrap();
+    assert!(out.iter().any(|p| p[3] > 0.0));
     // A classified table that is not 256 entries long.
     sc.tf32.truncate(100);
     let e = refused(&sc, kernel::simd::Source::Bricks(b.view()));

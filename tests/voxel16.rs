@@ -234,6 +234,16 @@ fn bad_voxel_flags_are_one_error_line() {
             vec!["render", "--dataset", "hipip", "--voxel", "u16"],
             "--voxel applies to an NRRD or NIfTI --volume",
         ),
+        (
+            vec![
+                "render",
+                "--prepared",
+                d.path().to_str().unwrap(),
+                "--voxel",
+                "u16",
+            ],
+            "a --prepared folder keeps the width",
+        ),
     ] {
         let mut a = args.clone();
         a.extend(["-o", out.to_str().unwrap()]);
@@ -324,4 +334,38 @@ fn hounsfield_presets_are_points_in_data_units() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("Hounsfield units"), "{err}");
     assert!(!Path::new(&p("h.png")).exists());
+}
+
+/// A time series whose steps would be stored at different widths (each
+/// step's range decides) is refused before any frame is written, and
+/// `--voxel` stores them alike.
+#[test]
+fn a_time_series_is_stored_at_one_width() {
+    let d = tempfile::tempdir().unwrap();
+    ball_nhdr(d.path(), "t1", 10, 200);
+    ball_nhdr(d.path(), "t2", -1000, 3000);
+    let series = d.path().join("t%d.nhdr");
+    let frames = d.path().join("f%d.png");
+    let a = [
+        "render",
+        "--volume",
+        series.to_str().unwrap(),
+        "--frames",
+        "1..2",
+        "--size",
+        "16,16",
+        "-o",
+        frames.to_str().unwrap(),
+    ];
+    let (code, err) = ivr(&a);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("time step 2") && err.contains("give --voxel"),
+        "{err}"
+    );
+    assert!(!d.path().join("f1.png").exists(), "a frame was written");
+    let mut b = a.to_vec();
+    b.extend(["--voxel", "u16"]);
+    run(&b);
+    assert!(d.path().join("f2.png").exists());
 }

@@ -845,6 +845,14 @@ impl RenderArgs {
             huge_pages,
         };
         let input = match &self.prepared {
+            // A prepared folder stores its samples' width and range (#12:
+            // a flag that cannot apply is an error, not ignored).
+            Some(_) if self.vol.voxel.is_some() || self.vol.range.is_some() => {
+                return Err(DriverError::Usage(
+                    "--voxel and --range apply to an input volume; a --prepared folder keeps the width and range it was prepared with"
+                        .into(),
+                ))
+            }
             Some(d) => Input::Prepared(d.clone()),
             None => Input::Volume(self.vol.source()?),
         };

@@ -389,6 +389,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             let series = match &job.frames {
                 Some(Frames::Steps { first, last }) => {
                     let mut dims = None;
+                    let mut width = None;
                     for t in *first..=*last {
                         let s = step_source(src, t)?;
                         let Some(p) = s.path() else { continue };
@@ -402,6 +403,17 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                         // gzip step is decompressed only when rendered.
                         if !p.to_string_lossy().ends_with(".gz") {
                             let v = scene::open_source(&s)?;
+                            // Each step picks its width from its own range
+                            // (#12): every step must be stored alike.
+                            let w = v.voxel();
+                            if *width.get_or_insert(w) != w {
+                                return Err(DriverError::Usage(format!(
+                                    "--frames {first}..{last}: time step {t} ({}) would be stored as {}, the steps before it as {}: give --voxel (and --range) so every step is stored alike",
+                                    p.display(),
+                                    w.name(),
+                                    width.unwrap_or(w).name()
+                                )));
+                            }
                             let d = (v.dims(), v.spacing());
                             if *dims.get_or_insert(d) != d {
                                 return Err(DriverError::Usage(format!(

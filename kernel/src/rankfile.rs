@@ -22,8 +22,8 @@ use std::path::Path;
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"IVRBRICK";
 /// Format version: 2 added 16-bit samples (`voxel_bytes`, 16-bit value
-/// ranges and brick tables); version 1 files are refused with a message
-/// to prepare again.
+/// ranges and brick tables); version 1 files are refused, the message
+/// says to prepare them again.
 pub const VERSION: u32 = 2;
 /// Linear layout.
 pub const LAYOUT_LINEAR: u32 = 0;
@@ -379,6 +379,9 @@ impl Drop for LinearWriter {
 enum Backing {
     Mapped(memmap2::Mmap),
     Owned(Vec<u8>),
+    /// The bytes copied into u16 words (their first `len`), for a buffer
+    /// the allocator did not align to 2: the brick table is read as u16.
+    Aligned(Vec<u16>, usize),
 }
 
 impl Backing {
@@ -386,6 +389,7 @@ impl Backing {
         match self {
             Backing::Mapped(m) => m,
             Backing::Owned(v) => v,
+            Backing::Aligned(w, len) => &bytemuck::cast_slice(w)[..*len],
         }
     }
 }
@@ -419,10 +423,16 @@ impl RankFile {
     /// Validates the bytes [`encode`] made; `what` names them in errors.
     pub fn from_bytes(bytes: Vec<u8>, what: &Path) -> Result<Self> {
         let header = validate(&bytes, what)?;
-        Ok(RankFile {
-            header,
-            backing: Backing::Owned(bytes),
-        })
+        // A Vec<u8> is only promised alignment 1 (every allocator ivr
+        // runs on gives 16); the rare other case is copied once.
+        let backing = if (bytes.as_ptr() as usize).is_multiple_of(2) {
+            Backing::Owned(bytes)
+        } else {
+            let mut w = vec![0u16; bytes.len().div_ceil(2)];
+            bytemuck::cast_slice_mut(&mut w)[..bytes.len()].copy_from_slice(&bytes);
+            Backing::Aligned(w, bytes.len())
+        };
+        Ok(RankFile { header, backing })
     }
 
     /// The whole file: header and samples.
@@ -442,7 +452,7 @@ impl RankFile {
         Storage::Bricked(Bricks {
             geom,
             // The table starts at HEADER_LEN (a multiple of 4) of a page-
-            // aligned mapping or an 8-aligned Vec: aligned for u16.
+            // aligned mapping or a 2-aligned buffer (`from_bytes`).
             minmax: bytemuck::cast_slice(&body[..4 * geom.count()]),
             data: &body[mm..],
         })
@@ -464,7 +474,7 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
     }
     if h.version != VERSION {
         return Err(bad(format!(
-            "rank file version {} is not supported (this ivr reads version {VERSION})",
+            "rank file version {} is not supported (this ivr reads version {VERSION}: run ivr prepare again)",
             h.version
         )));
     }

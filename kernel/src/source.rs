@@ -373,15 +373,8 @@ impl RawFile {
         for z in 0..d[2] {
             self.read_block(z, 0..d[1], 0..d[0], &mut data[z * plane..(z + 1) * plane])?;
         }
-        let bad = |e: KernelError| KernelError::bad_file(&self.path, e.to_string());
-        if self.voxel == Voxel::U8 {
-            return Volume::new(self.name.clone(), d, self.spacing, data).map_err(bad);
-        }
-        let words: Vec<u16> = data
-            .chunks_exact(2)
-            .map(|c| u16::from_le_bytes([c[0], c[1]]))
-            .collect();
-        Volume::new_u16(self.name.clone(), d, self.spacing, &words).map_err(bad)
+        Volume::from_bytes(self.name.clone(), d, self.spacing, self.voxel, data)
+            .map_err(|e| KernelError::bad_file(&self.path, e.to_string()))
     }
 }
 

@@ -631,12 +631,16 @@ impl TransferFunction {
     }
 }
 
-/// Table positions a stored value is computed within, beyond its exact
-/// position v·scale: the fast paths compute it in f32 (a trilinear value
-/// then a multiply), a few ulp from exact; 10⁻³ of an entry is far above
-/// that and far below an entry, so [`classified_alpha_zero`] never
+/// Table positions a sample's position is computed within, either side of
+/// the range [mn·scale, mx·scale] of the block it lies in. Each lerp of the
+/// trilinear value, fused or not, lands within its ends up to the rounding
+/// of their difference, |b − a|·2⁻²⁴ ≤ max·2⁻²⁴ beyond them, three lerps
+/// deep; the f32 scale and its product add 2·2⁻²⁴ of the position. For u16
+/// that is ≤ 3·65535·2⁻²⁴·(4080/65535) + 4080·2⁻²³ ≈ 1.2·10⁻³ entries, for
+/// u8 ≤ 3·255·2⁻²⁴ ≈ 4.6·10⁻⁵: 0.01 of an entry covers both eight times
+/// over, and is far below an entry, so [`classified_alpha_zero`] never
 /// misses an entry a sample can touch.
-pub const TABLE_POSITION_SLACK: f64 = 1e-3;
+pub const TABLE_POSITION_SLACK: f64 = 0.01;
 
 /// Is every entry of a classified opacity table that a sample with stored
 /// value in [mn, mx] can touch exactly zero? A value v sits at table
@@ -733,15 +737,12 @@ mod tests {
         let t = TransferFunction::preset("ct-skin").unwrap();
         let w = t.table_for(U16);
         assert_eq!(w.len(), TABLE_ENTRIES_U16);
-        for k in 0..256 {
-            for c in 0..4 {
-                assert!((w[16 * k][c] - t.table[k][c]).abs() < 1e-6, "level {k}");
-            }
+        let close = |a: [f32; 4], b: [f32; 4]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+        for (k, e) in t.table.iter().enumerate() {
+            assert!(close(w[16 * k], *e), "level {k}");
         }
-        for c in 0..4 {
-            let mid = (t.table[100][c] + t.table[101][c]) / 2.0;
-            assert!((w[1608][c] - mid).abs() < 1e-6);
-        }
+        let mid: [f32; 4] = std::array::from_fn(|c| (t.table[100][c] + t.table[101][c]) / 2.0);
+        assert!(close(w[1608], mid));
         assert_eq!(t.table_for(U8), t.table);
         let p = TransferFunction::from_units(&[(10.5, [0.0; 4]), (10.5001, [1.0; 4])], None);
         let w = p.table_for(U16);

@@ -31,16 +31,17 @@ pub const MAX_DIM: usize = 65536;
 /// plus one (4081), so entry 16·k sits exactly at 8-bit level k (a u16
 /// voxel 257·k) and a table resampled from an 8-bit one keeps its knots
 /// (the u8 and u16 images of the same 8-bit data then differ only by the
-/// opacity correction between knots, `tests/voxel16.rs`). Linear lookup
-/// between entries: a transfer-function feature narrower than 1/4080 of
-/// the value range (under 1 HU of a 4000 HU CT range) is smoothed over one
-/// entry; 65 536 entries would cost 1 MiB of table per frame for no
+/// opacity correction between knots, `tests/simd.rs`). Linear lookup
+/// between entries sampled at their positions: a transfer-function
+/// feature narrower than an entry, 1/4080 of the value range (about 1
+/// unit of a 4000-unit CT range), can fall between two entries and
+/// vanish; 65 536 entries would cost 1 MiB of table per frame for no
 /// feature a CT transfer function has.
 pub const TABLE_ENTRIES_U16: usize = 4081;
 
 /// How many bits a stored sample has: 8 where they are enough, 16 where 8
 /// would lose the scene (u16, i16 or f32 input spanning more than 256
-/// levels; `source::RawFile::auto_voxel`). A u16 sample is stored little
+/// levels; `source::RawFile::with_voxel`). A u16 sample is stored little
 /// endian; the full range 0..65535 is the input's value range, as 0..255 is
 /// for u8.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -224,10 +225,40 @@ impl Volume {
         spacing: [f64; 3],
         data: &[u16],
     ) -> Result<Self> {
-        let mut v = Volume::new(name, dims, spacing, vec![0; data.len()])?;
-        v.voxel = Voxel::U16;
-        v.data = data.iter().flat_map(|s| s.to_le_bytes()).collect();
-        Ok(v)
+        let bytes = data.iter().flat_map(|s| s.to_le_bytes()).collect();
+        Volume::from_bytes(name, dims, spacing, Voxel::U16, bytes)
+    }
+
+    /// A volume of `voxel` samples from their bytes (u16 little endian),
+    /// kept as they are: no second copy.
+    pub fn from_bytes(
+        name: impl Into<String>,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        voxel: Voxel,
+        data: Vec<u8>,
+    ) -> Result<Self> {
+        check_dims(dims)?;
+        check_spacing(spacing)?;
+        let n = dims[0] * dims[1] * dims[2];
+        if data.len() != n * voxel.bytes() {
+            return Err(KernelError::BadVolume(format!(
+                "dims {}x{}x{} need {} bytes of {} voxels, got {}",
+                dims[0],
+                dims[1],
+                dims[2],
+                n * voxel.bytes(),
+                voxel.name(),
+                data.len()
+            )));
+        }
+        Ok(Volume {
+            name: name.into(),
+            dims,
+            spacing,
+            voxel,
+            data,
+        })
     }
 
     /// Checks dims and spacing as [`Volume::new`] does, without data (a

@@ -1,4 +1,5 @@
-# value,r,g,b,a in the data's own units (0..3926): the skin surface as a
+# value,r,g,b,a in the data's own units (0..3926, raw CT numbers, not
+# HU): the skin surface as a
 # step 40 units wide, opaque above.
 0,0,0,0,0
 560,0,0,0,0

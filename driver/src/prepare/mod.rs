@@ -279,7 +279,8 @@ pub fn share_bytes(
     let filter = Filter::parse(&m.filter)?;
     if src.voxel() != m.voxel() {
         return Err(DriverError::Usage(format!(
-            "{} holds {} samples, the manifest {}",
+            "{} holds {} samples, the manifest (of the first time step, or the prepared folder) {}: \
+             give --voxel (and --range) so every step is stored alike",
             src.name(),
             src.voxel().name(),
             m.voxel

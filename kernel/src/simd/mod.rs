@@ -694,9 +694,10 @@ where
                 .blend(off + local + I::splat(c0), I::splat(c.base_lo))
                 .max(I::splat(c.base_lo))
                 .min(I::splat(c.base_hi));
-            // Safety (all gathers below): the lowest byte read is
+            // Safety (all gathers below): the lowest sample read is
             // base − 1 − sz ≥ 0 and the highest base + 2 + sy + 2·sz
-            // < data.len(), by the clamp above.
+            // < the data's length in samples, by the clamp above (for
+            // 16-bit samples the bytes are 2i and 2i + 1 of those).
             let r0 = base - I::splat(1);
             // PRE: the 8 corners' packed words (value + gradient); else
             // the 4 rows x−1 … x+2 at (y, y+1) × (z, z+1).
