@@ -2500,33 +2500,7 @@ fn a_transfer_function_in_data_units() {
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
     // A ball of 1200 "HU" in −1000 air, with a soft 200 "HU" shell.
-    let n = 24usize;
-    let mut raw = Vec::with_capacity(n * n * n * 2);
-    for z in 0..n {
-        for y in 0..n {
-            for x in 0..n {
-                let r = [x, y, z]
-                    .iter()
-                    .map(|&c| (c as f64 - 11.5).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                let v: i16 = if r < 6.0 {
-                    1200
-                } else if r < 9.0 {
-                    200
-                } else {
-                    -1000
-                };
-                raw.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-    }
-    std::fs::write(p("v.raw"), &raw).unwrap();
-    std::fs::write(
-        p("v.nhdr"),
-        format!("NRRD0004\ntype: short\ndimension: 3\nsizes: {n} {n} {n}\nencoding: raw\nendian: little\ndata file: v.raw\n"),
-    )
-    .unwrap();
+    common::hu_ball_nhdr(d.path(), "v", 24, (6.0, 1200, 200));
     std::fs::write(
         p("bone.tf"),
         "# value r g b a, in HU\n-1000,0,0,0,0\n299,0,0,0,0\n300,1,0.9,0.8,0.8\n2000,1,0.9,0.8,0.8\n",

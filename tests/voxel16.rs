@@ -267,33 +267,7 @@ fn hounsfield_presets_are_points_in_data_units() {
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
     // Air (−1000 HU) around soft tissue (40 HU) around bone (1200 HU).
-    let n = 24usize;
-    let mut raw = Vec::new();
-    for z in 0..n {
-        for y in 0..n {
-            for x in 0..n {
-                let r = [x, y, z]
-                    .iter()
-                    .map(|&c| (c as f64 - 11.5).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                let v: i16 = if r < 5.0 {
-                    1200
-                } else if r < 9.0 {
-                    40
-                } else {
-                    -1000
-                };
-                raw.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-    }
-    std::fs::write(p("hu.raw"), raw).unwrap();
-    std::fs::write(
-        p("hu.nhdr"),
-        format!("NRRD0004\ntype: short\ndimension: 3\nsizes: {n} {n} {n}\nencoding: raw\nendian: little\ndata file: hu.raw\n"),
-    )
-    .unwrap();
+    common::hu_ball_nhdr(d.path(), "hu", 24, (5.0, 1200, 40));
     // ct-bone-hu's points, as a file.
     std::fs::write(
         p("bone.tf"),

@@ -150,6 +150,45 @@ pub fn random_volume(dims: [usize; 3], seed: u64) -> Volume {
     Volume::new("random", dims, [1.0; 3], data).unwrap()
 }
 
+/// An int16 NRRD `dir/NAME.nhdr` (+ `NAME.raw`) of `n`³ voxels: a ball of
+/// `core` HU (radius `r_core`) inside a shell of `shell` HU (radius 9) in
+/// −1000 HU air, centred at 11.5 — a CT-like volume in data units.
+pub fn hu_ball_nhdr(
+    dir: &std::path::Path,
+    name: &str,
+    n: usize,
+    (r_core, core, shell): (f64, i16, i16),
+) -> std::path::PathBuf {
+    let mut raw = Vec::with_capacity(n * n * n * 2);
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let r = [x, y, z]
+                    .iter()
+                    .map(|&c| (c as f64 - 11.5).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let v: i16 = if r < r_core {
+                    core
+                } else if r < 9.0 {
+                    shell
+                } else {
+                    -1000
+                };
+                raw.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(dir.join(format!("{name}.raw")), &raw).unwrap();
+    let h = dir.join(format!("{name}.nhdr"));
+    std::fs::write(
+        &h,
+        format!("NRRD0004\ntype: short\ndimension: 3\nsizes: {n} {n} {n}\nencoding: raw\nendian: little\ndata file: {name}.raw\n"),
+    )
+    .unwrap();
+    h
+}
+
 /// The same volume with 16-bit samples v·257: the 8-bit levels exactly
 /// (0 → 0, 255 → 65535), as `RawFile::with_voxel` widens 8-bit data.
 pub fn widened(vol: &Volume) -> Volume {
