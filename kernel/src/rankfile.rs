@@ -478,11 +478,14 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
             h.version
         )));
     }
-    if h.voxel_bytes != 1 && h.voxel_bytes != 2 || h._pad != [0; 2] {
+    if h.voxel_bytes != 1 && h.voxel_bytes != 2 {
         return Err(bad(format!(
             "header voxel_bytes {} must be 1 (u8) or 2 (u16)",
             h.voxel_bytes
         )));
+    }
+    if h._pad != [0; 2] {
+        return Err(bad(format!("header padding {:?} is not zero", h._pad)));
     }
     if h.header_checksum != h.checksum() {
         return Err(bad(

@@ -124,28 +124,30 @@ pub struct Rescale {
 }
 
 impl Rescale {
-    /// The 8-bit voxel of value v (min → 0, max → 255; a flat range → 0).
+    /// v mapped linearly from [min, max] onto [0, top], rounded and
+    /// clamped (a flat range → 0).
     #[inline]
-    pub fn to_u8(&self, v: f64) -> u8 {
+    fn onto(&self, v: f64, top: f64) -> f64 {
         let scale = if self.max > self.min {
-            255.0 / (self.max - self.min)
+            top / (self.max - self.min)
         } else {
             0.0
         };
-        ((v - self.min) * scale).round().clamp(0.0, 255.0) as u8
+        ((v - self.min) * scale).round().clamp(0.0, top)
+    }
+
+    /// The 8-bit voxel of value v (min → 0, max → 255; a flat range → 0).
+    #[inline]
+    pub fn to_u8(&self, v: f64) -> u8 {
+        self.onto(v, 255.0) as u8
     }
 
     /// The 16-bit voxel of value v (min → 0, max → 65535; a flat range
     /// → 0). The quantization error is at most (max − min)/131070 in data
-    /// units: under 0.03 HU for a 4000 HU CT range.
+    /// units.
     #[inline]
     pub fn to_u16(&self, v: f64) -> u16 {
-        let scale = if self.max > self.min {
-            65535.0 / (self.max - self.min)
-        } else {
-            0.0
-        };
-        ((v - self.min) * scale).round().clamp(0.0, 65535.0) as u16
+        self.onto(v, 65535.0) as u16
     }
 
     /// Whether 8 bits would lose values of data of type `sample` in this

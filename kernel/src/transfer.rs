@@ -112,7 +112,7 @@ pub const PRESETS: &[&str] = &[
 pub const HU_PRESETS: &[&str] = &["ct-bone-hu", "ct-skin-hu", "ct-soft-hu"];
 
 /// The control points of a preset of [`HU_PRESETS`].
-fn hu_points(name: &str) -> Option<Vec<(f64, [f32; 4])>> {
+fn hu_points(name: &str) -> Option<ControlPoints> {
     let p = |v: f64, r: f32, g: f32, b: f32, a: f32| (v, [r, g, b, a]);
     Some(match name {
         // Bone: clear below 150 HU, a faint ramp through cancellous bone,

@@ -190,32 +190,15 @@ pub struct Volume {
 }
 
 impl Volume {
-    /// Checks dims against the data length and spacing for sanity.
+    /// Checks dims against the data length and spacing for sanity (8-bit
+    /// voxels).
     pub fn new(
         name: impl Into<String>,
         dims: [usize; 3],
         spacing: [f64; 3],
         data: Vec<u8>,
     ) -> Result<Self> {
-        check_dims(dims)?;
-        check_spacing(spacing)?;
-        let n = dims[0] * dims[1] * dims[2];
-        if data.len() != n {
-            return Err(KernelError::BadVolume(format!(
-                "dims {}x{}x{} need {n} voxels, got {}",
-                dims[0],
-                dims[1],
-                dims[2],
-                data.len()
-            )));
-        }
-        Ok(Volume {
-            name: name.into(),
-            dims,
-            spacing,
-            voxel: Voxel::U8,
-            data,
-        })
+        Volume::from_bytes(name, dims, spacing, Voxel::U8, data)
     }
 
     /// A volume of 16-bit voxels.
