@@ -227,6 +227,18 @@ fn march_ray_w<const W16: bool>(scene: &Scene, lc: &LatticeConsts, r: &RaySetup)
 /// [x0, y0, x1, y1])`, which renders partial pixel (a, b) into
 /// `rows[(b − by0)·pw + a]`. Results are summed. Deterministic for any
 /// thread count as long as `tile` computes each pixel alone.
+///
+/// Every band is a job of its own (`with_max_len(1)`). Rayon's adaptive
+/// split otherwise cuts the bands into about two pieces per thread and
+/// cuts a piece again only when it is stolen, so a piece nobody stole
+/// runs its bands one after another where no idle worker can take them.
+/// A volume's cost sits in a few bands (the skull's dense middle), and the
+/// worker that drew them ran alone at the end: measured on 2 threads (AMD
+/// EPYC, skull 1024², N = 2, each rank's workers' CPU clocks) one worker
+/// of a rank did 0.125 s of a 0.226 s render while the other did 0.225 s;
+/// with a job per band both do the same within 3 %. A band (16 rows of
+/// pixels) is a fraction of a millisecond to a few milliseconds of work,
+/// a job of rayon's a few microseconds.
 pub fn for_each_tile<R>(
     pixels: &PixelSet,
     out: &mut [Rgba],
@@ -239,6 +251,7 @@ where
     let [a0, b0, a1, b1] = pixels.clip;
     out.par_chunks_mut(pw * TILE as usize)
         .enumerate()
+        .with_max_len(1)
         .map(|(band, rows)| {
             rows.fill([0.0; 4]);
             let by0 = band as u32 * TILE;
