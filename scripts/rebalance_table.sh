@@ -2,17 +2,19 @@
 # Re-balancing between frames (#14): one view rendered F times in one
 # run, in process, i = 0, 1024², with the first split kept
 # (`--rebalance off`) and with the planes moved from the measured render
-# times (`--rebalance time`) or from the kernel's work counts (`work`).
+# times (`--rebalance time`), from the same renders on the workers' CPU
+# clocks (`cpu`) or from the kernel's work counts (`work`).
 # Over the frames after the first S (the steady state): the median of
 # the per-frame imbalance (max − mean)/max of the render times (what a
-# frame waits for, timing noise included), the imbalance of each rank's
+# frame waits for, timing noise included) on the wall clock and on the
+# CPU clocks (`cpu_imbalance_pct`), the imbalance of each rank's
 # median time (the split's own, noise removed), the median slowest and
 # mean rank render, the median emulated frame, the plane moves of the
 # whole run and the seconds the slowest rank spent reloading moved
 # shares (summed over the frames).
 #
 #   scripts/rebalance_table.sh [F] [S] [DATASETS] [RANKS] [MODES] [EXTRA FLAGS...]
-#   e.g. scripts/rebalance_table.sh 48 16 "skull hipip shockwave head" "8 64" "off time work"
+#   e.g. scripts/rebalance_table.sh 48 16 "skull hipip shockwave head" "8 64" "off time cpu work"
 # With ORBIT=1 the F frames are an orbit (--orbit F, the view turning
 # 360/F degrees a frame) instead of one view: the split must follow.
 set -eu
@@ -20,7 +22,7 @@ F=${1:-48}
 S=${2:-16}
 DATASETS=${3:-skull hipip shockwave}
 RANKS=${4:-8 64}
-MODES=${5:-off time work}
+MODES=${5:-off time cpu work}
 [ $# -ge 5 ] && shift 5 || shift $#
 IVR=${IVR:-$(cd "$(dirname "$0")/.." && pwd)/target/release/ivr}
 T=$(mktemp -d)
@@ -34,7 +36,7 @@ else
   WHAT="view 30,20 $F times"
 fi
 echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'); in process, i = 0, 1024², $WHAT, steady state after $S; extra flags: $*"
-echo "dataset,N,rebalance,imbalance per frame %,imbalance of rank medians %,render max ms,render mean ms,emulated frame ms,moves,reload s"
+echo "dataset,N,rebalance,imbalance per frame %,by cpu clock %,imbalance of rank medians %,render max ms,render mean ms,emulated frame ms,moves,reload s"
 for d in $DATASETS; do
   for n in $RANKS; do
     for m in $MODES; do
@@ -49,7 +51,8 @@ steady = rows[int(skip):]
 ranks = len(rows[0]["render_s"])
 med = [st.median(r["render_s"][k] for r in steady) for k in range(ranks)]
 imb = 100 * (max(med) - st.mean(med)) / max(med)
-print(f"{d},{n},{m},{st.median(r['load_imbalance_pct'] for r in steady):.1f},{imb:.1f},"
+print(f"{d},{n},{m},{st.median(r['load_imbalance_pct'] for r in steady):.1f},"
+      f"{st.median(r['cpu_imbalance_pct'] for r in steady):.1f},{imb:.1f},"
       f"{1000 * st.median(r['render_s_max'] for r in steady):.1f},{1000 * st.mean(med):.1f},"
       f"{1000 * st.median(r['frame_s_emulated'] for r in steady):.1f},{rows[-1]['rebalances']},"
       f"{sum(r['reload_s_max'] for r in rows):.3f}")

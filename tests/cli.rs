@@ -134,18 +134,29 @@ fn stats_json_has_the_documented_fields() {
         // One schema for one rank and N: per-rank figures are arrays of
         // one entry per rank, and the maximum is over them.
         let ranks = v["ranks"].as_u64().unwrap() as usize;
-        for k in ["load_s", "render_s", "resident_bytes", "peak_rss_bytes"] {
+        for k in [
+            "load_s",
+            "render_s",
+            "render_cpu_s",
+            "resident_bytes",
+            "peak_rss_bytes",
+        ] {
             let a = v[k]
                 .as_array()
                 .unwrap_or_else(|| panic!("{k} is not an array: {v}"));
             assert_eq!(a.len(), ranks, "{k}: {v}");
         }
-        let times: Vec<f64> = serde_json::from_value(v["render_s"].clone()).unwrap();
-        assert_eq!(
-            v["render_s_max"].as_f64().unwrap(),
-            times.iter().cloned().fold(0.0, f64::max),
-            "{v}"
-        );
+        for k in ["render_s", "render_cpu_s"] {
+            let times: Vec<f64> = serde_json::from_value(v[k].clone()).unwrap();
+            assert_eq!(
+                v[format!("{k}_max")].as_f64().unwrap(),
+                times.iter().cloned().fold(0.0, f64::max),
+                "{k}: {v}"
+            );
+            // Every rank rendered something, on either clock (the CPU
+            // clocks exist on every Unix this is built for).
+            assert!(times.iter().all(|&t| t > 0.0), "{k}: {v}");
+        }
     };
     let (one, many) = (d.path().join("one.json"), d.path().join("many.json"));
     let common = [
@@ -1716,30 +1727,42 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
             "frame {f}"
         );
     }
-    // By time at i = 1 (groups of two members): it runs, every frame is
-    // written and says how it was balanced.
-    let (pat, st) = (p("t%d.png"), p("t.jsonl"));
-    let mut a = base.to_vec();
-    a.extend([
-        "--interleave",
-        "1",
-        "--rebalance",
-        "time",
-        "--out",
-        &pat,
-        "--stats",
-        &st,
-    ]);
-    run_ok(&a);
-    let text = std::fs::read_to_string(&st).unwrap();
-    assert_eq!(text.lines().count(), 7);
-    assert!(text.lines().all(|l| l.contains("\"rebalance\":\"time\"")));
-    assert!(d.path().join("t6.png").exists());
+    // By time and by the CPU clocks at i = 1 (groups of two members): it
+    // runs, every frame is written and says how it was balanced, and the
+    // CPU clocks' imbalance is that of the ranks' CPU seconds.
+    for mode in ["time", "cpu"] {
+        let (pat, st) = (p(&format!("{mode}%d.png")), p(&format!("{mode}.jsonl")));
+        let mut a = base.to_vec();
+        a.extend([
+            "--interleave",
+            "1",
+            "--rebalance",
+            mode,
+            "--out",
+            &pat,
+            "--stats",
+            &st,
+        ]);
+        run_ok(&a);
+        let text = std::fs::read_to_string(&st).unwrap();
+        assert_eq!(text.lines().count(), 7);
+        for l in text.lines() {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            assert_eq!(v["rebalance"], mode, "{v}");
+            let cpu: Vec<f64> = serde_json::from_value(v["render_cpu_s"].clone()).unwrap();
+            let max = cpu.iter().cloned().fold(0.0, f64::max);
+            let mean = cpu.iter().sum::<f64>() / cpu.len() as f64;
+            let want = 100.0 * (max - mean) / max;
+            let got = v["cpu_imbalance_pct"].as_f64().unwrap();
+            assert!((got - want).abs() < 1e-9, "{got} vs {want}: {v}");
+        }
+        assert!(d.path().join(format!("{mode}6.png")).exists());
+    }
     // What cannot re-balance.
     let out = p("x%d.png");
     let mut a = base.to_vec();
     a.extend(["--rebalance", "maybe", "--out", &out]);
-    run_err(&a, "--rebalance maybe: want off, time or work");
+    run_err(&a, "--rebalance maybe: want off, time, cpu or work");
     // One group, one rank without --ranks (refused, not silently one
     // render), too few frames for a move to apply.
     for (extra, needle) in [

@@ -485,8 +485,9 @@ pub struct RenderArgs {
     pub balance: Option<String>,
     /// Move the Kd planes between frames (--orbit, --views, --frames,
     /// --repeat) from what the frames cost: `time` (each rank's render
-    /// seconds), `work` (the kernel's sample counts: the same on every
-    /// run), or `off`. A move made from frame k applies from frame k + 2;
+    /// seconds), `cpu` (the same renders on the CPU clocks of the rank's
+    /// workers: without the waits of descheduled workers), `work` (the
+    /// kernel's sample counts: the same on every run), or `off`. A move made from frame k applies from frame k + 2;
     /// a rank whose box moved reads its new share from the input, so it
     /// needs --volume or --dataset.
     #[arg(long, default_value = "off")]

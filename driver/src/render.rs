@@ -949,6 +949,9 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
     let mut times = f.seconds.clone();
     times.sort_by(f64::total_cmp);
     let med = times[times.len() / 2];
+    let mut cpu = f.cpu_seconds.clone();
+    cpu.sort_by(f64::total_cmp);
+    let cpu_med = cpu[cpu.len() / 2];
     let rgb = job.background.convert(&f.img);
     let threads = pool.current_num_threads();
     let counts = f.counts;
@@ -977,6 +980,8 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         samples_evaluated: counts.evaluated,
         render_s: vec![med],
         render_s_max: med,
+        render_cpu_s: vec![cpu_med],
+        render_cpu_s_max: cpu_med,
         repeat_render_s_min: times[0],
         repeat_render_s_max: times[times.len() - 1],
         repeat: job.repeat,

@@ -135,6 +135,12 @@ pub struct SingleStats {
     pub render_s: Vec<f64>,
     /// The maximum over ranks of `render_s`, as in [`FrameStats`].
     pub render_s_max: f64,
+    /// The render on the pool's CPU clocks, as in [`FrameStats`] (one
+    /// entry: the median over the repeats), and its maximum.
+    #[serde(default)]
+    pub render_cpu_s: Vec<f64>,
+    #[serde(default)]
+    pub render_cpu_s_max: f64,
     /// The fastest and slowest of the `repeat` renders.
     pub repeat_render_s_min: f64,
     pub repeat_render_s_max: f64,
@@ -212,6 +218,17 @@ pub struct FrameStats {
     /// (max − mean)/max of the per-rank render times, in percent (the
     /// measure of the paper's Figure 5).
     pub load_imbalance_pct: f64,
+    /// Each rank's render on the CPU clocks of its pool's workers: the
+    /// busiest worker's CPU seconds (`kernel::cpu_clock`: the wall time
+    /// without the time the workers were not running). Absent in older
+    /// stats; all 0 where thread clocks are unavailable.
+    #[serde(default)]
+    pub render_cpu_s: Vec<f64>,
+    #[serde(default)]
+    pub render_cpu_s_max: f64,
+    /// `load_imbalance_pct` of `render_cpu_s`.
+    #[serde(default)]
+    pub cpu_imbalance_pct: f64,
     /// Samples each rank walked (evaluated or skipped, before its rays
     /// ended).
     #[serde(default)]
@@ -507,6 +524,7 @@ pub fn frame_stats(
     let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
     let render_s = col(&|f| f.render_s);
     let rmax = max(&render_s);
+    let render_cpu_s = col(&|f| f.render_cpu_s);
     let (composite_s, convert_s, gather_s) = (
         col(&|f| f.composite_s),
         col(&|f| f.convert_s),
@@ -562,6 +580,9 @@ pub fn frame_stats(
         load_s: col(&|f| f.load_s),
         render_s_max: rmax,
         load_imbalance_pct: 100.0 * crate::frame::rebalance::imbalance(&render_s),
+        render_cpu_s_max: max(&render_cpu_s),
+        cpu_imbalance_pct: 100.0 * crate::frame::rebalance::imbalance(&render_cpu_s),
+        render_cpu_s,
         work_imbalance_pct: 100.0 * crate::frame::rebalance::imbalance(&work),
         evaluated: per_rank,
         walked: r.figures.iter().map(|f| f.samples).collect(),

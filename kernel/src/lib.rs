@@ -23,6 +23,7 @@
 pub mod bricks;
 pub mod camera;
 pub mod colormaps;
+pub mod cpu_clock;
 pub mod datasets;
 pub mod domain;
 pub mod error;

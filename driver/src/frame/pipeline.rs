@@ -223,9 +223,7 @@ pub fn run_frames(
         }
         let f = r.index;
         let (frame_m, frame_moves) = (r.manifest.clone(), r.moves);
-        let cost = rebalancer
-            .as_ref()
-            .map(|rb| rb.mode().cost(r.rendered.seconds, &r.rendered.counts));
+        let cost = rebalancer.as_ref().map(|rb| rb.mode().cost(&r.rendered));
         let res = finish_half(comm, r, opt.epoch, opt.trace.then_some(&mut spans))?;
         // Every rank learns every rank's cost and makes the same move.
         let next = match (rebalancer.as_mut(), cost) {

@@ -8,6 +8,7 @@ use comm::partition::Rect;
 use comm::pixel::Rgba;
 use comm::sparse::Tile;
 use kernel::camera::{Camera, CameraSpec};
+use kernel::cpu_clock::PoolClock;
 use kernel::domain::Domain;
 use kernel::paths::{self, KernelOptions, Samples};
 use kernel::rankfile::{RankFile, Storage};
@@ -23,7 +24,11 @@ use std::time::Instant;
 /// box can touch) and its figures.
 pub struct Rendered {
     pub tile: Tile,
+    /// Wall seconds of the render.
     pub seconds: f64,
+    /// CPU seconds of the pool's busiest worker during the render
+    /// ([`kernel::cpu_clock`]; 0 where thread clocks are unavailable).
+    pub cpu_seconds: f64,
     pub counts: Counts,
     pub resident_bytes: usize,
 }
@@ -73,24 +78,25 @@ pub fn render_rank(
         y1: b1.max(b0),
     };
     let mut img: Vec<Rgba> = vec![[0.0; 4]; crop.len()];
-    if render_token.is_some() {
-        // In process the first rank to render after the previous frame's
-        // compositing found the pool's workers asleep and paid their
-        // wake-up (1–4 ms at 1024² on a 2-core VM, the ranks after it
-        // nothing; seen on the timeline, none with one thread): an
-        // imbalance of the emulation, not of the split. Waking them
-        // before the clock starts times every rank alike. (On its own
-        // node every rank pays that wake-up every frame; it is in the
-        // frame's wall time, not in `render_s`.)
-        pool.broadcast(|_| ());
-    }
+    // Reading the workers' CPU clocks runs a no-op on each, which also
+    // wakes them before the wall clock starts. In process the first rank
+    // to render after the previous frame's compositing found them asleep
+    // and paid their wake-up (1–4 ms at 1024² on a 2-core VM, the ranks
+    // after it nothing; seen on the timeline, none with one thread): an
+    // imbalance of the emulation, not of the split. (On its own node
+    // every rank pays that wake-up every frame; it is in the frame's wall
+    // time, not in `render_s`.)
+    let clock = PoolClock::start(pool);
     let t = Instant::now();
     let counts =
         pool.install(|| paths::render(&frame.kernel, &scene, &samples, &crop, &mut img))?;
+    let seconds = t.elapsed().as_secs_f64();
+    let cpu_seconds = clock.busiest(pool);
     let rect = if rect.is_empty() { Rect::EMPTY } else { rect };
     Ok(Rendered {
         tile: Tile { rect, px: img },
-        seconds: t.elapsed().as_secs_f64(),
+        seconds,
+        cpu_seconds,
         counts,
         resident_bytes: samples.resident_bytes(),
     })
@@ -112,6 +118,9 @@ pub struct WholeFrames {
     pub img: Vec<Rgba>,
     /// Seconds of each frame, in the order rendered.
     pub seconds: Vec<f64>,
+    /// The busiest pool worker's CPU seconds of each frame (as
+    /// [`Rendered::cpu_seconds`]).
+    pub cpu_seconds: Vec<f64>,
     pub counts: Counts,
     pub resident_bytes: usize,
 }
@@ -152,15 +161,19 @@ pub fn render_volume(
     let pixels = PixelSet::full(spec.width, spec.height);
     let mut img: Vec<Rgba> = vec![[0.0; 4]; pixels.len()];
     let mut seconds = Vec::with_capacity(repeat);
+    let mut cpu_seconds = Vec::with_capacity(repeat);
     let mut counts = Counts::default();
     for _ in 0..repeat.max(1) {
+        let clock = PoolClock::start(pool);
         let t = Instant::now();
         counts = pool.install(|| paths::render(kernel, &sc, &samples, &pixels, &mut img))?;
         seconds.push(t.elapsed().as_secs_f64());
+        cpu_seconds.push(clock.busiest(pool));
     }
     Ok(WholeFrames {
         img,
         seconds,
+        cpu_seconds,
         counts,
         resident_bytes: samples.resident_bytes(),
     })

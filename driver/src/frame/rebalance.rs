@@ -80,6 +80,13 @@ pub const FIELD_CELLS: usize = 32;
 pub enum RebalanceMode {
     /// Each rank's measured render seconds (what a frame waits for).
     Time,
+    /// Each rank's render on its pool's CPU clocks: the busiest worker's
+    /// CPU seconds (`kernel::cpu_clock`), the render's time without the
+    /// waits of descheduled workers. In process on a shared or virtual
+    /// machine those waits are most of the frame-to-frame noise of short
+    /// renders (README, "Re-balancing between frames"); on dedicated nodes
+    /// the two clocks agree.
+    Cpu,
     /// The kernel's work ([`kernel_work`]): evaluated samples plus
     /// [`crate::prepare::balance::EMPTY_COST`] of each skipped one. Free
     /// of timing noise and the same on every run, so
@@ -92,33 +99,39 @@ impl RebalanceMode {
     pub fn name(self) -> &'static str {
         match self {
             RebalanceMode::Time => "time",
+            RebalanceMode::Cpu => "cpu",
             RebalanceMode::Work => "work",
         }
     }
-    /// `--rebalance`: off, time or work.
+    /// `--rebalance`: off, time, cpu or work.
     pub fn parse(s: &str) -> Result<Option<Self>> {
         match s {
             "off" => Ok(None),
             "time" => Ok(Some(RebalanceMode::Time)),
+            "cpu" if kernel::cpu_clock::available() => Ok(Some(RebalanceMode::Cpu)),
+            "cpu" => Err(DriverError::Usage(
+                "--rebalance cpu: this platform has no thread CPU clocks; use time".into(),
+            )),
             "work" => Ok(Some(RebalanceMode::Work)),
             _ => Err(DriverError::Usage(format!(
-                "--rebalance {s}: want off, time or work"
+                "--rebalance {s}: want off, time, cpu or work"
             ))),
         }
     }
     /// Frames of one split a decision looks at.
     pub fn window(self) -> usize {
         match self {
-            RebalanceMode::Time => TIME_WINDOW,
+            RebalanceMode::Time | RebalanceMode::Cpu => TIME_WINDOW,
             RebalanceMode::Work => 1,
         }
     }
-    /// What one rank's render cost under this mode: its seconds, or the
-    /// kernel's work for its sample counts.
-    pub fn cost(self, seconds: f64, counts: &kernel::simd::Counts) -> f64 {
+    /// What one rank's render cost under this mode: its wall or CPU
+    /// seconds, or the kernel's work for its sample counts.
+    pub fn cost(self, r: &super::raycast::Rendered) -> f64 {
         match self {
-            RebalanceMode::Time => seconds,
-            RebalanceMode::Work => kernel_work(counts.samples, counts.evaluated),
+            RebalanceMode::Time => r.seconds,
+            RebalanceMode::Cpu => r.cpu_seconds,
+            RebalanceMode::Work => kernel_work(r.counts.samples, r.counts.evaluated),
         }
     }
 }
