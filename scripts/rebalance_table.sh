@@ -52,7 +52,7 @@ ranks = len(rows[0]["render_s"])
 med = [st.median(r["render_s"][k] for r in steady) for k in range(ranks)]
 imb = 100 * (max(med) - st.mean(med)) / max(med)
 print(f"{d},{n},{m},{st.median(r['load_imbalance_pct'] for r in steady):.1f},"
-      f"{st.median(r['cpu_imbalance_pct'] for r in steady):.1f},{imb:.1f},"
+      f"{st.median(r.get('cpu_imbalance_pct', float('nan')) for r in steady):.1f},{imb:.1f},"
       f"{1000 * st.median(r['render_s_max'] for r in steady):.1f},{1000 * st.mean(med):.1f},"
       f"{1000 * st.median(r['frame_s_emulated'] for r in steady):.1f},{rows[-1]['rebalances']},"
       f"{sum(r['reload_s_max'] for r in rows):.3f}")
