@@ -4,7 +4,9 @@ shockwave at 1024² in process (N = 8 and 64, both Kd splits, views 30,20
 and 250,10, twice each) and fits each rank's render time to the samples it
 evaluated and the samples it skipped (least squares, no intercept). The
 ratio b/a is the relative cost of a skipped sample, EMPTY_COST in
-driver/src/prepare/balance.rs. Needs numpy; IVR overrides the binary.
+driver/src/prepare/balance.rs. Needs numpy; IVR overrides the binary;
+CLOCK=cpu fits the renders on the workers' CPU clocks (`render_cpu_s`)
+instead of the wall clock.
 
     scripts/balance_fit.py
 """
@@ -12,6 +14,7 @@ import json, os, subprocess, tempfile
 import numpy as np
 
 ivr = os.environ.get("IVR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "target", "release", "ivr"))
+clock = "render_cpu_s" if os.environ.get("CLOCK") == "cpu" else "render_s"
 rows = []
 with tempfile.TemporaryDirectory() as t:
     for d in ["skull", "hipip", "shockwave"]:
@@ -25,9 +28,9 @@ with tempfile.TemporaryDirectory() as t:
                         s = json.load(open(f"{t}/f.json"))
                         for r in range(n):
                             ev = s["evaluated"][r]
-                            rows.append((d, s["render_s"][r], ev, s["walked"][r] - ev, s["partial_pixels"][r]))
+                            rows.append((d, s[clock][r], ev, s["walked"][r] - ev, s["partial_pixels"][r]))
 cpu = [l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")][0]
-print(f"cpu: {cpu}; {len(rows)} rank renders")
+print(f"cpu: {cpu}; {len(rows)} rank renders; clock {clock}")
 for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in ["skull", "hipip", "shockwave"]]:
     A = np.array([[r[2], r[3]] for r in sel], float)
     t = np.array([r[1] for r in sel])
