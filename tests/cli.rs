@@ -153,9 +153,11 @@ fn stats_json_has_the_documented_fields() {
                 times.iter().cloned().fold(0.0, f64::max),
                 "{k}: {v}"
             );
-            // Every rank rendered something, on either clock (the CPU
-            // clocks exist on every Unix this is built for).
-            assert!(times.iter().all(|&t| t > 0.0), "{k}: {v}");
+            // Every rank rendered something, on either clock (where the
+            // CPU clocks can be read).
+            if k == "render_s" || kernel::cpu_clock::available() {
+                assert!(times.iter().all(|&t| t > 0.0), "{k}: {v}");
+            }
         }
     };
     let (one, many) = (d.path().join("one.json"), d.path().join("many.json"));
@@ -1752,7 +1754,11 @@ fn rebalancing_moves_the_planes_and_keeps_every_image() {
             let cpu: Vec<f64> = serde_json::from_value(v["render_cpu_s"].clone()).unwrap();
             let max = cpu.iter().cloned().fold(0.0, f64::max);
             let mean = cpu.iter().sum::<f64>() / cpu.len() as f64;
-            let want = 100.0 * (max - mean) / max;
+            let want = if max > 0.0 {
+                100.0 * (max - mean) / max
+            } else {
+                0.0
+            };
             let got = v["cpu_imbalance_pct"].as_f64().unwrap();
             assert!((got - want).abs() < 1e-9, "{got} vs {want}: {v}");
         }

@@ -780,7 +780,8 @@ fn a_rank_killed_mid_frame_ends_the_job_quickly_with_no_output() {
 const KILL_END_SECONDS: u64 = 5;
 
 /// `--precision auto` (the default): u8 under MPI, f32 in process, as the
-/// stats file says.
+/// stats file says; and every MPI rank's render reaches rank 0's stats
+/// on both clocks (`render_s`, `render_cpu_s`).
 #[test]
 fn the_wire_precision_defaults_per_backend() {
     let d = tempfile::tempdir().unwrap();
@@ -806,6 +807,14 @@ fn the_wire_precision_defaults_per_backend() {
     let l = std::fs::read_to_string(&ls).unwrap();
     assert!(m.contains("\"precision\": \"u8\""), "{m}");
     assert!(l.contains("\"precision\": \"f32\""), "{l}");
+    let v: serde_json::Value = serde_json::from_str(&m).unwrap();
+    for k in ["render_s", "render_cpu_s"] {
+        let t: Vec<f64> = serde_json::from_value(v[k].clone()).unwrap();
+        assert_eq!(t.len(), 2, "{k}: {m}");
+        if k == "render_s" || kernel::cpu_clock::available() {
+            assert!(t.iter().all(|&s| s > 0.0), "{k}: {m}");
+        }
+    }
 }
 
 /// `ivr bench composite` under mpirun: the MPI backend, u8 by default,

@@ -486,10 +486,11 @@ pub struct RenderArgs {
     /// Move the Kd planes between frames (--orbit, --views, --frames,
     /// --repeat) from what the frames cost: `time` (each rank's render
     /// seconds), `cpu` (the same renders on the CPU clocks of the rank's
-    /// workers: without the waits of descheduled workers), `work` (the
-    /// kernel's sample counts: the same on every run), or `off`. A move made from frame k applies from frame k + 2;
-    /// a rank whose box moved reads its new share from the input, so it
-    /// needs --volume or --dataset.
+    /// workers: without the time they were not running), `work` (the
+    /// kernel's sample counts: the same on every run), or `off`. A move
+    /// made from frame k applies from frame k + 2; a rank whose box moved
+    /// reads its new share from the input, so it needs --volume or
+    /// --dataset.
     #[arg(long, default_value = "off")]
     pub rebalance: String,
     /// A directory written by `ivr prepare` (instead of a volume).

@@ -137,9 +137,7 @@ pub struct SingleStats {
     pub render_s_max: f64,
     /// The render on the pool's CPU clocks, as in [`FrameStats`] (one
     /// entry: the median over the repeats), and its maximum.
-    #[serde(default)]
     pub render_cpu_s: Vec<f64>,
-    #[serde(default)]
     pub render_cpu_s_max: f64,
     /// The fastest and slowest of the `repeat` renders.
     pub repeat_render_s_min: f64,
@@ -178,8 +176,8 @@ pub struct FrameStats {
     /// came from a manifest or the voxel counts).
     #[serde(default)]
     pub split_s: f64,
-    /// Whether the planes move between frames (`--rebalance`: off, time
-    /// or work) and how many moves this frame's split is after the first
+    /// Whether the planes move between frames (`--rebalance`: off, time,
+    /// cpu or work) and how many moves this frame's split is after the first
     /// (#14). Absent in older stats (off, 0).
     #[serde(default)]
     pub rebalance: String,
@@ -218,9 +216,9 @@ pub struct FrameStats {
     /// (max − mean)/max of the per-rank render times, in percent (the
     /// measure of the paper's Figure 5).
     pub load_imbalance_pct: f64,
-    /// Each rank's render on the CPU clocks of its pool's workers: the
-    /// busiest worker's CPU seconds (`kernel::cpu_clock`: the wall time
-    /// without the time the workers were not running). Absent in older
+    /// Each rank's render on the CPU clocks of its pool's workers: their
+    /// CPU seconds shared among them (`kernel::cpu_clock`: the render
+    /// without the time its workers were not running). Absent in older
     /// stats; all 0 where thread clocks are unavailable.
     #[serde(default)]
     pub render_cpu_s: Vec<f64>,

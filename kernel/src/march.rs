@@ -234,9 +234,10 @@ fn march_ray_w<const W16: bool>(scene: &Scene, lc: &LatticeConsts, r: &RaySetup)
 /// runs its bands one after another where no idle worker can take them.
 /// A volume's cost sits in a few bands (the skull's dense middle), and the
 /// worker that drew them ran alone at the end: measured on 2 threads (AMD
-/// EPYC, skull 1024², N = 2, each rank's workers' CPU clocks) one worker
-/// of a rank did 0.125 s of a 0.226 s render while the other did 0.225 s;
-/// with a job per band both do the same within 3 %. A band (16 rows of
+/// EPYC, skull 1024², N = 2, 40 frames, each worker's CPU clock printed
+/// by a temporary probe) one worker of a rank did 0.125 s of a 0.226 s
+/// render while the other did 0.225 s; with a job per band the busier
+/// worker's median was within 3 % of the two workers' mean. A band (16 rows of
 /// pixels) is a fraction of a millisecond to a few milliseconds of work,
 /// a job of rayon's a few microseconds.
 pub fn for_each_tile<R>(

@@ -15,9 +15,9 @@ pub struct RankFigures {
     /// moved (`--rebalance`: what moving data between ranks costs).
     pub reload_s: f64,
     pub render_s: f64,
-    /// CPU seconds of the busiest pool worker during the render
-    /// (`kernel::cpu_clock`): the render's time without the waits of
-    /// descheduled workers.
+    /// The pool's workers' CPU seconds during the render, shared among
+    /// them (`kernel::cpu_clock`): the render's time without the time its
+    /// workers were not running.
     pub render_cpu_s: f64,
     pub composite_s: f64,
     pub convert_s: f64,

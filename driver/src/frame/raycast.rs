@@ -26,8 +26,8 @@ pub struct Rendered {
     pub tile: Tile,
     /// Wall seconds of the render.
     pub seconds: f64,
-    /// CPU seconds of the pool's busiest worker during the render
-    /// ([`kernel::cpu_clock`]; 0 where thread clocks are unavailable).
+    /// The pool's workers' CPU seconds during the render, shared among
+    /// them ([`kernel::cpu_clock`]; 0 where thread clocks are unavailable).
     pub cpu_seconds: f64,
     pub counts: Counts,
     pub resident_bytes: usize,
@@ -78,8 +78,9 @@ pub fn render_rank(
         y1: b1.max(b0),
     };
     let mut img: Vec<Rgba> = vec![[0.0; 4]; crop.len()];
-    // Reading the workers' CPU clocks runs a no-op on each, which also
-    // wakes them before the wall clock starts. In process the first rank
+    // Reading the workers' CPU clocks runs a read on each, which also
+    // wakes them before the wall clock starts (on every backend and on
+    // one rank too, since a81d57c; before, in process only). In process the first rank
     // to render after the previous frame's compositing found them asleep
     // and paid their wake-up (1–4 ms at 1024² on a 2-core VM, the ranks
     // after it nothing; seen on the timeline, none with one thread): an
@@ -91,7 +92,7 @@ pub fn render_rank(
     let counts =
         pool.install(|| paths::render(&frame.kernel, &scene, &samples, &crop, &mut img))?;
     let seconds = t.elapsed().as_secs_f64();
-    let cpu_seconds = clock.busiest(pool);
+    let cpu_seconds = clock.shared(pool);
     let rect = if rect.is_empty() { Rect::EMPTY } else { rect };
     Ok(Rendered {
         tile: Tile { rect, px: img },
@@ -118,7 +119,7 @@ pub struct WholeFrames {
     pub img: Vec<Rgba>,
     /// Seconds of each frame, in the order rendered.
     pub seconds: Vec<f64>,
-    /// The busiest pool worker's CPU seconds of each frame (as
+    /// The workers' shared CPU seconds of each frame (as
     /// [`Rendered::cpu_seconds`]).
     pub cpu_seconds: Vec<f64>,
     pub counts: Counts,
@@ -168,7 +169,7 @@ pub fn render_volume(
         let t = Instant::now();
         counts = pool.install(|| paths::render(kernel, &sc, &samples, &pixels, &mut img))?;
         seconds.push(t.elapsed().as_secs_f64());
-        cpu_seconds.push(clock.busiest(pool));
+        cpu_seconds.push(clock.shared(pool));
     }
     Ok(WholeFrames {
         img,

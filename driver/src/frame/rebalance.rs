@@ -4,8 +4,8 @@
 //! first frame — the voxel medians, or `--balance cost`'s probe — is an
 //! estimate; the frames themselves measure what each group cost. Every
 //! rank keeps the same [`Rebalancer`]: after frame k it learns every
-//! rank's cost (render seconds, or the kernel's work counts, which are
-//! the same on every run), spreads each group's cost evenly over its box
+//! rank's cost (render seconds on the wall clock or on its workers' CPU
+//! clocks, or the kernel's work counts, which are the same on every run), spreads each group's cost evenly over its box
 //! into a coarse [`CostField`] (smoothed over frames), and, when that
 //! field says the current boxes are uneven, moves every Kd plane part of
 //! the way toward where the field shares the cost in proportion
@@ -80,12 +80,12 @@ pub const FIELD_CELLS: usize = 32;
 pub enum RebalanceMode {
     /// Each rank's measured render seconds (what a frame waits for).
     Time,
-    /// Each rank's render on its pool's CPU clocks: the busiest worker's
-    /// CPU seconds (`kernel::cpu_clock`), the render's time without the
-    /// waits of descheduled workers. In process on a shared or virtual
-    /// machine those waits are most of the frame-to-frame noise of short
-    /// renders (README, "Re-balancing between frames"); on dedicated nodes
-    /// the two clocks agree.
+    /// Each rank's render on its pool's CPU clocks: the workers' CPU
+    /// seconds shared among them (`kernel::cpu_clock`), the render's time
+    /// without the time its workers were not running (another guest of
+    /// the hypervisor, another process). In process on a virtual machine
+    /// that time is part of the frame-to-frame noise of short renders
+    /// (README, "Re-balancing between frames").
     Cpu,
     /// The kernel's work ([`kernel_work`]): evaluated samples plus
     /// [`crate::prepare::balance::EMPTY_COST`] of each skipped one. Free
@@ -459,6 +459,35 @@ mod tests {
 
     fn bx(lo: [i64; 3], hi: [i64; 3]) -> KdBox {
         KdBox { lo, hi }
+    }
+
+    /// Each mode reads its own figure of a render: the wall seconds, the
+    /// CPU seconds, or the work of its counts.
+    #[test]
+    fn each_mode_costs_its_own_figure() {
+        let r = super::super::raycast::Rendered {
+            tile: comm::sparse::Tile {
+                rect: comm::partition::Rect::EMPTY,
+                px: Vec::new(),
+            },
+            seconds: 0.5,
+            cpu_seconds: 0.25,
+            counts: kernel::simd::Counts {
+                samples: 1000,
+                evaluated: 600,
+            },
+            resident_bytes: 0,
+        };
+        assert_eq!(RebalanceMode::Time.cost(&r), 0.5);
+        assert_eq!(RebalanceMode::Cpu.cost(&r), 0.25);
+        assert_eq!(RebalanceMode::Work.cost(&r), kernel_work(1000, 600));
+        assert_eq!(
+            kernel_work(1000, 600),
+            600.0 + crate::prepare::balance::EMPTY_COST * 400.0
+        );
+        for m in [RebalanceMode::Time, RebalanceMode::Cpu, RebalanceMode::Work] {
+            assert_eq!(RebalanceMode::parse(m.name()).unwrap(), Some(m));
+        }
     }
 
     #[test]
