@@ -13,16 +13,17 @@ DATASETS=${5:-skull hipip shockwave head}
 RANKS=${6:-8}
 MODES=${7:-off work}
 HERE=$(cd "$(dirname "$0")" && pwd)
+OUT=$(mktemp)
+trap 'rm -f "$OUT"' EXIT
 first=1
 for d in $DATASETS; do
   for b in "$A" "$B"; do
-    IVR=$b "$HERE/rebalance_table.sh" "$F" "$S" "$d" "$RANKS" "$MODES" >"${TMPDIR:-/tmp}/rebalance_pair.$$"
+    IVR=$b "$HERE/rebalance_table.sh" "$F" "$S" "$d" "$RANKS" "$MODES" >"$OUT"
     if [ $first = 1 ]; then
-      head -1 "${TMPDIR:-/tmp}/rebalance_pair.$$"
-      sed -n 2p "${TMPDIR:-/tmp}/rebalance_pair.$$" | sed 's/^/binary,/'
+      head -1 "$OUT"
+      sed -n 2p "$OUT" | sed 's/^/binary,/'
       first=0
     fi
-    tail -n +3 "${TMPDIR:-/tmp}/rebalance_pair.$$" | sed "s|^|$b,|"
+    tail -n +3 "$OUT" | sed "s|^|$b,|"
   done
 done
-rm -f "${TMPDIR:-/tmp}/rebalance_pair.$$"

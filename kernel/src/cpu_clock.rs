@@ -51,9 +51,9 @@ pub fn thread_seconds() -> Option<f64> {
     }
 }
 
-/// Whether thread CPU clocks are read on this platform.
+/// Whether thread CPU clocks can be read here.
 pub fn available() -> bool {
-    cfg!(unix) && thread_seconds().is_some()
+    thread_seconds().is_some()
 }
 
 /// The CPU clocks of a pool's workers at one moment, to measure what they

@@ -5,8 +5,9 @@
 //! estimate; the frames themselves measure what each group cost. Every
 //! rank keeps the same [`Rebalancer`]: after frame k it learns every
 //! rank's cost (render seconds on the wall clock or on its workers' CPU
-//! clocks, or the kernel's work counts, which are the same on every run), spreads each group's cost evenly over its box
-//! into a coarse [`CostField`] (smoothed over frames), and, when that
+//! clocks, or the kernel's work counts, which are the same on every
+//! run), spreads each group's cost evenly over its box into a coarse
+//! [`CostField`] (smoothed over frames), and, when that
 //! field says the current boxes are uneven, moves every Kd plane part of
 //! the way toward where the field shares the cost in proportion
 //! ([`comm::partition::kd_tree_toward`]). Planes stay on the global voxel
