@@ -161,6 +161,8 @@ def main():
     p.add_argument("--ivr", default=os.path.join(ROOT, "target", "release", "ivr"))
     p.add_argument("--isa", help="ivr's --isa (default: the plan's, else best)")
     p.add_argument("--plan", help="an `ivr tune` plan for ivr to follow")
+    p.add_argument("--normals", choices=["central", "cell"], default="central",
+                   help="ivr's gradient estimator (cell: cheaper, changes pixels)")
     p.add_argument("--keep", help="keep both images in this folder")
     a = p.parse_args()
     a.view = [float(v) for v in a.view.split(",")]
@@ -178,6 +180,7 @@ def main():
         "--size", f"{a.size},{a.size}", "--view", ",".join(str(v) for v in a.view),
         "--step", str(a.step), "--shading", a.shading, "--threads", str(a.threads),
         "--repeat", str(a.repeat), "--out", ivr_png, "--stats", stats,
+        "--normals", a.normals,
     ] + (["--isa", a.isa] if a.isa else []) + (["--plan", a.plan] if a.plan else [])
     # --threads is given to both renderers, so it wins over a plan's.
     rounds = []
@@ -194,7 +197,7 @@ def main():
     m = json.loads(cmp.stdout)
     name = os.path.basename(a.volume)
     print(f"cpu: {cpu_model()}; {a.threads} threads; {name} {a.dims} at {a.size}², view "
-          f"{a.view[0]:g},{a.view[1]:g}, step {a.step}, shading {a.shading}")
+          f"{a.view[0]:g},{a.view[1]:g}, step {a.step}, shading {a.shading}, ivr normals {a.normals}")
     print("renderer,frame s,vs VTK")
     print(f"VTK {__import__('vtk').vtkVersion.GetVTKVersion()} vtkFixedPointVolumeRayCastMapper,{t_vtk:.3f},1.00")
     print(f"ivr ({st['gathers']}),{t_ivr:.3f},{med(ratios):.2f}")

@@ -72,6 +72,7 @@ fn homogeneous_slab_gives_exponential_opacity() {
                 step,
                 shading: false,
                 ert: 1.0,
+                ..RenderParams::default()
             };
             // Looking down −x: every central ray crosses L = 40 voxels.
             let sc = scene(&vol, &lat, &tf, spec(8, 8, 0.0, 0.0, false), p);
@@ -119,6 +120,7 @@ fn halving_the_step_changes_little() {
             step: 0.5,
             shading: true,
             ert: 1.0,
+            ..RenderParams::default()
         },
     ));
     let b = render_fast(&scene(
@@ -130,6 +132,7 @@ fn halving_the_step_changes_little() {
             step: 0.25,
             shading: true,
             ert: 1.0,
+            ..RenderParams::default()
         },
     ));
     let (d, i, c) = worst(&a, &b);
@@ -172,6 +175,7 @@ fn early_termination_changes_no_pixel_by_more_than_one_percent() {
                 step: 0.5,
                 shading: true,
                 ert: 1.0,
+                ..RenderParams::default()
             },
         ));
         let ert = render_fast(&scene(
@@ -183,6 +187,7 @@ fn early_termination_changes_no_pixel_by_more_than_one_percent() {
                 step: 0.5,
                 shading: true,
                 ert: 0.99,
+                ..RenderParams::default()
             },
         ));
         let (d, i, c) = worst(&full, &ert);
@@ -233,6 +238,7 @@ fn marschner_lobb_lattice_error_is_known() {
             step: 0.25,
             shading: true,
             ert: 1.0,
+            ..RenderParams::default()
         },
     );
     let px = kernel::reference::PixelSet::full(128, 128);
@@ -281,6 +287,7 @@ fn corner_voxel_lands_where_the_camera_model_says() {
                 step: 0.25,
                 shading: false,
                 ert: 1.0,
+                ..RenderParams::default()
             },
         );
         let img = render_fast(&sc);

@@ -27,6 +27,7 @@ fn frame(spec: CameraSpec, tf: &str, step: f64, ert: f64, correct: bool) -> Fram
             step,
             shading: true,
             ert,
+            ..RenderParams::default()
         },
         tf: TransferFunction::preset(tf).unwrap(),
         kernel: KernelOptions::default(),
@@ -49,6 +50,7 @@ fn reference(vol: &Volume, f: &FrameSpec) -> Vec<u8> {
         step: f.params.step.min(0.5) / 4.0,
         shading: true,
         ert: 1.0,
+        ..RenderParams::default()
     };
     driver::frame::raycast::render_whole(vol, &f.tf, f.camera, p, &pool()).unwrap()
 }

@@ -301,6 +301,77 @@ fn compare_prints_metrics() {
     );
 }
 
+/// `--normals cell` is a scene parameter: recorded in the stats and the
+/// image's parameters, a change of the shaded pixels only (with shading
+/// off the estimator is never used: the same pixels), and an unknown
+/// estimator is one error line.
+#[test]
+fn normals_change_shading_only_and_are_recorded() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    for (normals, shading) in [
+        ("central", "on"),
+        ("cell", "on"),
+        ("central", "off"),
+        ("cell", "off"),
+    ] {
+        run_ok(&[
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "64,64",
+            "--shading",
+            shading,
+            "--normals",
+            normals,
+            "--out",
+            &p(&format!("{normals}-{shading}.png")),
+            "--stats",
+            &p(&format!("{normals}-{shading}.json")),
+        ]);
+        let st: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(p(&format!("{normals}-{shading}.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(st["normals"], normals, "stats: {st}");
+        let text = kernel::image::read_png_text(Path::new(&p(&format!("{normals}-{shading}.png"))))
+            .unwrap();
+        let params = text
+            .iter()
+            .find(|(k, _)| k == "ivr:parameters")
+            .map(|(_, t)| serde_json::from_str::<serde_json::Value>(t).unwrap())
+            .expect("the PNG carries its parameters");
+        assert_eq!(params["normals"], normals, "image parameters: {params}");
+    }
+    let px = |n: &str| common::pixels(p(n)).2;
+    assert_ne!(
+        px("central-on.png"),
+        px("cell-on.png"),
+        "the cell estimator must change shaded pixels"
+    );
+    assert_eq!(
+        px("central-off.png"),
+        px("cell-off.png"),
+        "without shading the estimator is unused"
+    );
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--size",
+            "64,64",
+            "--normals",
+            "sobel",
+            "--out",
+            &p("bad.png"),
+        ],
+        "normals",
+    );
+    assert!(!Path::new(&p("bad.png")).exists());
+}
+
 #[test]
 fn bad_inputs_fail_cleanly_and_leave_no_output() {
     let d = tempfile::tempdir().unwrap();

@@ -14,11 +14,12 @@ const FAST_VS_REFERENCE_MAX_ABS: f32 = 1.0 / 255.0;
 fn check(name: &str, vol: &kernel::volume::Volume, tf: &TransferFunction) {
     let lat = vol.whole_lattice();
     for persp in [false, true] {
-        for shading in [false, true] {
+        for (shading, normals) in SHADINGS {
             for (az, el) in [(30.0, 20.0), (0.0, 0.0), (90.0, 89.95)] {
                 let p = RenderParams {
                     step: 0.5,
                     shading,
+                    normals,
                     ert: 0.99,
                 };
                 let sc = scene(vol, &lat, tf, spec(48, 40, az, el, persp), p);
@@ -27,7 +28,7 @@ fn check(name: &str, vol: &kernel::volume::Volume, tf: &TransferFunction) {
                 let (d, i, c) = worst(&r, &f);
                 assert!(
                     d <= FAST_VS_REFERENCE_MAX_ABS,
-                    "{name} persp={persp} shading={shading} view {az},{el}: fast path differs by {d} at pixel ({}, {}) channel {c}",
+                    "{name} persp={persp} shading={shading} normals={normals:?} view {az},{el}: fast path differs by {d} at pixel ({}, {}) channel {c}",
                     i % 48,
                     i / 48
                 );

@@ -24,6 +24,7 @@ fn frame(name: &str, w: u32, h: u32, az: f64, el: f64, persp: bool, ert: f64) ->
             step: 0.5,
             shading: true,
             ert,
+            ..RenderParams::default()
         },
         tf: TransferFunction::preset(kernel::datasets::default_tf(name)).unwrap(),
         kernel: KernelOptions::default(),
@@ -272,6 +273,7 @@ fn uniform_slab_split_across_8_ranks_has_no_seam() {
             step: 0.5,
             shading: false,
             ert: 1.0,
+            ..RenderParams::default()
         },
         tf,
         kernel: KernelOptions::default(),

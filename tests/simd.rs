@@ -150,7 +150,7 @@ fn check_scene(what: &str, sc: &Scene) {
 fn sweep(name: &str, vol: &Volume, tf: &TransferFunction) {
     let lat = vol.whole_lattice();
     for persp in [false, true] {
-        for shading in [false, true] {
+        for (shading, normals) in SHADINGS {
             for (az, el, ert) in [
                 (30.0, 20.0, 1.0),
                 (0.0, 0.0, 0.99),
@@ -160,12 +160,13 @@ fn sweep(name: &str, vol: &Volume, tf: &TransferFunction) {
                 let p = RenderParams {
                     step: 0.5,
                     shading,
+                    normals,
                     ert,
                 };
                 // 45×37: not a multiple of the 4×2 packet or 16×16 tile.
                 let sc = scene(vol, &lat, tf, spec(45, 37, az, el, persp), p);
                 check_scene(
-                    &format!("{name} persp={persp} shading={shading} view {az},{el} ert {ert}"),
+                    &format!("{name} persp={persp} shading={shading} normals={normals:?} view {az},{el} ert {ert}"),
                     &sc,
                 );
             }
@@ -683,6 +684,24 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
                 &b,
                 45,
                 PRECOMPUTED_GRADIENT_MAX_ABS,
+            );
+            // The cell's gradient comes from the value bytes of the packed
+            // words, the same corners the rows give: the same bits.
+            let cell = RenderParams {
+                normals: kernel::shade::Normals::Cell,
+                ..sc.params
+            };
+            let sc = Scene { params: cell, ..sc };
+            let (mut a, mut b) = (vec![[0.0; 4]; px.len()], vec![[0.0; 4]; px.len()]);
+            for (src, out) in [
+                (kernel::simd::Source::Linear(&blocks), &mut a),
+                (kernel::simd::Source::Precomputed(&grads), &mut b),
+            ] {
+                kernel::simd::render(&sc, &src, true, Isa::Best, Packet::Rays8, &px, out).unwrap();
+            }
+            assert!(
+                bits(&a) == bits(&b),
+                "{name} persp={persp}: cell normals, precomputed vs on the fly changed a pixel"
             );
         }
     }

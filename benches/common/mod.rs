@@ -42,6 +42,7 @@ pub fn scene<'a>(
             step: 0.5,
             shading,
             ert,
+            ..RenderParams::default()
         },
         1.0,
     )

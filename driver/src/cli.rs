@@ -329,6 +329,22 @@ pub enum GradientArg {
     Precomputed,
 }
 
+/// Gradient estimator of shading ([`kernel::shade::Normals`]).
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NormalsArg {
+    Central,
+    Cell,
+}
+
+impl From<NormalsArg> for kernel::shade::Normals {
+    fn from(n: NormalsArg) -> Self {
+        match n {
+            NormalsArg::Central => kernel::shade::Normals::Central,
+            NormalsArg::Cell => kernel::shade::Normals::Cell,
+        }
+    }
+}
+
 /// On/off switch.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OnOff {
@@ -399,6 +415,12 @@ pub struct RenderArgs {
     pub step: f64,
     #[arg(long, value_enum, default_value = "on")]
     pub shading: OnOff,
+    /// The gradient shading uses: central (central differences of the
+    /// trilinear field, the reference's) or cell (the derivative of the
+    /// trilinear interpolant inside the sample's cell: no reads beyond
+    /// the value's, a faceted look on smooth surfaces; README "Normals").
+    #[arg(long, value_enum, default_value = "central")]
+    pub normals: NormalsArg,
     /// Early ray termination threshold (1 disables it).
     #[arg(long, allow_negative_numbers = true, default_value_t = 0.99)]
     pub ert: f64,
@@ -793,6 +815,7 @@ impl RenderArgs {
             step: self.step,
             shading: self.shading == OnOff::On,
             ert: self.ert,
+            normals: self.normals.into(),
         };
         params.validate()?;
         // The plan fills what the flags leave open (#16).
@@ -986,6 +1009,7 @@ impl PrepareArgs {
             step: self.step,
             shading: true,
             ert: self.ert,
+            ..RenderParams::default()
         }
         .validate()?;
         Ok(PrepareJob {

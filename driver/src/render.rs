@@ -964,6 +964,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         projection: stats::projection_name(&spec.projection).into(),
         step: job.params.step,
         shading: job.params.shading,
+        normals: job.params.normals.name(),
         ert: job.params.ert,
         threads,
         path: kopt.path.name(),

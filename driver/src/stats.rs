@@ -108,6 +108,8 @@ pub struct SingleStats {
     pub projection: String,
     pub step: f64,
     pub shading: bool,
+    /// The gradient estimator ("central" or "cell", `--normals`).
+    pub normals: &'static str,
     pub ert: f64,
     pub threads: usize,
     pub path: &'static str,
@@ -195,6 +197,9 @@ pub struct FrameStats {
     pub projection: String,
     pub step: f64,
     pub shading: bool,
+    /// The gradient estimator (absent in older stats: central).
+    #[serde(default = "central")]
+    pub normals: String,
     pub ert: f64,
     pub threads: usize,
     pub isa: String,
@@ -312,6 +317,7 @@ pub struct ImageParams<'a> {
     pub projection: &'a str,
     pub step: f64,
     pub shading: bool,
+    pub normals: &'a str,
     pub ert: f64,
     pub ranks: usize,
     pub interleave: u32,
@@ -376,6 +382,7 @@ impl<'a> ImageParams<'a> {
             projection: &s.projection,
             step: s.step,
             shading: s.shading,
+            normals: s.normals,
             ert: s.ert,
             ranks: 1,
             interleave: 0,
@@ -401,6 +408,7 @@ impl<'a> ImageParams<'a> {
             projection: &s.projection,
             step: s.step,
             shading: s.shading,
+            normals: &s.normals,
             ert: s.ert,
             ranks: s.ranks,
             interleave: s.interleave,
@@ -430,6 +438,7 @@ impl<'a> ImageParams<'a> {
             projection: "",
             step: 0.0,
             shading: false,
+            normals: "",
             ert: 0.0,
             ranks: 0,
             interleave: 0,
@@ -473,6 +482,10 @@ pub const PARAMETERS_KEY: &str = "ivr:parameters";
 
 fn on_the_fly() -> String {
     "on-the-fly".into()
+}
+
+fn central() -> String {
+    "central".into()
 }
 
 /// How gradients are taken: "on-the-fly" or "precomputed".
@@ -565,6 +578,7 @@ pub fn frame_stats(
         projection: projection_name(&frame.camera.projection).into(),
         step: frame.params.step,
         shading: frame.params.shading,
+        normals: frame.params.normals.name().into(),
         ert: frame.params.ert,
         threads,
         isa: kernel::isa::name().into(),

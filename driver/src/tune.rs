@@ -212,6 +212,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         step: 0.5,
         shading: true,
         ert: 0.99,
+        ..RenderParams::default()
     };
     let scene = format!(
         "skull {}x{}x{} at {}², view 30,20, step 0.5, shading on, ert 0.99",

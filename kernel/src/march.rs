@@ -7,7 +7,7 @@
 use crate::camera::{ray_samples, ray_samples_along, Projection, RayDir, RaySamples};
 use crate::domain::RaySamplesF32;
 use crate::reference::{PixelSet, Scene};
-use crate::shade::phong_f32;
+use crate::shade::{phong_f32, Normals};
 use crate::volume::locate_f32;
 use crate::Rgba;
 use rayon::prelude::*;
@@ -151,6 +151,37 @@ fn tri<const W16: bool>(data: &[u8], base: usize, lc: &LatticeConsts, f: [f32; 3
     lerp(lerp(x00, x10, f[1]), lerp(x01, x11, f[1]), f[2])
 }
 
+/// The derivative of the trilinear interpolant in the cell at `base`
+/// ([`Normals::Cell`]), per world unit: the x, y and z differences across
+/// the cell, interpolated over the other two axes. `gscale` is the
+/// central difference's 1/(2·stride·spacing), so the cell's one-step
+/// difference takes twice it (exact in binary).
+#[inline(always)]
+fn cell_gradient<const W16: bool>(
+    data: &[u8],
+    base: usize,
+    lc: &LatticeConsts,
+    f: [f32; 3],
+) -> [f32; 3] {
+    let v = |o: usize| sample::<W16>(data, base + o);
+    let (dy, dz) = (lc.dy, lc.dz);
+    let c = [0, 1, dy, dy + 1, dz, dz + 1, dz + dy, dz + dy + 1].map(v);
+    let (x00, x10) = (lerp(c[0], c[1], f[0]), lerp(c[2], c[3], f[0]));
+    let (x01, x11) = (lerp(c[4], c[5], f[0]), lerp(c[6], c[7], f[0]));
+    let gx = lerp(
+        lerp(c[1] - c[0], c[3] - c[2], f[1]),
+        lerp(c[5] - c[4], c[7] - c[6], f[1]),
+        f[2],
+    );
+    let gy = lerp(x10 - x00, x11 - x01, f[2]);
+    let gz = lerp(x01 - x00, x11 - x10, f[1]);
+    [
+        gx * (2.0 * lc.gscale[0]),
+        gy * (2.0 * lc.gscale[1]),
+        gz * (2.0 * lc.gscale[2]),
+    ]
+}
+
 /// Integrates one ray over the scene's lattice (f32). Returns premultiplied
 /// RGBA and the samples evaluated.
 #[inline]
@@ -197,16 +228,20 @@ fn march_ray_w<const W16: bool>(scene: &Scene, lc: &LatticeConsts, r: &RaySetup)
         if c[3] <= 0.0 {
             continue;
         }
-        // -- shade: central differences one stored sample either side.
+        // -- shade: central differences one stored sample either side, or
+        //    the cell's own derivative (shade::Normals).
         if scene.params.shading {
-            let g = [
-                (tri::<W16>(data, base + 1, lc, f) - tri::<W16>(data, base - 1, lc, f))
-                    * lc.gscale[0],
-                (tri::<W16>(data, base + lc.dy, lc, f) - tri::<W16>(data, base - lc.dy, lc, f))
-                    * lc.gscale[1],
-                (tri::<W16>(data, base + lc.dz, lc, f) - tri::<W16>(data, base - lc.dz, lc, f))
-                    * lc.gscale[2],
-            ];
+            let g = match scene.params.normals {
+                Normals::Central => [
+                    (tri::<W16>(data, base + 1, lc, f) - tri::<W16>(data, base - 1, lc, f))
+                        * lc.gscale[0],
+                    (tri::<W16>(data, base + lc.dy, lc, f) - tri::<W16>(data, base - lc.dy, lc, f))
+                        * lc.gscale[1],
+                    (tri::<W16>(data, base + lc.dz, lc, f) - tri::<W16>(data, base - lc.dz, lc, f))
+                        * lc.gscale[2],
+                ],
+                Normals::Cell => cell_gradient::<W16>(data, base, lc, f),
+            };
             c = phong_f32(c, g, r.to_eye);
         }
         // -- composite front to back; terminate early.

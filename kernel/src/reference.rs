@@ -10,7 +10,7 @@
 //! function (Marschner–Lobb) with exactly the same integrator.
 use crate::camera::{ray_samples, Camera};
 use crate::domain::Domain;
-use crate::shade::phong_f64;
+use crate::shade::{phong_f64, Normals};
 use crate::transfer::TransferFunction;
 use crate::volume::{locate_f64, Lattice};
 use crate::{KernelError, Result, Rgba};
@@ -25,6 +25,8 @@ pub struct RenderParams {
     pub shading: bool,
     /// Early ray termination threshold on accumulated opacity (1 = off).
     pub ert: f64,
+    /// The gradient estimator shading uses ([`Normals`]).
+    pub normals: Normals,
 }
 
 impl Default for RenderParams {
@@ -33,6 +35,7 @@ impl Default for RenderParams {
             step: 0.5,
             shading: true,
             ert: 0.99,
+            normals: Normals::Central,
         }
     }
 }
@@ -199,6 +202,12 @@ pub trait Field: Sync {
     fn value(&self, g: [f64; 3]) -> f64;
     /// Gradient in stored units per world unit at g.
     fn gradient(&self, g: [f64; 3], spacing: [f64; 3]) -> [f64; 3];
+    /// The gradient [`Normals::Cell`] shades with: for a lattice the
+    /// derivative of the trilinear interpolant in g's cell. A field that
+    /// is not a lattice has no cells; by default it gives its gradient.
+    fn cell_gradient(&self, g: [f64; 3], spacing: [f64; 3]) -> [f64; 3] {
+        self.gradient(g, spacing)
+    }
 }
 
 /// Trilinear interpolation of a lattice with central-difference gradients
@@ -209,6 +218,21 @@ impl LatticeField<'_> {
     /// Trilinear value with the cell's lower corner shifted by `shift`
     /// stored samples along each axis (central differences shift by ±1).
     fn tri(&self, g: [f64; 3], shift: [i64; 3]) -> f64 {
+        self.weighted(g, shift, |f, a| if a == 1 { f } else { 1.0 - f }, 3)
+    }
+
+    /// Σ over the 8 corners of the cell at g (its lower corner shifted by
+    /// `shift`) of the corner's value times Π_axis w(f_axis, corner bit);
+    /// the axis `plain` (0…2; 3 = none) takes the weight `-1` / `+1` of
+    /// the interpolant's derivative instead, so `weighted(g, 0, w, a)` is
+    /// ∂/∂f_a of the trilinear value in the cell.
+    fn weighted(
+        &self,
+        g: [f64; 3],
+        shift: [i64; 3],
+        w: impl Fn(f64, i64) -> f64,
+        plain: usize,
+    ) -> f64 {
         let l = &self.0;
         let mut n = [0i64; 3];
         let mut f = [0f64; 3];
@@ -229,10 +253,20 @@ impl LatticeField<'_> {
         for c in 0..2 {
             for b in 0..2 {
                 for a in 0..2 {
-                    let w = (if a == 1 { f[0] } else { 1.0 - f[0] })
-                        * (if b == 1 { f[1] } else { 1.0 - f[1] })
-                        * (if c == 1 { f[2] } else { 1.0 - f[2] });
-                    v += w * at(n[0] + a, n[1] + b, n[2] + c);
+                    let bits = [a, b, c];
+                    let mut wt = 1.0;
+                    for ax in 0..3 {
+                        wt *= if ax == plain {
+                            if bits[ax] == 1 {
+                                1.0
+                            } else {
+                                -1.0
+                            }
+                        } else {
+                            w(f[ax], bits[ax])
+                        };
+                    }
+                    v += wt * at(n[0] + a, n[1] + b, n[2] + c);
                 }
             }
         }
@@ -253,6 +287,11 @@ impl Field for LatticeField<'_> {
             dn[a] = -1;
             (self.tri(g, up) - self.tri(g, dn)) / (2.0 * s[a] as f64 * spacing[a])
         })
+    }
+    fn cell_gradient(&self, g: [f64; 3], spacing: [f64; 3]) -> [f64; 3] {
+        let s = self.0.desc.stride;
+        let w = |f: f64, bit: i64| if bit == 1 { f } else { 1.0 - f };
+        [0, 1, 2].map(|a| self.weighted(g, [0; 3], w, a) / (s[a] as f64 * spacing[a]))
     }
 }
 
@@ -293,7 +332,11 @@ pub fn render_pixel(scene: &Scene, field: &dyn Field, i: u32, j: u32) -> ([f64; 
             continue;
         }
         if scene.params.shading {
-            let gr = field.gradient(g, scene.spacing).map(|d| d * unit);
+            let gr = match scene.params.normals {
+                Normals::Central => field.gradient(g, scene.spacing),
+                Normals::Cell => field.cell_gradient(g, scene.spacing),
+            };
+            let gr = gr.map(|d| d * unit);
             c = phong_f64(c, gr, to_eye);
         }
         let t = 1.0 - acc[3];
@@ -336,4 +379,61 @@ pub fn render(scene: &Scene, field: &dyn Field, pixels: &PixelSet, out: &mut [Rg
             n
         })
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::Volume;
+
+    fn field_of(dims: [usize; 3], f: impl Fn(usize, usize, usize) -> u8) -> Volume {
+        let mut data = Vec::with_capacity(dims.iter().product());
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    data.push(f(x, y, z));
+                }
+            }
+        }
+        Volume::new("t", dims, [1.0, 2.0, 0.5], data).unwrap()
+    }
+
+    /// On a linear field the trilinear interpolant is the field, so both
+    /// estimators give its exact gradient inside the volume (per world
+    /// unit: the spacing divides); on a curved one the cell's derivative
+    /// is the secant across the cell and differs from the central one.
+    #[test]
+    fn cell_gradient_is_the_interpolants_derivative() {
+        let sp = [1.0, 2.0, 0.5];
+        let lin = field_of([9, 8, 7], |x, y, z| (3 * x + 5 * y + 7 * z) as u8);
+        let lat = lin.whole_lattice();
+        let f = LatticeField(lat.view());
+        let want = [3.0 / sp[0], 5.0 / sp[1], 7.0 / sp[2]];
+        for g in [[1.25, 2.5, 3.75], [4.0, 3.0, 2.0], [6.9, 5.1, 1.01]] {
+            for (name, got) in [
+                ("cell", f.cell_gradient(g, sp)),
+                ("central", f.gradient(g, sp)),
+            ] {
+                for a in 0..3 {
+                    assert!(
+                        (got[a] - want[a]).abs() < 1e-9,
+                        "{name} at {g:?} axis {a}: {} vs {}",
+                        got[a],
+                        want[a]
+                    );
+                }
+            }
+        }
+        // x²: at x = 2.5 the cell [2, 3] gives 9 − 4 = 5 = the exact
+        // derivative 2x; at x = 2.25 still 5 (constant in the cell), where
+        // the central difference of the interpolant gives 4.5 (2·2.25 = 4.5).
+        let sq = field_of([8, 4, 4], |x, _, _| (x * x) as u8);
+        let lat = sq.whole_lattice();
+        let f = LatticeField(lat.view());
+        let c = f.cell_gradient([2.25, 1.0, 1.0], sp);
+        assert!((c[0] - 5.0).abs() < 1e-9, "cell x: {}", c[0]);
+        assert!(c[1].abs() < 1e-12 && c[2].abs() < 1e-12);
+        let d = f.gradient([2.25, 1.0, 1.0], sp);
+        assert!((d[0] - 4.5).abs() < 1e-9, "central x: {}", d[0]);
+    }
 }

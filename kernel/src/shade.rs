@@ -19,6 +19,44 @@ pub const SHININESS: i32 = 10;
 /// light, so homogeneous regions are not darkened by noise directions.
 pub const GRAD_EPS: f64 = 1e-3;
 
+/// How the gradient that Phong shades with is estimated: part of the
+/// scene model (it changes pixels), so every path implements both and is
+/// tested against the reference in each.
+///
+/// - `Central`: central differences one stored sample either side,
+///   each taken of the trilinear field (the reference's definition, and
+///   the default). Smooth across cell faces; a sample reads the 4×4×4
+///   neighbourhood of its cell (the SIMD path: 12 row gathers).
+/// - `Cell`: the derivative of the trilinear interpolant inside the
+///   sample's cell, from its 8 corners only, which the value already
+///   read (the SIMD path: 4 row gathers, none for the gradient). A
+///   forward difference across the cell, continuous inside a cell and
+///   not across its faces, so shading can show the lattice on smooth
+///   surfaces; the README's "Normals" table charts its speed against its
+///   distance from `Central`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Normals {
+    #[default]
+    Central,
+    Cell,
+}
+
+impl Normals {
+    /// Every estimator, for the tests and the command line.
+    pub const ALL: [Normals; 2] = [Normals::Central, Normals::Cell];
+    /// The command-line and stats name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Normals::Central => "central",
+            Normals::Cell => "cell",
+        }
+    }
+    /// Parses a name of [`Normals::name`].
+    pub fn parse(s: &str) -> Option<Normals> {
+        Normals::ALL.into_iter().find(|n| n.name() == s)
+    }
+}
+
 /// Shades a premultiplied sample (f64, reference).
 #[inline]
 pub fn phong_f64(c: [f64; 4], grad: [f64; 3], to_eye: [f64; 3]) -> [f64; 4] {

@@ -7,6 +7,14 @@ use kernel::transfer::TransferFunction;
 use kernel::volume::{LatticeBuf, Volume};
 use kernel::Rgba;
 
+/// The shading cases every path is checked in: emission–absorption, and
+/// Phong with each gradient estimator (`kernel::shade::Normals`).
+pub const SHADINGS: [(bool, kernel::shade::Normals); 3] = [
+    (false, kernel::shade::Normals::Central),
+    (true, kernel::shade::Normals::Central),
+    (true, kernel::shade::Normals::Cell),
+];
+
 pub fn spec(w: u32, h: u32, az: f64, el: f64, persp: bool) -> CameraSpec {
     CameraSpec {
         az_deg: az,

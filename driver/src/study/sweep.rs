@@ -623,6 +623,7 @@ fn run_job(
         step: job.step,
         shading: true,
         ert: job.ert,
+        ..RenderParams::default()
     };
     // -- the reference: one rank, i = 0, a quarter of the step, no ERT.
     let rkey = job.reference_key();
@@ -632,6 +633,7 @@ fn run_job(
             step: job.step.min(BASE_STEP) * REFERENCE_STEP_FACTOR,
             shading: true,
             ert: 1.0,
+            ..RenderParams::default()
         };
         let img = raycast::render_whole(vol, &tf, spec, rp, pool)?;
         kernel::image::write_png(&images.join(&ref_name), spec.width, spec.height, &img)?;

@@ -193,6 +193,7 @@ fn frame(vol: &Volume, view: View, step: f64, field: &dyn Field) -> Result<Vec<R
             step,
             shading: false,
             ert: 1.0,
+            ..RenderParams::default()
         },
         1.0,
     )?;

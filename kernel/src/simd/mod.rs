@@ -45,7 +45,7 @@ pub use avx2::Avx2;
 use crate::bricks::{Blocks, BrickGeom, Bricks, Gradients, APRON_LO};
 use crate::march::{RaySetup, SetupConsts};
 use crate::reference::{PixelSet, Scene};
-use crate::shade::{AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
+use crate::shade::{Normals, AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
 use crate::{KernelError, Result, Rgba};
 use lanes::{FloatLanes, IntLanes, Pair, MAX_LANES};
 use wide::{f32x8, i32x8};
@@ -272,6 +272,8 @@ struct Ctx<'a> {
     base_hi: i32,
     ert: f32,
     shading: bool,
+    /// [`Normals::Cell`]: the gradient from the value's own corners.
+    cell: bool,
 }
 
 impl<'a> Ctx<'a> {
@@ -393,6 +395,7 @@ impl<'a> Ctx<'a> {
             sz,
             ert: scene.params.ert as f32,
             shading: scene.params.shading,
+            cell: scene.params.normals == Normals::Cell,
         })
     }
 }
@@ -578,6 +581,25 @@ fn tri8<F: FloatLanes>(v: [F; 8], f: &[F; 3]) -> F {
     )
 }
 
+/// The derivative of the trilinear interpolant of 8 corner values (x
+/// fastest) in their cell, in one-sample differences ([`Normals::Cell`];
+/// the operations of `march::cell_gradient`, with FMA lerps): x from
+/// the four x edges, y and z from the x-interpolated rows.
+#[inline(always)]
+fn cell_grad<F: FloatLanes>(v: [F; 8], f: &[F; 3]) -> [F; 3] {
+    let (x00, x10) = (lerp(v[0], v[1], f[0]), lerp(v[2], v[3], f[0]));
+    let (x01, x11) = (lerp(v[4], v[5], f[0]), lerp(v[6], v[7], f[0]));
+    [
+        lerp(
+            lerp(v[1] - v[0], v[3] - v[2], f[1]),
+            lerp(v[5] - v[4], v[7] - v[6], f[1]),
+            f[2],
+        ),
+        lerp(x10 - x00, x11 - x01, f[2]),
+        lerp(x01 - x00, x11 - x10, f[1]),
+    ]
+}
+
 /// Marches one packet. `UNIT` is true when every stride is 1 (whole
 /// volumes, i = 0), which drops the lattice arithmetic; `PRE` reads
 /// precomputed gradients; `W16` 16-bit samples.
@@ -742,7 +764,23 @@ where
             if take.any() {
                 let mut col = each3!(ch => lerp(e0[ch], e1[ch], t));
                 if c.shading {
-                    let (gx, gy, gz) = if PRE {
+                    let (gx, gy, gz) = if c.cell {
+                        // The cell's 8 corners: the value bytes of the
+                        // packed words, or samples x, x+1 of the 4 rows.
+                        let v8 = if PRE {
+                            each8!(o => (corners[o] & I::splat(0xff)).round_float())
+                        } else {
+                            let r = [w00, w10, w01, w11];
+                            each8!(o => if o & 1 == 0 {
+                                byte::<1, W16, I>(r[o / 2])
+                            } else {
+                                byte::<2, W16, I>(r[o / 2])
+                            })
+                        };
+                        let two = F::splat(2.0);
+                        let [gx, gy, gz] = cell_grad(v8, &f);
+                        (gx * two, gy * two, gz * two)
+                    } else if PRE {
                         // Signed bytes 1..3, stored halved.
                         let [gx, gy, gz] = each3!(a => {
                             let k = a as i32 + 1;
