@@ -507,13 +507,21 @@ fn bricks_round_trip_every_sample() {
                 }
             }
             assert_eq!(v.to_linear().data, lat.data);
-            // Every brick's range is its samples'.
+            // Every brick's range is that of the samples its cells
+            // interpolate: its cells' corners, local 1 ..= E + 1 per axis
+            // (the apron's others only feed gradients).
             let bl = b.geom.brick_len();
+            let side = b.geom.side();
             let voxel = lat.desc.voxel;
             for (i, mm) in b.minmax.iter().enumerate() {
-                let s: Vec<u32> = (i * bl..(i + 1) * bl)
-                    .map(|k| voxel.read(&b.data, k))
-                    .collect();
+                let mut s = Vec::new();
+                for k in 1..=edge + 1 {
+                    for j in 1..=edge + 1 {
+                        for x in 1..=edge + 1 {
+                            s.push(voxel.read(&b.data, i * bl + x + side * (j + side * k)));
+                        }
+                    }
+                }
                 let (lo, hi) = (*s.iter().min().unwrap(), *s.iter().max().unwrap());
                 assert_eq!(*mm, [lo as u16, hi as u16]);
             }
@@ -530,21 +538,37 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
     rank_file_round_trip(&random_volume16([37, 23, 41], 9));
 }
 
+/// A whole `sc` image from `src` on this CPU's best path, 8-ray packets,
+/// skipping on: the pixels and the samples counted.
+fn render_src(sc: &Scene, src: &kernel::simd::Source) -> (Vec<kernel::Rgba>, kernel::simd::Counts) {
+    let (w, h) = (sc.camera.spec.width, sc.camera.spec.height);
+    let px = kernel::reference::PixelSet::full(w, h);
+    let mut out = vec![[0.0; 4]; px.len()];
+    let n = kernel::simd::render(sc, src, true, Isa::Best, Packet::Rays8, &px, &mut out).unwrap();
+    (out, n)
+}
+
+/// Writes the whole volume's lattice as one rank file of brick edge
+/// `edge` (0: linear).
+fn write_whole(vol: &Volume, lat: &LatticeBuf, p: &std::path::Path, edge: usize) {
+    let meta = kernel::rankfile::RankMeta {
+        desc: lat.desc,
+        volume_dims: vol.dims,
+        spacing: vol.spacing,
+        domain: Domain::WHOLE,
+        lattice_step: 1.0,
+        rank: 0,
+    };
+    kernel::rankfile::write(p, &meta, &lat.data, edge).unwrap();
+}
+
 fn rank_file_round_trip(vol: &Volume) {
-    use kernel::rankfile::{self, RankFile, RankHeader, Storage, HEADER_LEN};
+    use kernel::rankfile::{RankFile, RankHeader, Storage, HEADER_LEN};
     let lat = vol.whole_lattice();
     let d = tempfile::tempdir().unwrap();
     let write = |name: &str, edge: usize| {
         let p = d.path().join(name);
-        let meta = rankfile::RankMeta {
-            desc: lat.desc,
-            volume_dims: vol.dims,
-            spacing: vol.spacing,
-            domain: Domain::WHOLE,
-            lattice_step: 1.0,
-            rank: 0,
-        };
-        rankfile::write(&p, &meta, &lat.data, edge).unwrap();
+        write_whole(vol, &lat, &p, edge);
         p
     };
     for edge in [0, 16, 32, 64] {
@@ -607,6 +631,63 @@ fn rank_file_round_trip(vol: &Volume) {
     }
 }
 
+/// A rank file as ivr wrote them before #16: each brick's min/max over the
+/// whole stored brick, apron included, where it now keeps the range of
+/// the samples its cells interpolate (`BrickGeom::cells_range`). Wider,
+/// so it skips less, never wrongly: it still opens, with the same samples
+/// and the same image.
+#[test]
+fn rank_files_with_whole_brick_ranges_still_open() {
+    use kernel::rankfile::{self, RankFile, RankHeader, Storage, HEADER_LEN};
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let lat = vol.whole_lattice();
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("new.ivrb");
+    write_whole(&vol, &lat, &p, 16);
+    let good = std::fs::read(&p).unwrap();
+    let mut h: RankHeader = bytemuck::pod_read_unaligned(&good[..HEADER_LEN]);
+    let g = kernel::bricks::BrickGeom::new(h.desc(), 16).unwrap();
+    let mut b = good.clone();
+    let (mm, data) = b[HEADER_LEN..].split_at_mut(rankfile::minmax_len(g.count()));
+    let mut wider = 0;
+    for (i, brick) in data.chunks_exact(g.brick_bytes()).enumerate() {
+        let (lo, hi) = vol.voxel.range((u32::MAX, 0), brick);
+        let old = [(lo as u16).to_le_bytes(), (hi as u16).to_le_bytes()].concat();
+        wider += usize::from(mm[4 * i..4 * i + 4] != old[..]);
+        mm[4 * i..4 * i + 4].copy_from_slice(&old);
+    }
+    assert!(wider > 0, "the whole bricks' ranges must differ somewhere");
+    h.data_checksum = rankfile::fnv1a(&b[HEADER_LEN..]);
+    h.header_checksum = rankfile::fnv1a(&bytemuck::bytes_of(&h)[..HEADER_LEN - 8]);
+    b[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
+    let po = d.path().join("old.ivrb");
+    std::fs::write(&po, &b).unwrap();
+    let (new, old) = (
+        RankFile::open(&p).unwrap(),
+        RankFile::open(&po).expect("a pre-#16 rank file opens"),
+    );
+    let (Storage::Bricked(bn), Storage::Bricked(bo)) = (new.storage(), old.storage()) else {
+        panic!("wrong layout read back");
+    };
+    assert_eq!(bo.to_linear().data, lat.data);
+    let sc = scene(
+        &vol,
+        &lat,
+        &TransferFunction::preset("hipip").unwrap(),
+        spec(45, 37, 30.0, 20.0, false),
+        RenderParams::default(),
+    );
+    let (a, ca) = render_src(&sc, &kernel::simd::Source::Bricks(bn));
+    let (c, cc) = render_src(&sc, &kernel::simd::Source::Bricks(bo));
+    assert!(bits(&a) == bits(&c), "the wider ranges changed a pixel");
+    assert!(
+        ca.evaluated < cc.evaluated,
+        "the cells' ranges must skip more: {} vs {} evaluated",
+        ca.evaluated,
+        cc.evaluated
+    );
+}
+
 /// Precomputed gradients halve and round each central difference to an
 /// i8, so shading moves by a few levels where gradients are small (worst
 /// seen at 45×37: hipip 1.4, ml 3.1, skull70 4.2, head 6.7 levels — head's
@@ -628,30 +709,11 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
                 RenderParams::default(),
             );
             let px = kernel::reference::PixelSet::full(45, 37);
-            let (mut a, mut b) = (vec![[0.0; 4]; px.len()], vec![[0.0; 4]; px.len()]);
             let blocks = kernel::bricks::Blocks::new(lat.view(), 16).unwrap();
             let grads = kernel::bricks::Gradients::new(&lat.view(), 16).unwrap();
             assert_eq!(grads.packed.len(), lat.data.len(), "one word per sample");
-            let ca = kernel::simd::render(
-                &sc,
-                &kernel::simd::Source::Linear(&blocks),
-                true,
-                Isa::Best,
-                Packet::Rays8,
-                &px,
-                &mut a,
-            )
-            .unwrap();
-            let cb = kernel::simd::render(
-                &sc,
-                &kernel::simd::Source::Precomputed(&grads),
-                true,
-                Isa::Best,
-                Packet::Rays8,
-                &px,
-                &mut b,
-            )
-            .unwrap();
+            let (a, ca) = render_src(&sc, &kernel::simd::Source::Linear(&blocks));
+            let (b, cb) = render_src(&sc, &kernel::simd::Source::Precomputed(&grads));
             assert_eq!(
                 ca, cb,
                 "{name}: the same samples must be walked and evaluated"
@@ -692,13 +754,8 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
                 ..sc.params
             };
             let sc = Scene { params: cell, ..sc };
-            let (mut a, mut b) = (vec![[0.0; 4]; px.len()], vec![[0.0; 4]; px.len()]);
-            for (src, out) in [
-                (kernel::simd::Source::Linear(&blocks), &mut a),
-                (kernel::simd::Source::Precomputed(&grads), &mut b),
-            ] {
-                kernel::simd::render(&sc, &src, true, Isa::Best, Packet::Rays8, &px, out).unwrap();
-            }
+            let a = render_src(&sc, &kernel::simd::Source::Linear(&blocks)).0;
+            let b = render_src(&sc, &kernel::simd::Source::Precomputed(&grads)).0;
             assert!(
                 bits(&a) == bits(&b),
                 "{name} persp={persp}: cell normals, precomputed vs on the fly changed a pixel"

@@ -11,10 +11,16 @@
 //! apron) replicate the edge; the kernel never reads them, because the
 //! lattice is itself padded (see [`crate::volume::PAD_LO`]).
 //!
-//! Each brick also carries its min and max sample (apron included), which
-//! is all empty-space skipping needs: a brick whose value range maps to
-//! zero opacity cannot contribute to any pixel (see
-//! [`Bricks::offsets`]).
+//! Each brick also carries the min and max of the samples its cells'
+//! values interpolate (b·E ..= (b+1)·E per axis, the corners n, n+1),
+//! which is all empty-space skipping needs: a brick whose value range
+//! maps to zero opacity cannot contribute to any pixel (see
+//! [`Bricks::offsets`]). The rest of the apron is left out: only the
+//! gradient reads it, and a sample is shaded only where its value is
+//! visible. (It was counted until #16; the tighter range skips 5–10 %
+//! more samples, README "Fewer loads per sample", with the same
+//! bytes.) The same rule
+//! as the cost model's `ranges::block_ranges`.
 //!
 //! The cost of the apron is (E+3)³/E³: 1.31× at E = 32, 1.15× at E = 64.
 //! It is reported as `resident_bytes` in the stats, next to the voxel
@@ -92,6 +98,25 @@ impl BrickGeom {
             nb: desc.dims.map(|d| d.div_ceil(edge)),
         })
     }
+    /// The range (min, max in stored units; (u32::MAX, 0) if empty) of
+    /// the samples in one stored brick that its cells' values
+    /// interpolate: local APRON_LO ..= APRON_LO + E per axis (the module's
+    /// doc: the min/max that empty-space skipping keeps per brick).
+    pub fn cells_range(&self, voxel: Voxel, brick: &[u8]) -> (u32, u32) {
+        let s = self.side();
+        let mut r = (u32::MAX, 0);
+        for k in APRON_LO..=APRON_LO + self.edge {
+            for j in APRON_LO..=APRON_LO + self.edge {
+                let row = s * (j + s * k);
+                let w = voxel.bytes();
+                r = voxel.range(
+                    r,
+                    &brick[(row + APRON_LO) * w..(row + APRON_LO + self.edge + 1) * w],
+                );
+            }
+        }
+        r
+    }
     /// Stored samples per brick edge, apron included.
     pub fn side(&self) -> usize {
         self.edge + APRON_LO + APRON_HI
@@ -134,8 +159,8 @@ impl BrickGeom {
 #[derive(Clone, Copy, Debug)]
 pub struct Bricks<'a> {
     pub geom: BrickGeom,
-    /// (min, max) per brick, apron included (stored values; u16 for either
-    /// width).
+    /// (min, max) per brick of the samples its cells interpolate (see the
+    /// module's doc; stored values, u16 for either width).
     pub minmax: &'a [[u16; 2]],
     /// The bricks, brick after brick, each x fastest.
     pub data: &'a [u8],
@@ -165,7 +190,6 @@ impl BricksBuf {
                     let b = geom.index([bx, by, bz]);
                     let out = &mut data[b * bb..(b + 1) * bb];
                     let lo = [bx, by, bz].map(|v| v as i64 * e - APRON_LO as i64);
-                    let mut mm = [u16::MAX, 0u16];
                     let c = |v: i64, a: usize| v.clamp(0, d[a] - 1) as usize;
                     for k in 0..s {
                         let z = c(lo[2] + k as i64, 2);
@@ -174,11 +198,11 @@ impl BricksBuf {
                             for i in 0..s {
                                 let v = lat.at(c(lo[0] + i as i64, 0), y, z);
                                 voxel.write(out, s * (j + s * k) + i, v);
-                                mm = [mm[0].min(v as u16), mm[1].max(v as u16)];
                             }
                         }
                     }
-                    minmax[b] = mm;
+                    let (lo, hi) = geom.cells_range(voxel, out);
+                    minmax[b] = [lo.min(u16::MAX as u32) as u16, hi as u16];
                 }
             }
         }
@@ -286,9 +310,8 @@ impl<'a> Blocks<'a> {
         for bz in 0..geom.nb[2] {
             for by in 0..geom.nb[1] {
                 for bx in 0..geom.nb[0] {
-                    let r = |b: usize, a: usize| {
-                        (b * edge).saturating_sub(APRON_LO)..((b + 1) * edge + APRON_HI).min(d[a])
-                    };
+                    // The corners of the block's cells (as `BricksBuf`).
+                    let r = |b: usize, a: usize| (b * edge)..((b + 1) * edge + 1).min(d[a]);
                     let mut mm = (u16::MAX as u32, 0u32);
                     for z in r(bz, 2) {
                         for y in r(by, 1) {

@@ -566,7 +566,10 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
     // min/max decides whether empty-space skipping passes over it, so one
     // too narrow would drop visible samples with no error (issue #15; a
     // header rewritten with its checksums recomputed passes every check
-    // above). Recomputed from the samples and compared.
+    // above). Recomputed from the samples and compared: the range of the
+    // samples the brick's cells interpolate (`BrickGeom::cells_range`), or
+    // of the whole stored brick, which files written before #16 hold (wider,
+    // so it skips less, never wrongly).
     let body = &map[HEADER_LEN..];
     let voxel = h.voxel();
     let empty = (u32::MAX, 0);
@@ -579,11 +582,13 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
         let mut all = empty;
         for (b, bytes) in data.chunks_exact(g.brick_bytes()).enumerate() {
             let r = voxel.range(empty, bytes);
+            let c = g.cells_range(voxel, bytes);
+            let c = (c.0.min(u16::MAX as u32), c.1);
             let (lo, hi) = (u16_at(2 * b), u16_at(2 * b + 1));
-            if (r.0, r.1) != (lo, hi) {
+            if (c.0, c.1) != (lo, hi) && (r.0, r.1) != (lo, hi) {
                 return Err(bad(format!(
                     "brick {b}'s min/max {lo}..{hi} is not its samples' range {}..{}",
-                    r.0, r.1
+                    c.0, c.1
                 )));
             }
             all = (all.0.min(r.0), all.1.max(r.1));
