@@ -445,7 +445,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub isa: Option<String>,
     /// Layout the SIMD path reads: 0 = the linear lattice (no copy; blocks
-    /// of 16 cells for skipping), or a brick edge 16, 32, 64 (volumes
+    /// of 8 cells for skipping), or a brick edge 16, 32, 64 (volumes
     /// bricked in memory, rank files prepared on the fly); default: the
     /// plan's, else 0.
     #[arg(long)]

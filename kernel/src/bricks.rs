@@ -33,6 +33,10 @@ use crate::{KernelError, Result};
 pub const APRON_LO: usize = 1;
 /// Samples of apron above a brick's cells.
 pub const APRON_HI: usize = 2;
+/// Block edges (in cells) of a linear lattice's skipping table
+/// ([`Blocks`]): no apron to store, so smaller blocks cost only table
+/// entries.
+pub const BLOCK_EDGES: [usize; 4] = [8, 16, 32, 64];
 /// Brick edges (in cells) the format accepts.
 pub const EDGES: [usize; 3] = [16, 32, 64];
 /// Brick edge when bricks are asked for without one: 35³ = 42 875 bytes
@@ -80,9 +84,9 @@ impl BrickGeom {
     /// Block geometry over a linear lattice ([`Blocks`]): no bricked
     /// payload, so only the linear length is limited.
     pub fn blocks(desc: LatticeDesc, edge: usize) -> Result<Self> {
-        if !EDGES.contains(&edge) {
+        if !BLOCK_EDGES.contains(&edge) {
             return Err(KernelError::BadParam(format!(
-                "block edge {edge} must be one of {EDGES:?}"
+                "block edge {edge} must be one of {BLOCK_EDGES:?}"
             )));
         }
         if desc.data_len() > MAX_BYTES {

@@ -81,8 +81,13 @@ impl Default for KernelOptions {
 }
 
 /// Block edge of a linear lattice on the SIMD path: the granularity of
-/// empty-space skipping (README, "Kernel speed", for the measurement).
-pub const LINEAR_BLOCK: usize = 16;
+/// empty-space skipping. The kernel keeps a coarse level of twice the
+/// edge over these blocks, so a lane in a skipped region leaves it in
+/// jumps of 16 cells where it can and its visible samples are found at 8
+/// (#16: against blocks of 16 alone, 0.86–0.94 of the frame, README
+/// "Fewer loads per sample"; bricks keep their own edge, which their
+/// apron makes costly to shrink).
+pub const LINEAR_BLOCK: usize = 8;
 
 /// Samples in the layout a path reads.
 pub enum Samples<'a> {

@@ -245,6 +245,13 @@ struct Ctx<'a> {
     /// Packed value + gradient words ([`Source::Precomputed`] only).
     packed: &'a [i32],
     offsets: Vec<i32>,
+    /// The coarse level over the blocks of a linear source: −1 where all
+    /// (up to) 2×2×2 blocks under a coarse block are skipped, else 0; a
+    /// lane in a skipped block looks here to jump out of the coarse block
+    /// at once. Empty for bricks (their edge is the brick's own).
+    coarse: Vec<i32>,
+    cnb: [i32; 3],
+    cnbm1: [i32; 3],
     /// The classified table, one r, g, b, a entry per table position
     /// ([`FloatLanes::rgba2`]); ≥ the sample width's entries.
     rgba: &'a [[f32; 4]],
@@ -305,7 +312,11 @@ impl<'a> Ctx<'a> {
                 d.dims
             )));
         }
-        if !crate::bricks::EDGES.contains(&g.edge) || g.nb != d.dims.map(|n| n.div_ceil(g.edge)) {
+        let edges: &[usize] = match src {
+            Source::Bricks(_) => &crate::bricks::EDGES,
+            _ => &crate::bricks::BLOCK_EDGES,
+        };
+        if !edges.contains(&g.edge) || g.nb != d.dims.map(|n| n.div_ceil(g.edge)) {
             return Err(KernelError::BadParam(format!(
                 "block geometry {:?} of edge {} does not cover lattice dims {:?}",
                 g.nb, g.edge, d.dims
@@ -351,6 +362,10 @@ impl<'a> Ctx<'a> {
                 g.count()
             )));
         }
+        let coarse = match src {
+            Source::Bricks(_) => Vec::new(),
+            _ => coarse_level(&offsets, g.nb),
+        };
         // Sample indices are clamped to [base_lo, base_hi], derived from
         // this length, so any data length is safe; i32 must hold it.
         if data.len().max(packed.len()) > i32::MAX as usize {
@@ -369,10 +384,14 @@ impl<'a> Ctx<'a> {
                 d.dims
             )));
         }
+        let cnb = g.nb.map(|n| n.div_ceil(2) as i32);
         Ok(Ctx {
             data,
             packed,
             offsets,
+            coarse,
+            cnb,
+            cnbm1: cnb.map(|n| n - 1),
             rgba: &scene.tf32,
             scale: voxel.table_scale() as f32,
             imax: entries as i32 - 2,
@@ -534,6 +553,24 @@ fn fmask<I: IntLanes>(m: I) -> I::F {
     m.to_bits()
 }
 
+/// The coarse level of a block table of `nb` blocks ([`Ctx::coarse`]):
+/// coarse block c covers blocks 2c and 2c + 1 along each axis (one at an
+/// odd count's end), and is −1 only where every one of them is.
+fn coarse_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
+    let cnb = nb.map(|n| n.div_ceil(2));
+    let mut out = vec![-1; cnb[0] * cnb[1] * cnb[2]];
+    for z in 0..nb[2] {
+        for y in 0..nb[1] {
+            for x in 0..nb[0] {
+                if offsets[x + nb[0] * (y + nb[1] * z)] != -1 {
+                    out[x / 2 + cnb[0] * (y / 2 + cnb[1] * (z / 2))] = 0;
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Samples a lane may advance from a skipped brick without missing a
 /// sample of the next one: the distance to the brick's exit face in
 /// samples, minus a margin of one sample for rounding (positions are
@@ -545,6 +582,7 @@ fn fmask<I: IntLanes>(m: I) -> I::F {
 fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>>(
     c: &Ctx,
     b: &[I; 3],
+    coarse: Option<(&[I; 3], I)>,
     pos: &[F; 3],
     gd: &[F; 3],
     inv_dk: &[F; 3],
@@ -552,12 +590,25 @@ fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>>(
     let mut m = F::splat(16_777_216.0);
     for a in 0..3 {
         // Brick b spans global [origin + b·E·stride, origin + (b+1)·E·stride);
-        // the first and last bricks extend to ∓∞ (clamped positions).
+        // the first and last bricks extend to ∓∞ (clamped positions). A
+        // lane whose coarse block is skipped too takes the coarse block's
+        // faces (twice the span).
         let span = (c.emask + 1) << c.shift[a];
-        let lo = (b[a] * span + I::splat(c.origin[a])).round_float();
-        let hi = lo + F::splat(span as f32);
-        let lo = fmask(b[a].cmp_eq(I::splat(0))).blend(F::splat(f32::NEG_INFINITY), lo);
-        let hi = fmask(b[a].cmp_eq(I::splat(c.nbm1[a]))).blend(F::splat(f32::INFINITY), hi);
+        let mut lo = (b[a] * span + I::splat(c.origin[a])).round_float();
+        let mut width = F::splat(span as f32);
+        let mut first = b[a].cmp_eq(I::splat(0));
+        let mut last = b[a].cmp_eq(I::splat(c.nbm1[a]));
+        if let Some((cb, ce)) = coarse {
+            let clo = (cb[a] * (2 * span) + I::splat(c.origin[a])).round_float();
+            let cef = fmask(ce);
+            lo = cef.blend(clo, lo);
+            width = cef.blend(F::splat((2 * span) as f32), width);
+            first = ce.blend(cb[a].cmp_eq(I::splat(0)), first);
+            last = ce.blend(cb[a].cmp_eq(I::splat(c.cnbm1[a])), last);
+        }
+        let hi = lo + width;
+        let lo = fmask(first).blend(F::splat(f32::NEG_INFINITY), lo);
+        let hi = fmask(last).blend(F::splat(f32::INFINITY), hi);
         let bound = gd[a].cmp_gt(F::splat(0.0)).blend(hi, lo);
         let d = (bound - pos[a]) * inv_dk[a];
         // Parallel rays never leave through this axis.
@@ -704,7 +755,17 @@ where
         let mut adv = active & I::splat(1);
         let empty = active & !live;
         if empty.any() {
-            adv = empty.blend(brick_jump(c, &b, &pos, &gd, &inv_dk), adv);
+            let jump = if c.coarse.is_empty() {
+                brick_jump(c, &b, None, &pos, &gd, &inv_dk)
+            } else {
+                // b is clamped to [0, nb), so b/2 to [0, cnb).
+                let cb = each3!(a => b[a] >> 1);
+                let cidx = cb[0] + (cb[1] + cb[2] * c.cnb[1]) * c.cnb[0];
+                // Safety: cidx < cnb[0]·cnb[1]·cnb[2] = coarse.len().
+                let ce = unsafe { G::i32s(&c.coarse, cidx) }.cmp_eq(I::splat(-1));
+                brick_jump(c, &b, Some((&cb, ce)), &pos, &gd, &inv_dk)
+            };
+            adv = empty.blend(jump, adv);
         }
         if live_bits != 0 {
             evaluated += live_bits.count_ones() as u64;
@@ -1124,4 +1185,32 @@ fn tiles(
         }
         counts
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::coarse_level;
+
+    /// A coarse block is skipped only where every block under it is; an
+    /// odd count's last coarse block covers one block along that axis.
+    #[test]
+    fn coarse_level_is_skipped_only_where_all_its_blocks_are() {
+        let nb = [3, 2, 5];
+        let count = nb[0] * nb[1] * nb[2];
+        let at = |x: usize, y: usize, z: usize| x + nb[0] * (y + nb[1] * z);
+        let mut off = vec![-1; count];
+        assert!(coarse_level(&off, nb).iter().all(|&c| c == -1));
+        assert_eq!(coarse_level(&off, nb).len(), 6, "2 × 1 × 3 coarse blocks");
+        // One visible block in the far corner (the odd ends of x and z).
+        off[at(2, 1, 4)] = 7;
+        let c = coarse_level(&off, nb);
+        let cat = |x: usize, y: usize, z: usize| x + 2 * (y + z);
+        assert_eq!(c[cat(1, 0, 2)], 0);
+        assert_eq!(c.iter().filter(|&&v| v == 0).count(), 1);
+        // A block at an even index marks the coarse block below it only.
+        off[at(0, 0, 1)] = 0;
+        let c = coarse_level(&off, nb);
+        assert_eq!(c[cat(0, 0, 0)], 0);
+        assert_eq!(c.iter().filter(|&&v| v == 0).count(), 2);
+    }
 }
