@@ -841,3 +841,119 @@ fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
     let e = refused(&sc, kernel::simd::Source::Bricks(b.view()));
     assert!(e.contains("256"), "{e}");
 }
+
+/// Skipping evaluates exactly the samples whose own block (or brick) is
+/// kept: a jump — out of a skipped block, or of its skipped coarse block —
+/// never passes nor lands past a sample of a kept block. Counted pixel by
+/// pixel, not only compared in pixels, since a jump over transparent
+/// samples of a kept block would change no pixel: for each ray, the
+/// samples the kernel walked (`Counts::samples`, from its first owned
+/// sample) are replayed with the fast paths' own position expression and
+/// each one's block looked up in the table the kernel reads.
+#[test]
+fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
+    use kernel::bricks::{Blocks, BricksBuf};
+    use kernel::paths::LINEAR_BLOCK;
+    let (w, h) = (24, 20);
+    // Samples skipped per source kind, over every dataset and view.
+    let mut skipped = std::collections::BTreeMap::new();
+    for (name, vol, tf) in builtins(70) {
+        let lat = vol.whole_lattice();
+        let alpha: Vec<f32> = {
+            let sc = scene(
+                &vol,
+                &lat,
+                &tf,
+                spec(w, h, 0.0, 0.0, false),
+                RenderParams::default(),
+            );
+            sc.tf32.iter().map(|e| e[3]).collect()
+        };
+        let blocks = Blocks::new(lat.view(), LINEAR_BLOCK).unwrap();
+        let bricks: Vec<BricksBuf> = [16, 32]
+            .map(|e| BricksBuf::from_lattice(&lat.view(), e).unwrap())
+            .into();
+        let mut sources = vec![(
+            format!("linear {LINEAR_BLOCK}"),
+            kernel::simd::Source::Linear(&blocks),
+            blocks.geom,
+            blocks.offsets(&alpha, true),
+        )];
+        for b in &bricks {
+            sources.push((
+                format!("bricks {}", b.geom.edge),
+                kernel::simd::Source::Bricks(b.view()),
+                b.geom,
+                b.view().offsets(&alpha, true),
+            ));
+        }
+        for (az, el, persp) in [
+            (30.0, 20.0, false),
+            (200.0, -35.0, true),
+            (90.0, 0.0, false),
+        ] {
+            let sc = scene(
+                &vol,
+                &lat,
+                &tf,
+                spec(w, h, az, el, persp),
+                RenderParams::default(),
+            );
+            let setup = kernel::march::SetupConsts::new(&sc);
+            let d = sc.lattice.desc;
+            let hi = sc.cells.map(|c| c as f32);
+            for (what, src, geom, offsets) in &sources {
+                for b in 0..h {
+                    for a in 0..w {
+                        let px = kernel::reference::PixelSet {
+                            clip: [a, b, a + 1, b + 1],
+                            ..kernel::reference::PixelSet::full(w, h)
+                        };
+                        let mut out = vec![[0.0; 4]; px.len()];
+                        let n = kernel::simd::render(
+                            &sc,
+                            src,
+                            true,
+                            Isa::Best,
+                            Packet::Rays8,
+                            &px,
+                            &mut out,
+                        )
+                        .unwrap();
+                        let (i, j) = px.screen(a, b);
+                        let Some(r) = setup.setup(&sc, i, j) else {
+                            assert_eq!(n.evaluated, 0, "{name} {what}: pixel {a},{b} has no ray");
+                            continue;
+                        };
+                        let walked = n.samples as u32;
+                        assert!(r.k0 + walked <= r.k1, "{name} {what}: walked past the ray");
+                        let kept = (r.k0..r.k0 + walked)
+                            .filter(|&k| {
+                                let p = r.rs.pos(k);
+                                let bi = [0, 1, 2].map(|ax| {
+                                    let g = p[ax].max(0.0).min(hi[ax]).floor() as i32
+                                        - d.origin[ax] as i32;
+                                    (g >> geom.shift()).clamp(0, geom.nb[ax] as i32 - 1) as usize
+                                });
+                                offsets[geom.index(bi)] != -1
+                            })
+                            .count() as u64;
+                        *skipped.entry(what.clone()).or_insert(0u64) += walked as u64 - kept;
+                        assert_eq!(
+                            n.evaluated, kept,
+                            "{name} {what} view {az},{el} persp={persp}: pixel {a},{b} evaluated {} of the {kept} samples of kept blocks ({walked} walked)",
+                            n.evaluated
+                        );
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(skipped.len(), 3);
+    for (what, n) in &skipped {
+        assert!(
+            *n > 0,
+            "{what}: nothing was skipped, the test shows nothing"
+        );
+    }
+}

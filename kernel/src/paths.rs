@@ -84,9 +84,10 @@ impl Default for KernelOptions {
 /// empty-space skipping. The kernel keeps a coarse level of twice the
 /// edge over these blocks, so a lane in a skipped region leaves it in
 /// jumps of 16 cells where it can and its visible samples are found at 8
-/// (#16: against blocks of 16 alone, 0.86–0.94 of the frame, README
-/// "Fewer loads per sample"; bricks keep their own edge, which their
-/// apron makes costly to shrink).
+/// (#16: against blocks of 16 alone, 0.84–0.98 of the frame over two
+/// runs, README "Fewer loads per sample"; bricks keep their own edge,
+/// which their apron makes costly to shrink, and get the coarse level
+/// too).
 pub const LINEAR_BLOCK: usize = 8;
 
 /// Samples in the layout a path reads.

@@ -245,10 +245,10 @@ struct Ctx<'a> {
     /// Packed value + gradient words ([`Source::Precomputed`] only).
     packed: &'a [i32],
     offsets: Vec<i32>,
-    /// The coarse level over the blocks of a linear source: −1 where all
-    /// (up to) 2×2×2 blocks under a coarse block are skipped, else 0; a
-    /// lane in a skipped block looks here to jump out of the coarse block
-    /// at once. Empty for bricks (their edge is the brick's own).
+    /// The coarse level over the blocks (or bricks): −1 where all (up
+    /// to) 2×2×2 blocks under a coarse block are skipped, else 0; a lane
+    /// in a skipped block looks here to jump out of the coarse block at
+    /// once.
     coarse: Vec<i32>,
     cnb: [i32; 3],
     cnbm1: [i32; 3],
@@ -362,10 +362,7 @@ impl<'a> Ctx<'a> {
                 g.count()
             )));
         }
-        let coarse = match src {
-            Source::Bricks(_) => Vec::new(),
-            _ => coarse_level(&offsets, g.nb),
-        };
+        let coarse = coarse_level(&offsets, g.nb);
         // Sample indices are clamped to [base_lo, base_hi], derived from
         // this length, so any data length is safe; i32 must hold it.
         if data.len().max(packed.len()) > i32::MAX as usize {
@@ -577,12 +574,15 @@ fn coarse_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
 /// within a few ulp of exact, far below a sample), at least 1. The last
 /// samples before the exit are then checked one by one, so skipping never
 /// jumps over a sample a visible brick owns (the skip on/off tests check
-/// identical bytes).
+/// identical bytes, and `tests/simd.rs` counts the evaluated samples
+/// against each sample's own block). Lanes whose coarse block `cb` is
+/// skipped too (`ce`) take the coarse block's faces: twice the span.
 #[inline(always)]
 fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>>(
     c: &Ctx,
     b: &[I; 3],
-    coarse: Option<(&[I; 3], I)>,
+    cb: &[I; 3],
+    ce: I,
     pos: &[F; 3],
     gd: &[F; 3],
     inv_dk: &[F; 3],
@@ -594,18 +594,17 @@ fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>>(
         // lane whose coarse block is skipped too takes the coarse block's
         // faces (twice the span).
         let span = (c.emask + 1) << c.shift[a];
-        let mut lo = (b[a] * span + I::splat(c.origin[a])).round_float();
-        let mut width = F::splat(span as f32);
-        let mut first = b[a].cmp_eq(I::splat(0));
-        let mut last = b[a].cmp_eq(I::splat(c.nbm1[a]));
-        if let Some((cb, ce)) = coarse {
-            let clo = (cb[a] * (2 * span) + I::splat(c.origin[a])).round_float();
-            let cef = fmask(ce);
-            lo = cef.blend(clo, lo);
-            width = cef.blend(F::splat((2 * span) as f32), width);
-            first = ce.blend(cb[a].cmp_eq(I::splat(0)), first);
-            last = ce.blend(cb[a].cmp_eq(I::splat(c.cnbm1[a])), last);
-        }
+        let cef = fmask(ce);
+        let lo = cef.blend(
+            (cb[a] * (2 * span) + I::splat(c.origin[a])).round_float(),
+            (b[a] * span + I::splat(c.origin[a])).round_float(),
+        );
+        let width = cef.blend(F::splat((2 * span) as f32), F::splat(span as f32));
+        let first = ce.blend(cb[a].cmp_eq(I::splat(0)), b[a].cmp_eq(I::splat(0)));
+        let last = ce.blend(
+            cb[a].cmp_eq(I::splat(c.cnbm1[a])),
+            b[a].cmp_eq(I::splat(c.nbm1[a])),
+        );
         let hi = lo + width;
         let lo = fmask(first).blend(F::splat(f32::NEG_INFINITY), lo);
         let hi = fmask(last).blend(F::splat(f32::INFINITY), hi);
@@ -751,21 +750,17 @@ where
         let off = prev_off;
         let live = active & off.cmp_gt(I::splat(-1));
         let live_bits = live.move_mask();
-        // Lanes in skipped bricks jump to just before the brick's exit.
+        // Lanes in skipped bricks jump to just before the exit of the
+        // brick, or of its coarse block where that is skipped too.
         let mut adv = active & I::splat(1);
         let empty = active & !live;
         if empty.any() {
-            let jump = if c.coarse.is_empty() {
-                brick_jump(c, &b, None, &pos, &gd, &inv_dk)
-            } else {
-                // b is clamped to [0, nb), so b/2 to [0, cnb).
-                let cb = each3!(a => b[a] >> 1);
-                let cidx = cb[0] + (cb[1] + cb[2] * c.cnb[1]) * c.cnb[0];
-                // Safety: cidx < cnb[0]·cnb[1]·cnb[2] = coarse.len().
-                let ce = unsafe { G::i32s(&c.coarse, cidx) }.cmp_eq(I::splat(-1));
-                brick_jump(c, &b, Some((&cb, ce)), &pos, &gd, &inv_dk)
-            };
-            adv = empty.blend(jump, adv);
+            // b is clamped to [0, nb), so b/2 to [0, cnb).
+            let cb = each3!(a => b[a] >> 1);
+            let cidx = cb[0] + (cb[1] + cb[2] * c.cnb[1]) * c.cnb[0];
+            // Safety: cidx < cnb[0]·cnb[1]·cnb[2] = coarse.len().
+            let ce = unsafe { G::i32s(&c.coarse, cidx) }.cmp_eq(I::splat(-1));
+            adv = empty.blend(brick_jump(c, &b, &cb, ce, &pos, &gd, &inv_dk), adv);
         }
         if live_bits != 0 {
             evaluated += live_bits.count_ones() as u64;
