@@ -8,7 +8,12 @@ use kernel::transfer::TransferFunction;
 /// weights and lookups differ in the last bits, which can move a sample's
 /// colour by ~1e-6 and, near a transfer-function edge or the ERT
 /// threshold, let one path take one more sample than the other. One
-/// 8-bit level of the output.
+/// 8-bit level of the output. With `Normals::Cell` a sample within
+/// rounding of a cell face can fall in different cells in f32 and f64,
+/// and its gradient then differs by a whole secant step, not by ~1e-6:
+/// that is not bounded by this argument; the budget holds on every
+/// scene of these tests (`SHADINGS`), where such a sample is one of many
+/// along its ray and weighted by its own small opacity.
 const FAST_VS_REFERENCE_MAX_ABS: f32 = 1.0 / 255.0;
 
 fn check(name: &str, vol: &kernel::volume::Volume, tf: &TransferFunction) {

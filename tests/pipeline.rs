@@ -104,6 +104,20 @@ fn interleave_0_equals_the_single_rank_render() {
                     assert_eq!(got.rounds as usize, rounds(n));
                 }
             }
+            // The cell estimator reads only the corners the value reads,
+            // which every rank holds for the samples it owns: the same
+            // equality.
+            for &(az, el, persp) in &views[..2] {
+                let mut f = frame(name, 64, 56, az, el, persp, 1.0);
+                f.params.normals = kernel::shade::Normals::Cell;
+                let want = single(vol, &f);
+                let got = frame::render_local(prep.dir.path(), &prep.manifest, &f, &p).unwrap();
+                let (d, at) = worst8(&want, &got.rgb, 64);
+                assert!(
+                    d <= I0_MAX_ABS_NO_ERT,
+                    "{name} N={n} view {az},{el} cell normals: differs by {d} at {at:?}"
+                );
+            }
         }
     }
 }

@@ -21,7 +21,11 @@ use kernel::volume::{LatticeBuf, Volume};
 const SIMD_VS_SCALAR_MAX_ABS: f32 = 1.0 / 255.0;
 /// SIMD vs the f64 reference: the same budget (each fast path is within
 /// one level of the reference; the sum is not needed in practice because
-/// both round towards the same f64 value).
+/// both round towards the same f64 value). With `Normals::Cell` a sample
+/// on a cell face within rounding can take another cell's gradient in
+/// f64 than in f32 (SIMD and scalar agree: same positions, same cells);
+/// measured within the budget on these scenes, not bounded by it
+/// (`tests/equivalence.rs`, `FAST_VS_REFERENCE_MAX_ABS`).
 const SIMD_VS_REFERENCE_MAX_ABS: f32 = 1.0 / 255.0;
 /// One instruction set against another (#16): the same operations but
 /// fused or separate multiply-adds, ~1e-7 per sample; near a
@@ -359,7 +363,17 @@ fn interleaved_lattices(vol: &Volume) {
             // The lower half along x, as a Kd split would give one group.
             let (lo, hi) = ([0, 0, 0], [cells[0] / 2, cells[1], cells[2]]);
             let lat: LatticeBuf = interleave::extract(&f, offset, stride, lo, hi);
-            for (persp, ert) in [(false, 1.0), (true, 1.0), (false, 0.99), (true, 0.99)] {
+            // The cell estimator's one-sample difference is scaled by the
+            // stride (`gscale`): a member lattice is where it matters.
+            use kernel::shade::Normals::{Cell, Central};
+            for (persp, ert, normals) in [
+                (false, 1.0, Central),
+                (true, 1.0, Central),
+                (false, 0.99, Central),
+                (true, 0.99, Central),
+                (false, 1.0, Cell),
+                (true, 0.99, Cell),
+            ] {
                 let sc = Scene::new(
                     lat.view(),
                     Domain::new(lo, hi, cells),
@@ -369,6 +383,7 @@ fn interleaved_lattices(vol: &Volume) {
                     &tf,
                     RenderParams {
                         ert,
+                        normals,
                         ..RenderParams::default()
                     },
                     interleave::lattice_step(stride),
@@ -376,7 +391,7 @@ fn interleaved_lattices(vol: &Volume) {
                 .unwrap();
                 check_scene(
                     &format!(
-                        "{} i={i} member {local} stride {stride:?} persp={persp} ert={ert}",
+                        "{} i={i} member {local} stride {stride:?} persp={persp} ert={ert} normals={normals:?}",
                         vol.name
                     ),
                     &sc,
@@ -631,11 +646,12 @@ fn rank_file_round_trip(vol: &Volume) {
     }
 }
 
-/// A rank file as ivr wrote them before #16: each brick's min/max over the
-/// whole stored brick, apron included, where it now keeps the range of
-/// the samples its cells interpolate (`BrickGeom::cells_range`). Wider,
-/// so it skips less, never wrongly: it still opens, with the same samples
-/// and the same image.
+/// A rank file as ivr wrote them before #16 (format version 2): each
+/// brick's min/max over the whole stored brick, apron included, where
+/// version 3 keeps the range of the samples its cells interpolate
+/// (`BrickGeom::cells_range`). Wider, so it skips less, never wrongly: it
+/// still opens, with the same samples and the same image. Each version's
+/// ranges are checked as that version defines them.
 #[test]
 fn rank_files_with_whole_brick_ranges_still_open() {
     use kernel::rankfile::{self, RankFile, RankHeader, Storage, HEADER_LEN};
@@ -645,7 +661,7 @@ fn rank_files_with_whole_brick_ranges_still_open() {
     let p = d.path().join("new.ivrb");
     write_whole(&vol, &lat, &p, 16);
     let good = std::fs::read(&p).unwrap();
-    let mut h: RankHeader = bytemuck::pod_read_unaligned(&good[..HEADER_LEN]);
+    let h: RankHeader = bytemuck::pod_read_unaligned(&good[..HEADER_LEN]);
     let g = kernel::bricks::BrickGeom::new(h.desc(), 16).unwrap();
     let mut b = good.clone();
     let (mm, data) = b[HEADER_LEN..].split_at_mut(rankfile::minmax_len(g.count()));
@@ -657,11 +673,25 @@ fn rank_files_with_whole_brick_ranges_still_open() {
         mm[4 * i..4 * i + 4].copy_from_slice(&old);
     }
     assert!(wider > 0, "the whole bricks' ranges must differ somewhere");
-    h.data_checksum = rankfile::fnv1a(&b[HEADER_LEN..]);
-    h.header_checksum = rankfile::fnv1a(&bytemuck::bytes_of(&h)[..HEADER_LEN - 8]);
-    b[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
-    let po = d.path().join("old.ivrb");
-    std::fs::write(&po, &b).unwrap();
+    assert_eq!(h.version, rankfile::VERSION);
+    let relabel = |b: &mut Vec<u8>, version: u32, name: &str| {
+        let mut h = h;
+        h.version = version;
+        h.data_checksum = rankfile::fnv1a(&b[HEADER_LEN..]);
+        h.header_checksum = rankfile::fnv1a(&bytemuck::bytes_of(&h)[..HEADER_LEN - 8]);
+        b[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
+        let p = d.path().join(name);
+        std::fs::write(&p, &*b).unwrap();
+        p
+    };
+    // Whole-brick ranges in a version 3 file, or cells' ranges in a
+    // version 2 one: not what the version says, refused.
+    for (mut bytes, version) in [(b.clone(), rankfile::VERSION), (good.clone(), 2)] {
+        let q = relabel(&mut bytes, version, "mixed.ivrb");
+        let e = RankFile::open(&q).err().expect("mixed ranges").to_string();
+        assert!(e.contains("min/max"), "version {version}: {e}");
+    }
+    let po = relabel(&mut b, 2, "old.ivrb");
     let (new, old) = (
         RankFile::open(&p).unwrap(),
         RankFile::open(&po).expect("a pre-#16 rank file opens"),

@@ -295,8 +295,9 @@ impl<'a> Bricks<'a> {
 /// A linear lattice seen as blocks of E³ cells, for the SIMD path: the
 /// same block table as [`Bricks`] (offset per block, −1 when skipped) with
 /// offsets into the linear samples, and each block's (min, max) over the
-/// samples its cells read (one below, two above, as a brick's apron). No
-/// copy of the samples: this is how a rank holds exactly its share.
+/// samples its cells' values interpolate (b·E ..= (b+1)·E, as a brick's
+/// `cells_range`). No copy of the samples: this is how a rank holds
+/// exactly its share.
 #[derive(Clone, Debug)]
 pub struct Blocks<'a> {
     pub lat: Lattice<'a>,

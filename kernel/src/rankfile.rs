@@ -22,9 +22,15 @@ use std::path::Path;
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"IVRBRICK";
 /// Format version: 2 added 16-bit samples (`voxel_bytes`, 16-bit value
-/// ranges and brick tables); version 1 files are refused, the message
-/// says to prepare them again.
-pub const VERSION: u32 = 2;
+/// ranges and brick tables); 3 keeps each brick's min/max over the
+/// samples its cells interpolate (`BrickGeom::cells_range`, #16) where 2
+/// kept it over the whole stored brick. This ivr reads 2 and 3 (a 2's
+/// wider ranges skip less, never wrongly) and writes 3, so an older ivr
+/// refuses a new file by its version, not as damage; version 1 files are
+/// refused, the message says to prepare them again.
+pub const VERSION: u32 = 3;
+/// The oldest version this ivr reads.
+pub const OLDEST_VERSION: u32 = 2;
 /// Linear layout.
 pub const LAYOUT_LINEAR: u32 = 0;
 /// Bricked layout.
@@ -472,9 +478,9 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
     if h.magic != MAGIC {
         return Err(bad("not an ivr rank file (bad magic)".into()));
     }
-    if h.version != VERSION {
+    if !(OLDEST_VERSION..=VERSION).contains(&h.version) {
         return Err(bad(format!(
-            "rank file version {} is not supported (this ivr reads version {VERSION}: run ivr prepare again)",
+            "rank file version {} is not supported (this ivr reads versions {OLDEST_VERSION} to {VERSION}: run ivr prepare again)",
             h.version
         )));
     }
@@ -568,8 +574,7 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
     // header rewritten with its checksums recomputed passes every check
     // above). Recomputed from the samples and compared: the range of the
     // samples the brick's cells interpolate (`BrickGeom::cells_range`), or
-    // of the whole stored brick, which files written before #16 hold (wider,
-    // so it skips less, never wrongly).
+    // in a version 2 file that of the whole stored brick (see `VERSION`).
     let body = &map[HEADER_LEN..];
     let voxel = h.voxel();
     let empty = (u32::MAX, 0);
@@ -582,13 +587,17 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
         let mut all = empty;
         for (b, bytes) in data.chunks_exact(g.brick_bytes()).enumerate() {
             let r = voxel.range(empty, bytes);
-            let c = g.cells_range(voxel, bytes);
-            let c = (c.0.min(u16::MAX as u32), c.1);
+            let want = if h.version >= 3 {
+                let c = g.cells_range(voxel, bytes);
+                (c.0.min(u16::MAX as u32), c.1)
+            } else {
+                r
+            };
             let (lo, hi) = (u16_at(2 * b), u16_at(2 * b + 1));
-            if (c.0, c.1) != (lo, hi) && (r.0, r.1) != (lo, hi) {
+            if want != (lo, hi) {
                 return Err(bad(format!(
                     "brick {b}'s min/max {lo}..{hi} is not its samples' range {}..{}",
-                    c.0, c.1
+                    want.0, want.1
                 )));
             }
             all = (all.0.min(r.0), all.1.max(r.1));

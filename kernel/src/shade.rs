@@ -42,18 +42,12 @@ pub enum Normals {
 }
 
 impl Normals {
-    /// Every estimator, for the tests and the command line.
-    pub const ALL: [Normals; 2] = [Normals::Central, Normals::Cell];
-    /// The command-line and stats name.
+    /// The stats and image-parameters name (the `--normals` value).
     pub fn name(self) -> &'static str {
         match self {
             Normals::Central => "central",
             Normals::Cell => "cell",
         }
-    }
-    /// Parses a name of [`Normals::name`].
-    pub fn parse(s: &str) -> Option<Normals> {
-        Normals::ALL.into_iter().find(|n| n.name() == s)
     }
 }
 
