@@ -557,9 +557,17 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
 /// skipping on: the pixels and the samples counted.
 fn render_src(sc: &Scene, src: &kernel::simd::Source) -> (Vec<kernel::Rgba>, kernel::simd::Counts) {
     let (w, h) = (sc.camera.spec.width, sc.camera.spec.height);
-    let px = kernel::reference::PixelSet::full(w, h);
+    render_px(sc, src, &kernel::reference::PixelSet::full(w, h))
+}
+
+/// [`render_src`] of the pixel set `px`.
+fn render_px(
+    sc: &Scene,
+    src: &kernel::simd::Source,
+    px: &kernel::reference::PixelSet,
+) -> (Vec<kernel::Rgba>, kernel::simd::Counts) {
     let mut out = vec![[0.0; 4]; px.len()];
-    let n = kernel::simd::render(sc, src, true, Isa::Best, Packet::Rays8, &px, &mut out).unwrap();
+    let n = kernel::simd::render(sc, src, true, Isa::Best, Packet::Rays8, px, &mut out).unwrap();
     (out, n)
 }
 
@@ -854,17 +862,7 @@ fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
     // fields): every load stays inside the data (the index clamp is
     // derived from the data's length in samples), so it renders.
     wide.tf32 = vec![[0.1, 0.1, 0.1, 0.1]; 4082];
-    let mut out = vec![[0.0; 4]; px.len()];
-    kernel::simd::render(
-        &wide,
-        &kernel::simd::Source::Bricks(v),
-        true,
-        Isa::Best,
-        Packet::Rays8,
-        &px,
-        &mut out,
-    )
-    .unwrap();
+    let out = render_px(&wide, &kernel::simd::Source::Bricks(v), &px).0;
     assert!(out.iter().any(|p| p[3] > 0.0));
     // A classified table that is not 256 entries long.
     sc.tf32.truncate(100);
@@ -939,17 +937,7 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                             clip: [a, b, a + 1, b + 1],
                             ..kernel::reference::PixelSet::full(w, h)
                         };
-                        let mut out = vec![[0.0; 4]; px.len()];
-                        let n = kernel::simd::render(
-                            &sc,
-                            src,
-                            true,
-                            Isa::Best,
-                            Packet::Rays8,
-                            &px,
-                            &mut out,
-                        )
-                        .unwrap();
+                        let n = render_px(&sc, src, &px).1;
                         let (i, j) = px.screen(a, b);
                         let Some(r) = setup.setup(&sc, i, j) else {
                             assert_eq!(n.evaluated, 0, "{name} {what}: pixel {a},{b} has no ray");
