@@ -17,10 +17,10 @@
 //! maps to zero opacity cannot contribute to any pixel (see
 //! [`Bricks::offsets`]). The rest of the apron is left out: only the
 //! gradient reads it, and a sample is shaded only where its value is
-//! visible. (It was counted until #16; the tighter range skips 5–10 %
-//! more samples, README "Fewer loads per sample", with the same
-//! bytes.) The same rule
-//! as the cost model's `ranges::block_ranges`.
+//! visible. It was counted until #16 (rank-file format 2); the tighter
+//! range skips 5–10 % more samples with the same bytes (README "Fewer
+//! loads per sample"). The same rule as the cost model's
+//! `ranges::block_ranges`.
 //!
 //! The cost of the apron is (E+3)³/E³: 1.31× at E = 32, 1.15× at E = 64.
 //! It is reported as `resident_bytes` in the stats, next to the voxel
@@ -107,12 +107,11 @@ impl BrickGeom {
     /// interpolate: local APRON_LO ..= APRON_LO + E per axis (the module's
     /// doc: the min/max that empty-space skipping keeps per brick).
     pub fn cells_range(&self, voxel: Voxel, brick: &[u8]) -> (u32, u32) {
-        let s = self.side();
+        let (s, w) = (self.side(), voxel.bytes());
         let mut r = (u32::MAX, 0);
         for k in APRON_LO..=APRON_LO + self.edge {
             for j in APRON_LO..=APRON_LO + self.edge {
                 let row = s * (j + s * k);
-                let w = voxel.bytes();
                 r = voxel.range(
                     r,
                     &brick[(row + APRON_LO) * w..(row + APRON_LO + self.edge + 1) * w],

@@ -218,21 +218,16 @@ impl LatticeField<'_> {
     /// Trilinear value with the cell's lower corner shifted by `shift`
     /// stored samples along each axis (central differences shift by ±1).
     fn tri(&self, g: [f64; 3], shift: [i64; 3]) -> f64 {
-        self.weighted(g, shift, |f, a| if a == 1 { f } else { 1.0 - f }, 3)
+        self.weighted(g, shift, None)
     }
 
     /// Σ over the 8 corners of the cell at g (its lower corner shifted by
-    /// `shift`) of the corner's value times Π_axis w(f_axis, corner bit);
-    /// the axis `plain` (0…2; 3 = none) takes the weight `-1` / `+1` of
-    /// the interpolant's derivative instead, so `weighted(g, 0, w, a)` is
-    /// ∂/∂f_a of the trilinear value in the cell.
-    fn weighted(
-        &self,
-        g: [f64; 3],
-        shift: [i64; 3],
-        w: impl Fn(f64, i64) -> f64,
-        plain: usize,
-    ) -> f64 {
+    /// `shift`) of the corner's value times its trilinear weight, Π over
+    /// the axes of f or 1 − f; the axis `deriv`, if any, takes the weight
+    /// +1 / −1 of the interpolant's derivative instead, so
+    /// `weighted(g, [0; 3], Some(a))` is ∂/∂f_a of the trilinear value in
+    /// the cell.
+    fn weighted(&self, g: [f64; 3], shift: [i64; 3], deriv: Option<usize>) -> f64 {
         let l = &self.0;
         let mut n = [0i64; 3];
         let mut f = [0f64; 3];
@@ -256,14 +251,11 @@ impl LatticeField<'_> {
                     let bits = [a, b, c];
                     let mut wt = 1.0;
                     for ax in 0..3 {
-                        wt *= if ax == plain {
-                            if bits[ax] == 1 {
-                                1.0
-                            } else {
-                                -1.0
-                            }
-                        } else {
-                            w(f[ax], bits[ax])
+                        wt *= match (deriv == Some(ax), bits[ax] == 1) {
+                            (true, true) => 1.0,
+                            (true, false) => -1.0,
+                            (false, true) => f[ax],
+                            (false, false) => 1.0 - f[ax],
                         };
                     }
                     v += wt * at(n[0] + a, n[1] + b, n[2] + c);
@@ -290,8 +282,7 @@ impl Field for LatticeField<'_> {
     }
     fn cell_gradient(&self, g: [f64; 3], spacing: [f64; 3]) -> [f64; 3] {
         let s = self.0.desc.stride;
-        let w = |f: f64, bit: i64| if bit == 1 { f } else { 1.0 - f };
-        [0, 1, 2].map(|a| self.weighted(g, [0; 3], w, a) / (s[a] as f64 * spacing[a]))
+        [0, 1, 2].map(|a| self.weighted(g, [0; 3], Some(a)) / (s[a] as f64 * spacing[a]))
     }
 }
 
