@@ -2,7 +2,8 @@
 """What a rank's render time follows (#14): renders skull, hipip and
 shockwave at 1024² in process (N = 8 and 64, both Kd splits, views 30,20
 and 250,10, twice each) and fits each rank's render time to the samples it
-evaluated and the samples it skipped (least squares, no intercept). The
+evaluated and the samples it skipped (least squares, no intercept), then
+with the pixels of its partial image as well (relative errors). The
 ratio b/a is the relative cost of a skipped sample, EMPTY_COST in
 driver/src/prepare/balance.rs. Needs numpy; IVR overrides the binary;
 CLOCK=cpu fits the renders on the workers' CPU clocks (`render_cpu_s`)
@@ -39,6 +40,9 @@ for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in
     print(f"{name}: {a * 1e9:.1f} ns per evaluated sample, {b * 1e9:.2f} ns per skipped, ratio {b / a:.2f}, median error {100 * err:.0f} %")
     # With a cost per ray (partial-image pixel) as well.
     A3 = np.array([[r[2], r[3], r[4]] for r in sel], float)
-    x3, *_ = np.linalg.lstsq(A3, t, rcond=None)
+    # Relative errors (rows over t): a rank of N = 64 counts as much as
+    # one of N = 8, as in an imbalance.
+    x3, *_ = np.linalg.lstsq(A3 / t[:, None], np.ones_like(t), rcond=None)
     err3 = np.median(np.abs(A3 @ x3 - t) / t)
-    print(f"  + per pixel: {x3[0] * 1e9:.1f} / {x3[1] * 1e9:.2f} / {x3[2] * 1e9:.1f} ns, median error {100 * err3:.0f} %")
+    print(f"  + per pixel: {x3[0] * 1e9:.1f} / {x3[1] * 1e9:.2f} / {x3[2] * 1e9:.1f} ns, median error {100 * err3:.0f} %;"
+          f" EMPTY_COST {x3[1] / x3[0]:.3f}, RAY_COST {x3[2] / x3[0]:.1f}")

@@ -3,9 +3,12 @@
 # the cost medians (`--balance cost`), in process, i = 0, 1024², default
 # view, per dataset and N: the slowest and the mean rank's render time
 # (each rank's median over R runs), the imbalance (max − mean)/max of the
-# paper's Figure 5 over those, the same of each rank's work (evaluated
-# samples + EMPTY_COST of the skipped ones: free of timing noise), the
-# emulated frame time N nodes would see and the cost pass (median run).
+# paper's Figure 5 over those, the same on the workers' CPU clocks
+# (`render_cpu_s`: without the time the VM's host did not run them), the
+# same of each rank's work (evaluated samples + EMPTY_COST of the skipped
+# ones + RAY_COST of its partial image's pixels, driver/src/prepare/
+# balance.rs: free of timing noise), the emulated frame time N nodes
+# would see and the cost pass (median run).
 #
 #   scripts/balance_table.sh [R] [DATASETS] [RANKS] [EXTRA FLAGS...]
 #   e.g. scripts/balance_table.sh 3 "skull hipip shockwave" "8 64"
@@ -18,7 +21,7 @@ IVR=${IVR:-$(cd "$(dirname "$0")/.." && pwd)/target/release/ivr}
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'); in process, i = 0, 1024²; median of $R runs; extra flags: $*"
-echo "dataset,N,balance,render max s,render mean s,imbalance %,work imbalance %,emulated frame s,cost pass s"
+echo "dataset,N,balance,render max s,render mean s,imbalance %,CPU imbalance %,work imbalance %,emulated frame s,cost pass s"
 for d in $DATASETS; do
   for n in $RANKS; do
     for b in voxels cost; do
@@ -34,9 +37,11 @@ runs = [json.load(open(f"{t}/s{k}.json")) for k in range(1, int(r) + 1)]
 # then the imbalance of those; the frame time is the median run's.
 per_rank = [st.median(x) for x in zip(*(s["render_s"] for s in runs))]
 mx, mean = max(per_rank), st.mean(per_rank)
+cpu = [st.median(x) for x in zip(*(s["render_cpu_s"] for s in runs))]
+cpu_imb = 100 * (max(cpu) - st.mean(cpu)) / max(cpu)
 runs.sort(key=lambda s: s["frame_s_emulated"])
 s = runs[len(runs) // 2]
-print(f"{d},{n},{b},{mx:.4f},{mean:.4f},{100 * (mx - mean) / mx:.1f},{s['work_imbalance_pct']:.1f},{s['frame_s_emulated']:.4f},{s['split_s']:.3f}")
+print(f"{d},{n},{b},{mx:.4f},{mean:.4f},{100 * (mx - mean) / mx:.1f},{cpu_imb:.1f},{s['work_imbalance_pct']:.1f},{s['frame_s_emulated']:.4f},{s['split_s']:.3f}")
 PY
     done
   done

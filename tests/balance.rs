@@ -58,7 +58,7 @@ fn without_termination_work_follows_the_samples_in_the_box() {
     let tf = TransferFunction::preset("gray").unwrap();
     let p = Probe::new(&vol, &tf, &view(0.0, 1.0), None).unwrap();
     let (whole, lo, hi) = halves(n as i64 - 1);
-    let (w, a, b) = (p.work(&whole), p.work(&lo), p.work(&hi));
+    let (w, a, b) = (p.samples(&whole), p.samples(&lo), p.samples(&hi));
     assert!(w > 0.0);
     assert!(near(a + b, w), "{a} + {b} vs {w}");
     assert!(near(a, b), "{a} vs {b}");
@@ -66,9 +66,9 @@ fn without_termination_work_follows_the_samples_in_the_box() {
     let clear = TransferFunction::preset("transparent").unwrap();
     let q = Probe::new(&vol, &clear, &view(0.0, 1.0), None).unwrap();
     assert!(
-        near(q.work(&whole), EMPTY_COST * w),
+        near(q.samples(&whole), EMPTY_COST * w),
         "{} vs {}",
-        q.work(&whole),
+        q.samples(&whole),
         w
     );
 }
@@ -84,9 +84,9 @@ fn rays_stop_counting_at_each_box_s_own_threshold() {
     let all = Probe::new(&vol, &tf, &view(0.0, 1.0), None).unwrap();
     let p = Probe::new(&vol, &tf, &view(0.0, 0.99), None).unwrap();
     let (whole, lo, hi) = halves(n as i64 - 1);
-    assert!(near(p.work(&lo), p.work(&hi)));
-    assert!(near(p.work(&lo), p.work(&whole)));
-    assert!(p.work(&whole) < 0.1 * all.work(&whole));
+    assert!(near(p.samples(&lo), p.samples(&hi)));
+    assert!(near(p.samples(&lo), p.samples(&whole)));
+    assert!(p.samples(&whole) < 0.1 * all.samples(&whole));
     // Opaque only in the far half (x < 32, the eye on +x): the near half
     // is empty and cheap, the far half stops early too; with a
     // translucent far half the far box costs its samples.
@@ -105,10 +105,10 @@ fn rays_stop_counting_at_each_box_s_own_threshold() {
     ]);
     let p = Probe::new(&vol, &faint, &view(0.0, 0.99), None).unwrap();
     assert!(
-        p.work(&lo) > 3.0 * p.work(&hi),
+        p.samples(&lo) > 3.0 * p.samples(&hi),
         "{} vs {}",
-        p.work(&lo),
-        p.work(&hi)
+        p.samples(&lo),
+        p.samples(&hi)
     );
 }
 
@@ -130,7 +130,7 @@ fn oblique_rays_split_their_samples_exactly_between_boxes() {
             let (mut lo, mut hi) = (whole, whole);
             lo.hi[axis] = 23;
             hi.lo[axis] = 23;
-            let (w, a, b) = (p.work(&whole), p.work(&lo), p.work(&hi));
+            let (w, a, b) = (p.samples(&whole), p.samples(&lo), p.samples(&hi));
             // Each sample lies in exactly one half (up to the one sample
             // per ray that a face can shift).
             assert!(
@@ -157,7 +157,7 @@ fn the_depth_a_ray_reaches_does_not_depend_on_the_probe_spacing() {
     };
     let fine = Probe::new(&vol, &tf, &view_at(0.0, 0.0, 0.5, 0.99), None).unwrap();
     let coarse = Probe::new(&vol, &tf, &view_at(0.0, 0.0, 0.1, 0.99), None).unwrap();
-    let (a, b) = (fine.work(&whole) * 0.5, coarse.work(&whole) * 0.1);
+    let (a, b) = (fine.samples(&whole) * 0.5, coarse.samples(&whole) * 0.1);
     assert!(
         (a - b).abs() <= 0.05 * a,
         "voxels reached: {a} at step 0.5, {b} at 0.1"
@@ -165,7 +165,146 @@ fn the_depth_a_ray_reaches_does_not_depend_on_the_probe_spacing() {
     // And it is the depth the medium allows: 44 voxels of the 128 (per
     // ray that crosses the volume), so well short of the box.
     let all = Probe::new(&vol, &tf, &view_at(0.0, 0.0, 0.5, 1.0), None).unwrap();
-    let ratio = fine.work(&whole) / all.work(&whole);
+    let ratio = fine.samples(&whole) / all.samples(&whole);
     let want = (0.01f64).ln() / (0.9f64).ln() / 128.0;
     assert!((ratio - want).abs() <= 0.03, "ratio {ratio}, want {want}");
+}
+
+/// The frame's samples of a volume box: the count of every pixel's ray,
+/// as the kernel computes it (`kernel::camera::ray_samples`).
+fn frame_samples(spec: CameraSpec, dims: [usize; 3], spacing: [f64; 3], step: f64) -> f64 {
+    let cells = dims.map(|d| d as i64 - 1);
+    let hi = glam::DVec3::new(
+        cells[0] as f64 * spacing[0],
+        cells[1] as f64 * spacing[1],
+        cells[2] as f64 * spacing[2],
+    );
+    let cam = kernel::camera::Camera::new(spec, glam::DVec3::ZERO, hi).unwrap();
+    let smin = spacing.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut total = 0.0;
+    for j in 0..spec.height {
+        for i in 0..spec.width {
+            if let Some(rs) =
+                kernel::camera::ray_samples(&cam.ray(i, j), spacing, cells, step * smin)
+            {
+                total += rs.count as f64;
+            }
+        }
+    }
+    total
+}
+
+#[test]
+fn probe_samples_count_the_frame_s_rays_and_steps() {
+    // Without termination or skipping, the probe's samples of the whole
+    // volume are the frame's own: its rays per probe ray (the pixel size)
+    // and samples per probe sample (the step) both scaled in, whatever
+    // the spacing, zoom, image size and projection.
+    let tf = TransferFunction::preset("gray").unwrap();
+    let cases: [([usize; 3], [f64; 3], f64, f64, u32, Projection, f64); 5] = [
+        (
+            [65, 65, 65],
+            [1.0; 3],
+            30.0,
+            20.0,
+            256,
+            Projection::Ortho,
+            0.03,
+        ),
+        (
+            [65, 49, 33],
+            [1.0, 1.5, 2.5],
+            200.0,
+            -35.0,
+            192,
+            Projection::Ortho,
+            0.03,
+        ),
+        (
+            [65, 65, 65],
+            [1.0; 3],
+            0.0,
+            89.0,
+            128,
+            Projection::Ortho,
+            0.03,
+        ),
+        (
+            [65, 65, 65],
+            [1.0; 3],
+            250.0,
+            10.0,
+            320,
+            Projection::Ortho,
+            0.03,
+        ),
+        // Perspective rays fan out: the pixel is sized at the centre.
+        (
+            [65, 65, 65],
+            [1.0; 3],
+            30.0,
+            20.0,
+            256,
+            Projection::Persp { fov_deg: 30.0 },
+            0.08,
+        ),
+    ];
+    for (dims, spacing, az, el, px, projection, tol) in cases {
+        let data = vec![200u8; dims.iter().product()];
+        let vol = Volume::new("u", dims, spacing, data).unwrap();
+        let mut v = view_at(az, el, 0.5, 1.0);
+        v.camera.width = px;
+        v.camera.height = px * 3 / 4;
+        v.camera.projection = projection;
+        v.camera.zoom = 1.3;
+        let p = Probe::new(&vol, &tf, &v, None).unwrap();
+        let whole = KdBox {
+            lo: [0; 3],
+            hi: dims.map(|d| d as i64 - 1),
+        };
+        let (got, want) = (
+            p.samples(&whole),
+            frame_samples(v.camera, dims, spacing, 0.5),
+        );
+        assert!(
+            (got - want).abs() <= tol * want,
+            "{dims:?} {spacing:?} view {az},{el} {px}px {projection:?}: probe {got}, frame {want}"
+        );
+    }
+}
+
+#[test]
+fn a_box_s_pixels_are_its_partial_image_and_cost_rays() {
+    // The pixels of each box of a split are those of the partial image
+    // the frame plan gives its rank at i = 0, and the work adds RAY_COST
+    // of each to the samples.
+    use driver::frame::plan::FramePlan;
+    let dims = [65, 49, 33];
+    let spacing = [1.0, 1.5, 2.5];
+    let vol = Volume::new("u", dims, spacing, vec![200u8; dims.iter().product()]).unwrap();
+    let tf = TransferFunction::preset("gray").unwrap();
+    let v = view_at(30.0, 20.0, 0.5, 1.0);
+    let p = Probe::new(&vol, &tf, &v, None).unwrap();
+    let cells = dims.map(|d| d as i64 - 1);
+    let layout = comm::partition::Layout::new(8, 0).unwrap();
+    let plan = FramePlan::of(layout, cells, spacing, v.camera).unwrap();
+    let mut total = 0.0;
+    for rank in 0..8 {
+        let set = plan.pixel_set(rank, spacing);
+        let [a0, b0, a1, b1] = set.clip;
+        let want = ((a1 - a0) * (b1 - b0)) as f64;
+        let b = plan.boxes[rank];
+        assert_eq!(p.pixels(&b), want, "rank {rank}");
+        assert!(want > 0.0);
+        let w = p.work(&b);
+        assert!((w - p.samples(&b) - driver::prepare::balance::RAY_COST * want).abs() <= 1e-9 * w);
+        total += want;
+    }
+    // The boxes' rectangles overlap on the screen: more pixels than the
+    // whole volume's, which is what splitting costs in rays.
+    let whole = KdBox {
+        lo: [0; 3],
+        hi: cells,
+    };
+    assert!(total > p.pixels(&whole));
 }

@@ -240,7 +240,8 @@ pub struct FrameStats {
     #[serde(default)]
     pub evaluated: Vec<u64>,
     /// (max − mean)/max over the ranks of their work, evaluated samples
-    /// plus `EMPTY_COST` of each skipped one (what `--balance cost`
+    /// plus `EMPTY_COST` of each skipped one and `RAY_COST` of each pixel
+    /// of its partial image (what `--balance cost`
     /// balances; the fit of `scripts/balance_fit.py`), in percent: the
     /// imbalance of the work itself, free of timing noise.
     #[serde(default)]
@@ -557,7 +558,7 @@ pub fn frame_stats(
     let work: Vec<f64> = r
         .figures
         .iter()
-        .map(|f| crate::prepare::balance::kernel_work(f.samples, f.evaluated))
+        .map(|f| crate::prepare::balance::kernel_work(f.samples, f.evaluated, f.partial_pixels))
         .collect();
     let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
     FrameStats {

@@ -89,7 +89,8 @@ pub enum RebalanceMode {
     /// (README, "Re-balancing between frames").
     Cpu,
     /// The kernel's work ([`kernel_work`]): evaluated samples plus
-    /// [`crate::prepare::balance::EMPTY_COST`] of each skipped one. Free
+    /// [`crate::prepare::balance::EMPTY_COST`] of each skipped one and
+    /// [`crate::prepare::balance::RAY_COST`] of each pixel. Free
     /// of timing noise and the same on every run, so
     /// MPI and in-process runs move their planes alike (tests/mpi.rs).
     Work,
@@ -132,7 +133,9 @@ impl RebalanceMode {
         match self {
             RebalanceMode::Time => r.seconds,
             RebalanceMode::Cpu => r.cpu_seconds,
-            RebalanceMode::Work => kernel_work(r.counts.samples, r.counts.evaluated),
+            RebalanceMode::Work => {
+                kernel_work(r.counts.samples, r.counts.evaluated, r.tile.px.len() as u64)
+            }
         }
     }
 }
@@ -481,10 +484,12 @@ mod tests {
         };
         assert_eq!(RebalanceMode::Time.cost(&r), 0.5);
         assert_eq!(RebalanceMode::Cpu.cost(&r), 0.25);
-        assert_eq!(RebalanceMode::Work.cost(&r), kernel_work(1000, 600));
+        assert_eq!(RebalanceMode::Work.cost(&r), kernel_work(1000, 600, 0));
+        use crate::prepare::balance::{EMPTY_COST, RAY_COST};
+        assert_eq!(kernel_work(1000, 600, 0), 600.0 + EMPTY_COST * 400.0);
         assert_eq!(
-            kernel_work(1000, 600),
-            600.0 + crate::prepare::balance::EMPTY_COST * 400.0
+            kernel_work(1000, 600, 7),
+            600.0 + EMPTY_COST * 400.0 + RAY_COST * 7.0
         );
         for m in [RebalanceMode::Time, RebalanceMode::Cpu, RebalanceMode::Work] {
             assert_eq!(RebalanceMode::parse(m.name()).unwrap(), Some(m));

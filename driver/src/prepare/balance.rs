@@ -12,8 +12,10 @@
 //! of any box is then, per ray, its samples inside the box until the
 //! optical depth gathered *since the box's face* reaches the frame's
 //! early-termination threshold (each rank terminates on its own segment,
-//! 3.6), skipped samples at [`EMPTY_COST`]: one slab test and one binary
-//! search per ray. The work of a box is not the sum of its parts, and the
+//! 3.6), skipped samples at [`EMPTY_COST`], scaled to the frame's rays,
+//! plus [`RAY_COST`] per pixel of the box's partial image (its projected
+//! rectangle, as the frame plan clips it): one slab test and one binary
+//! search per probe ray. The work of a box is not the sum of its parts, and the
 //! view matters: at the default view a box behind the skull's front bone
 //! renders the whole brain that a front box never reaches.
 //!
@@ -35,21 +37,36 @@ use kernel::transfer::{classified_alpha_zero, TransferFunction};
 /// global grid, so the two disagree near block faces.
 pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 
-/// Work of a skipped sample relative to an evaluated one: a least-squares
-/// fit of per-rank render time to evaluated and skipped samples
-/// (`scripts/balance_fit.py`: skull, hipip, shockwave; N = 8 and 64; both
-/// splits; two views; AMD EPYC) gave 14 ns an evaluated and 3.4 ns a
-/// skipped sample (0.24) in one run and 0.09 in a noisier one, 0.07 to
-/// 0.31 per dataset: per-rank times vary 20–30 % from run to run on this
-/// VM. Skipping jumps whole blocks, but every sample position it passes
-/// is still stepped and tested for ownership and the exit.
-pub const EMPTY_COST: f64 = 0.25;
+/// Work of a skipped sample relative to an evaluated one, and of a pixel
+/// of a rank's partial image (a ray set up, its slab test, its pixel
+/// written) in evaluated samples: a least-squares fit of per-rank render
+/// time to the three counts, in relative error (`scripts/balance_fit.py`:
+/// skull, hipip, shockwave; N = 8 and 64; both splits; two views; AMD
+/// EPYC, after the kernel's two-level skipping). Per dataset, on the
+/// workers' CPU clocks, a skipped sample came out at −0.04 to 0.14 and a
+/// pixel at 7.5 to 19 samples (wall clock: −0.08 to 0.13 and 7 to 22);
+/// the median error of a rank's predicted time fell from 11–32 % with the
+/// samples alone to 6–10 %. `scripts/balance_check.py` ranks candidate
+/// pairs on fresh renders (12 scenes: the three datasets, N = 8 and 64,
+/// both splits): this pair left a median deviation of a rank's time from
+/// its predicted share of 4.6 % averaged over the scenes, (0.1, 12) 4.7 %,
+/// (0.15, 8) 5.4 %, the former model (0.25, no pixel term) 8.8 %. A skipped sample is nearly free since the
+/// kernel jumps empty blocks whole (`kernel::simd::coarse_level`); what
+/// the samples alone missed is the cost of each ray, which is why a box
+/// behind the skull's bone (few samples, a full face of rays) was the
+/// slowest of a split that balanced samples (15 % imbalance at N = 8).
+pub const EMPTY_COST: f64 = 0.05;
+/// See [`EMPTY_COST`].
+pub const RAY_COST: f64 = 10.0;
 
 /// The kernel's work for `walked` samples of which `evaluated` were
-/// interpolated: what `--balance cost` estimates, what the stats'
-/// `work_imbalance_pct` measures and what `--rebalance work` balances.
-pub fn kernel_work(walked: u64, evaluated: u64) -> f64 {
-    evaluated as f64 + EMPTY_COST * walked.saturating_sub(evaluated) as f64
+/// interpolated, over `pixels` of partial image: what `--balance cost`
+/// estimates, what the stats' `work_imbalance_pct` measures and what
+/// `--rebalance work` balances.
+pub fn kernel_work(walked: u64, evaluated: u64, pixels: u64) -> f64 {
+    evaluated as f64
+        + EMPTY_COST * walked.saturating_sub(evaluated) as f64
+        + RAY_COST * pixels as f64
 }
 
 /// Probe rays per side of the view's square over the volume (its
@@ -181,8 +198,13 @@ pub struct Probe {
     skipped: Vec<f64>,
     /// Optical depth at which a ray stops (−ln(1 − ERT); ∞: never).
     stop: f64,
-    /// Frame samples a probe sample stands for.
+    /// Frame samples a probe sample stands for: the frame's samples per
+    /// probe sample along a ray, times the frame's rays per probe ray.
     weight: f64,
+    /// The frame's camera over the volume's world box, and the spacing:
+    /// a box's partial image is the pixel rectangle of its projection.
+    camera: Camera,
+    spacing: [f64; 3],
 }
 
 /// Samples a probe ray takes at most: its spacing is the frame's step or
@@ -330,20 +352,40 @@ impl Probe {
             } else {
                 -(1.0 - view.ert).ln()
             },
-            weight: h * vox / view.step,
+            weight: h * vox / view.step
+                * rays_per_probe_ray(&cam, (u, v, 2.0 * r / n as f64), spacing, hi * 0.5),
+            camera: cam,
+            spacing,
         })
     }
 
-    /// The estimated work of the ranks of a box, in evaluated samples: of
-    /// every probe ray, its samples inside the box until the optical depth
-    /// gathered since the box's face reaches the ERT threshold, skipped
-    /// ones at [`EMPTY_COST`].
+    /// The estimated work of the ranks of a box, in evaluated samples:
+    /// [`Probe::samples`] plus [`RAY_COST`] per pixel of its partial image.
     pub fn work(&self, b: &KdBox) -> f64 {
+        self.samples(b) + RAY_COST * self.pixels(b)
+    }
+
+    /// The frame's samples in a box, in evaluated samples: of every probe
+    /// ray, its samples inside the box until the optical depth gathered
+    /// since the box's face reaches the ERT threshold, skipped ones at
+    /// [`EMPTY_COST`], scaled to the frame's step and rays.
+    pub fn samples(&self, b: &KdBox) -> f64 {
         let mut total = 0.0;
         for (ri, &o) in self.origins.iter().enumerate() {
             total += self.ray(ri, o, b);
         }
         total * self.weight
+    }
+
+    /// Pixels of the partial image of a box at i = 0: the rectangle of its
+    /// projection on the screen (`FramePlan::pixel_set`), every one a ray
+    /// the kernel sets up.
+    pub fn pixels(&self, b: &KdBox) -> f64 {
+        let s = self.spacing;
+        let w =
+            |v: [i64; 3]| DVec3::new(v[0] as f64 * s[0], v[1] as f64 * s[1], v[2] as f64 * s[2]);
+        let [x0, y0, x1, y1] = self.camera.project_box(w(b.lo), w(b.hi));
+        (x1.saturating_sub(x0) as f64) * (y1.saturating_sub(y0) as f64)
     }
 
     /// The work of a box once split among `c` groups: the sum over its
@@ -402,6 +444,27 @@ impl Probe {
         let skip = skipped[end] - skipped[k0];
         (end - k0) as f64 - (1.0 - EMPTY_COST) * skip
     }
+}
+
+/// The frame's rays that a probe ray stands for: the world area of a
+/// probe ray's cell (spacing `delta` along the cell-space axes `u` and `v`,
+/// seen along the view) over the area of a pixel where the rays cross the
+/// volume (at the volume's centre for a perspective camera).
+fn rays_per_probe_ray(
+    cam: &Camera,
+    (u, v, delta): (DVec3, DVec3, f64),
+    spacing: [f64; 3],
+    centre: DVec3,
+) -> f64 {
+    let s = DVec3::from_array(spacing);
+    let cell = ((u * s).cross(v * s)).dot(cam.forward).abs() * delta * delta;
+    let (wd, ht) = (cam.spec.width as f64, cam.spec.height as f64);
+    let depth = match cam.spec.projection {
+        kernel::camera::Projection::Ortho => 1.0,
+        kernel::camera::Projection::Persp { .. } => (centre - cam.eye).dot(cam.forward).max(1e-9),
+    };
+    let pixel = (2.0 * cam.half_w * depth / wd) * (2.0 * cam.half_h * depth / ht);
+    cell / pixel
 }
 
 /// The samples k < `k` of a ray o + t·d, t = h(k + ½), whose z rounds to
