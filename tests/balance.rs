@@ -263,7 +263,7 @@ fn probe_samples_count_the_frame_s_rays_and_steps() {
             hi: dims.map(|d| d as i64 - 1),
         };
         let (got, want) = (
-            p.samples(&whole),
+            p.samples(&whole) * p.frame_scale(),
             frame_samples(v.camera, dims, spacing, 0.5),
         );
         assert!(
@@ -276,8 +276,9 @@ fn probe_samples_count_the_frame_s_rays_and_steps() {
 #[test]
 fn a_box_s_pixels_are_its_partial_image_and_cost_rays() {
     // The pixels of each box of a split are those of the partial image
-    // the frame plan gives its rank at i = 0, and the work adds RAY_COST
-    // of each to the samples.
+    // the frame plan gives its rank at i = 0 (without its margin of a
+    // pixel on each side, and unrounded), and the work adds RAY_COST of
+    // each to the samples.
     use driver::frame::plan::FramePlan;
     let dims = [65, 49, 33];
     let spacing = [1.0, 1.5, 2.5];
@@ -294,11 +295,19 @@ fn a_box_s_pixels_are_its_partial_image_and_cost_rays() {
         let [a0, b0, a1, b1] = set.clip;
         let want = ((a1 - a0) * (b1 - b0)) as f64;
         let b = plan.boxes[rank];
-        assert_eq!(p.pixels(&b), want, "rank {rank}");
+        let got = p.pixels(&b) * p.frame_scale();
+        // The margin and the rounding: at most 2 + 2 pixels per side.
+        let (wr, hr) = ((a1 - a0) as f64, (b1 - b0) as f64);
+        let inner = (wr - 4.0).max(0.0) * (hr - 4.0).max(0.0);
+        assert!(
+            inner <= got && got <= want,
+            "rank {rank}: {got} not in [{inner}, {want}]"
+        );
         assert!(want > 0.0);
         let w = p.work(&b);
-        assert!((w - p.samples(&b) - driver::prepare::balance::RAY_COST * want).abs() <= 1e-9 * w);
-        total += want;
+        let ray = driver::prepare::balance::RAY_COST * p.pixels(&b);
+        assert!((w - p.samples(&b) - ray).abs() <= 1e-9 * w);
+        total += got;
     }
     // The boxes' rectangles overlap on the screen: more pixels than the
     // whole volume's, which is what splitting costs in rays.
@@ -306,5 +315,34 @@ fn a_box_s_pixels_are_its_partial_image_and_cost_rays() {
         lo: [0; 3],
         hi: cells,
     };
-    assert!(total > p.pixels(&whole));
+    assert!(total > p.pixels(&whole) * p.frame_scale());
+}
+
+#[test]
+fn the_planes_of_a_view_do_not_depend_on_the_image_size() {
+    // `ivr prepare --balance cost` places planes without the frame's size
+    // (tests/cli.rs renders its rank files at another): both terms of the
+    // work scale with the pixel area, so the planes agree.
+    use driver::prepare::balance::{split, BalanceMode};
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let tf = TransferFunction::preset("hipip").unwrap();
+    for n in [3usize, 8] {
+        let layout = comm::partition::Layout::new(n, 0).unwrap();
+        // (The aspect may move a plane: a narrower screen clips boxes.)
+        let planes: Vec<_> = [(1024, 1024), (56, 56), (48, 40), (1200, 1000)]
+            .into_iter()
+            .map(|(w, h)| {
+                let mut v = view_at(30.0, 20.0, 0.5, 0.99);
+                v.camera.width = w;
+                v.camera.height = h;
+                v.skip = Some(8);
+                split(&vol, layout, BalanceMode::Cost, &tf, &v, None)
+                    .unwrap()
+                    .planes
+            })
+            .collect();
+        // Same aspect, any size: the same planes, bit for bit.
+        assert_eq!(planes[0], planes[1], "N = {n}");
+        assert_eq!(planes[2], planes[3], "N = {n}");
+    }
 }

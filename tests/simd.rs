@@ -420,7 +420,9 @@ fn skipping_skips_and_counts_the_same_samples() {
     let on = kernel::simd::render(&sc, &src, true, Isa::Best, Packet::Rays8, &px, &mut o).unwrap();
     let off =
         kernel::simd::render(&sc, &src, false, Isa::Best, Packet::Rays8, &px, &mut o).unwrap();
-    let blocks = kernel::bricks::Blocks::new(lat.view(), 16).unwrap();
+    // Blocks that start at the lattice, as bricks do (the kernel's own
+    // sit on the global grid, `BrickGeom::phase`).
+    let blocks = kernel::bricks::Blocks::with_phase(lat.view(), 16, [0; 3]).unwrap();
     let lin = kernel::simd::render(
         &sc,
         &kernel::simd::Source::Linear(&blocks),
@@ -494,7 +496,7 @@ fn all_transparent_is_black_and_all_skipped() {
         .view()
         .offsets(&vec![0.0; 257], true)
         .iter()
-        .all(|&o| o == -1));
+        .all(|&o| o == kernel::bricks::SKIPPED));
 }
 
 #[test]
@@ -886,82 +888,107 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
     // Samples skipped per source kind, over every dataset and view.
     let mut skipped = std::collections::BTreeMap::new();
     for (name, vol, tf) in builtins(70) {
-        let lat = vol.whole_lattice();
-        let alpha: Vec<f32> = {
-            let sc = scene(
-                &vol,
-                &lat,
-                &tf,
-                spec(w, h, 0.0, 0.0, false),
-                RenderParams::default(),
-            );
-            sc.tf32.iter().map(|e| e[3]).collect()
-        };
-        let blocks = Blocks::new(lat.view(), LINEAR_BLOCK).unwrap();
-        let bricks: Vec<BricksBuf> = [16, 32]
-            .map(|e| BricksBuf::from_lattice(&lat.view(), e).unwrap())
-            .into();
-        let mut sources = vec![(
-            format!("linear {LINEAR_BLOCK}"),
-            kernel::simd::Source::Linear(&blocks),
-            blocks.geom,
-            blocks.offsets(&alpha, true),
-        )];
-        for b in &bricks {
-            sources.push((
-                format!("bricks {}", b.geom.edge),
-                kernel::simd::Source::Bricks(b.view()),
-                b.geom,
-                b.view().offsets(&alpha, true),
-            ));
-        }
-        for (az, el, persp) in [
-            (30.0, 20.0, false),
-            (200.0, -35.0, true),
-            (90.0, 0.0, false),
-        ] {
-            let sc = scene(
-                &vol,
-                &lat,
-                &tf,
-                spec(w, h, az, el, persp),
-                RenderParams::default(),
-            );
-            let setup = kernel::march::SetupConsts::new(&sc);
-            let d = sc.lattice.desc;
-            let hi = sc.cells.map(|c| c as f32);
-            for (what, src, geom, offsets) in &sources {
-                for b in 0..h {
-                    for a in 0..w {
-                        let px = kernel::reference::PixelSet {
-                            clip: [a, b, a + 1, b + 1],
-                            ..kernel::reference::PixelSet::full(w, h)
-                        };
-                        let n = render_px(&sc, src, &px).1;
-                        let (i, j) = px.screen(a, b);
-                        let Some(r) = setup.setup(&sc, i, j) else {
-                            assert_eq!(n.evaluated, 0, "{name} {what}: pixel {a},{b} has no ray");
-                            continue;
-                        };
-                        let walked = n.samples as u32;
-                        assert!(r.k0 + walked <= r.k1, "{name} {what}: walked past the ray");
-                        let kept = (r.k0..r.k0 + walked)
-                            .filter(|&k| {
-                                let p = r.rs.pos(k);
-                                let bi = [0, 1, 2].map(|ax| {
-                                    let g = p[ax].max(0.0).min(hi[ax]).floor() as i32
-                                        - d.origin[ax] as i32;
-                                    (g >> geom.shift()).clamp(0, geom.nb[ax] as i32 - 1) as usize
-                                });
-                                offsets[geom.index(bi)] != -1
-                            })
-                            .count() as u64;
-                        *skipped.entry(what.clone()).or_insert(0u64) += walked as u64 - kept;
-                        assert_eq!(
-                            n.evaluated, kept,
-                            "{name} {what} view {az},{el} persp={persp}: pixel {a},{b} evaluated {} of the {kept} samples of kept blocks ({walked} walked)",
-                            n.evaluated
-                        );
+        let cells = vol.cells();
+        // The whole lattice, and a Kd piece's (its own block phase on
+        // every axis: linear blocks sit on the global grid, #14).
+        let piece = (
+            [cells[0] / 3, 3, cells[2] / 5],
+            [cells[0], cells[1] * 2 / 3, cells[2]],
+        );
+        let lattices = [
+            ("whole", vol.whole_lattice(), Domain::WHOLE),
+            (
+                "piece",
+                interleave::extract(&vol, [0; 3], [1; 3], piece.0, piece.1),
+                Domain::new(piece.0, piece.1, cells),
+            ),
+        ];
+        for (which, lat, domain) in &lattices {
+            let sc_at = |az: f64, el: f64, persp: bool| {
+                Scene::new(
+                    lat.view(),
+                    *domain,
+                    camera(&vol, spec(w, h, az, el, persp)),
+                    vol.spacing,
+                    cells,
+                    &tf,
+                    RenderParams::default(),
+                    1.0,
+                )
+                .unwrap()
+            };
+            let alpha: Vec<f32> = sc_at(0.0, 0.0, false).tf32.iter().map(|e| e[3]).collect();
+            let blocks = Blocks::new(lat.view(), LINEAR_BLOCK).unwrap();
+            if *which == "piece" {
+                assert_ne!(blocks.geom.phase, [0; 3], "{name}: the piece has a phase");
+            }
+            let bricks: Vec<BricksBuf> = [16, 32]
+                .map(|e| BricksBuf::from_lattice(&lat.view(), e).unwrap())
+                .into();
+            let mut sources = vec![(
+                format!("linear {LINEAR_BLOCK}"),
+                kernel::simd::Source::Linear(&blocks),
+                blocks.geom,
+                blocks.offsets(&alpha, true),
+            )];
+            for b in &bricks {
+                sources.push((
+                    format!("bricks {}", b.geom.edge),
+                    kernel::simd::Source::Bricks(b.view()),
+                    b.geom,
+                    b.view().offsets(&alpha, true),
+                ));
+            }
+            for (az, el, persp) in [
+                (30.0, 20.0, false),
+                (200.0, -35.0, true),
+                (90.0, 0.0, false),
+            ] {
+                let sc = sc_at(az, el, persp);
+                let setup = kernel::march::SetupConsts::new(&sc);
+                let d = sc.lattice.desc;
+                let hi = sc.cells.map(|c| c as f32);
+                for (what, src, geom, offsets) in &sources {
+                    for b in 0..h {
+                        for a in 0..w {
+                            let px = kernel::reference::PixelSet {
+                                clip: [a, b, a + 1, b + 1],
+                                ..kernel::reference::PixelSet::full(w, h)
+                            };
+                            let n = render_px(&sc, src, &px).1;
+                            let (i, j) = px.screen(a, b);
+                            let Some(r) = setup.setup(&sc, i, j) else {
+                                assert_eq!(
+                                    n.evaluated, 0,
+                                    "{name} {which} {what}: pixel {a},{b} has no ray"
+                                );
+                                continue;
+                            };
+                            let walked = n.samples as u32;
+                            assert!(
+                                r.k0 + walked <= r.k1,
+                                "{name} {which} {what}: walked past the ray"
+                            );
+                            let kept = (r.k0..r.k0 + walked)
+                                .filter(|&k| {
+                                    let p = r.rs.pos(k);
+                                    let bi = [0, 1, 2].map(|ax| {
+                                        let g = p[ax].max(0.0).min(hi[ax]).floor() as i32
+                                            - d.origin[ax] as i32;
+                                        ((g + geom.phase[ax] as i32) >> geom.shift())
+                                            .clamp(0, geom.nb[ax] as i32 - 1)
+                                            as usize
+                                    });
+                                    offsets[geom.index(bi)] != kernel::bricks::SKIPPED
+                                })
+                                .count() as u64;
+                            *skipped.entry(what.clone()).or_insert(0u64) += walked as u64 - kept;
+                            assert_eq!(
+                                n.evaluated, kept,
+                                "{name} {which} {what} view {az},{el} persp={persp}: pixel {a},{b} evaluated {} of the {kept} samples of kept blocks ({walked} walked)",
+                                n.evaluated
+                            );
+                        }
                     }
                 }
             }

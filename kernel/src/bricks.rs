@@ -48,6 +48,12 @@ pub const DEFAULT_EDGE: usize = 32;
 /// gathers take signed 32-bit byte offsets.
 pub const MAX_BYTES: usize = i32::MAX as usize - 4096;
 
+/// The entry of a block (or brick) table for one that empty-space
+/// skipping may pass over ([`Bricks::offsets`], [`Blocks::offsets`]):
+/// below any offset, since a linear lattice's first block may start
+/// before its first sample (a negative offset, [`BrickGeom::phase`]).
+pub const SKIPPED: i32 = i32::MIN;
+
 /// Where every brick of a lattice sits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BrickGeom {
@@ -57,6 +63,15 @@ pub struct BrickGeom {
     pub edge: usize,
     /// Bricks per axis.
     pub nb: [usize; 3],
+    /// Lattice cells by which the blocks are shifted down per axis: block
+    /// b serves the cells n with b·E ≤ n + phase < (b+1)·E. Stored bricks
+    /// start at the lattice (0); a linear lattice's blocks
+    /// ([`BrickGeom::blocks`]) fall on multiples of E of its member grid
+    /// (global voxels at i = 0), whatever box the rank holds, so every
+    /// split skips the same samples and the cost model's blocks
+    /// (`kernel::ranges::block_ranges`, on the global grid) are the
+    /// kernel's (#14).
+    pub phase: [usize; 3],
 }
 
 impl BrickGeom {
@@ -68,7 +83,12 @@ impl BrickGeom {
             )));
         }
         let nb = desc.dims.map(|d| d.div_ceil(edge));
-        let g = BrickGeom { desc, edge, nb };
+        let g = BrickGeom {
+            desc,
+            edge,
+            nb,
+            phase: [0; 3],
+        };
         if g.data_len() > MAX_BYTES {
             return Err(KernelError::BadVolume(format!(
                 "bricked lattice {}x{}x{} needs {} bytes; one rank can hold at most {MAX_BYTES} \
@@ -96,10 +116,16 @@ impl BrickGeom {
                 desc.data_len()
             )));
         }
+        let phase = [0, 1, 2].map(|a| {
+            desc.origin[a]
+                .div_euclid(desc.stride[a].max(1))
+                .rem_euclid(edge as i64) as usize
+        });
         Ok(BrickGeom {
             desc,
             edge,
-            nb: desc.dims.map(|d| d.div_ceil(edge)),
+            nb: [0, 1, 2].map(|a| (desc.dims[a] + phase[a]).div_ceil(edge)),
+            phase,
         })
     }
     /// The range (min, max in stored units; (u32::MAX, 0) if empty) of
@@ -266,7 +292,7 @@ impl<'a> Bricks<'a> {
         }
     }
 
-    /// Sample offset of every brick, or −1 for a brick that empty-space
+    /// Sample offset of every brick, or [`SKIPPED`] for a brick that empty-space
     /// skipping may pass over: one whose value range [min, max] maps to
     /// zero opacity everywhere in the classified table `alpha` (linear
     /// lookup, so the entries floor(min) … floor(max)+1 are the ones a
@@ -282,7 +308,7 @@ impl<'a> Bricks<'a> {
             .enumerate()
             .map(|(b, &[mn, mx])| {
                 if skip && classified_alpha_zero(alpha, mn, mx, voxel) {
-                    -1
+                    SKIPPED
                 } else {
                     (b * bl) as i32
                 }
@@ -292,10 +318,11 @@ impl<'a> Bricks<'a> {
 }
 
 /// A linear lattice seen as blocks of E³ cells, for the SIMD path: the
-/// same block table as [`Bricks`] (offset per block, −1 when skipped) with
-/// offsets into the linear samples, and each block's (min, max) over the
-/// samples its cells' values interpolate (b·E ..= (b+1)·E, as a brick's
-/// `cells_range`). No copy of the samples: this is how a rank holds
+/// same block table as [`Bricks`] (offset per block, [`SKIPPED`] when
+/// skipped) with offsets into the linear samples, and each block's (min,
+/// max) over the samples its cells' values interpolate (b·E ..= (b+1)·E,
+/// as a brick's `cells_range`, of those the lattice holds). The blocks
+/// sit on the member grid ([`BrickGeom::phase`]). No copy of the samples: this is how a rank holds
 /// exactly its share.
 #[derive(Clone, Debug)]
 pub struct Blocks<'a> {
@@ -305,17 +332,40 @@ pub struct Blocks<'a> {
 }
 
 impl<'a> Blocks<'a> {
-    /// Blocks of `edge` cells over a lattice (one pass over the samples).
+    /// Blocks of `edge` cells over a lattice, on its member grid (one
+    /// pass over the samples).
     pub fn new(lat: Lattice<'a>, edge: usize) -> Result<Self> {
-        let geom = BrickGeom::blocks(lat.desc, edge)?;
+        Self::with_geom(lat, BrickGeom::blocks(lat.desc, edge)?)
+    }
+
+    /// Blocks shifted by `phase` cells instead (each below `edge`): at
+    /// [0; 3] they start at the lattice as stored bricks do.
+    pub fn with_phase(lat: Lattice<'a>, edge: usize, phase: [usize; 3]) -> Result<Self> {
+        let mut geom = BrickGeom::blocks(lat.desc, edge)?;
+        if phase.iter().any(|&p| p >= edge) {
+            return Err(KernelError::BadParam(format!(
+                "block phase {phase:?} must be below the edge {edge}"
+            )));
+        }
+        geom.phase = phase;
+        geom.nb = [0, 1, 2].map(|a| (lat.desc.dims[a] + phase[a]).div_ceil(edge));
+        Self::with_geom(lat, geom)
+    }
+
+    fn with_geom(lat: Lattice<'a>, geom: BrickGeom) -> Result<Self> {
+        let edge = geom.edge;
         let d = lat.desc.dims;
         let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
         let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
         for bz in 0..geom.nb[2] {
             for by in 0..geom.nb[1] {
                 for bx in 0..geom.nb[0] {
-                    // The corners of the block's cells (as `BricksBuf`).
-                    let r = |b: usize, a: usize| (b * edge)..((b + 1) * edge + 1).min(d[a]);
+                    // The corners of the block's cells (as `BricksBuf`),
+                    // those of them the lattice holds.
+                    let ph = geom.phase;
+                    let r = |b: usize, a: usize| {
+                        (b * edge).saturating_sub(ph[a])..((b + 1) * edge + 1 - ph[a]).min(d[a])
+                    };
                     let mut mm = (u16::MAX as u32, 0u32);
                     for z in r(bz, 2) {
                         for y in r(by, 1) {
@@ -341,17 +391,24 @@ impl<'a> Blocks<'a> {
 
 fn linear_offsets(geom: &BrickGeom, minmax: &[[u16; 2]], alpha: &[f32], skip: bool) -> Vec<i32> {
     let voxel = geom.desc.voxel;
-    let e = geom.edge;
-    let (dy, dz) = (geom.desc.dims[0], geom.desc.dims[0] * geom.desc.dims[1]);
+    let e = geom.edge as i64;
+    let (dy, dz) = (
+        geom.desc.dims[0] as i64,
+        (geom.desc.dims[0] * geom.desc.dims[1]) as i64,
+    );
+    // Cell (0, 0, 0) of block b is lattice cell b·E − phase: below the
+    // lattice for a first block the phase shifts (the kernel only adds
+    // the cells at or above the lattice's first).
+    let first = |b: usize, a: usize| b as i64 * e - geom.phase[a] as i64;
     let mut out = Vec::with_capacity(geom.count());
     for bz in 0..geom.nb[2] {
         for by in 0..geom.nb[1] {
             for bx in 0..geom.nb[0] {
                 let [mn, mx] = minmax[geom.index([bx, by, bz])];
                 out.push(if skip && classified_alpha_zero(alpha, mn, mx, voxel) {
-                    -1
+                    SKIPPED
                 } else {
-                    (bx * e + by * e * dy + bz * e * dz) as i32
+                    (first(bx, 0) + first(by, 1) * dy + first(bz, 2) * dz) as i32
                 });
             }
         }
@@ -413,5 +470,105 @@ impl Gradients {
     /// Offsets as [`Blocks::offsets`].
     pub fn offsets(&self, alpha: &[f32], skip: bool) -> Vec<i32> {
         linear_offsets(&self.geom, &self.minmax, alpha, skip)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Blocks, BrickGeom};
+    use crate::volume::{Lattice, LatticeDesc, Voxel};
+
+    fn desc(origin: [i64; 3], stride: [i64; 3], dims: [usize; 3]) -> LatticeDesc {
+        LatticeDesc {
+            dims,
+            origin,
+            stride,
+            voxel: Voxel::U8,
+        }
+    }
+
+    /// Linear blocks fall on multiples of the edge of the member grid
+    /// whatever the lattice's origin, and cover every stored sample.
+    #[test]
+    fn linear_blocks_sit_on_the_member_grid() {
+        for (origin, stride) in [
+            ([-1, -1, -1], [1, 1, 1]),
+            ([20, 7, 0], [1, 1, 1]),
+            ([5, -3, 16], [2, 1, 4]),
+        ] {
+            let dims = [37, 9, 20];
+            let g = BrickGeom::blocks(desc(origin, stride, dims), 8).unwrap();
+            for a in 0..3 {
+                let ph = g.phase[a] as i64;
+                assert!(ph < 8);
+                // Member index of block 1's first cell: a multiple of 8.
+                let member = origin[a].div_euclid(stride[a]) + 8 - ph;
+                assert_eq!(member.rem_euclid(8), 0, "{origin:?} {stride:?} axis {a}");
+                // The last block holds the last sample, no block is empty.
+                let nb = g.nb[a] as i64;
+                assert!((nb - 1) * 8 - ph < dims[a] as i64 && dims[a] as i64 <= nb * 8 - ph);
+            }
+        }
+    }
+
+    /// A block's value range is that of the same global cells whichever
+    /// lattice holds them whole: two lattices of one volume at different
+    /// origins agree on every block both hold entirely.
+    #[test]
+    fn blocks_of_two_lattices_agree_where_both_hold_them() {
+        let n = 40usize;
+        // Monotone along every axis: each block's range is its own.
+        let value = |g: [i64; 3]| (g[0] + 2 * g[1] + 3 * g[2]).clamp(0, 255) as u8;
+        let lattice = |origin: [i64; 3], dims: [usize; 3]| {
+            let mut data = Vec::with_capacity(dims.iter().product());
+            for z in 0..dims[2] as i64 {
+                for y in 0..dims[1] as i64 {
+                    for x in 0..dims[0] as i64 {
+                        data.push(value([origin[0] + x, origin[1] + y, origin[2] + z]));
+                    }
+                }
+            }
+            (desc(origin, [1; 3], dims), data)
+        };
+        let (da, a) = lattice([-1; 3], [n; 3]);
+        let (db, b) = lattice([11, 2, 5], [23, 30, 17]);
+        let ba = Blocks::new(Lattice::new(da, &a).unwrap(), 8).unwrap();
+        let bb = Blocks::new(Lattice::new(db, &b).unwrap(), 8).unwrap();
+        let mut compared = 0;
+        for z in 0..bb.geom.nb[2] {
+            for y in 0..bb.geom.nb[1] {
+                for x in 0..bb.geom.nb[0] {
+                    // Global first cell of the block, and whether both
+                    // lattices hold its 9 corner samples per axis.
+                    let g0: [i64; 3] = [x, y, z]
+                        .map(|v| v as i64)
+                        .iter()
+                        .enumerate()
+                        .map(|(k, &v)| db.origin[k] + v * 8 - bb.geom.phase[k] as i64)
+                        .collect::<Vec<_>>()
+                        .try_into()
+                        .unwrap();
+                    let held = |d: &LatticeDesc| {
+                        (0..3).all(|k| {
+                            g0[k] >= d.origin[k] && g0[k] + 8 < d.origin[k] + d.dims[k] as i64
+                        })
+                    };
+                    if !(held(&da) && held(&db)) {
+                        continue;
+                    }
+                    assert!(g0.iter().all(|v| v % 8 == 0), "block at global {g0:?}");
+                    let ia = (0..3)
+                        .map(|k| ((g0[k] - da.origin[k] + ba.geom.phase[k] as i64) / 8) as usize)
+                        .collect::<Vec<_>>();
+                    assert_eq!(
+                        bb.minmax[bb.geom.index([x, y, z])],
+                        ba.minmax[ba.geom.index([ia[0], ia[1], ia[2]])],
+                        "block at global {g0:?}"
+                    );
+                    compared += 1;
+                }
+            }
+        }
+        assert!(compared >= 4, "{compared} blocks compared");
     }
 }

@@ -281,6 +281,22 @@ impl Camera {
     /// a perspective eye (the box then surrounds or straddles the eye).
     pub fn project_box(&self, lo: DVec3, hi: DVec3) -> [u32; 4] {
         let (w, h) = (self.spec.width as f64, self.spec.height as f64);
+        let Some(r) = self.project_box_f(lo, hi) else {
+            return [0, 0, self.spec.width, self.spec.height];
+        };
+        // One pixel of margin: a pixel whose centre is outside the
+        // projected box can still be hit through its corner by rounding.
+        let x0 = (r[0] - 1.0).floor().clamp(0.0, w) as u32;
+        let y0 = (r[1] - 1.0).floor().clamp(0.0, h) as u32;
+        let x1 = (r[2] + 1.0).ceil().clamp(0.0, w) as u32;
+        let y1 = (r[3] + 1.0).ceil().clamp(0.0, h) as u32;
+        [x0, y0, x1.max(x0), y1.max(y0)]
+    }
+
+    /// The bounding rectangle [x0, y0, x1, y1] of a world box's projection
+    /// in continuous pixel coordinates, unclipped; None if a corner is
+    /// behind a perspective eye.
+    pub fn project_box_f(&self, lo: DVec3, hi: DVec3) -> Option<[f64; 4]> {
         let mut r = [
             f64::INFINITY,
             f64::INFINITY,
@@ -293,20 +309,10 @@ impl Camera {
                 if c & 2 == 0 { lo.y } else { hi.y },
                 if c & 4 == 0 { lo.z } else { hi.z },
             );
-            match self.project(p) {
-                Some((x, y)) => {
-                    r = [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)];
-                }
-                None => return [0, 0, self.spec.width, self.spec.height],
-            }
+            let (x, y) = self.project(p)?;
+            r = [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)];
         }
-        // One pixel of margin: a pixel whose centre is outside the
-        // projected box can still be hit through its corner by rounding.
-        let x0 = (r[0] - 1.0).floor().clamp(0.0, w) as u32;
-        let y0 = (r[1] - 1.0).floor().clamp(0.0, h) as u32;
-        let x1 = (r[2] + 1.0).ceil().clamp(0.0, w) as u32;
-        let y1 = (r[3] + 1.0).ceil().clamp(0.0, h) as u32;
-        [x0, y0, x1.max(x0), y1.max(y0)]
+        Some(r)
     }
 }
 

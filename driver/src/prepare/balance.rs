@@ -33,8 +33,10 @@ use kernel::transfer::{classified_alpha_zero, TransferFunction};
 
 /// Edge of the blocks whose skipping the probe expects when the frame's
 /// options do not say (`FrameView::skip`): the kernel's own for linear
-/// lattices. The kernel's blocks start at each rank's box, these on the
-/// global grid, so the two disagree near block faces.
+/// lattices. Both sit on the global grid (`BrickGeom::phase`), so the
+/// probe's block is the kernel's; a rank's range of a block its box cuts
+/// covers only the samples it holds, so the kernel may skip a little more
+/// there. Bricks (`--brick`, rank files) start at each rank's box.
 pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 
 /// Work of a skipped sample relative to an evaluated one, and of a pixel
@@ -68,6 +70,14 @@ pub fn kernel_work(walked: u64, evaluated: u64, pixels: u64) -> f64 {
         + EMPTY_COST * walked.saturating_sub(evaluated) as f64
         + RAY_COST * pixels as f64
 }
+
+/// The probe counts a frame's work as if its image were this many pixels
+/// high (at the frame's aspect): pixels and samples both scale with the
+/// pixel area, so the work of every box changes by one factor with the
+/// image size, and computed at one size the planes of a view do not
+/// depend on the frame's size to the last bit (`ivr prepare --balance
+/// cost` places them without it; `tests/balance.rs`).
+pub const PROBE_HEIGHT: f64 = 1024.0;
 
 /// Probe rays per side of the view's square over the volume (its
 /// bounding sphere): 64² rays put about 4 rays through every 16³ block
@@ -199,7 +209,8 @@ pub struct Probe {
     /// Optical depth at which a ray stops (−ln(1 − ERT); ∞: never).
     stop: f64,
     /// Frame samples a probe sample stands for: the frame's samples per
-    /// probe sample along a ray, times the frame's rays per probe ray.
+    /// probe sample along a ray, times the frame's rays per probe ray (at
+    /// [`PROBE_HEIGHT`]).
     weight: f64,
     /// The frame's camera over the volume's world box, and the spacing:
     /// a box's partial image is the pixel rectangle of its projection.
@@ -359,8 +370,9 @@ impl Probe {
         })
     }
 
-    /// The estimated work of the ranks of a box, in evaluated samples:
-    /// [`Probe::samples`] plus [`RAY_COST`] per pixel of its partial image.
+    /// The estimated work of the ranks of a box, in evaluated samples (at
+    /// [`PROBE_HEIGHT`]): [`Probe::samples`] plus [`RAY_COST`] per pixel of
+    /// its partial image.
     pub fn work(&self, b: &KdBox) -> f64 {
         self.samples(b) + RAY_COST * self.pixels(b)
     }
@@ -368,7 +380,8 @@ impl Probe {
     /// The frame's samples in a box, in evaluated samples: of every probe
     /// ray, its samples inside the box until the optical depth gathered
     /// since the box's face reaches the ERT threshold, skipped ones at
-    /// [`EMPTY_COST`], scaled to the frame's step and rays.
+    /// [`EMPTY_COST`], scaled to the frame's step and rays (at
+    /// [`PROBE_HEIGHT`]: times [`Probe::frame_scale`], the frame's).
     pub fn samples(&self, b: &KdBox) -> f64 {
         let mut total = 0.0;
         for (ri, &o) in self.origins.iter().enumerate() {
@@ -377,15 +390,55 @@ impl Probe {
         total * self.weight
     }
 
-    /// Pixels of the partial image of a box at i = 0: the rectangle of its
-    /// projection on the screen (`FramePlan::pixel_set`), every one a ray
-    /// the kernel sets up.
+    /// Pixels of the partial image of a box at i = 0, every one a ray the
+    /// kernel sets up: the area of the rectangle of its projection on the
+    /// screen (`FramePlan::pixel_set`, less its margin of a pixel and
+    /// unrounded), at [`PROBE_HEIGHT`].
     pub fn pixels(&self, b: &KdBox) -> f64 {
         let s = self.spacing;
         let w =
             |v: [i64; 3]| DVec3::new(v[0] as f64 * s[0], v[1] as f64 * s[1], v[2] as f64 * s[2]);
-        let [x0, y0, x1, y1] = self.camera.project_box(w(b.lo), w(b.hi));
-        (x1.saturating_sub(x0) as f64) * (y1.saturating_sub(y0) as f64)
+        let cam = &self.camera;
+        let (hw, hh) = (cam.half_w, cam.half_h);
+        let (lo, hi) = (w(b.lo), w(b.hi));
+        // The rectangle on the image plane (u right, v up; for a
+        // perspective camera at unit depth), clipped to the screen.
+        let mut r = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for c in 0..8 {
+            let p = DVec3::new(
+                if c & 1 == 0 { lo.x } else { hi.x },
+                if c & 2 == 0 { lo.y } else { hi.y },
+                if c & 4 == 0 { lo.z } else { hi.z },
+            );
+            let q = p - cam.eye;
+            let (u, v) = match cam.spec.projection {
+                kernel::camera::Projection::Ortho => (q.dot(cam.right), q.dot(cam.up)),
+                kernel::camera::Projection::Persp { .. } => {
+                    let z = q.dot(cam.forward);
+                    if z <= 1e-12 {
+                        // A corner behind the eye: the whole screen.
+                        r = [-hw, -hh, hw, hh];
+                        break;
+                    }
+                    (q.dot(cam.right) / z, q.dot(cam.up) / z)
+                }
+            };
+            r = [r[0].min(u), r[1].min(v), r[2].max(u), r[3].max(v)];
+        }
+        let span = |a: f64, b: f64, h: f64| (b.clamp(-h, h) - a.clamp(-h, h)).max(0.0);
+        let per = PROBE_HEIGHT / (2.0 * hh);
+        span(r[0], r[2], hw) * span(r[1], r[3], hh) * per * per
+    }
+
+    /// The frame's own figures per figure of the probe ([`PROBE_HEIGHT`]):
+    /// (height / PROBE_HEIGHT)², its pixels and samples scale alike.
+    pub fn frame_scale(&self) -> f64 {
+        (self.camera.spec.height as f64 / PROBE_HEIGHT).powi(2)
     }
 
     /// The work of a box once split among `c` groups: the sum over its
@@ -446,10 +499,11 @@ impl Probe {
     }
 }
 
-/// The frame's rays that a probe ray stands for: the world area of a
-/// probe ray's cell (spacing `delta` along the cell-space axes `u` and `v`,
-/// seen along the view) over the area of a pixel where the rays cross the
-/// volume (at the volume's centre for a perspective camera).
+/// The frame's rays that a probe ray stands for (at [`PROBE_HEIGHT`]): the
+/// world area of a probe ray's cell (spacing `delta` along the cell-space
+/// axes `u` and `v`, seen along the view) over the area of a pixel where
+/// the rays cross the volume (at the volume's centre for a perspective
+/// camera).
 fn rays_per_probe_ray(
     cam: &Camera,
     (u, v, delta): (DVec3, DVec3, f64),
@@ -458,12 +512,12 @@ fn rays_per_probe_ray(
 ) -> f64 {
     let s = DVec3::from_array(spacing);
     let cell = ((u * s).cross(v * s)).dot(cam.forward).abs() * delta * delta;
-    let (wd, ht) = (cam.spec.width as f64, cam.spec.height as f64);
     let depth = match cam.spec.projection {
         kernel::camera::Projection::Ortho => 1.0,
         kernel::camera::Projection::Persp { .. } => (centre - cam.eye).dot(cam.forward).max(1e-9),
     };
-    let pixel = (2.0 * cam.half_w * depth / wd) * (2.0 * cam.half_h * depth / ht);
+    // Pixels are square: half_w / width = half_h / height.
+    let pixel = (2.0 * cam.half_h * depth / PROBE_HEIGHT).powi(2);
     cell / pixel
 }
 

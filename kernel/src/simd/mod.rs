@@ -42,7 +42,7 @@ pub mod portable;
 #[cfg(target_arch = "x86_64")]
 pub use avx2::Avx2;
 
-use crate::bricks::{Blocks, BrickGeom, Bricks, Gradients, APRON_LO};
+use crate::bricks::{Blocks, BrickGeom, Bricks, Gradients, APRON_LO, SKIPPED};
 use crate::march::{RaySetup, SetupConsts};
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{Normals, AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
@@ -259,7 +259,6 @@ struct Ctx<'a> {
     /// their positions) and the last entry a lookup starts at.
     scale: f32,
     imax: i32,
-    origin: [i32; 3],
     shift: [i32; 3],
     rmask: [i32; 3],
     inv_stride: [f32; 3],
@@ -267,6 +266,11 @@ struct Ctx<'a> {
     gscale: [f32; 3],
     bshift: i32,
     emask: i32,
+    /// Global coordinate of block 0's lower face: origin − phase·stride
+    /// ([`BrickGeom::phase`]; the origin for stored bricks). Cells are
+    /// indexed from it, so a cell's index splits into block and cell in
+    /// block with no further add.
+    block_origin: [i32; 3],
     nbm1: [i32; 3],
     nb: [i32; 3],
     sy: i32,
@@ -316,10 +320,17 @@ impl<'a> Ctx<'a> {
             Source::Bricks(_) => &crate::bricks::EDGES,
             _ => &crate::bricks::BLOCK_EDGES,
         };
-        if !edges.contains(&g.edge) || g.nb != d.dims.map(|n| n.div_ceil(g.edge)) {
+        // Stored bricks start at the lattice; blocks are shifted by less
+        // than a block.
+        let phase_ok = match src {
+            Source::Bricks(_) => g.phase == [0; 3],
+            _ => g.phase.iter().all(|&p| p < g.edge),
+        };
+        let nb_want = [0, 1, 2].map(|a| (d.dims[a] + g.phase[a].min(g.edge)).div_ceil(g.edge));
+        if !edges.contains(&g.edge) || !phase_ok || g.nb != nb_want {
             return Err(KernelError::BadParam(format!(
-                "block geometry {:?} of edge {} does not cover lattice dims {:?}",
-                g.nb, g.edge, d.dims
+                "block geometry {:?} of edge {} (phase {:?}) does not cover lattice dims {:?}",
+                g.nb, g.edge, g.phase, d.dims
             )));
         }
         let voxel = d.voxel;
@@ -395,7 +406,6 @@ impl<'a> Ctx<'a> {
             c0,
             base_lo,
             base_hi,
-            origin: d.origin.map(|v| v as i32),
             shift: d.stride.map(|v| v.trailing_zeros() as i32),
             rmask: d.stride.map(|v| v as i32 - 1),
             inv_stride: d.stride.map(|v| 1.0 / v as f32),
@@ -405,6 +415,7 @@ impl<'a> Ctx<'a> {
             }),
             bshift: g.shift() as i32,
             emask: g.edge as i32 - 1,
+            block_origin: [0, 1, 2].map(|a| (d.origin[a] - g.phase[a] as i64 * d.stride[a]) as i32),
             nbm1: g.nb.map(|v| v as i32 - 1),
             nb: g.nb.map(|v| v as i32),
             sy,
@@ -559,7 +570,7 @@ fn coarse_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
     for z in 0..nb[2] {
         for y in 0..nb[1] {
             for x in 0..nb[0] {
-                if offsets[x + nb[0] * (y + nb[1] * z)] != -1 {
+                if offsets[x + nb[0] * (y + nb[1] * z)] != SKIPPED {
                     out[x / 2 + cnb[0] * (y / 2 + cnb[1] * (z / 2))] = 0;
                 }
             }
@@ -589,15 +600,16 @@ fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>>(
 ) -> I {
     let mut m = F::splat(16_777_216.0);
     for a in 0..3 {
-        // Brick b spans global [origin + b·E·stride, origin + (b+1)·E·stride);
+        // Brick b spans global [o + b·E·stride, o + (b+1)·E·stride), o the
+        // block origin (the lattice's, less the phase);
         // the first and last bricks extend to ∓∞ (clamped positions). A
         // lane whose coarse block is skipped too takes the coarse block's
         // faces (twice the span).
         let span = (c.emask + 1) << c.shift[a];
         let cef = fmask(ce);
         let lo = cef.blend(
-            (cb[a] * (2 * span) + I::splat(c.origin[a])).round_float(),
-            (b[a] * span + I::splat(c.origin[a])).round_float(),
+            (cb[a] * (2 * span) + I::splat(c.block_origin[a])).round_float(),
+            (b[a] * span + I::splat(c.block_origin[a])).round_float(),
         );
         let width = cef.blend(F::splat((2 * span) as f32), F::splat(span as f32));
         let first = ce.blend(cb[a].cmp_eq(I::splat(0)), b[a].cmp_eq(I::splat(0)));
@@ -723,7 +735,11 @@ where
             let p = pos[a].max(zero).min(F::splat(c.hi[a]));
             let fl = p.floor();
             let gf = p - fl;
-            let d = fl.fast_trunc_int() - I::splat(c.origin[a]);
+            // Relative to block 0's lower face (the lattice's origin less
+            // the phase, a multiple of the stride), so n is the cell's
+            // index in the blocks' frame and the remainder below is the
+            // lattice's.
+            let d = fl.fast_trunc_int() - I::splat(c.block_origin[a]);
             if UNIT {
                 n[a] = d;
                 f[a] = gf;
@@ -734,7 +750,7 @@ where
                 f[a] = (r.round_float() + gf) * F::splat(c.inv_stride[a]);
             }
         }
-        // -- brick: offset table, −1 = skipped.
+        // -- brick: offset table, SKIPPED = skipped.
         let b = each3!(a => (n[a] >> c.bshift)
             .max(I::splat(0))
             .min(I::splat(c.nbm1[a])));
@@ -748,7 +764,7 @@ where
             prev_bidx = bidx;
         }
         let off = prev_off;
-        let live = active & off.cmp_gt(I::splat(-1));
+        let live = active & off.cmp_gt(I::splat(SKIPPED));
         let live_bits = live.move_mask();
         // Lanes in skipped bricks jump to just before the exit of the
         // brick, or of its coarse block where that is skipped too.
@@ -1185,6 +1201,7 @@ fn tiles(
 #[cfg(test)]
 mod tests {
     use super::coarse_level;
+    use crate::bricks::SKIPPED;
 
     /// A coarse block is skipped only where every block under it is; an
     /// odd count's last coarse block covers one block along that axis.
@@ -1193,7 +1210,7 @@ mod tests {
         let nb = [3, 2, 5];
         let count = nb[0] * nb[1] * nb[2];
         let at = |x: usize, y: usize, z: usize| x + nb[0] * (y + nb[1] * z);
-        let mut off = vec![-1; count];
+        let mut off = vec![SKIPPED; count];
         assert!(coarse_level(&off, nb).iter().all(|&c| c == -1));
         assert_eq!(coarse_level(&off, nb).len(), 6, "2 × 1 × 3 coarse blocks");
         // One visible block in the far corner (the odd ends of x and z).
@@ -1202,8 +1219,10 @@ mod tests {
         let cat = |x: usize, y: usize, z: usize| x + 2 * (y + z);
         assert_eq!(c[cat(1, 0, 2)], 0);
         assert_eq!(c.iter().filter(|&&v| v == 0).count(), 1);
-        // A block at an even index marks the coarse block below it only.
-        off[at(0, 0, 1)] = 0;
+        // A block at an even index marks the coarse block below it only;
+        // a negative offset (a first block shifted below the lattice by
+        // its phase) is a kept block.
+        off[at(0, 0, 1)] = -3;
         let c = coarse_level(&off, nb);
         assert_eq!(c[cat(0, 0, 0)], 0);
         assert_eq!(c.iter().filter(|&&v| v == 0).count(), 2);
