@@ -201,7 +201,9 @@ fn probe_samples_count_the_frame_s_rays_and_steps() {
     // and samples per probe sample (the step) both scaled in, whatever
     // the spacing, zoom, image size and projection.
     let tf = TransferFunction::preset("gray").unwrap();
-    let cases: [([usize; 3], [f64; 3], f64, f64, u32, Projection, f64); 5] = [
+    // dims, spacing, azimuth, elevation, image height, projection, tolerance.
+    type Case = ([usize; 3], [f64; 3], f64, f64, u32, Projection, f64);
+    let cases: [Case; 5] = [
         (
             [65, 65, 65],
             [1.0; 3],
