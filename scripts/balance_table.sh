@@ -24,15 +24,19 @@ echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'); in process, i = 0, 10
 echo "dataset,N,balance,render max s,render mean s,imbalance %,CPU imbalance %,work imbalance %,emulated frame s,cost pass s"
 for d in $DATASETS; do
   for n in $RANKS; do
-    for b in voxels cost; do
-      for k in $(seq "$R"); do
+    # voxels and cost alternate run by run, so the machine's drift falls
+    # on both rows alike.
+    for k in $(seq "$R"); do
+      for b in voxels cost; do
         "$IVR" render --dataset "$d" --ranks "$n" --size 1024,1024 --balance "$b" "$@" \
-          --out "$T/o.png" --stats "$T/s$k.json" >/dev/null 2>&1
+          --out "$T/o.png" --stats "$T/$b$k.json" >/dev/null 2>&1
       done
+    done
+    for b in voxels cost; do
       python3 - "$d" "$n" "$b" "$T" "$R" <<'PY'
 import json, sys, statistics as st
 d, n, b, t, r = sys.argv[1:]
-runs = [json.load(open(f"{t}/s{k}.json")) for k in range(1, int(r) + 1)]
+runs = [json.load(open(f"{t}/{b}{k}.json")) for k in range(1, int(r) + 1)]
 # Each rank's median render time over the runs (timing noise is per run),
 # then the imbalance of those; the frame time is the median run's.
 per_rank = [st.median(x) for x in zip(*(s["render_s"] for s in runs))]

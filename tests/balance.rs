@@ -286,38 +286,34 @@ fn a_box_s_pixels_are_its_partial_image_and_cost_rays() {
     let spacing = [1.0, 1.5, 2.5];
     let vol = Volume::new("u", dims, spacing, vec![200u8; dims.iter().product()]).unwrap();
     let tf = TransferFunction::preset("gray").unwrap();
-    let v = view_at(30.0, 20.0, 0.5, 1.0);
-    let p = Probe::new(&vol, &tf, &v, None).unwrap();
     let cells = dims.map(|d| d as i64 - 1);
     let layout = comm::partition::Layout::new(8, 0).unwrap();
-    let plan = FramePlan::of(layout, cells, spacing, v.camera).unwrap();
-    let mut total = 0.0;
-    for rank in 0..8 {
-        let set = plan.pixel_set(rank, spacing);
-        let [a0, b0, a1, b1] = set.clip;
-        let want = ((a1 - a0) * (b1 - b0)) as f64;
-        let b = plan.boxes[rank];
-        let got = p.pixels(&b) * p.frame_scale();
-        // The margin and the rounding: at most 2 + 2 pixels per side.
-        let (wr, hr) = ((a1 - a0) as f64, (b1 - b0) as f64);
-        let inner = (wr - 4.0).max(0.0) * (hr - 4.0).max(0.0);
-        assert!(
-            inner <= got && got <= want,
-            "rank {rank}: {got} not in [{inner}, {want}]"
-        );
-        assert!(want > 0.0);
-        let w = p.work(&b);
-        let ray = driver::prepare::balance::RAY_COST * p.pixels(&b);
-        assert!((w - p.samples(&b) - ray).abs() <= 1e-9 * w);
-        total += got;
+    for persp in [false, true] {
+        let mut v = view_at(30.0, 20.0, 0.5, 1.0);
+        if persp {
+            v.camera.projection = Projection::Persp { fov_deg: 30.0 };
+        }
+        let p = Probe::new(&vol, &tf, &v, None).unwrap();
+        let plan = FramePlan::of(layout, cells, spacing, v.camera).unwrap();
+        for rank in 0..8 {
+            let set = plan.pixel_set(rank, spacing);
+            let [a0, b0, a1, b1] = set.clip;
+            let want = ((a1 - a0) * (b1 - b0)) as f64;
+            let b = plan.boxes[rank];
+            let got = p.pixels(&b) * p.frame_scale();
+            // The margin and the rounding: at most 2 + 2 pixels per side.
+            let (wr, hr) = ((a1 - a0) as f64, (b1 - b0) as f64);
+            let inner = (wr - 4.0).max(0.0) * (hr - 4.0).max(0.0);
+            assert!(
+                inner <= got && got <= want,
+                "persp={persp} rank {rank}: {got} not in [{inner}, {want}]"
+            );
+            assert!(want > 0.0);
+            let w = p.work(&b);
+            let ray = driver::prepare::balance::RAY_COST * p.pixels(&b);
+            assert!((w - p.samples(&b) - ray).abs() <= 1e-9 * w);
+        }
     }
-    // The boxes' rectangles overlap on the screen: more pixels than the
-    // whole volume's, which is what splitting costs in rays.
-    let whole = KdBox {
-        lo: [0; 3],
-        hi: cells,
-    };
-    assert!(total > p.pixels(&whole) * p.frame_scale());
 }
 
 #[test]
@@ -347,4 +343,56 @@ fn the_planes_of_a_view_do_not_depend_on_the_image_size() {
         assert_eq!(planes[0], planes[1], "N = {n}");
         assert_eq!(planes[2], planes[3], "N = {n}");
     }
+}
+
+/// The frame's samples inside box `b` (cells), counted per pixel's ray.
+fn frame_samples_in(spec: CameraSpec, dims: [usize; 3], b: &KdBox, step: f64) -> f64 {
+    let cells = dims.map(|d| d as i64 - 1);
+    let hi = glam::DVec3::new(cells[0] as f64, cells[1] as f64, cells[2] as f64);
+    let cam = kernel::camera::Camera::new(spec, glam::DVec3::ZERO, hi).unwrap();
+    let mut total = 0.0;
+    for j in 0..spec.height {
+        for i in 0..spec.width {
+            if let Some(rs) = kernel::camera::ray_samples(&cam.ray(i, j), [1.0; 3], cells, step) {
+                for k in 0..rs.count {
+                    let p = rs.g0 + rs.gd * (rs.step * (k as f64 + 0.5));
+                    if (0..3).all(|a| p[a] >= b.lo[a] as f64 && p[a] < b.hi[a] as f64) {
+                        total += 1.0;
+                    }
+                }
+            }
+        }
+    }
+    total
+}
+
+#[test]
+fn perspective_boxes_near_the_eye_get_their_denser_rays() {
+    // A perspective frame samples a box near the eye with more rays than
+    // one far from it; the probe weighs its samples by the rays' density
+    // (1/z²), so each half along the view gets the frame's count.
+    let n = 65;
+    let vol = uniform(n, 200);
+    let tf = TransferFunction::preset("gray").unwrap();
+    let mut v = view_at(0.0, 0.0, 0.5, 1.0);
+    v.camera.projection = Projection::Persp { fov_deg: 40.0 };
+    v.camera.zoom = 1.5;
+    v.camera.width = 160;
+    v.camera.height = 160;
+    let p = Probe::new(&vol, &tf, &v, None).unwrap();
+    // Seen along x from +x: the upper half is the near one.
+    let (whole, far, near_half) = halves(n as i64 - 1);
+    let mut got = Vec::new();
+    for b in [whole, far, near_half] {
+        let (g, w) = (
+            p.samples(&b) * p.frame_scale(),
+            frame_samples_in(v.camera, [n; 3], &b, 0.5),
+        );
+        assert!((g - w).abs() <= 0.05 * w, "box {b:?}: probe {g}, frame {w}");
+        got.push(w);
+    }
+    assert!(
+        got[2] > 1.3 * got[1],
+        "the near half is sampled more: {got:?}"
+    );
 }

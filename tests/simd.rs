@@ -360,8 +360,10 @@ fn interleaved_lattices(vol: &Volume) {
         let f = interleave::prefilter(&vol, interleave::Filter::Tent, max_stride);
         for local in [0usize, (1 << i) - 1] {
             let (offset, stride) = interleave::member_lattice(local, i, order);
-            // The lower half along x, as a Kd split would give one group.
-            let (lo, hi) = ([0, 0, 0], [cells[0] / 2, cells[1], cells[2]]);
+            // The lower half along x, as a Kd split would give one group,
+            // from cells that are not multiples of a block of the member
+            // grid (the blocks' phase, #14).
+            let (lo, hi) = ([0, 3, 5], [cells[0] / 2, cells[1], cells[2]]);
             let lat: LatticeBuf = interleave::extract(&f, offset, stride, lo, hi);
             // The cell estimator's one-sample difference is scaled by the
             // stride (`gscale`): a member lattice is where it matters.
@@ -982,7 +984,8 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                                     offsets[geom.index(bi)] != kernel::bricks::SKIPPED
                                 })
                                 .count() as u64;
-                            *skipped.entry(what.clone()).or_insert(0u64) += walked as u64 - kept;
+                            *skipped.entry((*which, what.clone())).or_insert(0u64) +=
+                                walked as u64 - kept;
                             assert_eq!(
                                 n.evaluated, kept,
                                 "{name} {which} {what} view {az},{el} persp={persp}: pixel {a},{b} evaluated {} of the {kept} samples of kept blocks ({walked} walked)",
@@ -994,11 +997,11 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
             }
         }
     }
-    assert_eq!(skipped.len(), 3);
+    assert_eq!(skipped.len(), 6);
     for (what, n) in &skipped {
         assert!(
             *n > 0,
-            "{what}: nothing was skipped, the test shows nothing"
+            "{what:?}: nothing was skipped, the test shows nothing"
         );
     }
 }

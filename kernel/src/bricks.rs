@@ -68,9 +68,9 @@ pub struct BrickGeom {
     /// start at the lattice (0); a linear lattice's blocks
     /// ([`BrickGeom::blocks`]) fall on multiples of E of its member grid
     /// (global voxels at i = 0), whatever box the rank holds, so every
-    /// split skips the same samples and the cost model's blocks
-    /// (`kernel::ranges::block_ranges`, on the global grid) are the
-    /// kernel's (#14).
+    /// split skips the same samples and, at i = 0 (stride 1), the cost
+    /// model's blocks (`kernel::ranges::block_ranges`, on the global grid)
+    /// are the kernel's (#14; at stride s the kernel's span E·s voxels).
     pub phase: [usize; 3],
 }
 
@@ -382,8 +382,10 @@ impl<'a> Blocks<'a> {
         Ok(Blocks { lat, geom, minmax })
     }
 
-    /// Offset of each block's first sample in the linear data, or −1 for
-    /// a block skipping may pass over (as [`Bricks::offsets`]).
+    /// Offset of each block's first sample in the linear data (negative
+    /// for a first block its phase starts below the lattice), or
+    /// [`SKIPPED`] for a block skipping may pass over (as
+    /// [`Bricks::offsets`]).
     pub fn offsets(&self, alpha: &[f32], skip: bool) -> Vec<i32> {
         linear_offsets(&self.geom, &self.minmax, alpha, skip)
     }

@@ -203,9 +203,14 @@ pub struct Probe {
     k: usize,
     h: f64,
     /// Per ray, K + 1 prefix sums: optical depth −Σ ln(1 − α_s) of the
-    /// samples before k, and skipped samples before k.
+    /// samples before k, and skipped samples before k (weighted as
+    /// `count`).
     depth: Vec<f64>,
     skipped: Vec<f64>,
+    /// Per ray, K + 1 prefix sums of the samples before k weighted by the
+    /// frame's rays each stands for (perspective: 1/z²); empty for an
+    /// orthographic camera, where every weight is 1 and the sum is k.
+    count: Vec<f64>,
     /// Optical depth at which a ray stops (−ln(1 − ERT); ∞: never).
     stop: f64,
     /// Frame samples a probe sample stands for: the frame's samples per
@@ -268,7 +273,10 @@ impl Probe {
         };
         // The rays: a square of PROBE_RAYS² over the volume's bounding
         // sphere, parallel to the view axis (perspective rays fan out from
-        // the eye; the work of a box changes little).
+        // the eye: their density is the weight of each sample, below; the
+        // direction of a perspective ray differs from the axis by at most
+        // half the field of view, which the samples of a box follow
+        // closely enough, tests/balance.rs).
         let spacing = src.spacing();
         let cells = dims.map(|d| d as i64 - 1);
         let hi = DVec3::new(
@@ -336,19 +344,45 @@ impl Probe {
         if let Some(c) = comm.filter(|_| w > 1) {
             comm::gather::allreduce_sum(c, &mut local)?;
         }
-        let (mut depth, mut skipped) = (
-            Vec::with_capacity(origins.len() * (k + 1)),
-            Vec::with_capacity(origins.len() * (k + 1)),
+        // A perspective camera's rays are denser near the eye: the rays a
+        // probe sample stands for grow as 1/z² with its depth z along the
+        // view (rays_per_probe_ray is at unit depth). Samples behind the
+        // eye are never taken; very near it the weight is capped.
+        let persp = matches!(
+            cam.spec.projection,
+            kernel::camera::Projection::Persp { .. }
         );
+        let s = DVec3::from_array(spacing);
+        let z_min = 1e-2 * (hi.length() * 0.5).max(1e-9);
+        let weight_at = |ri: usize, ks: usize| -> f64 {
+            let q = origins[ri] + dir * (h * (ks as f64 + 0.5));
+            let z = (q * s - cam.eye).dot(cam.forward);
+            if z <= 0.0 {
+                0.0
+            } else {
+                1.0 / z.max(z_min).powi(2)
+            }
+        };
+        let cap = origins.len() * (k + 1);
+        let (mut depth, mut skipped) = (Vec::with_capacity(cap), Vec::with_capacity(cap));
+        let mut count = Vec::with_capacity(if persp { cap } else { 0 });
         for ri in 0..origins.len() {
-            let (mut d, mut sk) = (0.0f64, 0.0f64);
+            let (mut d, mut sk, mut n) = (0.0f64, 0.0f64, 0.0f64);
             depth.push(0.0);
             skipped.push(0.0);
+            if persp {
+                count.push(0.0);
+            }
             for ks in 0..k {
+                let wk = if persp { weight_at(ri, ks) } else { 1.0 };
                 d += local[2 * (ri * k + ks)] as f64;
-                sk += local[2 * (ri * k + ks) + 1] as f64;
+                sk += wk * local[2 * (ri * k + ks) + 1] as f64;
                 depth.push(d);
                 skipped.push(sk);
+                if persp {
+                    n += wk;
+                    count.push(n);
+                }
             }
         }
         Ok(Probe {
@@ -358,13 +392,14 @@ impl Probe {
             h,
             depth,
             skipped,
+            count,
             stop: if view.ert >= 1.0 {
                 f64::INFINITY
             } else {
                 -(1.0 - view.ert).ln()
             },
             weight: h * vox / view.step
-                * rays_per_probe_ray(&cam, (u, v, 2.0 * r / n as f64), spacing, hi * 0.5),
+                * rays_per_probe_ray(&cam, (u, v, 2.0 * r / n as f64), spacing),
             camera: cam,
             spacing,
         })
@@ -495,29 +530,25 @@ impl Probe {
             k1
         };
         let skip = skipped[end] - skipped[k0];
-        (end - k0) as f64 - (1.0 - EMPTY_COST) * skip
+        let taken = if self.count.is_empty() {
+            (end - k0) as f64
+        } else {
+            self.count[base + end] - self.count[base + k0]
+        };
+        taken - (1.0 - EMPTY_COST) * skip
     }
 }
 
 /// The frame's rays that a probe ray stands for (at [`PROBE_HEIGHT`]): the
 /// world area of a probe ray's cell (spacing `delta` along the cell-space
-/// axes `u` and `v`, seen along the view) over the area of a pixel where
-/// the rays cross the volume (at the volume's centre for a perspective
-/// camera).
-fn rays_per_probe_ray(
-    cam: &Camera,
-    (u, v, delta): (DVec3, DVec3, f64),
-    spacing: [f64; 3],
-    centre: DVec3,
-) -> f64 {
+/// axes `u` and `v`, seen along the view) over the area of a pixel (for a
+/// perspective camera at unit depth: each probe sample then weighs 1/z²).
+fn rays_per_probe_ray(cam: &Camera, (u, v, delta): (DVec3, DVec3, f64), spacing: [f64; 3]) -> f64 {
     let s = DVec3::from_array(spacing);
     let cell = ((u * s).cross(v * s)).dot(cam.forward).abs() * delta * delta;
-    let depth = match cam.spec.projection {
-        kernel::camera::Projection::Ortho => 1.0,
-        kernel::camera::Projection::Persp { .. } => (centre - cam.eye).dot(cam.forward).max(1e-9),
-    };
-    // Pixels are square: half_w / width = half_h / height.
-    let pixel = (2.0 * cam.half_h * depth / PROBE_HEIGHT).powi(2);
+    // Pixels are square (half_w / width = half_h / height); a perspective
+    // camera's at unit depth (each probe sample weighs 1/z², `Probe::new`).
+    let pixel = (2.0 * cam.half_h / PROBE_HEIGHT).powi(2);
     cell / pixel
 }
 

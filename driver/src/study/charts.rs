@@ -5,7 +5,7 @@
 //! 1. `fig4_speedup_<dataset>`: speedup vs i, bars per N (paper Figure 4);
 //! 2. `fig5_imbalance`: load imbalance vs i per dataset at N max (Figure 5);
 //!    `balance_imbalance` beside it: the imbalance of the ranks' work
-//!    (evaluated + a quarter of the skipped samples), voxel and cost Kd
+//!    (`prepare::balance::kernel_work` as measured), voxel and cost Kd
 //!    split, i = 0, per N (#14);
 //! 3. `fig7_breakdown`: compositing, conversion, gathering, rearranging vs
 //!    i, a stacked bar per N (Figure 7);

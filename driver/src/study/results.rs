@@ -76,8 +76,10 @@ pub struct Row {
     /// column, when the voxel split was the only one).
     #[serde(default)]
     pub balance: String,
-    /// (max − mean)/max of the ranks' work (evaluated samples plus
-    /// `EMPTY_COST` of the skipped ones), percent.
+    /// (max − mean)/max of the ranks' work (`prepare::balance::kernel_work`:
+    /// evaluated samples, `EMPTY_COST` of the skipped ones and `RAY_COST`
+    /// of each partial-image pixel; before 57aca14 a quarter of the skipped
+    /// ones and no pixels), percent.
     #[serde(default)]
     pub work_imbalance_pct: f64,
     /// Frames per second at steady state with overlap, from the stages

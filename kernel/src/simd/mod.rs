@@ -17,7 +17,8 @@
 //! (`tests/simd.rs`, `SIMD_VS_SCALAR_MAX_ABS`, `ISA_MAX_ABS`).
 //!
 //! Per sample a packet does: position → cell → brick (one gather in the
-//! brick-offset table; −1 marks a brick empty-space skipping passes over)
+//! brick-offset table; `bricks::SKIPPED` marks a brick empty-space
+//! skipping passes over)
 //! → four row gathers (x−1 … x+2 at y, y+1 and z, z+1; [`Gather::rows`],
 //! one index per lane for all four) → trilinear value → the classified
 //! table's two entries around it (adjacent r,g,b,a entries: one 32-byte
