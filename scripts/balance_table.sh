@@ -8,7 +8,9 @@
 # same of each rank's work (evaluated samples + EMPTY_COST of the skipped
 # ones + RAY_COST of its partial image's pixels, driver/src/prepare/
 # balance.rs: free of timing noise), the emulated frame time N nodes
-# would see and the cost pass (median run).
+# would see and the cost pass (median run); last, the imbalance of each
+# rank's fastest run (the split's own on the wall clock: a run the VM's
+# host interrupts is only ever slower).
 #
 #   scripts/balance_table.sh [R] [DATASETS] [RANKS] [EXTRA FLAGS...]
 #   e.g. scripts/balance_table.sh 3 "skull hipip shockwave" "8 64"
@@ -21,7 +23,7 @@ IVR=${IVR:-$(cd "$(dirname "$0")/.." && pwd)/target/release/ivr}
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'); in process, i = 0, 1024²; median of $R runs; extra flags: $*"
-echo "dataset,N,balance,render max s,render mean s,imbalance %,CPU imbalance %,work imbalance %,emulated frame s,cost pass s"
+echo "dataset,N,balance,render max s,render mean s,imbalance %,CPU imbalance %,work imbalance %,emulated frame s,cost pass s,imbalance of fastest %"
 for d in $DATASETS; do
   for n in $RANKS; do
     # voxels and cost alternate run by run, so the machine's drift falls
@@ -43,9 +45,11 @@ per_rank = [st.median(x) for x in zip(*(s["render_s"] for s in runs))]
 mx, mean = max(per_rank), st.mean(per_rank)
 cpu = [st.median(x) for x in zip(*(s["render_cpu_s"] for s in runs))]
 cpu_imb = 100 * (max(cpu) - st.mean(cpu)) / max(cpu)
+fast = [min(x) for x in zip(*(s["render_s"] for s in runs))]
+fast_imb = 100 * (max(fast) - st.mean(fast)) / max(fast)
 runs.sort(key=lambda s: s["frame_s_emulated"])
 s = runs[len(runs) // 2]
-print(f"{d},{n},{b},{mx:.4f},{mean:.4f},{100 * (mx - mean) / mx:.1f},{cpu_imb:.1f},{s['work_imbalance_pct']:.1f},{s['frame_s_emulated']:.4f},{s['split_s']:.3f}")
+print(f"{d},{n},{b},{mx:.4f},{mean:.4f},{100 * (mx - mean) / mx:.1f},{cpu_imb:.1f},{s['work_imbalance_pct']:.1f},{s['frame_s_emulated']:.4f},{s['split_s']:.3f},{fast_imb:.1f}")
 PY
     done
   done
