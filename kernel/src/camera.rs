@@ -257,46 +257,42 @@ impl Camera {
         }
     }
 
-    /// Continuous pixel coordinates (x right, y down; pixel centres at +½)
-    /// of a world point, or None if it is behind a perspective eye.
-    pub fn project(&self, p: DVec3) -> Option<(f64, f64)> {
+    /// Image-plane coordinates (u right, v up, as [`Camera::ray_at`] takes
+    /// them; a perspective camera's at unit depth) of a world point, or
+    /// None if it is behind a perspective eye.
+    pub fn to_plane(&self, p: DVec3) -> Option<(f64, f64)> {
         let q = p - self.eye;
-        let (u, v) = match self.spec.projection {
-            Projection::Ortho => (q.dot(self.right), q.dot(self.up)),
+        match self.spec.projection {
+            Projection::Ortho => Some((q.dot(self.right), q.dot(self.up))),
             Projection::Persp { .. } => {
                 let z = q.dot(self.forward);
                 if z <= 1e-12 {
                     return None;
                 }
-                (q.dot(self.right) / z, q.dot(self.up) / z)
+                Some((q.dot(self.right) / z, q.dot(self.up) / z))
             }
-        };
+        }
+    }
+
+    /// Continuous pixel coordinates (x right, y down; pixel centres at +½)
+    /// of image-plane point (u, v).
+    fn plane_to_pixel(&self, u: f64, v: f64) -> (f64, f64) {
         let x = (u / self.half_w + 1.0) * 0.5 * self.spec.width as f64;
         let y = (1.0 - v / self.half_h) * 0.5 * self.spec.height as f64;
-        Some((x, y))
+        (x, y)
     }
 
-    /// Pixel rectangle [x0,x1)×[y0,y1) covering the projection of a world
-    /// box, clipped to the screen; the whole screen if any corner is behind
-    /// a perspective eye (the box then surrounds or straddles the eye).
-    pub fn project_box(&self, lo: DVec3, hi: DVec3) -> [u32; 4] {
-        let (w, h) = (self.spec.width as f64, self.spec.height as f64);
-        let Some(r) = self.project_box_f(lo, hi) else {
-            return [0, 0, self.spec.width, self.spec.height];
-        };
-        // One pixel of margin: a pixel whose centre is outside the
-        // projected box can still be hit through its corner by rounding.
-        let x0 = (r[0] - 1.0).floor().clamp(0.0, w) as u32;
-        let y0 = (r[1] - 1.0).floor().clamp(0.0, h) as u32;
-        let x1 = (r[2] + 1.0).ceil().clamp(0.0, w) as u32;
-        let y1 = (r[3] + 1.0).ceil().clamp(0.0, h) as u32;
-        [x0, y0, x1.max(x0), y1.max(y0)]
+    /// Continuous pixel coordinates (x right, y down; pixel centres at +½)
+    /// of a world point, or None if it is behind a perspective eye.
+    pub fn project(&self, p: DVec3) -> Option<(f64, f64)> {
+        let (u, v) = self.to_plane(p)?;
+        Some(self.plane_to_pixel(u, v))
     }
 
-    /// The bounding rectangle [x0, y0, x1, y1] of a world box's projection
-    /// in continuous pixel coordinates, unclipped; None if a corner is
-    /// behind a perspective eye.
-    pub fn project_box_f(&self, lo: DVec3, hi: DVec3) -> Option<[f64; 4]> {
+    /// The bounding rectangle [u0, v0, u1, v1] on the image plane
+    /// ([`Camera::to_plane`]) of a world box's projection, unclipped; None
+    /// if a corner is behind a perspective eye.
+    pub fn plane_box(&self, lo: DVec3, hi: DVec3) -> Option<[f64; 4]> {
         let mut r = [
             f64::INFINITY,
             f64::INFINITY,
@@ -309,10 +305,31 @@ impl Camera {
                 if c & 2 == 0 { lo.y } else { hi.y },
                 if c & 4 == 0 { lo.z } else { hi.z },
             );
-            let (x, y) = self.project(p)?;
-            r = [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)];
+            let (u, v) = self.to_plane(p)?;
+            r = [r[0].min(u), r[1].min(v), r[2].max(u), r[3].max(v)];
         }
         Some(r)
+    }
+
+    /// Pixel rectangle [x0,x1)×[y0,y1) covering the projection of a world
+    /// box, clipped to the screen; the whole screen if any corner is behind
+    /// a perspective eye (the box then surrounds or straddles the eye).
+    pub fn project_box(&self, lo: DVec3, hi: DVec3) -> [u32; 4] {
+        let (w, h) = (self.spec.width as f64, self.spec.height as f64);
+        let Some([u0, v0, u1, v1]) = self.plane_box(lo, hi) else {
+            return [0, 0, self.spec.width, self.spec.height];
+        };
+        // The map to pixels is monotone (y falls as v rises), so the
+        // corners' extremes map to the extremes of their pixels.
+        let (ax, ay) = self.plane_to_pixel(u0, v1);
+        let (bx, by) = self.plane_to_pixel(u1, v0);
+        // One pixel of margin: a pixel whose centre is outside the
+        // projected box can still be hit through its corner by rounding.
+        let x0 = (ax - 1.0).floor().clamp(0.0, w) as u32;
+        let y0 = (ay - 1.0).floor().clamp(0.0, h) as u32;
+        let x1 = (bx + 1.0).ceil().clamp(0.0, w) as u32;
+        let y1 = (by + 1.0).ceil().clamp(0.0, h) as u32;
+        [x0, y0, x1.max(x0), y1.max(y0)]
     }
 }
 

@@ -435,36 +435,11 @@ impl Probe {
             |v: [i64; 3]| DVec3::new(v[0] as f64 * s[0], v[1] as f64 * s[1], v[2] as f64 * s[2]);
         let cam = &self.camera;
         let (hw, hh) = (cam.half_w, cam.half_h);
-        let (lo, hi) = (w(b.lo), w(b.hi));
-        // The rectangle on the image plane (u right, v up; for a
-        // perspective camera at unit depth), clipped to the screen.
-        let mut r = [
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ];
-        for c in 0..8 {
-            let p = DVec3::new(
-                if c & 1 == 0 { lo.x } else { hi.x },
-                if c & 2 == 0 { lo.y } else { hi.y },
-                if c & 4 == 0 { lo.z } else { hi.z },
-            );
-            let q = p - cam.eye;
-            let (u, v) = match cam.spec.projection {
-                kernel::camera::Projection::Ortho => (q.dot(cam.right), q.dot(cam.up)),
-                kernel::camera::Projection::Persp { .. } => {
-                    let z = q.dot(cam.forward);
-                    if z <= 1e-12 {
-                        // A corner behind the eye: the whole screen.
-                        r = [-hw, -hh, hw, hh];
-                        break;
-                    }
-                    (q.dot(cam.right) / z, q.dot(cam.up) / z)
-                }
-            };
-            r = [r[0].min(u), r[1].min(v), r[2].max(u), r[3].max(v)];
-        }
+        // The rectangle on the image plane, clipped to the screen; a
+        // corner behind a perspective eye: the whole screen.
+        let r = cam
+            .plane_box(w(b.lo), w(b.hi))
+            .unwrap_or([-hw, -hh, hw, hh]);
         let span = |a: f64, b: f64, h: f64| (b.clamp(-h, h) - a.clamp(-h, h)).max(0.0);
         let per = PROBE_HEIGHT / (2.0 * hh);
         span(r[0], r[2], hw) * span(r[1], r[3], hh) * per * per
