@@ -170,9 +170,16 @@ fn the_depth_a_ray_reaches_does_not_depend_on_the_probe_spacing() {
     assert!((ratio - want).abs() <= 0.03, "ratio {ratio}, want {want}");
 }
 
-/// The frame's samples of a volume box: the count of every pixel's ray,
-/// as the kernel computes it (`kernel::camera::ray_samples`).
-fn frame_samples(spec: CameraSpec, dims: [usize; 3], spacing: [f64; 3], step: f64) -> f64 {
+/// The frame's samples of a volume, or of those inside box `within`
+/// (cells), counted per pixel's ray as the kernel computes them
+/// (`kernel::camera::ray_samples`).
+fn frame_samples(
+    spec: CameraSpec,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    step: f64,
+    within: Option<&KdBox>,
+) -> f64 {
     let cells = dims.map(|d| d as i64 - 1);
     let hi = glam::DVec3::new(
         cells[0] as f64 * spacing[0],
@@ -184,11 +191,19 @@ fn frame_samples(spec: CameraSpec, dims: [usize; 3], spacing: [f64; 3], step: f6
     let mut total = 0.0;
     for j in 0..spec.height {
         for i in 0..spec.width {
-            if let Some(rs) =
-                kernel::camera::ray_samples(&cam.ray(i, j), spacing, cells, step * smin)
-            {
-                total += rs.count as f64;
-            }
+            let Some(rs) = kernel::camera::ray_samples(&cam.ray(i, j), spacing, cells, step * smin)
+            else {
+                continue;
+            };
+            total += match within {
+                None => rs.count as f64,
+                Some(b) => (0..rs.count)
+                    .filter(|&k| {
+                        let p = rs.g0 + rs.gd * (rs.step * (k as f64 + 0.5));
+                        (0..3).all(|a| p[a] >= b.lo[a] as f64 && p[a] < b.hi[a] as f64)
+                    })
+                    .count() as f64,
+            };
         }
     }
     total
@@ -266,7 +281,7 @@ fn probe_samples_count_the_frame_s_rays_and_steps() {
         };
         let (got, want) = (
             p.samples(&whole) * p.frame_scale(),
-            frame_samples(v.camera, dims, spacing, 0.5),
+            frame_samples(v.camera, dims, spacing, 0.5, None),
         );
         assert!(
             (got - want).abs() <= tol * want,
@@ -345,27 +360,6 @@ fn the_planes_of_a_view_do_not_depend_on_the_image_size() {
     }
 }
 
-/// The frame's samples inside box `b` (cells), counted per pixel's ray.
-fn frame_samples_in(spec: CameraSpec, dims: [usize; 3], b: &KdBox, step: f64) -> f64 {
-    let cells = dims.map(|d| d as i64 - 1);
-    let hi = glam::DVec3::new(cells[0] as f64, cells[1] as f64, cells[2] as f64);
-    let cam = kernel::camera::Camera::new(spec, glam::DVec3::ZERO, hi).unwrap();
-    let mut total = 0.0;
-    for j in 0..spec.height {
-        for i in 0..spec.width {
-            if let Some(rs) = kernel::camera::ray_samples(&cam.ray(i, j), [1.0; 3], cells, step) {
-                for k in 0..rs.count {
-                    let p = rs.g0 + rs.gd * (rs.step * (k as f64 + 0.5));
-                    if (0..3).all(|a| p[a] >= b.lo[a] as f64 && p[a] < b.hi[a] as f64) {
-                        total += 1.0;
-                    }
-                }
-            }
-        }
-    }
-    total
-}
-
 #[test]
 fn perspective_boxes_near_the_eye_get_their_denser_rays() {
     // A perspective frame samples a box near the eye with more rays than
@@ -386,7 +380,7 @@ fn perspective_boxes_near_the_eye_get_their_denser_rays() {
     for b in [whole, far, near_half] {
         let (g, w) = (
             p.samples(&b) * p.frame_scale(),
-            frame_samples_in(v.camera, [n; 3], &b, 0.5),
+            frame_samples(v.camera, [n; 3], [1.0; 3], 0.5, Some(&b)),
         );
         assert!((g - w).abs() <= 0.05 * w, "box {b:?}: probe {g}, frame {w}");
         got.push(w);

@@ -104,9 +104,27 @@ impl BrickGeom {
     /// Block geometry over a linear lattice ([`Blocks`]): no bricked
     /// payload, so only the linear length is limited.
     pub fn blocks(desc: LatticeDesc, edge: usize) -> Result<Self> {
+        // On the member grid: lattice index n is member index
+        // origin/stride + n (the edge is checked below).
+        let phase = [0, 1, 2].map(|a| {
+            desc.origin[a]
+                .div_euclid(desc.stride[a].max(1))
+                .rem_euclid(edge.max(1) as i64) as usize
+        });
+        Self::blocks_with_phase(desc, edge, phase)
+    }
+    /// Block geometry shifted by `phase` cells instead (each below the
+    /// edge; [`BrickGeom::phase`]): at [0; 3] the blocks start at the
+    /// lattice as stored bricks do.
+    pub fn blocks_with_phase(desc: LatticeDesc, edge: usize, phase: [usize; 3]) -> Result<Self> {
         if !BLOCK_EDGES.contains(&edge) {
             return Err(KernelError::BadParam(format!(
                 "block edge {edge} must be one of {BLOCK_EDGES:?}"
+            )));
+        }
+        if phase.iter().any(|&p| p >= edge) {
+            return Err(KernelError::BadParam(format!(
+                "block phase {phase:?} must be below the edge {edge}"
             )));
         }
         if desc.data_len() > MAX_BYTES {
@@ -116,11 +134,6 @@ impl BrickGeom {
                 desc.data_len()
             )));
         }
-        let phase = [0, 1, 2].map(|a| {
-            desc.origin[a]
-                .div_euclid(desc.stride[a].max(1))
-                .rem_euclid(edge as i64) as usize
-        });
         Ok(BrickGeom {
             desc,
             edge,
@@ -322,8 +335,8 @@ impl<'a> Bricks<'a> {
 /// skipped) with offsets into the linear samples, and each block's (min,
 /// max) over the samples its cells' values interpolate (b·E ..= (b+1)·E,
 /// as a brick's `cells_range`, of those the lattice holds). The blocks
-/// sit on the member grid ([`BrickGeom::phase`]). No copy of the samples: this is how a rank holds
-/// exactly its share.
+/// sit on the member grid ([`BrickGeom::phase`]). No copy of the
+/// samples: this is how a rank holds exactly its share.
 #[derive(Clone, Debug)]
 pub struct Blocks<'a> {
     pub lat: Lattice<'a>,
@@ -341,15 +354,7 @@ impl<'a> Blocks<'a> {
     /// Blocks shifted by `phase` cells instead (each below `edge`): at
     /// [0; 3] they start at the lattice as stored bricks do.
     pub fn with_phase(lat: Lattice<'a>, edge: usize, phase: [usize; 3]) -> Result<Self> {
-        let mut geom = BrickGeom::blocks(lat.desc, edge)?;
-        if phase.iter().any(|&p| p >= edge) {
-            return Err(KernelError::BadParam(format!(
-                "block phase {phase:?} must be below the edge {edge}"
-            )));
-        }
-        geom.phase = phase;
-        geom.nb = [0, 1, 2].map(|a| (lat.desc.dims[a] + phase[a]).div_ceil(edge));
-        Self::with_geom(lat, geom)
+        Self::with_geom(lat, BrickGeom::blocks_with_phase(lat.desc, edge, phase)?)
     }
 
     fn with_geom(lat: Lattice<'a>, geom: BrickGeom) -> Result<Self> {
@@ -542,14 +547,9 @@ mod tests {
                 for x in 0..bb.geom.nb[0] {
                     // Global first cell of the block, and whether both
                     // lattices hold its 9 corner samples per axis.
-                    let g0: [i64; 3] = [x, y, z]
-                        .map(|v| v as i64)
-                        .iter()
-                        .enumerate()
-                        .map(|(k, &v)| db.origin[k] + v * 8 - bb.geom.phase[k] as i64)
-                        .collect::<Vec<_>>()
-                        .try_into()
-                        .unwrap();
+                    let bi = [x, y, z];
+                    let g0 = [0, 1, 2]
+                        .map(|k| db.origin[k] + bi[k] as i64 * 8 - bb.geom.phase[k] as i64);
                     let held = |d: &LatticeDesc| {
                         (0..3).all(|k| {
                             g0[k] >= d.origin[k] && g0[k] + 8 < d.origin[k] + d.dims[k] as i64
@@ -559,12 +559,11 @@ mod tests {
                         continue;
                     }
                     assert!(g0.iter().all(|v| v % 8 == 0), "block at global {g0:?}");
-                    let ia = (0..3)
-                        .map(|k| ((g0[k] - da.origin[k] + ba.geom.phase[k] as i64) / 8) as usize)
-                        .collect::<Vec<_>>();
+                    let ia = [0, 1, 2]
+                        .map(|k| ((g0[k] - da.origin[k] + ba.geom.phase[k] as i64) / 8) as usize);
                     assert_eq!(
-                        bb.minmax[bb.geom.index([x, y, z])],
-                        ba.minmax[ba.geom.index([ia[0], ia[1], ia[2]])],
+                        bb.minmax[bb.geom.index(bi)],
+                        ba.minmax[ba.geom.index(ia)],
                         "block at global {g0:?}"
                     );
                     compared += 1;

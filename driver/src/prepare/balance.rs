@@ -14,9 +14,9 @@
 //! early-termination threshold (each rank terminates on its own segment,
 //! 3.6), skipped samples at [`EMPTY_COST`], scaled to the frame's rays,
 //! plus [`RAY_COST`] per pixel of the box's partial image (its projected
-//! rectangle, as the frame plan clips it): one slab test and one binary
-//! search per probe ray. The work of a box is not the sum of its parts, and the
-//! view matters: at the default view a box behind the skull's front bone
+//! rectangle on the screen, [`Probe::pixels`]): one slab test and one
+//! binary search per probe ray. The work of a box is not the sum of its
+//! parts, and the view matters: at the default view a box behind the skull's front bone
 //! renders the whole brain that a front box never reaches.
 //!
 //! Under MPI each process reads 1/W of the block rows and then 1/W of the
@@ -52,8 +52,9 @@ pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 /// pairs on fresh renders (12 scenes: the three datasets, N = 8 and 64,
 /// both splits): this pair left a median deviation of a rank's time from
 /// its predicted share of 4.6 % averaged over the scenes, (0.1, 12) 4.7 %,
-/// (0.15, 8) 5.4 %, the former model (0.25, no pixel term) 8.8 %. A skipped sample is nearly free since the
-/// kernel jumps empty blocks whole (`kernel::simd::coarse_level`); what
+/// (0.15, 8) 5.4 %, the former model (0.25, no pixel term) 8.8 %. A
+/// skipped sample is nearly free since the kernel jumps empty blocks
+/// whole (`kernel::simd::coarse_level`); what
 /// the samples alone missed is the cost of each ray, which is why a box
 /// behind the skull's bone (few samples, a full face of rays) was the
 /// slowest of a split that balanced samples (15 % imbalance at N = 8).
