@@ -247,7 +247,7 @@ impl Camera {
     pub fn ray_at(&self, u: f64, v: f64) -> Ray {
         match self.spec.projection {
             Projection::Ortho => Ray {
-                origin: self.eye + u * self.right + v * self.up,
+                origin: self.ortho_origin(u, v),
                 dir: self.forward,
             },
             Projection::Persp { .. } => Ray {
@@ -255,6 +255,13 @@ impl Camera {
                 dir: (self.forward + u * self.right + v * self.up).normalize(),
             },
         }
+    }
+
+    /// The origin of the orthographic ray through image-plane point
+    /// (u, v); its direction is `forward`.
+    #[inline(always)]
+    pub fn ortho_origin(&self, u: f64, v: f64) -> DVec3 {
+        self.eye + u * self.right + v * self.up
     }
 
     /// Image-plane coordinates (u right, v up, as [`Camera::ray_at`] takes
@@ -331,6 +338,58 @@ impl Camera {
         let y1 = (by + 1.0).ceil().clamp(0.0, h) as u32;
         [x0, y0, x1.max(x0), y1.max(y0)]
     }
+
+    /// Per screen row j, the columns [x0, x1) whose rays may meet a world
+    /// box: the row's band (one pixel of margin above and below) across
+    /// the convex hull of the box's projected corners (the projection of a
+    /// box is that hull, under perspective too while every corner is in
+    /// front of the eye), widened by a pixel either side as
+    /// [`Camera::project_box`] is. Finer than that rectangle: a box seen
+    /// at an angle projects to a hexagon that leaves its rectangle's
+    /// corners empty. None if a corner is behind a perspective eye.
+    pub fn project_box_rows(&self, lo: DVec3, hi: DVec3) -> Option<Vec<[u32; 2]>> {
+        let mut p = [(0.0, 0.0); 8];
+        for (c, q) in p.iter_mut().enumerate() {
+            *q = self.project(DVec3::new(
+                if c & 1 == 0 { lo.x } else { hi.x },
+                if c & 2 == 0 { lo.y } else { hi.y },
+                if c & 4 == 0 { lo.z } else { hi.z },
+            ))?;
+        }
+        let w = self.spec.width as f64;
+        let row = |j: u32| {
+            let (ya, yb) = (j as f64 - 1.0, j as f64 + 2.0);
+            let (mut xa, mut xb) = (f64::INFINITY, f64::NEG_INFINITY);
+            let mut take = |x: f64| {
+                xa = xa.min(x);
+                xb = xb.max(x);
+            };
+            // The band's part of the hull is a convex polygon whose corners
+            // are hull corners inside the band or where hull edges cross
+            // its two lines; every hull edge joins two of the points and
+            // every such segment lies in the hull, so the extremes over all
+            // 28 segments are the polygon's.
+            for (a, &(xa0, ya0)) in p.iter().enumerate() {
+                if (ya..=yb).contains(&ya0) {
+                    take(xa0);
+                }
+                for &(xb0, yb0) in &p[a + 1..] {
+                    for y in [ya, yb] {
+                        if (ya0 - y) * (yb0 - y) < 0.0 {
+                            take(xa0 + (y - ya0) / (yb0 - ya0) * (xb0 - xa0));
+                        }
+                    }
+                }
+            }
+            if xa > xb {
+                return [0, 0];
+            }
+            let x0 = (xa - 1.0).floor().clamp(0.0, w) as u32;
+            let x1 = (xb + 1.0).ceil().clamp(0.0, w) as u32;
+            [x0, x1.max(x0)]
+        };
+        Some((0..self.spec.height).map(row).collect())
+    }
 }
 
 /// Where a ray meets the whole volume, in voxel coordinates, and the global
@@ -382,7 +441,11 @@ impl RayDir {
     }
 }
 
-/// [`ray_samples`] of a ray from `origin` along `dir`.
+/// [`ray_samples`] of a ray from `origin` along `dir`. Inlined: called
+/// once per ray, and out of line its caller stored the origin in pieces
+/// that the first vector load then waited for (a failed store forward;
+/// 30 % of this function's samples on the AMD EPYC).
+#[inline(always)]
 pub fn ray_samples_along(
     origin: DVec3,
     dir: &RayDir,

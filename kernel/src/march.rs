@@ -58,21 +58,38 @@ impl SetupConsts {
     #[inline]
     pub fn setup(&self, scene: &Scene, i: u32, j: u32) -> Option<RaySetup> {
         let c = &scene.camera;
-        let ray = match (self.us.get(i as usize), self.vs.get(j as usize)) {
-            (Some(&u), Some(&v)) => c.ray_at(u, v),
-            _ => c.ray(i, j),
-        };
-        let rs = match &self.ortho {
+        // Each projection builds its ray in its own branch ([`Camera::ray`]
+        // is ray_at of the same u, v): rays of two branches met on the
+        // stack, and the origin written there in 8-byte pieces came back
+        // as one 16-byte load that no store forwards to (a fifth of the
+        // setup's time on the AMD EPYC).
+        let u = self
+            .us
+            .get(i as usize)
+            .copied()
+            .unwrap_or_else(|| c.pixel_u(i));
+        let v = self
+            .vs
+            .get(j as usize)
+            .copied()
+            .unwrap_or_else(|| c.pixel_v(j));
+        match &self.ortho {
             Some(d) => {
-                ray_samples_along(ray.origin, d, scene.spacing, scene.cells, scene.step_world)?
+                let origin = c.ortho_origin(u, v);
+                let rs =
+                    ray_samples_along(origin, d, scene.spacing, scene.cells, scene.step_world)?;
+                finish_setup(scene, c.forward, rs)
             }
-            None => ray_samples(&ray, scene.spacing, scene.cells, scene.step_world)?,
-        };
-        finish_setup(scene, &ray, rs)
+            None => {
+                let ray = c.ray_at(u, v);
+                let rs = ray_samples(&ray, scene.spacing, scene.cells, scene.step_world)?;
+                finish_setup(scene, ray.dir, rs)
+            }
+        }
     }
 }
 
-fn finish_setup(scene: &Scene, ray: &crate::camera::Ray, rs: RaySamples) -> Option<RaySetup> {
+fn finish_setup(scene: &Scene, dir: glam::DVec3, rs: RaySamples) -> Option<RaySetup> {
     let rs = RaySamplesF32::from(&rs);
     let (k0, k1) = scene.domain.owned_range_f32(&rs);
     if k0 >= k1 {
@@ -82,7 +99,7 @@ fn finish_setup(scene: &Scene, ray: &crate::camera::Ray, rs: RaySamples) -> Opti
         rs,
         k0,
         k1,
-        to_eye: (-ray.dir).to_array().map(|v| v as f32),
+        to_eye: (-dir).to_array().map(|v| v as f32),
     })
 }
 
@@ -304,6 +321,13 @@ where
         .reduce(R::default, |x, y| x + y)
 }
 
+/// Is partial pixel (a, b) in its row's span ([`Scene::row_spans`])?
+#[inline(always)]
+pub fn in_span(spans: &[[u32; 2]], a: u32, b: u32) -> bool {
+    let [s0, s1] = spans[b as usize];
+    s0 <= a && a < s1
+}
+
 /// Renders a pixel set with the fast scalar path: bands of [`TILE`] rows
 /// over rayon, tiles of [`TILE`] columns inside a band ([`for_each_tile`]).
 /// Deterministic for any thread count (each pixel is computed alone).
@@ -313,13 +337,19 @@ pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> u64 {
     if pixels.pw == 0 || pixels.ph == 0 {
         return 0;
     }
+    // Rays outside the owned box's screen rectangle meet nothing this
+    // scene owns: not set up at all (for_each_tile leaves them empty). A
+    // whole-volume render otherwise set up every pixel of the screen.
+    let pixels = &pixels.restricted(scene.screen_rect());
     let lc = LatticeConsts::new(scene);
     let setup = SetupConsts::new(scene);
+    let spans = scene.row_spans(pixels);
     let pw = pixels.pw as usize;
     for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
         let mut n = 0;
         for b in y0..y1 {
-            for a in x0..x1 {
+            let [s0, s1] = spans[b as usize];
+            for a in x0.max(s0)..x1.min(s1) {
                 let (i, j) = pixels.screen(a, b);
                 if let Some(r) = setup.setup(scene, i, j) {
                     let (c, k) = march_ray(scene, &lc, &r);

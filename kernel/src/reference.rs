@@ -116,6 +116,47 @@ impl<'a> Scene<'a> {
 }
 
 impl Scene<'_> {
+    /// The screen rectangle ([`Camera::project_box`], one pixel of margin)
+    /// of the box this scene owns: its domain within the whole volume. No
+    /// ray outside it meets an owned sample, so a renderer may leave those
+    /// pixels empty without looking (a rank's pixel set is already this
+    /// rectangle, [`PixelSet`]; a whole-volume render is not).
+    pub fn screen_rect(&self) -> [u32; 4] {
+        let (lo, hi) = self.owned_world_box();
+        self.camera.project_box(lo, hi)
+    }
+
+    /// Per partial row of `pixels`, the partial columns [a0, a1) whose rays
+    /// may meet the box this scene owns ([`Camera::project_box_rows`]),
+    /// within the clip; every column of the clip where that is unknown (a
+    /// perspective eye near the box).
+    pub fn row_spans(&self, pixels: &PixelSet) -> Vec<[u32; 2]> {
+        let (lo, hi) = self.owned_world_box();
+        let rows = self.camera.project_box_rows(lo, hi);
+        let [a0, _, a1, _] = pixels.clip;
+        (0..pixels.ph)
+            .map(|b| {
+                let Some(rows) = &rows else { return [a0, a1] };
+                let (_, y) = pixels.screen(0, b);
+                let [x0, x1] = rows.get(y as usize).copied().unwrap_or([0, 0]);
+                let r = pixels.restricted([x0, y, x1, y + 1]).clip;
+                [r[0], r[2]]
+            })
+            .collect()
+    }
+
+    /// The box this scene owns, in world coordinates: its domain within
+    /// the whole volume.
+    fn owned_world_box(&self) -> (glam::DVec3, glam::DVec3) {
+        let (mut lo, mut hi) = (glam::DVec3::ZERO, glam::DVec3::ZERO);
+        for a in 0..3 {
+            let c = self.cells[a] as f64;
+            lo[a] = self.domain.lo[a].clamp(0.0, c) * self.spacing[a];
+            hi[a] = self.domain.hi[a].clamp(0.0, c) * self.spacing[a];
+        }
+        (lo, hi)
+    }
+
     /// The same scene with opacity correction turned off: every sample
     /// uses the per-voxel opacity of the table whatever the step (and the
     /// interleaved lattice's coarsening). Wrong on purpose: the study
@@ -180,6 +221,27 @@ impl PixelSet {
             pw: w,
             ph: h,
             clip: [0, 0, w, h],
+        }
+    }
+
+    /// The pixels of this set whose screen position lies in the screen
+    /// rectangle [x0, x1)×[y0, y1) (and in the clip already): the clip
+    /// narrowed to the partial pixels (a, b) with x0 ≤ ox + a·sx < x1 and
+    /// the same along y.
+    pub fn restricted(&self, [x0, y0, x1, y1]: [u32; 4]) -> PixelSet {
+        // The first partial index whose screen position is ≥ v.
+        let first = |v: u32, o: u32, s: u32| if v <= o { 0 } else { (v - o).div_ceil(s) };
+        let [a0, b0, a1, b1] = self.clip;
+        let a1 = a1.min(first(x1, self.ox, self.sx));
+        let b1 = b1.min(first(y1, self.oy, self.sy));
+        PixelSet {
+            clip: [
+                a0.max(first(x0, self.ox, self.sx)).min(a1),
+                b0.max(first(y0, self.oy, self.sy)).min(b1),
+                a1,
+                b1,
+            ],
+            ..*self
         }
     }
 

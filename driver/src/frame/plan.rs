@@ -95,14 +95,6 @@ impl FramePlan {
                 v[2] as f64 * spacing[2],
             )
         };
-        let [x0, y0, x1, y1] = self.camera.project_box(w(b.lo), w(b.hi));
-        let lo = |v: u32, o: u32, s: u32| if v <= o { 0 } else { (v - o).div_ceil(s) };
-        let clip = [
-            lo(x0, p.ox, p.sx).min(pw),
-            lo(y0, p.oy, p.sy).min(ph),
-            lo(x1, p.ox, p.sx).min(pw),
-            lo(y1, p.oy, p.sy).min(ph),
-        ];
         PixelSet {
             ox: p.ox,
             oy: p.oy,
@@ -110,8 +102,9 @@ impl FramePlan {
             sy: p.sy,
             pw,
             ph,
-            clip,
+            clip: [0, 0, pw, ph],
         }
+        .restricted(self.camera.project_box(w(b.lo), w(b.hi)))
     }
 
     /// The groups front to back for this view (3.7: the Kd tree orders

@@ -44,7 +44,7 @@ pub mod portable;
 pub use avx2::Avx2;
 
 use crate::bricks::{Blocks, BrickGeom, Bricks, Gradients, APRON_LO, SKIPPED};
-use crate::march::{RaySetup, SetupConsts};
+use crate::march::{in_span, RaySetup, SetupConsts};
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{Normals, AMBIENT, DIFFUSE, GRAD_EPS, SPECULAR};
 use crate::{KernelError, Result, Rgba};
@@ -986,6 +986,10 @@ pub fn render(
     if pixels.pw == 0 || pixels.ph == 0 {
         return Ok(Counts::default());
     }
+    // Rays outside the owned box's screen rectangle meet nothing this
+    // scene owns: not set up at all (for_each_tile leaves them empty). A
+    // whole-volume render otherwise set up every pixel of the screen.
+    let pixels = &pixels.restricted(scene.screen_rect());
     let ctx = Ctx::new(scene, src, skip)?;
     let unit = scene.lattice.desc.stride == [1; 3];
     let pre = matches!(src, Source::Precomputed(_));
@@ -1170,6 +1174,7 @@ fn tiles(
     let pw = pixels.pw as usize;
     let n = (pw_ * ph_) as usize;
     let setup = SetupConsts::new(scene);
+    let spans = scene.row_spans(pixels);
     crate::march::for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
         let mut counts = Counts::default();
         for b in (y0..y1).step_by(ph_ as usize) {
@@ -1178,7 +1183,8 @@ fn tiles(
                 let mut at = [usize::MAX; MAX_LANES];
                 for l in 0..n as u32 {
                     let (pa, pb) = (a + l % pw_, b + l / pw_);
-                    if pa < x1 && pb < y1 {
+                    // A ray outside its row's span meets nothing owned.
+                    if pa < x1 && pb < y1 && in_span(&spans, pa, pb) {
                         let (i, j) = pixels.screen(pa, pb);
                         rays[l as usize] = setup.setup(scene, i, j);
                         at[l as usize] = (pb - by0) as usize * pw + pa as usize;
