@@ -34,7 +34,7 @@ with tempfile.TemporaryDirectory() as t:
                     rate = []
                     for q in range(n):
                         c = st.median([x["render_cpu_s"][q] for x in runs])
-                        w = s["evaluated"][q] + e * (s["walked"][q] - s["evaluated"][q]) + r * s["partial_pixels"][q]
+                        w = s["evaluated"][q] + e * (s["walked"][q] - s["evaluated"][q]) + r * s.get("rays", s["partial_pixels"])[q]
                         rate.append(c / w)
                     m = st.mean(rate)
                     dev = 100 * st.median([abs(x / m - 1) for x in rate])

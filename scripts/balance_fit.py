@@ -29,7 +29,8 @@ with tempfile.TemporaryDirectory() as t:
                         s = json.load(open(f"{t}/f.json"))
                         for r in range(n):
                             ev = s["evaluated"][r]
-                            rows.append((d, s[clock][r], ev, s["walked"][r] - ev, s["partial_pixels"][r]))
+                            rows.append((d, s[clock][r], ev, s["walked"][r] - ev,
+                                         s.get("rays", s["partial_pixels"])[r]))
 cpu = [l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")][0]
 print(f"cpu: {cpu}; {len(rows)} rank renders; clock {clock}")
 for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in ["skull", "hipip", "shockwave"]]:
@@ -38,7 +39,8 @@ for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in
     (a, b), *_ = np.linalg.lstsq(A, t, rcond=None)
     err = np.median(np.abs(A @ np.array([a, b]) - t) / t)
     print(f"{name}: {a * 1e9:.1f} ns per evaluated sample, {b * 1e9:.2f} ns per skipped, ratio {b / a:.2f}, median error {100 * err:.0f} %")
-    # With a cost per ray (partial-image pixel) as well.
+    # With a cost per ray set up (the stats' `rays`; before 5d39d3b every
+    # pixel of the partial image, `partial_pixels`) as well.
     A3 = np.array([[r[2], r[3], r[4]] for r in sel], float)
     # Relative errors (rows over t): a rank of N = 64 counts as much as
     # one of N = 8, as in an imbalance.

@@ -6,7 +6,7 @@
 # paper's Figure 5 over those, the same on the workers' CPU clocks
 # (`render_cpu_s`: without the time the VM's host did not run them), the
 # same of each rank's work (evaluated samples + EMPTY_COST of the skipped
-# ones + RAY_COST of its partial image's pixels, driver/src/prepare/
+# ones + RAY_COST of the rays its kernel set up, driver/src/prepare/
 # balance.rs: free of timing noise), the emulated frame time N nodes
 # would see and the cost pass (median run); last, the imbalance of each
 # rank's fastest run (the split's own on the wall clock: a run the VM's

@@ -291,18 +291,23 @@ fn probe_samples_count_the_frame_s_rays_and_steps() {
 }
 
 #[test]
-fn a_box_s_pixels_are_its_partial_image_and_cost_rays() {
-    // The pixels of each box of a split are those of the partial image
-    // the frame plan gives its rank at i = 0 (without its margin of a
-    // pixel on each side, and unrounded), and the work adds RAY_COST of
-    // each to the samples.
+fn a_box_s_pixels_are_the_rays_the_kernel_sets_up() {
+    // The pixels of each box of a split are the rays the kernel sets up
+    // for its rank at i = 0 (its partial image's pixels inside the outline
+    // of its box, Scene::span_rays, counted by the SIMD path itself), less
+    // the spans' margin of a pixel and unrounded; the work adds RAY_COST
+    // of each to the samples.
     use driver::frame::plan::FramePlan;
+    use kernel::domain::Domain;
+    use kernel::reference::{RenderParams, Scene};
     let dims = [65, 49, 33];
     let spacing = [1.0, 1.5, 2.5];
     let vol = Volume::new("u", dims, spacing, vec![200u8; dims.iter().product()]).unwrap();
     let tf = TransferFunction::preset("gray").unwrap();
     let cells = dims.map(|d| d as i64 - 1);
     let layout = comm::partition::Layout::new(8, 0).unwrap();
+    let lat = vol.whole_lattice();
+    let blocks = kernel::bricks::Blocks::new(lat.view(), kernel::paths::LINEAR_BLOCK).unwrap();
     for persp in [false, true] {
         let mut v = view_at(30.0, 20.0, 0.5, 1.0);
         if persp {
@@ -310,24 +315,69 @@ fn a_box_s_pixels_are_its_partial_image_and_cost_rays() {
         }
         let p = Probe::new(&vol, &tf, &v, None).unwrap();
         let plan = FramePlan::of(layout, cells, spacing, v.camera).unwrap();
+        let cam = kernel::camera::Camera::new(
+            v.camera,
+            glam::DVec3::ZERO,
+            glam::DVec3::from_array([0, 1, 2].map(|a| cells[a] as f64 * spacing[a])),
+        )
+        .unwrap();
+        let (mut rects, mut rays_all) = (0.0, 0.0);
         for rank in 0..8 {
-            let set = plan.pixel_set(rank, spacing);
-            let [a0, b0, a1, b1] = set.clip;
-            let want = ((a1 - a0) * (b1 - b0)) as f64;
             let b = plan.boxes[rank];
+            let set = plan.pixel_set(rank, spacing);
+            let sc = Scene::new(
+                lat.view(),
+                Domain::new(b.lo, b.hi, cells),
+                cam,
+                spacing,
+                cells,
+                &tf,
+                RenderParams::default(),
+                1.0,
+            )
+            .unwrap();
+            let rays = sc.span_rays(&set);
+            // The SIMD path counts the same rays.
+            let mut out = vec![[0.0; 4]; set.len()];
+            let src = kernel::simd::Source::Linear(&blocks);
+            let counts = kernel::simd::render(
+                &sc,
+                &src,
+                true,
+                kernel::simd::Isa::Best,
+                kernel::simd::Packet::Rays8,
+                &set,
+                &mut out,
+            )
+            .unwrap();
+            assert_eq!(counts.rays, rays, "persp={persp} rank {rank}");
             let got = p.pixels(&b) * p.frame_scale();
-            // The margin and the rounding: at most 2 + 2 pixels per side.
-            let (wr, hr) = ((a1 - a0) as f64, (b1 - b0) as f64);
-            let inner = (wr - 4.0).max(0.0) * (hr - 4.0).max(0.0);
+            // Each row's span has a pixel of margin either side and its
+            // band a pixel above and below: at most 2 + 2 pixels a row and
+            // the outline's width at the top and bottom.
+            let spans = sc.row_spans(&set);
+            let rows = spans.iter().filter(|s| s[1] > s[0]).count() as f64;
+            let widest = spans.iter().map(|s| s[1] - s[0]).max().unwrap_or(0) as f64;
+            let inner = rays as f64 - 4.0 * rows - 4.0 * widest;
             assert!(
-                inner <= got && got <= want,
-                "persp={persp} rank {rank}: {got} not in [{inner}, {want}]"
+                inner <= got && got <= rays as f64,
+                "persp={persp} rank {rank}: {got} not in [{inner}, {rays}]"
             );
-            assert!(want > 0.0);
+            assert!(rays > 0);
+            let [a0, b0, a1, b1] = set.clip;
+            rects += ((a1 - a0) * (b1 - b0)) as f64;
+            rays_all += rays as f64;
             let w = p.work(&b);
             let ray = driver::prepare::balance::RAY_COST * p.pixels(&b);
             assert!((w - p.samples(&b) - ray).abs() <= 1e-9 * w);
         }
+        // The outline is finer than the rectangle at an oblique view (when
+        // written: 0.935 of the rectangles' pixels, orthographic; small
+        // boxes at 256² are mostly margin).
+        assert!(
+            rays_all < 0.96 * rects,
+            "persp={persp}: {rays_all} rays, {rects} in rectangles"
+        );
     }
 }
 

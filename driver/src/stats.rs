@@ -263,6 +263,9 @@ pub struct FrameStats {
     pub bytes_sent: Vec<u64>,
     pub resident_voxels: Vec<u64>,
     pub partial_pixels: Vec<u64>,
+    /// Rays each rank's kernel set up: its partial image's pixels inside
+    /// the outline of its box (what the work's `RAY_COST` term counts).
+    pub rays: Vec<u64>,
     /// Bytes each rank holds for its samples (bricks with apron, or the
     /// linear lattice).
     pub resident_bytes: Vec<u64>,
@@ -558,7 +561,7 @@ pub fn frame_stats(
     let work: Vec<f64> = r
         .figures
         .iter()
-        .map(|f| crate::prepare::balance::kernel_work(f.samples, f.evaluated, f.partial_pixels))
+        .map(|f| crate::prepare::balance::kernel_work(f.samples, f.evaluated, f.rays))
         .collect();
     let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
     FrameStats {
@@ -613,6 +616,7 @@ pub fn frame_stats(
         bytes_sent: r.figures.iter().map(|f| f.bytes_sent).collect(),
         resident_voxels: r.figures.iter().map(|f| f.resident_voxels).collect(),
         partial_pixels: r.figures.iter().map(|f| f.partial_pixels).collect(),
+        rays: r.figures.iter().map(|f| f.rays).collect(),
         resident_bytes: r.figures.iter().map(|f| f.resident_bytes).collect(),
         samples_total: samples,
         samples_evaluated: evaluated,

@@ -318,6 +318,47 @@ impl Camera {
         Some(r)
     }
 
+    /// The outline on the image plane ([`Camera::to_plane`]) of a world
+    /// box's projection: the convex hull of its corners, counter-clockwise
+    /// (u right, v up), unclipped; None if a corner is behind a
+    /// perspective eye. Its area is the rays the box can take
+    /// ([`Camera::project_box_rows`] is its rasterisation with a margin).
+    pub fn plane_outline(&self, lo: DVec3, hi: DVec3) -> Option<Vec<(f64, f64)>> {
+        let mut p = Vec::with_capacity(8);
+        for c in 0..8 {
+            p.push(self.to_plane(DVec3::new(
+                if c & 1 == 0 { lo.x } else { hi.x },
+                if c & 2 == 0 { lo.y } else { hi.y },
+                if c & 4 == 0 { lo.z } else { hi.z },
+            ))?);
+        }
+        p.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        // Andrew's monotone chain: the lower hull left to right, then the
+        // upper hull right to left, dropping turns that are not left ones.
+        let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+            (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+        };
+        let mut hull: Vec<(f64, f64)> = Vec::with_capacity(16);
+        for pass in 0..2 {
+            let start = hull.len();
+            let points: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
+                Box::new(p.iter())
+            } else {
+                Box::new(p.iter().rev())
+            };
+            for &q in points {
+                while hull.len() >= start + 2
+                    && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+                {
+                    hull.pop();
+                }
+                hull.push(q);
+            }
+            hull.pop();
+        }
+        Some(hull)
+    }
+
     /// Pixel rectangle [x0,x1)×[y0,y1) covering the projection of a world
     /// box, clipped to the screen; the whole screen if any corner is behind
     /// a perspective eye (the box then surrounds or straddles the eye).

@@ -174,12 +174,19 @@ pub fn render(
         return crate::simd::render(scene, &src, o.skip, o.isa, o.packet, pixels, out);
     }
     let lat = samples.lattice();
-    let n = match o.path {
-        KernelPath::Reference => crate::reference::render(scene, &LatticeField(lat), pixels, out),
-        _ => crate::march::render(scene, pixels, out),
+    let (n, rays) = match o.path {
+        KernelPath::Reference => (
+            crate::reference::render(scene, &LatticeField(lat), pixels, out),
+            pixels.clip_len(),
+        ),
+        _ => (
+            crate::march::render(scene, pixels, out),
+            scene.span_rays(pixels),
+        ),
     };
     Ok(Counts {
         samples: n,
         evaluated: n,
+        rays,
     })
 }

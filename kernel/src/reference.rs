@@ -145,6 +145,21 @@ impl Scene<'_> {
             .collect()
     }
 
+    /// The rays the fast paths set up for `pixels`: the pixels of the
+    /// rows' spans ([`Scene::row_spans`]) within the clip and the screen
+    /// rectangle ([`Scene::screen_rect`]).
+    pub fn span_rays(&self, pixels: &PixelSet) -> u64 {
+        let px = pixels.restricted(self.screen_rect());
+        let [a0, b0, a1, b1] = px.clip;
+        let spans = self.row_spans(&px);
+        (b0..b1)
+            .map(|b| {
+                let [s0, s1] = spans[b as usize];
+                s1.min(a1).saturating_sub(s0.max(a0)) as u64
+            })
+            .sum()
+    }
+
     /// The box this scene owns, in world coordinates: its domain within
     /// the whole volume.
     fn owned_world_box(&self) -> (glam::DVec3, glam::DVec3) {
@@ -243,6 +258,12 @@ impl PixelSet {
             ],
             ..*self
         }
+    }
+
+    /// Pixels of the clip rectangle.
+    pub fn clip_len(&self) -> u64 {
+        let [a0, b0, a1, b1] = self.clip;
+        a1.saturating_sub(a0) as u64 * b1.saturating_sub(b0) as u64
     }
 
     /// Partial image pixel count.

@@ -32,6 +32,9 @@ pub struct RankFigures {
     /// Samples interpolated (the rest were in skipped blocks).
     pub evaluated: u64,
     pub partial_pixels: u64,
+    /// Rays the kernel set up (`kernel::simd::Counts::rays`): the partial
+    /// image's pixels inside the outline of the rank's box.
+    pub rays: u64,
     /// Bytes held for the samples in the layout the kernel read.
     pub resident_bytes: u64,
     /// Peak resident set of this rank's process so far (VmHWM; in process

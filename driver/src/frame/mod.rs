@@ -251,6 +251,7 @@ pub fn finish_half(
         samples: r.counts.samples,
         evaluated: r.counts.evaluated,
         partial_pixels,
+        rays: r.counts.rays,
         resident_bytes: r.resident_bytes as u64,
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
     };

@@ -133,9 +133,7 @@ impl RebalanceMode {
         match self {
             RebalanceMode::Time => r.seconds,
             RebalanceMode::Cpu => r.cpu_seconds,
-            RebalanceMode::Work => {
-                kernel_work(r.counts.samples, r.counts.evaluated, r.tile.px.len() as u64)
-            }
+            RebalanceMode::Work => kernel_work(r.counts.samples, r.counts.evaluated, r.counts.rays),
         }
     }
 }
@@ -479,12 +477,13 @@ mod tests {
             counts: kernel::simd::Counts {
                 samples: 1000,
                 evaluated: 600,
+                rays: 7,
             },
             resident_bytes: 0,
         };
         assert_eq!(RebalanceMode::Time.cost(&r), 0.5);
         assert_eq!(RebalanceMode::Cpu.cost(&r), 0.25);
-        assert_eq!(RebalanceMode::Work.cost(&r), kernel_work(1000, 600, 0));
+        assert_eq!(RebalanceMode::Work.cost(&r), kernel_work(1000, 600, 7));
         use crate::prepare::balance::{EMPTY_COST, RAY_COST};
         assert_eq!(kernel_work(1000, 600, 0), 600.0 + EMPTY_COST * 400.0);
         assert_eq!(

@@ -13,8 +13,8 @@
 //! optical depth gathered *since the box's face* reaches the frame's
 //! early-termination threshold (each rank terminates on its own segment,
 //! 3.6), skipped samples at [`EMPTY_COST`], scaled to the frame's rays,
-//! plus [`RAY_COST`] per pixel of the box's partial image (its projected
-//! rectangle on the screen, [`Probe::pixels`]): one slab test and one
+//! plus [`RAY_COST`] per ray the kernel sets up for the box (the pixels of
+//! its projected outline on the screen, [`Probe::pixels`]): one slab test and one
 //! binary search per probe ray. The work of a box is not the sum of its
 //! parts, and the view matters: at the default view a box behind the skull's front bone
 //! renders the whole brain that a front box never reaches.
@@ -63,13 +63,11 @@ pub const EMPTY_COST: f64 = 0.05;
 pub const RAY_COST: f64 = 10.0;
 
 /// The kernel's work for `walked` samples of which `evaluated` were
-/// interpolated, over `pixels` of partial image: what `--balance cost`
+/// interpolated, over `rays` set up (`kernel::simd::Counts::rays`): what `--balance cost`
 /// estimates, what the stats' `work_imbalance_pct` measures and what
 /// `--rebalance work` balances.
-pub fn kernel_work(walked: u64, evaluated: u64, pixels: u64) -> f64 {
-    evaluated as f64
-        + EMPTY_COST * walked.saturating_sub(evaluated) as f64
-        + RAY_COST * pixels as f64
+pub fn kernel_work(walked: u64, evaluated: u64, rays: u64) -> f64 {
+    evaluated as f64 + EMPTY_COST * walked.saturating_sub(evaluated) as f64 + RAY_COST * rays as f64
 }
 
 /// The probe counts a frame's work as if its image were this many pixels
@@ -426,24 +424,22 @@ impl Probe {
         total * self.weight
     }
 
-    /// Pixels of the partial image of a box at i = 0, every one a ray the
-    /// kernel sets up: the area of the rectangle of its projection on the
-    /// screen (`FramePlan::pixel_set`, less its margin of a pixel and
-    /// unrounded), at [`PROBE_HEIGHT`].
+    /// Rays the kernel sets up for a box at i = 0: the area of its
+    /// projected outline on the screen (`Camera::plane_outline`, clipped to
+    /// the screen; the kernel's rows' spans, `Scene::row_spans`, less
+    /// their margin of a pixel and unrounded), at [`PROBE_HEIGHT`]. A
+    /// corner behind a perspective eye: the whole screen.
     pub fn pixels(&self, b: &KdBox) -> f64 {
         let s = self.spacing;
         let w =
             |v: [i64; 3]| DVec3::new(v[0] as f64 * s[0], v[1] as f64 * s[1], v[2] as f64 * s[2]);
         let cam = &self.camera;
         let (hw, hh) = (cam.half_w, cam.half_h);
-        // The rectangle on the image plane, clipped to the screen; a
-        // corner behind a perspective eye: the whole screen.
-        let r = cam
-            .plane_box(w(b.lo), w(b.hi))
-            .unwrap_or([-hw, -hh, hw, hh]);
-        let span = |a: f64, b: f64, h: f64| (b.clamp(-h, h) - a.clamp(-h, h)).max(0.0);
+        let outline = cam
+            .plane_outline(w(b.lo), w(b.hi))
+            .unwrap_or_else(|| vec![(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]);
         let per = PROBE_HEIGHT / (2.0 * hh);
-        span(r[0], r[2], hw) * span(r[1], r[3], hh) * per * per
+        clipped_area(outline, hw, hh) * per * per
     }
 
     /// The frame's own figures per figure of the probe ([`PROBE_HEIGHT`]):
@@ -513,6 +509,40 @@ impl Probe {
         };
         taken - (1.0 - EMPTY_COST) * skip
     }
+}
+
+/// Area of a convex polygon (counter-clockwise) inside the rectangle
+/// [−hw, hw] × [−hh, hh]: Sutherland–Hodgman against its four sides, then
+/// the shoelace formula.
+fn clipped_area(mut poly: Vec<(f64, f64)>, hw: f64, hh: f64) -> f64 {
+    // Each side as (axis, sign, bound): inside where sign · coordinate ≤ bound.
+    for (axis, sign, bound) in [(0, 1.0, hw), (0, -1.0, hw), (1, 1.0, hh), (1, -1.0, hh)] {
+        let at = |p: (f64, f64)| sign * if axis == 0 { p.0 } else { p.1 } - bound;
+        let mut out = Vec::with_capacity(poly.len() + 1);
+        for (k, &p) in poly.iter().enumerate() {
+            let q = poly[(k + 1) % poly.len()];
+            let (dp, dq) = (at(p), at(q));
+            if dp <= 0.0 {
+                out.push(p);
+            }
+            if (dp < 0.0) != (dq < 0.0) && dp != dq {
+                let t = dp / (dp - dq);
+                out.push((p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)));
+            }
+        }
+        poly = out;
+        if poly.is_empty() {
+            return 0.0;
+        }
+    }
+    let n = poly.len();
+    0.5 * (0..n)
+        .map(|k| {
+            let (p, q) = (poly[k], poly[(k + 1) % n]);
+            p.0 * q.1 - q.0 * p.1
+        })
+        .sum::<f64>()
+        .abs()
 }
 
 /// The frame's rays that a probe ray stands for (at [`PROBE_HEIGHT`]): the

@@ -205,6 +205,11 @@ pub struct Counts {
     pub samples: u64,
     /// Samples that were interpolated (not in a skipped brick).
     pub evaluated: u64,
+    /// Rays set up: the pixels of the rows' spans ([`Scene::row_spans`],
+    /// [`Scene::span_rays`]; every pixel of the clip for the reference),
+    /// each one slab test and owned-range search whether or not it owns a
+    /// sample (#14 prices them, `RAY_COST`).
+    pub rays: u64,
 }
 
 impl std::ops::Add for Counts {
@@ -213,6 +218,7 @@ impl std::ops::Add for Counts {
         Counts {
             samples: self.samples + o.samples,
             evaluated: self.evaluated + o.evaluated,
+            rays: self.rays + o.rays,
         }
     }
 }
@@ -962,6 +968,7 @@ where
         Counts {
             samples: samples as u64,
             evaluated,
+            rays: 0,
         },
     )
 }
@@ -1187,6 +1194,7 @@ fn tiles(
                     if pa < x1 && pb < y1 && in_span(&spans, pa, pb) {
                         let (i, j) = pixels.screen(pa, pb);
                         rays[l as usize] = setup.setup(scene, i, j);
+                        counts.rays += 1;
                         at[l as usize] = (pb - by0) as usize * pw + pa as usize;
                     }
                 }
