@@ -14,7 +14,7 @@ import json, os, statistics as st, subprocess, sys, tempfile
 
 ivr = os.environ.get("IVR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "target", "release", "ivr"))
 cands = [tuple(float(x) for x in a.split(",")) for a in sys.argv[1:]] or [
-    (0.05, 10), (0.1, 8), (0.15, 8), (0.15, 6), (0.2, 6), (0.1, 12), (0.25, 0)]
+    (0.05, 12), (0.05, 10), (0.1, 10), (0.1, 12), (0.05, 15), (0.05, 8), (0.25, 0)]
 res = {c: [] for c in cands}
 cpu = [l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")][0]
 print(f"cpu: {cpu}; candidates (E, R): {cands}")

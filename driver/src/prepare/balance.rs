@@ -39,28 +39,32 @@ use kernel::transfer::{classified_alpha_zero, TransferFunction};
 /// there. Bricks (`--brick`, rank files) start at each rank's box.
 pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 
-/// Work of a skipped sample relative to an evaluated one, and of a pixel
-/// of a rank's partial image (a ray set up, its slab test, its pixel
-/// written) in evaluated samples: a least-squares fit of per-rank render
+/// Work of a skipped sample relative to an evaluated one, and of a ray
+/// the kernel sets up (its slab test and owned range, its pixel written)
+/// in evaluated samples. First a least-squares fit of per-rank render
 /// time to the three counts, in relative error (`scripts/balance_fit.py`:
 /// skull, hipip, shockwave; N = 8 and 64; both splits; two views; AMD
-/// EPYC, after the kernel's two-level skipping). Per dataset, on the
-/// workers' CPU clocks, a skipped sample came out at −0.04 to 0.14 and a
-/// pixel at 7.5 to 19 samples (wall clock: −0.08 to 0.13 and 7 to 22);
-/// the median error of a rank's predicted time fell from 11–32 % with the
-/// samples alone to 6–10 %. `scripts/balance_check.py` ranks candidate
-/// pairs on fresh renders (12 scenes: the three datasets, N = 8 and 64,
-/// both splits): this pair left a median deviation of a rank's time from
-/// its predicted share of 4.6 % averaged over the scenes, (0.1, 12) 4.7 %,
-/// (0.15, 8) 5.4 %, the former model (0.25, no pixel term) 8.8 %. A
-/// skipped sample is nearly free since the kernel jumps empty blocks
-/// whole (`kernel::simd::coarse_level`); what
-/// the samples alone missed is the cost of each ray, which is why a box
-/// behind the skull's bone (few samples, a full face of rays) was the
-/// slowest of a split that balanced samples (15 % imbalance at N = 8).
+/// EPYC, after the kernel's two-level skipping, when every pixel of the
+/// partial image's rectangle was a ray): per dataset, on the workers' CPU
+/// clocks, a skipped sample came out at −0.04 to 0.14 and a pixel at 7.5
+/// to 19 samples, and the median error of a rank's predicted time fell
+/// from 11–32 % with the samples alone to 6–10 %. Then, since the kernel
+/// sets up only the rays inside the box's outline (5d39d3b),
+/// `scripts/balance_check.py` ranked candidate pairs on fresh renders (12
+/// scenes: the three datasets, N = 8 and 64, both splits; the median
+/// deviation of a rank's CPU time from its predicted share, averaged over
+/// the scenes), two runs: (0.05, 12) 3.6 and 4.5 %, (0.05, 10) 4.4 and
+/// 4.9 %, (0.1, 10) 3.8 %, (0.1, 12) 4.8 %, (0.05, 15) 3.9 %, (0.1, 15)
+/// 5.5 %, (0.05, 8) 5.8 %, (0, 10) 7.1 %, the samples-only model with a
+/// quarter per skipped sample 7.3 %. A skipped sample is nearly free
+/// since the kernel jumps empty blocks whole
+/// (`kernel::simd::coarse_level`); what the samples alone missed is the
+/// cost of each ray, which is why a box behind the skull's bone (few
+/// samples, a full face of rays) was the slowest of a split that balanced
+/// samples (15 % imbalance at N = 8).
 pub const EMPTY_COST: f64 = 0.05;
 /// See [`EMPTY_COST`].
-pub const RAY_COST: f64 = 10.0;
+pub const RAY_COST: f64 = 12.0;
 
 /// The kernel's work for `walked` samples of which `evaluated` were
 /// interpolated, over `rays` set up (`kernel::simd::Counts::rays`): what `--balance cost`
