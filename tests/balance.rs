@@ -321,7 +321,7 @@ fn a_box_s_pixels_are_the_rays_the_kernel_sets_up() {
             glam::DVec3::from_array([0, 1, 2].map(|a| cells[a] as f64 * spacing[a])),
         )
         .unwrap();
-        let (mut rects, mut rays_all) = (0.0, 0.0);
+        let (mut rects, mut rays_all, mut probed, mut boxed) = (0.0, 0.0, 0.0, 0.0);
         for rank in 0..8 {
             let b = plan.boxes[rank];
             let set = plan.pixel_set(rank, spacing);
@@ -367,6 +367,17 @@ fn a_box_s_pixels_are_the_rays_the_kernel_sets_up() {
             let [a0, b0, a1, b1] = set.clip;
             rects += ((a1 - a0) * (b1 - b0)) as f64;
             rays_all += rays as f64;
+            // What a rectangle model of the probe would count.
+            let w3 =
+                |v: [i64; 3]| glam::DVec3::from_array([0, 1, 2].map(|a| v[a] as f64 * spacing[a]));
+            let [u0, v0, u1, v1] = cam.plane_box(w3(b.lo), w3(b.hi)).unwrap();
+            let c = |x: f64, h: f64| x.clamp(-h, h);
+            let per = v.camera.height as f64 / (2.0 * cam.half_h);
+            boxed += (c(u1, cam.half_w) - c(u0, cam.half_w))
+                * (c(v1, cam.half_h) - c(v0, cam.half_h))
+                * per
+                * per;
+            probed += got;
             let w = p.work(&b);
             let ray = driver::prepare::balance::RAY_COST * p.pixels(&b);
             assert!((w - p.samples(&b) - ray).abs() <= 1e-9 * w);
@@ -377,6 +388,12 @@ fn a_box_s_pixels_are_the_rays_the_kernel_sets_up() {
         assert!(
             rays_all < 0.96 * rects,
             "persp={persp}: {rays_all} rays, {rects} in rectangles"
+        );
+        // And the probe counts the outline, not the rectangle (when written:
+        // 0.93 of the rectangles, orthographic).
+        assert!(
+            probed < 0.95 * boxed,
+            "persp={persp}: probe {probed}, rectangles {boxed}"
         );
     }
 }

@@ -14,8 +14,9 @@ use kernel::transfer::TransferFunction;
 use kernel::volume::Volume;
 
 /// The cameras: axis-aligned and oblique orthographic views, a view from
-/// straight above, zoom, roll, and perspective from near and far.
-fn specs(w: u32, h: u32) -> Vec<kernel::camera::CameraSpec> {
+/// straight above, zoom, roll, perspective from near and far (counted in
+/// the tightness figures: true), and from inside the volume (false).
+fn specs(w: u32, h: u32) -> Vec<(kernel::camera::CameraSpec, bool)> {
     let mut v = Vec::new();
     for (az, el) in [
         (0.0, 0.0),
@@ -25,16 +26,25 @@ fn specs(w: u32, h: u32) -> Vec<kernel::camera::CameraSpec> {
         (45.0, 89.0),
     ] {
         for persp in [false, true] {
-            v.push(spec(w, h, az, el, persp));
+            v.push((spec(w, h, az, el, persp), true));
         }
     }
     let mut zoomed = spec(w, h, 30.0, 20.0, false);
     zoomed.zoom = 2.5;
     zoomed.roll_deg = 17.0;
-    v.push(zoomed);
+    v.push((zoomed, true));
     let mut near = spec(w, h, 200.0, -35.0, true);
     near.zoom = 1.7;
-    v.push(near);
+    v.push((near, true));
+    // Fly-through: the eye inside the volume, behind the inner box and
+    // the Kd half (wide outlines, corners near the eye's plane), and
+    // looking away from them.
+    for focal in [[60.0, 60.0, 30.0], [2.0, 2.0, 30.0]] {
+        let mut fly = spec(w, h, 0.0, 0.0, true);
+        fly.position = Some([45.0, 45.0, 30.0]);
+        fly.focal = Some(focal);
+        v.push((fly, false));
+    }
     v
 }
 
@@ -79,7 +89,7 @@ fn no_ray_outside_a_row_span_owns_a_sample() {
     ];
     let (w, h) = (61, 47);
     let (mut hits, mut spanned, mut rect) = (0u64, 0u64, 0u64);
-    for s in specs(w, h) {
+    for (s, tight) in specs(w, h) {
         for (bi, domain) in boxes.iter().enumerate() {
             let sc = Scene::new(
                 lat.view(),
@@ -105,17 +115,29 @@ fn no_ray_outside_a_row_span_owns_a_sample() {
                         let [c0, d0, c1, d1] = narrowed.clip;
                         let in_rect = (c0..c1).contains(&a) && (d0..d1).contains(&b);
                         let in_row = in_span(&spans, a, b);
-                        let at = format!(
-                            "view {},{} persp={:?} zoom {} box {bi} pixel set {pi}: \
-                             pixel ({i}, {j})",
-                            s.az_deg, s.el_deg, s.projection, s.zoom
+                        let at = || {
+                            format!(
+                                "view {},{} persp={:?} zoom {} box {bi} pixel set {pi}: \
+                                 pixel ({i}, {j})",
+                                s.az_deg, s.el_deg, s.projection, s.zoom
+                            )
+                        };
+                        assert!(
+                            !owned || in_rect,
+                            "{} owns samples outside the rectangle",
+                            at()
                         );
-                        assert!(!owned || in_rect, "{at} owns samples outside the rectangle");
-                        assert!(!owned || in_row, "{at} owns samples outside its row's span");
-                        assert!(!in_row || in_rect, "{at}: a span leaves the rectangle");
-                        hits += owned as u64;
-                        spanned += in_row as u64;
-                        rect += in_rect as u64;
+                        assert!(
+                            !owned || in_row,
+                            "{} owns samples outside its row's span",
+                            at()
+                        );
+                        assert!(!in_row || in_rect, "{}: a span leaves the rectangle", at());
+                        if tight {
+                            hits += owned as u64;
+                            spanned += in_row as u64;
+                            rect += in_rect as u64;
+                        }
                     }
                 }
             }
@@ -165,4 +187,58 @@ fn an_eye_inside_the_box_keeps_every_pixel() {
     assert!(sc.row_spans(&px).iter().all(|&s| s == [0, 32]));
     let setup = SetupConsts::new(&sc);
     assert!((0..24).all(|j| (0..32).all(|i| setup.setup(&sc, i, j).is_some())));
+}
+
+/// Pixels outside the spans come out empty even when the output buffer
+/// held another frame: the renderers clear it (`march::for_each_tile`).
+#[test]
+fn pixels_outside_the_spans_are_cleared() {
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let cells = vol.cells();
+    let lat = vol.whole_lattice();
+    let tf = TransferFunction::preset("hipip").unwrap();
+    let sc = Scene::new(
+        lat.view(),
+        Domain::new([9, 20, 4], [40, 51, 33], cells),
+        camera(&vol, spec(40, 30, 30.0, 20.0, false)),
+        vol.spacing,
+        cells,
+        &tf,
+        RenderParams::default(),
+        1.0,
+    )
+    .unwrap();
+    let px = PixelSet::full(40, 30);
+    let spans = sc.row_spans(&px);
+    let blocks = kernel::bricks::Blocks::new(lat.view(), kernel::paths::LINEAR_BLOCK).unwrap();
+    let src = kernel::simd::Source::Linear(&blocks);
+    for simd in [false, true] {
+        let mut out = vec![[1.0f32; 4]; px.len()];
+        if simd {
+            kernel::simd::render(
+                &sc,
+                &src,
+                true,
+                kernel::simd::Isa::Best,
+                kernel::simd::Packet::Rays8,
+                &px,
+                &mut out,
+            )
+            .unwrap();
+        } else {
+            kernel::march::render(&sc, &px, &mut out);
+        }
+        let outside = (0..30u32)
+            .flat_map(|b| (0..40u32).map(move |a| (a, b)))
+            .filter(|&(a, b)| !in_span(&spans, a, b))
+            .collect::<Vec<_>>();
+        assert!(outside.len() > 300, "the box leaves most of the screen");
+        for (a, b) in outside {
+            assert_eq!(
+                out[(b * 40 + a) as usize],
+                [0.0; 4],
+                "simd={simd} pixel ({a}, {b})"
+            );
+        }
+    }
 }

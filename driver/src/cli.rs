@@ -509,7 +509,7 @@ pub struct RenderArgs {
     /// --repeat) from what the frames cost: `time` (each rank's render
     /// seconds), `cpu` (the same renders on the CPU clocks of the rank's
     /// workers: without the time they were not running), `work` (the
-    /// kernel's sample and pixel counts: the same on every run), or `off`. A move
+    /// kernel's sample and ray counts: the same on every run), or `off`. A move
     /// made from frame k applies from frame k + 2; a rank whose box moved
     /// reads its new share from the input, so it needs --volume or
     /// --dataset.

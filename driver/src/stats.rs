@@ -240,8 +240,8 @@ pub struct FrameStats {
     #[serde(default)]
     pub evaluated: Vec<u64>,
     /// (max − mean)/max over the ranks of their work, evaluated samples
-    /// plus `EMPTY_COST` of each skipped one and `RAY_COST` of each pixel
-    /// of its partial image (what `--balance cost`
+    /// plus `EMPTY_COST` of each skipped one and `RAY_COST` of each ray
+    /// its kernel set up (`rays`; what `--balance cost`
     /// balances; the fit of `scripts/balance_fit.py`), in percent: the
     /// imbalance of the work itself, free of timing noise.
     #[serde(default)]
@@ -264,7 +264,10 @@ pub struct FrameStats {
     pub resident_voxels: Vec<u64>,
     pub partial_pixels: Vec<u64>,
     /// Rays each rank's kernel set up: its partial image's pixels inside
-    /// the outline of its box (what the work's `RAY_COST` term counts).
+    /// the outline of its box (every pixel of its clip with `--path
+    /// reference`); what the work's `RAY_COST` term counts. Absent in
+    /// older stats.
+    #[serde(default)]
     pub rays: Vec<u64>,
     /// Bytes each rank holds for its samples (bricks with apron, or the
     /// linear lattice).

@@ -300,22 +300,41 @@ impl Camera {
     /// ([`Camera::to_plane`]) of a world box's projection, unclipped; None
     /// if a corner is behind a perspective eye.
     pub fn plane_box(&self, lo: DVec3, hi: DVec3) -> Option<[f64; 4]> {
-        let mut r = [
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ];
-        for c in 0..8 {
-            let p = DVec3::new(
+        let r = self.plane_corners(lo, hi)?.iter().fold(
+            [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ],
+            |r, &(u, v)| [r[0].min(u), r[1].min(v), r[2].max(u), r[3].max(v)],
+        );
+        Some(r)
+    }
+
+    /// A world box's 8 corners on the image plane ([`Camera::to_plane`]),
+    /// corner c at x = hi.x where bit 0 of c is set (y bit 1, z bit 2);
+    /// None if one is behind a perspective eye or so near its plane
+    /// (depth below a millionth of its distance) that its coordinates,
+    /// ~1/depth, would swamp the one-pixel margins of the rectangles and
+    /// spans built on them.
+    fn plane_corners(&self, lo: DVec3, hi: DVec3) -> Option<[(f64, f64); 8]> {
+        let mut p = [(0.0, 0.0); 8];
+        for (c, q) in p.iter_mut().enumerate() {
+            let w = DVec3::new(
                 if c & 1 == 0 { lo.x } else { hi.x },
                 if c & 2 == 0 { lo.y } else { hi.y },
                 if c & 4 == 0 { lo.z } else { hi.z },
             );
-            let (u, v) = self.to_plane(p)?;
-            r = [r[0].min(u), r[1].min(v), r[2].max(u), r[3].max(v)];
+            if let Projection::Persp { .. } = self.spec.projection {
+                let d = w - self.eye;
+                if d.dot(self.forward) <= 1e-6 * d.length() {
+                    return None;
+                }
+            }
+            *q = self.to_plane(w)?;
         }
-        Some(r)
+        Some(p)
     }
 
     /// The outline on the image plane ([`Camera::to_plane`]) of a world
@@ -324,14 +343,7 @@ impl Camera {
     /// perspective eye. Its area is the rays the box can take
     /// ([`Camera::project_box_rows`] is its rasterisation with a margin).
     pub fn plane_outline(&self, lo: DVec3, hi: DVec3) -> Option<Vec<(f64, f64)>> {
-        let mut p = Vec::with_capacity(8);
-        for c in 0..8 {
-            p.push(self.to_plane(DVec3::new(
-                if c & 1 == 0 { lo.x } else { hi.x },
-                if c & 2 == 0 { lo.y } else { hi.y },
-                if c & 4 == 0 { lo.z } else { hi.z },
-            ))?);
-        }
+        let mut p = self.plane_corners(lo, hi)?;
         p.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
         // Andrew's monotone chain: the lower hull left to right, then the
         // upper hull right to left, dropping turns that are not left ones.
@@ -341,12 +353,8 @@ impl Camera {
         let mut hull: Vec<(f64, f64)> = Vec::with_capacity(16);
         for pass in 0..2 {
             let start = hull.len();
-            let points: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
-                Box::new(p.iter())
-            } else {
-                Box::new(p.iter().rev())
-            };
-            for &q in points {
+            for k in 0..8 {
+                let q = if pass == 0 { p[k] } else { p[7 - k] };
                 while hull.len() >= start + 2
                     && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
                 {
@@ -389,14 +397,9 @@ impl Camera {
     /// at an angle projects to a hexagon that leaves its rectangle's
     /// corners empty. None if a corner is behind a perspective eye.
     pub fn project_box_rows(&self, lo: DVec3, hi: DVec3) -> Option<Vec<[u32; 2]>> {
-        let mut p = [(0.0, 0.0); 8];
-        for (c, q) in p.iter_mut().enumerate() {
-            *q = self.project(DVec3::new(
-                if c & 1 == 0 { lo.x } else { hi.x },
-                if c & 2 == 0 { lo.y } else { hi.y },
-                if c & 4 == 0 { lo.z } else { hi.z },
-            ))?;
-        }
+        let p = self
+            .plane_corners(lo, hi)?
+            .map(|(u, v)| self.plane_to_pixel(u, v));
         let w = self.spec.width as f64;
         let row = |j: u32| {
             let (ya, yb) = (j as f64 - 1.0, j as f64 + 2.0);

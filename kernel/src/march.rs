@@ -32,7 +32,8 @@ pub struct RaySetup {
 /// same expressions as computing them per ray ([`crate::camera::Camera::
 /// ray`], [`crate::camera::RayDir`]), so the same bits, with eight of a
 /// ray's ten divisions done once per frame. Ray setup runs once per pixel
-/// and was 13 % of a skull frame on the AMD EPYC.
+/// inside the rows' spans ([`Scene::row_spans`]) and was 13 % of a skull
+/// frame on the AMD EPYC when it ran for every pixel of the screen.
 #[derive(Clone, Debug)]
 pub struct SetupConsts {
     ortho: Option<RayDir>,

@@ -460,6 +460,46 @@ mod tests {
     use super::*;
     use crate::volume::Volume;
 
+    /// `restricted` keeps exactly the clip's pixels whose screen position
+    /// is in the rectangle, for every pattern offset and stride.
+    #[test]
+    fn restricted_keeps_the_pixels_in_the_rectangle() {
+        for (ox, oy, sx, sy) in [(0, 0, 1, 1), (1, 0, 2, 2), (3, 2, 4, 2), (0, 1, 1, 3)] {
+            let (pw, ph) = (9u32, 7u32);
+            for clip in [[0, 0, pw, ph], [2, 1, 8, 5], [4, 4, 4, 6]] {
+                let set = PixelSet {
+                    ox,
+                    oy,
+                    sx,
+                    sy,
+                    pw,
+                    ph,
+                    clip,
+                };
+                for rect in [
+                    [0, 0, 40, 30],
+                    [3, 2, 11, 9],
+                    [7, 5, 8, 6],
+                    [20, 20, 10, 10],
+                ] {
+                    let [a0, b0, a1, b1] = set.restricted(rect).clip;
+                    for b in 0..ph {
+                        for a in 0..pw {
+                            let (x, y) = set.screen(a, b);
+                            let want = (clip[0]..clip[2]).contains(&a)
+                                && (clip[1]..clip[3]).contains(&b)
+                                && (rect[0]..rect[2]).contains(&x)
+                                && (rect[1]..rect[3]).contains(&y);
+                            let got = (a0..a1).contains(&a) && (b0..b1).contains(&b);
+                            assert_eq!(got, want, "{set:?} {rect:?} pixel ({a}, {b})");
+                        }
+                    }
+                    assert!(a0 <= a1 && b0 <= b1);
+                }
+            }
+        }
+    }
+
     fn field_of(dims: [usize; 3], f: impl Fn(usize, usize, usize) -> u8) -> Volume {
         let mut data = Vec::with_capacity(dims.iter().product());
         for z in 0..dims[2] {

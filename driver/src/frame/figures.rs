@@ -33,7 +33,8 @@ pub struct RankFigures {
     pub evaluated: u64,
     pub partial_pixels: u64,
     /// Rays the kernel set up (`kernel::simd::Counts::rays`): the partial
-    /// image's pixels inside the outline of the rank's box.
+    /// image's pixels inside the outline of the rank's box (every pixel
+    /// of the clip with the reference path).
     pub rays: u64,
     /// Bytes held for the samples in the layout the kernel read.
     pub resident_bytes: u64,

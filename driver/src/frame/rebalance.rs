@@ -90,7 +90,7 @@ pub enum RebalanceMode {
     Cpu,
     /// The kernel's work ([`kernel_work`]): evaluated samples plus
     /// [`crate::prepare::balance::EMPTY_COST`] of each skipped one and
-    /// [`crate::prepare::balance::RAY_COST`] of each pixel. Free
+    /// [`crate::prepare::balance::RAY_COST`] of each ray set up. Free
     /// of timing noise and the same on every run, so
     /// MPI and in-process runs move their planes alike (tests/mpi.rs).
     Work,

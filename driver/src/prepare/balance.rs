@@ -409,8 +409,8 @@ impl Probe {
     }
 
     /// The estimated work of the ranks of a box, in evaluated samples (at
-    /// [`PROBE_HEIGHT`]): [`Probe::samples`] plus [`RAY_COST`] per pixel of
-    /// its partial image.
+    /// [`PROBE_HEIGHT`]): [`Probe::samples`] plus [`RAY_COST`] per ray the
+    /// kernel sets up for it ([`Probe::pixels`]).
     pub fn work(&self, b: &KdBox) -> f64 {
         self.samples(b) + RAY_COST * self.pixels(b)
     }
@@ -635,5 +635,35 @@ impl PlaneRecord {
                 )
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::clipped_area;
+
+    /// The probe's pixels clip a box's outline to the screen: partly off
+    /// it, wholly off it, around it, and degenerate.
+    #[test]
+    fn clipped_area_keeps_the_part_on_the_screen() {
+        let sq = |x0: f64, y0: f64, x1: f64, y1: f64| vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
+        let (hw, hh) = (2.0, 1.0);
+        // Inside: its own area.
+        assert!((clipped_area(sq(-1.0, -0.5, 1.0, 0.5), hw, hh) - 2.0).abs() < 1e-12);
+        // Half off the right side: [1, 2] × [0, 1] of [1, 3] × [0, 1].
+        assert!((clipped_area(sq(1.0, 0.0, 3.0, 1.0), hw, hh) - 1.0).abs() < 1e-12);
+        // Off a corner: [1.5, 2] × [0.5, 1].
+        assert!((clipped_area(sq(1.5, 0.5, 4.0, 3.0), hw, hh) - 0.25).abs() < 1e-12);
+        // Wholly off, and around the screen (its area, 4 × 2).
+        assert_eq!(clipped_area(sq(2.5, -1.0, 3.0, 1.0), hw, hh), 0.0);
+        assert!((clipped_area(sq(-9.0, -9.0, 9.0, 9.0), hw, hh) - 8.0).abs() < 1e-12);
+        // A triangle across the top edge: (0, 0), (2, 2), (-2, 2) has area
+        // 4; below v = 1 it keeps the triangle of height 1, area 1.
+        let tri = vec![(0.0, 0.0), (2.0, 2.0), (-2.0, 2.0)];
+        assert!((clipped_area(tri, hw, hh) - 1.0).abs() < 1e-12);
+        // Degenerate outlines (a flat box seen edge-on): no area.
+        assert_eq!(clipped_area(vec![(0.0, 0.0), (1.0, 0.5)], hw, hh), 0.0);
+        assert_eq!(clipped_area(vec![(0.3, 0.2)], hw, hh), 0.0);
+        assert_eq!(clipped_area(Vec::new(), hw, hh), 0.0);
     }
 }

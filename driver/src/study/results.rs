@@ -78,8 +78,8 @@ pub struct Row {
     pub balance: String,
     /// (max − mean)/max of the ranks' work (`prepare::balance::kernel_work`:
     /// evaluated samples, `EMPTY_COST` of the skipped ones and `RAY_COST`
-    /// of each partial-image pixel; before 57aca14 a quarter of the skipped
-    /// ones and no pixels), percent.
+    /// of each ray set up; before 46bee61 10 of each partial-image pixel,
+    /// before 57aca14 a quarter of the skipped ones and no pixels), percent.
     #[serde(default)]
     pub work_imbalance_pct: f64,
     /// Frames per second at steady state with overlap, from the stages
