@@ -3,7 +3,8 @@
 shockwave at 1024² in process (N = 8 and 64, both Kd splits, views 30,20
 and 250,10, twice each) and fits each rank's render time to the samples it
 evaluated and the samples it skipped (least squares, no intercept), then
-with the pixels of its partial image as well (relative errors). The
+with the rays it set up as well, then with the samples it shaded too
+(relative errors). The
 ratio b/a is the relative cost of a skipped sample, EMPTY_COST in
 driver/src/prepare/balance.rs. Needs numpy; IVR overrides the binary;
 CLOCK=cpu fits the renders on the workers' CPU clocks (`render_cpu_s`)
@@ -30,7 +31,8 @@ with tempfile.TemporaryDirectory() as t:
                         for r in range(n):
                             ev = s["evaluated"][r]
                             rows.append((d, s[clock][r], ev, s["walked"][r] - ev,
-                                         s.get("rays", s["partial_pixels"])[r]))
+                                         s.get("rays", s["partial_pixels"])[r],
+                                         (s.get("shaded") or [0] * n)[r]))
 cpu = [l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")][0]
 print(f"cpu: {cpu}; {len(rows)} rank renders; clock {clock}")
 for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in ["skull", "hipip", "shockwave"]]:
@@ -46,5 +48,13 @@ for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in
     # one of N = 8, as in an imbalance.
     x3, *_ = np.linalg.lstsq(A3 / t[:, None], np.ones_like(t), rcond=None)
     err3 = np.median(np.abs(A3 @ x3 - t) / t)
-    print(f"  + per pixel: {x3[0] * 1e9:.1f} / {x3[1] * 1e9:.2f} / {x3[2] * 1e9:.1f} ns, median error {100 * err3:.0f} %;"
+    print(f"  + per ray: {x3[0] * 1e9:.1f} / {x3[1] * 1e9:.2f} / {x3[2] * 1e9:.1f} ns, median error {100 * err3:.1f} %;"
           f" EMPTY_COST {x3[1] / x3[0]:.3f}, RAY_COST {x3[2] / x3[0]:.1f}")
+    # And the samples it shaded (the stats' `shaded`: opacity above zero),
+    # priced on top of their evaluation.
+    if any(r[5] for r in sel):
+        A4 = np.array([[r[2], r[3], r[4], r[5]] for r in sel], float)
+        x4, *_ = np.linalg.lstsq(A4 / t[:, None], np.ones_like(t), rcond=None)
+        err4 = np.median(np.abs(A4 @ x4 - t) / t)
+        print(f"  + per shaded sample: median error {100 * err4:.1f} %; EMPTY_COST {x4[1] / x4[0]:.3f},"
+              f" RAY_COST {x4[2] / x4[0]:.1f}, SHADE_COST {x4[3] / x4[0]:.2f}")

@@ -450,7 +450,17 @@ fn skipping_skips_and_counts_the_same_samples() {
     );
     // The scalar path walks the same samples.
     let scalar = kernel::march::render(&sc, &px, &mut o);
-    assert_eq!(scalar, on.samples);
+    assert_eq!(scalar.samples, on.samples);
+    assert_eq!(scalar.rays, on.rays);
+    // Skipping leaves every sample with opacity: both count the same
+    // shaded samples, and the scalar path within the lanes that take one
+    // sample more or less near the ERT threshold or a table edge.
+    assert_eq!(on.shaded, off.shaded, "skipping dropped samples with opacity");
+    assert!(0 < on.shaded && on.shaded < on.evaluated, "{on:?}");
+    assert!(
+        scalar.shaded.abs_diff(on.shaded) * 1000 <= on.shaded,
+        "scalar {scalar:?} vs simd {on:?}"
+    );
     // 16-bit samples skip the same background (the same levels, v·257):
     // the table positions of a block's range are those of the 8-bit one.
     let vol16 = widened(&vol);

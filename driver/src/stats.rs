@@ -269,6 +269,13 @@ pub struct FrameStats {
     /// older stats.
     #[serde(default)]
     pub rays: Vec<u64>,
+    /// Samples each rank evaluated with opacity above zero: composited,
+    /// and shaded when shading is on (0 with `--path reference`). Not in
+    /// the work model: `scripts/balance_fit.py` fits a price for them and
+    /// it lowers the median error of a rank's predicted time by about a
+    /// point. Absent in older stats.
+    #[serde(default)]
+    pub shaded: Vec<u64>,
     /// Bytes each rank holds for its samples (bricks with apron, or the
     /// linear lattice).
     pub resident_bytes: Vec<u64>,
@@ -620,6 +627,7 @@ pub fn frame_stats(
         resident_voxels: r.figures.iter().map(|f| f.resident_voxels).collect(),
         partial_pixels: r.figures.iter().map(|f| f.partial_pixels).collect(),
         rays: r.figures.iter().map(|f| f.rays).collect(),
+        shaded: r.figures.iter().map(|f| f.shaded).collect(),
         resident_bytes: r.figures.iter().map(|f| f.resident_bytes).collect(),
         samples_total: samples,
         samples_evaluated: evaluated,

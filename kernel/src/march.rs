@@ -8,6 +8,7 @@ use crate::camera::{ray_samples, ray_samples_along, Projection, RayDir, RaySampl
 use crate::domain::RaySamplesF32;
 use crate::reference::{PixelSet, Scene};
 use crate::shade::{phong_f32, Normals};
+use crate::simd::Counts;
 use crate::volume::locate_f32;
 use crate::Rgba;
 use rayon::prelude::*;
@@ -201,9 +202,9 @@ fn cell_gradient<const W16: bool>(
 }
 
 /// Integrates one ray over the scene's lattice (f32). Returns premultiplied
-/// RGBA and the samples evaluated.
+/// RGBA, the samples evaluated and those of them with opacity above zero.
 #[inline]
-pub fn march_ray(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64) {
+pub fn march_ray(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64, u64) {
     match scene.lattice.desc.voxel {
         crate::volume::Voxel::U8 => march_ray_w::<false>(scene, lc, r),
         crate::volume::Voxel::U16 => march_ray_w::<true>(scene, lc, r),
@@ -212,12 +213,17 @@ pub fn march_ray(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64)
 
 /// [`march_ray`] for one sample width.
 #[inline]
-fn march_ray_w<const W16: bool>(scene: &Scene, lc: &LatticeConsts, r: &RaySetup) -> (Rgba, u64) {
+fn march_ray_w<const W16: bool>(
+    scene: &Scene,
+    lc: &LatticeConsts,
+    r: &RaySetup,
+) -> (Rgba, u64, u64) {
     let data = scene.lattice.data;
     let tf = &scene.tf32;
     let ert = scene.params.ert as f32;
     let mut acc = [0.0f32; 4];
     let mut k = r.k0;
+    let mut shaded = 0;
     while k < r.k1 {
         let p = r.rs.pos(k);
         k += 1;
@@ -246,6 +252,7 @@ fn march_ray_w<const W16: bool>(scene: &Scene, lc: &LatticeConsts, r: &RaySetup)
         if c[3] <= 0.0 {
             continue;
         }
+        shaded += 1;
         // -- shade: central differences one stored sample either side, or
         //    the cell's own derivative (shade::Normals).
         if scene.params.shading {
@@ -271,7 +278,7 @@ fn march_ray_w<const W16: bool>(scene: &Scene, lc: &LatticeConsts, r: &RaySetup)
             break;
         }
     }
-    (acc, (k - r.k0) as u64)
+    (acc, (k - r.k0) as u64, shaded)
 }
 
 /// The tile loop every fast path shares: bands of [`TILE`] rows go to
@@ -332,11 +339,11 @@ pub fn in_span(spans: &[[u32; 2]], a: u32, b: u32) -> bool {
 /// Renders a pixel set with the fast scalar path: bands of [`TILE`] rows
 /// over rayon, tiles of [`TILE`] columns inside a band ([`for_each_tile`]).
 /// Deterministic for any thread count (each pixel is computed alone).
-/// Returns the samples evaluated.
-pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> u64 {
+/// Returns its counts: every sample walked is evaluated (no skipping).
+pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> Counts {
     assert_eq!(out.len(), pixels.len());
     if pixels.pw == 0 || pixels.ph == 0 {
-        return 0;
+        return Counts::default();
     }
     // Rays outside the owned box's screen rectangle meet nothing this
     // scene owns: not set up at all (for_each_tile leaves them empty). A
@@ -347,18 +354,21 @@ pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> u64 {
     let spans = scene.row_spans(pixels);
     let pw = pixels.pw as usize;
     for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
-        let mut n = 0;
+        let mut n = Counts::default();
         for b in y0..y1 {
             let [s0, s1] = spans[b as usize];
             for a in x0.max(s0)..x1.min(s1) {
                 let (i, j) = pixels.screen(a, b);
+                n.rays += 1;
                 if let Some(r) = setup.setup(scene, i, j) {
-                    let (c, k) = march_ray(scene, &lc, &r);
+                    let (c, k, shaded) = march_ray(scene, &lc, &r);
                     rows[(b - by0) as usize * pw + a as usize] = c;
-                    n += k;
+                    n.samples += k;
+                    n.shaded += shaded;
                 }
             }
         }
+        n.evaluated = n.samples;
         n
     })
 }

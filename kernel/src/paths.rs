@@ -174,19 +174,16 @@ pub fn render(
         return crate::simd::render(scene, &src, o.skip, o.isa, o.packet, pixels, out);
     }
     let lat = samples.lattice();
-    let (n, rays) = match o.path {
-        KernelPath::Reference => (
-            crate::reference::render(scene, &LatticeField(lat), pixels, out),
-            pixels.clip_len(),
-        ),
-        _ => (
-            crate::march::render(scene, pixels, out),
-            scene.span_rays(pixels),
-        ),
-    };
-    Ok(Counts {
-        samples: n,
-        evaluated: n,
-        rays,
+    Ok(match o.path {
+        KernelPath::Reference => {
+            let n = crate::reference::render(scene, &LatticeField(lat), pixels, out);
+            Counts {
+                samples: n,
+                evaluated: n,
+                rays: pixels.clip_len(),
+                shaded: 0,
+            }
+        }
+        _ => crate::march::render(scene, pixels, out),
     })
 }

@@ -36,6 +36,8 @@ pub struct RankFigures {
     /// image's pixels inside the outline of the rank's box (every pixel
     /// of the clip with the reference path).
     pub rays: u64,
+    /// Evaluated samples with opacity above zero (`Counts::shaded`).
+    pub shaded: u64,
     /// Bytes held for the samples in the layout the kernel read.
     pub resident_bytes: u64,
     /// Peak resident set of this rank's process so far (VmHWM; in process

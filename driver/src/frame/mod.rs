@@ -252,6 +252,7 @@ pub fn finish_half(
         evaluated: r.counts.evaluated,
         partial_pixels,
         rays: r.counts.rays,
+        shaded: r.counts.shaded,
         resident_bytes: r.resident_bytes as u64,
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
     };

@@ -478,6 +478,7 @@ mod tests {
                 samples: 1000,
                 evaluated: 600,
                 rays: 7,
+                shaded: 0,
             },
             resident_bytes: 0,
         };

@@ -210,6 +210,11 @@ pub struct Counts {
     /// each one slab test and owned-range search whether or not it owns a
     /// sample (#14 prices them, `RAY_COST`).
     pub rays: u64,
+    /// Evaluated samples with opacity above zero: composited, and shaded
+    /// when shading is on. The fast paths count them (the stats' `shaded`,
+    /// which `scripts/balance_fit.py` fits); the reference, whose cost
+    /// nothing models, does not.
+    pub shaded: u64,
 }
 
 impl std::ops::Add for Counts {
@@ -219,6 +224,7 @@ impl std::ops::Add for Counts {
             samples: self.samples + o.samples,
             evaluated: self.evaluated + o.evaluated,
             rays: self.rays + o.rays,
+            shaded: self.shaded + o.shaded,
         }
     }
 }
@@ -717,7 +723,7 @@ where
     let mut k = I::from_slice(&k);
     let mut active = k.cmp_lt(k1);
     let mut acc = [F::splat(0.0); 4];
-    let mut evaluated = 0u64;
+    let (mut evaluated, mut shaded) = (0u64, 0u64);
     let (zero, one, half) = (F::splat(0.0), F::splat(1.0), F::splat(0.5));
     let ert = F::splat(c.ert);
     let c0 = c.c0;
@@ -841,6 +847,7 @@ where
             let alpha = lerp(e0[3], e1[3], t);
             let take = live & alpha.cmp_gt(zero).to_bits();
             if take.any() {
+                shaded += take.move_mask().count_ones() as u64;
                 let mut col = each3!(ch => lerp(e0[ch], e1[ch], t));
                 if c.shading {
                     let (gx, gy, gz) = if c.cell {
@@ -969,6 +976,7 @@ where
             samples: samples as u64,
             evaluated,
             rays: 0,
+            shaded,
         },
     )
 }
