@@ -455,7 +455,10 @@ fn skipping_skips_and_counts_the_same_samples() {
     // Skipping leaves every sample with opacity: both count the same
     // shaded samples, and the scalar path within the lanes that take one
     // sample more or less near the ERT threshold or a table edge.
-    assert_eq!(on.shaded, off.shaded, "skipping dropped samples with opacity");
+    assert_eq!(
+        on.shaded, off.shaded,
+        "skipping dropped samples with opacity"
+    );
     assert!(0 < on.shaded && on.shaded < on.evaluated, "{on:?}");
     assert!(
         scalar.shaded.abs_diff(on.shaded) * 1000 <= on.shaded,
