@@ -9,7 +9,7 @@ mod common;
 use common::*;
 use kernel::domain::Domain;
 use kernel::march::{in_span, SetupConsts};
-use kernel::reference::{PixelSet, RenderParams, Scene};
+use kernel::reference::{PixelSet, RenderParams};
 use kernel::transfer::TransferFunction;
 use kernel::volume::Volume;
 
@@ -69,28 +69,6 @@ fn pixel_sets(w: u32, h: u32) -> Vec<PixelSet> {
     vec![full, pattern, clipped]
 }
 
-/// A scene of `vol` owning `domain`, seen by `s`.
-fn scene_of<'a>(
-    vol: &Volume,
-    lat: &'a kernel::volume::LatticeBuf,
-    tf: &TransferFunction,
-    domain: Domain,
-    s: kernel::camera::CameraSpec,
-) -> Scene<'a> {
-    let p = RenderParams::default();
-    Scene::new(
-        lat.view(),
-        domain,
-        camera(vol, s),
-        vol.spacing,
-        vol.cells(),
-        tf,
-        p,
-        1.0,
-    )
-    .unwrap()
-}
-
 #[test]
 fn no_ray_outside_a_row_span_owns_a_sample() {
     let base = kernel::datasets::load("hipip", None).unwrap();
@@ -113,7 +91,7 @@ fn no_ray_outside_a_row_span_owns_a_sample() {
     let (mut hits, mut spanned, mut rect) = (0u64, 0u64, 0u64);
     for (s, tight) in specs(w, h) {
         for (bi, domain) in boxes.iter().enumerate() {
-            let sc = scene_of(&vol, &lat, &tf, *domain, s);
+            let sc = scene_owning(&vol, &lat, &tf, *domain, s, RenderParams::default());
             let setup = SetupConsts::new(&sc);
             for (pi, px) in pixel_sets(w, h).iter().enumerate() {
                 let spans = sc.row_spans(px);
@@ -183,7 +161,7 @@ fn an_eye_inside_the_box_keeps_every_pixel() {
     let c = cells.map(|v| v as f64 / 2.0);
     s.position = Some(c);
     s.focal = Some([c[0] + 1.0, c[1] + 0.5, c[2]]);
-    let sc = scene_of(&vol, &lat, &tf, Domain::WHOLE, s);
+    let sc = scene_owning(&vol, &lat, &tf, Domain::WHOLE, s, RenderParams::default());
     let px = PixelSet::full(32, 24);
     assert_eq!(sc.screen_rect(), [0, 0, 32, 24]);
     assert!(sc.row_spans(&px).iter().all(|&s| s == [0, 32]));
@@ -199,12 +177,13 @@ fn pixels_outside_the_spans_are_cleared() {
     let cells = vol.cells();
     let lat = vol.whole_lattice();
     let tf = TransferFunction::preset("hipip").unwrap();
-    let sc = scene_of(
+    let sc = scene_owning(
         &vol,
         &lat,
         &tf,
         Domain::new([9, 20, 4], [40, 51, 33], cells),
         spec(40, 30, 30.0, 20.0, false),
+        RenderParams::default(),
     );
     let px = PixelSet::full(40, 30);
     let spans = sc.row_spans(&px);

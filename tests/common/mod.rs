@@ -51,9 +51,21 @@ pub fn scene<'a>(
     s: CameraSpec,
     p: RenderParams,
 ) -> Scene<'a> {
+    scene_owning(vol, lat, tf, Domain::WHOLE, s, p)
+}
+
+/// [`scene`] of a renderer that owns `domain` (a Kd box) of the volume.
+pub fn scene_owning<'a>(
+    vol: &Volume,
+    lat: &'a LatticeBuf,
+    tf: &TransferFunction,
+    domain: Domain,
+    s: CameraSpec,
+    p: RenderParams,
+) -> Scene<'a> {
     Scene::new(
         lat.view(),
-        Domain::WHOLE,
+        domain,
         camera(vol, s),
         vol.spacing,
         vol.cells(),
