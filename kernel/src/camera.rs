@@ -485,10 +485,8 @@ impl RayDir {
     }
 }
 
-/// [`ray_samples`] of a ray from `origin` along `dir`. Inlined: called
-/// once per ray, and out of line its caller stored the origin in pieces
-/// that the first vector load then waited for (a failed store forward;
-/// 30 % of this function's samples on the AMD EPYC).
+/// [`ray_samples`] of a ray from `origin` along `dir`. Inlined into the
+/// per-ray setup (`march::SetupConsts::setup`), which runs it once per ray.
 #[inline(always)]
 pub fn ray_samples_along(
     origin: DVec3,

@@ -345,13 +345,10 @@ pub fn render(scene: &Scene, pixels: &PixelSet, out: &mut [Rgba]) -> Counts {
     if pixels.pw == 0 || pixels.ph == 0 {
         return Counts::default();
     }
-    // Rays outside the owned box's screen rectangle meet nothing this
-    // scene owns: not set up at all (for_each_tile leaves them empty). A
-    // whole-volume render otherwise set up every pixel of the screen.
-    let pixels = &pixels.restricted(scene.screen_rect());
+    let (culled, spans) = scene.cull(pixels);
+    let pixels = &culled;
     let lc = LatticeConsts::new(scene);
     let setup = SetupConsts::new(scene);
-    let spans = scene.row_spans(pixels);
     let pw = pixels.pw as usize;
     for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
         let mut n = Counts::default();

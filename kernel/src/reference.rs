@@ -145,13 +145,23 @@ impl Scene<'_> {
             .collect()
     }
 
-    /// The rays the fast paths set up for `pixels`: the pixels of the
-    /// rows' spans ([`Scene::row_spans`]) within the clip and the screen
-    /// rectangle ([`Scene::screen_rect`]).
-    pub fn span_rays(&self, pixels: &PixelSet) -> u64 {
+    /// What the fast paths render of `pixels`: the set narrowed to the
+    /// screen rectangle of the box this scene owns ([`Scene::screen_rect`])
+    /// and its rows' spans ([`Scene::row_spans`]). No ray outside them
+    /// meets an owned sample, so none is set up (`march::for_each_tile`
+    /// leaves those pixels empty); a whole-volume render otherwise set up
+    /// every pixel of the screen.
+    pub fn cull(&self, pixels: &PixelSet) -> (PixelSet, Vec<[u32; 2]>) {
         let px = pixels.restricted(self.screen_rect());
-        let [a0, b0, a1, b1] = px.clip;
         let spans = self.row_spans(&px);
+        (px, spans)
+    }
+
+    /// The rays the fast paths set up for `pixels`: the pixels of the
+    /// rows' spans within the culled clip ([`Scene::cull`]).
+    pub fn span_rays(&self, pixels: &PixelSet) -> u64 {
+        let (px, spans) = self.cull(pixels);
+        let [a0, b0, a1, b1] = px.clip;
         (b0..b1)
             .map(|b| {
                 let [s0, s1] = spans[b as usize];

@@ -1001,10 +1001,7 @@ pub fn render(
     if pixels.pw == 0 || pixels.ph == 0 {
         return Ok(Counts::default());
     }
-    // Rays outside the owned box's screen rectangle meet nothing this
-    // scene owns: not set up at all (for_each_tile leaves them empty). A
-    // whole-volume render otherwise set up every pixel of the screen.
-    let pixels = &pixels.restricted(scene.screen_rect());
+    let (culled, spans) = scene.cull(pixels);
     let ctx = Ctx::new(scene, src, skip)?;
     let unit = scene.lattice.desc.stride == [1; 3];
     let pre = matches!(src, Source::Precomputed(_));
@@ -1013,7 +1010,7 @@ pub fn render(
         scene,
         ctx: &ctx,
         lattice: (unit, pre, w16),
-        pixels,
+        pixels: (&culled, &spans),
     };
     let shape = packet.shape();
     let wide = packet == Packet::Rays16;
@@ -1144,7 +1141,8 @@ struct Job<'a> {
     ctx: &'a Ctx<'a>,
     /// Unit strides, precomputed gradients, 16-bit samples.
     lattice: (bool, bool, bool),
-    pixels: &'a PixelSet,
+    /// The culled pixel set and its rows' spans ([`Scene::cull`]).
+    pixels: (&'a PixelSet, &'a [[u32; 2]]),
 }
 
 impl Job<'_> {
@@ -1181,7 +1179,7 @@ impl Job<'_> {
 fn tiles(
     scene: &Scene,
     ctx: &Ctx,
-    pixels: &PixelSet,
+    (pixels, spans): (&PixelSet, &[[u32; 2]]),
     out: &mut [Rgba],
     (pw_, ph_): (u32, u32),
     march: impl Fn(&Ctx, &[Option<RaySetup>]) -> ([Rgba; MAX_LANES], Counts) + Sync,
@@ -1189,7 +1187,6 @@ fn tiles(
     let pw = pixels.pw as usize;
     let n = (pw_ * ph_) as usize;
     let setup = SetupConsts::new(scene);
-    let spans = scene.row_spans(pixels);
     crate::march::for_each_tile(pixels, out, |rows, by0, [x0, y0, x1, y1]| {
         let mut counts = Counts::default();
         for b in (y0..y1).step_by(ph_ as usize) {
@@ -1199,7 +1196,7 @@ fn tiles(
                 for l in 0..n as u32 {
                     let (pa, pb) = (a + l % pw_, b + l / pw_);
                     // A ray outside its row's span meets nothing owned.
-                    if pa < x1 && pb < y1 && in_span(&spans, pa, pb) {
+                    if pa < x1 && pb < y1 && in_span(spans, pa, pb) {
                         let (i, j) = pixels.screen(pa, pb);
                         rays[l as usize] = setup.setup(scene, i, j);
                         counts.rays += 1;
