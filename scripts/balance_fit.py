@@ -3,7 +3,8 @@
 shockwave at 1024² in process (N = 8 and 64, both Kd splits, views 30,20
 and 250,10, twice each) and fits each rank's render time to the samples it
 evaluated and the samples it skipped (least squares, no intercept), then
-with the rays it set up as well, then with the samples it shaded too
+with the rays it set up as well, then with the samples its transparent-cell
+mask passed over priced apart (`--cells`), then with the samples it shaded too
 (relative errors). The
 ratio b/a is the relative cost of a skipped sample, EMPTY_COST in
 driver/src/prepare/balance.rs. Needs numpy; IVR overrides the binary;
@@ -30,9 +31,13 @@ with tempfile.TemporaryDirectory() as t:
                         s = json.load(open(f"{t}/f.json"))
                         for r in range(n):
                             ev = s["evaluated"][r]
-                            rows.append((d, s[clock][r], ev, s["walked"][r] - ev,
+                            # Samples the cell mask passed over (`--cells`;
+                            # absent before it): walked, not evaluated, and
+                            # not in a skipped block.
+                            tr = (s.get("cell_skipped") or [0] * n)[r]
+                            rows.append((d, s[clock][r], ev, s["walked"][r] - ev - tr,
                                          s.get("rays", s["partial_pixels"])[r],
-                                         (s.get("shaded") or [0] * n)[r]))
+                                         (s.get("shaded") or [0] * n)[r], tr))
 cpu = [l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")][0]
 print(f"cpu: {cpu}; {len(rows)} rank renders; clock {clock}")
 for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in ["skull", "hipip", "shockwave"]]:
@@ -50,6 +55,14 @@ for name, sel in [("all", rows)] + [(d, [r for r in rows if r[0] == d]) for d in
     err3 = np.median(np.abs(A3 @ x3 - t) / t)
     print(f"  + per ray: {x3[0] * 1e9:.1f} / {x3[1] * 1e9:.2f} / {x3[2] * 1e9:.1f} ns, median error {100 * err3:.1f} %;"
           f" EMPTY_COST {x3[1] / x3[0]:.3f}, RAY_COST {x3[2] / x3[0]:.1f}")
+    # With the samples the cell mask passed over priced on their own
+    # (CELL_COST; above they count as skipped).
+    if any(r[6] for r in sel):
+        A5 = np.array([[r[2], r[3], r[6], r[4]] for r in sel], float)
+        x5, *_ = np.linalg.lstsq(A5 / t[:, None], np.ones_like(t), rcond=None)
+        err5 = np.median(np.abs(A5 @ x5 - t) / t)
+        print(f"  + per transparent-cell sample: median error {100 * err5:.1f} %; EMPTY_COST {x5[1] / x5[0]:.3f},"
+              f" CELL_COST {x5[2] / x5[0]:.3f}, RAY_COST {x5[3] / x5[0]:.1f}")
     # And the samples it shaded (the stats' `shaded`: opacity above zero),
     # priced on top of their evaluation.
     if any(r[5] for r in sel):

@@ -1,7 +1,7 @@
 //! The work estimate behind `--balance cost` (#14): what the probe
 //! counts, on volumes where the answer is known.
 use comm::partition::KdBox;
-use driver::prepare::balance::{FrameView, Probe, EMPTY_COST};
+use driver::prepare::balance::{FrameView, Probe, CELL_COST, EMPTY_COST};
 use kernel::camera::{CameraSpec, Projection};
 use kernel::transfer::TransferFunction;
 use kernel::volume::Volume;
@@ -27,6 +27,7 @@ fn view_at(az: f64, el: f64, step: f64, ert: f64) -> FrameView {
         step,
         ert,
         skip: Some(16),
+        cells: false,
     }
 }
 
@@ -71,6 +72,63 @@ fn without_termination_work_follows_the_samples_in_the_box() {
         q.samples(&whole),
         w
     );
+}
+
+#[test]
+fn with_the_cell_mask_transparent_voxels_of_kept_blocks_cost_cell_cost() {
+    // Every other x-slab of 4 voxels visible (value 200), the others 0:
+    // no block of 16 is transparent, so block skipping keeps them all, and
+    // half the samples sit at transparent voxels. With the mask the probe
+    // prices those at CELL_COST.
+    let n = 65;
+    let data: Vec<u8> = (0..n * n * n)
+        .map(|k| if (k % n) / 4 % 2 == 0 { 200 } else { 0 })
+        .collect();
+    let vol = Volume::new("s", [n; 3], [1.0; 3], data).unwrap();
+    let faint = TransferFunction::from_points(&[
+        (0.0, [0.0; 4]),
+        (40.0, [0.0; 4]),
+        (255.0, [1.0, 1.0, 1.0, 0.01]),
+    ]);
+    let (whole, _, _) = halves(n as i64 - 1);
+    let off = Probe::new(&vol, &faint, &view(30.0, 1.0), None).unwrap();
+    let on = Probe::new(
+        &vol,
+        &faint,
+        &FrameView {
+            cells: true,
+            ..view(30.0, 1.0)
+        },
+        None,
+    )
+    .unwrap();
+    let (a, b) = (off.samples(&whole), on.samples(&whole));
+    // Half the samples at 1, half at CELL_COST.
+    let want = a * (1.0 + CELL_COST) / 2.0;
+    assert!(
+        (b - want).abs() <= 0.05 * want,
+        "{b} vs {want} (without the mask {a})"
+    );
+    // 16-bit data has no mask: the flag changes nothing there.
+    let w: Vec<u16> = vol.data.iter().map(|&v| v as u16 * 257).collect();
+    let vol16 = Volume::new_u16("s16", vol.dims, vol.spacing, &w).unwrap();
+    let (a16, b16) = (
+        Probe::new(&vol16, &faint, &view(30.0, 1.0), None)
+            .unwrap()
+            .samples(&whole),
+        Probe::new(
+            &vol16,
+            &faint,
+            &FrameView {
+                cells: true,
+                ..view(30.0, 1.0)
+            },
+            None,
+        )
+        .unwrap()
+        .samples(&whole),
+    );
+    assert_eq!(a16, b16);
 }
 
 #[test]

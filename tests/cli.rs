@@ -853,7 +853,9 @@ fn bench_composite_prints_icet_columns_and_refuses_bad_input() {
 fn cost_balance_is_recorded_and_followed() {
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
-    // The same scene and split for prepare and render.
+    // The same scene and split for prepare and render (a view at which
+    // the work's medians are off the voxels' ones: at 30,20 this small
+    // skull's transparent cells, priced at CELL_COST, leave them on it).
     let scene = [
         "--dataset",
         "skull",
@@ -861,6 +863,8 @@ fn cost_balance_is_recorded_and_followed() {
         "64",
         "--ranks",
         "4",
+        "--view",
+        "250,10",
         "--balance",
         "cost",
     ];
@@ -879,7 +883,7 @@ fn cost_balance_is_recorded_and_followed() {
     // prove nothing).
     let vprep = p("vprep");
     let mut vp = vec!["prepare"];
-    vp.extend(&scene[..6]);
+    vp.extend(&scene[..8]);
     vp.extend(["--out", &vprep]);
     run_ok(&vp);
     let vm: serde_json::Value = serde_json::from_str(
@@ -888,9 +892,9 @@ fn cost_balance_is_recorded_and_followed() {
     .unwrap();
     assert_eq!(vm["balance"], "voxels");
     assert_ne!(m["planes"], vm["planes"]);
-    let view = ["--size", "48,40", "--view", "30,20"];
+    let view = ["--size", "48,40"];
     let (pa, sa) = (p("a.png"), p("a.json"));
-    let mut a = vec!["render", "--prepared", &prep];
+    let mut a = vec!["render", "--prepared", &prep, "--view", "250,10"];
     a.extend(view);
     a.extend(["--out", &pa, "--stats", &sa]);
     run_ok(&a);

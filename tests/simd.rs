@@ -486,8 +486,12 @@ fn skipping_skips_and_counts_the_same_samples() {
         on16.evaluated < off16.evaluated * 9 / 10,
         "u16 hipip's background should be skipped: {on16:?}"
     );
+    // (16-bit data has no cell mask: its evaluated samples are the u8
+    // render's evaluated and cell-skipped ones.)
+    assert_eq!(on16.cell_skipped, 0);
+    let kept8 = on.evaluated + on.cell_skipped;
     assert!(
-        on16.evaluated.abs_diff(on.evaluated) * 100 < on.evaluated,
+        on16.evaluated.abs_diff(kept8) * 100 < kept8,
         "u16 skips what u8 skips, within 1 %: {on16:?} vs {on:?}"
     );
 }
@@ -572,6 +576,100 @@ fn bricked_rank_file_round_trips_and_rejects_damage() {
 
 /// A whole `sc` image from `src` on this CPU's best path, 8-ray packets,
 /// skipping on: the pixels and the samples counted.
+/// What a render walked and kept (evaluated, or passed over by the cell
+/// mask), its rays and its samples with opacity: the counts that do not
+/// depend on which steps asked the mask.
+fn kept(c: kernel::simd::Counts) -> (u64, u64, u64, u64) {
+    (c.samples, c.evaluated + c.cell_skipped, c.rays, c.shaded)
+}
+
+/// The transparent-cell mask (`kernel::cells`, `Skip::Cells`) changes no
+/// pixel and keeps every sample with opacity, on every built-in volume,
+/// both layouts, orthographic and perspective, 8 and 16 rays, whole and
+/// interleaved (a stride-2 member lattice), and it does pass over
+/// samples: on hipip at least half of what block skipping keeps.
+/// Mutation-checked: a mask that tests only the cells' minimum (not their
+/// maximum) fails here on the first scene.
+#[test]
+fn the_cell_mask_changes_no_pixel_and_skips_only_transparent_samples() {
+    use kernel::simd::Skip;
+    let mut passed = std::collections::BTreeMap::new();
+    for (name, vol, tf) in builtins(70) {
+        let cells = vol.cells();
+        let order = interleave::axis_order([0; 3], cells);
+        // The whole lattice, and member 1 of i = 1 (stride 2 along one
+        // axis), prefiltered as the pipeline does.
+        let mut lattices = vec![("whole", [0; 3], [1; 3], vol.whole_lattice())];
+        let (offset, stride) = interleave::member_lattice(1, 1, order);
+        let f = interleave::prefilter(&vol, interleave::Filter::Tent, stride);
+        lattices.push((
+            "member",
+            offset,
+            stride,
+            interleave::extract(&f, offset, stride, [0; 3], cells),
+        ));
+        for (which, _, stride, lat) in &lattices {
+            let blocks =
+                kernel::bricks::Blocks::new(lat.view(), kernel::paths::LINEAR_BLOCK).unwrap();
+            let bricks = BricksBuf::from_lattice(&lat.view(), 16).unwrap();
+            for (az, el, persp) in [(30.0, 20.0, false), (200.0, -35.0, true)] {
+                let sc = Scene::new(
+                    lat.view(),
+                    Domain::new([0; 3], cells, cells),
+                    camera(&vol, spec(53, 41, az, el, persp)),
+                    vol.spacing,
+                    cells,
+                    &tf,
+                    RenderParams::default(),
+                    interleave::lattice_step(*stride),
+                )
+                .unwrap();
+                let px = kernel::reference::PixelSet::full(53, 41);
+                for (what, src) in [
+                    ("linear", kernel::simd::Source::Linear(&blocks)),
+                    ("bricks 16", kernel::simd::Source::Bricks(bricks.view())),
+                ] {
+                    for packet in Packet::ALL {
+                        let run = |skip: Skip| {
+                            // A buffer that held another frame.
+                            let mut out = vec![[0.7; 4]; px.len()];
+                            let n = kernel::simd::render(
+                                &sc,
+                                &src,
+                                skip,
+                                Isa::Best,
+                                packet,
+                                &px,
+                                &mut out,
+                            )
+                            .unwrap();
+                            (out, n)
+                        };
+                        let (a, ca) = run(Skip::Blocks);
+                        let (b, cb) = run(Skip::Cells);
+                        let at =
+                            format!("{name} {which} {what} {az},{el} persp={persp} {packet:?}");
+                        assert!(bits(&a) == bits(&b), "{at}: the mask changed a pixel");
+                        assert_eq!(ca.cell_skipped, 0, "{at}");
+                        assert_eq!(kept(ca), kept(cb), "{at}: {ca:?} vs {cb:?}");
+                        assert_eq!(ca.evaluated, cb.evaluated + cb.cell_skipped, "{at}");
+                        *passed.entry(name.clone()).or_insert((0, 0)) = {
+                            let (p, k) = passed.get(&name).copied().unwrap_or((0, 0));
+                            (p + cb.cell_skipped, k + ca.evaluated)
+                        };
+                    }
+                }
+            }
+        }
+    }
+    let (p, k) = passed["hipip"];
+    assert!(
+        2 * p >= k,
+        "hipip: the mask passed over {p} of {k} kept samples"
+    );
+    assert!(passed.values().all(|&(p, _)| p > 0), "{passed:?}");
+}
+
 fn render_src(sc: &Scene, src: &kernel::simd::Source) -> (Vec<kernel::Rgba>, kernel::simd::Counts) {
     let (w, h) = (sc.camera.spec.width, sc.camera.spec.height);
     render_px(sc, src, &kernel::reference::PixelSet::full(w, h))
@@ -769,9 +867,13 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
             assert_eq!(grads.packed.len(), lat.data.len(), "one word per sample");
             let (a, ca) = render_src(&sc, &kernel::simd::Source::Linear(&blocks));
             let (b, cb) = render_src(&sc, &kernel::simd::Source::Precomputed(&grads));
+            // Precomputed gradients have no cell mask: the linear
+            // source's cell-skipped samples are evaluated there.
+            assert_eq!(cb.cell_skipped, 0);
             assert_eq!(
-                ca, cb,
-                "{name}: the same samples must be walked and evaluated"
+                kept(ca),
+                kept(cb),
+                "{name}: the same samples must be walked and kept"
             );
             // 16-ray packets on both sources: the same bits and counts.
             for (src, want, counts) in [
@@ -782,7 +884,14 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
                 let cc =
                     kernel::simd::render(&sc, &src, true, Isa::Best, Packet::Rays16, &px, &mut c)
                         .unwrap();
-                assert_eq!(cc, counts, "{name}: 16-ray packets walked other samples");
+                // Which steps ask the mask depends on the packet's other
+                // lanes (simd::march_packet's `in_matter`), what is kept
+                // does not.
+                assert_eq!(
+                    kept(cc),
+                    kept(counts),
+                    "{name}: 16-ray packets walked other samples"
+                );
                 assert!(
                     bits(&c) == bits(want),
                     "{name}: 16-ray packets changed a pixel"
@@ -1000,9 +1109,9 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                             *skipped.entry((*which, what.clone())).or_insert(0u64) +=
                                 walked as u64 - kept;
                             assert_eq!(
-                                n.evaluated, kept,
-                                "{name} {which} {what} view {az},{el} persp={persp}: pixel {a},{b} evaluated {} of the {kept} samples of kept blocks ({walked} walked)",
-                                n.evaluated
+                                n.evaluated + n.cell_skipped, kept,
+                                "{name} {which} {what} view {az},{el} persp={persp}: pixel {a},{b} evaluated {} and cell-skipped {} of the {kept} samples of kept blocks ({walked} walked)",
+                                n.evaluated, n.cell_skipped
                             );
                         }
                     }

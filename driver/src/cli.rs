@@ -434,6 +434,12 @@ pub struct RenderArgs {
     /// no pixel). `off` is the paper's setting.
     #[arg(long, value_enum, default_value = "on")]
     pub skip: OnOff,
+    /// With skipping on: also pass over the steps in which every ray of a
+    /// packet is in a transparent cell (a bit per cell, made per frame
+    /// for the kept blocks of 8-bit data; changes no pixel). Default: the
+    /// plan's, else on.
+    #[arg(long, value_enum)]
+    pub cells: Option<OnOff>,
     /// Gradients of the SIMD path: on the fly (central differences of the
     /// trilinear field) or precomputed per voxel (4× the memory).
     /// (Default: the plan's, else on-the-fly.)
@@ -461,7 +467,7 @@ pub struct RenderArgs {
     pub huge_pages: Option<OnOff>,
     /// A plan written by `ivr tune` (default: the one at $IVR_PLAN or
     /// ~/.config/ivr/plan.json, if it exists): its entry for this CPU sets
-    /// --isa, --brick, --gradient, --packet, --huge-pages and --threads
+    /// --isa, --brick, --gradient, --packet, --huge-pages, --cells and --threads
     /// where they are not given.
     #[arg(long)]
     pub plan: Option<PathBuf>,
@@ -855,6 +861,10 @@ impl RenderArgs {
         let kernel = kernel::paths::KernelOptions {
             path: self.path.kernel(),
             skip: self.skip == OnOff::On,
+            cells: match self.cells {
+                Some(c) => c == OnOff::On,
+                None => planned.is_none_or(|v| v.cells),
+            },
             brick,
             isa: {
                 let isa = kernel::simd::Isa::parse(&isa_name).ok_or_else(|| {
@@ -1043,6 +1053,8 @@ impl PrepareArgs {
                     } else {
                         self.brick
                     }),
+                    // and, by default, transparent cells in kept blocks.
+                    cells: kernel::paths::KernelOptions::default().cells,
                 }
             },
             out: self.out.clone(),

@@ -457,6 +457,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                     step: job.params.step,
                     ert: job.params.ert,
                     skip: prepare::balance::skip_edge(&job.kernel),
+                    cells: prepare::balance::cells_on(&job.kernel),
                 },
                 comm,
             )?;
@@ -971,6 +972,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         isa: kernel::isa::name(),
         gathers: stats::gathers(&kopt),
         skip: kopt.skip,
+        cells: kopt.skip && kopt.cells,
         brick: kopt.brick,
         gradient: stats::gradient_name(&kopt),
         packet: kopt.packet.lanes(),

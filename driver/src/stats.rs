@@ -118,6 +118,8 @@ pub struct SingleStats {
     /// `kernel::simd::chosen` names it), "none" for the other paths.
     pub gathers: &'static str,
     pub skip: bool,
+    /// The transparent-cell mask inside kept blocks (`--cells`).
+    pub cells: bool,
     pub brick: usize,
     /// "on-the-fly" or "precomputed".
     pub gradient: &'static str,
@@ -209,6 +211,10 @@ pub struct FrameStats {
     pub gradient: String,
     pub gathers: String,
     pub skip: bool,
+    /// The transparent-cell mask inside kept blocks (`--cells`; absent in
+    /// older stats, which had none).
+    #[serde(default)]
+    pub cells: bool,
     pub backend: String,
     pub compositor: String,
     pub precision: String,
@@ -276,6 +282,10 @@ pub struct FrameStats {
     /// point. Absent in older stats.
     #[serde(default)]
     pub shaded: Vec<u64>,
+    /// Samples of kept blocks each rank's transparent-cell mask passed over
+    /// (walked, not evaluated; `--cells`). Absent in older stats.
+    #[serde(default)]
+    pub cell_skipped: Vec<u64>,
     /// Bytes each rank holds for its samples (bricks with apron, or the
     /// linear lattice).
     pub resident_bytes: Vec<u64>,
@@ -571,7 +581,9 @@ pub fn frame_stats(
     let work: Vec<f64> = r
         .figures
         .iter()
-        .map(|f| crate::prepare::balance::kernel_work(f.samples, f.evaluated, f.rays))
+        .map(|f| {
+            crate::prepare::balance::kernel_work(f.samples, f.evaluated, f.cell_skipped, f.rays)
+        })
         .collect();
     let emulated = rmax + max(&composite_s) + max(&convert_s) + max(&gather_s) + r.rearrange_s;
     FrameStats {
@@ -600,6 +612,7 @@ pub fn frame_stats(
         gradient: gradient_name(&frame.kernel).into(),
         gathers: gathers(&frame.kernel).into(),
         skip: frame.kernel.skip,
+        cells: frame.kernel.skip && frame.kernel.cells,
         backend: backend.into(),
         compositor: frame.compositor.name().into(),
         precision: frame.precision.name().into(),
@@ -628,6 +641,7 @@ pub fn frame_stats(
         partial_pixels: r.figures.iter().map(|f| f.partial_pixels).collect(),
         rays: r.figures.iter().map(|f| f.rays).collect(),
         shaded: r.figures.iter().map(|f| f.shaded).collect(),
+        cell_skipped: r.figures.iter().map(|f| f.cell_skipped).collect(),
         resident_bytes: r.figures.iter().map(|f| f.resident_bytes).collect(),
         samples_total: samples,
         samples_evaluated: evaluated,

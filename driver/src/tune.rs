@@ -2,10 +2,11 @@
 //! The kernel's variants that change no pixel of a frame but its speed —
 //! instruction set and gathers, layout (linear or bricks of 16/32/64),
 //! gradients (on the fly or precomputed), rays per packet (8 or 16),
-//! transparent huge pages, thread count — are timed on a standard scene
+//! transparent huge pages, the transparent-cell mask, thread count — are
+//! timed on a standard scene
 //! on this machine, and the fastest is written to a plan file under this
 //! CPU's model name. Every instruction set × layout × gradient is timed;
-//! packet, huge pages and threads are then tried one at a time on the
+//! packet, huge pages, the mask and threads are then tried one at a time on the
 //! winner so far (a coordinate search: the full product would take 4× as
 //! long for choices that, measured, barely interact). `ivr render` reads the plan (`--plan
 //! FILE`, else [`default_path`]) and takes from the entry of its own CPU
@@ -50,6 +51,10 @@ pub struct Variant {
     /// Transparent huge pages asked for (older plans: on).
     #[serde(default = "yes")]
     pub huge_pages: bool,
+    /// The transparent-cell mask inside kept blocks (`--cells`; older
+    /// plans: on, as they never turned it off).
+    #[serde(default = "yes")]
+    pub cells: bool,
     pub threads: usize,
     /// Median frame seconds.
     pub frame_s: f64,
@@ -221,23 +226,21 @@ pub fn run(job: &TuneJob) -> Result<()> {
     let cores = crate::cores();
     let mhz = mhz();
     let t0 = std::time::Instant::now();
-    let measure = |isa: Isa,
-                   brick: usize,
-                   pre: bool,
-                   packet: Packet,
-                   huge: bool,
-                   threads: usize|
-     -> Result<Variant> {
-        let pool = crate::pool(Some(threads))?;
-        let k = KernelOptions {
-            path: KernelPath::Simd,
-            skip: true,
-            brick,
-            isa,
-            precomputed_gradients: pre,
-            packet,
-            huge_pages: huge,
-        };
+    // A variant's options: every one of them is skipping on, SIMD.
+    let options = |v: &Variant| KernelOptions {
+        path: KernelPath::Simd,
+        skip: true,
+        cells: v.cells,
+        brick: v.brick,
+        isa: Isa::parse(&v.isa).unwrap_or(Isa::Best),
+        precomputed_gradients: v.gradient == "precomputed",
+        packet: Packet::parse(&v.packet.to_string()).unwrap_or_default(),
+        huge_pages: v.huge_pages,
+    };
+    // Times the variant `v` names (its figures are filled in).
+    let measure = |mut v: Variant| -> Result<Variant> {
+        let pool = crate::pool(Some(v.threads))?;
+        let k = options(&v);
         // The lattice render_volume builds is made after this.
         k.apply();
         let f = crate::frame::raycast::render_volume(
@@ -246,33 +249,40 @@ pub fn run(job: &TuneJob) -> Result<()> {
         let mut s = f.seconds.clone();
         s.sort_by(f64::total_cmp);
         let med = s[s.len() / 2];
-        Ok(Variant {
-            isa: isa.name().into(),
-            path: kernel::simd::chosen(isa).into(),
-            brick,
-            gradient: if pre { "precomputed" } else { "on-the-fly" }.into(),
-            packet: packet.lanes(),
-            huge_pages: huge,
-            threads,
-            frame_s: med,
-            cycles_per_sample: med * threads as f64 * mhz * 1e6 / f.counts.evaluated.max(1) as f64,
-        })
+        v.path = kernel::simd::chosen(k.isa).into();
+        v.frame_s = med;
+        v.cycles_per_sample = med * v.threads as f64 * mhz * 1e6 / f.counts.evaluated.max(1) as f64;
+        Ok(v)
+    };
+    let variant = |isa: Isa, brick: usize, pre: bool| Variant {
+        isa: isa.name().into(),
+        path: String::new(),
+        brick,
+        gradient: if pre { "precomputed" } else { "on-the-fly" }.into(),
+        packet: 8,
+        huge_pages: true,
+        cells: true,
+        threads: cores,
+        frame_s: 0.0,
+        cycles_per_sample: 0.0,
     };
     eprintln!(
         "ivr tune: {} ({}, {cores} cores, {mhz:.0} MHz) on {scene}",
         crate::cpu_model(),
         kernel::isa::vendor()
     );
-    println!("isa,path,brick,gradient,packet,huge pages,threads,frame s,cycles per evaluated sample per core");
+    println!("isa,path,brick,gradient,packet,huge pages,cells,threads,frame s,cycles per evaluated sample per core");
+    let on_off = |b: bool| if b { "on" } else { "off" };
     let show = |v: &Variant| {
         println!(
-            "{},{},{},{},{},{},{},{:.4},{:.1}",
+            "{},{},{},{},{},{},{},{},{:.4},{:.1}",
             v.isa,
             v.path,
             v.brick,
             v.gradient,
             v.packet,
-            if v.huge_pages { "on" } else { "off" },
+            on_off(v.huge_pages),
+            on_off(v.cells),
             v.threads,
             v.frame_s,
             v.cycles_per_sample
@@ -285,7 +295,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         }
         for brick in [0, 16, 32, 64] {
             for pre in [false, true] {
-                let v = measure(isa, brick, pre, Packet::Rays8, true, cores)?;
+                let v = measure(variant(isa, brick, pre))?;
                 show(&v);
                 variants.push(v);
             }
@@ -298,55 +308,40 @@ pub fn run(job: &TuneJob) -> Result<()> {
             .expect("the portable path is always measured")
     };
     let mut best = pick(&variants);
-    let isa_of = |v: &Variant| Isa::parse(&v.isa).unwrap_or(Isa::Best);
-    let pre_of = |v: &Variant| v.gradient == "precomputed";
     // Then one choice at a time on the winner so far: 16 rays per packet,
-    // huge pages off, and every thread count below the cores (a VM's
-    // "cores" may be hyperthreads that do not pay).
-    let v = measure(
-        isa_of(&best),
-        best.brick,
-        pre_of(&best),
-        Packet::Rays16,
-        true,
-        cores,
-    )?;
-    show(&v);
-    variants.push(v);
-    best = pick(&variants);
-    let packet = Packet::parse(&best.packet.to_string()).unwrap_or_default();
-    let v = measure(
-        isa_of(&best),
-        best.brick,
-        pre_of(&best),
-        packet,
-        false,
-        cores,
-    )?;
-    show(&v);
-    variants.push(v);
-    best = pick(&variants);
+    // huge pages off, the cell mask off, and every thread count below the
+    // cores (a VM's "cores" may be hyperthreads that do not pay).
+    let tries: [fn(&mut Variant); 3] = [
+        |v| v.packet = 16,
+        |v| v.huge_pages = false,
+        |v| v.cells = false,
+    ];
+    for change in tries {
+        let mut v = best.clone();
+        change(&mut v);
+        let v = measure(v)?;
+        show(&v);
+        variants.push(v);
+        best = pick(&variants);
+    }
     for t in 1..cores {
-        let v = measure(
-            isa_of(&best),
-            best.brick,
-            pre_of(&best),
-            packet,
-            best.huge_pages,
-            t,
-        )?;
+        let v = measure(Variant {
+            threads: t,
+            ..best.clone()
+        })?;
         show(&v);
         variants.push(v);
     }
     best = pick(&variants);
     eprintln!(
-        "ivr tune: best {} (--isa {}), brick {}, gradients {}, packet {}, huge pages {}, {} threads: {:.4} s, {:.1} cycles per evaluated sample per core; {:.1} s of measuring. Not tuned: the tile shape (compile-time)",
+        "ivr tune: best {} (--isa {}), brick {}, gradients {}, packet {}, huge pages {}, cells {}, {} threads: {:.4} s, {:.1} cycles per evaluated sample per core; {:.1} s of measuring. Not tuned: the tile shape (compile-time)",
         best.path,
         best.isa,
         best.brick,
         best.gradient,
         best.packet,
-        if best.huge_pages { "on" } else { "off" },
+        on_off(best.huge_pages),
+        on_off(best.cells),
         best.threads,
         best.frame_s,
         best.cycles_per_sample,

@@ -22,6 +22,7 @@
 
 pub mod bricks;
 pub mod camera;
+pub mod cells;
 pub mod colormaps;
 pub mod cpu_clock;
 pub mod datasets;

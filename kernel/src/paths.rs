@@ -42,6 +42,9 @@ pub struct KernelOptions {
     pub path: KernelPath,
     /// Empty-space skipping (SIMD path only; changes no pixel).
     pub skip: bool,
+    /// With `skip`: the transparent-cell mask inside kept blocks too
+    /// ([`crate::simd::Skip::Cells`]; changes no pixel).
+    pub cells: bool,
     /// Brick edge when a linear lattice is bricked in memory; 0 keeps it
     /// linear (blocks of [`LINEAR_BLOCK`] cells for skipping).
     pub brick: usize,
@@ -66,11 +69,24 @@ impl KernelOptions {
     }
 }
 
+impl KernelOptions {
+    /// The SIMD path's skipping these options ask for.
+    pub fn simd_skip(&self) -> crate::simd::Skip {
+        use crate::simd::Skip;
+        match (self.skip, self.cells) {
+            (false, _) => Skip::Off,
+            (true, false) => Skip::Blocks,
+            (true, true) => Skip::Cells,
+        }
+    }
+}
+
 impl Default for KernelOptions {
     fn default() -> Self {
         KernelOptions {
             path: KernelPath::Simd,
             skip: true,
+            cells: true,
             brick: 0,
             isa: Isa::Best,
             precomputed_gradients: false,
@@ -171,7 +187,7 @@ pub fn render(
     out: &mut [Rgba],
 ) -> Result<Counts> {
     if let Some(src) = samples.source() {
-        return crate::simd::render(scene, &src, o.skip, o.isa, o.packet, pixels, out);
+        return crate::simd::render(scene, &src, o.simd_skip(), o.isa, o.packet, pixels, out);
     }
     let lat = samples.lattice();
     Ok(match o.path {
@@ -180,6 +196,7 @@ pub fn render(
             Counts {
                 samples: n,
                 evaluated: n,
+                cell_skipped: 0,
                 rays: pixels.clip_len(),
                 shaded: 0,
             }

@@ -38,6 +38,9 @@ pub struct RankFigures {
     pub rays: u64,
     /// Evaluated samples with opacity above zero (`Counts::shaded`).
     pub shaded: u64,
+    /// Samples of kept blocks the transparent-cell mask passed over
+    /// (`Counts::cell_skipped`).
+    pub cell_skipped: u64,
     /// Bytes held for the samples in the layout the kernel read.
     pub resident_bytes: u64,
     /// Peak resident set of this rank's process so far (VmHWM; in process

@@ -253,6 +253,7 @@ pub fn finish_half(
         partial_pixels,
         rays: r.counts.rays,
         shaded: r.counts.shaded,
+        cell_skipped: r.counts.cell_skipped,
         resident_bytes: r.resident_bytes as u64,
         peak_rss_bytes: crate::peak_rss_bytes().unwrap_or(0),
     };

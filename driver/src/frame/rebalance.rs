@@ -133,7 +133,12 @@ impl RebalanceMode {
         match self {
             RebalanceMode::Time => r.seconds,
             RebalanceMode::Cpu => r.cpu_seconds,
-            RebalanceMode::Work => kernel_work(r.counts.samples, r.counts.evaluated, r.counts.rays),
+            RebalanceMode::Work => kernel_work(
+                r.counts.samples,
+                r.counts.evaluated,
+                r.counts.cell_skipped,
+                r.counts.rays,
+            ),
         }
     }
 }
@@ -477,6 +482,7 @@ mod tests {
             counts: kernel::simd::Counts {
                 samples: 1000,
                 evaluated: 600,
+                cell_skipped: 100,
                 rays: 7,
                 shaded: 0,
             },
@@ -484,12 +490,12 @@ mod tests {
         };
         assert_eq!(RebalanceMode::Time.cost(&r), 0.5);
         assert_eq!(RebalanceMode::Cpu.cost(&r), 0.25);
-        assert_eq!(RebalanceMode::Work.cost(&r), kernel_work(1000, 600, 7));
-        use crate::prepare::balance::{EMPTY_COST, RAY_COST};
-        assert_eq!(kernel_work(1000, 600, 0), 600.0 + EMPTY_COST * 400.0);
+        assert_eq!(RebalanceMode::Work.cost(&r), kernel_work(1000, 600, 100, 7));
+        use crate::prepare::balance::{CELL_COST, EMPTY_COST, RAY_COST};
+        assert_eq!(kernel_work(1000, 600, 0, 0), 600.0 + EMPTY_COST * 400.0);
         assert_eq!(
-            kernel_work(1000, 600, 7),
-            600.0 + EMPTY_COST * 400.0 + RAY_COST * 7.0
+            kernel_work(1000, 600, 100, 7),
+            600.0 + CELL_COST * 100.0 + EMPTY_COST * 300.0 + RAY_COST * 7.0
         );
         for m in [RebalanceMode::Time, RebalanceMode::Cpu, RebalanceMode::Work] {
             assert_eq!(RebalanceMode::parse(m.name()).unwrap(), Some(m));

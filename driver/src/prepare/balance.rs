@@ -65,13 +65,37 @@ pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 pub const EMPTY_COST: f64 = 0.05;
 /// See [`EMPTY_COST`].
 pub const RAY_COST: f64 = 12.0;
+/// Work of a sample the transparent-cell mask passes over
+/// (`kernel::cells`, `--cells`), relative to an evaluated one: its lane
+/// steps once, with a position, a block lookup and one bit, where a
+/// skipped block is left in one jump. `scripts/balance_fit.py` (CPU
+/// clocks, AMD EPYC, the 48 renders it makes, with the mask on) put it at
+/// 0.24 over all three datasets (0.28 to 0.51 per dataset), and the
+/// median error of a rank's predicted time fell from 9.9 to 9.2 % against
+/// counting those samples as skipped; `scripts/balance_check.py` on fresh
+/// renders: (E, R, C) = (0.05, 12, 0.25) 3.7 %, (0.05, 12, 0.05) 4.1 %,
+/// (0.05, 12, 0.4) 3.6 %, (0.05, 10, 0.25) 3.4 %, all within the spread
+/// of two runs of one candidate (3.6 and 4.5 % for (0.05, 12) before the
+/// mask).
+pub const CELL_COST: f64 = 0.25;
 
 /// The kernel's work for `walked` samples of which `evaluated` were
-/// interpolated, over `rays` set up (`kernel::simd::Counts::rays`): what `--balance cost`
+/// interpolated and `cell_skipped` passed over by the cell mask, over
+/// `rays` set up (`kernel::simd::Counts`): what `--balance cost`
 /// estimates, what the stats' `work_imbalance_pct` measures and what
 /// `--rebalance work` balances.
-pub fn kernel_work(walked: u64, evaluated: u64, rays: u64) -> f64 {
-    evaluated as f64 + EMPTY_COST * walked.saturating_sub(evaluated) as f64 + RAY_COST * rays as f64
+pub fn kernel_work(walked: u64, evaluated: u64, cell_skipped: u64, rays: u64) -> f64 {
+    let skipped = walked.saturating_sub(evaluated + cell_skipped);
+    evaluated as f64
+        + CELL_COST * cell_skipped as f64
+        + EMPTY_COST * skipped as f64
+        + RAY_COST * rays as f64
+}
+
+/// Whether a frame's kernel options pass over transparent cells
+/// (`kernel::simd::Skip::Cells`; 8-bit data only, which the probe checks).
+pub fn cells_on(k: &kernel::paths::KernelOptions) -> bool {
+    skip_edge(k).is_some() && k.cells
 }
 
 /// The probe counts a frame's work as if its image were this many pixels
@@ -150,6 +174,9 @@ pub struct FrameView {
     /// Edge of the blocks the kernel skips (`skip_edge`), or None when
     /// it skips nothing (`--skip off`, the scalar and reference paths).
     pub skip: Option<usize>,
+    /// Whether it passes over transparent cells inside kept blocks too
+    /// (`cells_on`).
+    pub cells: bool,
 }
 
 /// The blocks a frame's kernel options skip: the brick edge of bricked
@@ -323,6 +350,16 @@ impl Probe {
         let mut local = vec![0f32; 2 * origins.len() * k];
         let mut plane = vec![0u8; dims[0] * dims[1] * voxel.bytes()];
         let (scale, last) = (voxel.table_scale(), depth_of.len() - 1);
+        // A sample of a kept block whose nearest voxel is transparent
+        // stands for one the cell mask passes over (8-bit data only): its
+        // skip weight makes the discount below (1 − EMPTY_COST)·weight
+        // come to 1 − CELL_COST. (Its cell may reach a visible voxel and
+        // be evaluated after all; the nearest voxel is what the probe has.)
+        let cell_weight = if view.cells && voxel == kernel::volume::Voxel::U8 {
+            ((1.0 - CELL_COST) / (1.0 - EMPTY_COST)) as f32
+        } else {
+            0.0
+        };
         for z in share(p, dims[2]) {
             src.read_block(z, 0..dims[1], 0..dims[0], &mut plane)?;
             for (ri, o) in origins.iter().enumerate() {
@@ -339,7 +376,13 @@ impl Probe {
                     let skip = empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]];
                     let at = 2 * (ri * k + ks);
                     local[at] = if skip { 0.0 } else { depth_of[entry] as f32 };
-                    local[at + 1] = if skip { 1.0 } else { 0.0 };
+                    local[at + 1] = if skip {
+                        1.0
+                    } else if alpha[entry] <= 0.0 {
+                        cell_weight
+                    } else {
+                        0.0
+                    };
                 }
             }
         }

@@ -392,6 +392,11 @@ impl IntLanes for I {
         I(unsafe { _mm256_blendv_epi8(f.0, t.0, self.0) })
     }
     #[inline(always)]
+    fn shr_each(self, n: I) -> I {
+        // Counts mod 32, as `wide` (vpsravd would fill counts ≥ 32).
+        I(unsafe { _mm256_srav_epi32(self.0, _mm256_and_si256(n.0, _mm256_set1_epi32(31))) })
+    }
+    #[inline(always)]
     fn move_mask(self) -> u32 {
         unsafe { _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) as u32 }
     }
@@ -569,6 +574,7 @@ mod tests {
             same_i("not", !i, !u);
             same_i("shr", i >> 3, u >> 3);
             same_i("shl", i << 2, u << 2);
+            same_i("shr_each", i.shr_each(j), IntLanes::shr_each(u, w));
             same_i("imax", i.max(j), IntLanes::max(u, w));
             same_i("imin", i.min(j), IntLanes::min(u, w));
             for (name, m, n) in [

@@ -88,6 +88,9 @@ pub trait IntLanes:
     fn cmp_gt(self, o: Self) -> Self;
     fn cmp_eq(self, o: Self) -> Self;
     fn blend(self, t: Self, f: Self) -> Self;
+    /// Each lane shifted right (arithmetic) by its own count in `n`,
+    /// taken mod 32 (`wide`'s `i32x8 >> i32x8`).
+    fn shr_each(self, n: Self) -> Self;
     /// Bit l set when lane l's sign bit is.
     fn move_mask(self) -> u32;
     fn any(self) -> bool {
@@ -262,7 +265,7 @@ impl<I: IntLanes> IntLanes for Pair<I> {
         self.0.write(out);
         self.1.write(&mut out[<I::F as FloatLanes>::N..]);
     }
-    pair_bin!(max, min, cmp_lt, cmp_gt, cmp_eq);
+    pair_bin!(max, min, cmp_lt, cmp_gt, cmp_eq, shr_each);
     #[inline(always)]
     fn blend(self, t: Self, f: Self) -> Self {
         Pair(self.0.blend(t.0, f.0), self.1.blend(t.1, f.1))

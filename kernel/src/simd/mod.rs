@@ -87,6 +87,33 @@ impl Packet {
     }
 }
 
+/// Empty-space skipping of the SIMD path. Neither kind changes a pixel
+/// (the skip on/off tests compare bytes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Skip {
+    /// Every sample of a ray's owned range is evaluated (the paper's
+    /// setting).
+    Off,
+    /// Blocks whose value range is transparent are passed over, two levels
+    /// of them ([`crate::bricks::Bricks::offsets`], the coarse level).
+    Blocks,
+    /// Blocks, and inside kept blocks of 8-bit data the steps in which
+    /// every live lane's cell is transparent ([`crate::cells`]).
+    #[default]
+    Cells,
+}
+
+impl From<bool> for Skip {
+    /// `true`: all the skipping there is; `false`: none.
+    fn from(on: bool) -> Skip {
+        if on {
+            Skip::Cells
+        } else {
+            Skip::Off
+        }
+    }
+}
+
 /// Lane gathers over integer lanes `I`, one implementation per
 /// instruction set.
 pub trait Gather<I: IntLanes>: Copy + Send + Sync {
@@ -203,8 +230,13 @@ pub struct Counts {
     /// Ray samples walked (what every path counts; skipping does not
     /// change it).
     pub samples: u64,
-    /// Samples that were interpolated (not in a skipped brick).
+    /// Samples that were interpolated (not in a skipped brick, nor passed
+    /// over by the transparent-cell mask).
     pub evaluated: u64,
+    /// Samples of kept blocks walked without being interpolated because
+    /// the mask showed every live lane's cell transparent ([`Skip::Cells`],
+    /// [`crate::cells`]): each cost a position, a block lookup and a bit.
+    pub cell_skipped: u64,
     /// Rays set up: the pixels of the rows' spans ([`Scene::row_spans`],
     /// [`Scene::span_rays`]; every pixel of the clip for the reference),
     /// each one slab test and owned-range search whether or not it owns a
@@ -223,6 +255,7 @@ impl std::ops::Add for Counts {
         Counts {
             samples: self.samples + o.samples,
             evaluated: self.evaluated + o.evaluated,
+            cell_skipped: self.cell_skipped + o.cell_skipped,
             rays: self.rays + o.rays,
             shaded: self.shaded + o.shaded,
         }
@@ -295,13 +328,17 @@ struct Ctx<'a> {
     base_lo: i32,
     base_hi: i32,
     ert: f32,
+    /// [`crate::cells`]: nonzero where the cell at a sample index is
+    /// transparent; empty when the mask is off.
+    cells: Vec<u8>,
     shading: bool,
     /// [`Normals::Cell`]: the gradient from the value's own corners.
     cell: bool,
 }
 
 impl<'a> Ctx<'a> {
-    fn new(scene: &'a Scene, src: &Source<'a>, skip: bool) -> Result<Self> {
+    fn new(scene: &'a Scene, src: &Source<'a>, skip: Skip) -> Result<Self> {
+        let skip_blocks = skip != Skip::Off;
         let d = &scene.lattice.desc;
         let g = src.geom();
         if g.desc != *d {
@@ -368,14 +405,14 @@ impl<'a> Ctx<'a> {
                 (
                     b.data,
                     &[],
-                    b.offsets(&alpha, skip),
+                    b.offsets(&alpha, skip_blocks),
                     s,
                     s * s,
                     1 + s + s * s,
                 )
             }
-            Source::Linear(b) => (b.lat.data, &[], b.offsets(&alpha, skip), dy, dz, 0),
-            Source::Precomputed(b) => (&[], &b.packed, b.offsets(&alpha, skip), dy, dz, 0),
+            Source::Linear(b) => (b.lat.data, &[], b.offsets(&alpha, skip_blocks), dy, dz, 0),
+            Source::Precomputed(b) => (&[], &b.packed, b.offsets(&alpha, skip_blocks), dy, dz, 0),
         };
         // Block indices are clamped to [0, nb) per axis, so the table must
         // hold one entry per block (its min/max are public fields).
@@ -406,7 +443,13 @@ impl<'a> Ctx<'a> {
             )));
         }
         let cnb = g.nb.map(|n| n.div_ceil(2) as i32);
+        let cells = if skip == Skip::Cells && voxel == crate::volume::Voxel::U8 {
+            transparent_cells(src, &g, data, sy as usize, sz as usize, &alpha, &offsets)
+        } else {
+            Vec::new()
+        };
         Ok(Ctx {
+            cells,
             data,
             packed,
             offsets,
@@ -574,6 +617,74 @@ fn fmask<I: IntLanes>(m: I) -> I::F {
     m.to_bits()
 }
 
+/// The transparent-cell mask of a frame ([`crate::cells`]) over the
+/// cells of the blocks (or bricks) skipping keeps, or empty where there is
+/// none: 16-bit samples, precomputed gradients, or a table with no
+/// transparent range.
+#[allow(clippy::too_many_arguments)]
+fn transparent_cells(
+    src: &Source,
+    g: &BrickGeom,
+    data: &[u8],
+    sy: usize,
+    sz: usize,
+    alpha: &[f32],
+    offsets: &[i32],
+) -> Vec<u8> {
+    let mut need = crate::cells::Need::new(data.len());
+    match src {
+        Source::Precomputed(_) => return Vec::new(),
+        // A brick's cells are in its own storage, bricks one after another.
+        Source::Bricks(_) => {
+            let bl = g.brick_len();
+            for (b, &o) in offsets.iter().enumerate() {
+                if o != SKIPPED {
+                    need.mark(b * bl, (b + 1) * bl);
+                }
+            }
+        }
+        // A block's cells, row by row: lattice cell x is block cell
+        // x + phase (Ctx::block_origin).
+        Source::Linear(_) => {
+            let d = g.desc.dims;
+            let e = g.edge;
+            let range = |b: usize, a: usize| {
+                (b * e).saturating_sub(g.phase[a]).min(d[a])..((b + 1) * e - g.phase[a]).min(d[a])
+            };
+            // Per row of blocks, the x ranges of its runs of kept blocks,
+            // marked in each row of cells the blocks span.
+            let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
+            for bz in 0..g.nb[2] {
+                for by in 0..g.nb[1] {
+                    runs.clear();
+                    for bx in 0..g.nb[0] {
+                        if offsets[g.index([bx, by, bz])] == SKIPPED {
+                            continue;
+                        }
+                        let xs = range(bx, 0);
+                        match runs.last_mut() {
+                            Some(r) if r.end == xs.start => r.end = xs.end,
+                            _ => runs.push(xs),
+                        }
+                    }
+                    if runs.is_empty() {
+                        continue;
+                    }
+                    for z in range(bz, 2) {
+                        for y in range(by, 1) {
+                            let r = y * sy + z * sz;
+                            for xs in &runs {
+                                need.mark(r + xs.start, r + xs.end);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    crate::cells::transparent_cells(data, sy, sz, alpha, &need).unwrap_or_default()
+}
+
 /// The coarse level of a block table of `nb` blocks ([`Ctx::coarse`]):
 /// coarse block c covers blocks 2c and 2c + 1 along each axis (one at an
 /// odd count's end), and is −1 only where every one of them is.
@@ -723,7 +834,7 @@ where
     let mut k = I::from_slice(&k);
     let mut active = k.cmp_lt(k1);
     let mut acc = [F::splat(0.0); 4];
-    let (mut evaluated, mut shaded) = (0u64, 0u64);
+    let (mut evaluated, mut cell_skipped, mut shaded) = (0u64, 0u64, 0u64);
     let (zero, one, half) = (F::splat(0.0), F::splat(1.0), F::splat(0.5));
     let ert = F::splat(c.ert);
     let c0 = c.c0;
@@ -736,6 +847,10 @@ where
     );
     debug_assert_eq!(APRON_LO, 1);
     let (mut prev_bidx, mut prev_off) = (I::splat(-1), I::splat(0));
+    // Whether the last step that evaluated found a visible lane: then the
+    // packet is in matter, and the next step is evaluated without asking
+    // the mask first (its answer changes no pixel, only what a step costs).
+    let mut in_matter = false;
     while active.any() {
         // -- position: the scalar path's expression, operation for
         //    operation (RaySamplesF32::pos), so ownership agrees.
@@ -792,7 +907,6 @@ where
             adv = empty.blend(brick_jump(c, &b, &cb, ce, &pos, &gd, &inv_dk), adv);
         }
         if live_bits != 0 {
-            evaluated += live_bits.count_ones() as u64;
             let em = I::splat(c.emask);
             let local = (n[0] & em) + (n[1] & em) * sy + (n[2] & em) * sz;
             // Dead lanes read a valid cell; the clamp is a no-op for live
@@ -801,6 +915,20 @@ where
                 .blend(off + local + I::splat(c0), I::splat(c.base_lo))
                 .max(I::splat(c.base_lo))
                 .min(I::splat(c.base_hi));
+            if !in_matter && !c.cells.is_empty() {
+                // Bit `base` of the mask: byte base/8, bit base mod 8.
+                // Safety: 0 ≤ base ≤ base_hi < len samples, and the mask
+                // holds len/8 bytes and 4 more.
+                let w = unsafe { G::bytes4(&c.cells, base >> 3) };
+                let clear = (w.shr_each(base & I::splat(7)) & I::splat(1)).cmp_eq(I::splat(0));
+                if !(live & clear).any() {
+                    cell_skipped += live_bits.count_ones() as u64;
+                    k = (k + adv).min(k1);
+                    active &= k.cmp_lt(k1);
+                    continue;
+                }
+            }
+            evaluated += live_bits.count_ones() as u64;
             // Safety (all gathers below): the lowest sample read is
             // base − 1 − sz ≥ 0 and the highest base + 2 + sy + 2·sz
             // < the data's length in samples, by the clamp above (for
@@ -846,7 +974,8 @@ where
             let [e0, e1] = unsafe { F::rgba2(c.rgba, i0) };
             let alpha = lerp(e0[3], e1[3], t);
             let take = live & alpha.cmp_gt(zero).to_bits();
-            if take.any() {
+            in_matter = take.any();
+            if in_matter {
                 shaded += take.move_mask().count_ones() as u64;
                 let mut col = each3!(ch => lerp(e0[ch], e1[ch], t));
                 if c.shading {
@@ -975,6 +1104,7 @@ where
         Counts {
             samples: samples as u64,
             evaluated,
+            cell_skipped,
             rays: 0,
             shaded,
         },
@@ -983,14 +1113,15 @@ where
 
 /// Renders a pixel set with the SIMD path on the instruction set `isa`
 /// resolves to on this CPU ([`resolve`]), in packets of `packet` rays.
-/// `skip` turns empty-space skipping on (it changes no pixel, see
-/// [`Bricks::offsets`]). The tile loop is [`crate::march::for_each_tile`];
+/// `skip` says which empty-space skipping runs ([`Skip`]; `true` is
+/// all of it; it changes no pixel, see [`Bricks::offsets`] and
+/// [`crate::cells`]). The tile loop is [`crate::march::for_each_tile`];
 /// inside a tile, rays go in packets of [`Packet::shape`]. Deterministic
 /// for any thread count, and the same pixels for either packet.
 pub fn render(
     scene: &Scene,
     src: &Source,
-    skip: bool,
+    skip: impl Into<Skip>,
     isa: Isa,
     packet: Packet,
     pixels: &PixelSet,
@@ -1002,7 +1133,7 @@ pub fn render(
         return Ok(Counts::default());
     }
     let (culled, spans) = scene.cull(pixels);
-    let ctx = Ctx::new(scene, src, skip)?;
+    let ctx = Ctx::new(scene, src, skip.into())?;
     let unit = scene.lattice.desc.stride == [1; 3];
     let pre = matches!(src, Source::Precomputed(_));
     let w16 = scene.lattice.desc.voxel == crate::volume::Voxel::U16;

@@ -199,6 +199,10 @@ impl IntLanes for i32x8 {
         i32x8::blend(self, t, f)
     }
     #[inline(always)]
+    fn shr_each(self, n: Self) -> Self {
+        self >> n
+    }
+    #[inline(always)]
     fn move_mask(self) -> u32 {
         i32x8::move_mask(self) as u32
     }
