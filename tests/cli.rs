@@ -1531,6 +1531,47 @@ fn tune_writes_a_plan_that_render_follows() {
         "not an ivr plan",
     );
     run_err(&["tune", "--out", &bad, "--size", "64"], "not an ivr plan");
+    // On the user's own scene: the entry says which, and a bad view or
+    // volume is one error.
+    let own = p("own.json");
+    run_ok(&[
+        "tune",
+        "--out",
+        &own,
+        "--size",
+        "64",
+        "--repeat",
+        "1",
+        "--dataset",
+        "hipip",
+        "--tf",
+        "gray",
+        "--view",
+        "90,-10",
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&own).unwrap()).unwrap();
+    let scene = v["entries"][0]["scene"].as_str().unwrap();
+    assert!(
+        scene.starts_with("hipip 68x68x68 at 64²")
+            && scene.contains("tf gray")
+            && scene.contains("view 90,-10"),
+        "{scene}"
+    );
+    run_err(&["tune", "--out", &own, "--view", "90"], "--view");
+    run_err(&["tune", "--out", &own, "--dataset", "nosuch"], "nosuch");
+    run_err(
+        &[
+            "tune",
+            "--out",
+            &own,
+            "--volume",
+            &p("missing.raw"),
+            "--dims",
+            "4,4,4",
+        ],
+        "missing.raw",
+    );
 }
 
 /// Small honest-output fixes of #12: `--spacing` where it cannot apply,

@@ -93,21 +93,10 @@ pub enum Command {
     /// study's Markdown report.
     Report(ReportArgs),
     /// Time the kernel's variants (instruction set and gathers, layout,
-    /// gradients, threads) on a standard scene and write the fastest to
-    /// a plan file under this CPU's name; `ivr render` follows it.
-    Tune {
-        /// The plan file (default: $IVR_PLAN, else
-        /// $XDG_CONFIG_HOME/ivr/plan.json or ~/.config/ivr/plan.json);
-        /// other CPUs' entries in it are kept.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Frames per variant (median kept).
-        #[arg(long, default_value_t = 3)]
-        repeat: usize,
-        /// Image edge of the standard scene (the skull, view 30,20).
-        #[arg(long, default_value_t = 512)]
-        size: u32,
-    },
+    /// gradients, packet, huge pages, cell mask, threads) on a standard
+    /// scene, or on your own, and write the fastest to a plan file under
+    /// this CPU's name; `ivr render` follows it.
+    Tune(TuneArgs),
     /// Microbenchmarks (compositing on its own: `ivr bench composite`).
     Bench {
         #[command(subcommand)]
@@ -638,6 +627,55 @@ fn list<T: std::str::FromStr>(what: &str, s: &str) -> Result<Vec<T>> {
         .collect()
 }
 
+/// `ivr tune`: the plan file, and the scene to time (the standard one
+/// unless a volume is given).
+#[derive(Args, Debug)]
+pub struct TuneArgs {
+    /// The plan file (default: $IVR_PLAN, else
+    /// $XDG_CONFIG_HOME/ivr/plan.json or ~/.config/ivr/plan.json);
+    /// other CPUs' entries in it are kept.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Frames per variant (median kept).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    /// Image edge of the scene (square).
+    #[arg(long, default_value_t = 512)]
+    pub size: u32,
+    /// Your own scene instead of the standard one (the skull 256³):
+    /// a built-in dataset or a volume file, as `ivr render` takes them.
+    #[command(flatten)]
+    pub vol: VolumeArgs,
+    /// Transfer function (default: the volume's own, as `ivr render`).
+    #[arg(long)]
+    pub tf: Option<String>,
+    /// View azimuth,elevation in degrees.
+    #[arg(long, allow_hyphen_values = true, default_value = "30,20")]
+    pub view: String,
+}
+
+impl TuneArgs {
+    /// The tune job these arguments describe.
+    pub fn job(&self) -> Result<crate::tune::TuneJob> {
+        let v: Vec<f64> = parse_list("--view", &self.view, 2)?;
+        let own = self.vol.dataset.is_some() || self.vol.volume.is_some();
+        Ok(crate::tune::TuneJob {
+            out: self
+                .out
+                .clone()
+                .or_else(crate::tune::default_path)
+                .ok_or_else(|| {
+                    DriverError::Usage("ivr tune: no --out and no HOME to put the plan in".into())
+                })?,
+            repeat: self.repeat,
+            size: self.size,
+            source: if own { Some(self.vol.source()?) } else { None },
+            tf: self.tf.clone(),
+            view: [v[0], v[1]],
+        })
+    }
+}
+
 impl VolumeArgs {
     fn source(&self) -> Result<VolumeSource> {
         let range = match &self.range {
@@ -1054,7 +1092,7 @@ impl PrepareArgs {
                         self.brick
                     }),
                     // and, by default, transparent cells in kept blocks.
-                    cells: kernel::paths::KernelOptions::default().cells,
+                    cells: kernel::paths::KernelOptions::default().cell_mask(),
                 }
             },
             out: self.out.clone(),
@@ -1170,13 +1208,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Prepare(a) => crate::prepare::run(&a.job()?),
         Command::Sweep(a) => crate::study::sweep::run(&a.job()?),
         Command::Model(a) => crate::study::model::run(&a.job()?),
-        Command::Tune { out, repeat, size } => crate::tune::run(&crate::tune::TuneJob {
-            out: out.or_else(crate::tune::default_path).ok_or_else(|| {
-                DriverError::Usage("ivr tune: no --out and no HOME to put the plan in".into())
-            })?,
-            repeat,
-            size,
-        }),
+        Command::Tune(a) => crate::tune::run(&a.job()?),
         Command::Report(a) => crate::study::report::run(&ReportJob {
             dir: a.dir,
             out: a.out,

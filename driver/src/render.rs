@@ -972,7 +972,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         isa: kernel::isa::name(),
         gathers: stats::gathers(&kopt),
         skip: kopt.skip,
-        cells: kopt.skip && kopt.cells,
+        cells: kopt.cell_mask(),
         brick: kopt.brick,
         gradient: stats::gradient_name(&kopt),
         packet: kopt.packet.lanes(),

@@ -118,7 +118,9 @@ pub struct SingleStats {
     /// `kernel::simd::chosen` names it), "none" for the other paths.
     pub gathers: &'static str,
     pub skip: bool,
-    /// The transparent-cell mask inside kept blocks (`--cells`).
+    /// Whether the transparent-cell mask was in force inside kept blocks
+    /// (`--cells`, `KernelOptions::cell_mask`: SIMD path, skipping on,
+    /// gradients on the fly; 16-bit data has none whatever this says).
     pub cells: bool,
     pub brick: usize,
     /// "on-the-fly" or "precomputed".
@@ -211,8 +213,9 @@ pub struct FrameStats {
     pub gradient: String,
     pub gathers: String,
     pub skip: bool,
-    /// The transparent-cell mask inside kept blocks (`--cells`; absent in
-    /// older stats, which had none).
+    /// Whether the transparent-cell mask was in force inside kept blocks
+    /// (as the one-rank stats' `cells`; absent in older stats, which had
+    /// none).
     #[serde(default)]
     pub cells: bool,
     pub backend: String,
@@ -246,7 +249,8 @@ pub struct FrameStats {
     #[serde(default)]
     pub evaluated: Vec<u64>,
     /// (max − mean)/max over the ranks of their work, evaluated samples
-    /// plus `EMPTY_COST` of each skipped one and `RAY_COST` of each ray
+    /// plus `CELL_COST` of each one the cell mask passed over
+    /// (`cell_skipped`), `EMPTY_COST` of each skipped one and `RAY_COST` of each ray
     /// its kernel set up (`rays`; what `--balance cost`
     /// balances; the fit of `scripts/balance_fit.py`), in percent: the
     /// imbalance of the work itself, free of timing noise.
@@ -612,7 +616,7 @@ pub fn frame_stats(
         gradient: gradient_name(&frame.kernel).into(),
         gathers: gathers(&frame.kernel).into(),
         skip: frame.kernel.skip,
-        cells: frame.kernel.skip && frame.kernel.cells,
+        cells: frame.kernel.cell_mask(),
         backend: backend.into(),
         compositor: frame.compositor.name().into(),
         precision: frame.precision.name().into(),

@@ -3,7 +3,8 @@
 //! instruction set and gathers, layout (linear or bricks of 16/32/64),
 //! gradients (on the fly or precomputed), rays per packet (8 or 16),
 //! transparent huge pages, the transparent-cell mask, thread count — are
-//! timed on a standard scene
+//! timed on a standard scene (the skull at 30,20) or on the user's own
+//! (`--dataset`/`--volume`, `--tf`, `--view`)
 //! on this machine, and the fastest is written to a plan file under this
 //! CPU's model name. Every instruction set × layout × gradient is timed;
 //! packet, huge pages, the mask and threads are then tried one at a time on the
@@ -33,8 +34,14 @@ pub struct TuneJob {
     pub out: PathBuf,
     /// Frames per variant (the median is kept).
     pub repeat: usize,
-    /// Edge of the standard scene's image.
+    /// Edge of the scene's image.
     pub size: u32,
+    /// The user's own volume, or None for the standard scene (the skull).
+    pub source: Option<crate::scene::VolumeSource>,
+    /// Transfer function (None: the volume's own).
+    pub tf: Option<String>,
+    /// View azimuth, elevation in degrees.
+    pub view: [f64; 2],
 }
 
 /// One measured variant.
@@ -199,11 +206,21 @@ pub fn run(job: &TuneJob) -> Result<()> {
             entries: vec![],
         }
     };
-    let vol = kernel::datasets::load("skull", None)?;
-    let tf = crate::scene::load_tf(None, &vol.name, None)?;
+    // The standard scene is the skull at 30,20; the user's own scene is
+    // loaded as `ivr render` loads a whole volume.
+    let (vol, units) = match &job.source {
+        Some(src) => crate::scene::load_volume_in_units(src)?,
+        None => (kernel::datasets::load("skull", None)?, None),
+    };
+    let tf = crate::scene::load_tf(job.tf.as_deref(), &vol.name, units)?;
+    if job.view.iter().any(|v| !v.is_finite()) {
+        return Err(DriverError::Usage(
+            "--view must be two finite angles".into(),
+        ));
+    }
     let spec = CameraSpec {
-        az_deg: 30.0,
-        el_deg: 20.0,
+        az_deg: job.view[0],
+        el_deg: job.view[1],
         projection: Projection::Ortho,
         width: job.size,
         height: job.size,
@@ -220,8 +237,15 @@ pub fn run(job: &TuneJob) -> Result<()> {
         ..RenderParams::default()
     };
     let scene = format!(
-        "skull {}x{}x{} at {}², view 30,20, step 0.5, shading on, ert 0.99",
-        vol.dims[0], vol.dims[1], vol.dims[2], job.size
+        "{} {}x{}x{} at {}², tf {}, view {},{}, step 0.5, shading on, ert 0.99",
+        vol.name,
+        vol.dims[0],
+        vol.dims[1],
+        vol.dims[2],
+        job.size,
+        job.tf.as_deref().unwrap_or("default"),
+        job.view[0],
+        job.view[1]
     );
     let cores = crate::cores();
     let mhz = mhz();
@@ -319,6 +343,10 @@ pub fn run(job: &TuneJob) -> Result<()> {
     for change in tries {
         let mut v = best.clone();
         change(&mut v);
+        // Precomputed gradients have no mask: off is the same variant.
+        if v.cells != best.cells && v.gradient == "precomputed" {
+            continue;
+        }
         let v = measure(v)?;
         show(&v);
         variants.push(v);

@@ -24,7 +24,9 @@
 //! The mask depends on the transfer function, so it is made per frame,
 //! and only where a lane can read it: in the groups of [`GROUP`] cells the
 //! caller marks ([`Need`]: the cells of the blocks skipping keeps). Bits
-//! outside them stay 0 (evaluate), which is always safe.
+//! outside them stay 0 (evaluate), which is always safe. It holds an
+//! eighth of the samples' bytes, and [`Need`] a sixteenth while it is
+//! made; both are freed with the frame's kernel context.
 use crate::transfer::classified_alpha_zero;
 use crate::volume::Voxel;
 use rayon::prelude::*;
@@ -57,18 +59,20 @@ fn transparent_runs(alpha: &[f32]) -> Vec<(u8, u8, u8)> {
 }
 
 /// Which groups of [`GROUP`] cells (by sample index) the mask must hold.
-pub struct Need(Vec<bool>);
+pub struct Need(Vec<bool>, usize);
 
 impl Need {
     /// No group of a lattice of `len` samples.
     pub fn new(len: usize) -> Self {
-        Need(vec![false; len.div_ceil(GROUP)])
+        Need(vec![false; len.div_ceil(GROUP)], len)
     }
-    /// The cells at sample indices [lo, hi).
+    /// The cells at sample indices [lo, hi). Indices past the lattice's
+    /// samples (a geometry whose dims say more than the data holds) are
+    /// left out: the mask covers the data.
     pub fn mark(&mut self, lo: usize, hi: usize) {
+        let hi = hi.min(self.1);
         if hi > lo {
-            let end = ((hi - 1) / GROUP + 1).min(self.0.len());
-            self.0[lo / GROUP..end].fill(true);
+            self.0[lo / GROUP..(hi - 1) / GROUP + 1].fill(true);
         }
     }
 }
@@ -220,9 +224,11 @@ mod tests {
             seen[want as usize] += 1;
         }
         assert!(seen[0] > 0 && seen[1] > 0, "both kinds of cell: {seen:?}");
-        // A group the mark ends inside is held whole.
+        // A group the mark ends inside is held whole; marks past the data
+        // are left out.
         let mut one = Need::new(len);
         one.mark(GROUP + 3, GROUP + 4);
+        one.mark(len + 5, len + 100);
         assert_eq!(one.0.iter().filter(|&&b| b).count(), 1);
         assert!(one.0[1]);
         // A table with nothing transparent needs no mask.

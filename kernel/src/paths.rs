@@ -70,6 +70,14 @@ impl KernelOptions {
 }
 
 impl KernelOptions {
+    /// Whether a frame with these options passes over transparent cells
+    /// ([`crate::cells`]): the SIMD path with skipping and the mask on, on
+    /// the fly gradients (the precomputed layout has no mask), 8-bit data
+    /// (which the caller knows; 16-bit data has no mask).
+    pub fn cell_mask(&self) -> bool {
+        self.path == KernelPath::Simd && self.skip && self.cells && !self.precomputed_gradients
+    }
+
     /// The SIMD path's skipping these options ask for.
     pub fn simd_skip(&self) -> crate::simd::Skip {
         use crate::simd::Skip;

@@ -89,7 +89,8 @@ pub enum RebalanceMode {
     /// (README, "Re-balancing between frames").
     Cpu,
     /// The kernel's work ([`kernel_work`]): evaluated samples plus
-    /// [`crate::prepare::balance::EMPTY_COST`] of each skipped one and
+    /// [`crate::prepare::balance::CELL_COST`] of each one the cell mask
+    /// passed over, [`crate::prepare::balance::EMPTY_COST`] of each skipped one and
     /// [`crate::prepare::balance::RAY_COST`] of each ray set up. Free
     /// of timing noise and the same on every run, so
     /// MPI and in-process runs move their planes alike (tests/mpi.rs).

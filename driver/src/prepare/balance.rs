@@ -68,10 +68,10 @@ pub const RAY_COST: f64 = 12.0;
 /// Work of a sample the transparent-cell mask passes over
 /// (`kernel::cells`, `--cells`), relative to an evaluated one: its lane
 /// steps once, with a position, a block lookup and one bit, where a
-/// skipped block is left in one jump. `scripts/balance_fit.py` (CPU
-/// clocks, AMD EPYC, the 48 renders it makes, with the mask on) put it at
-/// 0.24 over all three datasets (0.28 to 0.51 per dataset), and the
-/// median error of a rank's predicted time fell from 9.9 to 9.2 % against
+/// skipped block is left in one jump. `CLOCK=cpu scripts/balance_fit.py`
+/// (AMD EPYC, the 48 renders it makes, with the mask on) put it at 0.20
+/// over all three datasets (0.24 to 0.46 per dataset), and the median
+/// error of a rank's predicted time fell from 6.9 to 6.6 % against
 /// counting those samples as skipped; `scripts/balance_check.py` on fresh
 /// renders: (E, R, C) = (0.05, 12, 0.25) 3.7 %, (0.05, 12, 0.05) 4.1 %,
 /// (0.05, 12, 0.4) 3.6 %, (0.05, 10, 0.25) 3.4 %, all within the spread
@@ -93,9 +93,9 @@ pub fn kernel_work(walked: u64, evaluated: u64, cell_skipped: u64, rays: u64) ->
 }
 
 /// Whether a frame's kernel options pass over transparent cells
-/// (`kernel::simd::Skip::Cells`; 8-bit data only, which the probe checks).
+/// (`KernelOptions::cell_mask`; 8-bit data only, which the probe checks).
 pub fn cells_on(k: &kernel::paths::KernelOptions) -> bool {
-    skip_edge(k).is_some() && k.cells
+    k.cell_mask()
 }
 
 /// The probe counts a frame's work as if its image were this many pixels

@@ -926,7 +926,8 @@ fn balances(m: &mut String, rows: &[Row], img: &dyn Fn(&str) -> String) {
          The paper's split halves the voxels (3.3); `--balance cost` places each plane where \
          probe rays of the frame's view share the estimated work (README, \"Load balance\"). \
          Imbalance is (max − mean)/max over the ranks of the render time (as in Figure 5) and of \
-         their work (samples evaluated, skipped ones at `EMPTY_COST` and rays set up at \
+         their work (samples evaluated, ones the cell mask passed over at `CELL_COST`, \
+         skipped ones at `EMPTY_COST` and rays set up at \
          `RAY_COST`, driver/src/prepare/balance.rs, as the stats' `work_imbalance_pct` was \
          computed when measured: free of timing noise); \
          the frame time is the emulated one ({}):\n\n![balance]({})\n\n\

@@ -77,8 +77,9 @@ pub struct Row {
     #[serde(default)]
     pub balance: String,
     /// (max − mean)/max of the ranks' work (`prepare::balance::kernel_work`:
-    /// evaluated samples, `EMPTY_COST` of the skipped ones and `RAY_COST`
-    /// of each ray set up; before 46bee61 10 of each partial-image pixel,
+    /// evaluated samples, `CELL_COST` of those the cell mask passed over,
+    /// `EMPTY_COST` of the skipped ones and `RAY_COST`
+    /// of each ray set up; before c5ef627 no cell term, before 46bee61 10 of each partial-image pixel,
     /// before 57aca14 a quarter of the skipped ones and no pixels), percent.
     #[serde(default)]
     pub work_imbalance_pct: f64,
