@@ -1558,7 +1558,25 @@ fn tune_writes_a_plan_that_render_follows() {
             && scene.contains("view 90,-10"),
         "{scene}"
     );
+    // A 16-bit volume: no precomputed gradients (8-bit only) and no
+    // cell mask to try, and the tune completes.
+    let head = format!(
+        "{}/data/headsq_64x64x93_int16.nhdr",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    run_ok(&[
+        "tune", "--out", &own, "--size", "64", "--repeat", "1", "--volume", &head, "--voxel", "u16",
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&own).unwrap()).unwrap();
+    let vs = v["entries"][0]["variants"].as_array().unwrap();
+    assert!(vs.len() > 4, "{vs:?}");
+    assert!(vs
+        .iter()
+        .all(|x| x["gradient"] == "on-the-fly" && x["cells"] == true));
     run_err(&["tune", "--out", &own, "--view", "90"], "--view");
+    run_err(&["tune", "--out", &own, "--view", "nan,0"], "--view");
+    run_err(&["tune", "--out", &own, "--synth-size", "64"], "--dataset");
     run_err(&["tune", "--out", &own, "--dataset", "nosuch"], "nosuch");
     run_err(
         &[

@@ -658,7 +658,22 @@ impl TuneArgs {
     /// The tune job these arguments describe.
     pub fn job(&self) -> Result<crate::tune::TuneJob> {
         let v: Vec<f64> = parse_list("--view", &self.view, 2)?;
-        let own = self.vol.dataset.is_some() || self.vol.volume.is_some();
+        if v.iter().any(|a| !a.is_finite()) {
+            return Err(DriverError::Usage(format!(
+                "--view {}: want two finite angles",
+                self.view
+            )));
+        }
+        // Any volume flag names the user's own scene (so one given alone,
+        // --synth-size without --dataset, is an error, not ignored).
+        let w = &self.vol;
+        let own = w.dataset.is_some()
+            || w.volume.is_some()
+            || w.dims.is_some()
+            || w.spacing.is_some()
+            || w.synth_size.is_some()
+            || w.range.is_some()
+            || w.voxel.is_some();
         Ok(crate::tune::TuneJob {
             out: self
                 .out

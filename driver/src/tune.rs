@@ -77,7 +77,7 @@ pub struct PlanEntry {
     pub vendor: String,
     pub cores: usize,
     pub mhz: f64,
-    /// The standard scene it was measured on.
+    /// The scene it was measured on (the standard one, or the user's).
     pub scene: String,
     pub ivr_version: String,
     pub best: Variant,
@@ -213,11 +213,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         None => (kernel::datasets::load("skull", None)?, None),
     };
     let tf = crate::scene::load_tf(job.tf.as_deref(), &vol.name, units)?;
-    if job.view.iter().any(|v| !v.is_finite()) {
-        return Err(DriverError::Usage(
-            "--view must be two finite angles".into(),
-        ));
-    }
+    let eight_bit = vol.voxel == kernel::volume::Voxel::U8;
     let spec = CameraSpec {
         az_deg: job.view[0],
         el_deg: job.view[1],
@@ -225,7 +221,13 @@ pub fn run(job: &TuneJob) -> Result<()> {
         width: job.size,
         height: job.size,
         zoom: 1.0,
-        up: kernel::camera::DEFAULT_UP,
+        // A built-in dataset's own up, as `ivr render` takes it.
+        up: match &job.source {
+            Some(crate::scene::VolumeSource::Dataset { name, .. }) => {
+                kernel::datasets::default_up(name)
+            }
+            _ => kernel::camera::DEFAULT_UP,
+        },
         roll_deg: 0.0,
         focal: None,
         position: None,
@@ -243,7 +245,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         vol.dims[1],
         vol.dims[2],
         job.size,
-        job.tf.as_deref().unwrap_or("default"),
+        crate::scene::tf_name(job.tf.as_deref(), &vol.name),
         job.view[0],
         job.view[1]
     );
@@ -318,7 +320,11 @@ pub fn run(job: &TuneJob) -> Result<()> {
             continue;
         }
         for brick in [0, 16, 32, 64] {
-            for pre in [false, true] {
+            // Precomputed gradients hold 8-bit samples only.
+            for pre in [false, true]
+                .into_iter()
+                .take(if eight_bit { 2 } else { 1 })
+            {
                 let v = measure(variant(isa, brick, pre))?;
                 show(&v);
                 variants.push(v);
@@ -343,8 +349,9 @@ pub fn run(job: &TuneJob) -> Result<()> {
     for change in tries {
         let mut v = best.clone();
         change(&mut v);
-        // Precomputed gradients have no mask: off is the same variant.
-        if v.cells != best.cells && v.gradient == "precomputed" {
+        // Precomputed gradients and 16-bit samples have no mask: off is
+        // the same variant.
+        if v.cells != best.cells && (v.gradient == "precomputed" || !eight_bit) {
             continue;
         }
         let v = measure(v)?;
