@@ -391,7 +391,7 @@ fn cost_balanced_split_keeps_i0_equal_to_the_single_rank_render() {
                 step: f0.params.step,
                 ert: 0.99,
                 skip: balance::skip_edge(&f0.kernel),
-                cells: balance::cells_on(&f0.kernel),
+                cells: f0.kernel.cell_mask(),
             };
             let split =
                 balance::split(vol, layout, BalanceMode::Cost, &f0.tf, &view, None).unwrap();

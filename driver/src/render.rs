@@ -457,7 +457,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                     step: job.params.step,
                     ert: job.params.ert,
                     skip: prepare::balance::skip_edge(&job.kernel),
-                    cells: prepare::balance::cells_on(&job.kernel),
+                    cells: job.kernel.cell_mask(),
                 },
                 comm,
             )?;

@@ -39,14 +39,18 @@ pub const GROUP: usize = 16;
 /// run, mn in [lo, hi] and mx ≤ reach. Built from
 /// [`classified_alpha_zero`] for every minimum (8-bit values), grouping
 /// minima of equal reach. The test is monotone in mx (a wider range
-/// touches more entries), so one reach per minimum says it all.
+/// touches more entries), so one reach per minimum says it all; and a
+/// range transparent from mn is transparent from mn + 1, so each reach
+/// starts at the last one (one pass over the reaches, not one per
+/// minimum: this runs every frame).
 fn transparent_runs(alpha: &[f32]) -> Vec<(u8, u8, u8)> {
     let mut runs: Vec<(u8, u8, u8)> = Vec::new();
+    let mut reach = 0u16;
     for mn in 0..=255u16 {
         if !classified_alpha_zero(alpha, mn, mn, Voxel::U8) {
             continue;
         }
-        let mut reach = mn;
+        reach = reach.max(mn);
         while reach < 255 && classified_alpha_zero(alpha, mn, reach + 1, Voxel::U8) {
             reach += 1;
         }
@@ -151,14 +155,15 @@ pub fn transparent_cells(
     Some(bits)
 }
 
-/// Is the cell at sample index `i` transparent in `bits`?
-pub fn is_transparent(bits: &[u8], i: usize) -> bool {
-    bits[i / 8] >> (i % 8) & 1 != 0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Is the cell at sample index `i` transparent in `bits`? (The bit
+    /// the kernel reads, `simd::march_packet`.)
+    fn is_transparent(bits: &[u8], i: usize) -> bool {
+        bits[i / 8] >> (i % 8) & 1 != 0
+    }
 
     /// The runs say what the range test says, for every (mn, mx).
     #[test]

@@ -74,9 +74,9 @@ pub const RAY_COST: f64 = 12.0;
 /// error of a rank's predicted time fell from 6.9 to 6.6 % against
 /// counting those samples as skipped; `scripts/balance_check.py` on fresh
 /// renders: (E, R, C) = (0.05, 12, 0.25) 3.7 %, (0.05, 12, 0.05) 4.1 %,
-/// (0.05, 12, 0.4) 3.6 %, (0.05, 10, 0.25) 3.4 %, all within the spread
-/// of two runs of one candidate (3.6 and 4.5 % for (0.05, 12) before the
-/// mask).
+/// (0.05, 12, 0.4) 3.6 %, (0.05, 10, 0.25) 3.4 %: within 0.7 points of
+/// each other, less than two runs of one candidate differed before the
+/// mask (3.6 and 4.5 % for (0.05, 12)).
 pub const CELL_COST: f64 = 0.25;
 
 /// The kernel's work for `walked` samples of which `evaluated` were
@@ -90,12 +90,6 @@ pub fn kernel_work(walked: u64, evaluated: u64, cell_skipped: u64, rays: u64) ->
         + CELL_COST * cell_skipped as f64
         + EMPTY_COST * skipped as f64
         + RAY_COST * rays as f64
-}
-
-/// Whether a frame's kernel options pass over transparent cells
-/// (`KernelOptions::cell_mask`; 8-bit data only, which the probe checks).
-pub fn cells_on(k: &kernel::paths::KernelOptions) -> bool {
-    k.cell_mask()
 }
 
 /// The probe counts a frame's work as if its image were this many pixels
@@ -175,7 +169,7 @@ pub struct FrameView {
     /// it skips nothing (`--skip off`, the scalar and reference paths).
     pub skip: Option<usize>,
     /// Whether it passes over transparent cells inside kept blocks too
-    /// (`cells_on`).
+    /// (`KernelOptions::cell_mask`; 8-bit data only, which the probe checks).
     pub cells: bool,
 }
 

@@ -666,7 +666,7 @@ fn run_job(
             step: job.step,
             ert: job.ert,
             skip: prepare::balance::skip_edge(&KernelOptions::default()),
-            cells: prepare::balance::cells_on(&KernelOptions::default()),
+            cells: KernelOptions::default().cell_mask(),
         };
         let split = prepare::balance::split(vol, layout, job.balance, &tf, &view, None)?;
         let t = prepare::prepare_temp_split(vol, layout, job.filter, 0, &split)?;

@@ -328,8 +328,8 @@ struct Ctx<'a> {
     base_lo: i32,
     base_hi: i32,
     ert: f32,
-    /// [`crate::cells`]: nonzero where the cell at a sample index is
-    /// transparent; empty when the mask is off.
+    /// [`crate::cells`]: bit i set where the cell at sample index i is
+    /// transparent; empty when there is no mask.
     cells: Vec<u8>,
     shading: bool,
     /// [`Normals::Cell`]: the gradient from the value's own corners.
