@@ -1318,16 +1318,28 @@ fn tf_prints_a_readable_table_and_isa_picks_a_path() {
     c.extend(["--isa", "portable", "--out", &portable]);
     run_ok(&c);
     let (_, _, want) = kernel::image::read_png(Path::new(&portable)).unwrap();
-    for isa in ["best", "avx2-gathers", "avx2-loads"] {
+    for isa in [
+        "best",
+        "avx2-gathers",
+        "avx2-loads",
+        "avx512-gathers",
+        "avx512-loads",
+    ] {
         let out = p(&format!("{isa}.png"));
         let mut e = base.to_vec();
         e.extend(["--isa", isa, "--out", &out]);
         let o = ivr().args(&e).output().unwrap();
         if isa != "best" && !o.status.success() {
-            // A CPU without AVX2 + FMA: one error naming it.
+            // A CPU without AVX2 + FMA (or AVX-512): one error naming it.
             let err = String::from_utf8_lossy(&o.stderr);
             assert_eq!(o.status.code(), Some(2), "{err}");
-            assert!(err.contains("no AVX2 + FMA"), "{err}");
+            let lacks = if isa.starts_with("avx512") {
+                "no AVX-512"
+            } else {
+                "no AVX2 + FMA"
+            };
+            assert!(err.contains(lacks), "{err}");
+            assert!(!o.status.success() && !Path::new(&out).exists(), "{isa}");
             continue;
         }
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -1345,7 +1357,7 @@ fn tf_prints_a_readable_table_and_isa_picks_a_path() {
     e.extend(["--isa", "sse9", "--out", &out]);
     run_err(
         &e,
-        "--isa sse9: want best, portable, avx2-gathers or avx2-loads",
+        "--isa sse9: want best, portable, avx2-gathers, avx2-loads, avx512-gathers or avx512-loads",
     );
 }
 
@@ -2309,6 +2321,11 @@ fn up_and_roll_turn_the_image() {
     assert!(!Path::new(&p("bad.png")).exists());
 }
 
+/// Whether this CPU runs the AVX-512 paths.
+fn has_avx512() -> bool {
+    kernel::simd::resolve(kernel::simd::Isa::Avx512Loads).is_ok()
+}
+
 /// Whether this CPU runs the AVX2 + FMA paths.
 fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -2340,8 +2357,14 @@ fn packet_and_huge_pages_change_no_byte() {
         "--view",
         "30,20",
     ];
-    for isa in ["portable", "avx2-loads", "avx2-gathers"] {
-        if isa != "portable" && !has_avx2() {
+    for isa in [
+        "portable",
+        "avx2-loads",
+        "avx2-gathers",
+        "avx512-loads",
+        "avx512-gathers",
+    ] {
+        if isa.starts_with("avx2") && !has_avx2() || isa.starts_with("avx512") && !has_avx512() {
             continue;
         }
         for ranks in [None, Some("4")] {

@@ -110,6 +110,8 @@ fn check_scene(what: &str, sc: &Scene) {
         (Isa::Best, 32),
         (Isa::Avx2Gathers, 0),
         (Isa::Avx2Loads, 16),
+        (Isa::Avx512Gathers, 0),
+        (Isa::Avx512Loads, 16),
     ] {
         if kernel::simd::resolve(isa).is_err() {
             continue;
@@ -147,6 +149,23 @@ fn check_scene(what: &str, sc: &Scene) {
                 hw == portable_bits,
                 "{what}: avx2 vs v3 portable changed a pixel"
             );
+        }
+        // AVX-512 (16 lanes in one register, or the AVX2 lanes compiled
+        // for it) computes what AVX2 does, lane for lane, on both packet
+        // widths, with either gathers and on bricks.
+        if kernel::simd::resolve(Isa::Avx512Loads).is_ok() {
+            for (isa, edge) in [
+                (Isa::Avx512Gathers, 0),
+                (Isa::Avx512Loads, 0),
+                (Isa::Avx512Gathers, 16),
+            ] {
+                for packet in Packet::ALL {
+                    assert!(
+                        bits(&render_simd_packet(sc, true, isa, edge, packet)) == hw,
+                        "{what}: {isa:?} {packet:?} edge={edge} vs avx2 changed a pixel"
+                    );
+                }
+            }
         }
     }
 }

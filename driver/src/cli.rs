@@ -435,8 +435,8 @@ pub struct RenderArgs {
     #[arg(long, value_enum)]
     pub gradient: Option<GradientArg>,
     /// Instruction set and gathers of the SIMD path: best (chosen for
-    /// this CPU at run time), portable, avx2-gathers, avx2-loads
-    /// (default: the plan's, else best).
+    /// this CPU at run time), portable, avx2-gathers, avx2-loads,
+    /// avx512-gathers, avx512-loads (default: the plan's, else best).
     #[arg(long)]
     pub isa: Option<String>,
     /// Layout the SIMD path reads: 0 = the linear lattice (no copy; blocks
@@ -922,7 +922,7 @@ impl RenderArgs {
             isa: {
                 let isa = kernel::simd::Isa::parse(&isa_name).ok_or_else(|| {
                     DriverError::Usage(format!(
-                        "--isa {isa_name}: want best, portable, avx2-gathers or avx2-loads"
+                        "--isa {isa_name}: want best, portable, avx2-gathers, avx2-loads, avx512-gathers or avx512-loads"
                     ))
                 })?;
                 kernel::simd::resolve(isa)?;

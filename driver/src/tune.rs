@@ -6,8 +6,10 @@
 //! timed on a standard scene (the skull at 30,20) or on the user's own
 //! (`--dataset`/`--volume`, `--tf`, `--view`)
 //! on this machine, and the fastest is written to a plan file under this
-//! CPU's model name. Every instruction set × layout × gradient is timed;
-//! packet, huge pages, the mask and threads are then tried one at a time on the
+//! CPU's model name. Every instruction set × layout × gradient is timed
+//! (AVX-512 at 16 rays per packet, its register's width, the others at
+//! 8); the other packet width, huge pages, the mask and threads are then
+//! tried one at a time on the
 //! winner so far (a coordinate search: the full product would take 4× as
 //! long for choices that, measured, barely interact). `ivr render` reads the plan (`--plan
 //! FILE`, else [`default_path`]) and takes from the entry of its own CPU
@@ -285,7 +287,13 @@ pub fn run(job: &TuneJob) -> Result<()> {
         path: String::new(),
         brick,
         gradient: if pre { "precomputed" } else { "on-the-fly" }.into(),
-        packet: 8,
+        // AVX-512 at its register's width (16 rays); the others at 8,
+        // and the other width is tried on the winner below.
+        packet: if matches!(isa, Isa::Avx512Gathers | Isa::Avx512Loads) {
+            16
+        } else {
+            8
+        },
         huge_pages: true,
         cells: true,
         threads: cores,
@@ -315,7 +323,13 @@ pub fn run(job: &TuneJob) -> Result<()> {
         )
     };
     let mut variants = Vec::new();
-    for isa in [Isa::Portable, Isa::Avx2Gathers, Isa::Avx2Loads] {
+    for isa in [
+        Isa::Portable,
+        Isa::Avx2Gathers,
+        Isa::Avx2Loads,
+        Isa::Avx512Gathers,
+        Isa::Avx512Loads,
+    ] {
         if kernel::simd::resolve(isa).is_err() {
             continue;
         }
@@ -338,11 +352,11 @@ pub fn run(job: &TuneJob) -> Result<()> {
             .expect("the portable path is always measured")
     };
     let mut best = pick(&variants);
-    // Then one choice at a time on the winner so far: 16 rays per packet,
-    // huge pages off, the cell mask off, and every thread count below the
-    // cores (a VM's "cores" may be hyperthreads that do not pay).
+    // Then one choice at a time on the winner so far: the other packet
+    // width, huge pages off, the cell mask off, and every thread count
+    // below the cores (a VM's "cores" may be hyperthreads that do not pay).
     let tries: [fn(&mut Variant); 3] = [
-        |v| v.packet = 16,
+        |v| v.packet = if v.packet == 16 { 8 } else { 16 },
         |v| v.huge_pages = false,
         |v| v.cells = false,
     ];

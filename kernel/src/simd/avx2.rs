@@ -118,10 +118,10 @@ impl Gather<Pair<I>> for Gathers {
 
 /// 8 f32 lanes in one AVX register (private: see the module's safety).
 #[derive(Clone, Copy, Debug)]
-pub struct F(__m256);
+pub struct F(pub(super) __m256);
 /// 8 i32 lanes in one AVX2 register.
 #[derive(Clone, Copy, Debug)]
-pub struct I(__m256i);
+pub struct I(pub(super) __m256i);
 
 // Safety of every `unsafe` block below: F and I are made only inside the
 // kernel that an Avx2 token runs (this module's items are not reachable

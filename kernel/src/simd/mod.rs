@@ -33,15 +33,25 @@
 //! kernel below is written once, generic over its lanes and gathers, and
 //! compiled once per instruction set inside one binary (#16):
 //! [`portable`] (`wide`'s lanes, whatever the build targets, and scalar
-//! loads; the reference the others are tested against) and `avx2` (AVX2 +
+//! loads; the reference the others are tested against), `avx2` (AVX2 +
 //! FMA lanes, with hardware gathers or scalar loads), which [`render`]
-//! enters only through an [`Avx2`] token made after checking the CPU.
+//! enters only through an [`Avx2`] token made after checking the CPU, and
+//! `avx512` (16 lanes in one AVX-512 register, and the AVX2 lanes
+//! compiled with AVX-512's 32 registers), entered through an [`Avx512`]
+//! token. `Isa::Best` does not pick AVX-512: on the one AVX-512 CPU
+//! measured (AMD EPYC, Zen 4, whose 512-bit units are two 256-bit halves)
+//! it ran within ±7 % of AVX2 (README, "Builds"); `ivr tune` measures it
+//! on every machine that has it.
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 pub mod lanes;
 pub mod portable;
 #[cfg(target_arch = "x86_64")]
 pub use avx2::Avx2;
+#[cfg(target_arch = "x86_64")]
+pub use avx512::Avx512;
 
 use crate::bricks::{Blocks, BrickGeom, Bricks, Gradients, APRON_LO, SKIPPED};
 use crate::march::{in_span, RaySetup, SetupConsts};
@@ -162,11 +172,24 @@ pub enum Isa {
     Avx2Gathers,
     /// AVX2 + FMA lanes with scalar loads (an error without AVX2).
     Avx2Loads,
+    /// AVX-512: 16-ray packets in one register, 8-ray packets in AVX2
+    /// lanes compiled with AVX-512's 32 registers; hardware gathers (an
+    /// error without AVX-512 F, DQ, BW and VL).
+    Avx512Gathers,
+    /// AVX-512 with scalar loads.
+    Avx512Loads,
 }
 
 impl Isa {
     /// Every variant, for `--version` and the tests.
-    pub const ALL: [Isa; 4] = [Isa::Best, Isa::Portable, Isa::Avx2Gathers, Isa::Avx2Loads];
+    pub const ALL: [Isa; 6] = [
+        Isa::Best,
+        Isa::Portable,
+        Isa::Avx2Gathers,
+        Isa::Avx2Loads,
+        Isa::Avx512Gathers,
+        Isa::Avx512Loads,
+    ];
     /// The command-line name.
     pub fn name(self) -> &'static str {
         match self {
@@ -174,6 +197,8 @@ impl Isa {
             Isa::Portable => "portable",
             Isa::Avx2Gathers => "avx2-gathers",
             Isa::Avx2Loads => "avx2-loads",
+            Isa::Avx512Gathers => "avx512-gathers",
+            Isa::Avx512Loads => "avx512-loads",
         }
     }
     /// Parses a command-line name.
@@ -189,6 +214,10 @@ pub fn resolve(isa: Isa) -> Result<Isa> {
     let avx2 = Avx2::detect().is_some();
     #[cfg(not(target_arch = "x86_64"))]
     let avx2 = false;
+    #[cfg(target_arch = "x86_64")]
+    let avx512 = Avx512::detect().is_some();
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx512 = false;
     match isa {
         Isa::Best if avx2 => Ok(if crate::isa::vendor() == "GenuineIntel" {
             Isa::Avx2Gathers
@@ -200,6 +229,10 @@ pub fn resolve(isa: Isa) -> Result<Isa> {
             "--isa {}: this CPU has no AVX2 + FMA (use portable or best)",
             isa.name()
         ))),
+        Isa::Avx512Gathers | Isa::Avx512Loads if !avx512 => Err(KernelError::BadParam(format!(
+            "--isa {}: this CPU has no AVX-512 F, DQ, BW and VL (use avx2-gathers, avx2-loads, portable or best)",
+            isa.name()
+        ))),
         other => Ok(other),
     }
 }
@@ -209,6 +242,8 @@ pub fn chosen(isa: Isa) -> &'static str {
     match resolve(isa) {
         Ok(Isa::Avx2Gathers) => "avx2+fma, hardware gathers",
         Ok(Isa::Avx2Loads) => "avx2+fma, scalar loads",
+        Ok(Isa::Avx512Gathers) => "avx-512, hardware gathers",
+        Ok(Isa::Avx512Loads) => "avx-512, scalar loads",
         Ok(_) => portable_name(),
         Err(_) => "unavailable",
     }
@@ -1169,6 +1204,27 @@ pub fn render(
             _ => {}
         }
     }
+    #[cfg(target_arch = "x86_64")]
+    if let Some(t) = Avx512::detect() {
+        use avx2::{Gathers as G8, F as AF, I as AI};
+        use avx512::{Gathers as G16, F as ZF, I as ZI};
+        use portable::Loads;
+        match (isa, wide) {
+            (Isa::Avx512Gathers, false) => {
+                return Ok(job.run(Avx512Kernel::<G8, AF, AI>::new(t), shape, out))
+            }
+            (Isa::Avx512Gathers, true) => {
+                return Ok(job.run(Avx512Kernel::<G16, ZF, ZI>::new(t), shape, out))
+            }
+            (Isa::Avx512Loads, false) => {
+                return Ok(job.run(Avx512Kernel::<Loads, AF, AI>::new(t), shape, out))
+            }
+            (Isa::Avx512Loads, true) => {
+                return Ok(job.run(Avx512Kernel::<Loads, ZF, ZI>::new(t), shape, out))
+            }
+            _ => {}
+        }
+    }
     Ok(if wide {
         job.run(
             PortableKernel::<Pair<f32x8>, Pair<i32x8>>::new(),
@@ -1250,6 +1306,45 @@ impl<G, F, I> Copy for Avx2Kernel<G, F, I> {}
 
 #[cfg(target_arch = "x86_64")]
 impl<G, F, I> Kernel for Avx2Kernel<G, F, I>
+where
+    F: FloatLanes<I = I> + Send + Sync,
+    I: IntLanes<F = F> + Send + Sync,
+    G: Gather<I>,
+{
+    const N: usize = F::N;
+    #[inline]
+    fn march<const UNIT: bool, const PRE: bool, const W16: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts) {
+        self.0.march::<F, I, G, UNIT, PRE, W16>(c, rays)
+    }
+}
+
+/// AVX-512 (16 lanes in one register, or the AVX2 lanes in code compiled
+/// for AVX-512) with gathers `G`, entered through the CPU token.
+#[cfg(target_arch = "x86_64")]
+struct Avx512Kernel<G, F, I>(Avx512, std::marker::PhantomData<(G, F, I)>);
+
+#[cfg(target_arch = "x86_64")]
+impl<G, F, I> Avx512Kernel<G, F, I> {
+    fn new(t: Avx512) -> Self {
+        Avx512Kernel(t, std::marker::PhantomData)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<G, F, I> Clone for Avx512Kernel<G, F, I> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+#[cfg(target_arch = "x86_64")]
+impl<G, F, I> Copy for Avx512Kernel<G, F, I> {}
+
+#[cfg(target_arch = "x86_64")]
+impl<G, F, I> Kernel for Avx512Kernel<G, F, I>
 where
     F: FloatLanes<I = I> + Send + Sync,
     I: IntLanes<F = F> + Send + Sync,
