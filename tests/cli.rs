@@ -1382,17 +1382,47 @@ fn tune_writes_a_plan_that_render_follows() {
     assert_eq!(v["format"], "ivr-plan-1");
     let e = &v["entries"][0];
     let best = &e["best"];
-    let fastest = e["variants"]
-        .as_array()
-        .unwrap()
+    // The playoff: the 4 fastest distinct variants of the first pass,
+    // timed again; the plan keeps the fastest of those.
+    let playoff = e["playoff"].as_array().unwrap();
+    assert_eq!(playoff.len(), 4, "{playoff:?}");
+    let choice = |x: &serde_json::Value| {
+        [
+            "isa",
+            "brick",
+            "gradient",
+            "packet",
+            "huge_pages",
+            "cells",
+            "threads",
+        ]
+        .map(|k| x[k].to_string())
+    };
+    let mut first_pass: Vec<&serde_json::Value> =
+        e["variants"].as_array().unwrap().iter().collect();
+    first_pass.sort_by(|a, b| {
+        a["frame_s"]
+            .as_f64()
+            .unwrap()
+            .total_cmp(&b["frame_s"].as_f64().unwrap())
+    });
+    let mut want: Vec<[String; 7]> = Vec::new();
+    for v in first_pass {
+        if want.len() < 4 && !want.contains(&choice(v)) {
+            want.push(choice(v));
+        }
+    }
+    assert_eq!(playoff.iter().map(choice).collect::<Vec<_>>(), want);
+    let fastest = playoff
         .iter()
         .map(|x| x["frame_s"].as_f64().unwrap())
         .fold(f64::INFINITY, f64::min);
     assert_eq!(
         best["frame_s"].as_f64().unwrap(),
         fastest,
-        "the plan keeps the fastest"
+        "the plan keeps the playoff's fastest"
     );
+    assert!(playoff.iter().any(|x| choice(x) == choice(best)));
     let (img, st) = (p("a.png"), p("a.json"));
     run_ok(&[
         "render",

@@ -11,7 +11,8 @@
 //! 8); the other packet width, huge pages, the mask and threads are then
 //! tried one at a time on the
 //! winner so far (a coordinate search: the full product would take 4× as
-//! long for choices that, measured, barely interact). `ivr render` reads the plan (`--plan
+//! long for choices that, measured, barely interact), and the fastest
+//! few go to a playoff ([`PLAYOFF`]). `ivr render` reads the plan (`--plan
 //! FILE`, else [`default_path`]) and takes from the entry of its own CPU
 //! whatever its flags leave open, so under MPI every rank follows its own
 //! node's plan even when the nodes share the file (a shared home).
@@ -84,7 +85,22 @@ pub struct PlanEntry {
     pub ivr_version: String,
     pub best: Variant,
     pub variants: Vec<Variant>,
+    /// The [`PLAYOFF`] fastest of `variants` timed again in turn, each
+    /// with the median of its [`PLAYOFF_ROUNDS`] rounds: `best` is the
+    /// fastest of these (plans written before the playoff: none).
+    #[serde(default)]
+    pub playoff: Vec<Variant>,
 }
+
+/// Variants of the first pass that go to the playoff.
+pub const PLAYOFF: usize = 4;
+/// Rounds of the playoff. One pass times each variant once: on a VM
+/// whose frames vary 5–45 % from run to run, variants within a few
+/// percent of each other come out in any order (the AMD EPYC's tune
+/// picked bricks of 32 with hardware gathers one run and bricks of 16
+/// with scalar loads the next, 0.0456 and 0.0482 s); timed in turn, the
+/// drift of the host falls on all of them alike.
+pub const PLAYOFF_ROUNDS: usize = 5;
 
 /// A plan file: one entry per CPU model.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
@@ -381,7 +397,42 @@ pub fn run(job: &TuneJob) -> Result<()> {
         show(&v);
         variants.push(v);
     }
-    best = pick(&variants);
+    // -- the playoff: the fastest distinct variants again, in turn.
+    let key = |v: &Variant| {
+        (
+            v.isa.clone(),
+            v.brick,
+            v.gradient.clone(),
+            v.packet,
+            v.huge_pages,
+            v.cells,
+            v.threads,
+        )
+    };
+    let mut ranked = variants.clone();
+    ranked.sort_by(|a, b| a.frame_s.total_cmp(&b.frame_s));
+    let mut playoff: Vec<Variant> = Vec::new();
+    for v in ranked {
+        if playoff.len() < PLAYOFF && !playoff.iter().any(|p| key(p) == key(&v)) {
+            playoff.push(v);
+        }
+    }
+    let mut rounds = vec![Vec::with_capacity(PLAYOFF_ROUNDS); playoff.len()];
+    for _ in 0..PLAYOFF_ROUNDS {
+        for (i, v) in playoff.iter().enumerate() {
+            rounds[i].push(measure(v.clone())?);
+        }
+    }
+    println!(
+        "# playoff: the {} fastest again, in turn, median of {PLAYOFF_ROUNDS} rounds",
+        playoff.len()
+    );
+    for (v, mut r) in playoff.iter_mut().zip(rounds) {
+        r.sort_by(|a, b| a.frame_s.total_cmp(&b.frame_s));
+        *v = r[r.len() / 2].clone();
+        show(v);
+    }
+    best = pick(&playoff);
     eprintln!(
         "ivr tune: best {} (--isa {}), brick {}, gradients {}, packet {}, huge pages {}, cells {}, {} threads: {:.4} s, {:.1} cycles per evaluated sample per core; {:.1} s of measuring. Not tuned: the tile shape (compile-time)",
         best.path,
@@ -409,6 +460,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         ivr_version: env!("CARGO_PKG_VERSION").into(),
         best,
         variants,
+        playoff,
     });
     crate::output::write_json(&job.out, &plan)?;
     eprintln!("ivr tune: plan -> {}", job.out.display());
