@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Flag sets of one ivr binary side by side (#16): the issue's three scenes
-(skull 256³ at 1024², hipip and shockwave 128³ at 512², view 30,20),
+(skull 256³ at 1024², hipip 68³ and shockwave 128³ at 512², view 30,20),
 every variant rendered with `--repeat 7` in turn for ROUNDS rounds (so the
 machine's drift falls on all of them), the median of the rounds' render_s
 per variant, its ratio to the first variant, and whether the images are

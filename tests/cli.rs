@@ -1459,8 +1459,14 @@ fn tune_writes_a_plan_that_render_follows() {
         );
     }
     // A plan written before packets and huge pages were tuned reads as
-    // 8 rays and huge pages on.
+    // 8 rays and huge pages on; one written before the playoff (no
+    // `playoff`) reads too.
     let mut old = v.clone();
+    old["entries"][0]
+        .as_object_mut()
+        .unwrap()
+        .remove("playoff")
+        .expect("the entry has a playoff");
     let o = old["entries"][0]["best"].as_object_mut().unwrap();
     o.remove("packet");
     o.remove("huge_pages");

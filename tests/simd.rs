@@ -158,12 +158,15 @@ fn check_scene(what: &str, sc: &Scene) {
                 (Isa::Avx512Gathers, 0),
                 (Isa::Avx512Loads, 0),
                 (Isa::Avx512Gathers, 16),
+                (Isa::Avx512Loads, 32),
             ] {
                 for packet in Packet::ALL {
-                    assert!(
-                        bits(&render_simd_packet(sc, true, isa, edge, packet)) == hw,
-                        "{what}: {isa:?} {packet:?} edge={edge} vs avx2 changed a pixel"
-                    );
+                    for skip in [true, false] {
+                        assert!(
+                            bits(&render_simd_packet(sc, skip, isa, edge, packet)) == hw,
+                            "{what}: {isa:?} {packet:?} edge={edge} skip={skip} vs avx2 changed a pixel"
+                        );
+                    }
                 }
             }
         }
@@ -931,6 +934,21 @@ fn precomputed_gradients_match_on_the_fly_but_for_quantization() {
                     bits(&c) == bits(want),
                     "{name}: 16-ray packets changed a pixel"
                 );
+                // AVX-512 (both packets, both gathers) as AVX2, on both
+                // sources (`Best` is AVX2 where AVX-512 is present).
+                if kernel::simd::resolve(Isa::Avx512Loads).is_ok() {
+                    for isa in [Isa::Avx512Gathers, Isa::Avx512Loads] {
+                        for packet in Packet::ALL {
+                            let mut z = vec![[0.0; 4]; px.len()];
+                            kernel::simd::render(&sc, &src, true, isa, packet, &px, &mut z)
+                                .unwrap();
+                            assert!(
+                                bits(&z) == bits(want),
+                                "{name}: {isa:?} {packet:?} changed a pixel"
+                            );
+                        }
+                    }
+                }
             }
             for (p, q) in a.iter().zip(&b) {
                 assert_eq!(

@@ -446,8 +446,8 @@ pub struct RenderArgs {
     #[arg(long)]
     pub brick: Option<usize>,
     /// Rays per packet of the SIMD path: 8 or 16 (two sets of 8 lanes
-    /// driven together); the pixels are the same (default: the plan's,
-    /// else 8).
+    /// driven together, or one AVX-512 register with --isa avx512-*); the
+    /// pixels are the same (default: the plan's, else 8).
     #[arg(long)]
     pub packet: Option<usize>,
     /// Ask for transparent huge pages for the sample buffers (madvise);

@@ -5,8 +5,8 @@
 //! transparent huge pages, the transparent-cell mask, thread count — are
 //! timed on a standard scene (the skull at 30,20) or on the user's own
 //! (`--dataset`/`--volume`, `--tf`, `--view`)
-//! on this machine, and the fastest is written to a plan file under this
-//! CPU's model name. Every instruction set × layout × gradient is timed
+//! on this machine, and the fastest (of a playoff, below) is written to a
+//! plan file under this CPU's model name. Every instruction set × layout × gradient is timed
 //! (AVX-512 at 16 rays per packet, its register's width, the others at
 //! 8); the other packet width, huge pages, the mask and threads are then
 //! tried one at a time on the
@@ -385,6 +385,23 @@ pub fn run(job: &TuneJob) -> Result<()> {
             continue;
         }
         let v = measure(v)?;
+        show(&v);
+        variants.push(v);
+        best = pick(&variants);
+    }
+    // The first pass timed AVX-512 at 16 rays and AVX2 at 8: where
+    // AVX-512 won, its AVX2 counterpart at 16 rays too.
+    let counterpart = match best.isa.as_str() {
+        "avx512-gathers" => Some(Isa::Avx2Gathers),
+        "avx512-loads" => Some(Isa::Avx2Loads),
+        _ => None,
+    };
+    if let Some(isa) = counterpart {
+        let v = measure(Variant {
+            isa: isa.name().into(),
+            packet: 16,
+            ..best.clone()
+        })?;
         show(&v);
         variants.push(v);
         best = pick(&variants);

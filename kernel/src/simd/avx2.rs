@@ -6,7 +6,8 @@
 //! time, for AVX2 + FMA, inside the same binary.
 //!
 //! Soundness follows RustFFT: the lanes and gathers are private to this
-//! module, and the only way in is an [`Avx2`] token, which only
+//! module (and to `avx512`, which runs them under its own token, whose
+//! check includes AVX2 and FMA), and the only way in is an [`Avx2`] token, which only
 //! [`Avx2::detect`] makes, after checking the CPU. Every method of the
 //! lanes is `#[inline(always)]`: they are inlined into [`march_avx2`],
 //! which is compiled with `avx2,fma`, and so are the intrinsics.
@@ -124,9 +125,10 @@ pub struct F(pub(super) __m256);
 pub struct I(pub(super) __m256i);
 
 // Safety of every `unsafe` block below: F and I are made only inside the
-// kernel that an Avx2 token runs (this module's items are not reachable
-// otherwise; the token comes only from `Avx2::detect`, which checked the
-// CPU), so the CPU has AVX2 and FMA. The intrinsics are register
+// kernel that an Avx2 token runs, or an Avx512 token (`avx512`, the one
+// other module that sees their fields: its token checks AVX2 and FMA too;
+// nothing outside `simd` reaches them; the tokens come only from their
+// `detect`, which checked the CPU), so the CPU has AVX2 and FMA. The intrinsics are register
 // operations, except the unaligned loads and stores of `from_array`,
 // `to_array` and `from_slice`, which touch exactly 8 lanes of an array of
 // 8 (or a slice checked to hold 8) that they borrow.
@@ -580,7 +582,11 @@ mod tests {
             for (name, m, n) in [
                 ("ilt", i.cmp_lt(j), IntLanes::cmp_lt(u, w)),
                 ("igt", i.cmp_gt(j), IntLanes::cmp_gt(u, w)),
-                ("ieq", i.cmp_eq(i), IntLanes::cmp_eq(u, u)),
+                (
+                    "ieq",
+                    i.cmp_eq(i.max(j)),
+                    IntLanes::cmp_eq(u, IntLanes::max(u, w)),
+                ),
             ] {
                 same_i(name, m, n);
                 same_i("iblend", m.blend(i, j), IntLanes::blend(n, u, w));

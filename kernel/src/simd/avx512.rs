@@ -570,7 +570,12 @@ mod tests {
             for (name, m, m0, m1) in [
                 ("ilt", i.cmp_lt(j), i0.cmp_lt(j0), i1.cmp_lt(j1)),
                 ("igt", i.cmp_gt(j), i0.cmp_gt(j0), i1.cmp_gt(j1)),
-                ("ieq", i.cmp_eq(i), i0.cmp_eq(i0), i1.cmp_eq(i1)),
+                (
+                    "ieq",
+                    i.cmp_eq(i.max(j)),
+                    i0.cmp_eq(i0.max(j0)),
+                    i1.cmp_eq(i1.max(j1)),
+                ),
             ] {
                 same_i(name, m, m0, m1);
                 same_i("iblend", m.blend(i, j), m0.blend(i0, j0), m1.blend(i1, j1));
@@ -586,6 +591,23 @@ mod tests {
                 i0.round_float(),
                 i1.round_float(),
             );
+            // Loads, stores, splats and the all-lanes test.
+            let mut back = [0f32; 16];
+            F::from_slice(x).write(&mut back);
+            assert_eq!(back.map(f32::to_bits), x.map(f32::to_bits));
+            let iv = i.to_array();
+            let mut ib = [0i32; 16];
+            I::from_slice(&iv).write(&mut ib);
+            assert_eq!(ib, iv);
+            let sp = <F as FloatLanes>::splat(x[3]).to_array();
+            assert_eq!(sp.map(f32::to_bits), [x[3].to_bits(); 16]);
+            assert_eq!(<I as IntLanes>::splat(iv[5]).to_array(), [iv[5]; 16]);
+            let ones = <I as IntLanes>::splat(-1);
+            assert!(ones.all() && ones.any());
+            let mut one_off = [-1i32; 16];
+            one_off[(iv[0].unsigned_abs() % 16) as usize] = 0;
+            assert!(!I::from_array(one_off).all() && I::from_array(one_off).any());
+            assert!(!<I as IntLanes>::splat(0).any());
         }
     }
 

@@ -1,8 +1,8 @@
-//! The arithmetic of a packet's lanes (8 per register, 16 as a [`Pair`]), as the kernel uses it: one trait pair that
+//! The arithmetic of a packet's lanes (8 per register, 16 as a [`Pair`] or in one AVX-512 register), as the kernel uses it: one trait pair that
 //! every instruction set implements ([`portable`](super::portable) with
 //! `wide`, which picks its instructions when the crate is compiled, and
-//! [`avx2`](super::avx2) with AVX2 + FMA intrinsics, chosen when the
-//! program starts). The kernel ([`super::march_packet`]) is written once,
+//! [`avx2`](super::avx2) with AVX2 + FMA intrinsics and `avx512` with
+//! AVX-512 ones, chosen when the program starts). The kernel ([`super::march_packet`]) is written once,
 //! generic over these traits, and compiled once per instruction set
 //! inside one binary (#16). The method names and semantics are `wide`'s
 //! (NaN handling of `max`/`min`, ordered compares, masks as all-ones
@@ -10,7 +10,8 @@
 //! only where `mul_add` is fused on one and not the other.
 use core::ops::{Add, BitAnd, BitAndAssign, BitOr, Div, Mul, Not, Shl, Shr, Sub};
 
-/// The most lanes any implementation has (a [`Pair`] of 8).
+/// The most lanes any implementation has (a [`Pair`] of 8, or one
+/// AVX-512 register).
 pub const MAX_LANES: usize = 16;
 
 /// [`FloatLanes::N`] f32 lanes. A mask is a lane of all ones (true) or zeros.
@@ -24,7 +25,8 @@ pub trait FloatLanes:
 {
     /// The integer lanes of the same width.
     type I: IntLanes<F = Self>;
-    /// Lanes: 8 (one register) or 16 ([`Pair`]).
+    /// Lanes: 8 (one 256-bit register) or 16 ([`Pair`], or one 512-bit
+    /// register).
     const N: usize;
     fn splat(v: f32) -> Self;
     /// Lanes from `v[..N]`.

@@ -1,6 +1,6 @@
-//! The SIMD path: packets of 8 rays in f32x8 lanes (or 16 in a
-//! [`Pair`] of them, [`Packet`]) over bricked storage, with per-lane early
-//! termination and empty-space skipping.
+//! The SIMD path: packets of 8 rays in f32x8 lanes (or 16, [`Packet`]: a
+//! [`Pair`] of 8-lane registers, or one AVX-512 register) over bricked
+//! storage, with per-lane early termination and empty-space skipping.
 //!
 //! Same scene model and sample positions as [`crate::march`] (the fast
 //! scalar path it is tested against): every lane walks its own ray's
@@ -11,8 +11,8 @@
 //! exactly the scalar path's operations (no fused multiply-add), so both
 //! paths — and the ranks of a Kd split — agree on which sample is where.
 //! Interpolation, the transfer-function lookup, gradients and compositing
-//! use FMA where the instruction set has it (the AVX2 path always; the
-//! portable path where `wide` is compiled for FMA), which is why SIMD and
+//! use FMA where the instruction set has it (the AVX2 and AVX-512 paths
+//! always; the portable path where `wide` is compiled for FMA), which is why SIMD and
 //! scalar, and the instruction sets among themselves, differ by rounding
 //! (`tests/simd.rs`, `SIMD_VS_SCALAR_MAX_ABS`, `ISA_MAX_ABS`).
 //!
@@ -40,8 +40,9 @@
 //! compiled with AVX-512's 32 registers), entered through an [`Avx512`]
 //! token. `Isa::Best` does not pick AVX-512: on the one AVX-512 CPU
 //! measured (AMD EPYC, Zen 4, whose 512-bit units are two 256-bit halves)
-//! it ran within ±7 % of AVX2 (README, "Builds"); `ivr tune` measures it
-//! on every machine that has it.
+//! its 16-ray packets ran at 0.93–1.01 of AVX2's frame and its 8-ray
+//! packet with hardware gathers at 1.00–1.19 (README, "Builds"); `ivr
+//! tune` measures it on every machine that has it.
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 #[cfg(target_arch = "x86_64")]
@@ -1224,6 +1225,14 @@ pub fn render(
             }
             _ => {}
         }
+    }
+    // Only the portable path is left: an instruction set `resolve` let
+    // through but whose token is missing must not run it silently.
+    if isa != Isa::Portable {
+        return Err(KernelError::BadParam(format!(
+            "--isa {}: not available on this CPU",
+            isa.name()
+        )));
     }
     Ok(if wide {
         job.run(
