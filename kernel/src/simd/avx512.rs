@@ -123,17 +123,6 @@ pub struct I(__m512i);
 // loads and stores of `from_array`, `to_array`, `from_slice` and `write`,
 // which touch exactly 16 lanes of an array of 16 (or a slice checked to
 // hold 16), and the 32-byte table loads of `rgba2` (its contract).
-macro_rules! binop {
-    ($t:ident, $tr:ident, $m:ident, $f:ident) => {
-        impl $tr for $t {
-            type Output = $t;
-            #[inline(always)]
-            fn $m(self, o: $t) -> $t {
-                $t(unsafe { $f(self.0, o.0) })
-            }
-        }
-    };
-}
 binop!(F, Add, add, _mm512_add_ps);
 binop!(F, Sub, sub, _mm512_sub_ps);
 binop!(F, Mul, mul, _mm512_mul_ps);
@@ -436,37 +425,7 @@ mod tests {
     use super::*;
 
     fn floats() -> Vec<[f32; 16]> {
-        let special = [
-            f32::NAN,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            0.0,
-            -0.0,
-            0.5,
-            -2.5,
-            1e30,
-            -1e-30,
-            3.75,
-            255.49,
-            -7.0,
-        ];
-        let mut out = Vec::new();
-        let mut s = 0x9e37_79b9u32;
-        for r in 0..64 {
-            let mut v = [0f32; 16];
-            for (l, x) in v.iter_mut().enumerate() {
-                s ^= s << 13;
-                s ^= s >> 17;
-                s ^= s << 5;
-                *x = if (r + l) % 3 == 0 {
-                    special[(s as usize) % special.len()]
-                } else {
-                    (s as f32 / u32::MAX as f32 - 0.5) * 600.0
-                };
-            }
-            out.push(v);
-        }
-        out
+        super::super::lanes::test_floats::<16>()
     }
 
     fn f8_array(v: F8) -> [f32; 8] {

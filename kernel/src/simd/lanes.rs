@@ -285,3 +285,41 @@ impl<I: IntLanes> IntLanes for Pair<I> {
         Pair(self.0.to_bits(), self.1.to_bits())
     }
 }
+
+/// Test values for the lane tests of every instruction set: 64 vectors of
+/// `N` lanes, a third of them NaN, ±∞, ±0, halves and extremes, the rest
+/// spread over ±300 (a fixed xorshift sequence).
+#[cfg(test)]
+pub(super) fn test_floats<const N: usize>() -> Vec<[f32; N]> {
+    let special = [
+        f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        0.0,
+        -0.0,
+        0.5,
+        -2.5,
+        1e30,
+        -1e-30,
+        3.75,
+        255.49,
+        -7.0,
+    ];
+    let mut out = Vec::new();
+    let mut s = 0x9e37_79b9u32;
+    for r in 0..64 {
+        let mut v = [0f32; N];
+        for (l, x) in v.iter_mut().enumerate() {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            *x = if (r + l) % 3 == 0 {
+                special[(s as usize) % special.len()]
+            } else {
+                (s as f32 / u32::MAX as f32 - 0.5) * 600.0
+            };
+        }
+        out.push(v);
+    }
+    out
+}

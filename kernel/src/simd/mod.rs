@@ -43,6 +43,22 @@
 //! its 16-ray packets ran at 0.93–1.01 of AVX2's frame and its 8-ray
 //! packet with hardware gathers at 1.00–1.19 (README, "Builds"); `ivr
 //! tune` measures it on every machine that has it.
+/// `impl $tr for $t` as the intrinsic `$f` of the two registers: the
+/// binary operators of the `core::arch` lanes (`avx2`, `avx512`), whose
+/// modules state the safety of the `unsafe` block.
+#[cfg(target_arch = "x86_64")]
+macro_rules! binop {
+    ($t:ident, $tr:ident, $m:ident, $f:ident) => {
+        impl $tr for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn $m(self, o: $t) -> $t {
+                $t(unsafe { $f(self.0, o.0) })
+            }
+        }
+    };
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 #[cfg(target_arch = "x86_64")]
@@ -1187,20 +1203,24 @@ pub fn render(
         use portable::Loads;
         match (isa, wide) {
             (Isa::Avx2Gathers, false) => {
-                return Ok(job.run(Avx2Kernel::<Gathers, AF, AI>::new(t), shape, out))
+                return Ok(job.run(TokenKernel::<Avx2, Gathers, AF, AI>::new(t), shape, out))
             }
             (Isa::Avx2Gathers, true) => {
                 return Ok(job.run(
-                    Avx2Kernel::<Gathers, Pair<AF>, Pair<AI>>::new(t),
+                    TokenKernel::<Avx2, Gathers, Pair<AF>, Pair<AI>>::new(t),
                     shape,
                     out,
                 ))
             }
             (Isa::Avx2Loads, false) => {
-                return Ok(job.run(Avx2Kernel::<Loads, AF, AI>::new(t), shape, out))
+                return Ok(job.run(TokenKernel::<Avx2, Loads, AF, AI>::new(t), shape, out))
             }
             (Isa::Avx2Loads, true) => {
-                return Ok(job.run(Avx2Kernel::<Loads, Pair<AF>, Pair<AI>>::new(t), shape, out))
+                return Ok(job.run(
+                    TokenKernel::<Avx2, Loads, Pair<AF>, Pair<AI>>::new(t),
+                    shape,
+                    out,
+                ))
             }
             _ => {}
         }
@@ -1212,16 +1232,16 @@ pub fn render(
         use portable::Loads;
         match (isa, wide) {
             (Isa::Avx512Gathers, false) => {
-                return Ok(job.run(Avx512Kernel::<G8, AF, AI>::new(t), shape, out))
+                return Ok(job.run(TokenKernel::<Avx512, G8, AF, AI>::new(t), shape, out))
             }
             (Isa::Avx512Gathers, true) => {
-                return Ok(job.run(Avx512Kernel::<G16, ZF, ZI>::new(t), shape, out))
+                return Ok(job.run(TokenKernel::<Avx512, G16, ZF, ZI>::new(t), shape, out))
             }
             (Isa::Avx512Loads, false) => {
-                return Ok(job.run(Avx512Kernel::<Loads, AF, AI>::new(t), shape, out))
+                return Ok(job.run(TokenKernel::<Avx512, Loads, AF, AI>::new(t), shape, out))
             }
             (Isa::Avx512Loads, true) => {
-                return Ok(job.run(Avx512Kernel::<Loads, ZF, ZI>::new(t), shape, out))
+                return Ok(job.run(TokenKernel::<Avx512, Loads, ZF, ZI>::new(t), shape, out))
             }
             _ => {}
         }
@@ -1292,69 +1312,80 @@ where
     }
 }
 
-/// AVX2 + FMA lanes (`F`, `I`: one register, or a [`Pair`]) with gathers
-/// `G`, entered through the CPU token.
+/// A CPU token that runs the kernel compiled for its instruction set
+/// ([`Avx2`], [`Avx512`]): made only after checking the CPU.
 #[cfg(target_arch = "x86_64")]
-struct Avx2Kernel<G, F, I>(Avx2, std::marker::PhantomData<(G, F, I)>);
-
-#[cfg(target_arch = "x86_64")]
-impl<G, F, I> Avx2Kernel<G, F, I> {
-    fn new(t: Avx2) -> Self {
-        Avx2Kernel(t, std::marker::PhantomData)
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-impl<G, F, I> Clone for Avx2Kernel<G, F, I> {
-    fn clone(&self) -> Self {
-        *self
-    }
-}
-#[cfg(target_arch = "x86_64")]
-impl<G, F, I> Copy for Avx2Kernel<G, F, I> {}
-
-#[cfg(target_arch = "x86_64")]
-impl<G, F, I> Kernel for Avx2Kernel<G, F, I>
-where
-    F: FloatLanes<I = I> + Send + Sync,
-    I: IntLanes<F = F> + Send + Sync,
-    G: Gather<I>,
-{
-    const N: usize = F::N;
-    #[inline]
-    fn march<const UNIT: bool, const PRE: bool, const W16: bool>(
+trait Token: Copy + Send + Sync {
+    fn march<F, I, G, const UNIT: bool, const PRE: bool, const W16: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],
-    ) -> ([Rgba; MAX_LANES], Counts) {
-        self.0.march::<F, I, G, UNIT, PRE, W16>(c, rays)
-    }
-}
-
-/// AVX-512 (16 lanes in one register, or the AVX2 lanes in code compiled
-/// for AVX-512) with gathers `G`, entered through the CPU token.
-#[cfg(target_arch = "x86_64")]
-struct Avx512Kernel<G, F, I>(Avx512, std::marker::PhantomData<(G, F, I)>);
-
-#[cfg(target_arch = "x86_64")]
-impl<G, F, I> Avx512Kernel<G, F, I> {
-    fn new(t: Avx512) -> Self {
-        Avx512Kernel(t, std::marker::PhantomData)
-    }
+    ) -> ([Rgba; MAX_LANES], Counts)
+    where
+        F: FloatLanes<I = I>,
+        I: IntLanes<F = F>,
+        G: Gather<I>;
 }
 
 #[cfg(target_arch = "x86_64")]
-impl<G, F, I> Clone for Avx512Kernel<G, F, I> {
+impl Token for Avx2 {
+    #[inline]
+    fn march<F, I, G, const UNIT: bool, const PRE: bool, const W16: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts)
+    where
+        F: FloatLanes<I = I>,
+        I: IntLanes<F = F>,
+        G: Gather<I>,
+    {
+        Avx2::march::<F, I, G, UNIT, PRE, W16>(self, c, rays)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Token for Avx512 {
+    #[inline]
+    fn march<F, I, G, const UNIT: bool, const PRE: bool, const W16: bool>(
+        self,
+        c: &Ctx,
+        rays: &[Option<RaySetup>],
+    ) -> ([Rgba; MAX_LANES], Counts)
+    where
+        F: FloatLanes<I = I>,
+        I: IntLanes<F = F>,
+        G: Gather<I>,
+    {
+        Avx512::march::<F, I, G, UNIT, PRE, W16>(self, c, rays)
+    }
+}
+
+/// The lanes `F`, `I` (one register, or a [`Pair`]) with gathers `G` of
+/// the instruction set whose token `T` is, entered through the token.
+#[cfg(target_arch = "x86_64")]
+struct TokenKernel<T, G, F, I>(T, std::marker::PhantomData<(G, F, I)>);
+
+#[cfg(target_arch = "x86_64")]
+impl<T, G, F, I> TokenKernel<T, G, F, I> {
+    fn new(t: T) -> Self {
+        TokenKernel(t, std::marker::PhantomData)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<T: Copy, G, F, I> Clone for TokenKernel<T, G, F, I> {
     fn clone(&self) -> Self {
         *self
     }
 }
 #[cfg(target_arch = "x86_64")]
-impl<G, F, I> Copy for Avx512Kernel<G, F, I> {}
+impl<T: Copy, G, F, I> Copy for TokenKernel<T, G, F, I> {}
 
 #[cfg(target_arch = "x86_64")]
-impl<G, F, I> Kernel for Avx512Kernel<G, F, I>
+impl<T, G, F, I> Kernel for TokenKernel<T, G, F, I>
 where
+    T: Token,
     F: FloatLanes<I = I> + Send + Sync,
     I: IntLanes<F = F> + Send + Sync,
     G: Gather<I>,
