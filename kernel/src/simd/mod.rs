@@ -40,9 +40,10 @@
 //! compiled with AVX-512's 32 registers), entered through an [`Avx512`]
 //! token. `Isa::Best` does not pick AVX-512: on the one AVX-512 CPU
 //! measured (AMD EPYC, Zen 4, whose 512-bit units are two 256-bit halves)
-//! its 16-ray packets ran at 0.93–1.01 of AVX2's frame and its 8-ray
-//! packet with hardware gathers at 1.00–1.19 (README, "Builds"); `ivr
-//! tune` measures it on every machine that has it.
+//! its 16-ray packets ran at 0.88–1.01 of AVX2's 8-ray frame over two
+//! runs, its 8-ray packets at 0.96–1.19 (README, "Builds"): what it gains
+//! comes with 16-ray packets, a plan's choice. `ivr tune` measures it on
+//! every machine that has it.
 /// `impl $tr for $t` as the intrinsic `$f` of the two registers: the
 /// binary operators of the `core::arch` lanes (`avx2`, `avx512`), whose
 /// modules state the safety of the `unsafe` block.
