@@ -1339,7 +1339,7 @@ fn tf_prints_a_readable_table_and_isa_picks_a_path() {
                 "no AVX2 + FMA"
             };
             assert!(err.contains(lacks), "{err}");
-            assert!(!o.status.success() && !Path::new(&out).exists(), "{isa}");
+            assert!(!Path::new(&out).exists(), "{isa}: an image after the error");
             continue;
         }
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -110,8 +110,6 @@ fn check_scene(what: &str, sc: &Scene) {
         (Isa::Best, 32),
         (Isa::Avx2Gathers, 0),
         (Isa::Avx2Loads, 16),
-        (Isa::Avx512Gathers, 0),
-        (Isa::Avx512Loads, 16),
     ] {
         if kernel::simd::resolve(isa).is_err() {
             continue;

@@ -34,11 +34,13 @@ impl Avx2 {
     pub fn detect() -> Option<Avx2> {
         (is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")).then_some(Avx2(()))
     }
+}
 
+impl super::Token for Avx2 {
     /// Marches one packet with AVX2 + FMA lanes `FL`, `IL` (this
     /// module's registers, one or a [`Pair`]) and gathers `G`.
     #[inline]
-    pub(super) fn march<FL, IL, G, const UNIT: bool, const PRE: bool, const W16: bool>(
+    fn march<FL, IL, G, const UNIT: bool, const PRE: bool, const W16: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],

@@ -44,12 +44,14 @@ impl Avx512 {
             && is_x86_feature_detected!("fma"))
         .then_some(Avx512(()))
     }
+}
 
+impl super::Token for Avx512 {
     /// Marches one packet with lanes `FL`, `IL` (this module's 16-lane
     /// registers, or the AVX2 module's 8-lane ones) and gathers `G`, in
     /// code compiled for AVX-512.
     #[inline]
-    pub(super) fn march<FL, IL, G, const UNIT: bool, const PRE: bool, const W16: bool>(
+    fn march<FL, IL, G, const UNIT: bool, const PRE: bool, const W16: bool>(
         self,
         c: &Ctx,
         rays: &[Option<RaySetup>],

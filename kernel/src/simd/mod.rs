@@ -1314,7 +1314,8 @@ where
 }
 
 /// A CPU token that runs the kernel compiled for its instruction set
-/// ([`Avx2`], [`Avx512`]): made only after checking the CPU.
+/// ([`Avx2`], [`Avx512`], each implementing it in its own file): made
+/// only after checking the CPU.
 #[cfg(target_arch = "x86_64")]
 trait Token: Copy + Send + Sync {
     fn march<F, I, G, const UNIT: bool, const PRE: bool, const W16: bool>(
@@ -1326,40 +1327,6 @@ trait Token: Copy + Send + Sync {
         F: FloatLanes<I = I>,
         I: IntLanes<F = F>,
         G: Gather<I>;
-}
-
-#[cfg(target_arch = "x86_64")]
-impl Token for Avx2 {
-    #[inline]
-    fn march<F, I, G, const UNIT: bool, const PRE: bool, const W16: bool>(
-        self,
-        c: &Ctx,
-        rays: &[Option<RaySetup>],
-    ) -> ([Rgba; MAX_LANES], Counts)
-    where
-        F: FloatLanes<I = I>,
-        I: IntLanes<F = F>,
-        G: Gather<I>,
-    {
-        Avx2::march::<F, I, G, UNIT, PRE, W16>(self, c, rays)
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-impl Token for Avx512 {
-    #[inline]
-    fn march<F, I, G, const UNIT: bool, const PRE: bool, const W16: bool>(
-        self,
-        c: &Ctx,
-        rays: &[Option<RaySetup>],
-    ) -> ([Rgba; MAX_LANES], Counts)
-    where
-        F: FloatLanes<I = I>,
-        I: IntLanes<F = F>,
-        G: Gather<I>,
-    {
-        Avx512::march::<F, I, G, UNIT, PRE, W16>(self, c, rays)
-    }
 }
 
 /// The lanes `F`, `I` (one register, or a [`Pair`]) with gathers `G` of
