@@ -515,3 +515,54 @@ fn perspective_boxes_near_the_eye_get_their_denser_rays() {
         "the near half is sampled more: {got:?}"
     );
 }
+
+#[test]
+fn following_only_the_rays_over_a_box_changes_no_bit() {
+    // `Probe::samples` follows only the probe rays over a box's shadow;
+    // the plain sum over every ray is the reference. Boxes of every Kd
+    // split up to 64 groups, slivers, boxes outside the volume and the
+    // whole, at oblique, axis-parallel and top-down views, with and
+    // without termination, on a volume whose work varies in space.
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let tf = TransferFunction::preset("hipip").unwrap();
+    let cells = vol.cells();
+    let mut boxes = Vec::new();
+    for g in [1, 2, 3, 5, 8, 13, 64] {
+        boxes.extend(comm::partition::kd_tree(cells, g).unwrap().0);
+    }
+    boxes.push(KdBox {
+        lo: [10, 0, 0],
+        hi: [11, cells[1], cells[2]],
+    });
+    boxes.push(KdBox {
+        lo: [0, 30, 5],
+        hi: [cells[0], 30, 40],
+    });
+    boxes.push(KdBox {
+        lo: [cells[0] + 5; 3],
+        hi: [cells[0] + 9; 3],
+    });
+    let mut nonzero = 0;
+    for (az, el) in [
+        (30.0, 20.0),
+        (0.0, 0.0),
+        (90.0, 0.0),
+        (0.0, 90.0),
+        (250.0, -10.0),
+    ] {
+        for ert in [1.0, 0.99] {
+            let p = Probe::new(&vol, &tf, &view_at(az, el, 0.5, ert), None).unwrap();
+            for b in &boxes {
+                let (fast, plain) = (p.samples(b), p.samples_all_rays(b));
+                assert_eq!(
+                    fast.to_bits(),
+                    plain.to_bits(),
+                    "view {az},{el} ert {ert} box {b:?}: {fast} vs {plain}"
+                );
+                nonzero += (plain > 0.0) as usize;
+            }
+        }
+    }
+    // The comparison is not between zeros.
+    assert!(nonzero > boxes.len() * 5, "{nonzero} boxes with work");
+}

@@ -358,32 +358,7 @@ impl<'a> Blocks<'a> {
     }
 
     fn with_geom(lat: Lattice<'a>, geom: BrickGeom) -> Result<Self> {
-        let edge = geom.edge;
-        let d = lat.desc.dims;
-        let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
-        let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
-        for bz in 0..geom.nb[2] {
-            for by in 0..geom.nb[1] {
-                for bx in 0..geom.nb[0] {
-                    // The corners of the block's cells (as `BricksBuf`),
-                    // those of them the lattice holds.
-                    let ph = geom.phase;
-                    let r = |b: usize, a: usize| {
-                        (b * edge).saturating_sub(ph[a])..((b + 1) * edge + 1 - ph[a]).min(d[a])
-                    };
-                    let mut mm = (u16::MAX as u32, 0u32);
-                    for z in r(bz, 2) {
-                        for y in r(by, 1) {
-                            let row = d[0] * (y + d[1] * z);
-                            let xs = r(bx, 0);
-                            mm = voxel
-                                .range(mm, &lat.data[(row + xs.start) * w..(row + xs.end) * w]);
-                        }
-                    }
-                    minmax[geom.index([bx, by, bz])] = [mm.0 as u16, mm.1 as u16];
-                }
-            }
-        }
+        let minmax = block_minmax(&lat, &geom);
         Ok(Blocks { lat, geom, minmax })
     }
 
@@ -480,9 +455,75 @@ impl Gradients {
     }
 }
 
+/// Each block's (min, max) over the samples its cells' values
+/// interpolate, those of them the lattice holds ([`Blocks`]): a row of
+/// blocks at a time, its voxel rows folded column by column
+/// (`ranges::fold_columns`), then each block's range over its columns.
+/// Taking the range of each block's 9 samples of every row instead (a
+/// call per 9 bytes at E = 8) took 85 ms for the skull's 256³ on an AMD
+/// EPYC, and a rank builds its table every frame (`paths::Samples`).
+/// [`block_minmax_plain`] is that way, the reference.
+fn block_minmax(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
+    let (edge, ph, d) = (geom.edge, geom.phase, lat.desc.dims);
+    let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
+    let r = |b: usize, a: usize| {
+        (b * edge).saturating_sub(ph[a])..((b + 1) * edge + 1 - ph[a]).min(d[a])
+    };
+    let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
+    let (mut lo, mut hi) = (vec![u16::MAX; d[0]], vec![u16::MIN; d[0]]);
+    for bz in 0..geom.nb[2] {
+        for by in 0..geom.nb[1] {
+            lo.fill(u16::MAX);
+            hi.fill(u16::MIN);
+            for z in r(bz, 2) {
+                for y in r(by, 1) {
+                    let row = d[0] * (y + d[1] * z) * w;
+                    crate::ranges::fold_columns(
+                        voxel,
+                        &lat.data[row..row + d[0] * w],
+                        &mut lo,
+                        &mut hi,
+                    );
+                }
+            }
+            for bx in 0..geom.nb[0] {
+                minmax[geom.index([bx, by, bz])] = crate::ranges::columns_range(&lo, &hi, r(bx, 0));
+            }
+        }
+    }
+    minmax
+}
+
+/// [`block_minmax`] the plain way, one range per block per row.
+#[cfg(test)]
+fn block_minmax_plain(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
+    let (edge, ph, d) = (geom.edge, geom.phase, lat.desc.dims);
+    let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
+    let r = |b: usize, a: usize| {
+        (b * edge).saturating_sub(ph[a])..((b + 1) * edge + 1 - ph[a]).min(d[a])
+    };
+    let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
+    for bz in 0..geom.nb[2] {
+        for by in 0..geom.nb[1] {
+            for bx in 0..geom.nb[0] {
+                let mut mm = (u16::MAX as u32, 0u32);
+                for z in r(bz, 2) {
+                    for y in r(by, 1) {
+                        let row = d[0] * (y + d[1] * z);
+                        let xs = r(bx, 0);
+                        mm = voxel.range(mm, &lat.data[(row + xs.start) * w..(row + xs.end) * w]);
+                    }
+                }
+                minmax[geom.index([bx, by, bz])] = [mm.0 as u16, mm.1 as u16];
+            }
+        }
+    }
+    minmax
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{Blocks, BrickGeom};
+    use super::{block_minmax, block_minmax_plain, Blocks, BrickGeom};
     use crate::volume::{Lattice, LatticeDesc, Voxel};
 
     fn desc(origin: [i64; 3], stride: [i64; 3], dims: [usize; 3]) -> LatticeDesc {
@@ -571,5 +612,46 @@ mod tests {
             }
         }
         assert!(compared >= 4, "{compared} blocks compared");
+    }
+
+    /// The column fold gives every block the range the plain per-row
+    /// ranges give: 8- and 16-bit samples, edges 8 and 16, phases 0 and
+    /// not, dims that are and are not multiples of the edge.
+    #[test]
+    fn column_fold_minmax_equals_the_plain_one() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (dims, voxel) in [
+            ([19, 9, 26], Voxel::U8),
+            ([33, 17, 8], Voxel::U16),
+            ([4, 40, 5], Voxel::U8),
+        ] {
+            let n = dims.iter().product::<usize>() * voxel.bytes();
+            let data: Vec<u8> = (0..n)
+                .map(|i| ((next() % 5) as u8) * (i as u8 / 40))
+                .collect();
+            let d = LatticeDesc {
+                voxel,
+                ..desc([0; 3], [1; 3], dims)
+            };
+            let lat = Lattice::new(d, &data).unwrap();
+            for edge in [8, 16] {
+                for phase in [[0; 3], [3, 5, 1]] {
+                    let geom = BrickGeom::blocks_with_phase(d, edge, phase).unwrap();
+                    let (fast, plain) =
+                        (block_minmax(&lat, &geom), block_minmax_plain(&lat, &geom));
+                    assert_eq!(
+                        fast, plain,
+                        "{dims:?} {voxel:?} edge {edge} phase {phase:?}"
+                    );
+                    assert!(plain.iter().any(|m| m[0] != m[1]));
+                }
+            }
+        }
     }
 }

@@ -4,6 +4,7 @@
 //! block that empty-space skipping keeps per brick, `bricks.rs`, but for
 //! the whole volume, on the global grid).
 use crate::source::VoxelSource;
+use crate::volume::Voxel;
 use crate::Result;
 use std::ops::Range;
 
@@ -28,6 +29,14 @@ pub fn block_counts(dims: [usize; 3], edge: usize) -> [usize; 3] {
 
 /// Reads the block rows `bz` of `src` (rayon over block rows; memory: one
 /// band of E + 1 rows of a plane per worker) and returns their ranges.
+///
+/// For each row of blocks, the E + 1 bands of E + 1 voxel rows it spans
+/// are folded column by column into one row of minima and maxima (an
+/// element-wise loop the compiler vectorizes), and each block's range is
+/// then that row's over its E + 1 columns. Taking the range of each
+/// block's E + 1 voxels of every voxel row instead, a call per 9 bytes at
+/// E = 8, read a 1024³ volume at 0.55 GB/s (1.9 s of a 2.4 s cost split on
+/// an AMD EPYC). [`block_ranges_plain`] is that way, the reference.
 pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Result<BlockRanges> {
     use rayon::prelude::*;
     assert!(edge > 0, "block edge must be positive");
@@ -42,21 +51,20 @@ pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Res
         .map(|z_block| {
             let mut mm = vec![[u16::MAX, u16::MIN]; per_row];
             let mut band = Vec::new();
-            for z in voxels(z_block, 2) {
-                for by in 0..blocks[1] {
-                    let ys = voxels(by, 1);
+            let (mut lo, mut hi) = (vec![u16::MAX; d[0]], vec![u16::MIN; d[0]]);
+            for by in 0..blocks[1] {
+                let ys = voxels(by, 1);
+                lo.fill(u16::MAX);
+                hi.fill(u16::MIN);
+                for z in voxels(z_block, 2) {
                     band.resize(ys.len() * d[0] * bw, 0);
-                    src.read_block(z, ys, 0..d[0], &mut band)?;
+                    src.read_block(z, ys.clone(), 0..d[0], &mut band)?;
                     for row in band.chunks_exact(d[0] * bw) {
-                        for bx in 0..blocks[0] {
-                            let xs = voxels(bx, 0);
-                            let (lo, hi) =
-                                voxel.range((u32::MAX, 0), &row[xs.start * bw..xs.end * bw]);
-                            let m = &mut mm[by * blocks[0] + bx];
-                            m[0] = m[0].min(lo.min(u16::MAX as u32) as u16);
-                            m[1] = m[1].max(hi as u16);
-                        }
+                        fold_columns(voxel, row, &mut lo, &mut hi);
                     }
+                }
+                for bx in 0..blocks[0] {
+                    mm[by * blocks[0] + bx] = columns_range(&lo, &hi, voxels(bx, 0));
                 }
             }
             Ok(mm)
@@ -72,4 +80,114 @@ pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Res
         bz,
         minmax,
     })
+}
+
+/// Folds one row of voxels into per-column minima and maxima.
+pub(crate) fn fold_columns(voxel: Voxel, row: &[u8], lo: &mut [u16], hi: &mut [u16]) {
+    match voxel {
+        Voxel::U8 => {
+            for ((l, h), &v) in lo.iter_mut().zip(hi.iter_mut()).zip(row) {
+                *l = (*l).min(v as u16);
+                *h = (*h).max(v as u16);
+            }
+        }
+        Voxel::U16 => {
+            for ((l, h), c) in lo.iter_mut().zip(hi.iter_mut()).zip(row.chunks_exact(2)) {
+                let v = u16::from_le_bytes([c[0], c[1]]);
+                *l = (*l).min(v);
+                *h = (*h).max(v);
+            }
+        }
+    }
+}
+
+/// The range of the columns `xs` of folded rows ([`fold_columns`]).
+pub(crate) fn columns_range(lo: &[u16], hi: &[u16], xs: Range<usize>) -> [u16; 2] {
+    [
+        lo[xs.clone()].iter().copied().fold(u16::MAX, u16::min),
+        hi[xs].iter().copied().fold(u16::MIN, u16::max),
+    ]
+}
+
+/// [`block_ranges`] the plain way, one range per block per voxel row: the
+/// reference the fast one is tested against.
+pub fn block_ranges_plain(
+    src: &dyn VoxelSource,
+    edge: usize,
+    bz: Range<usize>,
+) -> Result<BlockRanges> {
+    assert!(edge > 0, "block edge must be positive");
+    let d = src.dims();
+    let blocks = block_counts(d, edge);
+    let voxels = |b: usize, a: usize| b * edge..((b + 1) * edge).min(d[a] - 1) + 1;
+    let per_row = blocks[0] * blocks[1];
+    let (voxel, bw) = (src.voxel(), src.voxel().bytes());
+    let mut minmax = Vec::with_capacity(per_row * bz.len());
+    let mut band = Vec::new();
+    for z_block in bz.clone() {
+        let mut mm = vec![[u16::MAX, u16::MIN]; per_row];
+        for z in voxels(z_block, 2) {
+            for by in 0..blocks[1] {
+                let ys = voxels(by, 1);
+                band.resize(ys.len() * d[0] * bw, 0);
+                src.read_block(z, ys, 0..d[0], &mut band)?;
+                for row in band.chunks_exact(d[0] * bw) {
+                    for bx in 0..blocks[0] {
+                        let xs = voxels(bx, 0);
+                        let (lo, hi) = voxel.range((u32::MAX, 0), &row[xs.start * bw..xs.end * bw]);
+                        let m = &mut mm[by * blocks[0] + bx];
+                        m[0] = m[0].min(lo.min(u16::MAX as u32) as u16);
+                        m[1] = m[1].max(hi as u16);
+                    }
+                }
+            }
+        }
+        minmax.extend(mm);
+    }
+    Ok(BlockRanges {
+        edge,
+        blocks,
+        bz,
+        minmax,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::Volume;
+
+    /// The column fold gives every block's range exactly as the plain
+    /// per-row ranges do: 8- and 16-bit voxels, dims that are and are not
+    /// multiples of the edge (and of two voxels along an axis), every edge
+    /// the kernel uses, all block rows and a part of them.
+    #[test]
+    fn column_fold_equals_the_plain_ranges() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for dims in [[17, 9, 33], [64, 65, 16], [2, 40, 9], [31, 2, 2]] {
+            for voxel in [Voxel::U8, Voxel::U16] {
+                let n = dims.iter().product::<usize>() * voxel.bytes();
+                // Values in runs, so blocks differ from one another.
+                let data: Vec<u8> = (0..n)
+                    .map(|i| ((next() % 7) as u8) * (i as u8 / 50))
+                    .collect();
+                let vol = Volume::from_bytes("t", dims, [1.0; 3], voxel, data).unwrap();
+                for edge in [8, 16, 32, 64] {
+                    let nz = block_counts(dims, edge)[2];
+                    for bz in [0..nz, nz / 2..nz] {
+                        let fast = block_ranges(&vol, edge, bz.clone()).unwrap();
+                        let plain = block_ranges_plain(&vol, edge, bz.clone()).unwrap();
+                        assert_eq!(fast, plain, "{dims:?} {voxel:?} edge {edge} rows {bz:?}");
+                        assert!(fast.minmax.iter().any(|m| m[0] != m[1]) || n < 64);
+                    }
+                }
+            }
+        }
+    }
 }

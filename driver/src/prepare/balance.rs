@@ -30,6 +30,7 @@ use glam::DVec3;
 use kernel::camera::{Camera, CameraSpec};
 use kernel::source::VoxelSource;
 use kernel::transfer::{classified_alpha_zero, TransferFunction};
+use rayon::prelude::*;
 
 /// Edge of the blocks whose skipping the probe expects when the frame's
 /// options do not say (`FrameView::skip`): the kernel's own for linear
@@ -221,6 +222,12 @@ pub fn split(
 pub struct Probe {
     /// Ray direction in cell units (spacing divided out), unit length.
     dir: DVec3,
+    /// The rays' square: its centre, the unit axes `u` and `v` across
+    /// the rays (with `dir`, orthonormal) and its half side.
+    centre: DVec3,
+    u: DVec3,
+    v: DVec3,
+    radius: f64,
     /// Ray origins, before the volume along `dir`.
     origins: Vec<DVec3>,
     /// Probe samples per ray, spaced `h` cells, sample k at t = h(k + ½).
@@ -246,6 +253,23 @@ pub struct Probe {
     camera: Camera,
     spacing: [f64; 3],
 }
+
+/// How far outside the bounding rectangle of a box's shadow, in half
+/// sides of the rays' square, a probe ray is still followed: rays that far
+/// out miss the box by much more than the rounding of the slab test (about
+/// 1e-14 of the square here), while the rays are 2/PROBE_RAYS apart.
+const SHADOW_MARGIN: f64 = 1e-7;
+
+/// Bytes of voxel planes the probe reads before its rays cross them in
+/// parallel (at least one plane): one plane of a 512² volume, 8 of the
+/// 256² skull. 8 MiB slabs made no measurable difference on a 1024³
+/// volume (AMD EPYC); the buffer stays small beside a node's memory.
+const SLAB_BYTES: usize = 512 << 10;
+
+/// Probe rays a thread takes at a time when the probe is built: 16 per
+/// job made rayon's per-job cost (4096 rays, a job per 16, every plane
+/// of a 1024³ volume) a third of the probe's ray time.
+const RAYS_PER_JOB: usize = 256;
 
 /// Samples a probe ray takes at most: its spacing is the frame's step or
 /// the volume's diagonal over this, whichever is longer (a 1024³ volume
@@ -342,7 +366,6 @@ impl Probe {
             .map(|&a| -h * vox * (1.0 - (a as f64).min(1.0 - 1e-12)).ln())
             .collect();
         let mut local = vec![0f32; 2 * origins.len() * k];
-        let mut plane = vec![0u8; dims[0] * dims[1] * voxel.bytes()];
         let (scale, last) = (voxel.table_scale(), depth_of.len() - 1);
         // A sample of a kept block whose nearest voxel is transparent
         // stands for one the cell mask passes over (8-bit data only): its
@@ -354,31 +377,51 @@ impl Probe {
         } else {
             0.0
         };
-        for z in share(p, dims[2]) {
-            src.read_block(z, 0..dims[1], 0..dims[0], &mut plane)?;
-            for (ri, o) in origins.iter().enumerate() {
-                for ks in samples_in_plane(*o, dir, h, k, z as f64) {
-                    let q = *o + dir * (h * (ks as f64 + 0.5));
-                    let (x, y) = (q.x.round(), q.y.round());
-                    if x < 0.0 || y < 0.0 || x > cells[0] as f64 || y > cells[1] as f64 {
-                        continue;
-                    }
-                    let val = voxel.read(&plane, y as usize * dims[0] + x as usize);
-                    let entry = ((val as f64 * scale).round() as usize).min(last);
-                    let cell = [q.x, q.y, q.z].map(|v| v.floor().max(0.0) as usize / edge);
-                    let bk = [0, 1, 2].map(|a| cell[a].min(blocks[a] - 1));
-                    let skip = empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]];
-                    let at = 2 * (ri * k + ks);
-                    local[at] = if skip { 0.0 } else { depth_of[entry] as f32 };
-                    local[at + 1] = if skip {
-                        1.0
-                    } else if alpha[entry] <= 0.0 {
-                        cell_weight
-                    } else {
-                        0.0
-                    };
-                }
+        // Slabs of planes are read in turn and the rays cross each slab in
+        // parallel, every ray writing only its own samples (the same
+        // values in any order of the threads).
+        let plane_bytes = dims[0] * dims[1] * voxel.bytes();
+        let slab = (SLAB_BYTES / plane_bytes.max(1)).max(1);
+        let mine = share(p, dims[2]);
+        let mut buf = vec![0u8; slab.min(mine.len()) * plane_bytes];
+        let mut z0 = mine.start;
+        while z0 < mine.end {
+            let z1 = (z0 + slab).min(mine.end);
+            for z in z0..z1 {
+                let at = (z - z0) * plane_bytes;
+                src.read_block(z, 0..dims[1], 0..dims[0], &mut buf[at..at + plane_bytes])?;
             }
+            let buf = &buf;
+            local
+                .par_chunks_mut(2 * k)
+                .zip(origins.par_iter())
+                .with_min_len(RAYS_PER_JOB)
+                .for_each(|(out, o)| {
+                    for z in z0..z1 {
+                        let plane = &buf[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
+                        for ks in samples_in_plane(*o, dir, h, k, z as f64) {
+                            let q = *o + dir * (h * (ks as f64 + 0.5));
+                            let (x, y) = (q.x.round(), q.y.round());
+                            if x < 0.0 || y < 0.0 || x > cells[0] as f64 || y > cells[1] as f64 {
+                                continue;
+                            }
+                            let val = voxel.read(plane, y as usize * dims[0] + x as usize);
+                            let entry = ((val as f64 * scale).round() as usize).min(last);
+                            let cell = [q.x, q.y, q.z].map(|v| v.floor().max(0.0) as usize / edge);
+                            let bk = [0, 1, 2].map(|a| cell[a].min(blocks[a] - 1));
+                            let skip = empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]];
+                            out[2 * ks] = if skip { 0.0 } else { depth_of[entry] as f32 };
+                            out[2 * ks + 1] = if skip {
+                                1.0
+                            } else if alpha[entry] <= 0.0 {
+                                cell_weight
+                            } else {
+                                0.0
+                            };
+                        }
+                    }
+                });
+            z0 = z1;
         }
         // Every sample was filled by the one process holding its plane.
         if let Some(c) = comm.filter(|_| w > 1) {
@@ -403,30 +446,42 @@ impl Probe {
                 1.0 / z.max(z_min).powi(2)
             }
         };
+        // Each ray's prefix sums, the rays in parallel.
         let cap = origins.len() * (k + 1);
-        let (mut depth, mut skipped) = (Vec::with_capacity(cap), Vec::with_capacity(cap));
-        let mut count = Vec::with_capacity(if persp { cap } else { 0 });
-        for ri in 0..origins.len() {
-            let (mut d, mut sk, mut n) = (0.0f64, 0.0f64, 0.0f64);
-            depth.push(0.0);
-            skipped.push(0.0);
-            if persp {
-                count.push(0.0);
-            }
-            for ks in 0..k {
-                let wk = if persp { weight_at(ri, ks) } else { 1.0 };
-                d += local[2 * (ri * k + ks)] as f64;
-                sk += wk * local[2 * (ri * k + ks) + 1] as f64;
-                depth.push(d);
-                skipped.push(sk);
-                if persp {
-                    n += wk;
-                    count.push(n);
+        let (mut depth, mut skipped) = (vec![0.0f64; cap], vec![0.0f64; cap]);
+        depth
+            .par_chunks_mut(k + 1)
+            .zip(skipped.par_chunks_mut(k + 1))
+            .enumerate()
+            .with_min_len(RAYS_PER_JOB)
+            .for_each(|(ri, (depth, skipped))| {
+                let (mut d, mut sk) = (0.0f64, 0.0f64);
+                for ks in 0..k {
+                    let wk = if persp { weight_at(ri, ks) } else { 1.0 };
+                    d += local[2 * (ri * k + ks)] as f64;
+                    sk += wk * local[2 * (ri * k + ks) + 1] as f64;
+                    depth[ks + 1] = d;
+                    skipped[ks + 1] = sk;
                 }
-            }
-        }
+            });
+        let mut count = vec![0.0f64; if persp { cap } else { 0 }];
+        count
+            .par_chunks_mut(k + 1)
+            .enumerate()
+            .with_min_len(RAYS_PER_JOB)
+            .for_each(|(ri, count)| {
+                let mut n = 0.0f64;
+                for ks in 0..k {
+                    n += weight_at(ri, ks);
+                    count[ks + 1] = n;
+                }
+            });
         Ok(Probe {
             dir,
+            centre,
+            u,
+            v,
+            radius: r,
             origins,
             k,
             h,
@@ -457,12 +512,67 @@ impl Probe {
     /// since the box's face reaches the ERT threshold, skipped ones at
     /// [`EMPTY_COST`], scaled to the frame's step and rays (at
     /// [`PROBE_HEIGHT`]: times [`Probe::frame_scale`], the frame's).
+    ///
+    /// Only the probe rays over the box's shadow on the rays' square are
+    /// followed ([`Probe::rays_over`]): the plane search costs every side
+    /// of every candidate as the pieces it will become, and at N = 64 a
+    /// search that followed all PROBE_RAYS² rays through every piece was
+    /// 1.1–1.3 s of a 256³ render's split (`split_s`). The rays left out
+    /// miss the box, so each adds exactly 0 and the sum is the one
+    /// [`Probe::samples_all_rays`] gives, bit for bit (a test compares them).
     pub fn samples(&self, b: &KdBox) -> f64 {
+        let n = PROBE_RAYS;
+        let mut total = 0.0;
+        if let Some(([c0, c1], [r0, r1])) = self.rays_over(b) {
+            for row in r0..=r1 {
+                for ri in row * n + c0..=row * n + c1 {
+                    total += self.ray(ri, self.origins[ri], b);
+                }
+            }
+        }
+        total * self.weight
+    }
+
+    /// [`Probe::samples`] the plain way, every probe ray through the box:
+    /// the reference the fast one is tested against.
+    pub fn samples_all_rays(&self, b: &KdBox) -> f64 {
         let mut total = 0.0;
         for (ri, &o) in self.origins.iter().enumerate() {
             total += self.ray(ri, o, b);
         }
         total * self.weight
+    }
+
+    /// The columns and rows of the probe rays that can meet a box: those
+    /// whose position on the rays' square lies in the bounding rectangle
+    /// of the box's eight corners seen along the rays, widened by
+    /// [`SHADOW_MARGIN`]; None when no ray's does.
+    fn rays_over(&self, b: &KdBox) -> Option<([usize; 2], [usize; 2])> {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for k in 0..8 {
+            let p = DVec3::new(
+                [b.lo[0], b.hi[0]][k & 1] as f64,
+                [b.lo[1], b.hi[1]][(k >> 1) & 1] as f64,
+                [b.lo[2], b.hi[2]][k >> 2] as f64,
+            ) - self.centre;
+            for (a, axis) in [self.u, self.v].into_iter().enumerate() {
+                let x = p.dot(axis) / self.radius;
+                lo[a] = lo[a].min(x);
+                hi[a] = hi[a].max(x);
+            }
+        }
+        // Ray (column c, row r) sits at x = (c + ½)/n·2 − 1 (`Probe::new`).
+        let n = PROBE_RAYS as f64;
+        let span = |a: usize| -> Option<[usize; 2]> {
+            let first = ((lo[a] - SHADOW_MARGIN + 1.0) * n / 2.0 - 0.5)
+                .ceil()
+                .max(0.0);
+            let last = ((hi[a] + SHADOW_MARGIN + 1.0) * n / 2.0 - 0.5)
+                .floor()
+                .min(n - 1.0);
+            (first <= last).then_some([first as usize, last as usize])
+        };
+        Some((span(0)?, span(1)?))
     }
 
     /// Rays the kernel sets up for a box at i = 0: the area of its
