@@ -463,7 +463,7 @@ impl Gradients {
 /// call per 9 bytes at E = 8) took 85 ms for the skull's 256³ on an AMD
 /// EPYC, and a rank builds its table every frame (`paths::Samples`).
 /// [`block_minmax_plain`] is that way, the reference.
-fn block_minmax(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
+pub fn block_minmax(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
     let (edge, ph, d) = (geom.edge, geom.phase, lat.desc.dims);
     let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
     let r = |b: usize, a: usize| {
@@ -494,9 +494,9 @@ fn block_minmax(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
     minmax
 }
 
-/// [`block_minmax`] the plain way, one range per block per row.
-#[cfg(test)]
-fn block_minmax_plain(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
+/// [`block_minmax`] the plain way, one range per block per row: the
+/// reference the tests and `benches/tables.rs` compare it with.
+pub fn block_minmax_plain(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
     let (edge, ph, d) = (geom.edge, geom.phase, lat.desc.dims);
     let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
     let r = |b: usize, a: usize| {

@@ -109,40 +109,50 @@ pub(crate) fn columns_range(lo: &[u16], hi: &[u16], xs: Range<usize>) -> [u16; 2
     ]
 }
 
-/// [`block_ranges`] the plain way, one range per block per voxel row: the
-/// reference the fast one is tested against.
+/// [`block_ranges`] the plain way, one range per block per voxel row (as
+/// it was before the column fold, rayon over block rows too): the
+/// reference the tests and `benches/tables.rs` compare it with.
 pub fn block_ranges_plain(
     src: &dyn VoxelSource,
     edge: usize,
     bz: Range<usize>,
 ) -> Result<BlockRanges> {
+    use rayon::prelude::*;
     assert!(edge > 0, "block edge must be positive");
     let d = src.dims();
     let blocks = block_counts(d, edge);
     let voxels = |b: usize, a: usize| b * edge..((b + 1) * edge).min(d[a] - 1) + 1;
     let per_row = blocks[0] * blocks[1];
     let (voxel, bw) = (src.voxel(), src.voxel().bytes());
-    let mut minmax = Vec::with_capacity(per_row * bz.len());
-    let mut band = Vec::new();
-    for z_block in bz.clone() {
-        let mut mm = vec![[u16::MAX, u16::MIN]; per_row];
-        for z in voxels(z_block, 2) {
-            for by in 0..blocks[1] {
-                let ys = voxels(by, 1);
-                band.resize(ys.len() * d[0] * bw, 0);
-                src.read_block(z, ys, 0..d[0], &mut band)?;
-                for row in band.chunks_exact(d[0] * bw) {
-                    for bx in 0..blocks[0] {
-                        let xs = voxels(bx, 0);
-                        let (lo, hi) = voxel.range((u32::MAX, 0), &row[xs.start * bw..xs.end * bw]);
-                        let m = &mut mm[by * blocks[0] + bx];
-                        m[0] = m[0].min(lo.min(u16::MAX as u32) as u16);
-                        m[1] = m[1].max(hi as u16);
+    let rows: Vec<Result<Vec<[u16; 2]>>> = bz
+        .clone()
+        .into_par_iter()
+        .map(|z_block| {
+            let mut mm = vec![[u16::MAX, u16::MIN]; per_row];
+            let mut band = Vec::new();
+            for z in voxels(z_block, 2) {
+                for by in 0..blocks[1] {
+                    let ys = voxels(by, 1);
+                    band.resize(ys.len() * d[0] * bw, 0);
+                    src.read_block(z, ys, 0..d[0], &mut band)?;
+                    for row in band.chunks_exact(d[0] * bw) {
+                        for bx in 0..blocks[0] {
+                            let xs = voxels(bx, 0);
+                            let (lo, hi) =
+                                voxel.range((u32::MAX, 0), &row[xs.start * bw..xs.end * bw]);
+                            let m = &mut mm[by * blocks[0] + bx];
+                            m[0] = m[0].min(lo.min(u16::MAX as u32) as u16);
+                            m[1] = m[1].max(hi as u16);
+                        }
                     }
                 }
             }
-        }
-        minmax.extend(mm);
+            Ok(mm)
+        })
+        .collect();
+    let mut minmax = Vec::with_capacity(per_row * bz.len());
+    for r in rows {
+        minmax.extend(r?);
     }
     Ok(BlockRanges {
         edge,
