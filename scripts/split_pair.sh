@@ -11,14 +11,19 @@ set -eu
 OLD=$1; NEW=$2; R=$3; shift 3
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
-echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'), family $(grep -m1 'cpu family' /proc/cpuinfo | sed 's/.*: //') model $(grep -m1 '^model' /proc/cpuinfo | sed 's/.*: //'); in process, 1024², --balance cost; median of $R rounds in turn"
+echo "cpu: $(lscpu | grep 'Model name' | sed 's/.*: *//'), family $(grep -m1 'cpu family' /proc/cpuinfo | sed 's/.*: //') model $(grep -m1 '^model' /proc/cpuinfo | sed 's/.*: //'), $(nproc) vCPUs; in process, 1024², --balance cost; median of $R rounds in turn"
 echo "scene,old split_s,new split_s,old/new,same image"
 for sc in "$@"; do
   for k in $(seq "$R"); do
-    # shellcheck disable=SC2086 # the scene's flags split on purpose
-    "$OLD" render $sc --size 1024,1024 --balance cost --out "$T/old.png" --stats "$T/old$k.json" >/dev/null 2>&1
-    # shellcheck disable=SC2086
-    "$NEW" render $sc --size 1024,1024 --balance cost --out "$T/new.png" --stats "$T/new$k.json" >/dev/null 2>&1
+    for b in old new; do
+      if [ $b = old ]; then IVR=$OLD; else IVR=$NEW; fi
+      # A failed render stops the script with its message.
+      # shellcheck disable=SC2086 # the scene's flags split on purpose
+      if ! "$IVR" render $sc --size 1024,1024 --balance cost --out "$T/$b.png" --stats "$T/$b$k.json" >/dev/null 2>"$T/err"; then
+        cat "$T/err" >&2
+        exit 1
+      fi
+    done
   done
   python3 - "$sc" "$R" "$T" <<'PY'
 import json, sys, statistics as st, filecmp

@@ -993,6 +993,54 @@ fn an_orbit_writes_every_frame_and_its_stats() {
     run_err(&e, "--orbit 0 must be between 1 and");
 }
 
+/// What the kernel path builds from a share is kept for the share's next
+/// frames (`kernel::paths::Tables`; large builds only where the process
+/// holds one rank): every frame of an orbit is still byte for byte a
+/// single render of its view, on one rank and on four. The flag sets
+/// build the linear block table (default), gradients from a linear and
+/// from a bricked share, a linear copy of a bricked share (the scalar
+/// path), and nothing (bricked shares on the SIMD path).
+#[test]
+fn orbit_frames_from_kept_tables_equal_single_renders() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    for ranks in ["1", "4"] {
+        for extra in [
+            &[][..],
+            &["--gradient", "precomputed"][..],
+            &["--gradient", "precomputed", "--brick", "16"][..],
+            &["--path", "scalar", "--brick", "16"][..],
+            &["--brick", "16"][..],
+        ] {
+            let mut base = vec![
+                "render",
+                "--dataset",
+                "hipip",
+                "--ranks",
+                ranks,
+                "--size",
+                "40,32",
+            ];
+            base.extend(extra);
+            let pat = p("k%d.png");
+            let mut a = base.clone();
+            a.extend(["--orbit", "3", "--out", &pat]);
+            run_ok(&a);
+            for (f, az) in [(1, "150,20"), (2, "270,20")] {
+                let one = p("one.png");
+                let mut b = base.clone();
+                b.extend(["--view", az, "--out", &one]);
+                run_ok(&b);
+                assert_eq!(
+                    std::fs::read(&one).unwrap(),
+                    std::fs::read(d.path().join(format!("k{f}.png"))).unwrap(),
+                    "ranks {ranks} {extra:?} frame {f}"
+                );
+            }
+        }
+    }
+}
+
 /// `--views FILE` (#10): one frame per line, each its own azimuth,
 /// elevation, zoom and transfer function, equal byte for byte to a
 /// single render with those flags; a bad line is refused before any

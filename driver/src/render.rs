@@ -537,6 +537,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         brick: job.kernel.brick,
         tf: job.tf.clone(),
         source,
+        one_rank: comm.is_some() || m.layout()?.n == 1,
     };
     let bar = (job.frames.is_some() && rank == 0).then(|| {
         let b = indicatif::ProgressBar::new(frames as u64);
@@ -778,9 +779,20 @@ struct RunFrames<'a> {
     tf: Option<String>,
     /// The input, kept when re-balancing moves the shares.
     source: Option<Box<dyn kernel::source::VoxelSource>>,
+    /// This process holds one rank (MPI, or one in-process rank): its
+    /// shares keep large kernel builds between frames (`kernel::paths::Tables`).
+    one_rank: bool,
 }
 
 impl RunFrames<'_> {
+    /// What a new share keeps of the kernel's builds between frames.
+    fn tables(&self) -> kernel::paths::Tables {
+        if self.one_rank {
+            kernel::paths::Tables::keeping_large()
+        } else {
+            kernel::paths::Tables::default()
+        }
+    }
     /// The transfer function of run index `g` as `--tf` or a views line
     /// named it (the volume's default when neither did).
     fn tf_name(&self, g: usize) -> String {
@@ -831,6 +843,7 @@ impl frame::pipeline::Frames for RunFrames<'_> {
                     share: Share::Loaded(Box::new(file)),
                     seconds: epoch.elapsed().as_secs_f64() - t0,
                     t0,
+                    tables: self.tables(),
                 });
             }
             let l = &self.ready[rank - self.first_rank];
@@ -838,6 +851,7 @@ impl frame::pipeline::Frames for RunFrames<'_> {
                 share: Share::Ready(&l.file),
                 seconds: l.seconds,
                 t0: l.t0,
+                tables: self.tables(),
             });
         };
         // 3.2 per time step: this rank reads only its share of the step's
@@ -868,6 +882,7 @@ impl frame::pipeline::Frames for RunFrames<'_> {
             share: Share::Loaded(Box::new(file)),
             seconds: epoch.elapsed().as_secs_f64() - t0,
             t0,
+            tables: self.tables(),
         })
     }
 }

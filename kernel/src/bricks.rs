@@ -460,8 +460,9 @@ impl Gradients {
 /// blocks at a time, its voxel rows folded column by column
 /// (`ranges::fold_columns`), then each block's range over its columns.
 /// Taking the range of each block's 9 samples of every row instead (a
-/// call per 9 bytes at E = 8) took 85 ms for the skull's 256³ on an AMD
-/// EPYC, and a rank builds its table every frame (`paths::Samples`).
+/// call per 9 bytes at E = 8) took 12× as long for the skull's 256³
+/// (`benches/tables.rs`, AMD EPYC: 64.7 against 5.3 ms), once per share
+/// and, before `paths::Tables`, once per frame.
 /// [`block_minmax_plain`] is that way, the reference.
 pub fn block_minmax(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
     let (edge, ph, d) = (geom.edge, geom.phase, lat.desc.dims);
@@ -619,22 +620,13 @@ mod tests {
     /// not, dims that are and are not multiples of the edge.
     #[test]
     fn column_fold_minmax_equals_the_plain_one() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
         for (dims, voxel) in [
             ([19, 9, 26], Voxel::U8),
             ([33, 17, 8], Voxel::U16),
             ([4, 40, 5], Voxel::U8),
         ] {
             let n = dims.iter().product::<usize>() * voxel.bytes();
-            let data: Vec<u8> = (0..n)
-                .map(|i| ((next() % 5) as u8) * (i as u8 / 40))
-                .collect();
+            let data = crate::ranges::test_bytes(n, 0x9e37_79b9_7f4a_7c15);
             let d = LatticeDesc {
                 voxel,
                 ..desc([0; 3], [1; 3], dims)

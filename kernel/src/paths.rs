@@ -9,13 +9,18 @@
 //! A rank file holds either layout; [`Samples::for_path`] converts once per
 //! frame when the path needs the other one (bricking a linear lattice for
 //! the SIMD path, or unbricking for the scalar and reference paths, which
-//! exist to check the fast one and so may pay for a copy).
-use crate::bricks::{Blocks, Bricks, BricksBuf, Gradients};
+//! exist to check the fast one and so may pay for a copy), and builds what
+//! the path derives from the samples (the linear block table, precomputed
+//! gradients); [`Samples::for_path_kept`] keeps those for the next frame of
+//! the same share ([`Tables`]).
+use crate::bricks::{Blocks, BrickGeom, Bricks, BricksBuf, Gradients};
 use crate::rankfile::Storage;
 use crate::reference::{LatticeField, PixelSet, Scene};
 use crate::simd::{Counts, Isa, Packet, Source};
+use crate::volume::LatticeDesc;
 use crate::volume::{Lattice, LatticeBuf};
 use crate::{Result, Rgba};
+use std::sync::{Arc, Mutex};
 
 /// Which renderer computes a frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -114,14 +119,70 @@ impl Default for KernelOptions {
 /// too).
 pub const LINEAR_BLOCK: usize = 8;
 
-/// Samples in the layout a path reads.
+/// Samples in the layout a path reads. What a path builds from the
+/// stored samples is held in an `Arc` (or, for the block table, a few
+/// bytes per block), so [`Tables`] can keep it for the next frame.
 pub enum Samples<'a> {
     Linear(Lattice<'a>),
-    LinearOwned(LatticeBuf),
+    LinearOwned(Arc<LatticeBuf>),
     LinearBlocks(Blocks<'a>),
     Bricked(Bricks<'a>),
-    BrickedOwned(BricksBuf),
-    Precomputed(Gradients),
+    BrickedOwned(Arc<BricksBuf>),
+    Precomputed(Arc<Gradients>),
+}
+
+/// What [`Samples::for_path`] built from a share's stored samples for a
+/// kernel path, kept from one frame to the next ([`Samples::for_path_kept`]):
+/// a rank renders the same share frame after frame, and rebuilding the
+/// precomputed gradients each frame added 0.28–0.44 s to every frame of
+/// an orbit of the 256³ skull at 1024² (one rank, renders of 0.13–0.20 s;
+/// AMD EPYC, README "Many frames per run").
+///
+/// The key is the samples' address, length and description and the
+/// options that shape the build, not their content: keep one `Tables`
+/// per share, dropped with it (a buffer freed and another allocated at
+/// the same address would otherwise find the old build). It holds the
+/// last build only. The block table (4 bytes a block) is always kept;
+/// builds as large as the share or larger (gradients at 4 bytes a
+/// sample, a converted layout) only with [`Tables::keeping_large`], for a
+/// process that holds one rank: in process every rank would keep its own
+/// for the whole run where, rendering in turn, only one existed at a time.
+#[derive(Default)]
+pub struct Tables {
+    last: Mutex<Option<(TablesKey, Built)>>,
+    keep_large: bool,
+}
+
+/// The samples (address, length, description) and the options a build
+/// depends on (path, precomputed gradients, brick edge).
+type TablesKey = (usize, usize, LatticeDesc, KernelPath, bool, usize);
+
+/// A build of [`Samples::for_path`], without the borrowed samples.
+#[derive(Clone)]
+enum Built {
+    /// Nothing built: the path reads the stored samples as they are.
+    Nothing,
+    LinearOwned(Arc<LatticeBuf>),
+    Blocks(BrickGeom, Vec<[u16; 2]>),
+    BrickedOwned(Arc<BricksBuf>),
+    Precomputed(Arc<Gradients>),
+}
+
+impl Tables {
+    /// Tables that keep every build, large ones too (see [`Tables`]).
+    pub fn keeping_large() -> Self {
+        Tables {
+            last: Mutex::new(None),
+            keep_large: true,
+        }
+    }
+    /// Whether a build is kept (for tests).
+    pub fn is_kept(&self) -> bool {
+        self.last
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .is_some()
+    }
 }
 
 impl<'a> Samples<'a> {
@@ -132,7 +193,7 @@ impl<'a> Samples<'a> {
                 Storage::Linear(l) => Gradients::new(&l, LINEAR_BLOCK)?,
                 Storage::Bricked(b) => Gradients::new(&b.to_linear().view(), LINEAR_BLOCK)?,
             };
-            return Ok(Samples::Precomputed(g));
+            return Ok(Samples::Precomputed(Arc::new(g)));
         }
         Ok(match (s, o.path) {
             (Storage::Bricked(b), KernelPath::Simd) => Samples::Bricked(b),
@@ -140,10 +201,69 @@ impl<'a> Samples<'a> {
                 Samples::LinearBlocks(Blocks::new(l, LINEAR_BLOCK)?)
             }
             (Storage::Linear(l), KernelPath::Simd) => {
-                Samples::BrickedOwned(BricksBuf::from_lattice(&l, o.brick)?)
+                Samples::BrickedOwned(Arc::new(BricksBuf::from_lattice(&l, o.brick)?))
             }
             (Storage::Linear(l), _) => Samples::Linear(l),
-            (Storage::Bricked(b), _) => Samples::LinearOwned(b.to_linear()),
+            (Storage::Bricked(b), _) => Samples::LinearOwned(Arc::new(b.to_linear())),
+        })
+    }
+
+    /// [`Samples::for_path`], reusing what `tables` kept from the last call
+    /// for the same samples and options (the same bytes: every build is a
+    /// function of those two), or building and keeping it.
+    pub fn for_path_kept(s: Storage<'a>, o: &KernelOptions, tables: &Tables) -> Result<Self> {
+        let (data, desc) = match s {
+            Storage::Linear(l) => (l.data, l.desc),
+            Storage::Bricked(b) => (b.data, b.geom.desc),
+        };
+        let key = (
+            data.as_ptr() as usize,
+            data.len(),
+            desc,
+            o.path,
+            o.precomputed_gradients,
+            o.brick,
+        );
+        let mut last = tables.last.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((k, built)) = last.as_ref() {
+            if let Some(kept) = (*k == key)
+                .then(|| Self::from_built(s, built.clone()))
+                .flatten()
+            {
+                return Ok(kept);
+            }
+        }
+        let samples = Self::for_path(s, o)?;
+        let built = samples.built();
+        let large = !matches!(built, Built::Nothing | Built::Blocks(..));
+        *last = (tables.keep_large || !large).then_some((key, built));
+        Ok(samples)
+    }
+
+    /// What this holds beyond the stored samples.
+    fn built(&self) -> Built {
+        match self {
+            Samples::Linear(_) | Samples::Bricked(_) => Built::Nothing,
+            Samples::LinearOwned(b) => Built::LinearOwned(b.clone()),
+            Samples::LinearBlocks(b) => Built::Blocks(b.geom, b.minmax.clone()),
+            Samples::BrickedOwned(b) => Built::BrickedOwned(b.clone()),
+            Samples::Precomputed(g) => Built::Precomputed(g.clone()),
+        }
+    }
+
+    /// The samples of `s` with a kept build of the same samples (None
+    /// where the build does not fit the layout: then it is built again).
+    fn from_built(s: Storage<'a>, built: Built) -> Option<Self> {
+        Some(match (built, s) {
+            (Built::Nothing, Storage::Linear(l)) => Samples::Linear(l),
+            (Built::Nothing, Storage::Bricked(b)) => Samples::Bricked(b),
+            (Built::LinearOwned(b), _) => Samples::LinearOwned(b),
+            (Built::Blocks(geom, minmax), Storage::Linear(lat)) => {
+                Samples::LinearBlocks(Blocks { lat, geom, minmax })
+            }
+            (Built::Blocks(..), Storage::Bricked(_)) => return None,
+            (Built::BrickedOwned(b), _) => Samples::BrickedOwned(b),
+            (Built::Precomputed(g), _) => Samples::Precomputed(g),
         })
     }
 
@@ -211,4 +331,66 @@ pub fn render(
         }
         _ => crate::march::render(scene, pixels, out),
     })
+}
+
+#[cfg(test)]
+mod kept_tests {
+    use super::*;
+    use crate::volume::Volume;
+
+    /// A kept build is reused for the same samples and options (the same
+    /// gradients, not a copy), rebuilt when the options or the samples
+    /// change, and a kept block table is a fresh one's (tests/cli.rs
+    /// renders orbits from kept builds against single frames).
+    #[test]
+    fn tables_keep_the_build_for_the_same_samples_and_options() {
+        let vol = crate::datasets::load("hipip", None).unwrap();
+        let lat = vol.whole_lattice();
+        let st = Storage::Linear(lat.view());
+        // Without keeping large builds the gradients are built each time
+        // and not kept; the block table is.
+        let small = Tables::default();
+        let pre = KernelOptions {
+            precomputed_gradients: true,
+            ..KernelOptions::default()
+        };
+        Samples::for_path_kept(st, &pre, &small).unwrap();
+        assert!(!small.is_kept());
+        Samples::for_path_kept(st, &KernelOptions::default(), &small).unwrap();
+        assert!(small.is_kept());
+        let tables = Tables::keeping_large();
+        assert!(!tables.is_kept());
+        let grads = |s: &Samples| match s {
+            Samples::Precomputed(g) => g.clone(),
+            _ => panic!("expected precomputed gradients"),
+        };
+        let a = grads(&Samples::for_path_kept(st, &pre, &tables).unwrap());
+        assert!(tables.is_kept());
+        let b = grads(&Samples::for_path_kept(st, &pre, &tables).unwrap());
+        assert!(Arc::ptr_eq(&a, &b), "the kept gradients are reused");
+        // Other options: a block table, then the gradients built anew.
+        let def = KernelOptions::default();
+        let blocks = Samples::for_path_kept(st, &def, &tables).unwrap();
+        assert!(matches!(blocks, Samples::LinearBlocks(_)));
+        let c = grads(&Samples::for_path_kept(st, &pre, &tables).unwrap());
+        assert!(!Arc::ptr_eq(&a, &c), "rebuilt after other options");
+        // Other samples (another volume's lattice): built anew.
+        let other = Volume::new("o", [16; 3], [1.0; 3], vec![7; 16 * 16 * 16]).unwrap();
+        let olat = other.whole_lattice();
+        let d =
+            grads(&Samples::for_path_kept(Storage::Linear(olat.view()), &pre, &tables).unwrap());
+        assert_ne!(d.geom.desc.dims, c.geom.desc.dims);
+        // A kept block table is what a fresh one is.
+        Samples::for_path_kept(st, &def, &tables).unwrap();
+        let kept = Samples::for_path_kept(st, &def, &tables).unwrap();
+        let fresh = Samples::for_path(st, &def).unwrap();
+        match (&kept, &fresh) {
+            (Samples::LinearBlocks(k), Samples::LinearBlocks(f)) => {
+                assert_eq!(k.minmax, f.minmax);
+                assert_eq!(k.geom, f.geom);
+                assert_eq!(k.lat.data.as_ptr(), f.lat.data.as_ptr());
+            }
+            _ => panic!("expected block tables"),
+        }
+    }
 }

@@ -35,48 +35,83 @@ pub fn block_counts(dims: [usize; 3], edge: usize) -> [usize; 3] {
 /// element-wise loop the compiler vectorizes), and each block's range is
 /// then that row's over its E + 1 columns. Taking the range of each
 /// block's E + 1 voxels of every voxel row instead, a call per 9 bytes at
-/// E = 8, read a 1024³ volume at 0.55 GB/s (1.9 s of a 2.4 s cost split on
-/// an AMD EPYC). [`block_ranges_plain`] is that way, the reference.
+/// E = 8, took 8.5× as long for the skull's 256³ (`benches/tables.rs`,
+/// AMD EPYC, both over the threads: 34.3 against 4.0 ms) and most of a
+/// 1024³ volume's cost split. [`block_ranges_plain`] is that way, the
+/// reference.
 pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Result<BlockRanges> {
+    by_block_rows(src, edge, bz, |g, z_block| {
+        let (d, blocks) = (g.d, g.blocks);
+        let mut mm = vec![[u16::MAX, u16::MIN]; blocks[0] * blocks[1]];
+        let mut band = Vec::new();
+        let (mut lo, mut hi) = (vec![u16::MAX; d[0]], vec![u16::MIN; d[0]]);
+        for by in 0..blocks[1] {
+            let ys = g.voxels(by, 1);
+            lo.fill(u16::MAX);
+            hi.fill(u16::MIN);
+            for z in g.voxels(z_block, 2) {
+                band.resize(ys.len() * d[0] * g.bw, 0);
+                g.src.read_block(z, ys.clone(), 0..d[0], &mut band)?;
+                for row in band.chunks_exact(d[0] * g.bw) {
+                    fold_columns(g.voxel, row, &mut lo, &mut hi);
+                }
+            }
+            for bx in 0..blocks[0] {
+                mm[by * blocks[0] + bx] = columns_range(&lo, &hi, g.voxels(bx, 0));
+            }
+        }
+        Ok(mm)
+    })
+}
+
+/// A source's blocks of E³ cells, as [`block_ranges`] walks them.
+struct Grid<'s> {
+    src: &'s dyn VoxelSource,
+    edge: usize,
+    d: [usize; 3],
+    blocks: [usize; 3],
+    voxel: Voxel,
+    bw: usize,
+}
+
+impl Grid<'_> {
+    /// The voxels of block `b` along axis `a`: b·E ..= min((b+1)·E, d − 1).
+    fn voxels(&self, b: usize, a: usize) -> Range<usize> {
+        b * self.edge..((b + 1) * self.edge).min(self.d[a] - 1) + 1
+    }
+}
+
+/// The ranges of the block rows `bz` of `src`, each row's (x fastest) from
+/// `row(grid, z_block)`, the rows over rayon.
+fn by_block_rows(
+    src: &dyn VoxelSource,
+    edge: usize,
+    bz: Range<usize>,
+    row: impl Fn(&Grid, usize) -> Result<Vec<[u16; 2]>> + Sync,
+) -> Result<BlockRanges> {
     use rayon::prelude::*;
     assert!(edge > 0, "block edge must be positive");
     let d = src.dims();
-    let blocks = block_counts(d, edge);
-    let voxels = |b: usize, a: usize| b * edge..((b + 1) * edge).min(d[a] - 1) + 1;
-    let per_row = blocks[0] * blocks[1];
-    let (voxel, bw) = (src.voxel(), src.voxel().bytes());
+    let g = Grid {
+        src,
+        edge,
+        d,
+        blocks: block_counts(d, edge),
+        voxel: src.voxel(),
+        bw: src.voxel().bytes(),
+    };
     let rows: Vec<Result<Vec<[u16; 2]>>> = bz
         .clone()
         .into_par_iter()
-        .map(|z_block| {
-            let mut mm = vec![[u16::MAX, u16::MIN]; per_row];
-            let mut band = Vec::new();
-            let (mut lo, mut hi) = (vec![u16::MAX; d[0]], vec![u16::MIN; d[0]]);
-            for by in 0..blocks[1] {
-                let ys = voxels(by, 1);
-                lo.fill(u16::MAX);
-                hi.fill(u16::MIN);
-                for z in voxels(z_block, 2) {
-                    band.resize(ys.len() * d[0] * bw, 0);
-                    src.read_block(z, ys.clone(), 0..d[0], &mut band)?;
-                    for row in band.chunks_exact(d[0] * bw) {
-                        fold_columns(voxel, row, &mut lo, &mut hi);
-                    }
-                }
-                for bx in 0..blocks[0] {
-                    mm[by * blocks[0] + bx] = columns_range(&lo, &hi, voxels(bx, 0));
-                }
-            }
-            Ok(mm)
-        })
+        .map(|z_block| row(&g, z_block))
         .collect();
-    let mut minmax = Vec::with_capacity(per_row * bz.len());
+    let mut minmax = Vec::with_capacity(g.blocks[0] * g.blocks[1] * bz.len());
     for r in rows {
         minmax.extend(r?);
     }
     Ok(BlockRanges {
         edge,
-        blocks,
+        blocks: g.blocks,
         bz,
         minmax,
     })
@@ -117,49 +152,45 @@ pub fn block_ranges_plain(
     edge: usize,
     bz: Range<usize>,
 ) -> Result<BlockRanges> {
-    use rayon::prelude::*;
-    assert!(edge > 0, "block edge must be positive");
-    let d = src.dims();
-    let blocks = block_counts(d, edge);
-    let voxels = |b: usize, a: usize| b * edge..((b + 1) * edge).min(d[a] - 1) + 1;
-    let per_row = blocks[0] * blocks[1];
-    let (voxel, bw) = (src.voxel(), src.voxel().bytes());
-    let rows: Vec<Result<Vec<[u16; 2]>>> = bz
-        .clone()
-        .into_par_iter()
-        .map(|z_block| {
-            let mut mm = vec![[u16::MAX, u16::MIN]; per_row];
-            let mut band = Vec::new();
-            for z in voxels(z_block, 2) {
-                for by in 0..blocks[1] {
-                    let ys = voxels(by, 1);
-                    band.resize(ys.len() * d[0] * bw, 0);
-                    src.read_block(z, ys, 0..d[0], &mut band)?;
-                    for row in band.chunks_exact(d[0] * bw) {
-                        for bx in 0..blocks[0] {
-                            let xs = voxels(bx, 0);
-                            let (lo, hi) =
-                                voxel.range((u32::MAX, 0), &row[xs.start * bw..xs.end * bw]);
-                            let m = &mut mm[by * blocks[0] + bx];
-                            m[0] = m[0].min(lo.min(u16::MAX as u32) as u16);
-                            m[1] = m[1].max(hi as u16);
-                        }
+    by_block_rows(src, edge, bz, |g, z_block| {
+        let (d, blocks, bw) = (g.d, g.blocks, g.bw);
+        let mut mm = vec![[u16::MAX, u16::MIN]; blocks[0] * blocks[1]];
+        let mut band = Vec::new();
+        for z in g.voxels(z_block, 2) {
+            for by in 0..blocks[1] {
+                let ys = g.voxels(by, 1);
+                band.resize(ys.len() * d[0] * bw, 0);
+                g.src.read_block(z, ys, 0..d[0], &mut band)?;
+                for row in band.chunks_exact(d[0] * bw) {
+                    for bx in 0..blocks[0] {
+                        let xs = g.voxels(bx, 0);
+                        let (lo, hi) = g
+                            .voxel
+                            .range((u32::MAX, 0), &row[xs.start * bw..xs.end * bw]);
+                        let m = &mut mm[by * blocks[0] + bx];
+                        m[0] = m[0].min(lo.min(u16::MAX as u32) as u16);
+                        m[1] = m[1].max(hi as u16);
                     }
                 }
             }
-            Ok(mm)
-        })
-        .collect();
-    let mut minmax = Vec::with_capacity(per_row * bz.len());
-    for r in rows {
-        minmax.extend(r?);
-    }
-    Ok(BlockRanges {
-        edge,
-        blocks,
-        bz,
-        minmax,
+        }
+        Ok(mm)
     })
+}
+
+/// Bytes in runs of a few values (so neighbouring blocks differ), from a
+/// xorshift seeded with `seed`: test data for the block ranges here and
+/// in `bricks.rs`.
+#[cfg(test)]
+pub(crate) fn test_bytes(n: usize, mut seed: u64) -> Vec<u8> {
+    (0..n)
+        .map(|i| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            ((seed % 7) as u8).wrapping_mul(i as u8 / 40)
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -173,20 +204,11 @@ mod tests {
     /// the kernel uses, all block rows and a part of them.
     #[test]
     fn column_fold_equals_the_plain_ranges() {
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
         for dims in [[17, 9, 33], [64, 65, 16], [2, 40, 9], [31, 2, 2]] {
             for voxel in [Voxel::U8, Voxel::U16] {
                 let n = dims.iter().product::<usize>() * voxel.bytes();
                 // Values in runs, so blocks differ from one another.
-                let data: Vec<u8> = (0..n)
-                    .map(|i| ((next() % 7) as u8) * (i as u8 / 50))
-                    .collect();
+                let data = test_bytes(n, 0x2545_f491_4f6c_dd1d);
                 let vol = Volume::from_bytes("t", dims, [1.0; 3], voxel, data).unwrap();
                 for edge in [8, 16, 32, 64] {
                     let nz = block_counts(dims, edge)[2];

@@ -109,7 +109,7 @@ pub struct RenderedFrame {
 #[allow(clippy::too_many_arguments)] // the rank's share and frame
 pub fn render_half(
     (m, moves): (&Arc<Manifest>, usize),
-    file: &RankFile,
+    (file, tables): (&RankFile, Option<&kernel::paths::Tables>),
     rank: usize,
     (load_s, reload_s): (f64, f64),
     (index, spec): (usize, FrameSpec),
@@ -132,7 +132,7 @@ pub fn render_half(
     let px = plan.pixel_set(rank, m.spacing);
     // -- render (3.6)
     let rendered = raycast::render_rank(
-        file,
+        (file, tables),
         plan.camera,
         m.spacing,
         m.cells(),
@@ -295,7 +295,7 @@ pub fn run_rank(
     let epoch = Instant::now();
     let f = render_half(
         (&Arc::new(m.clone()), 0),
-        file,
+        (file, None),
         comm.rank(),
         (load_s, 0.0),
         (0, frame.clone()),

@@ -72,6 +72,9 @@ pub struct LoadedShare<'a> {
     pub seconds: f64,
     /// When the load started, seconds after the epoch.
     pub t0: f64,
+    /// What the kernel path built from the share (block table, gradients),
+    /// kept for the share's next frames.
+    pub tables: kernel::paths::Tables,
 }
 
 /// The frames of a run, as every rank sees them.
@@ -444,7 +447,7 @@ fn render_frame<'f>(
     let (_, s) = cur.as_ref().expect("a share was loaded");
     let mut r = render_half(
         (&m, moves),
-        &s.share,
+        (&s.share, Some(&s.tables)),
         rank,
         (s.seconds, reload_s),
         (f, frames.spec(f)),

@@ -39,7 +39,7 @@ pub struct Rendered {
 /// pass None.
 #[allow(clippy::too_many_arguments)] // one argument per part of the frame
 pub fn render_rank(
-    file: &RankFile,
+    (file, tables): (&RankFile, Option<&kernel::paths::Tables>),
     camera: Camera,
     spacing: [f64; 3],
     cells: [i64; 3],
@@ -53,7 +53,12 @@ pub fn render_rank(
     // another rank renders, it slowed that render down.
     let _guard = render_token.map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
     let h = &file.header;
-    let samples = Samples::for_path(file.storage(), &frame.kernel)?;
+    // What the path builds from the share (the block table, gradients)
+    // is kept for the share's next frames where the caller keeps `tables`.
+    let samples = match tables {
+        Some(t) => Samples::for_path_kept(file.storage(), &frame.kernel, t)?,
+        None => Samples::for_path(file.storage(), &frame.kernel)?,
+    };
     let scene = Scene::new(
         samples.lattice(),
         h.domain(),

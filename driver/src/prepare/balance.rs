@@ -261,7 +261,7 @@ pub struct Probe {
 const SHADOW_MARGIN: f64 = 1e-7;
 
 /// Bytes of voxel planes the probe reads before its rays cross them in
-/// parallel (at least one plane): one plane of a 512² volume, 8 of the
+/// parallel (at least one plane): two planes of a 512² 8-bit volume, 8 of the
 /// 256² skull. 8 MiB slabs made no measurable difference on a 1024³
 /// volume (AMD EPYC); the buffer stays small beside a node's memory.
 const SLAB_BYTES: usize = 512 << 10;
@@ -446,36 +446,39 @@ impl Probe {
                 1.0 / z.max(z_min).powi(2)
             }
         };
-        // Each ray's prefix sums, the rays in parallel.
+        // Each ray's prefix sums, the rays in parallel (a perspective
+        // probe's sample weights too: each computed once).
         let cap = origins.len() * (k + 1);
         let (mut depth, mut skipped) = (vec![0.0f64; cap], vec![0.0f64; cap]);
-        depth
-            .par_chunks_mut(k + 1)
-            .zip(skipped.par_chunks_mut(k + 1))
-            .enumerate()
-            .with_min_len(RAYS_PER_JOB)
-            .for_each(|(ri, (depth, skipped))| {
-                let (mut d, mut sk) = (0.0f64, 0.0f64);
+        let mut count = vec![0.0f64; if persp { cap } else { 0 }];
+        let prefix =
+            |ri: usize, depth: &mut [f64], skipped: &mut [f64], mut count: Option<&mut [f64]>| {
+                let (mut d, mut sk, mut n) = (0.0f64, 0.0f64, 0.0f64);
                 for ks in 0..k {
                     let wk = if persp { weight_at(ri, ks) } else { 1.0 };
                     d += local[2 * (ri * k + ks)] as f64;
                     sk += wk * local[2 * (ri * k + ks) + 1] as f64;
                     depth[ks + 1] = d;
                     skipped[ks + 1] = sk;
+                    if let Some(c) = count.as_deref_mut() {
+                        n += wk;
+                        c[ks + 1] = n;
+                    }
                 }
-            });
-        let mut count = vec![0.0f64; if persp { cap } else { 0 }];
-        count
+            };
+        let rows = depth
             .par_chunks_mut(k + 1)
-            .enumerate()
-            .with_min_len(RAYS_PER_JOB)
-            .for_each(|(ri, count)| {
-                let mut n = 0.0f64;
-                for ks in 0..k {
-                    n += weight_at(ri, ks);
-                    count[ks + 1] = n;
-                }
-            });
+            .zip(skipped.par_chunks_mut(k + 1));
+        if persp {
+            rows.zip(count.par_chunks_mut(k + 1))
+                .enumerate()
+                .with_min_len(RAYS_PER_JOB)
+                .for_each(|(ri, ((d, s), c))| prefix(ri, d, s, Some(c)));
+        } else {
+            rows.enumerate()
+                .with_min_len(RAYS_PER_JOB)
+                .for_each(|(ri, (d, s))| prefix(ri, d, s, None));
+        }
         Ok(Probe {
             dir,
             centre,
