@@ -1022,10 +1022,20 @@ fn orbit_frames_from_kept_tables_equal_single_renders() {
                 "40,32",
             ];
             base.extend(extra);
-            let pat = p("k%d.png");
+            let (pat, st) = (p("k%d.png"), p("k.jsonl"));
             let mut a = base.clone();
-            a.extend(["--orbit", "3", "--out", &pat]);
+            a.extend(["--orbit", "3", "--out", &pat, "--stats", &st]);
             run_ok(&a);
+            // Every frame's stats give each rank's setup before its render.
+            for l in std::fs::read_to_string(&st).unwrap().lines() {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                let setup = v["setup_s"].as_array().unwrap();
+                assert_eq!(setup.len(), ranks.parse::<usize>().unwrap(), "{l}");
+                assert!(
+                    setup.iter().all(|x| x.as_f64().is_some_and(|s| s >= 0.0)),
+                    "{l}"
+                );
+            }
             for (f, az) in [(1, "150,20"), (2, "270,20")] {
                 let one = p("one.png");
                 let mut b = base.clone();

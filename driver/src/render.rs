@@ -1000,6 +1000,7 @@ fn run_single(job: &RenderJob, src: &VolumeSource) -> Result<()> {
         render_s_max: med,
         render_cpu_s: vec![cpu_med],
         render_cpu_s_max: cpu_med,
+        setup_s: vec![f.setup_seconds],
         repeat_render_s_min: times[0],
         repeat_render_s_max: times[times.len() - 1],
         repeat: job.repeat,

@@ -145,6 +145,9 @@ pub struct SingleStats {
     /// entry: the median over the repeats), and its maximum.
     pub render_cpu_s: Vec<f64>,
     pub render_cpu_s_max: f64,
+    /// Seconds before the first render, as in [`FrameStats`] (one entry:
+    /// built once for every repeat).
+    pub setup_s: Vec<f64>,
     /// The fastest and slowest of the `repeat` renders.
     pub repeat_render_s_min: f64,
     pub repeat_render_s_max: f64,
@@ -227,6 +230,12 @@ pub struct FrameStats {
     pub load_s: Vec<f64>,
     pub render_s: Vec<f64>,
     pub render_s_max: f64,
+    /// Per rank, the seconds before its render: what the kernel path
+    /// builds from the share (kept from frame to frame,
+    /// `kernel::paths::Tables`), the scene and the partial image. Absent
+    /// in older stats.
+    #[serde(default)]
+    pub setup_s: Vec<f64>,
     /// (max − mean)/max of the per-rank render times, in percent (the
     /// measure of the paper's Figure 5).
     pub load_imbalance_pct: f64,
@@ -564,6 +573,7 @@ pub fn frame_stats(
     let render_s = col(&|f| f.render_s);
     let rmax = max(&render_s);
     let render_cpu_s = col(&|f| f.render_cpu_s);
+    let setup_s = col(&|f| f.setup_s);
     let (composite_s, convert_s, gather_s) = (
         col(&|f| f.composite_s),
         col(&|f| f.convert_s),
@@ -626,6 +636,7 @@ pub fn frame_stats(
         render_cpu_s_max: max(&render_cpu_s),
         cpu_imbalance_pct: 100.0 * crate::frame::rebalance::imbalance(&render_cpu_s),
         render_cpu_s,
+        setup_s,
         work_imbalance_pct: 100.0 * crate::frame::rebalance::imbalance(&work),
         evaluated: per_rank,
         walked: r.figures.iter().map(|f| f.samples).collect(),

@@ -15,6 +15,8 @@ pub struct RankFigures {
     /// moved (`--rebalance`: what moving data between ranks costs).
     pub reload_s: f64,
     pub render_s: f64,
+    /// Seconds before the render (`raycast::Rendered::setup_seconds`).
+    pub setup_s: f64,
     /// The pool's workers' CPU seconds during the render, shared among
     /// them (`kernel::cpu_clock`): the render's time without the time its
     /// workers were not running.

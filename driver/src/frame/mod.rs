@@ -241,6 +241,7 @@ pub fn finish_half(
         load_s,
         reload_s,
         render_s: r.seconds,
+        setup_s: r.setup_seconds,
         render_cpu_s: r.cpu_seconds,
         composite_s: c.seconds,
         convert_s,

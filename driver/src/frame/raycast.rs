@@ -26,6 +26,10 @@ pub struct Rendered {
     pub tile: Tile,
     /// Wall seconds of the render.
     pub seconds: f64,
+    /// Wall seconds before it, after the rank's turn came: what the path
+    /// builds from the share (the block table, gradients: next to nothing
+    /// when kept, `kernel::paths::Tables`), the scene and the partial image.
+    pub setup_seconds: f64,
     /// The pool's workers' CPU seconds during the render, shared among
     /// them ([`kernel::cpu_clock`]; 0 where thread clocks are unavailable).
     pub cpu_seconds: f64,
@@ -52,6 +56,7 @@ pub fn render_rank(
     // layout's block table, the scene, the partial image): done while
     // another rank renders, it slowed that render down.
     let _guard = render_token.map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
+    let setup = Instant::now();
     let h = &file.header;
     // What the path builds from the share (the block table, gradients)
     // is kept for the share's next frames where the caller keeps `tables`.
@@ -94,6 +99,7 @@ pub fn render_rank(
     // time, not in `render_s`.)
     let clock = PoolClock::start(pool);
     let t = Instant::now();
+    let setup_seconds = (t - setup).as_secs_f64();
     let counts =
         pool.install(|| paths::render(&frame.kernel, &scene, &samples, &crop, &mut img))?;
     let seconds = t.elapsed().as_secs_f64();
@@ -102,6 +108,7 @@ pub fn render_rank(
     Ok(Rendered {
         tile: Tile { rect, px: img },
         seconds,
+        setup_seconds,
         cpu_seconds,
         counts,
         resident_bytes: samples.resident_bytes(),
@@ -124,6 +131,9 @@ pub struct WholeFrames {
     pub img: Vec<Rgba>,
     /// Seconds of each frame, in the order rendered.
     pub seconds: Vec<f64>,
+    /// Seconds before the first frame (as [`Rendered::setup_seconds`]: the
+    /// path's tables, built once for every repeat, and the scene).
+    pub setup_seconds: f64,
     /// The workers' shared CPU seconds of each frame (as
     /// [`Rendered::cpu_seconds`]).
     pub cpu_seconds: Vec<f64>,
@@ -146,6 +156,7 @@ pub fn render_volume(
     pool: &rayon::ThreadPool,
 ) -> Result<WholeFrames> {
     let lat = vol.whole_lattice();
+    let setup = Instant::now();
     let samples = Samples::for_path(Storage::Linear(lat.view()), kernel)?;
     let (lo, hi) = world_box(vol);
     let cam = Camera::new(spec, lo, hi)?;
@@ -166,6 +177,7 @@ pub fn render_volume(
     };
     let pixels = PixelSet::full(spec.width, spec.height);
     let mut img: Vec<Rgba> = vec![[0.0; 4]; pixels.len()];
+    let setup_seconds = setup.elapsed().as_secs_f64();
     let mut seconds = Vec::with_capacity(repeat);
     let mut cpu_seconds = Vec::with_capacity(repeat);
     let mut counts = Counts::default();
@@ -179,6 +191,7 @@ pub fn render_volume(
     Ok(WholeFrames {
         img,
         seconds,
+        setup_seconds,
         cpu_seconds,
         counts,
         resident_bytes: samples.resident_bytes(),

@@ -479,6 +479,7 @@ mod tests {
                 px: Vec::new(),
             },
             seconds: 0.5,
+            setup_seconds: 0.125,
             cpu_seconds: 0.25,
             counts: kernel::simd::Counts {
                 samples: 1000,
