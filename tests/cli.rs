@@ -995,8 +995,9 @@ fn an_orbit_writes_every_frame_and_its_stats() {
 
 /// What the kernel path builds from a share is kept for the share's next
 /// frames (`kernel::paths::Tables`; large builds only where the process
-/// holds one rank): every frame of an orbit is still byte for byte a
-/// single render of its view, on one rank and on four. The flag sets
+/// holds one rank): frames 1 and 2 of an orbit, rendered from what frame
+/// 0 built, are byte for byte single renders of their views, on one rank
+/// and on four. The flag sets
 /// build the linear block table (default), gradients from a linear and
 /// from a bricked share, a linear copy of a bricked share (the scalar
 /// path), and nothing (bricked shares on the SIMD path).
