@@ -5,11 +5,11 @@
 //! the 64 boxes of a Kd split (`Probe::samples`, the rays over each box's
 //! shadow only, against `Probe::samples_all_rays`). The 256³ skull:
 //! `cargo bench --bench tables`.
+mod common;
 use comm::partition::kd_tree;
 use criterion::{criterion_group, criterion_main, Criterion};
 use driver::prepare::balance::{FrameView, Probe};
 use kernel::bricks::{block_minmax, block_minmax_plain, BrickGeom};
-use kernel::camera::{CameraSpec, Projection};
 use kernel::ranges::{block_counts, block_ranges, block_ranges_plain};
 use kernel::transfer::TransferFunction;
 
@@ -37,18 +37,7 @@ fn bench(c: &mut Criterion) {
     });
     let tf = TransferFunction::preset("skull").unwrap();
     let view = FrameView {
-        camera: CameraSpec {
-            az_deg: 30.0,
-            el_deg: 20.0,
-            projection: Projection::Ortho,
-            width: 1024,
-            height: 1024,
-            zoom: 1.0,
-            up: kernel::camera::DEFAULT_UP,
-            roll_deg: 0.0,
-            focal: None,
-            position: None,
-        },
+        camera: common::spec(1024),
         step: 0.5,
         ert: 0.99,
         skip: Some(edge),

@@ -1025,7 +1025,7 @@ fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
     bl.lat.desc.dims[1] = 0;
     bl.geom.desc = flat.lattice.desc;
     bl.geom.nb = [2, 0, 1];
-    bl.minmax.clear();
+    bl.minmax = Default::default();
     let e = refused(&flat, kernel::simd::Source::Linear(&bl));
     assert!(e.contains("at least 4 samples"), "{e}");
     // 16-bit samples (#12) with an 8-bit table (257 entries, not 4081).

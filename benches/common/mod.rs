@@ -18,19 +18,7 @@ pub fn scene<'a>(
 ) -> Scene<'a> {
     let cl = vol.cells();
     let hi = glam::DVec3::new(cl[0] as f64, cl[1] as f64, cl[2] as f64);
-    let spec = CameraSpec {
-        az_deg: 30.0,
-        el_deg: 20.0,
-        projection: Projection::Ortho,
-        width: px,
-        height: px,
-        zoom: 1.0,
-        up: kernel::camera::DEFAULT_UP,
-        roll_deg: 0.0,
-        focal: None,
-        position: None,
-    };
-    let cam = Camera::new(spec, glam::DVec3::ZERO, hi).unwrap();
+    let cam = Camera::new(spec(px), glam::DVec3::ZERO, hi).unwrap();
     Scene::new(
         lat.view(),
         Domain::WHOLE,
@@ -47,6 +35,22 @@ pub fn scene<'a>(
         1.0,
     )
     .unwrap()
+}
+
+/// The default view (30, 20), orthographic, on a square of `px` pixels.
+pub fn spec(px: u32) -> CameraSpec {
+    CameraSpec {
+        az_deg: 30.0,
+        el_deg: 20.0,
+        projection: Projection::Ortho,
+        width: px,
+        height: px,
+        zoom: 1.0,
+        up: kernel::camera::DEFAULT_UP,
+        roll_deg: 0.0,
+        focal: None,
+        position: None,
+    }
 }
 
 /// Kernel options for a path name: "simd" (skipping on, the best

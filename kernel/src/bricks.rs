@@ -183,6 +183,13 @@ impl BrickGeom {
     pub fn shift(&self) -> u32 {
         self.edge.trailing_zeros()
     }
+    /// The stored samples along axis `a` that block `b`'s cells
+    /// interpolate (its corners b·E − phase ..= (b+1)·E − phase), those
+    /// the lattice holds: what a linear block's (min, max) covers.
+    pub fn block_samples(&self, b: usize, a: usize) -> std::ops::Range<usize> {
+        let (e, ph) = (self.edge, self.phase[a]);
+        (b * e).saturating_sub(ph)..((b + 1) * e + 1 - ph).min(self.desc.dims[a])
+    }
     /// Index of brick (bx, by, bz).
     pub fn index(&self, b: [usize; 3]) -> usize {
         b[0] + self.nb[0] * (b[1] + self.nb[1] * b[2])
@@ -341,7 +348,7 @@ impl<'a> Bricks<'a> {
 pub struct Blocks<'a> {
     pub lat: Lattice<'a>,
     pub geom: BrickGeom,
-    pub minmax: Vec<[u16; 2]>,
+    pub minmax: std::sync::Arc<Vec<[u16; 2]>>,
 }
 
 impl<'a> Blocks<'a> {
@@ -359,7 +366,11 @@ impl<'a> Blocks<'a> {
 
     fn with_geom(lat: Lattice<'a>, geom: BrickGeom) -> Result<Self> {
         let minmax = block_minmax(&lat, &geom);
-        Ok(Blocks { lat, geom, minmax })
+        Ok(Blocks {
+            lat,
+            geom,
+            minmax: std::sync::Arc::new(minmax),
+        })
     }
 
     /// Offset of each block's first sample in the linear data (negative
@@ -444,7 +455,7 @@ impl Gradients {
         }
         Ok(Gradients {
             geom: b.geom,
-            minmax: b.minmax,
+            minmax: std::sync::Arc::unwrap_or_clone(b.minmax),
             packed,
         })
     }
@@ -465,11 +476,9 @@ impl Gradients {
 /// and, before `paths::Tables`, once per frame.
 /// [`block_minmax_plain`] is that way, the reference.
 pub fn block_minmax(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
-    let (edge, ph, d) = (geom.edge, geom.phase, lat.desc.dims);
+    let d = lat.desc.dims;
     let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
-    let r = |b: usize, a: usize| {
-        (b * edge).saturating_sub(ph[a])..((b + 1) * edge + 1 - ph[a]).min(d[a])
-    };
+    let r = |b: usize, a: usize| geom.block_samples(b, a);
     let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
     let (mut lo, mut hi) = (vec![u16::MAX; d[0]], vec![u16::MIN; d[0]]);
     for bz in 0..geom.nb[2] {
@@ -498,11 +507,9 @@ pub fn block_minmax(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
 /// [`block_minmax`] the plain way, one range per block per row: the
 /// reference the tests and `benches/tables.rs` compare it with.
 pub fn block_minmax_plain(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
-    let (edge, ph, d) = (geom.edge, geom.phase, lat.desc.dims);
+    let d = lat.desc.dims;
     let (voxel, w) = (lat.desc.voxel, lat.desc.voxel.bytes());
-    let r = |b: usize, a: usize| {
-        (b * edge).saturating_sub(ph[a])..((b + 1) * edge + 1 - ph[a]).min(d[a])
-    };
+    let r = |b: usize, a: usize| geom.block_samples(b, a);
     let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
     for bz in 0..geom.nb[2] {
         for by in 0..geom.nb[1] {

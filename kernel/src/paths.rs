@@ -120,8 +120,8 @@ impl Default for KernelOptions {
 pub const LINEAR_BLOCK: usize = 8;
 
 /// Samples in the layout a path reads. What a path builds from the
-/// stored samples is held in an `Arc` (or, for the block table, a few
-/// bytes per block), so [`Tables`] can keep it for the next frame.
+/// stored samples is held in an `Arc`, so [`Tables`] can keep it for the
+/// next frame without a copy.
 pub enum Samples<'a> {
     Linear(Lattice<'a>),
     LinearOwned(Arc<LatticeBuf>),
@@ -163,7 +163,7 @@ enum Built {
     /// Nothing built: the path reads the stored samples as they are.
     Nothing,
     LinearOwned(Arc<LatticeBuf>),
-    Blocks(BrickGeom, Vec<[u16; 2]>),
+    Blocks(BrickGeom, Arc<Vec<[u16; 2]>>),
     BrickedOwned(Arc<BricksBuf>),
     Precomputed(Arc<Gradients>),
 }
@@ -380,12 +380,17 @@ mod kept_tests {
         let d =
             grads(&Samples::for_path_kept(Storage::Linear(olat.view()), &pre, &tables).unwrap());
         assert_ne!(d.geom.desc.dims, c.geom.desc.dims);
-        // A kept block table is what a fresh one is.
-        Samples::for_path_kept(st, &def, &tables).unwrap();
+        // A kept block table is the first build's (not a copy) and what a
+        // fresh one is.
+        let first = Samples::for_path_kept(st, &def, &tables).unwrap();
         let kept = Samples::for_path_kept(st, &def, &tables).unwrap();
         let fresh = Samples::for_path(st, &def).unwrap();
-        match (&kept, &fresh) {
-            (Samples::LinearBlocks(k), Samples::LinearBlocks(f)) => {
+        match (&first, &kept, &fresh) {
+            (Samples::LinearBlocks(a), Samples::LinearBlocks(k), Samples::LinearBlocks(f)) => {
+                assert!(
+                    Arc::ptr_eq(&a.minmax, &k.minmax),
+                    "the kept table is reused"
+                );
                 assert_eq!(k.minmax, f.minmax);
                 assert_eq!(k.geom, f.geom);
                 assert_eq!(k.lat.data.as_ptr(), f.lat.data.as_ptr());
