@@ -469,7 +469,7 @@ impl Gradients {
 /// Each block's (min, max) over the samples its cells' values
 /// interpolate, those of them the lattice holds ([`Blocks`]): a row of
 /// blocks at a time, its voxel rows folded column by column
-/// (`ranges::fold_columns`), then each block's range over its columns.
+/// (`ranges::fold_rows`), then each block's range over its columns.
 /// Taking the range of each block's 9 samples of every row instead (a
 /// call per 9 bytes at E = 8) took 12× as long for the skull's 256³
 /// (`benches/tables.rs`, AMD EPYC: 64.7 against 5.3 ms), once per share
@@ -486,15 +486,15 @@ pub fn block_minmax(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
             lo.fill(u16::MAX);
             hi.fill(u16::MIN);
             for z in r(bz, 2) {
-                for y in r(by, 1) {
-                    let row = d[0] * (y + d[1] * z) * w;
-                    crate::ranges::fold_columns(
-                        voxel,
-                        &lat.data[row..row + d[0] * w],
-                        &mut lo,
-                        &mut hi,
-                    );
-                }
+                // The block row's voxel rows of plane z lie one after another.
+                let ys = r(by, 1);
+                let at = |y: usize| d[0] * (y + d[1] * z) * w;
+                crate::ranges::fold_rows(
+                    voxel,
+                    &lat.data[at(ys.start)..at(ys.end)],
+                    &mut lo,
+                    &mut hi,
+                );
             }
             for bx in 0..geom.nb[0] {
                 minmax[geom.index([bx, by, bz])] = crate::ranges::columns_range(&lo, &hi, r(bx, 0));

@@ -52,9 +52,7 @@ pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Res
             for z in g.voxels(z_block, 2) {
                 band.resize(ys.len() * d[0] * g.bw, 0);
                 g.src.read_block(z, ys.clone(), 0..d[0], &mut band)?;
-                for row in band.chunks_exact(d[0] * g.bw) {
-                    fold_columns(g.voxel, row, &mut lo, &mut hi);
-                }
+                fold_rows(g.voxel, &band, &mut lo, &mut hi);
             }
             for bx in 0..blocks[0] {
                 mm[by * blocks[0] + bx] = columns_range(&lo, &hi, g.voxels(bx, 0));
@@ -62,6 +60,150 @@ pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Res
         }
         Ok(mm)
     })
+}
+
+/// The planes that the block rows `bz` of a volume `d` planes deep at edge
+/// `edge` span: bz.start·E ..= min(bz.end·E, d − 1) (none for no rows).
+pub fn row_planes(bz: &Range<usize>, edge: usize, d: usize) -> Range<usize> {
+    if bz.is_empty() {
+        return 0..0;
+    }
+    bz.start * edge..(bz.end * edge).min(d - 1) + 1
+}
+
+/// [`block_ranges`] from planes a caller reads anyway, handed over in z
+/// order: the cost split reads every plane for its probe samples
+/// (`driver::prepare::balance::Probe`) and folds each into the ranges as
+/// it goes, so that the volume is read once, not once for the ranges and
+/// again for the probe. The result is [`block_ranges`]'s (a test compares
+/// them). Memory: 4 bytes per voxel of a row of the volume per band of
+/// blocks (half a megabyte for a 1024³ volume at E = 8) for each of the
+/// (at most two) block rows a plane belongs to.
+pub struct PlaneFold {
+    voxel: Voxel,
+    d: [usize; 3],
+    edge: usize,
+    blocks: [usize; 3],
+    bz: Range<usize>,
+    /// The next plane to fold.
+    next: usize,
+    /// The block rows begun and not finished: (row, its column minima
+    /// and maxima per band of blocks, `blocks[1]` runs of d[0]).
+    open: Vec<(usize, Vec<u16>, Vec<u16>)>,
+    minmax: Vec<[u16; 2]>,
+}
+
+impl PlaneFold {
+    /// The ranges of the block rows `bz` of a volume of `dims` voxels at
+    /// edge `edge`, `voxel` wide, to be folded from [`PlaneFold::planes`].
+    pub fn new(dims: [usize; 3], edge: usize, voxel: Voxel, bz: Range<usize>) -> Self {
+        assert!(edge > 0, "block edge must be positive");
+        let blocks = block_counts(dims, edge);
+        assert!(bz.end <= blocks[2], "block rows {bz:?} of {}", blocks[2]);
+        let mut fold = PlaneFold {
+            voxel,
+            d: dims,
+            edge,
+            blocks,
+            bz,
+            next: 0,
+            open: Vec::new(),
+            minmax: Vec::new(),
+        };
+        fold.next = fold.planes().start;
+        fold
+    }
+
+    /// The planes the block rows span, each to be folded once in order
+    /// ([`row_planes`]).
+    pub fn planes(&self) -> Range<usize> {
+        row_planes(&self.bz, self.edge, self.d[2])
+    }
+
+    /// Folds the planes from `z0` on (`planes`: one or more whole planes
+    /// of d[0]·d[1] voxels, x fastest), the next of [`PlaneFold::planes`].
+    /// Each open block row's bands of E + 1 voxel rows are folded column by
+    /// column (rayon over the bands, a band taking its rows of every plane
+    /// in turn, so its minima and maxima stay in the L1 cache); a row's
+    /// block ranges are taken from those once its last plane is in. Folding
+    /// one plane per call, each call a parallel job, took 0.24–0.27 s of a
+    /// 1024³ volume's split; slabs of 8 planes a call, 0.16–0.20 s (AMD
+    /// EPYC, 2 threads, 3 runs each).
+    pub fn fold(&mut self, z0: usize, planes: &[u8]) {
+        use rayon::prelude::*;
+        assert_eq!(z0, self.next, "planes are folded in order");
+        let (d, edge, blocks, bw) = (self.d, self.edge, self.blocks, self.voxel.bytes());
+        let (row_bytes, plane_bytes) = (d[0] * bw, d[0] * d[1] * bw);
+        assert!(
+            planes.len().is_multiple_of(plane_bytes),
+            "planes from {z0}: whole planes"
+        );
+        let zs = z0..z0 + planes.len() / plane_bytes;
+        assert!(
+            zs.end <= self.planes().end,
+            "planes {zs:?} past the block rows'"
+        );
+        self.next = zs.end;
+        // Block row b spans the planes b·E ..= min((b+1)·E, d − 1).
+        let last = |b: usize| ((b + 1) * edge).min(d[2] - 1);
+        for z in zs.clone() {
+            let b = z / edge;
+            if z.is_multiple_of(edge) && b < blocks[2] && self.bz.contains(&b) {
+                let n = blocks[1] * d[0];
+                self.open.push((b, vec![u16::MAX; n], vec![u16::MIN; n]));
+            }
+        }
+        let voxel = self.voxel;
+        for (b, lo, hi) in &mut self.open {
+            let span = (*b * edge).max(zs.start)..(last(*b) + 1).min(zs.end);
+            if span.is_empty() {
+                continue;
+            }
+            lo.par_chunks_mut(d[0])
+                .zip(hi.par_chunks_mut(d[0]))
+                .enumerate()
+                .for_each(|(by, (lo, hi))| {
+                    let ys = by * edge..((by + 1) * edge).min(d[1] - 1) + 1;
+                    for z in span.clone() {
+                        let at = (z - zs.start) * plane_bytes;
+                        let rows = &planes[at + ys.start * row_bytes..at + ys.end * row_bytes];
+                        fold_rows(voxel, rows, lo, hi);
+                    }
+                });
+        }
+        // Rows end in order: the oldest open one first.
+        while self
+            .open
+            .first()
+            .is_some_and(|(b, _, _)| last(*b) < self.next)
+        {
+            let (_, lo, hi) = self.open.remove(0);
+            for by in 0..blocks[1] {
+                let (lo, hi) = (
+                    &lo[by * d[0]..(by + 1) * d[0]],
+                    &hi[by * d[0]..(by + 1) * d[0]],
+                );
+                for bx in 0..blocks[0] {
+                    let xs = bx * edge..((bx + 1) * edge).min(d[0] - 1) + 1;
+                    self.minmax.push(columns_range(lo, hi, xs));
+                }
+            }
+        }
+    }
+
+    /// The ranges, once every plane is folded.
+    pub fn finish(self) -> BlockRanges {
+        assert!(
+            self.next == self.planes().end && self.open.is_empty(),
+            "planes left unfolded"
+        );
+        BlockRanges {
+            edge: self.edge,
+            blocks: self.blocks,
+            bz: self.bz,
+            minmax: self.minmax,
+        }
+    }
 }
 
 /// A source's blocks of E³ cells, as [`block_ranges`] walks them.
@@ -117,26 +259,35 @@ fn by_block_rows(
     })
 }
 
-/// Folds one row of voxels into per-column minima and maxima.
-pub(crate) fn fold_columns(voxel: Voxel, row: &[u8], lo: &mut [u16], hi: &mut [u16]) {
+/// Folds voxel rows (`rows`: whole rows of `lo.len()` voxels, one after
+/// another) into per-column minima and maxima: an element-wise loop the
+/// compiler vectorizes. (Folding 8-bit rows in bytes first, which SSE2
+/// has minima and maxima for, and widening once per run of rows, made no
+/// measurable difference: `benches/tables.rs`, AMD EPYC.)
+pub(crate) fn fold_rows(voxel: Voxel, rows: &[u8], lo: &mut [u16], hi: &mut [u16]) {
+    let n = lo.len();
     match voxel {
         Voxel::U8 => {
-            for ((l, h), &v) in lo.iter_mut().zip(hi.iter_mut()).zip(row) {
-                *l = (*l).min(v as u16);
-                *h = (*h).max(v as u16);
+            for row in rows.chunks_exact(n) {
+                for ((l, h), &v) in lo.iter_mut().zip(hi.iter_mut()).zip(row) {
+                    *l = (*l).min(v as u16);
+                    *h = (*h).max(v as u16);
+                }
             }
         }
         Voxel::U16 => {
-            for ((l, h), c) in lo.iter_mut().zip(hi.iter_mut()).zip(row.chunks_exact(2)) {
-                let v = u16::from_le_bytes([c[0], c[1]]);
-                *l = (*l).min(v);
-                *h = (*h).max(v);
+            for row in rows.chunks_exact(2 * n) {
+                for ((l, h), c) in lo.iter_mut().zip(hi.iter_mut()).zip(row.chunks_exact(2)) {
+                    let v = u16::from_le_bytes([c[0], c[1]]);
+                    *l = (*l).min(v);
+                    *h = (*h).max(v);
+                }
             }
         }
     }
 }
 
-/// The range of the columns `xs` of folded rows ([`fold_columns`]).
+/// The range of the columns `xs` of folded rows ([`fold_rows`]).
 pub(crate) fn columns_range(lo: &[u16], hi: &[u16], xs: Range<usize>) -> [u16; 2] {
     [
         lo[xs.clone()].iter().copied().fold(u16::MAX, u16::min),
@@ -217,6 +368,54 @@ mod tests {
                         let plain = block_ranges_plain(&vol, edge, bz.clone()).unwrap();
                         assert_eq!(fast, plain, "{dims:?} {voxel:?} edge {edge} rows {bz:?}");
                         assert!(fast.minmax.iter().any(|m| m[0] != m[1]) || n < 64);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Planes folded in order, one or three a call, give `block_ranges`'s
+    /// ranges, for every block row span (the first, a middle one, the last,
+    /// none).
+    #[test]
+    fn planes_folded_in_order_give_the_block_ranges() {
+        for dims in [
+            [17, 9, 33],
+            [64, 65, 16],
+            [2, 40, 9],
+            [31, 2, 2],
+            [9, 17, 17],
+        ] {
+            for voxel in [Voxel::U8, Voxel::U16] {
+                let n = dims.iter().product::<usize>() * voxel.bytes();
+                let data = test_bytes(n, 0x9e37_79b9_7f4a_7c15);
+                let vol = Volume::from_bytes("t", dims, [1.0; 3], voxel, data).unwrap();
+                let plane = dims[0] * dims[1] * voxel.bytes();
+                for edge in [8, 16, 32] {
+                    let nz = block_counts(dims, edge)[2];
+                    for bz in [0..nz, nz / 2..nz, 0..nz / 2, nz - 1..nz, 0..0] {
+                        let want = block_ranges(&vol, edge, bz.clone()).unwrap();
+                        // One plane a call, and slabs of 3 (the last one short).
+                        for slab in [1, 3] {
+                            let mut fold = PlaneFold::new(dims, edge, voxel, bz.clone());
+                            let all = fold.planes();
+                            let mut z0 = all.start;
+                            while z0 < all.end {
+                                let z1 = (z0 + slab).min(all.end);
+                                let mut buf = vec![0u8; (z1 - z0) * plane];
+                                for z in z0..z1 {
+                                    let out = &mut buf[(z - z0) * plane..(z - z0 + 1) * plane];
+                                    vol.read_block(z, 0..dims[1], 0..dims[0], out).unwrap();
+                                }
+                                fold.fold(z0, &buf);
+                                z0 = z1;
+                            }
+                            let got = fold.finish();
+                            assert_eq!(
+                                got, want,
+                                "{dims:?} {voxel:?} edge {edge} rows {bz:?} slab {slab}"
+                            );
+                        }
                     }
                 }
             }

@@ -19,10 +19,12 @@
 //! parts, and the view matters: at the default view a box behind the skull's front bone
 //! renders the whole brain that a front box never reaches.
 //!
-//! Under MPI each process reads 1/W of the block rows and then 1/W of the
-//! planes, and the tables are combined (every entry is written by one
-//! process, so the sum is exact): every rank computes the same planes as
-//! the in-process backend from the same numbers.
+//! The block ranges and the voxels under the probe samples come from one
+//! read of the input (`kernel::ranges::PlaneFold`). Under MPI each
+//! process reads the planes of 1/W of the block rows, and the tables are
+//! combined (every entry is written by one process, so the sum is exact):
+//! every rank computes the same planes as the in-process backend from the
+//! same numbers.
 use crate::{DriverError, Result};
 use comm::partition::{self, Balance, KdBox, Layout, Plane, Planes};
 use comm::Communicator;
@@ -260,11 +262,14 @@ pub struct Probe {
 /// 1e-14 of the square here), while the rays are 2/PROBE_RAYS apart.
 const SHADOW_MARGIN: f64 = 1e-7;
 
-/// Bytes of voxel planes the probe reads before its rays cross them in
-/// parallel (at least one plane): two planes of a 512² 8-bit volume, 8 of the
-/// 256² skull. 8 MiB slabs made no measurable difference on a 1024³
-/// volume (AMD EPYC); the buffer stays small beside a node's memory.
-const SLAB_BYTES: usize = 512 << 10;
+/// Bytes of voxel planes the probe reads (the planes in parallel) and
+/// folds into the block ranges before its rays cross them in parallel (at
+/// least one plane): 8 planes of a 1024² 8-bit volume, half the 256³
+/// skull. At 512 KiB a 1024² plane was a slab of its own, read by one
+/// thread: the reads of a 1024³ volume took 0.34–0.40 s of its split,
+/// against 0.15–0.24 s in slabs of 8 (AMD EPYC, 2 threads, 3 runs each).
+/// The buffer stays small beside a node's memory.
+const SLAB_BYTES: usize = 8 << 20;
 
 /// Probe rays a thread takes at a time when the probe is built: 16 per
 /// job made rayon's per-job cost (4096 rays, a job per 16, every plane
@@ -277,9 +282,10 @@ const RAYS_PER_JOB: usize = 256;
 pub const PROBE_SAMPLES: usize = 1024;
 
 impl Probe {
-    /// Reads the block ranges of `src` and then the voxel under every
-    /// probe sample (each process of `comm` 1/W of the planes, the
-    /// tables summed over the processes), and sets up the prefix sums.
+    /// Reads the block ranges of `src` and the voxel under every probe
+    /// sample in one pass (each process of `comm` the planes of 1/W of
+    /// the block rows, the tables combined over the processes), and sets
+    /// up the prefix sums.
     pub fn new(
         src: &dyn VoxelSource,
         tf: &TransferFunction,
@@ -291,34 +297,11 @@ impl Probe {
         // entry v·scale (v itself for u8).
         let voxel = src.voxel();
         let alpha: Vec<f32> = tf.table_for(voxel).iter().map(|e| e[3]).collect();
-        // Process p of W reads block rows [p·B/W, (p+1)·B/W), then
-        // voxel planes [p·Z/W, (p+1)·Z/W).
+        // Process p of W reads block rows [p·B/W, (p+1)·B/W).
         let (p, w) = comm.map(|c| (c.rank(), c.size())).unwrap_or((0, 1));
         let share = |q: usize, n: usize| n * q / w..n * (q + 1) / w;
         let edge = view.skip.unwrap_or(COST_EDGE);
         let blocks = kernel::ranges::block_counts(dims, edge);
-        let empty: Vec<bool> = match view.skip {
-            None => vec![false; blocks.iter().product()],
-            Some(_) => {
-                let per_row = blocks[0] * blocks[1];
-                let mine = kernel::ranges::block_ranges(src, edge, share(p, blocks[2]))?;
-                let minmax: Vec<[u16; 2]> = match comm {
-                    Some(c) if w > 1 => {
-                        let lens: Vec<usize> = (0..w)
-                            .map(|q| share(q, blocks[2]).len() * per_row * 4)
-                            .collect();
-                        let all =
-                            comm::gather::allgather(c, bytemuck::cast_slice(&mine.minmax), &lens)?;
-                        bytemuck::pod_collect_to_vec(&all)
-                    }
-                    _ => mine.minmax,
-                };
-                minmax
-                    .iter()
-                    .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx, voxel))
-                    .collect()
-            }
-        };
         // The rays: a square of PROBE_RAYS² over the volume's bounding
         // sphere, parallel to the view axis (perspective rays fan out from
         // the eye: their density is the weight of each sample, below; the
@@ -359,13 +342,11 @@ impl Probe {
         let k = (2.0 * r / h).ceil() as usize;
         // Per sample: its optical depth over its h·vox voxels and whether
         // the kernel skips it, from the voxel nearest to it (its cell's
-        // block for the skip); each process fills the samples of its
-        // planes (a ray meets a plane in one run of samples).
+        // block for the skip).
         let depth_of: Vec<f64> = alpha
             .iter()
             .map(|&a| -h * vox * (1.0 - (a as f64).min(1.0 - 1e-12)).ln())
             .collect();
-        let mut local = vec![0f32; 2 * origins.len() * k];
         let (scale, last) = (voxel.table_scale(), depth_of.len() - 1);
         // A sample of a kept block whose nearest voxel is transparent
         // stands for one the cell mask passes over (8-bit data only): its
@@ -377,27 +358,47 @@ impl Probe {
         } else {
             0.0
         };
-        // Slabs of planes are read in turn and the rays cross each slab in
-        // parallel, every ray writing only its own samples (the same
-        // values in any order of the threads).
+        // One read of the input gives the block ranges and the voxel under
+        // every probe sample. Process p's block rows span the planes
+        // `planes`, the boundary plane with the next process's rows
+        // included; it takes the samples of the planes `takes`, those
+        // below the next process's first plane, so each plane's are
+        // taken by one process. Slabs of planes are read in turn (the
+        // planes of a slab in parallel), folded into the ranges, and the
+        // rays cross each slab in parallel, every ray writing only its own
+        // samples: the voxel value + 1 (0: outside the volume, or
+        // another process's plane).
+        let bz = share(p, blocks[2]);
+        let mut fold = view
+            .skip
+            .map(|_| kernel::ranges::PlaneFold::new(dims, edge, voxel, bz.clone()));
+        let planes = kernel::ranges::row_planes(&bz, edge, dims[2]);
+        let takes = if bz.end == blocks[2] {
+            planes.clone()
+        } else {
+            planes.start..bz.end * edge
+        };
         let plane_bytes = dims[0] * dims[1] * voxel.bytes();
         let slab = (SLAB_BYTES / plane_bytes.max(1)).max(1);
-        let mine = share(p, dims[2]);
-        let mut buf = vec![0u8; slab.min(mine.len()) * plane_bytes];
-        let mut z0 = mine.start;
-        while z0 < mine.end {
-            let z1 = (z0 + slab).min(mine.end);
-            for z in z0..z1 {
-                let at = (z - z0) * plane_bytes;
-                src.read_block(z, 0..dims[1], 0..dims[0], &mut buf[at..at + plane_bytes])?;
+        let mut buf = vec![0u8; slab.min(planes.len()) * plane_bytes];
+        let mut picks = vec![0u32; origins.len() * k];
+        let mut z0 = planes.start;
+        while z0 < planes.end {
+            let z1 = (z0 + slab).min(planes.end);
+            let read = &mut buf[..(z1 - z0) * plane_bytes];
+            read.par_chunks_mut(plane_bytes)
+                .enumerate()
+                .try_for_each(|(i, out)| src.read_block(z0 + i, 0..dims[1], 0..dims[0], out))?;
+            if let Some(f) = fold.as_mut() {
+                f.fold(z0, read);
             }
-            let buf = &buf;
-            local
-                .par_chunks_mut(2 * k)
+            let (buf, zs) = (&buf, z0.max(takes.start)..z1.min(takes.end));
+            picks
+                .par_chunks_mut(k)
                 .zip(origins.par_iter())
                 .with_min_len(RAYS_PER_JOB)
                 .for_each(|(out, o)| {
-                    for z in z0..z1 {
+                    for z in zs.clone() {
                         let plane = &buf[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
                         for ks in samples_in_plane(*o, dir, h, k, z as f64) {
                             let q = *o + dir * (h * (ks as f64 + 0.5));
@@ -405,28 +406,60 @@ impl Probe {
                             if x < 0.0 || y < 0.0 || x > cells[0] as f64 || y > cells[1] as f64 {
                                 continue;
                             }
-                            let val = voxel.read(plane, y as usize * dims[0] + x as usize);
-                            let entry = ((val as f64 * scale).round() as usize).min(last);
-                            let cell = [q.x, q.y, q.z].map(|v| v.floor().max(0.0) as usize / edge);
-                            let bk = [0, 1, 2].map(|a| cell[a].min(blocks[a] - 1));
-                            let skip = empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]];
-                            out[2 * ks] = if skip { 0.0 } else { depth_of[entry] as f32 };
-                            out[2 * ks + 1] = if skip {
-                                1.0
-                            } else if alpha[entry] <= 0.0 {
-                                cell_weight
-                            } else {
-                                0.0
-                            };
+                            out[ks] = voxel.read(plane, y as usize * dims[0] + x as usize) + 1;
                         }
                     }
                 });
             z0 = z1;
         }
-        // Every sample was filled by the one process holding its plane.
+        drop(buf);
+        // Every sample was filled by the one process holding its plane
+        // (values up to 65536: exact in f32, and so is their sum with 0s).
         if let Some(c) = comm.filter(|_| w > 1) {
-            comm::gather::allreduce_sum(c, &mut local)?;
+            let mut all: Vec<f32> = picks.iter().map(|&v| v as f32).collect();
+            comm::gather::allreduce_sum(c, &mut all)?;
+            picks = all.into_iter().map(|v| v as u32).collect();
         }
+        let empty: Vec<bool> = match fold {
+            None => vec![false; blocks.iter().product()],
+            Some(f) => {
+                let mine = f.finish();
+                let per_row = blocks[0] * blocks[1];
+                let minmax: Vec<[u16; 2]> = match comm {
+                    Some(c) if w > 1 => {
+                        let lens: Vec<usize> = (0..w)
+                            .map(|q| share(q, blocks[2]).len() * per_row * 4)
+                            .collect();
+                        let all =
+                            comm::gather::allgather(c, bytemuck::cast_slice(&mine.minmax), &lens)?;
+                        bytemuck::pod_collect_to_vec(&all)
+                    }
+                    _ => mine.minmax,
+                };
+                minmax
+                    .iter()
+                    .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx, voxel))
+                    .collect()
+            }
+        };
+        // A sample's optical depth and skip weight, from its voxel.
+        let sample = |ri: usize, ks: usize| -> (f32, f32) {
+            let pick = picks[ri * k + ks];
+            if pick == 0 {
+                return (0.0, 0.0);
+            }
+            let entry = (((pick - 1) as f64 * scale).round() as usize).min(last);
+            let q = origins[ri] + dir * (h * (ks as f64 + 0.5));
+            let cell = [q.x, q.y, q.z].map(|v| v.floor().max(0.0) as usize / edge);
+            let bk = [0, 1, 2].map(|a| cell[a].min(blocks[a] - 1));
+            if empty[(bk[2] * blocks[1] + bk[1]) * blocks[0] + bk[0]] {
+                (0.0, 1.0)
+            } else if alpha[entry] <= 0.0 {
+                (depth_of[entry] as f32, cell_weight)
+            } else {
+                (depth_of[entry] as f32, 0.0)
+            }
+        };
         // A perspective camera's rays are denser near the eye: the rays a
         // probe sample stands for grow as 1/z² with its depth z along the
         // view (rays_per_probe_ray is at unit depth). Samples behind the
@@ -456,8 +489,9 @@ impl Probe {
                 let (mut d, mut sk, mut n) = (0.0f64, 0.0f64, 0.0f64);
                 for ks in 0..k {
                     let wk = if persp { weight_at(ri, ks) } else { 1.0 };
-                    d += local[2 * (ri * k + ks)] as f64;
-                    sk += wk * local[2 * (ri * k + ks) + 1] as f64;
+                    let (dl, sl) = sample(ri, ks);
+                    d += dl as f64;
+                    sk += wk * sl as f64;
                     depth[ks + 1] = d;
                     skipped[ks + 1] = sk;
                     if let Some(c) = count.as_deref_mut() {
