@@ -237,9 +237,10 @@ pub struct Probe {
     h: f64,
     /// Per ray, K + 1 prefix sums: optical depth −Σ ln(1 − α_s) of the
     /// samples before k, and skipped samples before k (weighted as
-    /// `count`).
-    depth: Vec<f64>,
-    skipped: Vec<f64>,
+    /// `count`), as one entry [depth, skipped]: a box's face reads both,
+    /// which kept apart were two cache misses per ray in the plane search
+    /// (most of its time, 30–60 MB of tables for a 256³ volume).
+    sums: Vec<[f64; 2]>,
     /// Per ray, K + 1 prefix sums of the samples before k weighted by the
     /// frame's rays each stands for (perspective: 1/z²); empty for an
     /// orthographic camera, where every weight is 1 and the sum is k.
@@ -482,36 +483,32 @@ impl Probe {
         // Each ray's prefix sums, the rays in parallel (a perspective
         // probe's sample weights too: each computed once).
         let cap = origins.len() * (k + 1);
-        let (mut depth, mut skipped) = (vec![0.0f64; cap], vec![0.0f64; cap]);
+        let mut sums = vec![[0.0f64; 2]; cap];
         let mut count = vec![0.0f64; if persp { cap } else { 0 }];
-        let prefix =
-            |ri: usize, depth: &mut [f64], skipped: &mut [f64], mut count: Option<&mut [f64]>| {
-                let (mut d, mut sk, mut n) = (0.0f64, 0.0f64, 0.0f64);
-                for ks in 0..k {
-                    let wk = if persp { weight_at(ri, ks) } else { 1.0 };
-                    let (dl, sl) = sample(ri, ks);
-                    d += dl as f64;
-                    sk += wk * sl as f64;
-                    depth[ks + 1] = d;
-                    skipped[ks + 1] = sk;
-                    if let Some(c) = count.as_deref_mut() {
-                        n += wk;
-                        c[ks + 1] = n;
-                    }
+        let prefix = |ri: usize, sums: &mut [[f64; 2]], mut count: Option<&mut [f64]>| {
+            let (mut d, mut sk, mut n) = (0.0f64, 0.0f64, 0.0f64);
+            for ks in 0..k {
+                let wk = if persp { weight_at(ri, ks) } else { 1.0 };
+                let (dl, sl) = sample(ri, ks);
+                d += dl as f64;
+                sk += wk * sl as f64;
+                sums[ks + 1] = [d, sk];
+                if let Some(c) = count.as_deref_mut() {
+                    n += wk;
+                    c[ks + 1] = n;
                 }
-            };
-        let rows = depth
-            .par_chunks_mut(k + 1)
-            .zip(skipped.par_chunks_mut(k + 1));
+            }
+        };
+        let rows = sums.par_chunks_mut(k + 1);
         if persp {
             rows.zip(count.par_chunks_mut(k + 1))
                 .enumerate()
                 .with_min_len(RAYS_PER_JOB)
-                .for_each(|(ri, ((d, s), c))| prefix(ri, d, s, Some(c)));
+                .for_each(|(ri, (s, c))| prefix(ri, s, Some(c)));
         } else {
             rows.enumerate()
                 .with_min_len(RAYS_PER_JOB)
-                .for_each(|(ri, (d, s))| prefix(ri, d, s, None));
+                .for_each(|(ri, s)| prefix(ri, s, None));
         }
         Ok(Probe {
             dir,
@@ -522,8 +519,7 @@ impl Probe {
             origins,
             k,
             h,
-            depth,
-            skipped,
+            sums,
             count,
             stop: if view.ert >= 1.0 {
                 f64::INFINITY
@@ -563,19 +559,20 @@ impl Probe {
         if let Some(([c0, c1], [r0, r1])) = self.rays_over(b) {
             for row in r0..=r1 {
                 for ri in row * n + c0..=row * n + c1 {
-                    total += self.ray(ri, self.origins[ri], b);
+                    total += self.ray(ri, self.origins[ri], b, Search::Gallop);
                 }
             }
         }
         total * self.weight
     }
 
-    /// [`Probe::samples`] the plain way, every probe ray through the box:
-    /// the reference the fast one is tested against.
+    /// [`Probe::samples`] the plain way, every probe ray through the box
+    /// and each ray's end found by a plain binary search: the reference
+    /// the fast one is tested against.
     pub fn samples_all_rays(&self, b: &KdBox) -> f64 {
         let mut total = 0.0;
         for (ri, &o) in self.origins.iter().enumerate() {
-            total += self.ray(ri, o, b);
+            total += self.ray(ri, o, b, Search::Binary);
         }
         total * self.weight
     }
@@ -654,7 +651,7 @@ impl Probe {
         }
     }
 
-    fn ray(&self, ri: usize, o: DVec3, b: &KdBox) -> f64 {
+    fn ray(&self, ri: usize, o: DVec3, b: &KdBox, search: Search) -> f64 {
         let d = self.dir;
         let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
         for a in 0..3 {
@@ -679,23 +676,58 @@ impl Probe {
             return 0.0;
         }
         let base = ri * (self.k + 1);
-        let depth = &self.depth[base..base + self.k + 1];
-        let skipped = &self.skipped[base..base + self.k + 1];
+        let sums = &self.sums[base..base + self.k + 1];
         // The sample whose opacity takes the ray past the threshold is
         // the last one taken.
         let end = if self.stop.is_finite() {
-            let limit = depth[k0] + self.stop;
-            (k0 + depth[k0 + 1..=k1].partition_point(|&x| x < limit) + 1).min(k1)
+            let limit = sums[k0][0] + self.stop;
+            (k0 + search.first_at_least(&sums[k0 + 1..=k1], limit) + 1).min(k1)
         } else {
             k1
         };
-        let skip = skipped[end] - skipped[k0];
+        let skip = sums[end][1] - sums[k0][1];
         let taken = if self.count.is_empty() {
             (end - k0) as f64
         } else {
             self.count[base + end] - self.count[base + k0]
         };
         taken - (1.0 - EMPTY_COST) * skip
+    }
+}
+
+/// How [`Probe::ray`] finds where a ray's optical depth reaches the stop.
+#[derive(Clone, Copy)]
+enum Search {
+    /// `partition_point` over the ray's samples in the box: the reference.
+    Binary,
+    /// The box's last sample first (a ray that does not stop in the box
+    /// is one read), then a galloping search from the box's face: the
+    /// samples near the face share cache lines, where a binary search of
+    /// the ~900 samples of a 256³ ray misses the cache at every step.
+    Gallop,
+}
+
+impl Search {
+    /// The first index of `s` (not empty; its depths, the entries'
+    /// first, non-decreasing) whose depth is at least `limit` (`s.len()`:
+    /// none): the same index either way.
+    fn first_at_least(self, s: &[[f64; 2]], limit: f64) -> usize {
+        match self {
+            Search::Binary => s.partition_point(|x| x[0] < limit),
+            Search::Gallop => {
+                if s[s.len() - 1][0] < limit {
+                    return s.len();
+                }
+                // s[hi/2 - 1] < limit (or hi = 1) and s[hi - 1] ≥ limit,
+                // or hi past the end (where s's last is ≥ limit).
+                let mut hi = 1;
+                while hi < s.len() && s[hi - 1][0] < limit {
+                    hi *= 2;
+                }
+                let lo = hi / 2;
+                lo + s[lo..hi.min(s.len())].partition_point(|x| x[0] < limit)
+            }
+        }
     }
 }
 
@@ -824,10 +856,31 @@ impl PlaneRecord {
 
 #[cfg(test)]
 mod tests {
-    use super::clipped_area;
+    use super::{clipped_area, Search};
 
     /// The probe's pixels clip a box's outline to the screen: partly off
     /// it, wholly off it, around it, and degenerate.
+    /// Both searches find the same index: at every limit below, on and
+    /// above each value of runs with flat stretches (depth that does not
+    /// grow through transparent samples), at every length.
+    #[test]
+    fn galloping_finds_what_the_binary_search_finds() {
+        for n in 1..40usize {
+            let mut d: Vec<f64> = (0..n).map(|i| ((i * 7 % 5) / 2 + i / 3) as f64).collect();
+            d.sort_by(f64::total_cmp);
+            let s: Vec<[f64; 2]> = d.iter().map(|&v| [v, -v]).collect();
+            for &v in &d {
+                for limit in [v - 0.5, v, v + 0.5, f64::INFINITY, -1.0] {
+                    let (a, b) = (
+                        Search::Binary.first_at_least(&s, limit),
+                        Search::Gallop.first_at_least(&s, limit),
+                    );
+                    assert_eq!(a, b, "{s:?} at {limit}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn clipped_area_keeps_the_part_on_the_screen() {
         let sq = |x0: f64, y0: f64, x1: f64, y1: f64| vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
