@@ -486,6 +486,69 @@ fn the_planes_of_a_view_do_not_depend_on_the_image_size() {
 }
 
 #[test]
+fn a_probe_shared_among_processes_is_the_one_process_probe() {
+    // Under MPI each process reads the planes of its block rows and the
+    // tables are combined (`Probe::new`); W threads with in-process
+    // communicators stand for the processes. Their planes and the work
+    // of every box of a split are the one-process probe's, bit for bit:
+    // W = 7 over hipip's 5 block rows at skip 16 leaves two processes
+    // without a row, and 16-bit voxels, skipping off and a perspective
+    // view take the other ways through it.
+    use driver::prepare::balance::{split, BalanceMode};
+    let vol = kernel::datasets::load("hipip", None).unwrap();
+    let w16: Vec<u16> = vol.data.iter().map(|&v| v as u16 * 257).collect();
+    let vol16 = Volume::new_u16("h16", vol.dims, vol.spacing, &w16).unwrap();
+    let tf = TransferFunction::preset("hipip").unwrap();
+    let layout = comm::partition::Layout::new(8, 0).unwrap();
+    let boxes = comm::partition::kd_tree(vol.cells(), 8).unwrap().0;
+    let mut persp = view_at(30.0, 20.0, 0.5, 0.99);
+    persp.camera.projection = Projection::Persp { fov_deg: 30.0 };
+    let mut off = view_at(30.0, 20.0, 0.5, 0.99);
+    off.skip = None;
+    let cases = [
+        (&vol, view_at(30.0, 20.0, 0.5, 0.99)),
+        (&vol16, view_at(30.0, 20.0, 0.5, 0.99)),
+        (&vol, off),
+        (&vol, persp),
+    ];
+    for (k, (v, fv)) in cases.iter().enumerate() {
+        let src: &dyn kernel::source::VoxelSource = *v;
+        let one = Probe::new(src, &tf, fv, None).unwrap();
+        let work: Vec<u64> = boxes.iter().map(|b| one.work(b).to_bits()).collect();
+        let planes = split(src, layout, BalanceMode::Cost, &tf, fv, None)
+            .unwrap()
+            .planes;
+        for w in [2usize, 3, 7] {
+            let comms = comm::local::LocalComm::world(w).unwrap();
+            let (tf, boxes) = (&tf, &boxes);
+            let got: Vec<_> = std::thread::scope(|s| {
+                let runs: Vec<_> = comms
+                    .into_iter()
+                    .map(|c| {
+                        s.spawn(move || {
+                            let c: &dyn comm::Communicator = &c;
+                            let p = Probe::new(src, tf, fv, Some(c)).unwrap();
+                            let work: Vec<u64> =
+                                boxes.iter().map(|b| p.work(b).to_bits()).collect();
+                            let sp = split(src, layout, BalanceMode::Cost, tf, fv, Some(c));
+                            (work, sp.unwrap().planes)
+                        })
+                    })
+                    .collect();
+                runs.into_iter().map(|r| r.join().unwrap()).collect()
+            });
+            for (rank, (wk, pl)) in got.iter().enumerate() {
+                assert_eq!(
+                    wk, &work,
+                    "case {k}, W = {w}, rank {rank}: the work of the boxes"
+                );
+                assert_eq!(pl, &planes, "case {k}, W = {w}, rank {rank}: the planes");
+            }
+        }
+    }
+}
+
+#[test]
 fn perspective_boxes_near_the_eye_get_their_denser_rays() {
     // A perspective frame samples a box near the eye with more rays than
     // one far from it; the probe weighs its samples by the rays' density

@@ -77,8 +77,9 @@ pub fn row_planes(bz: &Range<usize>, edge: usize, d: usize) -> Range<usize> {
 /// it goes, so that the volume is read once, not once for the ranges and
 /// again for the probe. The result is [`block_ranges`]'s (a test compares
 /// them). Memory: 4 bytes per voxel of a row of the volume per band of
-/// blocks (half a megabyte for a 1024³ volume at E = 8) for each of the
-/// (at most two) block rows a plane belongs to.
+/// blocks (half a megabyte for a 1024³ volume at E = 8) for each block
+/// row open during a call: the one carried over from the last call and
+/// those the call's planes begin.
 pub struct PlaneFold {
     voxel: Voxel,
     d: [usize; 3],
@@ -128,7 +129,8 @@ impl PlaneFold {
     /// block ranges are taken from those once its last plane is in. Folding
     /// one plane per call, each call a parallel job, took 0.24–0.27 s of a
     /// 1024³ volume's split; slabs of 8 planes a call, 0.16–0.20 s (AMD
-    /// EPYC, 2 threads, 3 runs each).
+    /// EPYC, 2 threads, 3 runs each, both with an 8-bit fold since
+    /// dropped, [`fold_rows`]).
     pub fn fold(&mut self, z0: usize, planes: &[u8]) {
         use rayon::prelude::*;
         assert_eq!(z0, self.next, "planes are folded in order");
@@ -374,9 +376,9 @@ mod tests {
         }
     }
 
-    /// Planes folded in order, one or three a call, give `block_ranges`'s
-    /// ranges, for every block row span (the first, a middle one, the last,
-    /// none).
+    /// Planes folded in order, in calls of one plane to all of them, give
+    /// `block_ranges`'s ranges, for block row spans from the first row,
+    /// to the last, in the middle, the last alone and none.
     #[test]
     fn planes_folded_in_order_give_the_block_ranges() {
         for dims in [
@@ -393,15 +395,18 @@ mod tests {
                 let plane = dims[0] * dims[1] * voxel.bytes();
                 for edge in [8, 16, 32] {
                     let nz = block_counts(dims, edge)[2];
-                    for bz in [0..nz, nz / 2..nz, 0..nz / 2, nz - 1..nz, 0..0] {
+                    let middle = 1.min(nz)..nz.saturating_sub(1).max(1.min(nz));
+                    for bz in [0..nz, nz / 2..nz, 0..nz / 2, nz - 1..nz, 0..0, middle] {
                         let want = block_ranges(&vol, edge, bz.clone()).unwrap();
-                        // One plane a call, and slabs of 3 (the last one short).
-                        for slab in [1, 3] {
+                        // One plane a call, slabs of 3 (the last one short),
+                        // slabs that begin and end several block rows, and
+                        // every plane in one call.
+                        for slab in [1, 3, edge + 1, 2 * edge + 1, usize::MAX] {
                             let mut fold = PlaneFold::new(dims, edge, voxel, bz.clone());
                             let all = fold.planes();
                             let mut z0 = all.start;
                             while z0 < all.end {
-                                let z1 = (z0 + slab).min(all.end);
+                                let z1 = z0.saturating_add(slab).min(all.end);
                                 let mut buf = vec![0u8; (z1 - z0) * plane];
                                 for z in z0..z1 {
                                     let out = &mut buf[(z - z0) * plane..(z - z0 + 1) * plane];

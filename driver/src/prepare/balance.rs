@@ -267,8 +267,9 @@ const SHADOW_MARGIN: f64 = 1e-7;
 /// folds into the block ranges before its rays cross them in parallel (at
 /// least one plane): 8 planes of a 1024² 8-bit volume, half the 256³
 /// skull. At 512 KiB a 1024² plane was a slab of its own, read by one
-/// thread: the reads of a 1024³ volume took 0.34–0.40 s of its split,
-/// against 0.15–0.24 s in slabs of 8 (AMD EPYC, 2 threads, 3 runs each).
+/// thread: the reads of a 1024³ volume took 0.34 and 0.40 s of its split
+/// in two runs, against 0.15–0.30 s in 12 runs in slabs of 8 (AMD EPYC, 2
+/// threads).
 /// The buffer stays small beside a node's memory.
 const SLAB_BYTES: usize = 8 << 20;
 
@@ -374,7 +375,7 @@ impl Probe {
             .skip
             .map(|_| kernel::ranges::PlaneFold::new(dims, edge, voxel, bz.clone()));
         let planes = kernel::ranges::row_planes(&bz, edge, dims[2]);
-        let takes = if bz.end == blocks[2] {
+        let takes = if bz.is_empty() || bz.end == blocks[2] {
             planes.clone()
         } else {
             planes.start..bz.end * edge
@@ -858,8 +859,6 @@ impl PlaneRecord {
 mod tests {
     use super::{clipped_area, Search};
 
-    /// The probe's pixels clip a box's outline to the screen: partly off
-    /// it, wholly off it, around it, and degenerate.
     /// Both searches find the same index: at every limit below, on and
     /// above each value of runs with flat stretches (depth that does not
     /// grow through transparent samples), at every length.
@@ -881,6 +880,8 @@ mod tests {
         }
     }
 
+    /// The probe's pixels clip a box's outline to the screen: partly off
+    /// it, wholly off it, around it, and degenerate.
     #[test]
     fn clipped_area_keeps_the_part_on_the_screen() {
         let sq = |x0: f64, y0: f64, x1: f64, y1: f64| vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
