@@ -239,7 +239,9 @@ pub struct Probe {
     /// samples before k, and skipped samples before k (weighted as
     /// `count`), as one entry [depth, skipped]: a box's face reads both,
     /// which kept apart were two cache misses per ray in the plane search
-    /// (most of its time, 30–60 MB of tables for a 256³ volume).
+    /// (30–60 MB of tables for a 256³ volume; `perf` put 33 % of
+    /// `Probe::ray` on the load of the face's depth and 8 % on a skipped
+    /// sum, AMD EPYC).
     sums: Vec<[f64; 2]>,
     /// Per ray, K + 1 prefix sums of the samples before k weighted by the
     /// frame's rays each stands for (perspective: 1/z²); empty for an
@@ -704,7 +706,7 @@ enum Search {
     /// The box's last sample first (a ray that does not stop in the box
     /// is one read), then a galloping search from the box's face: the
     /// samples near the face share cache lines, where a binary search of
-    /// the ~900 samples of a 256³ ray misses the cache at every step.
+    /// the ~900 samples of a 256³ ray misses the cache at most steps.
     Gallop,
 }
 
