@@ -62,13 +62,20 @@ pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Res
     })
 }
 
+/// The voxels of block `b` along an axis of `d` voxels at edge `edge`:
+/// b·E ..= min((b+1)·E, d − 1), every voxel a sample inside its cells can
+/// touch.
+fn block_voxels(b: usize, edge: usize, d: usize) -> Range<usize> {
+    b * edge..((b + 1) * edge).min(d - 1) + 1
+}
+
 /// The planes that the block rows `bz` of a volume `d` planes deep at edge
 /// `edge` span: bz.start·E ..= min(bz.end·E, d − 1) (none for no rows).
 pub fn row_planes(bz: &Range<usize>, edge: usize, d: usize) -> Range<usize> {
     if bz.is_empty() {
         return 0..0;
     }
-    bz.start * edge..(bz.end * edge).min(d - 1) + 1
+    block_voxels(bz.start, edge, d).start..block_voxels(bz.end - 1, edge, d).end
 }
 
 /// [`block_ranges`] from planes a caller reads anyway, handed over in z
@@ -146,8 +153,8 @@ impl PlaneFold {
             "planes {zs:?} past the block rows'"
         );
         self.next = zs.end;
-        // Block row b spans the planes b·E ..= min((b+1)·E, d − 1).
-        let last = |b: usize| ((b + 1) * edge).min(d[2] - 1);
+        // Block row b spans the planes block_voxels(b, E, d[2]).
+        let last = |b: usize| block_voxels(b, edge, d[2]).end - 1;
         for z in zs.clone() {
             let b = z / edge;
             if z.is_multiple_of(edge) && b < blocks[2] && self.bz.contains(&b) {
@@ -157,7 +164,8 @@ impl PlaneFold {
         }
         let voxel = self.voxel;
         for (b, lo, hi) in &mut self.open {
-            let span = (*b * edge).max(zs.start)..(last(*b) + 1).min(zs.end);
+            let rows = block_voxels(*b, edge, d[2]);
+            let span = rows.start.max(zs.start)..rows.end.min(zs.end);
             if span.is_empty() {
                 continue;
             }
@@ -165,7 +173,7 @@ impl PlaneFold {
                 .zip(hi.par_chunks_mut(d[0]))
                 .enumerate()
                 .for_each(|(by, (lo, hi))| {
-                    let ys = by * edge..((by + 1) * edge).min(d[1] - 1) + 1;
+                    let ys = block_voxels(by, edge, d[1]);
                     for z in span.clone() {
                         let at = (z - zs.start) * plane_bytes;
                         let rows = &planes[at + ys.start * row_bytes..at + ys.end * row_bytes];
@@ -186,7 +194,7 @@ impl PlaneFold {
                     &hi[by * d[0]..(by + 1) * d[0]],
                 );
                 for bx in 0..blocks[0] {
-                    let xs = bx * edge..((bx + 1) * edge).min(d[0] - 1) + 1;
+                    let xs = block_voxels(bx, edge, d[0]);
                     self.minmax.push(columns_range(lo, hi, xs));
                 }
             }
@@ -219,9 +227,9 @@ struct Grid<'s> {
 }
 
 impl Grid<'_> {
-    /// The voxels of block `b` along axis `a`: b·E ..= min((b+1)·E, d − 1).
+    /// The voxels of block `b` along axis `a` ([`block_voxels`]).
     fn voxels(&self, b: usize, a: usize) -> Range<usize> {
-        b * self.edge..((b + 1) * self.edge).min(self.d[a] - 1) + 1
+        block_voxels(b, self.edge, self.d[a])
     }
 }
 
