@@ -280,6 +280,25 @@ fn rank_files_built_in_memory_equal_the_prepared_files() {
             let file = std::fs::read(out.join(&m.entries[rank].file)).unwrap();
             let mem = driver::prepare::share_bytes(&vol, &m, rank, edge).unwrap();
             assert!(file == mem, "i={i} edge={edge} rank {rank}: bytes differ");
+            // A share a rank of `render --volume` builds for itself: the
+            // file's samples (and brick table) and header, but for the
+            // data checksum it is not hashed for.
+            let share = driver::frame::load::share(&vol, &m, rank, edge).unwrap();
+            let on_disk =
+                kernel::rankfile::RankFile::open(&out.join(&m.entries[rank].file)).unwrap();
+            assert!(
+                share.bytes()[kernel::rankfile::HEADER_LEN..]
+                    == file[kernel::rankfile::HEADER_LEN..],
+                "i={i} edge={edge} rank {rank}: in-memory share's samples differ"
+            );
+            let mut want = on_disk.header;
+            want.data_checksum = kernel::rankfile::UNHASHED;
+            want.header_checksum = want.checksum();
+            assert_eq!(share.header, want, "i={i} edge={edge} rank {rank}");
+            assert!(
+                share.bytes()[..kernel::rankfile::HEADER_LEN] == *bytemuck::bytes_of(&want),
+                "i={i} edge={edge} rank {rank}: the header in its bytes"
+            );
             // And the prepared file holds the in-memory prepare's samples.
             if edge == 0 {
                 assert_eq!(

@@ -224,8 +224,20 @@ pub struct BricksBuf {
 }
 
 impl BricksBuf {
-    /// Bricks a linear lattice.
+    /// Bricks a linear lattice: the bricks in parallel, each brick row
+    /// copied as one run of the lattice's row with its ends clamped. (One
+    /// sample at a time, on one thread, bricking a 1024³ volume's shares
+    /// at N = 8 took 1.2 s a share, AMD EPYC; [`Self::from_lattice_per_sample`]
+    /// is that way, the reference this one is tested against.)
     pub fn from_lattice(lat: &Lattice, edge: usize) -> Result<Self> {
+        let geom = BrickGeom::new(lat.desc, edge)?;
+        let mut data = crate::huge::zeroed(geom.data_len());
+        let minmax = fill_bricks(lat, &geom, &mut data);
+        Ok(BricksBuf { geom, minmax, data })
+    }
+
+    /// [`Self::from_lattice`] one sample at a time: the reference.
+    pub fn from_lattice_per_sample(lat: &Lattice, edge: usize) -> Result<Self> {
         let geom = BrickGeom::new(lat.desc, edge)?;
         let (s, e) = (geom.side(), edge as i64);
         let d = lat.desc.dims.map(|v| v as i64);
@@ -266,6 +278,58 @@ impl BricksBuf {
             data: &self.data,
         }
     }
+}
+
+/// Writes the bricks of `lat` laid out by `geom` (its lattice's) into
+/// `data` (`geom.data_len()` bytes, e.g. in place in a rank file's
+/// buffer) and returns each brick's range ([`BrickGeom::cells_range`]):
+/// the bricks in parallel, each brick row one run of the lattice's row
+/// with its ends clamped ([`BricksBuf::from_lattice`]).
+pub fn fill_bricks(lat: &Lattice, geom: &BrickGeom, data: &mut [u8]) -> Vec<[u16; 2]> {
+    use rayon::prelude::*;
+    assert_eq!(data.len(), geom.data_len(), "bricks buffer");
+    assert_eq!(lat.desc, geom.desc, "bricks of another lattice");
+    assert!(
+        geom.phase.iter().all(|&p| p == 0),
+        "stored bricks start at the lattice"
+    );
+    let (s, e) = (geom.side(), geom.edge as i64);
+    let d = lat.desc.dims.map(|v| v as i64);
+    let voxel = lat.desc.voxel;
+    let w = voxel.bytes();
+    let nb = geom.nb;
+    let mut minmax = vec![[u16::MAX, 0u16]; geom.count()];
+    data.par_chunks_mut(geom.brick_bytes())
+        .zip(minmax.par_iter_mut())
+        .enumerate()
+        .for_each(|(b, (out, mm))| {
+            let (bx, by, bz) = (b % nb[0], b / nb[0] % nb[1], b / (nb[0] * nb[1]));
+            let lo = [bx, by, bz].map(|v| v as i64 * e - APRON_LO as i64);
+            let c = |v: i64, a: usize| v.clamp(0, d[a] - 1) as usize;
+            // The brick's x samples lo[0] .. lo[0] + s: those before the
+            // lattice repeat its first sample, those after its last, the
+            // rest are one run of the row.
+            let (x0, x1) = (c(lo[0], 0), c(lo[0] + s as i64 - 1, 0));
+            let before = (x0 as i64 - lo[0]).max(0) as usize;
+            let run = x1 + 1 - x0;
+            for k in 0..s {
+                let z = c(lo[2] + k as i64, 2);
+                for j in 0..s {
+                    let y = c(lo[1] + j as i64, 1);
+                    let row = (y + d[1] as usize * z) * d[0] as usize;
+                    let o = &mut out[s * (j + s * k) * w..s * (j + s * k + 1) * w];
+                    o[before * w..(before + run) * w]
+                        .copy_from_slice(&lat.data[(row + x0) * w..(row + x1 + 1) * w]);
+                    for i in (0..before).chain(before + run..s) {
+                        let v = if i < before { x0 } else { x1 };
+                        voxel.write(o, i, lat.at(v, y, z));
+                    }
+                }
+            }
+            let (lo, hi) = geom.cells_range(voxel, out);
+            *mm = [lo.min(u16::MAX as u32) as u16, hi as u16];
+        });
+    minmax
 }
 
 impl<'a> Bricks<'a> {
@@ -531,8 +595,47 @@ pub fn block_minmax_plain(lat: &Lattice, geom: &BrickGeom) -> Vec<[u16; 2]> {
 
 #[cfg(test)]
 mod tests {
-    use super::{block_minmax, block_minmax_plain, Blocks, BrickGeom};
+    use super::{block_minmax, block_minmax_plain, Blocks, BrickGeom, BricksBuf, EDGES};
     use crate::volume::{Lattice, LatticeDesc, Voxel};
+
+    /// The bricks built by row runs in parallel are the per-sample
+    /// reference's, byte for byte, with the same ranges: lattices smaller
+    /// than one brick, a brick and one sample, several bricks with a part
+    /// one; 8- and 16-bit samples; every edge.
+    #[test]
+    fn bricks_by_rows_equal_bricks_by_samples() {
+        for dims in [
+            [4, 4, 4],
+            [5, 7, 9],
+            [17, 33, 18],
+            [37, 23, 41],
+            [66, 5, 20],
+        ] {
+            for voxel in [Voxel::U8, Voxel::U16] {
+                let n: usize = dims.iter().product();
+                let data: Vec<u8> = (0..n * voxel.bytes())
+                    .map(|k| (k.wrapping_mul(2654435761) >> 7) as u8)
+                    .collect();
+                let d = LatticeDesc {
+                    dims,
+                    origin: [-1, 3, 0],
+                    stride: [1; 3],
+                    voxel,
+                };
+                let lat = Lattice::new(d, &data).unwrap();
+                for edge in EDGES {
+                    let (a, b) = (
+                        BricksBuf::from_lattice(&lat, edge).unwrap(),
+                        BricksBuf::from_lattice_per_sample(&lat, edge).unwrap(),
+                    );
+                    let what = format!("{dims:?} {voxel:?} edge {edge}");
+                    assert!(a.data == b.data, "{what}: samples differ");
+                    assert_eq!(a.minmax, b.minmax, "{what}");
+                    assert_eq!(a.geom.count(), b.geom.count(), "{what}");
+                }
+            }
+        }
+    }
 
     fn desc(origin: [i64; 3], stride: [i64; 3], dims: [usize; 3]) -> LatticeDesc {
         LatticeDesc {

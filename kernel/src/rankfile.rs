@@ -12,7 +12,7 @@
 //! Everything is checked before a byte of voxel data is trusted: magic,
 //! version, header checksum, sizes against the file length, and a data
 //! checksum.
-use crate::bricks::{BrickGeom, Bricks, BricksBuf};
+use crate::bricks::{fill_bricks, BrickGeom, Bricks};
 use crate::domain::Domain;
 use crate::volume::{Lattice, LatticeDesc, Voxel};
 use crate::{KernelError, Result};
@@ -208,20 +208,47 @@ pub fn write(path: &Path, meta: &RankMeta, data: &[u8], edge: usize) -> Result<(
 /// followed by the lattice's samples, linear, so a linear file is built
 /// in place without a second copy of the share (the bricked layout is a
 /// new buffer).
-pub fn encode(mut buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Vec<u8>> {
+pub fn encode(buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Vec<u8>> {
+    encode_as(buf, meta, edge, Checksum::Fnv1a)
+}
+
+/// The `data_checksum` of a rank file built in memory
+/// ([`RankFile::in_memory`]): its samples are not hashed, since they are
+/// never written nor checked against a hash.
+pub const UNHASHED: u64 = 0;
+
+/// Whether [`encode_as`] hashes the samples.
+#[derive(Clone, Copy, PartialEq)]
+enum Checksum {
+    /// FNV-1a of the body: a file's (`validate` checks it).
+    Fnv1a,
+    /// [`UNHASHED`]: a share held in memory.
+    None,
+}
+
+fn encode_as(mut buf: Vec<u8>, meta: &RankMeta, edge: usize, sum: Checksum) -> Result<Vec<u8>> {
     let desc = &meta.desc;
     assert_eq!(desc.data_len() + HEADER_LEN, buf.len());
     let (mn, mx) = desc.voxel.range((u32::MAX, 0), &buf[HEADER_LEN..]);
     let layout = if edge == 0 {
         LAYOUT_LINEAR
     } else {
-        let b = BricksBuf::from_lattice(&Lattice::new(*desc, &buf[HEADER_LEN..])?, edge)?;
-        let mm = minmax_len(b.geom.count());
-        let mut p = crate::huge::with_capacity(HEADER_LEN + mm + b.data.len());
-        p.resize(HEADER_LEN, 0);
-        p.extend(b.minmax.iter().flatten().flat_map(|v| v.to_le_bytes()));
-        p.resize(HEADER_LEN + mm, 0);
-        p.extend_from_slice(&b.data);
+        // The bricks are written in place after the header and the table
+        // (a BricksBuf and a copy of it cost one more buffer of pages).
+        let geom = BrickGeom::new(*desc, edge)?;
+        let mm = minmax_len(geom.count());
+        let mut p = crate::huge::zeroed(HEADER_LEN + mm + geom.data_len());
+        let ranges = fill_bricks(
+            &Lattice::new(*desc, &buf[HEADER_LEN..])?,
+            &geom,
+            &mut p[HEADER_LEN + mm..],
+        );
+        for (o, v) in p[HEADER_LEN..]
+            .chunks_exact_mut(2)
+            .zip(ranges.iter().flatten())
+        {
+            o.copy_from_slice(&v.to_le_bytes());
+        }
         buf = p;
         LAYOUT_BRICKED
     };
@@ -229,7 +256,13 @@ pub fn encode(mut buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Vec<u8>>
     let h = header(
         meta,
         (layout, edge),
-        (body.len() as u64, fnv1a(body)),
+        (
+            body.len() as u64,
+            match sum {
+                Checksum::Fnv1a => fnv1a(body),
+                Checksum::None => UNHASHED,
+            },
+        ),
         (mn, mx),
     );
     buf[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
@@ -419,7 +452,7 @@ impl RankFile {
         // memory-mapped reader.
         let map = unsafe { memmap2::Mmap::map(&f) }.map_err(|e| KernelError::io(path, e))?;
         crate::huge::advise_map(&map);
-        let header = validate(&map, path)?;
+        let header = validate(&map, path, Checks::All)?;
         Ok(RankFile {
             header,
             backing: Backing::Mapped(map),
@@ -428,7 +461,32 @@ impl RankFile {
 
     /// Validates the bytes [`encode`] made; `what` names them in errors.
     pub fn from_bytes(bytes: Vec<u8>, what: &Path) -> Result<Self> {
-        let header = validate(&bytes, what)?;
+        let header = validate(&bytes, what, Checks::All)?;
+        Ok(RankFile::owned(header, bytes))
+    }
+
+    /// A rank's share built in this process's memory: `buf` as
+    /// [`encode`] takes it (header placeholder, then the lattice's
+    /// samples), laid out as [`encode`] lays it out, with the same header
+    /// but for `data_checksum` ([`UNHASHED`]). Not validated: what
+    /// [`validate`] guards against — a file corrupted on disk or on the
+    /// network, or written by another program — cannot reach bytes this
+    /// process has just made, and its checks cost more than building the
+    /// share (two serial FNV-1a passes of about 4 cycles a byte and two
+    /// range passes: 26 % and 21 % of `perf`'s samples of an in-process
+    /// 1024³ render at N = 8, AMD EPYC). Debug builds still check
+    /// everything but the hash.
+    pub fn in_memory(buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Self> {
+        let bytes = encode_as(buf, meta, edge, Checksum::None)?;
+        let header: RankHeader = bytemuck::pod_read_unaligned(&bytes[..HEADER_LEN]);
+        debug_assert_eq!(
+            validate(&bytes, Path::new("in memory"), Checks::ButHash).ok(),
+            Some(header)
+        );
+        Ok(RankFile::owned(header, bytes))
+    }
+
+    fn owned(header: RankHeader, bytes: Vec<u8>) -> Self {
         // A Vec<u8> is only promised alignment 1 (every allocator ivr
         // runs on gives 16); the rare other case is copied once.
         let backing = if (bytes.as_ptr() as usize).is_multiple_of(2) {
@@ -438,7 +496,7 @@ impl RankFile {
             bytemuck::cast_slice_mut(&mut w)[..bytes.len()].copy_from_slice(&bytes);
             Backing::Aligned(w, bytes.len())
         };
-        Ok(RankFile { header, backing })
+        RankFile { header, backing }
     }
 
     /// The whole file: header and samples.
@@ -466,7 +524,15 @@ impl RankFile {
 }
 
 /// Checks a rank file's header, sizes and checksums.
-fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
+/// What [`validate`] checks.
+#[derive(Clone, Copy, PartialEq)]
+enum Checks {
+    All,
+    /// All but the data checksum ([`RankFile::in_memory`]'s debug check).
+    ButHash,
+}
+
+fn validate(map: &[u8], path: &Path, checks: Checks) -> Result<RankHeader> {
     let bad = |m: String| KernelError::bad_file(path, m);
     if map.len() < HEADER_LEN {
         return Err(bad(format!(
@@ -563,7 +629,7 @@ fn validate(map: &[u8], path: &Path) -> Result<RankHeader> {
             map.len() - HEADER_LEN
         )));
     }
-    if fnv1a(&map[HEADER_LEN..]) != h.data_checksum {
+    if checks == Checks::All && fnv1a(&map[HEADER_LEN..]) != h.data_checksum {
         return Err(bad(
             "data checksum mismatch: the voxel data is corrupted".into()
         ));

@@ -11,12 +11,13 @@ use kernel::rankfile::{RankFile, RankHeader};
 use kernel::source::VoxelSource;
 use std::path::Path;
 
-/// Builds one rank's share from the source in memory: the same bytes
-/// `ivr prepare` would have written to its rank file (`tests/share.rs`).
+/// Builds one rank's share from the source in memory: the bytes `ivr
+/// prepare` would have written to its rank file, but for the header's
+/// data checksum, which a share never written is not hashed for
+/// (`RankFile::in_memory`; `tests/share.rs`).
 pub fn share(src: &dyn VoxelSource, m: &Manifest, rank: usize, edge: usize) -> Result<RankFile> {
-    let bytes = prepare::share_bytes(src, m, rank, edge)?;
-    let what = Path::new(src.name()).join(&m.entries[rank].file);
-    Ok(RankFile::from_bytes(bytes, &what)?)
+    let (buf, meta) = prepare::share_samples(src, m, rank)?;
+    Ok(RankFile::in_memory(buf, &meta, edge)?)
 }
 
 /// Opens one rank's file and checks it against the manifest.

@@ -267,14 +267,26 @@ pub fn plan(
 }
 
 /// One rank's share, read from the source, prefiltered and interleaved
-/// (3.4), as the bytes of its rank file: what `prepare` writes and what a
-/// rank of `ivr render --volume` builds for itself.
+/// (3.4), as the bytes of its rank file: what `prepare` writes. A rank of
+/// `ivr render --volume` builds the same share for itself
+/// ([`share_samples`], then `RankFile::in_memory`).
 pub fn share_bytes(
     src: &dyn VoxelSource,
     m: &Manifest,
     rank: usize,
     edge: usize,
 ) -> Result<Vec<u8>> {
+    let (buf, meta) = share_samples(src, m, rank)?;
+    Ok(rankfile::encode(buf, &meta, edge)?)
+}
+
+/// One rank's share as `rankfile::encode` takes it: a header placeholder
+/// followed by the lattice's samples, and what its header says.
+pub fn share_samples(
+    src: &dyn VoxelSource,
+    m: &Manifest,
+    rank: usize,
+) -> Result<(Vec<u8>, rankfile::RankMeta)> {
     let e = &m.entries[rank];
     let filter = Filter::parse(&m.filter)?;
     if src.voxel() != m.voxel() {
@@ -295,7 +307,7 @@ pub fn share_bytes(
     interleave::member_from_source(
         src, filter, e.stride, e.offset, e.stride, e.box_lo, e.box_hi, &mut buf,
     )?;
-    Ok(rankfile::encode(buf, &meta, edge)?)
+    Ok((buf, meta))
 }
 
 /// Removes rank files a previous `ivr prepare` of more ranks left in the
