@@ -1441,10 +1441,37 @@ fn tune_writes_a_plan_that_render_follows() {
     assert_eq!(v["format"], "ivr-plan-1");
     let e = &v["entries"][0];
     let best = &e["best"];
-    // The playoff: the 4 fastest distinct variants of the first pass,
-    // timed again; the plan keeps the fastest of those.
+    // The playoff: the 4 fastest distinct variants of the first pass and
+    // the built-in choice (what a render without a plan runs), timed
+    // again; the plan keeps the fastest of those unless the built-in
+    // choice is within TIE_MARGIN of it.
     let playoff = e["playoff"].as_array().unwrap();
-    assert_eq!(playoff.len(), 4, "{playoff:?}");
+    assert!((4..=5).contains(&playoff.len()), "{playoff:?}");
+    let (bimg, bst) = (p("b.png"), p("b.json"));
+    run_ok(&[
+        "render",
+        "--dataset",
+        "hipip",
+        "--size",
+        "48,40",
+        "--out",
+        &bimg,
+        "--stats",
+        &bst,
+    ]);
+    let b: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&bst).unwrap()).unwrap();
+    let is_builtin = |x: &serde_json::Value| {
+        x["path"] == b["gathers"]
+            && x["brick"] == 0
+            && x["gradient"] == "on-the-fly"
+            && x["packet"] == b["packet"]
+            && x["huge_pages"] == true
+            && x["cells"] == true
+            && x["threads"] == b["threads"]
+    };
+    let builtin: Vec<&serde_json::Value> = playoff.iter().filter(|x| is_builtin(x)).collect();
+    assert_eq!(builtin.len(), 1, "the built-in choice in {playoff:?}");
     let choice = |x: &serde_json::Value| {
         [
             "isa",
@@ -1471,16 +1498,28 @@ fn tune_writes_a_plan_that_render_follows() {
             want.push(choice(v));
         }
     }
+    if !want.contains(&choice(builtin[0])) {
+        want.push(choice(builtin[0]));
+    }
     assert_eq!(playoff.iter().map(choice).collect::<Vec<_>>(), want);
     let fastest = playoff
         .iter()
         .map(|x| x["frame_s"].as_f64().unwrap())
         .fold(f64::INFINITY, f64::min);
-    assert_eq!(
-        best["frame_s"].as_f64().unwrap(),
-        fastest,
-        "the plan keeps the playoff's fastest"
-    );
+    let b_s = builtin[0]["frame_s"].as_f64().unwrap();
+    if fastest < b_s * (1.0 - driver::tune::TIE_MARGIN) {
+        assert_eq!(
+            best["frame_s"].as_f64().unwrap(),
+            fastest,
+            "the plan keeps the playoff's fastest"
+        );
+    } else {
+        assert_eq!(
+            choice(best),
+            choice(builtin[0]),
+            "the fastest ({fastest} s) is within the margin of the built-in choice ({b_s} s)"
+        );
+    }
     assert!(playoff.iter().any(|x| choice(x) == choice(best)));
     let (img, st) = (p("a.png"), p("a.json"));
     run_ok(&[

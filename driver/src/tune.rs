@@ -12,7 +12,10 @@
 //! tried one at a time on the
 //! winner so far (a coordinate search: the full product would take 4× as
 //! long for choices that, measured, barely interact), and the fastest
-//! few go to a playoff ([`PLAYOFF`]). `ivr render` reads the plan (`--plan
+//! few go to a playoff ([`PLAYOFF`]) with the built-in choice, which keeps
+//! the plan unless the fastest beats it by [`TIE_MARGIN`]; the cell mask
+//! is tried off on the user's own scene only (its worth is the scene's,
+//! not the machine's). `ivr render` reads the plan (`--plan
 //! FILE`, else [`default_path`]) and takes from the entry of its own CPU
 //! whatever its flags leave open, so under MPI every rank follows its own
 //! node's plan even when the nodes share the file (a shared home).
@@ -101,6 +104,15 @@ pub const PLAYOFF: usize = 4;
 /// with scalar loads the next, 0.0456 and 0.0482 s); timed in turn, the
 /// drift of the host falls on all of them alike.
 pub const PLAYOFF_ROUNDS: usize = 5;
+
+/// How much faster than the built-in choice (what `ivr render` runs
+/// without a plan) the playoff's fastest must be for the plan to take it.
+/// A choice worth less on the tuned scene is as likely to cost as much
+/// on the next: on one AMD EPYC (family 25 model 1), `--packet 16`
+/// against 8 in one 7-round run of `scripts/compare_variants.py` was
+/// 1.011, 0.937 and 1.092 of the frame on the skull, hipip and the
+/// shockwave, and bricks of 16 against linear 0.876, 0.993 and 1.077.
+pub const TIE_MARGIN: f64 = 0.05;
 
 /// A plan file: one entry per CPU model.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
@@ -368,9 +380,12 @@ pub fn run(job: &TuneJob) -> Result<()> {
             .expect("the portable path is always measured")
     };
     let mut best = pick(&variants);
+    // What `ivr render` runs without a plan (measured in the pass above).
+    let builtin = variant(kernel::simd::resolve(Isa::Best)?, 0, false);
     // Then one choice at a time on the winner so far: the other packet
-    // width, huge pages off, the cell mask off, and every thread count
-    // below the cores (a VM's "cores" may be hyperthreads that do not pay).
+    // width, huge pages off, the cell mask off (on the user's own scene
+    // only, below), and every thread count below the cores (a VM's
+    // "cores" may be hyperthreads that do not pay).
     let tries: [fn(&mut Variant); 3] = [
         |v| v.packet = if v.packet == 16 { 8 } else { 16 },
         |v| v.huge_pages = false,
@@ -380,8 +395,15 @@ pub fn run(job: &TuneJob) -> Result<()> {
         let mut v = best.clone();
         change(&mut v);
         // Precomputed gradients and 16-bit samples have no mask: off is
-        // the same variant.
-        if v.cells != best.cells && (v.gradient == "precomputed" || !eight_bit) {
+        // the same variant. What the mask saves depends on the scene (the
+        // share of transparent cells in kept blocks), not on the machine,
+        // so a plan of the standard scene, which every scene follows,
+        // keeps it on: one whose skull at 512² ran 6 % faster without it
+        // made hipip 1.66× slower against VTK (3.92× → 2.36×, same AMD
+        // EPYC, same hour).
+        if v.cells != best.cells
+            && (v.gradient == "precomputed" || !eight_bit || job.source.is_none())
+        {
             continue;
         }
         let v = measure(v)?;
@@ -429,9 +451,15 @@ pub fn run(job: &TuneJob) -> Result<()> {
     let mut ranked = variants.clone();
     ranked.sort_by(|a, b| a.frame_s.total_cmp(&b.frame_s));
     let mut playoff: Vec<Variant> = Vec::new();
-    for v in ranked {
-        if playoff.len() < PLAYOFF && !playoff.iter().any(|p| key(p) == key(&v)) {
-            playoff.push(v);
+    for v in &ranked {
+        if playoff.len() < PLAYOFF && !playoff.iter().any(|p| key(p) == key(v)) {
+            playoff.push(v.clone());
+        }
+    }
+    // The built-in choice too, which the fastest must beat by TIE_MARGIN.
+    if !playoff.iter().any(|p| key(p) == key(&builtin)) {
+        if let Some(v) = ranked.iter().find(|v| key(v) == key(&builtin)) {
+            playoff.push(v.clone());
         }
     }
     let mut rounds = vec![Vec::with_capacity(PLAYOFF_ROUNDS); playoff.len()];
@@ -450,6 +478,17 @@ pub fn run(job: &TuneJob) -> Result<()> {
         show(v);
     }
     best = pick(&playoff);
+    if let Some(b) = playoff.iter().find(|v| key(v) == key(&builtin)) {
+        if key(&best) != key(b) && best.frame_s > b.frame_s * (1.0 - TIE_MARGIN) {
+            eprintln!(
+                "ivr tune: the fastest ({:.4} s) is within {:.0} % of the built-in choice ({:.4} s): the plan keeps the built-in choice",
+                best.frame_s,
+                TIE_MARGIN * 100.0,
+                b.frame_s
+            );
+            best = b.clone();
+        }
+    }
     eprintln!(
         "ivr tune: best {} (--isa {}), brick {}, gradients {}, packet {}, huge pages {}, cells {}, {} threads: {:.4} s, {:.1} cycles per evaluated sample per core; {:.1} s of measuring. Not tuned: the tile shape (compile-time)",
         best.path,
