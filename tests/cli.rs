@@ -1463,11 +1463,11 @@ fn tune_writes_a_plan_that_render_follows() {
         serde_json::from_str(&std::fs::read_to_string(&bst).unwrap()).unwrap();
     let is_builtin = |x: &serde_json::Value| {
         x["path"] == b["gathers"]
-            && x["brick"] == 0
+            && x["brick"] == b["brick"]
             && x["gradient"] == "on-the-fly"
             && x["packet"] == b["packet"]
-            && x["huge_pages"] == true
-            && x["cells"] == true
+            && x["huge_pages"] == b["huge_pages"]
+            && x["cells"] == b["cells"]
             && x["threads"] == b["threads"]
     };
     let builtin: Vec<&serde_json::Value> = playoff.iter().filter(|x| is_builtin(x)).collect();
@@ -1507,7 +1507,7 @@ fn tune_writes_a_plan_that_render_follows() {
         .map(|x| x["frame_s"].as_f64().unwrap())
         .fold(f64::INFINITY, f64::min);
     let b_s = builtin[0]["frame_s"].as_f64().unwrap();
-    if fastest < b_s * (1.0 - driver::tune::TIE_MARGIN) {
+    if !driver::tune::keeps_builtin(fastest, b_s) {
         assert_eq!(
             best["frame_s"].as_f64().unwrap(),
             fastest,
@@ -1545,6 +1545,12 @@ fn tune_writes_a_plan_that_render_follows() {
     assert_eq!(s["plan"], plan.as_str());
     // Both packets and both huge-page settings were measured.
     let vs = e["variants"].as_array().unwrap();
+    // The cell mask's worth is the scene's: the standard scene, whose plan
+    // every scene follows, never tries it off.
+    assert!(
+        vs.iter().all(|x| x["cells"] == true),
+        "a standard-scene variant with the mask off"
+    );
     for (key, val) in [
         ("packet", serde_json::json!(8)),
         ("packet", serde_json::json!(16)),

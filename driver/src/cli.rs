@@ -94,8 +94,9 @@ pub enum Command {
     Report(ReportArgs),
     /// Time the kernel's variants (instruction set and gathers, layout,
     /// gradients, packet, huge pages, cell mask, threads) on a standard
-    /// scene, or on your own, and write the fastest to a plan file under
-    /// this CPU's name; `ivr render` follows it.
+    /// scene, or on your own, and write the fastest (unless it beats the
+    /// built-in choice by less than 5 %) to a plan file under this CPU's
+    /// name; `ivr render` follows it.
     Tune(TuneArgs),
     /// Microbenchmarks (compositing on its own: `ivr bench composite`).
     Bench {

@@ -5,7 +5,8 @@
 //! transparent huge pages, the transparent-cell mask, thread count — are
 //! timed on a standard scene (the skull at 30,20) or on the user's own
 //! (`--dataset`/`--volume`, `--tf`, `--view`)
-//! on this machine, and the fastest (of a playoff, below) is written to a
+//! on this machine, and the fastest (of a playoff, below; or the built-in
+//! choice, where it is about as fast) is written to a
 //! plan file under this CPU's model name. Every instruction set × layout × gradient is timed
 //! (AVX-512 at 16 rays per packet, its register's width, the others at
 //! 8); the other packet width, huge pages, the mask and threads are then
@@ -88,9 +89,11 @@ pub struct PlanEntry {
     pub ivr_version: String,
     pub best: Variant,
     pub variants: Vec<Variant>,
-    /// The [`PLAYOFF`] fastest of `variants` timed again in turn, each
-    /// with the median of its [`PLAYOFF_ROUNDS`] rounds: `best` is the
-    /// fastest of these (plans written before the playoff: none).
+    /// The [`PLAYOFF`] fastest of `variants` and the built-in choice
+    /// timed again in turn, each with the median of its
+    /// [`PLAYOFF_ROUNDS`] rounds: `best` is the fastest of these, or the
+    /// built-in choice where [`keeps_builtin`] (plans written before the
+    /// playoff: none).
     #[serde(default)]
     pub playoff: Vec<Variant>,
 }
@@ -113,6 +116,13 @@ pub const PLAYOFF_ROUNDS: usize = 5;
 /// 1.011, 0.937 and 1.092 of the frame on the skull, hipip and the
 /// shockwave, and bricks of 16 against linear 0.876, 0.993 and 1.077.
 pub const TIE_MARGIN: f64 = 0.05;
+
+/// Whether a plan keeps the built-in choice, whose playoff median was
+/// `builtin_s`, over the playoff's fastest at `fastest_s`: unless the
+/// fastest is faster by [`TIE_MARGIN`] or more.
+pub fn keeps_builtin(fastest_s: f64, builtin_s: f64) -> bool {
+    fastest_s > builtin_s * (1.0 - TIE_MARGIN)
+}
 
 /// A plan file: one entry per CPU model.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
@@ -399,8 +409,10 @@ pub fn run(job: &TuneJob) -> Result<()> {
         // share of transparent cells in kept blocks), not on the machine,
         // so a plan of the standard scene, which every scene follows,
         // keeps it on: one whose skull at 512² ran 6 % faster without it
-        // made hipip 1.66× slower against VTK (3.92× → 2.36×, same AMD
-        // EPYC, same hour).
+        // (hardware gathers, bricks of 16, mask off) rendered hipip 512²
+        // in 1.53 of the built-in choice's time and in 1.12 with the mask
+        // on, the shockwave in 1.20 and 1.00 (AMD EPYC, family 25 model
+        // 1, 7 rounds in turn).
         if v.cells != best.cells
             && (v.gradient == "precomputed" || !eight_bit || job.source.is_none())
         {
@@ -469,7 +481,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         }
     }
     println!(
-        "# playoff: the {} fastest again, in turn, median of {PLAYOFF_ROUNDS} rounds",
+        "# playoff: the {} fastest and the built-in choice again, in turn, median of {PLAYOFF_ROUNDS} rounds",
         playoff.len()
     );
     for (v, mut r) in playoff.iter_mut().zip(rounds) {
@@ -479,7 +491,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
     }
     best = pick(&playoff);
     if let Some(b) = playoff.iter().find(|v| key(v) == key(&builtin)) {
-        if key(&best) != key(b) && best.frame_s > b.frame_s * (1.0 - TIE_MARGIN) {
+        if key(&best) != key(b) && keeps_builtin(best.frame_s, b.frame_s) {
             eprintln!(
                 "ivr tune: the fastest ({:.4} s) is within {:.0} % of the built-in choice ({:.4} s): the plan keeps the built-in choice",
                 best.frame_s,
@@ -521,4 +533,22 @@ pub fn run(job: &TuneJob) -> Result<()> {
     crate::output::write_json(&job.out, &plan)?;
     eprintln!("ivr tune: plan -> {}", job.out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{keeps_builtin, TIE_MARGIN};
+
+    /// The built-in choice stays unless beaten by the margin: at 5 % or
+    /// more faster the fastest is taken, just under it the built-in
+    /// choice, and of course when the built-in choice is the faster.
+    #[test]
+    fn the_builtin_choice_keeps_the_plan_within_the_margin() {
+        let b = 0.100;
+        assert!(!keeps_builtin(b * (1.0 - TIE_MARGIN) - 1e-9, b));
+        assert!(!keeps_builtin(0.080, b));
+        assert!(keeps_builtin(b * (1.0 - TIE_MARGIN) + 1e-9, b));
+        assert!(keeps_builtin(0.099, b));
+        assert!(keeps_builtin(0.120, b));
+    }
 }

@@ -601,7 +601,8 @@ mod tests {
     /// The bricks built by row runs in parallel are the per-sample
     /// reference's, byte for byte, with the same ranges: lattices smaller
     /// than one brick, a brick and one sample, several bricks with a part
-    /// one; 8- and 16-bit samples; every edge.
+    /// one, axes of whole bricks (the last brick's upper apron all
+    /// clamped); 8- and 16-bit samples; every edge.
     #[test]
     fn bricks_by_rows_equal_bricks_by_samples() {
         for dims in [
@@ -610,6 +611,8 @@ mod tests {
             [17, 33, 18],
             [37, 23, 41],
             [66, 5, 20],
+            [33, 65, 16],
+            [32, 64, 17],
         ] {
             for voxel in [Voxel::U8, Voxel::U16] {
                 let n: usize = dims.iter().product();

@@ -9,9 +9,12 @@
 //! the lattice's origin and per-axis stride in the global voxel grid, the
 //! whole volume's dims and spacing, the box the rank owns and the ray-step
 //! factor of its lattice, so a file is a self-describing piece of a scene.
-//! Everything is checked before a byte of voxel data is trusted: magic,
-//! version, header checksum, sizes against the file length, and a data
-//! checksum.
+//! Everything in a file is checked before a byte of voxel data is
+//! trusted: magic, version, header checksum, sizes against the file
+//! length, a data checksum and the value ranges. A share a rank builds
+//! in memory ([`RankFile::in_memory`]) is not hashed nor checked in
+//! release builds: no disk, network or other program stands between it
+//! and the code that made it.
 use crate::bricks::{fill_bricks, BrickGeom, Bricks};
 use crate::domain::Domain;
 use crate::volume::{Lattice, LatticeDesc, Voxel};
@@ -468,7 +471,8 @@ impl RankFile {
     /// A rank's share built in this process's memory: `buf` as
     /// [`encode`] takes it (header placeholder, then the lattice's
     /// samples), laid out as [`encode`] lays it out, with the same header
-    /// but for `data_checksum` ([`UNHASHED`]). Not validated: what
+    /// but for `data_checksum` ([`UNHASHED`]) and so `header_checksum`,
+    /// which covers it. Not validated: what
     /// [`validate`] guards against — a file corrupted on disk or on the
     /// network, or written by another program — cannot reach bytes this
     /// process has just made, and its checks cost more than building the
@@ -504,7 +508,8 @@ impl RankFile {
         self.backing.bytes()
     }
 
-    /// The samples, borrowed from the mapping (validated in `open`).
+    /// The samples, borrowed from the mapping or buffer (validated in
+    /// `open` and `from_bytes`; built by `in_memory`).
     pub fn storage(&self) -> Storage<'_> {
         let body = &self.bytes()[HEADER_LEN..];
         let desc = self.header.desc();
@@ -516,14 +521,13 @@ impl RankFile {
         Storage::Bricked(Bricks {
             geom,
             // The table starts at HEADER_LEN (a multiple of 4) of a page-
-            // aligned mapping or a 2-aligned buffer (`from_bytes`).
+            // aligned mapping or a 2-aligned buffer (`owned`).
             minmax: bytemuck::cast_slice(&body[..4 * geom.count()]),
             data: &body[mm..],
         })
     }
 }
 
-/// Checks a rank file's header, sizes and checksums.
 /// What [`validate`] checks.
 #[derive(Clone, Copy, PartialEq)]
 enum Checks {
@@ -532,6 +536,7 @@ enum Checks {
     ButHash,
 }
 
+/// Checks a rank file's header, sizes, checksums and value ranges.
 fn validate(map: &[u8], path: &Path, checks: Checks) -> Result<RankHeader> {
     let bad = |m: String| KernelError::bad_file(path, m);
     if map.len() < HEADER_LEN {

@@ -13,8 +13,8 @@ use std::path::Path;
 
 /// Builds one rank's share from the source in memory: the bytes `ivr
 /// prepare` would have written to its rank file, but for the header's
-/// data checksum, which a share never written is not hashed for
-/// (`RankFile::in_memory`; `tests/share.rs`).
+/// data checksum, which a share never written is not hashed for (and the
+/// header checksum over it; `RankFile::in_memory`, `tests/share.rs`).
 pub fn share(src: &dyn VoxelSource, m: &Manifest, rank: usize, edge: usize) -> Result<RankFile> {
     let (buf, meta) = prepare::share_samples(src, m, rank)?;
     Ok(RankFile::in_memory(buf, &meta, edge)?)

@@ -3,7 +3,8 @@
 //! interleaved lattice (3.4), and write one rank file per rank plus a
 //! [`manifest`]. `ivr prepare` runs it on its own; under `ivr render` of
 //! a volume on many ranks, every rank runs [`plan`] and builds its own
-//! [`share_bytes`] in memory instead (nothing is written).
+//! share in memory instead ([`share_samples`], then
+//! `RankFile::in_memory`; nothing is written).
 pub mod balance;
 pub mod manifest;
 
