@@ -414,7 +414,8 @@ pub struct RenderArgs {
     /// Early ray termination threshold (1 disables it).
     #[arg(long, allow_negative_numbers = true, default_value_t = 0.99)]
     pub ert: f64,
-    /// Worker threads (default: all cores).
+    /// Worker threads of the render and of building each share (default:
+    /// all cores; the cost pass of --balance cost runs on all cores).
     #[arg(long)]
     pub threads: Option<usize>,
     /// Kernel path.

@@ -264,9 +264,13 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         c.barrier()?;
     }
     let epoch = std::time::Instant::now();
-    let timed = |f: &dyn Fn() -> Result<kernel::rankfile::RankFile>| -> Result<Loaded> {
+    // A share is loaded on the job's workers (`--threads`), as it is
+    // rendered: interleaving and bricking run in parallel, and rayon's
+    // global pool would take every core of a node that several MPI ranks
+    // share.
+    let timed = |f: &(dyn Fn() -> Result<kernel::rankfile::RankFile> + Sync)| -> Result<Loaded> {
         let t0 = epoch.elapsed().as_secs_f64();
-        let file = f()?;
+        let file = pool.install(f)?;
         Ok(Loaded {
             file,
             t0,
