@@ -226,7 +226,7 @@ enum Checksum {
     /// FNV-1a of the body: a file's (`validate` checks it).
     Fnv1a,
     /// [`UNHASHED`]: a share held in memory.
-    None,
+    Unhashed,
 }
 
 fn encode_as(mut buf: Vec<u8>, meta: &RankMeta, edge: usize, sum: Checksum) -> Result<Vec<u8>> {
@@ -263,7 +263,7 @@ fn encode_as(mut buf: Vec<u8>, meta: &RankMeta, edge: usize, sum: Checksum) -> R
             body.len() as u64,
             match sum {
                 Checksum::Fnv1a => fnv1a(body),
-                Checksum::None => UNHASHED,
+                Checksum::Unhashed => UNHASHED,
             },
         ),
         (mn, mx),
@@ -481,7 +481,7 @@ impl RankFile {
     /// 1024³ render at N = 8, AMD EPYC). Debug builds still check
     /// everything but the hash.
     pub fn in_memory(buf: Vec<u8>, meta: &RankMeta, edge: usize) -> Result<Self> {
-        let bytes = encode_as(buf, meta, edge, Checksum::None)?;
+        let bytes = encode_as(buf, meta, edge, Checksum::Unhashed)?;
         let header: RankHeader = bytemuck::pod_read_unaligned(&bytes[..HEADER_LEN]);
         debug_assert_eq!(
             validate(&bytes, Path::new("in memory"), Checks::ButHash).ok(),
