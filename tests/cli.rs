@@ -2978,3 +2978,162 @@ fn a_transfer_function_in_data_units() {
         assert!(!Path::new(&p("bad.png")).exists());
     }
 }
+
+/// `ivr summarize` (#14): a render or prepare that reads the summary
+/// places the planes a pass over the volume places (the same image, the
+/// same work per rank, the same manifest), and a summary that is not of
+/// the input as it is now, or that is damaged, is refused with one line.
+#[test]
+fn a_summary_places_the_same_planes_and_is_refused_when_stale() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    // 260 voxels an axis: the probe's lattice takes every second one.
+    let (raw, sum) = (p("v.raw"), p("v.sum"));
+    let (x, xp) = (p("x.png"), p("xp"));
+    run_ok(&[
+        "export",
+        "--dataset",
+        "shockwave",
+        "--synth-size",
+        "260",
+        "--out",
+        &raw,
+    ]);
+    let o = ivr()
+        .args([
+            "summarize",
+            "--volume",
+            &raw,
+            "--dims",
+            "260,260,260",
+            "--out",
+            &sum,
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let line = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        line.contains("lattice every 2 voxels (130x130x130)"),
+        "{line}"
+    );
+    let scene = [
+        "--volume",
+        &raw,
+        "--dims",
+        "260,260,260",
+        "--tf",
+        "shockwave",
+        "--ranks",
+        "5",
+        "--balance",
+        "cost",
+    ];
+    let render = |extra: &[&str], out: &str| {
+        let mut a = vec!["render"];
+        a.extend(&scene[..8]);
+        let (png, json) = (p(&format!("{out}.png")), p(&format!("{out}.json")));
+        a.extend(["--size", "64,48", "--out", &png, "--stats", &json]);
+        a.extend(extra);
+        run_ok(&a);
+        serde_json::from_str::<serde_json::Value>(
+            &std::fs::read_to_string(p(&format!("{out}.json"))).unwrap(),
+        )
+        .unwrap()
+    };
+    let cost = ["--balance", "cost"];
+    let (a, b) = (
+        render(&cost, "a"),
+        render(&["--balance", "cost", "--summary", &sum], "b"),
+    );
+    assert_eq!(common::pixels(p("a.png")), common::pixels(p("b.png")));
+    for k in ["evaluated", "walked", "rays", "resident_voxels"] {
+        assert_eq!(a[k], b[k], "{k}");
+    }
+    // The planes are not the voxel medians (or equal planes prove little).
+    let v = render(&["--balance", "voxels"], "v");
+    assert_ne!(a["resident_voxels"], v["resident_voxels"]);
+    // prepare: the same manifest planes with and without.
+    let mut manifests = Vec::new();
+    for (dir, extra) in [("p1", vec![]), ("p2", vec!["--summary", sum.as_str()])] {
+        let mut a = vec!["prepare"];
+        a.extend(scene);
+        let out = p(dir);
+        a.extend(["--out", &out]);
+        a.extend(extra);
+        run_ok(&a);
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.path().join(dir).join("manifest.json")).unwrap(),
+        )
+        .unwrap();
+        manifests.push(m["planes"].clone());
+    }
+    assert_eq!(manifests[0], manifests[1]);
+    // Refused: a summary without a cost split, of a built-in dataset, of
+    // another volume, damaged, or of the input before it changed.
+    let mut a = vec!["render"];
+    a.extend(&scene[..8]);
+    a.extend(["--summary", &sum, "--out", &x]);
+    run_err(&a, "only --balance cost reads a summary");
+    let mut a = vec!["prepare"];
+    a.extend(&scene[..8]);
+    a.extend(["--balance", "voxels", "--summary", &sum, "--out", &xp]);
+    run_err(&a, "only --balance cost reads a summary");
+    run_err(
+        &[
+            "render",
+            "--dataset",
+            "hipip",
+            "--ranks",
+            "4",
+            "--balance",
+            "cost",
+            "--summary",
+            &sum,
+            "--out",
+            &x,
+        ],
+        "is a built-in dataset",
+    );
+    run_err(
+        &["summarize", "--dataset", "hipip", "--out", &p("h.sum")],
+        "a summary is of a volume file",
+    );
+    assert!(!Path::new(&p("h.sum")).exists());
+    run_err(
+        &[
+            "summarize",
+            "--volume",
+            &raw,
+            "--dims",
+            "260,260,260",
+            "--out",
+            &p("no/x.sum"),
+        ],
+        "does not exist",
+    );
+    let small = p("s.raw");
+    run_ok(&["export", "--dataset", "hipip", "--out", &small]);
+    let mut a = vec!["render", "--volume", &small, "--dims", "68,68,68"];
+    a.extend(&scene[4..]);
+    a.extend(["--summary", &sum, "--out", &x]);
+    run_err(&a, "summarizes [260, 260, 260]");
+    let mut bad = std::fs::read(&sum).unwrap();
+    let mid = bad.len() / 2;
+    bad[mid] ^= 0x40;
+    std::fs::write(p("bad.sum"), &bad).unwrap();
+    let mut a = vec!["render"];
+    a.extend(scene);
+    let bad_sum = p("bad.sum");
+    a.extend(["--summary", &bad_sum, "--out", &x]);
+    run_err(&a, "checksum mismatch");
+    let f = std::fs::File::options().write(true).open(&raw).unwrap();
+    f.set_modified(std::time::SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(86_400))
+        .unwrap();
+    drop(f);
+    let mut a = vec!["render"];
+    a.extend(scene);
+    a.extend(["--summary", &sum, "--out", &x]);
+    run_err(&a, "made from another state of");
+    assert!(!Path::new(&p("x.png")).exists());
+}

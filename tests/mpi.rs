@@ -1070,3 +1070,100 @@ fn rebalancing_under_mpirun_equals_the_in_process_run() {
     .unwrap();
     assert!(last["rebalances"].as_u64().unwrap() >= 1, "{last}");
 }
+
+/// `--summary` under mpirun (#14): every process reads the summary and
+/// builds every table of the cost probe itself, and the image is the
+/// in-process one without a summary, byte for byte; processes that read
+/// different summaries (a node's copy not the others') stop with one
+/// error instead of placing different planes.
+#[test]
+fn a_summary_under_mpirun_places_the_in_process_planes() {
+    let d = tempfile::tempdir().unwrap();
+    let raw = d.path().join("vol.raw");
+    // 260 voxels an axis: the probe's lattice takes every second one.
+    write_raw(&raw, 260);
+    let (raw_s, sum) = (
+        raw.to_string_lossy().into_owned(),
+        d.path().join("v.sum").to_string_lossy().into_owned(),
+    );
+    local(&[
+        "summarize",
+        "--volume",
+        &raw_s,
+        "--dims",
+        "260,260,260",
+        "--out",
+        &sum,
+    ]);
+    let common = [
+        "render",
+        "--volume",
+        &raw_s,
+        "--dims",
+        "260,260,260",
+        "--tf",
+        "ct-bone",
+        "--size",
+        "64,48",
+        "--balance",
+        "cost",
+        "--precision",
+        "u8",
+    ];
+    for n in [3usize, 4] {
+        let (m, l) = (
+            d.path().join(format!("m{n}.png")),
+            d.path().join(format!("l{n}.png")),
+        );
+        let mut a: Vec<&str> = common.to_vec();
+        a.extend([
+            "--summary",
+            &sum,
+            "--threads",
+            "1",
+            "--out",
+            m.to_str().unwrap(),
+        ]);
+        let (code, text, _) = mpirun(n, &a, &[]);
+        assert_eq!(code, Some(0), "N={n}: {text}");
+        let ns = n.to_string();
+        let mut b: Vec<&str> = common.to_vec();
+        b.extend(["--ranks", &ns, "--out", l.to_str().unwrap()]);
+        local(&b);
+        assert!(
+            std::fs::read(&m).unwrap() == std::fs::read(&l).unwrap(),
+            "N={n}: MPI with a summary and in-process without differ"
+        );
+    }
+    // Process 1 reads a copy with one lattice voxel changed (and its
+    // checksum made right, so that only the comparison can catch it).
+    let mut other = std::fs::read(&sum).unwrap();
+    let at = other.len() - 100;
+    other[at] ^= 1;
+    let crc = crc32fast::hash(&other[..other.len() - 4]);
+    let end = other.len() - 4;
+    other[end..].copy_from_slice(&crc.to_le_bytes());
+    std::fs::write(d.path().join("s1.sum"), &other).unwrap();
+    std::fs::copy(&sum, d.path().join("s0.sum")).unwrap();
+    let wrapper = format!(
+        "exec \"$0\" \"$@\" --summary {}/s${}.sum",
+        d.path().display(),
+        rank_var()
+    );
+    let out = d.path().join("x.png");
+    let o = mpirun_cmd(2)
+        .args(["sh", "-c", &wrapper])
+        .arg(env!("CARGO_BIN_EXE_ivr"))
+        .args(common)
+        .args(["--threads", "1", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{text}");
+    assert!(
+        text.contains("the processes read different summaries"),
+        "{text}"
+    );
+    assert!(!text.contains("panicked"), "{text}");
+    assert!(!out.exists());
+}

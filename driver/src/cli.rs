@@ -63,6 +63,11 @@ pub enum Command {
         /// shell, gray, opaque, transparent) or a file.
         name: String,
     },
+    /// Summarize a volume file for `--balance cost` (the value range of
+    /// every block and the voxels the cost probe reads, a few percent of
+    /// the volume): `ivr render` and `ivr prepare` with --summary FILE
+    /// then place the same planes without reading the volume.
+    Summarize(Box<SummarizeArgs>),
     /// Write a built-in dataset as a headerless raw u8 file (x fastest),
     /// for other tools (scripts/compare_vtk.py); prints its dims.
     Export {
@@ -502,6 +507,11 @@ pub struct RenderArgs {
     /// (`cost`); default voxels. With --prepared, the manifest's.
     #[arg(long)]
     pub balance: Option<String>,
+    /// A summary of the volume file (`ivr summarize`): --balance cost
+    /// reads it instead of the volume to place the planes (the same
+    /// planes).
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
     /// Move the Kd planes between frames (--orbit, --views, --frames,
     /// --repeat) from what the frames cost: `time` (each rank's render
     /// seconds), `cpu` (the same renders on the CPU clocks of the rank's
@@ -545,6 +555,16 @@ pub struct RenderArgs {
     pub trace: Option<PathBuf>,
 }
 
+/// `ivr summarize`.
+#[derive(Args, Debug, Clone)]
+pub struct SummarizeArgs {
+    #[command(flatten)]
+    pub vol: VolumeArgs,
+    /// The summary file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
 /// `ivr prepare`.
 #[derive(Args, Debug, Clone)]
 pub struct PrepareArgs {
@@ -561,6 +581,10 @@ pub struct PrepareArgs {
     /// or file; default: the dataset's).
     #[arg(long)]
     pub tf: Option<String>,
+    /// A summary of the volume file (`ivr summarize`): the cost split
+    /// reads it instead of the volume (--balance cost only).
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
     /// View (azimuth, elevation in degrees), step and early-termination
     /// threshold a cost split balances (a render's defaults).
     #[arg(long, default_value = "30,20", allow_hyphen_values = true)]
@@ -972,6 +996,25 @@ impl RenderArgs {
                 .map(BalanceMode::parse)
                 .transpose()?,
             rebalance: crate::frame::rebalance::RebalanceMode::parse(&self.rebalance)?,
+            summary: {
+                let cost = self.balance.as_deref() == Some(BalanceMode::Cost.name());
+                match (&self.summary, cost) {
+                    (Some(p), false) => {
+                        return Err(DriverError::Usage(format!(
+                            "--summary {}: only --balance cost reads a summary",
+                            p.display()
+                        )))
+                    }
+                    (Some(p), _) if self.prepared.is_some() || steps.is_some() => {
+                        return Err(DriverError::Usage(format!(
+                            "--summary {}: a summary is of one volume file; {} places no planes from one",
+                            p.display(),
+                            if steps.is_some() { "--frames" } else { "--prepared" }
+                        )))
+                    }
+                    _ => self.summary.clone(),
+                }
+            },
             precision: parse_precision(&self.precision)?,
             compositor: parse_compositor(&self.compositor)?,
             opacity_correction: self.opacity_correction == OnOff::On,
@@ -1083,6 +1126,15 @@ impl PrepareArgs {
             filter,
             brick: self.brick,
             balance: BalanceMode::parse(&self.balance)?,
+            summary: match (&self.summary, BalanceMode::parse(&self.balance)?) {
+                (Some(p), BalanceMode::Voxels) => {
+                    return Err(DriverError::Usage(format!(
+                        "--summary {}: only --balance cost reads a summary",
+                        p.display()
+                    )))
+                }
+                _ => self.summary.clone(),
+            },
             tf: self.tf.clone(),
             view: {
                 let v: Vec<f64> = parse_list("--view", &self.view, 2)?;
@@ -1223,6 +1275,10 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Command::Render(a) => crate::render::run(&a.job()?),
         Command::Prepare(a) => crate::prepare::run(&a.job()?),
+        Command::Summarize(a) => {
+            check_folder("--out", &a.out)?;
+            crate::prepare::summary::run(&a.vol.source()?, &a.out)
+        }
         Command::Sweep(a) => crate::study::sweep::run(&a.job()?),
         Command::Model(a) => crate::study::model::run(&a.job()?),
         Command::Tune(a) => crate::tune::run(&a.job()?),

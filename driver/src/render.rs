@@ -48,6 +48,9 @@ pub struct RenderJob {
     /// Move the planes between frames from what the frames cost
     /// (`frame::rebalance`; None: keep the first split).
     pub rebalance: Option<frame::rebalance::RebalanceMode>,
+    /// A stored summary of the input that `--balance cost` reads instead
+    /// of the volume (`prepare::summary`).
+    pub summary: Option<PathBuf>,
     /// Wire precision; None: the backend's default.
     pub precision: Option<frame::Precision>,
     pub compositor: frame::Strategy,
@@ -451,7 +454,12 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             }
             let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
             let t = std::time::Instant::now();
-            let split = prepare::balance::split(
+            let summary = job
+                .summary
+                .as_deref()
+                .map(|p| prepare::summary::Summary::load(p, src.as_ref()))
+                .transpose()?;
+            let split = prepare::balance::split_with(
                 src.as_ref(),
                 layout,
                 job.balance.unwrap_or_default(),
@@ -464,6 +472,7 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
                     cells: job.kernel.cell_mask(),
                 },
                 comm,
+                summary.as_ref(),
             )?;
             split_s = t.elapsed().as_secs_f64();
             let m = prepare::plan_for(src.as_ref(), layout, job.filter, &split)?;

@@ -62,6 +62,44 @@ pub fn block_ranges(src: &dyn VoxelSource, edge: usize, bz: Range<usize>) -> Res
     })
 }
 
+impl BlockRanges {
+    /// The ranges of every block at edge `factor`·E, from these (all of
+    /// a volume's block rows, `dims` its voxels): block B at the coarser
+    /// edge covers voxels B·F·E ..= min((B+1)·F·E, d − 1), exactly the
+    /// union of the fine blocks B·F … B·F + F − 1 that exist, so the
+    /// result equals [`block_ranges`] at that edge (a test compares
+    /// them). A stored summary keeps the ranges at one edge and serves
+    /// the bricks of 16, 32 and 64 from them (`driver::prepare::summary`).
+    pub fn coarsen(&self, dims: [usize; 3], factor: usize) -> BlockRanges {
+        assert!(factor > 0, "coarsening factor must be positive");
+        assert_eq!(
+            self.bz,
+            0..self.blocks[2],
+            "coarsening needs every block row"
+        );
+        let fine = self.blocks;
+        let blocks = block_counts(dims, self.edge * factor);
+        let mut minmax = vec![[u16::MAX, u16::MIN]; blocks.iter().product()];
+        for z in 0..fine[2] {
+            for y in 0..fine[1] {
+                for x in 0..fine[0] {
+                    let m = self.minmax[(z * fine[1] + y) * fine[0] + x];
+                    let c = &mut minmax
+                        [((z / factor) * blocks[1] + y / factor) * blocks[0] + x / factor];
+                    c[0] = c[0].min(m[0]);
+                    c[1] = c[1].max(m[1]);
+                }
+            }
+        }
+        BlockRanges {
+            edge: self.edge * factor,
+            blocks,
+            bz: 0..blocks[2],
+            minmax,
+        }
+    }
+}
+
 /// The voxels of block `b` along an axis of `d` voxels at edge `edge`:
 /// b·E ..= min((b+1)·E, d − 1), every voxel a sample inside its cells can
 /// touch.
@@ -379,6 +417,36 @@ mod tests {
                         assert_eq!(fast, plain, "{dims:?} {voxel:?} edge {edge} rows {bz:?}");
                         assert!(fast.minmax.iter().any(|m| m[0] != m[1]) || n < 64);
                     }
+                }
+            }
+        }
+    }
+
+    /// Coarsened ranges equal the ranges taken at the coarser edge: dims
+    /// that are and are not multiples of either edge, two and three voxels thick,
+    /// 8- and 16-bit voxels, factors 1, 2, 4 and 8.
+    #[test]
+    fn coarsened_ranges_equal_the_ranges_at_the_coarser_edge() {
+        for dims in [
+            [17, 9, 33],
+            [64, 65, 16],
+            [2, 40, 9],
+            [31, 2, 2],
+            [70, 33, 3],
+        ] {
+            for voxel in [Voxel::U8, Voxel::U16] {
+                let n = dims.iter().product::<usize>() * voxel.bytes();
+                let data = test_bytes(n, 0x5851_f42d_4c95_7f2d);
+                let vol = Volume::from_bytes("t", dims, [1.0; 3], voxel, data).unwrap();
+                let fine = block_ranges(&vol, 8, 0..block_counts(dims, 8)[2]).unwrap();
+                for factor in [1, 2, 4, 8] {
+                    let e = 8 * factor;
+                    let want = block_ranges(&vol, e, 0..block_counts(dims, e)[2]).unwrap();
+                    assert_eq!(
+                        fine.coarsen(dims, factor),
+                        want,
+                        "{dims:?} {voxel:?} x{factor}"
+                    );
                 }
             }
         }

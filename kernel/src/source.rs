@@ -49,6 +49,13 @@ pub trait VoxelSource: Sync {
     fn data_units(&self) -> Option<crate::transfer::DataUnits> {
         None
     }
+    /// What names this input's voxels, for a stored summary of them to be
+    /// checked against (`driver::prepare::summary`): the file's length
+    /// and modification time and how its samples become voxels. None for
+    /// sources that are not files (built-in datasets, volumes in memory).
+    fn identity(&self) -> Option<String> {
+        None
+    }
 }
 
 impl VoxelSource for Volume {
@@ -383,6 +390,29 @@ impl RawFile {
 impl VoxelSource for RawFile {
     fn name(&self) -> &str {
         &self.name
+    }
+    fn identity(&self) -> Option<String> {
+        // A file rewritten in place keeps neither its length nor its
+        // modification time, except by a rare coincidence (a summary that
+        // misses it still only misplaces planes: every split renders the
+        // same image).
+        let m = self.file.metadata().ok()?;
+        let mtime = m
+            .modified()
+            .ok()?
+            .duration_since(std::time::UNIX_EPOCH)
+            .ok()?
+            .as_nanos();
+        Some(format!(
+            "{} bytes modified at {mtime} ns; {:?} samples{} from byte {}, scale {:?}, rescale {:?}, stored as {:?}",
+            m.len(),
+            self.sample,
+            if self.big_endian { " big-endian" } else { "" },
+            self.offset,
+            self.scale,
+            self.rescale.map(|r| (r.min, r.max)),
+            self.voxel
+        ))
     }
     fn data_units(&self) -> Option<crate::transfer::DataUnits> {
         self.rescale.map(|r| crate::transfer::DataUnits {

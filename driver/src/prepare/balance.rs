@@ -25,6 +25,7 @@
 //! combined (every entry is written by one process, so the sum is exact):
 //! every rank computes the same planes as the in-process backend from the
 //! same numbers.
+use super::summary::{lattice_dims, probe_lattice_step, Summary};
 use crate::{DriverError, Result};
 use comm::partition::{self, Balance, KdBox, Layout, Plane, Planes};
 use comm::Communicator;
@@ -199,6 +200,20 @@ pub fn split(
     view: &FrameView,
     comm: Option<&dyn Communicator>,
 ) -> Result<Split> {
+    split_with(src, layout, mode, tf, view, comm, None)
+}
+
+/// [`split`], the probe built from a stored [`Summary`] of `src` where
+/// one is given (the same planes, without reading the volume).
+pub fn split_with(
+    src: &dyn VoxelSource,
+    layout: Layout,
+    mode: BalanceMode,
+    tf: &TransferFunction,
+    view: &FrameView,
+    comm: Option<&dyn Communicator>,
+    summary: Option<&Summary>,
+) -> Result<Split> {
     let cells = src.dims().map(|d| d as i64 - 1);
     match mode {
         BalanceMode::Voxels => Split::voxels(cells, layout),
@@ -208,7 +223,7 @@ pub fn split(
             planes: Vec::new(),
         }),
         BalanceMode::Cost => {
-            let probe = Probe::new(src, tf, view, comm)?;
+            let probe = Probe::with_summary(src, tf, view, comm, summary)?;
             let work = |b: &KdBox, c: usize| probe.work_split(b, c);
             Ok(Split {
                 mode,
@@ -296,13 +311,32 @@ impl Probe {
         view: &FrameView,
         comm: Option<&dyn Communicator>,
     ) -> Result<Self> {
+        Self::with_summary(src, tf, view, comm, None)
+    }
+
+    /// [`Probe::new`], the block ranges and the voxels under the probe
+    /// samples taken from `summary` (of `src`, `Summary::load`) instead of
+    /// a pass over `src`: the same tables bit for bit, each process of
+    /// `comm` computing all of them (the processes' summaries must be the
+    /// same file: their checksums are compared).
+    pub fn with_summary(
+        src: &dyn VoxelSource,
+        tf: &TransferFunction,
+        view: &FrameView,
+        comm: Option<&dyn Communicator>,
+        summary: Option<&Summary>,
+    ) -> Result<Self> {
         let dims = src.dims();
         // The table at the source's sample width; a stored value v is
         // entry v·scale (v itself for u8).
         let voxel = src.voxel();
         let alpha: Vec<f32> = tf.table_for(voxel).iter().map(|e| e[3]).collect();
-        // Process p of W reads block rows [p·B/W, (p+1)·B/W).
-        let (p, w) = comm.map(|c| (c.rank(), c.size())).unwrap_or((0, 1));
+        // Process p of W reads block rows [p·B/W, (p+1)·B/W); from a
+        // summary, each process computes every table itself (W = 1 here).
+        let (p, w) = match comm {
+            Some(c) if summary.is_none() => (c.rank(), c.size()),
+            _ => (0, 1),
+        };
         let share = |q: usize, n: usize| n * q / w..n * (q + 1) / w;
         let edge = view.skip.unwrap_or(COST_EDGE);
         let blocks = kernel::ranges::block_counts(dims, edge);
@@ -372,9 +406,45 @@ impl Probe {
         // rays cross each slab in parallel, every ray writing only its own
         // samples: the voxel value + 1 (0: outside the volume, or
         // another process's plane).
+        // The voxel nearest a sample is taken on the probe's lattice, every
+        // s-th voxel (`summary::probe_lattice_step`: every voxel up to 256 an
+        // axis), so that a stored summary holds all the probe reads.
+        let s = probe_lattice_step(dims);
+        let ld = lattice_dims(dims, s);
+        if let Some(sum) = summary.filter(|m| m.dims != dims || m.voxel != voxel) {
+            return Err(DriverError::Usage(format!(
+                "a summary of {:?} voxels of {:?} does not describe {} ({dims:?} of {voxel:?})",
+                sum.dims,
+                sum.voxel,
+                src.name()
+            )));
+        }
+        let lattice = Lattice {
+            o: &origins,
+            dir,
+            h,
+            k,
+            cells,
+            s,
+            ld,
+        };
+        if let (Some(sum), Some(c)) = (summary, comm.filter(|c| c.size() > 1)) {
+            // Every process computes every table from its own copy: they
+            // must be one file's bytes, or they would place different planes.
+            let all = comm::gather::allgather(c, &sum.crc.to_le_bytes(), &vec![4; c.size()])?;
+            if all.chunks_exact(4).any(|x| x != sum.crc.to_le_bytes()) {
+                return Err(DriverError::Usage(format!(
+                    "--summary: the processes read different summaries (CRC-32 per process: {:08x?}); every node needs the same file",
+                    all.chunks_exact(4)
+                        .map(|x| u32::from_le_bytes(x.try_into().expect("4 bytes")))
+                        .collect::<Vec<_>>()
+                )));
+            }
+        }
         let bz = share(p, blocks[2]);
         let mut fold = view
             .skip
+            .filter(|_| summary.is_none())
             .map(|_| kernel::ranges::PlaneFold::new(dims, edge, voxel, bz.clone()));
         let planes = kernel::ranges::row_planes(&bz, edge, dims[2]);
         let takes = if bz.is_empty() || bz.end == blocks[2] {
@@ -384,8 +454,20 @@ impl Probe {
         };
         let plane_bytes = dims[0] * dims[1] * voxel.bytes();
         let slab = (SLAB_BYTES / plane_bytes.max(1)).max(1);
+        let mut picks = huge_zeroed::<u32>(origins.len() * k);
+        if let Some(sum) = summary {
+            picks
+                .par_chunks_mut(k)
+                .enumerate()
+                .with_min_len(RAYS_PER_JOB)
+                .for_each(|(ri, out)| {
+                    for lz in 0..ld[2] {
+                        lattice.pick(ri, lz, out, |lx, ly| sum.lattice_value([lx, ly, lz]));
+                    }
+                });
+        }
+        let planes = if summary.is_some() { 0..0 } else { planes };
         let mut buf = vec![0u8; slab.min(planes.len()) * plane_bytes];
-        let mut picks = vec![0u32; origins.len() * k];
         let mut z0 = planes.start;
         while z0 < planes.end {
             let z1 = (z0 + slab).min(planes.end);
@@ -399,19 +481,14 @@ impl Probe {
             let (buf, zs) = (&buf, z0.max(takes.start)..z1.min(takes.end));
             picks
                 .par_chunks_mut(k)
-                .zip(origins.par_iter())
+                .enumerate()
                 .with_min_len(RAYS_PER_JOB)
-                .for_each(|(out, o)| {
-                    for z in zs.clone() {
+                .for_each(|(ri, out)| {
+                    for z in zs.clone().filter(|z| z % s == 0) {
                         let plane = &buf[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
-                        for ks in samples_in_plane(*o, dir, h, k, z as f64) {
-                            let q = *o + dir * (h * (ks as f64 + 0.5));
-                            let (x, y) = (q.x.round(), q.y.round());
-                            if x < 0.0 || y < 0.0 || x > cells[0] as f64 || y > cells[1] as f64 {
-                                continue;
-                            }
-                            out[ks] = voxel.read(plane, y as usize * dims[0] + x as usize) + 1;
-                        }
+                        lattice.pick(ri, z / s, out, |lx, ly| {
+                            voxel.read(plane, ly * s * dims[0] + lx * s)
+                        });
                     }
                 });
             z0 = z1;
@@ -424,9 +501,15 @@ impl Probe {
             comm::gather::allreduce_sum(c, &mut all)?;
             picks = all.into_iter().map(|v| v as u32).collect();
         }
-        let empty: Vec<bool> = match fold {
-            None => vec![false; blocks.iter().product()],
-            Some(f) => {
+        let empty: Vec<bool> = match (fold, summary) {
+            (None, Some(sum)) if view.skip.is_some() => sum
+                .ranges_at(edge)?
+                .minmax
+                .par_iter()
+                .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx, voxel))
+                .collect(),
+            (None, _) => vec![false; blocks.iter().product()],
+            (Some(f), _) => {
                 let mine = f.finish();
                 let per_row = blocks[0] * blocks[1];
                 let minmax: Vec<[u16; 2]> = match comm {
@@ -441,7 +524,7 @@ impl Probe {
                     _ => mine.minmax,
                 };
                 minmax
-                    .iter()
+                    .par_iter()
                     .map(|&[mn, mx]| classified_alpha_zero(&alpha, mn, mx, voxel))
                     .collect()
             }
@@ -486,8 +569,8 @@ impl Probe {
         // Each ray's prefix sums, the rays in parallel (a perspective
         // probe's sample weights too: each computed once).
         let cap = origins.len() * (k + 1);
-        let mut sums = vec![[0.0f64; 2]; cap];
-        let mut count = vec![0.0f64; if persp { cap } else { 0 }];
+        let mut sums = huge_zeroed::<[f64; 2]>(cap);
+        let mut count = huge_zeroed::<f64>(if persp { cap } else { 0 });
         let prefix = |ri: usize, sums: &mut [[f64; 2]], mut count: Option<&mut [f64]>| {
             let (mut d, mut sk, mut n) = (0.0f64, 0.0f64, 0.0f64);
             for ks in 0..k {
@@ -781,10 +864,71 @@ fn rays_per_probe_ray(cam: &Camera, (u, v, delta): (DVec3, DVec3, f64), spacing:
     cell / pixel
 }
 
-/// The samples k < `k` of a ray o + t·d, t = h(k + ½), whose z rounds to
-/// plane `z` (a run, z being monotone along the ray).
-fn samples_in_plane(o: DVec3, d: DVec3, h: f64, k: usize, z: f64) -> std::ops::Range<usize> {
-    let (lo, hi) = (z - 0.5, z + 0.5);
+/// `n` zeros in a buffer advised for transparent huge pages
+/// (`kernel::huge`): the probe's tables are tens of megabytes written
+/// once (67 MB of prefix sums for a 1024³ volume), and faulting them in
+/// 4 KiB at a time was most of their cost (AMD EPYC).
+fn huge_zeroed<T: Copy + Default>(n: usize) -> Vec<T> {
+    let mut v = kernel::huge::with_capacity(n);
+    v.resize(n, T::default());
+    v
+}
+
+/// The probe rays' samples over the probe's lattice (every s-th voxel,
+/// `ld` points an axis, of a volume of `cells`).
+struct Lattice<'a> {
+    o: &'a [DVec3],
+    dir: DVec3,
+    h: f64,
+    k: usize,
+    cells: [i64; 3],
+    s: usize,
+    ld: [usize; 3],
+}
+
+impl Lattice<'_> {
+    /// Writes 1 + the voxel nearest each sample of ray `ri` whose nearest
+    /// lattice plane is `lz` (`value(lx, ly)`: the voxel at lattice point
+    /// (lx, ly) of that plane) into `out`; samples outside the volume
+    /// (their nearest voxel is not in it) are left alone. At s = 1 the
+    /// lattice is the volume and the point is the nearest voxel.
+    fn pick(&self, ri: usize, lz: usize, out: &mut [u32], value: impl Fn(usize, usize) -> u32) {
+        let (o, d, h, s) = (self.o[ri], self.dir, self.h, self.s as f64);
+        // Samples whose z rounds to a voxel of the volume and, divided by
+        // s, to lz (the last plane also takes the voxels past it that are
+        // not a multiple of s).
+        let lo = ((lz as f64 - 0.5) * s).max(-0.5);
+        let hi = if lz + 1 == self.ld[2] {
+            self.cells[2] as f64 + 0.5
+        } else {
+            (lz as f64 + 0.5) * s
+        };
+        let on = |v: f64, a: usize| ((v / s).round() as usize).min(self.ld[a] - 1);
+        for ks in samples_in_slab(o, d, h, self.k, lo, hi) {
+            let q = o + d * (h * (ks as f64 + 0.5));
+            let (x, y) = (q.x.round(), q.y.round());
+            if x < 0.0 || y < 0.0 || x > self.cells[0] as f64 || y > self.cells[1] as f64 {
+                continue;
+            }
+            out[ks] = if self.s == 1 {
+                value(x as usize, y as usize)
+            } else {
+                value(on(q.x.max(0.0), 0), on(q.y.max(0.0), 1))
+            } + 1;
+        }
+    }
+}
+
+/// The samples k < `k` of a ray o + t·d, t = h(k + ½), whose z lies in
+/// [lo, hi) (a run, z being monotone along the ray).
+fn samples_in_slab(
+    o: DVec3,
+    d: DVec3,
+    h: f64,
+    k: usize,
+    lo: f64,
+    hi: f64,
+) -> std::ops::Range<usize> {
     if d.z.abs() < 1e-12 {
         return if o.z >= lo && o.z < hi { 0..k } else { 0..0 };
     }

@@ -7,6 +7,7 @@
 //! `RankFile::in_memory`; nothing is written).
 pub mod balance;
 pub mod manifest;
+pub mod summary;
 
 use crate::scene::{self, VolumeSource};
 use crate::{DriverError, Result};
@@ -30,6 +31,8 @@ pub struct PrepareJob {
     /// How the Kd planes are placed, and the transfer function a cost
     /// split estimates the work under (default: the dataset's).
     pub balance: BalanceMode,
+    /// A stored summary of the input the cost split reads instead of it.
+    pub summary: Option<PathBuf>,
     pub tf: Option<String>,
     /// The view, step and ERT a cost split balances the work of.
     pub view: balance::FrameView,
@@ -88,7 +91,20 @@ pub fn run(job: &PrepareJob) -> Result<()> {
     let t = std::time::Instant::now();
     let src = scene::open_source(&job.source)?;
     let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
-    let split = balance::split(src.as_ref(), job.layout, job.balance, &tf, &job.view, None)?;
+    let summary = job
+        .summary
+        .as_deref()
+        .map(|p| summary::Summary::load(p, src.as_ref()))
+        .transpose()?;
+    let split = balance::split_with(
+        src.as_ref(),
+        job.layout,
+        job.balance,
+        &tf,
+        &job.view,
+        None,
+        summary.as_ref(),
+    )?;
     let m = prepare(
         src.as_ref(),
         job.layout,
@@ -152,13 +168,19 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
         check_edge(job.brick)?;
         let src = scene::open_source(&job.source)?;
         let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
-        let split = balance::split(
+        let summary = job
+            .summary
+            .as_deref()
+            .map(|p| summary::Summary::load(p, src.as_ref()))
+            .transpose()?;
+        let split = balance::split_with(
             src.as_ref(),
             job.layout,
             job.balance,
             &tf,
             &job.view,
             Some(&c),
+            summary.as_ref(),
         )?;
         let m = plan_for(src.as_ref(), job.layout, job.filter, &split)?;
         std::fs::create_dir_all(&job.out).map_err(|e| {
