@@ -3014,7 +3014,7 @@ fn a_summary_places_the_same_planes_and_is_refused_when_stale() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let line = String::from_utf8_lossy(&o.stdout);
     assert!(
-        line.contains("lattice every 2 voxels (130x130x130)"),
+        line.contains("lattice every 2,2,2 voxels (130x130x130)"),
         "{line}"
     );
     let scene = [
@@ -3108,6 +3108,28 @@ fn a_summary_places_the_same_planes_and_is_refused_when_stale() {
             "--dims",
             "260,260,260",
             "--out",
+            &raw,
+        ],
+        "that is the volume being summarized",
+    );
+    assert!(std::fs::metadata(&raw).unwrap().len() == 260 * 260 * 260);
+    let mut a = vec!["render"];
+    a.extend(&scene[..6]);
+    a.extend(["--balance", "cost", "--summary", &sum, "--out", &x]);
+    run_err(&a, "a render on one rank places no planes");
+    // A volume given as the summary is refused without being read whole.
+    let mut a = vec!["render"];
+    a.extend(scene);
+    a.extend(["--summary", &raw, "--out", &x]);
+    run_err(&a, "not an ivr summary");
+    run_err(
+        &[
+            "summarize",
+            "--volume",
+            &raw,
+            "--dims",
+            "260,260,260",
+            "--out",
             &p("no/x.sum"),
         ],
         "does not exist",
@@ -3127,10 +3149,10 @@ fn a_summary_places_the_same_planes_and_is_refused_when_stale() {
     let bad_sum = p("bad.sum");
     a.extend(["--summary", &bad_sum, "--out", &x]);
     run_err(&a, "checksum mismatch");
-    let f = std::fs::File::options().write(true).open(&raw).unwrap();
-    f.set_modified(std::time::SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(86_400))
-        .unwrap();
-    drop(f);
+    // One voxel changed in a run the identity hashes (the first 4 KiB).
+    let mut v = std::fs::read(&raw).unwrap();
+    v[100] ^= 1;
+    std::fs::write(&raw, v).unwrap();
     let mut a = vec!["render"];
     a.extend(scene);
     a.extend(["--summary", &sum, "--out", &x]);

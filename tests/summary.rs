@@ -54,11 +54,12 @@ fn open(path: &Path, d: [usize; 3]) -> RawFile {
 
 #[test]
 fn a_summary_places_the_planes_a_pass_over_the_volume_places() {
-    // Lattice steps 1, 2 and 3 (an axis past 256 voxels), with the last
-    // lattice point short of the last voxel along the long axis (so the
-    // last plane takes the voxels past it); N = 5 and 8; skipping at the
-    // kernel's blocks, at bricks of 16 (coarsened ranges) and off; the
-    // cell mask on and off; an oblique, a grazing and a perspective view.
+    // Lattice steps 1, 2 along z and 3 along x (an axis past 256 voxels),
+    // with the last lattice point short of the last voxel along the long
+    // axis (so the last plane takes the voxels past it); N = 5 and 8;
+    // skipping at the kernel's blocks, at bricks of 16, 32 and 64
+    // (coarsened ranges) and off; the cell mask on and off; an oblique,
+    // a grazing and a perspective view.
     let dir = tempfile::tempdir().unwrap();
     let tf = TransferFunction::preset("hipip").unwrap();
     for (k, d) in [[60, 52, 47], [40, 36, 302], [521, 30, 22]]
@@ -69,12 +70,18 @@ fn a_summary_places_the_planes_a_pass_over_the_volume_places() {
         write_raw(&path, d);
         let src = open(&path, d);
         let sum = Summary::build(&src).unwrap();
-        assert_eq!(sum.step, [1, 2, 3][k], "{d:?}");
+        assert_eq!(
+            sum.lattice().0,
+            [[1, 1, 1], [1, 1, 2], [3, 1, 1]][k],
+            "{d:?}"
+        );
         let mut persp = view_at(30.0, 20.0, Some(8), true);
         persp.camera.projection = Projection::Persp { fov_deg: 30.0 };
         for view in [
             view_at(30.0, 20.0, Some(8), true),
             view_at(250.0, 10.0, Some(16), true),
+            view_at(140.0, -30.0, Some(32), true),
+            view_at(200.0, 45.0, Some(64), false),
             view_at(95.0, 60.0, None, false),
             view_at(30.0, 20.0, Some(8), false),
             persp,
@@ -130,34 +137,97 @@ fn processes_with_one_summary_agree_with_the_pass_they_would_share() {
     // stand for the processes, and all of them place the one-process
     // planes.
     let dir = tempfile::tempdir().unwrap();
-    let d = [40, 36, 302];
-    let path = dir.path().join("v.raw");
-    write_raw(&path, d);
-    let src = open(&path, d);
-    let sum = Summary::build(&src).unwrap();
-    let tf = TransferFunction::preset("hipip").unwrap();
-    let view = view_at(30.0, 20.0, Some(8), true);
-    let layout = comm::partition::Layout::new(6, 0).unwrap();
-    let want = split(&src, layout, BalanceMode::Cost, &tf, &view, None).unwrap();
-    for with in [false, true] {
-        let comms = comm::local::LocalComm::world(3).unwrap();
-        let got: Vec<_> = std::thread::scope(|s| {
-            let runs: Vec<_> = comms
-                .into_iter()
-                .map(|c| {
-                    let (src, sum, tf, view) = (&src, &sum, &tf, &view);
-                    s.spawn(move || {
-                        let c: &dyn comm::Communicator = &c;
-                        let sum = with.then_some(sum);
-                        split_with(src, layout, BalanceMode::Cost, tf, view, Some(c), sum).unwrap()
+    // Lattice steps along z of 2 and of 3 (which the processes' block
+    // rows of 8 planes do not divide), and along x of 3.
+    for (k, d) in [[40, 36, 302], [20, 18, 530], [521, 30, 22]]
+        .into_iter()
+        .enumerate()
+    {
+        let path = dir.path().join(format!("v{k}.raw"));
+        write_raw(&path, d);
+        let src = open(&path, d);
+        let sum = Summary::build(&src).unwrap();
+        let tf = TransferFunction::preset("hipip").unwrap();
+        let view = view_at(30.0, 20.0, Some(8), true);
+        let layout = comm::partition::Layout::new(6, 0).unwrap();
+        let want = split(&src, layout, BalanceMode::Cost, &tf, &view, None).unwrap();
+        for with in [false, true] {
+            let comms = comm::local::LocalComm::world(3).unwrap();
+            let got: Vec<_> = std::thread::scope(|s| {
+                let runs: Vec<_> = comms
+                    .into_iter()
+                    .map(|c| {
+                        let (src, sum, tf, view) = (&src, &sum, &tf, &view);
+                        s.spawn(move || {
+                            let c: &dyn comm::Communicator = &c;
+                            let sum = with.then_some(sum);
+                            split_with(src, layout, BalanceMode::Cost, tf, view, Some(c), sum)
+                                .unwrap()
+                        })
                     })
-                })
-                .collect();
-            runs.into_iter().map(|r| r.join().unwrap()).collect()
-        });
-        for (rank, g) in got.iter().enumerate() {
-            assert_eq!(g, &want, "summary {with}, process {rank}");
+                    .collect();
+                runs.into_iter().map(|r| r.join().unwrap()).collect()
+            });
+            for (rank, g) in got.iter().enumerate() {
+                assert_eq!(g, &want, "{d:?} summary {with}, process {rank}");
+            }
         }
+    }
+}
+
+#[test]
+fn a_summary_of_sixteen_bit_voxels_places_the_same_planes() {
+    // An int16 NRRD spanning more than 256 levels is stored as u16: the
+    // summary keeps 16-bit ranges and lattice voxels, and its identity
+    // names the mapping.
+    let dir = tempfile::tempdir().unwrap();
+    let d = [300usize, 24, 20];
+    let mut data = Vec::with_capacity(d.iter().product::<usize>() * 2);
+    for i in 0..d.iter().product::<usize>() {
+        let (x, y, z) = (i % d[0], i / d[0] % d[1], i / (d[0] * d[1]));
+        let v: i16 = if (x / 37 + y / 7 + z / 5) % 3 == 0 {
+            (x * 9 + y * 3) as i16 - 900
+        } else {
+            -1000
+        };
+        data.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(dir.path().join("v.raw"), data).unwrap();
+    let hdr = dir.path().join("v.nhdr");
+    std::fs::write(
+        &hdr,
+        format!(
+            "NRRD0004\ntype: short\ndimension: 3\nsizes: {} {} {}\nencoding: raw\nendian: little\ndata file: v.raw\n",
+            d[0], d[1], d[2]
+        ),
+    )
+    .unwrap();
+    let src = driver::scene::open_source(&driver::scene::VolumeSource::Nhdr {
+        path: hdr,
+        range: None,
+        voxel: Some(kernel::volume::Voxel::U16),
+    })
+    .unwrap();
+    assert_eq!(src.voxel(), kernel::volume::Voxel::U16);
+    let sum = Summary::build(src.as_ref()).unwrap();
+    assert!(sum.lattice().0 == [2, 1, 1]);
+    let tf = TransferFunction::preset("hipip").unwrap();
+    for view in [
+        view_at(30.0, 20.0, Some(8), true),
+        view_at(250.0, 10.0, Some(16), false),
+    ] {
+        let layout = comm::partition::Layout::new(5, 0).unwrap();
+        let a = split(src.as_ref(), layout, BalanceMode::Cost, &tf, &view, None).unwrap();
+        let b = split_with(
+            src.as_ref(),
+            layout,
+            BalanceMode::Cost,
+            &tf,
+            &view,
+            None,
+            Some(&sum),
+        );
+        assert_eq!(a, b.unwrap(), "{view:?}");
     }
 }
 
@@ -179,10 +249,11 @@ fn a_summary_holds_the_block_ranges_and_the_lattice_and_checks_itself() {
     // The lattice is every s-th voxel.
     let s = probe_lattice_step(d);
     let ld = lattice_dims(d, s);
-    assert_eq!((s, ld), (3, [174, 10, 8]));
+    assert_eq!((s, ld), ([3, 1, 1], [174, 30, 22]));
+    assert_eq!(sum.lattice(), (s, ld));
     let bytes = std::fs::read(&path).unwrap();
-    for l in [[0, 0, 0], [173, 9, 7], [87, 5, 3], [100, 2, 6]] {
-        let v = bytes[(l[2] * s * d[1] + l[1] * s) * d[0] + l[0] * s] as u32;
+    for l in [[0, 0, 0], [173, 29, 21], [87, 5, 3], [100, 2, 16]] {
+        let v = bytes[(l[2] * s[2] * d[1] + l[1] * s[1]) * d[0] + l[0] * s[0]] as u32;
         assert_eq!(sum.lattice_value(l), v, "{l:?}");
     }
     // Written and read back: the same summary; the file as a whole is
@@ -197,20 +268,52 @@ fn a_summary_holds_the_block_ranges_and_the_lattice_and_checks_itself() {
     assert!(err(flipped).contains("checksum mismatch"));
     assert!(err(enc[..enc.len() - 9].to_vec()).contains("checksum mismatch"));
     assert!(err(b"P6\n2 2\n255\n".to_vec()).contains("not an ivr summary"));
+    // Fields that do not fit, under a checksum made right: the version,
+    // the width, a dimension, a lattice step, the tables' length, a block
+    // range, the identity's bytes.
+    let refit = |mut b: Vec<u8>| {
+        let n = b.len() - 4;
+        let crc = crc32fast::hash(&b[..n]);
+        b[n..].copy_from_slice(&crc.to_le_bytes());
+        b
+    };
+    let patched = |at: usize, v: &[u8]| {
+        let mut b = enc.clone();
+        b[at..at + v.len()].copy_from_slice(v);
+        refit(b)
+    };
+    assert!(err(patched(8, &2u32.to_le_bytes())).contains("version 2"));
+    assert!(err(patched(12, &3u32.to_le_bytes())).contains("voxels of 3 bytes"));
+    assert!(err(patched(16, &0u64.to_le_bytes())).contains("dimension 0 out of range"));
+    assert!(err(patched(16, &70_000u64.to_le_bytes())).contains("out of range"));
+    assert!(err(patched(44, &2u32.to_le_bytes())).contains("lattice steps"));
+    let id_len = u32::from_le_bytes(enc[56..60].try_into().unwrap()) as usize;
+    assert!(err(patched(60, &[0xff])).contains("not UTF-8"));
+    let ranges = 60 + id_len;
+    assert!(err(patched(ranges, &[9, 0, 3, 0])).contains("block range [9, 3]"));
+    let mut short = enc[..enc.len() - 5].to_vec();
+    short.extend_from_slice(&[0; 4]);
+    assert!(err(refit(short)).contains("bytes of tables"));
+    let mut long_id = enc.clone();
+    long_id[56..60].copy_from_slice(&u32::MAX.to_le_bytes());
+    assert!(err(refit(long_id)).contains("truncated header"));
     // A summary of another volume, or of this one before it changed.
     let other = dir.path().join("w.raw");
     write_raw(&other, [60, 52, 47]);
     let e = Summary::load(&file, &open(&other, [60, 52, 47])).unwrap_err();
     assert!(e.to_string().contains("summarizes [521, 30, 22]"), "{e}");
-    let mut changed = bytes.clone();
-    changed.push(0);
-    std::fs::write(&path, &changed[..changed.len() - 1]).unwrap();
-    // Same length, new modification time (set explicitly: a rewrite
-    // within the file system's clock tick could keep the old one).
-    let f = std::fs::File::options().write(true).open(&path).unwrap();
+    // A copy elsewhere, with a new modification time, is the same input;
+    // the file with one voxel changed in a sampled run is not.
+    let copy = dir.path().join("copy.raw");
+    std::fs::write(&copy, &bytes).unwrap();
+    let f = std::fs::File::options().write(true).open(&copy).unwrap();
     f.set_modified(std::time::SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(86_400))
         .unwrap();
     drop(f);
+    assert_eq!(Summary::load(&file, &open(&copy, d)).unwrap(), sum);
+    let mut changed = bytes.clone();
+    changed[100] ^= 1;
+    std::fs::write(&path, &changed).unwrap();
     let e = Summary::load(&file, &open(&path, d)).unwrap_err();
     assert!(e.to_string().contains("another state"), "{e}");
     // A built-in dataset has no file to summarize.

@@ -63,10 +63,11 @@ pub enum Command {
         /// shell, gray, opaque, transparent) or a file.
         name: String,
     },
-    /// Summarize a volume file for `--balance cost` (the value range of
-    /// every block and the voxels the cost probe reads, a few percent of
-    /// the volume): `ivr render` and `ivr prepare` with --summary FILE
-    /// then place the same planes without reading the volume.
+    /// Summarize a volume file for `--balance cost`: the value range of
+    /// every block of 8³ cells and the voxels the cost probe reads (every
+    /// s-th along an axis, at most 256 an axis: 25 MB for a 1024³ u8
+    /// volume); `ivr render` and `ivr prepare` with --summary FILE then
+    /// place the same planes without reading the volume.
     Summarize(Box<SummarizeArgs>),
     /// Write a built-in dataset as a headerless raw u8 file (x fastest),
     /// for other tools (scripts/compare_vtk.py); prints its dims.
@@ -1005,11 +1006,16 @@ impl RenderArgs {
                             p.display()
                         )))
                     }
-                    (Some(p), _) if self.prepared.is_some() || steps.is_some() => {
+                    (Some(p), _) if self.prepared.is_some() => {
                         return Err(DriverError::Usage(format!(
-                            "--summary {}: a summary is of one volume file; {} places no planes from one",
-                            p.display(),
-                            if steps.is_some() { "--frames" } else { "--prepared" }
+                            "--summary {}: --prepared renders the planes its manifest records",
+                            p.display()
+                        )))
+                    }
+                    (Some(p), _) if steps.is_some() => {
+                        return Err(DriverError::Usage(format!(
+                            "--summary {}: a summary is of one file, and --frames reads a file per time step",
+                            p.display()
                         )))
                     }
                     _ => self.summary.clone(),

@@ -221,6 +221,12 @@ pub fn run(job: &RenderJob) -> Result<()> {
     if comm::mpi_backend::launched_by_mpirun() {
         return run_mpi(job);
     }
+    if let (Some(p), None) = (&job.summary, job.ranks) {
+        return Err(DriverError::Usage(format!(
+            "--summary {}: a render on one rank places no planes; give --ranks N or run it under mpirun",
+            p.display()
+        )));
+    }
     match &job.input {
         Input::Volume(src)
             if job.ranks.is_none()

@@ -50,8 +50,8 @@ pub trait VoxelSource: Sync {
         None
     }
     /// What names this input's voxels, for a stored summary of them to be
-    /// checked against (`driver::prepare::summary`): the file's length
-    /// and modification time and how its samples become voxels. None for
+    /// checked against (`driver::prepare::summary`): the file's length, a
+    /// hash of runs of its bytes and how its samples become voxels. None for
     /// sources that are not files (built-in datasets, volumes in memory).
     fn identity(&self) -> Option<String> {
         None
@@ -387,25 +387,36 @@ impl RawFile {
     }
 }
 
+/// Runs of bytes [`RawFile::identity`] hashes, evenly spaced from the
+/// file's first byte to its last, and their length: 256 KiB, a
+/// millisecond's read, of which a changed volume would have to keep every
+/// byte to pass as the old one.
+const IDENTITY_SAMPLES: u64 = 64;
+const IDENTITY_RUN: u64 = 4096;
+
 impl VoxelSource for RawFile {
     fn name(&self) -> &str {
         &self.name
     }
     fn identity(&self) -> Option<String> {
-        // A file rewritten in place keeps neither its length nor its
-        // modification time, except by a rare coincidence (a summary that
-        // misses it still only misplaces planes: every split renders the
-        // same image).
-        let m = self.file.metadata().ok()?;
-        let mtime = m
-            .modified()
-            .ok()?
-            .duration_since(std::time::UNIX_EPOCH)
-            .ok()?
-            .as_nanos();
+        // The file's length and a hash of IDENTITY_SAMPLES runs of its
+        // bytes spread over it, not its modification time: a copy of the
+        // volume on every node's own disk is the same input (a `cp`
+        // without `-p` gives it a new time). A file rewritten in place
+        // with the same length and the same bytes at every sampled run
+        // passes; a summary that misses a change still only misplaces
+        // planes (every split renders the same image).
+        let len = self.file.metadata().ok()?.len();
+        let run = IDENTITY_RUN.min(len) as usize;
+        let mut h = crate::rankfile::fnv1a(&[]);
+        let mut buf = vec![0u8; run];
+        for k in 0..IDENTITY_SAMPLES {
+            let at = (len - run as u64) * k / (IDENTITY_SAMPLES - 1);
+            self.file.read_exact_at(&mut buf, at).ok()?;
+            h = crate::rankfile::fnv1a_update(h, &buf);
+        }
         Some(format!(
-            "{} bytes modified at {mtime} ns; {:?} samples{} from byte {}, scale {:?}, rescale {:?}, stored as {:?}",
-            m.len(),
+            "{len} bytes, sampled hash {h:016x}; {:?} samples{} from byte {}, scale {:?}, rescale {:?}, stored as {:?}",
             self.sample,
             if self.big_endian { " big-endian" } else { "" },
             self.offset,

@@ -5,7 +5,9 @@
 //!
 //! The estimate ([`Probe`]) follows PROBE_RAYS² rays of the frame's view
 //! through the volume once, sampling the voxel nearest each probe sample
-//! (at the frame's step, or coarser for large volumes): per ray, prefix
+//! (at the frame's step, or coarser for large volumes; along an axis of
+//! more than 256 voxels, the nearest voxel of the probe's lattice, every
+//! s-th one, `summary::probe_lattice_step`): per ray, prefix
 //! sums of optical depth and of samples the kernel skips (blocks of
 //! [`COST_EDGE`]³ cells whose value range, from one streaming pass,
 //! `kernel::ranges`, the transfer function leaves transparent). The work
@@ -24,7 +26,9 @@
 //! process reads the planes of 1/W of the block rows, and the tables are
 //! combined (every entry is written by one process, so the sum is exact):
 //! every rank computes the same planes as the in-process backend from the
-//! same numbers.
+//! same numbers. With a stored summary of the input (`--summary`,
+//! [`super::summary`]) the same ranges and voxels come from it instead,
+//! and every process computes all the tables from its own copy.
 use super::summary::{lattice_dims, probe_lattice_step, Summary};
 use crate::{DriverError, Result};
 use comm::partition::{self, Balance, KdBox, Layout, Plane, Planes};
@@ -407,15 +411,16 @@ impl Probe {
         // samples: the voxel value + 1 (0: outside the volume, or
         // another process's plane).
         // The voxel nearest a sample is taken on the probe's lattice, every
-        // s-th voxel (`summary::probe_lattice_step`: every voxel up to 256 an
-        // axis), so that a stored summary holds all the probe reads.
+        // s-th voxel along an axis (`summary::probe_lattice_step`: every
+        // voxel along an axis of up to 256), so that a stored summary holds
+        // all the probe reads.
         let s = probe_lattice_step(dims);
         let ld = lattice_dims(dims, s);
-        if let Some(sum) = summary.filter(|m| m.dims != dims || m.voxel != voxel) {
+        if let Some(sum) = summary.filter(|m| m.dims() != dims || m.voxel() != voxel) {
             return Err(DriverError::Usage(format!(
                 "a summary of {:?} voxels of {:?} does not describe {} ({dims:?} of {voxel:?})",
-                sum.dims,
-                sum.voxel,
+                sum.dims(),
+                sum.voxel(),
                 src.name()
             )));
         }
@@ -431,8 +436,9 @@ impl Probe {
         if let (Some(sum), Some(c)) = (summary, comm.filter(|c| c.size() > 1)) {
             // Every process computes every table from its own copy: they
             // must be one file's bytes, or they would place different planes.
-            let all = comm::gather::allgather(c, &sum.crc.to_le_bytes(), &vec![4; c.size()])?;
-            if all.chunks_exact(4).any(|x| x != sum.crc.to_le_bytes()) {
+            let crc = sum.crc().to_le_bytes();
+            let all = comm::gather::allgather(c, &crc, &vec![4; c.size()])?;
+            if all.chunks_exact(4).any(|x| x != crc) {
                 return Err(DriverError::Usage(format!(
                     "--summary: the processes read different summaries (CRC-32 per process: {:08x?}); every node needs the same file",
                     all.chunks_exact(4)
@@ -484,10 +490,10 @@ impl Probe {
                 .enumerate()
                 .with_min_len(RAYS_PER_JOB)
                 .for_each(|(ri, out)| {
-                    for z in zs.clone().filter(|z| z % s == 0) {
+                    for z in zs.clone().filter(|z| z % s[2] == 0) {
                         let plane = &buf[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
-                        lattice.pick(ri, z / s, out, |lx, ly| {
-                            voxel.read(plane, ly * s * dims[0] + lx * s)
+                        lattice.pick(ri, z / s[2], out, |lx, ly| {
+                            voxel.read(plane, ly * s[1] * dims[0] + lx * s[0])
                         });
                     }
                 });
@@ -874,15 +880,15 @@ fn huge_zeroed<T: Copy + Default>(n: usize) -> Vec<T> {
     v
 }
 
-/// The probe rays' samples over the probe's lattice (every s-th voxel,
-/// `ld` points an axis, of a volume of `cells`).
+/// The probe rays' samples over the probe's lattice (every s[a]-th voxel
+/// along axis a, `ld` points an axis, of a volume of `cells`).
 struct Lattice<'a> {
     o: &'a [DVec3],
     dir: DVec3,
     h: f64,
     k: usize,
     cells: [i64; 3],
-    s: usize,
+    s: [usize; 3],
     ld: [usize; 3],
 }
 
@@ -890,31 +896,39 @@ impl Lattice<'_> {
     /// Writes 1 + the voxel nearest each sample of ray `ri` whose nearest
     /// lattice plane is `lz` (`value(lx, ly)`: the voxel at lattice point
     /// (lx, ly) of that plane) into `out`; samples outside the volume
-    /// (their nearest voxel is not in it) are left alone. At s = 1 the
-    /// lattice is the volume and the point is the nearest voxel.
+    /// (their nearest voxel is not in it) are left alone. Along an axis
+    /// of step 1 the lattice point is the nearest voxel.
     fn pick(&self, ri: usize, lz: usize, out: &mut [u32], value: impl Fn(usize, usize) -> u32) {
-        let (o, d, h, s) = (self.o[ri], self.dir, self.h, self.s as f64);
+        let (o, d, h) = (self.o[ri], self.dir, self.h);
+        let s = self.s.map(|v| v as f64);
         // Samples whose z rounds to a voxel of the volume and, divided by
         // s, to lz (the last plane also takes the voxels past it that are
         // not a multiple of s).
-        let lo = ((lz as f64 - 0.5) * s).max(-0.5);
+        let lo = ((lz as f64 - 0.5) * s[2]).max(-0.5);
         let hi = if lz + 1 == self.ld[2] {
             self.cells[2] as f64 + 0.5
         } else {
-            (lz as f64 + 0.5) * s
+            (lz as f64 + 0.5) * s[2]
         };
-        let on = |v: f64, a: usize| ((v / s).round() as usize).min(self.ld[a] - 1);
+        // The nearest lattice point along an axis of step > 1 (v ≥ 0).
+        let on = |v: f64, a: usize| ((v / s[a]).round() as usize).min(self.ld[a] - 1);
         for ks in samples_in_slab(o, d, h, self.k, lo, hi) {
             let q = o + d * (h * (ks as f64 + 0.5));
             let (x, y) = (q.x.round(), q.y.round());
             if x < 0.0 || y < 0.0 || x > self.cells[0] as f64 || y > self.cells[1] as f64 {
                 continue;
             }
-            out[ks] = if self.s == 1 {
-                value(x as usize, y as usize)
+            let lx = if self.s[0] == 1 {
+                x as usize
             } else {
-                value(on(q.x.max(0.0), 0), on(q.y.max(0.0), 1))
-            } + 1;
+                on(q.x.max(0.0), 0)
+            };
+            let ly = if self.s[1] == 1 {
+                y as usize
+            } else {
+                on(q.y.max(0.0), 1)
+            };
+            out[ks] = value(lx, ly) + 1;
         }
     }
 }

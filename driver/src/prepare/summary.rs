@@ -1,37 +1,40 @@
 //! A stored summary of a volume file for `--balance cost` (issue #14,
 //! build item 1: "from the per-block min/max ... cheap: milliseconds for
 //! 1024³"): everything the cost probe ([`super::balance::Probe`]) reads
-//! from the input, kept so that a later split reads a few megabytes
+//! from the input, kept so that a later split reads tens of megabytes
 //! instead of the whole volume.
 //!
 //! The probe needs two things of the voxels: the value range of every
 //! block of [`COST_EDGE`]³ cells (which blocks the kernel skips under the
-//! frame's transfer function) and the voxel nearest each probe sample
-//! (its opacity). Neither depends on the view or the transfer function,
-//! so `ivr summarize` takes both in one streaming pass and writes them:
-//! the block ranges, and the voxels of the probe's lattice, every s-th
-//! voxel along each axis ([`probe_lattice_step`]: s = 1 up to 256 voxels
-//! an axis, so the lattice stays at most 256 voxels an axis: 16 MB for a
-//! 1024³ u8 volume, beside 8 MB of ranges). `ivr render` and `ivr
-//! prepare` with `--summary FILE` then build the same probe from those
-//! (the same tables, bit for bit, as a pass over the input: a test
-//! compares the planes) and coarsen the ranges for bricks of 16, 32 or 64
-//! ([`BlockRanges::coarsen`]).
+//! frame's transfer function) and the voxel under each probe sample (its
+//! opacity). Neither depends on the view or the transfer function, so
+//! `ivr summarize` takes both in one streaming pass and writes them: the
+//! block ranges, and the voxels of the probe's lattice, every s-th voxel
+//! along an axis ([`probe_lattice_step`]: s = 1 along an axis of up to
+//! 256 voxels, so the lattice has at most 256 points an axis: 16 MB for a
+//! 1024³ u8 volume, 1/64 of it, beside 8 MB of ranges; for a volume of
+//! up to 256³ it is the whole volume, and a summary saves nothing). `ivr
+//! render` and `ivr prepare` with `--summary FILE` then build the same
+//! probe from those (the same tables, bit for bit, as a pass over the
+//! input: tests compare the planes) and coarsen the ranges for bricks of
+//! 16, 32 or 64 ([`BlockRanges::coarsen`]). Opening a 16-bit or float
+//! NRRD or NIfTI input without `--range` still scans it for its range.
 //!
 //! A summary only ever places planes: the image of any split is the same
 //! (every sample still has one owner), so a summary of another state of
 //! the file would cost balance, never pixels. It is still checked: the
-//! file's length, modification time and sample mapping
-//! ([`VoxelSource::identity`]), the dims and width, and a CRC-32 of the
-//! bytes; under MPI every process must hold the same summary (the
-//! checksums are compared), since processes that placed different planes
-//! would not agree on who owns a sample.
+//! file's length, a hash of 64 runs of its bytes and its sample mapping
+//! ([`VoxelSource::identity`]; not its modification time, so a copy on
+//! each node's disk is the same input), the dims and width, and a CRC-32
+//! of the summary's bytes; under MPI every process must hold the same
+//! summary (the checksums are compared), since processes that placed
+//! different planes would not agree on who owns a sample.
 //!
 //! Layout (little-endian): the magic `IVRSUM1\n`, version, voxel bytes,
-//! dims (3 × u64), edge, lattice step, the identity's length and UTF-8
-//! bytes, the block ranges ([min, max] u16 per block, x fastest), the
-//! lattice's voxels (x fastest, at the voxel width), and a CRC-32 of all
-//! that precedes it.
+//! dims (3 × u64), edge, lattice steps (3 × u32), the identity's length
+//! and UTF-8 bytes, the block ranges ([min, max] u16 per block, x
+//! fastest), the lattice's voxels (x fastest, at the voxel width), and a
+//! CRC-32 of all that precedes it.
 use super::balance::COST_EDGE;
 use crate::{DriverError, Result};
 use kernel::ranges::{block_counts, BlockRanges, PlaneFold};
@@ -52,49 +55,56 @@ const VERSION: u32 = 1;
 /// summaries existed.
 pub const PROBE_LATTICE: usize = 256;
 
-/// The step s of the probe's lattice for a volume of `dims` voxels: the
-/// probe reads voxel (s·i, s·j, s·k) nearest its sample; 1 (every voxel)
-/// up to [`PROBE_LATTICE`] voxels an axis.
-pub fn probe_lattice_step(dims: [usize; 3]) -> usize {
-    dims.iter()
-        .copied()
-        .max()
-        .unwrap_or(1)
-        .div_ceil(PROBE_LATTICE)
-        .max(1)
+/// The steps s of the probe's lattice along each axis for a volume of
+/// `dims` voxels: the probe reads the lattice voxel (s_x·i, s_y·j, s_z·k)
+/// nearest its sample; along an axis of up to [`PROBE_LATTICE`] voxels
+/// the step is 1 (every voxel), so volumes up to 256³ are probed as
+/// before. Per axis, so that a flat volume (2048² × 64) keeps all of its
+/// planes.
+pub fn probe_lattice_step(dims: [usize; 3]) -> [usize; 3] {
+    dims.map(|d| d.div_ceil(PROBE_LATTICE).max(1))
 }
 
-/// Lattice points per axis at step `s`: voxels 0, s, 2s, … ≤ d − 1.
-pub fn lattice_dims(dims: [usize; 3], s: usize) -> [usize; 3] {
-    dims.map(|d| d.saturating_sub(1) / s + 1)
+/// Lattice points per axis at steps `s`: voxels 0, s, 2s, … ≤ d − 1.
+pub fn lattice_dims(dims: [usize; 3], s: [usize; 3]) -> [usize; 3] {
+    [0, 1, 2].map(|a| dims[a].saturating_sub(1) / s[a] + 1)
 }
 
-/// What `ivr summarize` stores and `--summary` reads.
+/// What `ivr summarize` stores and `--summary` reads (fields private:
+/// they must stay those of its bytes).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Summary {
-    pub dims: [usize; 3],
-    pub voxel: Voxel,
+    dims: [usize; 3],
+    voxel: Voxel,
     /// The input's [`VoxelSource::identity`] when it was summarized.
-    pub identity: String,
+    identity: String,
     /// Every block's range at [`COST_EDGE`].
-    pub ranges: BlockRanges,
-    /// The lattice step ([`probe_lattice_step`]).
-    pub step: usize,
+    ranges: BlockRanges,
+    /// The lattice steps ([`probe_lattice_step`]).
+    step: [usize; 3],
     /// The lattice's voxels at the voxel width (x fastest), from byte
     /// `lattice_at` of `bytes` (the file's, kept as read: not copied
     /// again), and its points per axis ([`lattice_dims`]).
     bytes: Vec<u8>,
     lattice_at: usize,
-    pub ld: [usize; 3],
+    ld: [usize; 3],
     /// CRC-32 of the encoded bytes (what processes compare).
-    pub crc: u32,
+    crc: u32,
 }
 
 /// A file's bytes in a buffer advised for huge pages (`kernel::huge`):
 /// faulting in 4 KiB pages was most of reading a 25 MB summary (AMD EPYC).
+/// A file that does not begin as a summary is not read further (a volume
+/// given by mistake could be larger than memory).
 fn read_advised(path: &Path) -> std::io::Result<Vec<u8>> {
     use std::io::Read;
     let mut f = std::fs::File::open(path)?;
+    let mut head = [0u8; MAGIC.len()];
+    let got = f.read(&mut head)?;
+    if got < MAGIC.len() || &head != MAGIC {
+        return Ok(head[..got].to_vec());
+    }
+    std::io::Seek::rewind(&mut f)?;
     let n = f.metadata()?.len() as usize;
     let mut v = kernel::huge::with_capacity(n);
     f.read_to_end(&mut v)?;
@@ -133,12 +143,12 @@ impl Summary {
                 .enumerate()
                 .try_for_each(|(i, out)| src.read_block(z0 + i, 0..dims[1], 0..dims[0], out))?;
             fold.fold(z0, read);
-            for z in (z0..z1).filter(|z| z % s == 0) {
+            for z in (z0..z1).filter(|z| z % s[2] == 0) {
                 let plane = &read[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
-                let lz = z / s;
+                let lz = z / s[2];
                 for ly in 0..ld[1] {
                     for lx in 0..ld[0] {
-                        let from = ((ly * s) * dims[0] + lx * s) * bw;
+                        let from = ((ly * s[1]) * dims[0] + lx * s[0]) * bw;
                         let to = ((lz * ld[1] + ly) * ld[0] + lx) * bw;
                         lattice[to..to + bw].copy_from_slice(&plane[from..from + bw]);
                     }
@@ -155,7 +165,9 @@ impl Summary {
             b.extend_from_slice(&(d as u64).to_le_bytes());
         }
         b.extend_from_slice(&(ranges.edge as u32).to_le_bytes());
-        b.extend_from_slice(&(s as u32).to_le_bytes());
+        for sa in s {
+            b.extend_from_slice(&(sa as u32).to_le_bytes());
+        }
         b.extend_from_slice(&(identity.len() as u32).to_le_bytes());
         b.extend_from_slice(identity.as_bytes());
         for m in &ranges.minmax {
@@ -223,10 +235,13 @@ impl Summary {
         if edge != COST_EDGE {
             return Err(bad(format!("blocks of {edge}: expected {COST_EDGE}")));
         }
-        let step = u32_(take(4)?);
+        let mut step = [0usize; 3];
+        for sa in &mut step {
+            *sa = u32_(take(4)?);
+        }
         if step != probe_lattice_step(dims) {
             return Err(bad(format!(
-                "lattice step {step}; {dims:?} voxels are probed at step {}",
+                "lattice steps {step:?}; {dims:?} voxels are probed at steps {:?}",
                 probe_lattice_step(dims)
             )));
         }
@@ -323,6 +338,23 @@ impl Summary {
         Ok(self.ranges.coarsen(self.dims, edge / COST_EDGE))
     }
 
+    /// Voxels per axis.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+    /// The stored width.
+    pub fn voxel(&self) -> Voxel {
+        self.voxel
+    }
+    /// The lattice steps ([`probe_lattice_step`]) and points per axis.
+    pub fn lattice(&self) -> ([usize; 3], [usize; 3]) {
+        (self.step, self.ld)
+    }
+    /// The CRC-32 of the file's bytes (what MPI processes compare).
+    pub fn crc(&self) -> u32 {
+        self.crc
+    }
+
     /// The voxel at lattice point (lx, ly, lz).
     #[inline]
     pub fn lattice_value(&self, l: [usize; 3]) -> u32 {
@@ -337,12 +369,22 @@ impl Summary {
 pub fn run(source: &crate::scene::VolumeSource, out: &Path) -> Result<()> {
     let t = std::time::Instant::now();
     let src = crate::scene::open_source(source)?;
+    // Written over its own input, the volume would be gone.
+    let same = |a: &Path| std::fs::canonicalize(a).ok();
+    if let (Some(a), Some(b)) = (source.path().and_then(same), same(out)) {
+        if a == b {
+            return Err(DriverError::Usage(format!(
+                "--out {}: that is the volume being summarized",
+                out.display()
+            )));
+        }
+    }
     let sum = Summary::build(src.as_ref())?;
     let bytes = sum.encode();
     kernel::image::write_atomic(out, bytes)?;
     let d = sum.dims;
     crate::emit(&format!(
-        "{} {}x{}x{} {}: {} block ranges of {}³ cells, lattice every {} voxels ({}x{}x{}), {} bytes in {:.3} s -> {}\n",
+        "{} {}x{}x{} {}: {} block ranges of {}³ cells, lattice every {},{},{} voxels ({}x{}x{}), {} bytes in {:.3} s -> {}\n",
         src.name(),
         d[0],
         d[1],
@@ -350,7 +392,9 @@ pub fn run(source: &crate::scene::VolumeSource, out: &Path) -> Result<()> {
         sum.voxel.name(),
         sum.ranges.minmax.len(),
         sum.ranges.edge,
-        sum.step,
+        sum.step[0],
+        sum.step[1],
+        sum.step[2],
         sum.ld[0],
         sum.ld[1],
         sum.ld[2],
