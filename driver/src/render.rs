@@ -460,11 +460,8 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
             }
             let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
             let t = std::time::Instant::now();
-            let summary = job
-                .summary
-                .as_deref()
-                .map(|p| prepare::summary::Summary::load(p, src.as_ref()))
-                .transpose()?;
+            let summary =
+                prepare::summary::Summary::load_given(job.summary.as_deref(), src.as_ref())?;
             let split = prepare::balance::split_with(
                 src.as_ref(),
                 layout,

@@ -81,6 +81,26 @@ impl PrepareStats {
     }
 }
 
+/// The split a prepare job asks for, under its transfer function, from
+/// its `--summary` where it gives one.
+fn job_split(
+    job: &PrepareJob,
+    src: &dyn VoxelSource,
+    comm: Option<&dyn comm::Communicator>,
+) -> Result<Split> {
+    let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
+    let summary = summary::Summary::load_given(job.summary.as_deref(), src)?;
+    balance::split_with(
+        src,
+        job.layout,
+        job.balance,
+        &tf,
+        &job.view,
+        comm,
+        summary.as_ref(),
+    )
+}
+
 /// Runs `ivr prepare`: prepares the rank files and prints one CSV row per
 /// rank.
 pub fn run(job: &PrepareJob) -> Result<()> {
@@ -90,21 +110,7 @@ pub fn run(job: &PrepareJob) -> Result<()> {
     }
     let t = std::time::Instant::now();
     let src = scene::open_source(&job.source)?;
-    let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
-    let summary = job
-        .summary
-        .as_deref()
-        .map(|p| summary::Summary::load(p, src.as_ref()))
-        .transpose()?;
-    let split = balance::split_with(
-        src.as_ref(),
-        job.layout,
-        job.balance,
-        &tf,
-        &job.view,
-        None,
-        summary.as_ref(),
-    )?;
+    let split = job_split(job, src.as_ref(), None)?;
     let m = prepare(
         src.as_ref(),
         job.layout,
@@ -167,21 +173,7 @@ fn run_mpi(job: &PrepareJob) -> Result<()> {
     let go = || -> Result<()> {
         check_edge(job.brick)?;
         let src = scene::open_source(&job.source)?;
-        let tf = scene::load_tf(job.tf.as_deref(), src.name(), src.data_units())?;
-        let summary = job
-            .summary
-            .as_deref()
-            .map(|p| summary::Summary::load(p, src.as_ref()))
-            .transpose()?;
-        let split = balance::split_with(
-            src.as_ref(),
-            job.layout,
-            job.balance,
-            &tf,
-            &job.view,
-            Some(&c),
-            summary.as_ref(),
-        )?;
+        let split = job_split(job, src.as_ref(), Some(&c))?;
         let m = plan_for(src.as_ref(), job.layout, job.filter, &split)?;
         std::fs::create_dir_all(&job.out).map_err(|e| {
             DriverError::Usage(format!("{}: cannot create: {e}", job.out.display()))

@@ -292,6 +292,11 @@ impl Summary {
         })
     }
 
+    /// [`Summary::load`] of the `--summary` given, if any.
+    pub fn load_given(path: Option<&Path>, src: &dyn VoxelSource) -> Result<Option<Summary>> {
+        path.map(|p| Summary::load(p, src)).transpose()
+    }
+
     /// Reads the summary at `path` and checks that it is of `src` as it
     /// is now.
     pub fn load(path: &Path, src: &dyn VoxelSource) -> Result<Summary> {
