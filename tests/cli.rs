@@ -3046,6 +3046,10 @@ fn a_summary_places_the_same_planes_and_is_refused_when_stale() {
         render(&cost, "a"),
         render(&["--balance", "cost", "--summary", &sum], "b"),
     );
+    assert_eq!(
+        (a["summary"].as_str(), b["summary"].as_str()),
+        (Some(""), Some(sum.as_str()))
+    );
     assert_eq!(common::pixels(p("a.png")), common::pixels(p("b.png")));
     for k in ["evaluated", "walked", "rays", "resident_voxels"] {
         assert_eq!(a[k], b[k], "{k}");

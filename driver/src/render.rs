@@ -632,6 +632,10 @@ fn run_multi(job: &RenderJob, comm: Option<&dyn comm::Communicator>) -> Result<(
         };
         let mut st = stats::frame_stats(&r.manifest, &frame, r, threads, backend);
         st.split_s = split_s;
+        st.summary = job
+            .summary
+            .as_ref()
+            .map_or(String::new(), |p| p.display().to_string());
         st.rebalance = job.rebalance.map_or("off", |r| r.name()).into();
         st.rebalances = r.moves;
         st.scene.tf = run.tf_name(g);

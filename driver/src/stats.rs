@@ -185,6 +185,10 @@ pub struct FrameStats {
     /// came from a manifest or the voxel counts).
     #[serde(default)]
     pub split_s: f64,
+    /// The stored summary the cost split read instead of the volume
+    /// (`--summary`, `ivr summarize`; empty: none). Absent in older stats.
+    #[serde(default)]
+    pub summary: String,
     /// Whether the planes move between frames (`--rebalance`: off, time,
     /// cpu or work) and how many moves this frame's split is after the first
     /// (#14). Absent in older stats (off, 0).
@@ -609,6 +613,7 @@ pub fn frame_stats(
         filter: m.filter.clone(),
         balance: m.balance.clone(),
         split_s: 0.0,
+        summary: String::new(),
         rebalance: "off".into(),
         rebalances: 0,
         reload_s_max: max(&col(&|f| f.reload_s)),
