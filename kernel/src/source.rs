@@ -408,15 +408,16 @@ impl VoxelSource for RawFile {
         // planes (every split renders the same image).
         let len = self.file.metadata().ok()?.len();
         let run = IDENTITY_RUN.min(len) as usize;
-        let mut h = crate::rankfile::fnv1a(&[]);
+        let mut h = crc32fast::Hasher::new();
         let mut buf = vec![0u8; run];
         for k in 0..IDENTITY_SAMPLES {
             let at = (len - run as u64) * k / (IDENTITY_SAMPLES - 1);
             self.file.read_exact_at(&mut buf, at).ok()?;
-            h = crate::rankfile::fnv1a_update(h, &buf);
+            h.update(&buf);
         }
         Some(format!(
-            "{len} bytes, sampled hash {h:016x}; {:?} samples{} from byte {}, scale {:?}, rescale {:?}, stored as {:?}",
+            "{len} bytes, sampled CRC-32 {:08x}; {:?} samples{} from byte {}, scale {:?}, rescale {:?}, stored as {:?}",
+            h.finalize(),
             self.sample,
             if self.big_endian { " big-endian" } else { "" },
             self.offset,

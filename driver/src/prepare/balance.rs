@@ -46,6 +46,8 @@ use rayon::prelude::*;
 /// covers only the samples it holds, so the kernel may skip a little more
 /// there. Bricks (`--brick`, rank files) start at each rank's box.
 pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
+// A summary keeps its block ranges at the probe's edge.
+const _: () = assert!(COST_EDGE == super::summary::COST_EDGE);
 
 /// Work of a skipped sample relative to an evaluated one, and of a ray
 /// the kernel sets up (its slab test and owned range, its pixel written)

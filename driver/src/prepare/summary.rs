@@ -23,7 +23,7 @@
 //! A summary only ever places planes: the image of any split is the same
 //! (every sample still has one owner), so a summary of another state of
 //! the file would cost balance, never pixels. It is still checked: the
-//! file's length, a hash of 64 runs of its bytes and its sample mapping
+//! file's length, a CRC-32 of 64 runs of its bytes and its sample mapping
 //! ([`VoxelSource::identity`]; not its modification time, so a copy on
 //! each node's disk is the same input), the dims and width, and a CRC-32
 //! of the summary's bytes; under MPI every process must hold the same
@@ -35,13 +35,18 @@
 //! and UTF-8 bytes, the block ranges ([min, max] u16 per block, x
 //! fastest), the lattice's voxels (x fastest, at the voxel width), and a
 //! CRC-32 of all that precedes it.
-use super::balance::COST_EDGE;
 use crate::{DriverError, Result};
 use kernel::ranges::{block_counts, BlockRanges, PlaneFold};
 use kernel::source::VoxelSource;
 use kernel::volume::Voxel;
 use rayon::prelude::*;
 use std::path::Path;
+
+/// The edge of the blocks whose ranges a summary keeps: the kernel's
+/// linear blocks, which are the cost probe's (`balance::COST_EDGE`, the
+/// same constant; named here so that this module does not import the
+/// one that reads it).
+pub const COST_EDGE: usize = kernel::paths::LINEAR_BLOCK;
 
 const MAGIC: &[u8; 8] = b"IVRSUM1\n";
 const VERSION: u32 = 1;
