@@ -3114,7 +3114,7 @@ fn a_summary_places_the_same_planes_and_is_refused_when_stale() {
             "--out",
             &raw,
         ],
-        "that is the volume being summarized",
+        "exists and is not an ivr summary",
     );
     assert!(std::fs::metadata(&raw).unwrap().len() == 260 * 260 * 260);
     let mut a = vec!["render"];

@@ -318,6 +318,8 @@ fn a_summary_holds_the_block_ranges_and_the_lattice_and_checks_itself() {
     assert!(e.to_string().contains("another state"), "{e}");
     // A built-in dataset has no file to summarize.
     let hipip = kernel::datasets::load("hipip", None).unwrap();
-    assert!(Summary::build(&hipip).is_err());
-    assert!(Summary::load(&file, &hipip).is_err());
+    let e = Summary::build(&hipip).unwrap_err().to_string();
+    assert!(e.contains("not of a built-in dataset"), "{e}");
+    let e = Summary::load(&file, &hipip).unwrap_err().to_string();
+    assert!(e.contains("is a built-in dataset"), "{e}");
 }

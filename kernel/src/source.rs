@@ -52,9 +52,10 @@ pub trait VoxelSource: Sync {
     /// What names this input's voxels, for a stored summary of them to be
     /// checked against (`driver::prepare::summary`): the file's length, a
     /// hash of runs of its bytes and how its samples become voxels. None for
-    /// sources that are not files (built-in datasets, volumes in memory).
-    fn identity(&self) -> Option<String> {
-        None
+    /// sources that are not files (built-in datasets, volumes in memory);
+    /// an error when the file cannot be read.
+    fn identity(&self) -> Result<Option<String>> {
+        Ok(None)
     }
 }
 
@@ -398,7 +399,7 @@ impl VoxelSource for RawFile {
     fn name(&self) -> &str {
         &self.name
     }
-    fn identity(&self) -> Option<String> {
+    fn identity(&self) -> Result<Option<String>> {
         // The file's length and a hash of IDENTITY_SAMPLES runs of its
         // bytes spread over it, not its modification time: a copy of the
         // volume on every node's own disk is the same input (a `cp`
@@ -406,16 +407,17 @@ impl VoxelSource for RawFile {
         // with the same length and the same bytes at every sampled run
         // passes; a summary that misses a change still only misplaces
         // planes (every split renders the same image).
-        let len = self.file.metadata().ok()?.len();
+        let io = |e| KernelError::io(&self.path, e);
+        let len = self.file.metadata().map_err(io)?.len();
         let run = IDENTITY_RUN.min(len) as usize;
         let mut h = crc32fast::Hasher::new();
         let mut buf = vec![0u8; run];
         for k in 0..IDENTITY_SAMPLES {
             let at = (len - run as u64) * k / (IDENTITY_SAMPLES - 1);
-            self.file.read_exact_at(&mut buf, at).ok()?;
+            self.file.read_exact_at(&mut buf, at).map_err(io)?;
             h.update(&buf);
         }
-        Some(format!(
+        Ok(Some(format!(
             "{len} bytes, sampled CRC-32 {:08x}; {:?} samples{} from byte {}, scale {:?}, rescale {:?}, stored as {:?}",
             h.finalize(),
             self.sample,
@@ -424,7 +426,7 @@ impl VoxelSource for RawFile {
             self.scale,
             self.rescale.map(|r| (r.min, r.max)),
             self.voxel
-        ))
+        )))
     }
     fn data_units(&self) -> Option<crate::transfer::DataUnits> {
         self.rescale.map(|r| crate::transfer::DataUnits {

@@ -97,6 +97,16 @@ pub struct Summary {
     crc: u32,
 }
 
+/// Whether the file at `path` begins as a summary does.
+fn is_summary(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; MAGIC.len()];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && &head == MAGIC
+}
+
 /// A file's bytes in a buffer advised for huge pages (`kernel::huge`):
 /// faulting in 4 KiB pages was most of reading a 25 MB summary (AMD EPYC).
 /// A file that does not begin as a summary is not read further (a volume
@@ -104,12 +114,12 @@ pub struct Summary {
 fn read_advised(path: &Path) -> std::io::Result<Vec<u8>> {
     use std::io::Read;
     let mut f = std::fs::File::open(path)?;
-    let mut head = [0u8; MAGIC.len()];
-    let got = f.read(&mut head)?;
-    if got < MAGIC.len() || &head != MAGIC {
-        return Ok(head[..got].to_vec());
+    if !is_summary(path) {
+        // Enough of it for `decode` to say what it is not.
+        let mut head = Vec::new();
+        f.take(MAGIC.len() as u64).read_to_end(&mut head)?;
+        return Ok(head);
     }
-    std::io::Seek::rewind(&mut f)?;
     let n = f.metadata()?.len() as usize;
     let mut v = kernel::huge::with_capacity(n);
     f.read_to_end(&mut v)?;
@@ -124,7 +134,7 @@ impl Summary {
     /// the block ranges folded plane by plane, and the lattice's voxels
     /// taken from every s-th plane.
     pub fn build(src: &dyn VoxelSource) -> Result<Summary> {
-        let identity = src.identity().ok_or_else(|| {
+        let identity = src.identity()?.ok_or_else(|| {
             DriverError::Usage(format!(
                 "{}: a summary is of a volume file (--volume), not of a built-in dataset",
                 src.name()
@@ -309,7 +319,7 @@ impl Summary {
         let bytes = read_advised(path)
             .map_err(|e| DriverError::Usage(format!("{what}: cannot read: {e}")))?;
         let s = Summary::decode(bytes, &what)?;
-        let id = src.identity().ok_or_else(|| {
+        let id = src.identity()?.ok_or_else(|| {
             DriverError::Usage(format!(
                 "{what}: the input {} is a built-in dataset; a summary is of a volume file",
                 src.name()
@@ -378,17 +388,15 @@ impl Summary {
 /// whole or not at all, one line of figures printed.
 pub fn run(source: &crate::scene::VolumeSource, out: &Path) -> Result<()> {
     let t = std::time::Instant::now();
-    let src = crate::scene::open_source(source)?;
-    // Written over its own input, the volume would be gone.
-    let same = |a: &Path| std::fs::canonicalize(a).ok();
-    if let (Some(a), Some(b)) = (source.path().and_then(same), same(out)) {
-        if a == b {
-            return Err(DriverError::Usage(format!(
-                "--out {}: that is the volume being summarized",
-                out.display()
-            )));
-        }
+    // Only a summary is written over: --out naming the volume (or its
+    // detached data file, or anything else) would lose it.
+    if out.exists() && !is_summary(out) {
+        return Err(DriverError::Usage(format!(
+            "--out {}: exists and is not an ivr summary; not written over",
+            out.display()
+        )));
     }
+    let src = crate::scene::open_source(source)?;
     let sum = Summary::build(src.as_ref())?;
     let bytes = sum.encode();
     kernel::image::write_atomic(out, bytes)?;
