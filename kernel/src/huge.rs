@@ -80,10 +80,11 @@ pub fn advise_capacity<T>(v: &mut Vec<T>) -> bool {
     advise_range(v.as_ptr() as *const u8, bytes)
 }
 
-/// A zeroed buffer of `n` bytes, advised before any page of it is touched
-/// (a large zeroed allocation is fresh zero pages from the system).
-pub fn zeroed(n: usize) -> Vec<u8> {
-    let mut v = vec![0u8; n];
+/// A zeroed buffer of `n` elements, advised before any page of it is
+/// touched (a large zeroed allocation is fresh zero pages from the
+/// system, which the elements' first writes fault in).
+pub fn zeroed<T: bytemuck::Zeroable + Clone>(n: usize) -> Vec<T> {
+    let mut v = vec![T::zeroed(); n];
     advise_capacity(&mut v);
     v
 }
@@ -125,7 +126,7 @@ mod tests {
         let mut v = vec![7u8; 4096];
         assert!(!advise_capacity(&mut v), "4 KiB holds no huge page");
         assert!(v.iter().all(|&b| b == 7));
-        let z = zeroed(3 * HUGE_PAGE);
+        let z = zeroed::<u8>(3 * HUGE_PAGE);
         assert_eq!(z.len(), 3 * HUGE_PAGE);
         assert!(z.iter().all(|&b| b == 0));
     }

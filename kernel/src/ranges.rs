@@ -100,6 +100,41 @@ impl BlockRanges {
     }
 }
 
+/// Bytes of voxel planes [`read_slabs`] reads at a time (the planes in
+/// parallel; at least one plane): 8 planes of a 1024² 8-bit volume, half
+/// the 256³ skull. At 512 KiB a 1024² plane was a slab of its own, read
+/// by one thread: the reads of a 1024³ volume took 0.34 and 0.40 s of its
+/// cost split in two runs, against 0.15–0.30 s in 12 runs in slabs of 8
+/// (AMD EPYC, 2 threads). The buffer stays small beside a node's memory.
+pub const SLAB_BYTES: usize = 8 << 20;
+
+/// Reads the whole planes `planes` of `src` in order, in slabs of
+/// [`SLAB_BYTES`] (the planes of a slab in parallel), and hands each slab
+/// to `each(first plane, its bytes)`: the one streaming pass of the cost
+/// split's probe and of a stored summary (`driver::prepare`).
+pub fn read_slabs(
+    src: &dyn VoxelSource,
+    planes: Range<usize>,
+    mut each: impl FnMut(usize, &[u8]),
+) -> Result<()> {
+    use rayon::prelude::*;
+    let d = src.dims();
+    let plane_bytes = d[0] * d[1] * src.voxel().bytes();
+    let slab = (SLAB_BYTES / plane_bytes.max(1)).max(1);
+    let mut buf = vec![0u8; slab.min(planes.len()) * plane_bytes];
+    let mut z0 = planes.start;
+    while z0 < planes.end {
+        let z1 = (z0 + slab).min(planes.end);
+        let read = &mut buf[..(z1 - z0) * plane_bytes];
+        read.par_chunks_mut(plane_bytes)
+            .enumerate()
+            .try_for_each(|(i, out)| src.read_block(z0 + i, 0..d[1], 0..d[0], out))?;
+        each(z0, read);
+        z0 = z1;
+    }
+    Ok(())
+}
+
 /// The voxels of block `b` along an axis of `d` voxels at edge `edge`:
 /// b·E ..= min((b+1)·E, d − 1), every voxel a sample inside its cells can
 /// touch.

@@ -286,16 +286,6 @@ pub struct Probe {
 /// 1e-14 of the square here), while the rays are 2/PROBE_RAYS apart.
 const SHADOW_MARGIN: f64 = 1e-7;
 
-/// Bytes of voxel planes the probe reads (the planes in parallel) and
-/// folds into the block ranges before its rays cross them in parallel (at
-/// least one plane): 8 planes of a 1024² 8-bit volume, half the 256³
-/// skull. At 512 KiB a 1024² plane was a slab of its own, read by one
-/// thread: the reads of a 1024³ volume took 0.34 and 0.40 s of its split
-/// in two runs, against 0.15–0.30 s in 12 runs in slabs of 8 (AMD EPYC, 2
-/// threads).
-/// The buffer stays small beside a node's memory.
-const SLAB_BYTES: usize = 8 << 20;
-
 /// Probe rays a thread takes at a time when the probe is built: 16 per
 /// job made rayon's per-job cost (4096 rays, a job per 16, every plane
 /// of a 1024³ volume) a third of the probe's ray time.
@@ -322,7 +312,8 @@ impl Probe {
 
     /// [`Probe::new`], the block ranges and the voxels under the probe
     /// samples taken from `summary` (of `src`, `Summary::load`) instead of
-    /// a pass over `src`: the same tables bit for bit, each process of
+    /// a pass over `src`: the same planes and work of every box, bit for
+    /// bit (tests compare them), each process of
     /// `comm` computing all of them (the processes' summaries must be the
     /// same file: their checksums are compared).
     pub fn with_summary(
@@ -461,8 +452,7 @@ impl Probe {
             planes.start..bz.end * edge
         };
         let plane_bytes = dims[0] * dims[1] * voxel.bytes();
-        let slab = (SLAB_BYTES / plane_bytes.max(1)).max(1);
-        let mut picks = huge_zeroed::<u32>(origins.len() * k);
+        let mut picks = kernel::huge::zeroed::<u32>(origins.len() * k);
         if let Some(sum) = summary {
             picks
                 .par_chunks_mut(k)
@@ -474,34 +464,28 @@ impl Probe {
                     }
                 });
         }
+        // Slabs of planes (8 MiB, `kernel::ranges::SLAB_BYTES`) are folded
+        // into the ranges, then the rays cross them in parallel.
         let planes = if summary.is_some() { 0..0 } else { planes };
-        let mut buf = vec![0u8; slab.min(planes.len()) * plane_bytes];
-        let mut z0 = planes.start;
-        while z0 < planes.end {
-            let z1 = (z0 + slab).min(planes.end);
-            let read = &mut buf[..(z1 - z0) * plane_bytes];
-            read.par_chunks_mut(plane_bytes)
-                .enumerate()
-                .try_for_each(|(i, out)| src.read_block(z0 + i, 0..dims[1], 0..dims[0], out))?;
+        kernel::ranges::read_slabs(src, planes, |z0, slab| {
             if let Some(f) = fold.as_mut() {
-                f.fold(z0, read);
+                f.fold(z0, slab);
             }
-            let (buf, zs) = (&buf, z0.max(takes.start)..z1.min(takes.end));
+            let z1 = z0 + slab.len() / plane_bytes;
+            let zs = z0.max(takes.start)..z1.min(takes.end);
             picks
                 .par_chunks_mut(k)
                 .enumerate()
                 .with_min_len(RAYS_PER_JOB)
                 .for_each(|(ri, out)| {
                     for z in zs.clone().filter(|z| z % s[2] == 0) {
-                        let plane = &buf[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
+                        let plane = &slab[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
                         lattice.pick(ri, z / s[2], out, |lx, ly| {
                             voxel.read(plane, ly * s[1] * dims[0] + lx * s[0])
                         });
                     }
                 });
-            z0 = z1;
-        }
-        drop(buf);
+        })?;
         // Every sample was filled by the one process holding its plane
         // (values up to 65536: exact in f32, and so is their sum with 0s).
         if let Some(c) = comm.filter(|_| w > 1) {
@@ -577,8 +561,11 @@ impl Probe {
         // Each ray's prefix sums, the rays in parallel (a perspective
         // probe's sample weights too: each computed once).
         let cap = origins.len() * (k + 1);
-        let mut sums = huge_zeroed::<[f64; 2]>(cap);
-        let mut count = huge_zeroed::<f64>(if persp { cap } else { 0 });
+        // Advised for huge pages (`kernel::huge`): tens of megabytes
+        // written once (67 MB for a 1024³ volume), and faulting them in
+        // 4 KiB at a time was most of their cost (AMD EPYC).
+        let mut sums = kernel::huge::zeroed::<[f64; 2]>(cap);
+        let mut count = kernel::huge::zeroed::<f64>(if persp { cap } else { 0 });
         let prefix = |ri: usize, sums: &mut [[f64; 2]], mut count: Option<&mut [f64]>| {
             let (mut d, mut sk, mut n) = (0.0f64, 0.0f64, 0.0f64);
             for ks in 0..k {
@@ -870,16 +857,6 @@ fn rays_per_probe_ray(cam: &Camera, (u, v, delta): (DVec3, DVec3, f64), spacing:
     // camera's at unit depth (each probe sample weighs 1/z², `Probe::new`).
     let pixel = (2.0 * cam.half_h / PROBE_HEIGHT).powi(2);
     cell / pixel
-}
-
-/// `n` zeros in a buffer advised for transparent huge pages
-/// (`kernel::huge`): the probe's tables are tens of megabytes written
-/// once (67 MB of prefix sums for a 1024³ volume), and faulting them in
-/// 4 KiB at a time was most of their cost (AMD EPYC).
-fn huge_zeroed<T: Copy + Default>(n: usize) -> Vec<T> {
-    let mut v = kernel::huge::with_capacity(n);
-    v.resize(n, T::default());
-    v
 }
 
 /// The probe rays' samples over the probe's lattice (every s[a]-th voxel

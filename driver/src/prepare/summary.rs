@@ -15,8 +15,8 @@
 //! 1024³ u8 volume, 1/64 of it, beside 8 MB of ranges; for a volume of
 //! up to 256³ it is the whole volume, and a summary saves nothing). `ivr
 //! render` and `ivr prepare` with `--summary FILE` then build the same
-//! probe from those (the same tables, bit for bit, as a pass over the
-//! input: tests compare the planes) and coarsen the ranges for bricks of
+//! probe from those (the same planes and work of every box, bit for bit,
+//! as a pass over the input: tests compare them) and coarsen the ranges for bricks of
 //! 16, 32 or 64 ([`BlockRanges::coarsen`]). Opening a 16-bit or float
 //! NRRD or NIfTI input without `--range` still scans it for its range.
 //!
@@ -39,7 +39,6 @@ use crate::{DriverError, Result};
 use kernel::ranges::{block_counts, BlockRanges, PlaneFold};
 use kernel::source::VoxelSource;
 use kernel::volume::Voxel;
-use rayon::prelude::*;
 use std::path::Path;
 
 /// The edge of the blocks whose ranges a summary keeps: the kernel's
@@ -126,11 +125,9 @@ fn read_advised(path: &Path) -> std::io::Result<Vec<u8>> {
     Ok(v)
 }
 
-/// Bytes of planes read at a time (as the probe's pass, 8 MiB).
-const SLAB_BYTES: usize = 8 << 20;
-
 impl Summary {
-    /// One streaming pass over `src` (planes read in slabs, in parallel):
+    /// One streaming pass over `src` (`kernel::ranges::read_slabs`, as the
+    /// probe's):
     /// the block ranges folded plane by plane, and the lattice's voxels
     /// taken from every s-th plane.
     pub fn build(src: &dyn VoxelSource) -> Result<Summary> {
@@ -148,18 +145,11 @@ impl Summary {
         let bw = voxel.bytes();
         let plane_bytes = dims[0] * dims[1] * bw;
         let mut lattice = vec![0u8; ld.iter().product::<usize>() * bw];
-        let slab = (SLAB_BYTES / plane_bytes.max(1)).max(1);
-        let mut buf = vec![0u8; slab.min(dims[2]) * plane_bytes];
-        let mut z0 = 0;
-        while z0 < dims[2] {
-            let z1 = (z0 + slab).min(dims[2]);
-            let read = &mut buf[..(z1 - z0) * plane_bytes];
-            read.par_chunks_mut(plane_bytes)
-                .enumerate()
-                .try_for_each(|(i, out)| src.read_block(z0 + i, 0..dims[1], 0..dims[0], out))?;
-            fold.fold(z0, read);
+        kernel::ranges::read_slabs(src, 0..dims[2], |z0, slab| {
+            fold.fold(z0, slab);
+            let z1 = z0 + slab.len() / plane_bytes;
             for z in (z0..z1).filter(|z| z % s[2] == 0) {
-                let plane = &read[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
+                let plane = &slab[(z - z0) * plane_bytes..(z - z0 + 1) * plane_bytes];
                 let lz = z / s[2];
                 for ly in 0..ld[1] {
                     for lx in 0..ld[0] {
@@ -169,8 +159,7 @@ impl Summary {
                     }
                 }
             }
-            z0 = z1;
-        }
+        })?;
         let ranges = fold.finish();
         let mut b = Vec::with_capacity(64 + ranges.minmax.len() * 4 + lattice.len() + 4);
         b.extend_from_slice(MAGIC);
