@@ -1079,7 +1079,7 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
             ),
         ];
         for (which, lat, domain) in &lattices {
-            let sc_at = |az: f64, el: f64, persp: bool| {
+            let sc_at = |az: f64, el: f64, persp: bool, step: f64| {
                 Scene::new(
                     lat.view(),
                     *domain,
@@ -1087,12 +1087,19 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                     vol.spacing,
                     cells,
                     &tf,
-                    RenderParams::default(),
+                    RenderParams {
+                        step,
+                        ..RenderParams::default()
+                    },
                     1.0,
                 )
                 .unwrap()
             };
-            let alpha: Vec<f32> = sc_at(0.0, 0.0, false).tf32.iter().map(|e| e[3]).collect();
+            let alpha: Vec<f32> = sc_at(0.0, 0.0, false, 0.5)
+                .tf32
+                .iter()
+                .map(|e| e[3])
+                .collect();
             let blocks = Blocks::new(lat.view(), LINEAR_BLOCK).unwrap();
             if *which == "piece" {
                 assert_ne!(blocks.geom.phase, [0; 3], "{name}: the piece has a phase");
@@ -1114,12 +1121,21 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                     b.view().offsets(&alpha, true),
                 ));
             }
-            for (az, el, persp) in [
-                (30.0, 20.0, false),
-                (200.0, -35.0, true),
-                (90.0, 0.0, false),
+            // Views along an axis and steps that divide a block's edge put
+            // samples on block faces, where a jump out of a skipped block
+            // that trusted its rounded distance would land one sample too
+            // far (`simd::brick_jump` checks the sample before it lands).
+            for (az, el, persp, step) in [
+                (30.0, 20.0, false, 0.5),
+                (200.0, -35.0, true, 0.5),
+                (90.0, 0.0, false, 0.5),
+                (0.0, 0.0, false, 1.0),
+                (0.0, 90.0, false, 0.25),
+                (180.0, 0.0, false, 0.5),
+                (270.0, 0.0, false, 2.0),
+                (45.0, 0.0, false, 1.0),
             ] {
-                let sc = sc_at(az, el, persp);
+                let sc = sc_at(az, el, persp, step);
                 let setup = kernel::march::SetupConsts::new(&sc);
                 let d = sc.lattice.desc;
                 let hi = sc.cells.map(|c| c as f32);

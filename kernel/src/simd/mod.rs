@@ -756,25 +756,35 @@ fn coarse_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
     out
 }
 
-/// Samples a lane may advance from a skipped brick without missing a
-/// sample of the next one: the distance to the brick's exit face in
-/// samples, minus a margin of one sample for rounding (positions are
-/// within a few ulp of exact, far below a sample), at least 1. The last
-/// samples before the exit are then checked one by one, so skipping never
-/// jumps over a sample a visible brick owns (the skip on/off tests check
-/// identical bytes, and `tests/simd.rs` counts the evaluated samples
-/// against each sample's own block). Lanes whose coarse block `cb` is
-/// skipped too (`ce`) take the coarse block's faces: twice the span.
+/// Samples a lane may advance from sample `k` in a skipped brick without
+/// missing a sample of the next one. From the distance d to the brick's
+/// exit face in samples, the first sample past the exit is k + ⌈d⌉ in
+/// exact arithmetic; positions are rounded, so that jump is taken only
+/// where sample k + ⌈d⌉ − 1, located by the step's own arithmetic
+/// ([`locate`]), is still in the brick: positions are monotone along each
+/// axis, so every sample between is too, and the lane lands on the first
+/// sample of the next brick in one step (#16: one step per skipped block
+/// instead of two). Where that check fails, the old jump: d less a margin
+/// of one sample (positions are within a few ulp of exact), at least 1,
+/// the last samples before the exit then checked one by one. Either way
+/// skipping never passes over a sample a visible brick owns (the skip
+/// on/off tests check identical bytes, and `tests/simd.rs` counts the
+/// evaluated samples against each sample's own block). Lanes whose coarse
+/// block `cb` is skipped too (`ce`) take the coarse block's faces: twice
+/// the span.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>>(
+fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>, const UNIT: bool>(
     c: &Ctx,
     b: &[I; 3],
     cb: &[I; 3],
     ce: I,
+    k: I,
+    ray: &Ray<F>,
     pos: &[F; 3],
-    gd: &[F; 3],
     inv_dk: &[F; 3],
 ) -> I {
+    let gd = &ray.gd;
     let mut m = F::splat(16_777_216.0);
     for a in 0..3 {
         // Brick b spans global [o + b·E·stride, o + (b+1)·E·stride), o the
@@ -805,8 +815,71 @@ fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>>(
             .blend(F::splat(f32::INFINITY), d);
         m = m.min(d);
     }
-    let m = m.max(F::splat(0.0)).floor().fast_trunc_int() - I::splat(1);
-    m.max(I::splat(1))
+    let m = m.max(F::splat(0.0));
+    let margin = (m.floor().fast_trunc_int() - I::splat(1)).max(I::splat(1));
+    // ⌈m⌉ = −⌊−m⌋, at least 1.
+    let exact = (F::splat(0.0) - (F::splat(0.0) - m).floor())
+        .fast_trunc_int()
+        .max(I::splat(1));
+    let (_, n, _) = locate::<F, I, UNIT>(c, k + exact - I::splat(1), ray);
+    let b2 = block_of(c, &n);
+    let same = b2[0].cmp_eq(b[0]) & b2[1].cmp_eq(b[1]) & b2[2].cmp_eq(b[2]);
+    let same_coarse =
+        (b2[0] >> 1).cmp_eq(cb[0]) & (b2[1] >> 1).cmp_eq(cb[1]) & (b2[2] >> 1).cmp_eq(cb[2]);
+    ce.blend(same_coarse, same).blend(exact, margin)
+}
+
+/// A packet's rays: sample k of a lane is at g0 + (k + ½)·step·gd.
+struct Ray<F> {
+    g0: [F; 3],
+    gd: [F; 3],
+    step: F,
+}
+
+/// Where sample `k` of each lane is: its global position, its cell (in
+/// the blocks' frame, [`Ctx::block_origin`]) and the fractions in the
+/// cell. The scalar path's expression, operation for operation
+/// (`RaySamplesF32::pos`), so ownership agrees; the step and the jump
+/// over a skipped brick ([`brick_jump`]) both locate samples with it.
+#[inline(always)]
+fn locate<F: FloatLanes<I = I>, I: IntLanes<F = F>, const UNIT: bool>(
+    c: &Ctx,
+    k: I,
+    ray: &Ray<F>,
+) -> ([F; 3], [I; 3], [F; 3]) {
+    let s = (k.round_float() + F::splat(0.5)) * ray.step;
+    let mut n = [I::splat(0); 3];
+    let mut f = [F::splat(0.0); 3];
+    let mut pos = [F::splat(0.0); 3];
+    for a in 0..3 {
+        pos[a] = ray.g0[a] + s * ray.gd[a];
+        let p = pos[a].max(F::splat(0.0)).min(F::splat(c.hi[a]));
+        let fl = p.floor();
+        let gf = p - fl;
+        // Relative to block 0's lower face (the lattice's origin less
+        // the phase, a multiple of the stride), so n is the cell's
+        // index in the blocks' frame and the remainder below is the
+        // lattice's.
+        let d = fl.fast_trunc_int() - I::splat(c.block_origin[a]);
+        if UNIT {
+            n[a] = d;
+            f[a] = gf;
+        } else {
+            // locate_f32: n = d div stride, f = (d mod stride + gf)/stride.
+            n[a] = d >> c.shift[a];
+            let r = d & I::splat(c.rmask[a]);
+            f[a] = (r.round_float() + gf) * F::splat(c.inv_stride[a]);
+        }
+    }
+    (pos, n, f)
+}
+
+/// The block (or brick) of each lane's cell `n`, clamped to the table.
+#[inline(always)]
+fn block_of<I: IntLanes>(c: &Ctx, n: &[I; 3]) -> [I; 3] {
+    each3!(a => (n[a] >> c.bshift)
+        .max(I::splat(0))
+        .min(I::splat(c.nbm1[a])))
 }
 
 /// Trilinear interpolation of 8 corner values (x fastest), the same
@@ -883,12 +956,13 @@ where
     // Samples per unit of global coordinate along each axis (±inf when
     // the ray is parallel to the axis).
     let inv_dk = each3!(a => F::splat(1.0) / (step * gd[a]));
+    let ray = Ray { g0, gd, step };
     let k1 = I::from_slice(&k1);
     let mut k = I::from_slice(&k);
     let mut active = k.cmp_lt(k1);
     let mut acc = [F::splat(0.0); 4];
     let (mut evaluated, mut cell_skipped, mut shaded) = (0u64, 0u64, 0u64);
-    let (zero, one, half) = (F::splat(0.0), F::splat(1.0), F::splat(0.5));
+    let (zero, one) = (F::splat(0.0), F::splat(1.0));
     let ert = F::splat(c.ert);
     let c0 = c.c0;
     let (sy, sz) = (c.sy, c.sz);
@@ -905,36 +979,9 @@ where
     // the mask first (its answer changes no pixel, only what a step costs).
     let mut in_matter = false;
     while active.any() {
-        // -- position: the scalar path's expression, operation for
-        //    operation (RaySamplesF32::pos), so ownership agrees.
-        let s = (k.round_float() + half) * step;
-        let mut n = [I::splat(0); 3];
-        let mut f = [F::splat(0.0); 3];
-        let mut pos = [F::splat(0.0); 3];
-        for a in 0..3 {
-            pos[a] = g0[a] + s * gd[a];
-            let p = pos[a].max(zero).min(F::splat(c.hi[a]));
-            let fl = p.floor();
-            let gf = p - fl;
-            // Relative to block 0's lower face (the lattice's origin less
-            // the phase, a multiple of the stride), so n is the cell's
-            // index in the blocks' frame and the remainder below is the
-            // lattice's.
-            let d = fl.fast_trunc_int() - I::splat(c.block_origin[a]);
-            if UNIT {
-                n[a] = d;
-                f[a] = gf;
-            } else {
-                // locate_f32: n = d div stride, f = (d mod stride + gf)/stride.
-                n[a] = d >> c.shift[a];
-                let r = d & I::splat(c.rmask[a]);
-                f[a] = (r.round_float() + gf) * F::splat(c.inv_stride[a]);
-            }
-        }
-        // -- brick: offset table, SKIPPED = skipped.
-        let b = each3!(a => (n[a] >> c.bshift)
-            .max(I::splat(0))
-            .min(I::splat(c.nbm1[a])));
+        // -- position, cell, brick (offset table, SKIPPED = skipped).
+        let (pos, n, f) = locate::<F, I, UNIT>(c, k, &ray);
+        let b = block_of(c, &n);
         let bidx = b[0] + (b[1] + b[2] * c.nb[1]) * c.nb[0];
         // Consecutive samples mostly stay in their block (16-64 cells):
         // gather the table only when some lane moved to another block.
@@ -957,7 +1004,10 @@ where
             let cidx = cb[0] + (cb[1] + cb[2] * c.cnb[1]) * c.cnb[0];
             // Safety: cidx < cnb[0]·cnb[1]·cnb[2] = coarse.len().
             let ce = unsafe { G::i32s(&c.coarse, cidx) }.cmp_eq(I::splat(-1));
-            adv = empty.blend(brick_jump(c, &b, &cb, ce, &pos, &gd, &inv_dk), adv);
+            adv = empty.blend(
+                brick_jump::<F, I, UNIT>(c, &b, &cb, ce, k, &ray, &pos, &inv_dk),
+                adv,
+            );
         }
         if live_bits != 0 {
             let em = I::splat(c.emask);
