@@ -110,13 +110,14 @@ impl Default for KernelOptions {
 }
 
 /// Block edge of a linear lattice on the SIMD path: the granularity of
-/// empty-space skipping. The kernel keeps a coarse level of twice the
-/// edge over these blocks, so a lane in a skipped region leaves it in
-/// jumps of 16 cells where it can and its visible samples are found at 8
-/// (#16: against blocks of 16 alone, 0.84–0.98 of the frame over two
-/// runs, README "Fewer loads per sample"; bricks keep their own edge,
-/// which their apron makes costly to shrink, and get the coarse level
-/// too).
+/// empty-space skipping. A lane in a skipped region leaves the whole box
+/// of skipped blocks around it in one jump (`simd::reach_level`: a cube
+/// of up to 4 blocks each side, or the aligned 2×2×2 blocks), so its
+/// visible samples are found at 8 cells without walking empty space in
+/// 8-cell steps (#16: a coarse level of 2×2×2 blocks against blocks of 16
+/// alone, 0.84–0.98 of the frame over two runs, README "Fewer loads per
+/// sample"; bricks keep their own edge, which their apron makes costly to
+/// shrink, and jump the same way).
 pub const LINEAR_BLOCK: usize = 8;
 
 /// Samples in the layout a path reads. What a path builds from the

@@ -68,7 +68,7 @@ const _: () = assert!(COST_EDGE == super::summary::COST_EDGE);
 /// 5.5 %, (0.05, 8) 5.8 %, (0, 10) 7.1 %, the samples-only model with a
 /// quarter per skipped sample 7.3 %. A skipped sample is nearly free
 /// since the kernel jumps empty blocks whole
-/// (`kernel::simd::coarse_level`); what the samples alone missed is the
+/// (`kernel::simd::reach_level`); what the samples alone missed is the
 /// cost of each ray, which is why a box behind the skull's bone (few
 /// samples, a full face of rays) was the slowest of a split that balanced
 /// samples (15 % imbalance at N = 8).

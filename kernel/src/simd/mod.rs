@@ -122,8 +122,9 @@ pub enum Skip {
     /// Every sample of a ray's owned range is evaluated (the paper's
     /// setting).
     Off,
-    /// Blocks whose value range is transparent are passed over, two levels
-    /// of them ([`crate::bricks::Bricks::offsets`], the coarse level).
+    /// Blocks whose value range is transparent are passed over
+    /// ([`crate::bricks::Bricks::offsets`]), a lane leaving the whole box
+    /// of skipped blocks around it in one jump (`brick_jump`).
     Blocks,
     /// Blocks, and inside kept blocks of 8-bit data the steps in which
     /// every live lane's cell is transparent ([`crate::cells`]).
@@ -344,13 +345,11 @@ struct Ctx<'a> {
     /// Packed value + gradient words ([`Source::Precomputed`] only).
     packed: &'a [i32],
     offsets: Vec<i32>,
-    /// The coarse level over the blocks (or bricks): −1 where all (up
-    /// to) 2×2×2 blocks under a coarse block are skipped, else 0; a lane
-    /// in a skipped block looks here to jump out of the coarse block at
-    /// once.
-    coarse: Vec<i32>,
-    cnb: [i32; 3],
-    cnbm1: [i32; 3],
+    /// Per block (or brick), how far the skipped blocks around it reach
+    /// ([`reach_level`]): a lane in a skipped block looks here to jump out
+    /// of the whole box of skipped blocks around it at once
+    /// ([`brick_jump`]).
+    reach: Vec<i32>,
     /// The classified table, one r, g, b, a entry per table position
     /// ([`FloatLanes::rgba2`]); ≥ the sample width's entries.
     rgba: &'a [[f32; 4]],
@@ -476,7 +475,7 @@ impl<'a> Ctx<'a> {
                 g.count()
             )));
         }
-        let coarse = coarse_level(&offsets, g.nb);
+        let reach = reach_level(&offsets, g.nb);
         // Sample indices are clamped to [base_lo, base_hi], derived from
         // this length, so any data length is safe; i32 must hold it.
         if data.len().max(packed.len()) > i32::MAX as usize {
@@ -495,7 +494,6 @@ impl<'a> Ctx<'a> {
                 d.dims
             )));
         }
-        let cnb = g.nb.map(|n| n.div_ceil(2) as i32);
         let cells = if skip == Skip::Cells && voxel == crate::volume::Voxel::U8 {
             transparent_cells(src, &g, data, sy as usize, sz as usize, &alpha, &offsets)
         } else {
@@ -506,9 +504,7 @@ impl<'a> Ctx<'a> {
             data,
             packed,
             offsets,
-            coarse,
-            cnb,
-            cnbm1: cnb.map(|n| n - 1),
+            reach,
             rgba: &scene.tf32,
             scale: voxel.table_scale() as f32,
             imax: entries as i32 - 2,
@@ -738,73 +734,144 @@ fn transparent_cells(
     crate::cells::transparent_cells(data, sy, sz, alpha, &need).unwrap_or_default()
 }
 
-/// The coarse level of a block table of `nb` blocks ([`Ctx::coarse`]):
-/// coarse block c covers blocks 2c and 2c + 1 along each axis (one at an
-/// odd count's end), and is −1 only where every one of them is.
-fn coarse_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
-    let cnb = nb.map(|n| n.div_ceil(2));
-    let mut out = vec![-1; cnb[0] * cnb[1] * cnb[2]];
-    for z in 0..nb[2] {
-        for y in 0..nb[1] {
-            for x in 0..nb[0] {
-                if offsets[x + nb[0] * (y + nb[1] * z)] != SKIPPED {
-                    out[x / 2 + cnb[0] * (y / 2 + cnb[1] * (z / 2))] = 0;
+/// The largest cube radius a skipped block's jump takes, in blocks
+/// ([`reach_level`]): 4 blocks on each side (a cube of 72 cells at blocks
+/// of 8). Measured on the skull 1024², hipip and shockwave 512² (AMD
+/// EPYC Zen 3, CPU clocks, median of 5 in turn): 4 against 8 0.988, 0.994
+/// and 0.998 of the frame, 2 against 4 1.003, 1.036 and 0.951: within
+/// this VM's noise, and the table's erosion costs one pass per unit of
+/// radius every frame.
+pub const REACH_MAX: i32 = 4;
+/// [`Ctx::reach`]: the radius in the low bits …
+const REACH_MASK: i32 = 0xff;
+/// … and this bit where the block's aligned 2×2×2 coarse block is all
+/// skipped: a lane whose cube is only its own block (radius 0) takes the
+/// coarse block's faces then.
+const REACH_PAIR: i32 = 0x100;
+
+/// For every block of a table of `nb` blocks ([`Ctx::reach`]): for a
+/// skipped block, the radius r ≤ [`REACH_MAX`] of the cube of blocks
+/// around it, within distance r along every axis (clipped to the grid),
+/// that are all skipped (the Chebyshev distance to the nearest kept block
+/// less one), and [`REACH_PAIR`] where its aligned coarse block is all
+/// skipped; 0 for a kept block (never read: only lanes in skipped blocks
+/// jump). The radius by repeated erosion: a block reaches r + 1 where
+/// each of its (up to) 26 neighbours reaches r. This generalises the
+/// coarse level of 2×2×2 blocks the kernel had before (the pair bit):
+/// against it, skull 1024² 0.930, hipip 0.985, shockwave 0.993 of the
+/// frame (AMD EPYC Zen 3, CPU clocks, median of 7 in turn), the cube
+/// alone without the pair bit 0.936, 1.068 and 1.015 (wall clock, 5).
+fn reach_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
+    let mut r: Vec<i32> = offsets
+        .iter()
+        .map(|&o| if o == SKIPPED { REACH_MAX } else { -1 })
+        .collect();
+    let (mut cur, mut tmp) = (r.clone(), r.clone());
+    for _ in 0..REACH_MAX {
+        // The minimum over the 3×3×3 neighbours, one axis at a time
+        // (clipped to the grid), then + 1 where the block is skipped.
+        cur.copy_from_slice(&r);
+        for a in 0..3 {
+            let st = [1, nb[0], nb[0] * nb[1]][a];
+            let mut i = 0;
+            for z in 0..nb[2] {
+                for y in 0..nb[1] {
+                    for x in 0..nb[0] {
+                        let c = [x, y, z][a];
+                        let mut m = cur[i];
+                        if c > 0 {
+                            m = m.min(cur[i - st]);
+                        }
+                        if c + 1 < nb[a] {
+                            m = m.min(cur[i + st]);
+                        }
+                        tmp[i] = m;
+                        i += 1;
+                    }
                 }
             }
+            std::mem::swap(&mut cur, &mut tmp);
+        }
+        let mut moved = false;
+        for (ri, &m) in r.iter_mut().zip(&cur) {
+            let v = if *ri < 0 { -1 } else { (m + 1).min(*ri) };
+            moved |= v != *ri;
+            *ri = v;
+        }
+        if !moved {
+            break;
         }
     }
-    out
+    // The pair bit: the block's coarse block (blocks 2c, 2c + 1 along each
+    // axis, one at an odd count's end) is all skipped.
+    let cnb = nb.map(|n| n.div_ceil(2));
+    let mut pair = vec![true; cnb[0] * cnb[1] * cnb[2]];
+    let cidx = |i: usize| {
+        let (x, y, z) = (i % nb[0], (i / nb[0]) % nb[1], i / (nb[0] * nb[1]));
+        x / 2 + cnb[0] * (y / 2 + cnb[1] * (z / 2))
+    };
+    for (i, &v) in r.iter().enumerate() {
+        if v < 0 {
+            pair[cidx(i)] = false;
+        }
+    }
+    for (i, v) in r.iter_mut().enumerate() {
+        *v = if *v < 0 {
+            0
+        } else if pair[cidx(i)] {
+            *v | REACH_PAIR
+        } else {
+            *v
+        };
+    }
+    r
 }
 
-/// Samples a lane may advance from sample `k` in a skipped brick without
-/// missing a sample of the next one. From the distance d to the brick's
+/// Samples a lane may advance from sample `k` in a skipped brick `b`
+/// without missing a sample of a kept one. The lane leaves a box of
+/// skipped blocks around `b` ([`reach_level`], its entry `e`): the cube
+/// of radius r where r ≥ 1, else the aligned coarse block where that is
+/// all skipped, else the brick itself. From the distance d to the box's
 /// exit face in samples, the first sample past the exit is k + ⌈d⌉ in
 /// exact arithmetic; positions are rounded, so that jump is taken only
 /// where sample k + ⌈d⌉ − 1, located by the step's own arithmetic
-/// ([`locate`]), is still in the brick: positions are monotone along each
-/// axis, so every sample between is too, and the lane lands on the first
-/// sample of the next brick in one step (#16: one step per skipped block
-/// instead of two). Where that check fails, the old jump: d less a margin
+/// ([`locate`]), is still in the box: positions are monotone along each
+/// axis and the box is one, so every sample between is in it too, and the
+/// lane lands on the first sample past the box in one step (#16: one step
+/// per box instead of two). Where that check fails (no scene of the tests
+/// or the README's benchmarks reaches it), the old jump: d less a margin
 /// of one sample (positions are within a few ulp of exact), at least 1,
 /// the last samples before the exit then checked one by one. Either way
-/// skipping never passes over a sample a visible brick owns (the skip
-/// on/off tests check identical bytes, and `tests/simd.rs` counts the
-/// evaluated samples against each sample's own block). Lanes whose coarse
-/// block `cb` is skipped too (`ce`) take the coarse block's faces: twice
-/// the span.
+/// skipping never passes over a sample a kept brick owns (the skip on/off
+/// tests check identical bytes, and `tests/simd.rs` counts the evaluated
+/// samples against each sample's own block).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>, const UNIT: bool>(
     c: &Ctx,
     b: &[I; 3],
-    cb: &[I; 3],
-    ce: I,
+    e: I,
     k: I,
     ray: &Ray<F>,
     pos: &[F; 3],
     inv_dk: &[F; 3],
 ) -> I {
     let gd = &ray.gd;
+    let r = e & I::splat(REACH_MASK);
+    let pair = (e & I::splat(REACH_PAIR)).cmp_eq(I::splat(REACH_PAIR)) & r.cmp_eq(I::splat(0));
+    // The box in blocks along each axis, [blo, bhi).
+    let blo = each3!(a => pair.blend(b[a] & I::splat(!1), b[a] - r));
+    let bhi = each3!(a => pair.blend((b[a] & I::splat(!1)) + I::splat(2), b[a] + r + I::splat(1)));
     let mut m = F::splat(16_777_216.0);
     for a in 0..3 {
-        // Brick b spans global [o + b·E·stride, o + (b+1)·E·stride), o the
-        // block origin (the lattice's, less the phase);
-        // the first and last bricks extend to ∓∞ (clamped positions). A
-        // lane whose coarse block is skipped too takes the coarse block's
-        // faces (twice the span).
+        // Block j spans global [o + j·E·stride, o + (j+1)·E·stride), o the
+        // block origin (the lattice's, less the phase); a box that takes
+        // the first or last block extends to ∓∞ (clamped positions).
         let span = (c.emask + 1) << c.shift[a];
-        let cef = fmask(ce);
-        let lo = cef.blend(
-            (cb[a] * (2 * span) + I::splat(c.block_origin[a])).round_float(),
-            (b[a] * span + I::splat(c.block_origin[a])).round_float(),
-        );
-        let width = cef.blend(F::splat((2 * span) as f32), F::splat(span as f32));
-        let first = ce.blend(cb[a].cmp_eq(I::splat(0)), b[a].cmp_eq(I::splat(0)));
-        let last = ce.blend(
-            cb[a].cmp_eq(I::splat(c.cnbm1[a])),
-            b[a].cmp_eq(I::splat(c.nbm1[a])),
-        );
-        let hi = lo + width;
+        let lo = (blo[a] * span + I::splat(c.block_origin[a])).round_float();
+        let hi = (bhi[a] * span + I::splat(c.block_origin[a])).round_float();
+        let first = blo[a].cmp_lt(I::splat(1));
+        let last = bhi[a].cmp_gt(I::splat(c.nbm1[a]));
         let lo = fmask(first).blend(F::splat(f32::NEG_INFINITY), lo);
         let hi = fmask(last).blend(F::splat(f32::INFINITY), hi);
         let bound = gd[a].cmp_gt(F::splat(0.0)).blend(hi, lo);
@@ -822,11 +889,12 @@ fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>, const UNIT: bool>(
         .fast_trunc_int()
         .max(I::splat(1));
     let (_, n, _) = locate::<F, I, UNIT>(c, k + exact - I::splat(1), ray);
-    let b2 = block_of(c, &n);
-    let same = b2[0].cmp_eq(b[0]) & b2[1].cmp_eq(b[1]) & b2[2].cmp_eq(b[2]);
-    let same_coarse =
-        (b2[0] >> 1).cmp_eq(cb[0]) & (b2[1] >> 1).cmp_eq(cb[1]) & (b2[2] >> 1).cmp_eq(cb[2]);
-    ce.blend(same_coarse, same).blend(exact, margin)
+    let last = block_of(c, &n);
+    let mut outside = I::splat(0);
+    for a in 0..3 {
+        outside = outside | last[a].cmp_lt(blo[a]) | last[a].cmp_gt(bhi[a] - I::splat(1));
+    }
+    outside.blend(margin, exact)
 }
 
 /// A packet's rays: sample k of a lane is at g0 + (k + ½)·step·gd.
@@ -994,18 +1062,15 @@ where
         let off = prev_off;
         let live = active & off.cmp_gt(I::splat(SKIPPED));
         let live_bits = live.move_mask();
-        // Lanes in skipped bricks jump to just before the exit of the
-        // brick, or of its coarse block where that is skipped too.
+        // Lanes in skipped bricks jump out of the box of skipped blocks
+        // around them.
         let mut adv = active & I::splat(1);
         let empty = active & !live;
         if empty.any() {
-            // b is clamped to [0, nb), so b/2 to [0, cnb).
-            let cb = each3!(a => b[a] >> 1);
-            let cidx = cb[0] + (cb[1] + cb[2] * c.cnb[1]) * c.cnb[0];
-            // Safety: cidx < cnb[0]·cnb[1]·cnb[2] = coarse.len().
-            let ce = unsafe { G::i32s(&c.coarse, cidx) }.cmp_eq(I::splat(-1));
+            // Safety: bidx < count = reach.len() (as for the offsets).
+            let e = unsafe { G::i32s(&c.reach, bidx) };
             adv = empty.blend(
-                brick_jump::<F, I, UNIT>(c, &b, &cb, ce, k, &ray, &pos, &inv_dk),
+                brick_jump::<F, I, UNIT>(c, &b, e, k, &ray, &pos, &inv_dk),
                 adv,
             );
         }
@@ -1504,31 +1569,59 @@ fn tiles(
 
 #[cfg(test)]
 mod tests {
-    use super::coarse_level;
+    use super::{reach_level, REACH_MASK, REACH_MAX, REACH_PAIR};
     use crate::bricks::SKIPPED;
 
-    /// A coarse block is skipped only where every block under it is; an
-    /// odd count's last coarse block covers one block along that axis.
+    /// The reach of every skipped block equals the brute-force Chebyshev
+    /// distance to the nearest kept block less one (capped), and its pair
+    /// bit is set exactly where every block of its aligned coarse block
+    /// (2 along each axis, 1 at an odd count's end) is skipped; on a grid
+    /// of odd and even counts with kept blocks at the corners, the faces
+    /// and inside, a negative offset among them (a first block shifted
+    /// below the lattice by its phase is kept).
     #[test]
-    fn coarse_level_is_skipped_only_where_all_its_blocks_are() {
-        let nb = [3, 2, 5];
+    fn reach_is_the_distance_to_the_nearest_kept_block() {
+        let nb = [13, 4, 40];
         let count = nb[0] * nb[1] * nb[2];
         let at = |x: usize, y: usize, z: usize| x + nb[0] * (y + nb[1] * z);
         let mut off = vec![SKIPPED; count];
-        assert!(coarse_level(&off, nb).iter().all(|&c| c == -1));
-        assert_eq!(coarse_level(&off, nb).len(), 6, "2 × 1 × 3 coarse blocks");
-        // One visible block in the far corner (the odd ends of x and z).
-        off[at(2, 1, 4)] = 7;
-        let c = coarse_level(&off, nb);
-        let cat = |x: usize, y: usize, z: usize| x + 2 * (y + z);
-        assert_eq!(c[cat(1, 0, 2)], 0);
-        assert_eq!(c.iter().filter(|&&v| v == 0).count(), 1);
-        // A block at an even index marks the coarse block below it only;
-        // a negative offset (a first block shifted below the lattice by
-        // its phase) is a kept block.
-        off[at(0, 0, 1)] = -3;
-        let c = coarse_level(&off, nb);
-        assert_eq!(c[cat(0, 0, 0)], 0);
-        assert_eq!(c.iter().filter(|&&v| v == 0).count(), 2);
+        assert!(reach_level(&off, nb)
+            .iter()
+            .all(|&r| r == REACH_MAX | REACH_PAIR));
+        let kept = [(0, 0, 0), (12, 3, 21), (6, 2, 10), (3, 0, 20), (12, 1, 1)];
+        for (n, &(x, y, z)) in kept.iter().enumerate() {
+            off[at(x, y, z)] = if n == 1 { -3 } else { 7 * n as i32 };
+        }
+        let r = reach_level(&off, nb);
+        let mut seen = std::collections::BTreeSet::new();
+        for z in 0..nb[2] {
+            for y in 0..nb[1] {
+                for x in 0..nb[0] {
+                    let d = kept
+                        .iter()
+                        .map(|&(a, b, c)| {
+                            (x as i32 - a as i32)
+                                .abs()
+                                .max((y as i32 - b as i32).abs())
+                                .max((z as i32 - c as i32).abs())
+                        })
+                        .min()
+                        .unwrap();
+                    let e = r[at(x, y, z)];
+                    if d == 0 {
+                        assert_eq!(e, 0, "kept block {x},{y},{z}");
+                        continue;
+                    }
+                    assert_eq!(e & REACH_MASK, (d - 1).min(REACH_MAX), "block {x},{y},{z}");
+                    let pair_kept = kept
+                        .iter()
+                        .any(|&(a, b, c)| (a / 2, b / 2, c / 2) == (x / 2, y / 2, z / 2));
+                    assert_eq!(e & REACH_PAIR != 0, !pair_kept, "pair bit of {x},{y},{z}");
+                    seen.insert(e & REACH_MASK);
+                }
+            }
+        }
+        // Next to a kept block, and every radius up to the cap.
+        assert_eq!(seen.len(), REACH_MAX as usize + 1, "{seen:?}");
     }
 }
