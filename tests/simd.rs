@@ -1048,8 +1048,9 @@ fn simd_render_refuses_inputs_its_unchecked_loads_cannot_take() {
 }
 
 /// Skipping evaluates exactly the samples whose own block (or brick) is
-/// kept: a jump — out of a skipped block, or of its skipped coarse block —
-/// never passes nor lands past a sample of a kept block. Counted pixel by
+/// kept: a jump out of the box of skipped blocks around a lane
+/// (`simd::brick_jump`) never passes nor lands past a sample of a kept
+/// block. Counted pixel by
 /// pixel, not only compared in pixels, since a jump over transparent
 /// samples of a kept block would change no pixel: for each ray, the
 /// samples the kernel walked (`Counts::samples`, from its first owned
@@ -1122,9 +1123,9 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                 ));
             }
             // Views along an axis and steps that divide a block's edge put
-            // samples on block faces, where a jump out of a skipped block
-            // that trusted its rounded distance would land one sample too
-            // far (`simd::brick_jump` checks the sample before it lands).
+            // samples on block faces, where rounding decides which block a
+            // sample is in (`simd::brick_jump` checks the sample before it
+            // lands).
             for (az, el, persp, step) in [
                 (30.0, 20.0, false, 0.5),
                 (200.0, -35.0, true, 0.5),
@@ -1140,6 +1141,7 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                 let d = sc.lattice.desc;
                 let hi = sc.cells.map(|c| c as f32);
                 for (what, src, geom, offsets) in &sources {
+                    let mut kept_total = 0u64;
                     for b in 0..h {
                         for a in 0..w {
                             let px = kernel::reference::PixelSet {
@@ -1175,10 +1177,32 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                                 .count() as u64;
                             *skipped.entry((*which, what.clone())).or_insert(0u64) +=
                                 walked as u64 - kept;
+                            kept_total += kept;
                             assert_eq!(
                                 n.evaluated + n.cell_skipped, kept,
                                 "{name} {which} {what} view {az},{el} persp={persp}: pixel {a},{b} evaluated {} and cell-skipped {} of the {kept} samples of kept blocks ({walked} walked)",
                                 n.evaluated, n.cell_skipped
+                            );
+                        }
+                    }
+                    // The whole image at once: lanes of other rays beside
+                    // each one (their jumps and the block table's reuse
+                    // between steps interleave), in both packets and on the
+                    // portable path too.
+                    for packet in Packet::ALL {
+                        for isa in [Isa::Best, Isa::Portable] {
+                            let px = kernel::reference::PixelSet::full(w, h);
+                            let mut out = vec![[0.0; 4]; px.len()];
+                            let n =
+                                kernel::simd::render(&sc, src, true, isa, packet, &px, &mut out)
+                                    .unwrap();
+                            assert_eq!(
+                                n.evaluated + n.cell_skipped,
+                                kept_total,
+                                "{name} {which} {what} view {az},{el} persp={persp} step {step}: \
+                                 {packet:?} {isa:?} evaluated {} and cell-skipped {} of the kept samples",
+                                n.evaluated,
+                                n.cell_skipped
                             );
                         }
                     }

@@ -806,23 +806,27 @@ fn reach_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
     // axis, one at an odd count's end) is all skipped.
     let cnb = nb.map(|n| n.div_ceil(2));
     let mut pair = vec![true; cnb[0] * cnb[1] * cnb[2]];
-    let cidx = |i: usize| {
-        let (x, y, z) = (i % nb[0], (i / nb[0]) % nb[1], i / (nb[0] * nb[1]));
-        x / 2 + cnb[0] * (y / 2 + cnb[1] * (z / 2))
-    };
-    for (i, &v) in r.iter().enumerate() {
-        if v < 0 {
-            pair[cidx(i)] = false;
+    for pass in 0..2 {
+        let mut i = 0;
+        for z in 0..nb[2] {
+            for y in 0..nb[1] {
+                for x in 0..nb[0] {
+                    let ci = x / 2 + cnb[0] * (y / 2 + cnb[1] * (z / 2));
+                    if pass == 0 {
+                        pair[ci] &= r[i] >= 0;
+                    } else {
+                        r[i] = if r[i] < 0 {
+                            0
+                        } else if pair[ci] {
+                            r[i] | REACH_PAIR
+                        } else {
+                            r[i]
+                        };
+                    }
+                    i += 1;
+                }
+            }
         }
-    }
-    for (i, v) in r.iter_mut().enumerate() {
-        *v = if *v < 0 {
-            0
-        } else if pair[cidx(i)] {
-            *v | REACH_PAIR
-        } else {
-            *v
-        };
     }
     r
 }
@@ -838,13 +842,16 @@ fn reach_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
 /// ([`locate`]), is still in the box: positions are monotone along each
 /// axis and the box is one, so every sample between is in it too, and the
 /// lane lands on the first sample past the box in one step (#16: one step
-/// per box instead of two). Where that check fails (no scene of the tests
-/// or the README's benchmarks reaches it), the old jump: d less a margin
-/// of one sample (positions are within a few ulp of exact), at least 1,
-/// the last samples before the exit then checked one by one. Either way
-/// skipping never passes over a sample a kept brick owns (the skip on/off
-/// tests check identical bytes, and `tests/simd.rs` counts the evaluated
-/// samples against each sample's own block).
+/// per box instead of two). Where that check fails (rounding put the
+/// distance off by a sample or more; instrumented runs of the README's
+/// benchmark scenes never saw it) the lane steps one sample, which skips
+/// nothing. So skipping never passes over a sample a kept brick owns
+/// without the check having located the last sample it passes in the box
+/// (the skip on/off tests check identical bytes, and `tests/simd.rs`
+/// counts the evaluated samples against each sample's own block). The
+/// jump it replaced, d less a margin of one sample, trusted the rounding
+/// to stay below a sample, which rays nearly parallel to a face far from
+/// the origin need not.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>, const UNIT: bool>(
@@ -883,7 +890,6 @@ fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>, const UNIT: bool>(
         m = m.min(d);
     }
     let m = m.max(F::splat(0.0));
-    let margin = (m.floor().fast_trunc_int() - I::splat(1)).max(I::splat(1));
     // ⌈m⌉ = −⌊−m⌋, at least 1.
     let exact = (F::splat(0.0) - (F::splat(0.0) - m).floor())
         .fast_trunc_int()
@@ -894,7 +900,7 @@ fn brick_jump<F: FloatLanes<I = I>, I: IntLanes<F = F>, const UNIT: bool>(
     for a in 0..3 {
         outside = outside | last[a].cmp_lt(blo[a]) | last[a].cmp_gt(bhi[a] - I::splat(1));
     }
-    outside.blend(margin, exact)
+    outside.blend(I::splat(1), exact)
 }
 
 /// A packet's rays: sample k of a lane is at g0 + (k + ½)·step·gd.
@@ -1581,47 +1587,62 @@ mod tests {
     /// below the lattice by its phase is kept).
     #[test]
     fn reach_is_the_distance_to_the_nearest_kept_block() {
-        let nb = [13, 4, 40];
-        let count = nb[0] * nb[1] * nb[2];
-        let at = |x: usize, y: usize, z: usize| x + nb[0] * (y + nb[1] * z);
-        let mut off = vec![SKIPPED; count];
-        assert!(reach_level(&off, nb)
-            .iter()
-            .all(|&r| r == REACH_MAX | REACH_PAIR));
-        let kept = [(0, 0, 0), (12, 3, 21), (6, 2, 10), (3, 0, 20), (12, 1, 1)];
-        for (n, &(x, y, z)) in kept.iter().enumerate() {
-            off[at(x, y, z)] = if n == 1 { -3 } else { 7 * n as i32 };
-        }
-        let r = reach_level(&off, nb);
-        let mut seen = std::collections::BTreeSet::new();
-        for z in 0..nb[2] {
-            for y in 0..nb[1] {
-                for x in 0..nb[0] {
-                    let d = kept
-                        .iter()
-                        .map(|&(a, b, c)| {
-                            (x as i32 - a as i32)
-                                .abs()
-                                .max((y as i32 - b as i32).abs())
-                                .max((z as i32 - c as i32).abs())
-                        })
-                        .min()
-                        .unwrap();
-                    let e = r[at(x, y, z)];
-                    if d == 0 {
-                        assert_eq!(e, 0, "kept block {x},{y},{z}");
-                        continue;
+        // The reaches seen, after checking every block of the grid.
+        fn check(
+            nb: [usize; 3],
+            kept: &[(usize, usize, usize)],
+        ) -> std::collections::BTreeSet<i32> {
+            let at = |x: usize, y: usize, z: usize| x + nb[0] * (y + nb[1] * z);
+            let mut off = vec![SKIPPED; nb[0] * nb[1] * nb[2]];
+            for (n, &(x, y, z)) in kept.iter().enumerate() {
+                off[at(x, y, z)] = if n == 1 { -3 } else { 7 * n as i32 };
+            }
+            let r = reach_level(&off, nb);
+            let mut seen = std::collections::BTreeSet::new();
+            for z in 0..nb[2] {
+                for y in 0..nb[1] {
+                    for x in 0..nb[0] {
+                        let e = r[at(x, y, z)];
+                        let d = kept
+                            .iter()
+                            .map(|&(a, b, c)| {
+                                (x as i32 - a as i32)
+                                    .abs()
+                                    .max((y as i32 - b as i32).abs())
+                                    .max((z as i32 - c as i32).abs())
+                            })
+                            .min()
+                            .unwrap_or(i32::MAX);
+                        if d == 0 {
+                            assert_eq!(e, 0, "{nb:?}: kept block {x},{y},{z}");
+                            continue;
+                        }
+                        assert_eq!(
+                            e & REACH_MASK,
+                            (d - 1).min(REACH_MAX),
+                            "{nb:?}: block {x},{y},{z}"
+                        );
+                        let pair_kept = kept
+                            .iter()
+                            .any(|&(a, b, c)| (a / 2, b / 2, c / 2) == (x / 2, y / 2, z / 2));
+                        assert_eq!(
+                            e & REACH_PAIR != 0,
+                            !pair_kept,
+                            "{nb:?}: pair bit of {x},{y},{z}"
+                        );
+                        seen.insert(e & REACH_MASK);
                     }
-                    assert_eq!(e & REACH_MASK, (d - 1).min(REACH_MAX), "block {x},{y},{z}");
-                    let pair_kept = kept
-                        .iter()
-                        .any(|&(a, b, c)| (a / 2, b / 2, c / 2) == (x / 2, y / 2, z / 2));
-                    assert_eq!(e & REACH_PAIR != 0, !pair_kept, "pair bit of {x},{y},{z}");
-                    seen.insert(e & REACH_MASK);
                 }
             }
+            seen
         }
+        assert_eq!(check([13, 4, 40], &[]), [REACH_MAX].into());
+        let kept = [(0, 0, 0), (12, 3, 21), (6, 2, 10), (3, 0, 20), (12, 1, 1)];
         // Next to a kept block, and every radius up to the cap.
+        let seen = check([13, 4, 40], &kept);
         assert_eq!(seen.len(), REACH_MAX as usize + 1, "{seen:?}");
+        // Axes of one and two blocks, an odd count of 7.
+        check([2, 1, 7], &[(1, 0, 3), (0, 0, 6)]);
+        check([1, 2, 7], &[(0, 1, 0)]);
     }
 }
