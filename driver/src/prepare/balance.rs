@@ -71,10 +71,17 @@ const _: () = assert!(COST_EDGE == super::summary::COST_EDGE);
 /// (`kernel::simd::reach_level`); what the samples alone missed is the
 /// cost of each ray, which is why a box behind the skull's bone (few
 /// samples, a full face of rays) was the slowest of a split that balanced
-/// samples (15 % imbalance at N = 8).
-pub const EMPTY_COST: f64 = 0.05;
+/// samples (15 % imbalance at N = 8). Refitted when the kernel's jumps
+/// over skipped blocks became one step per box of skipped blocks (#16,
+/// `kernel::simd::brick_jump`, d576305 and 27033df: walking empty space
+/// and so a ray cost less): `scripts/balance_check.py`, two runs, (E, R,
+/// C) = (0.05, 12, 0.25) 5.68 and 5.70 %, (0.02, 8, 0.25) 3.43 and
+/// 3.51 %, (0.05, 8, 0.25) 3.70 %, (0.03, 8, 0.25) 3.41 %, (0.02, 9, 0.25)
+/// 3.08 %, (0.02, 7, 0.25) 4.00 %, (0.05, 6, 0.25) 3.86 %, (0.02, 8, 0.15)
+/// 3.39 %, (0.02, 8, 0.35) 3.66 % (AMD EPYC Zen 3).
+pub const EMPTY_COST: f64 = 0.02;
 /// See [`EMPTY_COST`].
-pub const RAY_COST: f64 = 12.0;
+pub const RAY_COST: f64 = 9.0;
 /// Work of a sample the transparent-cell mask passes over
 /// (`kernel::cells`, `--cells`), relative to an evaluated one: its lane
 /// steps once, with a position, a block lookup and one bit, where a
