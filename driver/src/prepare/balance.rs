@@ -78,7 +78,11 @@ const _: () = assert!(COST_EDGE == super::summary::COST_EDGE);
 /// C) = (0.05, 12, 0.25) 5.68 and 5.70 %, (0.02, 8, 0.25) 3.43 and
 /// 3.51 %, (0.05, 8, 0.25) 3.70 %, (0.03, 8, 0.25) 3.41 %, (0.02, 9, 0.25)
 /// 3.08 %, (0.02, 7, 0.25) 4.00 %, (0.05, 6, 0.25) 3.86 %, (0.02, 8, 0.15)
-/// 3.39 %, (0.02, 8, 0.35) 3.66 % (AMD EPYC Zen 3).
+/// 3.39 %, (0.02, 8, 0.35) 3.66 %, (0.05, 10, 0.25) 4.60 %, (0.03, 7,
+/// 0.25) 3.88 %, (0.02, 6, 0.2) 4.83 %, (0.1, 8, 0.25) 5.94 % (one run
+/// each but the first two; AMD EPYC Zen 3). (0.02, 9) was measured once
+/// and (0.02, 8) twice; their difference is within what two runs of one
+/// candidate differed by before (3.6 and 4.5 % for (0.05, 12)).
 pub const EMPTY_COST: f64 = 0.02;
 /// See [`EMPTY_COST`].
 pub const RAY_COST: f64 = 9.0;
