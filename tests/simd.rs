@@ -1180,7 +1180,7 @@ fn skipping_evaluates_exactly_the_samples_of_kept_blocks() {
                             kept_total += kept;
                             assert_eq!(
                                 n.evaluated + n.cell_skipped, kept,
-                                "{name} {which} {what} view {az},{el} persp={persp}: pixel {a},{b} evaluated {} and cell-skipped {} of the {kept} samples of kept blocks ({walked} walked)",
+                                "{name} {which} {what} view {az},{el} persp={persp} step {step}: pixel {a},{b} evaluated {} and cell-skipped {} of the {kept} samples of kept blocks ({walked} walked)",
                                 n.evaluated, n.cell_skipped
                             );
                         }

@@ -760,13 +760,14 @@ const REACH_PAIR: i32 = 0x100;
 /// coarse level of 2×2×2 blocks the kernel had before (the pair bit):
 /// against it, skull 1024² 0.930, hipip 0.985, shockwave 0.993 of the
 /// frame (AMD EPYC Zen 3, CPU clocks, median of 7 in turn), the cube
-/// alone without the pair bit 0.936, 1.068 and 1.015 (wall clock, 5).
+/// alone without the pair bit 0.936, 1.068 and 1.015 (at a radius of up
+/// to 8, wall clock, median of 5).
 fn reach_level(offsets: &[i32], nb: [usize; 3]) -> Vec<i32> {
     let mut r: Vec<i32> = offsets
         .iter()
         .map(|&o| if o == SKIPPED { REACH_MAX } else { -1 })
         .collect();
-    let (mut cur, mut tmp) = (r.clone(), r.clone());
+    let (mut cur, mut tmp) = (vec![0; r.len()], vec![0; r.len()]);
     for _ in 0..REACH_MAX {
         // The minimum over the 3×3×3 neighbours, one axis at a time
         // (clipped to the grid), then + 1 where the block is skipped.
