@@ -455,7 +455,8 @@ pub struct RenderArgs {
     pub brick: Option<usize>,
     /// Rays per packet of the SIMD path: 8 or 16 (two sets of 8 lanes
     /// driven together, or one AVX-512 register with --isa avx512-*); the
-    /// pixels are the same (default: the plan's, else 8).
+    /// pixels are the same (default: the plan's, else 16 with AVX2 scalar
+    /// loads on AMD CPUs and 8 elsewhere).
     #[arg(long)]
     pub packet: Option<usize>,
     /// Ask for transparent huge pages for the sample buffers (madvise);
@@ -918,7 +919,17 @@ impl RenderArgs {
             None => planned.is_some_and(|v| v.gradient == "precomputed"),
         };
         let threads = self.threads.or(planned.map(|v| v.threads));
-        let packet_lanes = self.packet.or(planned.map(|v| v.packet)).unwrap_or(8);
+        let isa = kernel::simd::Isa::parse(&isa_name).ok_or_else(|| {
+            DriverError::Usage(format!(
+                "--isa {isa_name}: want best, portable, avx2-gathers, avx2-loads, avx512-gathers or avx512-loads"
+            ))
+        })?;
+        kernel::simd::resolve(isa)?;
+        // Without the flag or a plan, the CPU's built-in width (#16).
+        let packet_lanes = self
+            .packet
+            .or(planned.map(|v| v.packet))
+            .unwrap_or_else(|| kernel::simd::Packet::builtin(isa).lanes());
         let packet = kernel::simd::Packet::parse(&packet_lanes.to_string()).ok_or_else(|| {
             let from = if self.packet.is_some() {
                 "--packet"
@@ -946,15 +957,7 @@ impl RenderArgs {
                 None => planned.is_none_or(|v| v.cells),
             },
             brick,
-            isa: {
-                let isa = kernel::simd::Isa::parse(&isa_name).ok_or_else(|| {
-                    DriverError::Usage(format!(
-                        "--isa {isa_name}: want best, portable, avx2-gathers, avx2-loads, avx512-gathers or avx512-loads"
-                    ))
-                })?;
-                kernel::simd::resolve(isa)?;
-                isa
-            },
+            isa,
             precomputed_gradients: precomputed,
             packet,
             huge_pages,

@@ -9,7 +9,7 @@
 //! choice, where it is about as fast) is written to a
 //! plan file under this CPU's model name. Every instruction set × layout × gradient is timed
 //! (AVX-512 at 16 rays per packet, its register's width, the others at
-//! 8); the other packet width, huge pages, the mask and threads are then
+//! the CPU's built-in width, `kernel::simd::Packet::builtin`); the other packet width, huge pages, the mask and threads are then
 //! tried one at a time on the
 //! winner so far (a coordinate search: the full product would take 4× as
 //! long for choices that, measured, barely interact), and the fastest
@@ -325,12 +325,13 @@ pub fn run(job: &TuneJob) -> Result<()> {
         path: String::new(),
         brick,
         gradient: if pre { "precomputed" } else { "on-the-fly" }.into(),
-        // AVX-512 at its register's width (16 rays); the others at 8,
-        // and the other width is tried on the winner below.
+        // AVX-512 at its register's width (16 rays), the others at the
+        // CPU's built-in width (`Packet::builtin`, so the built-in choice
+        // is among them); the other width is tried on the winner below.
         packet: if matches!(isa, Isa::Avx512Gathers | Isa::Avx512Loads) {
             16
         } else {
-            8
+            Packet::builtin(isa).lanes()
         },
         huge_pages: true,
         cells: true,
@@ -423,8 +424,8 @@ pub fn run(job: &TuneJob) -> Result<()> {
         variants.push(v);
         best = pick(&variants);
     }
-    // The first pass timed AVX-512 at 16 rays and AVX2 at 8: where
-    // AVX-512 won, its AVX2 counterpart at 16 rays too.
+    // The first pass timed AVX-512 at 16 rays and AVX2 at its built-in
+    // width: where AVX-512 won, its AVX2 counterpart at 16 rays too.
     let counterpart = match best.isa.as_str() {
         "avx512-gathers" => Some(Isa::Avx2Gathers),
         "avx512-loads" => Some(Isa::Avx2Loads),

@@ -59,7 +59,8 @@ pub struct KernelOptions {
     /// instead of central differences on the fly. Off by default; it is
     /// there to measure the trade-off (ARCHITECTURE.md, "Gradients").
     pub precomputed_gradients: bool,
-    /// Rays per packet of the SIMD path (changes no pixel).
+    /// Rays per packet of the SIMD path (changes no pixel); by default the
+    /// CPU's built-in choice ([`Packet::builtin`]).
     pub packet: Packet,
     /// Transparent huge pages for the sample buffers ([`crate::huge`];
     /// process-wide, applied by [`KernelOptions::apply`]; changes no pixel).
@@ -103,7 +104,7 @@ impl Default for KernelOptions {
             brick: 0,
             isa: Isa::Best,
             precomputed_gradients: false,
-            packet: Packet::default(),
+            packet: Packet::builtin(Isa::Best),
             huge_pages: true,
         }
     }

@@ -113,6 +113,26 @@ impl Packet {
     pub fn parse(s: &str) -> Option<Packet> {
         Packet::ALL.into_iter().find(|p| p.lanes().to_string() == s)
     }
+
+    /// The built-in choice for `isa` on this CPU (what runs without
+    /// `--packet` or a plan): 16 rays where `isa` resolves to AVX2 with
+    /// scalar loads on an AMD CPU, else 8. On the AMD EPYC of family 25
+    /// model 1 (Zen 3), 16-ray packets ran at 0.933, 0.939 and 0.926 of
+    /// the 8-ray frame on the skull, hipip and the shockwave (7 rounds in
+    /// turn, `scripts/compare_variants.py`, linear layout), and at 0.976,
+    /// 0.939 and 0.958 in a session before; on one of model 17 (Zen 4) at
+    /// 1.024 / 0.989 / 0.913 and 1.017 / 0.908 / 0.915 (two runs, before
+    /// the jumps over boxes of skipped blocks). The two halves' chains
+    /// (`lanes::Pair`) keep the core busy where one waits; the hardware
+    /// gathers Intel CPUs get were not measured at 16 rays against 8, and
+    /// the portable path's pair of `f32x8` is four SSE2 registers a value,
+    /// so both keep 8. `ivr tune` measures both widths on each machine.
+    pub fn builtin(isa: Isa) -> Packet {
+        match resolve(isa) {
+            Ok(Isa::Avx2Loads) if crate::isa::vendor() == "AuthenticAMD" => Packet::Rays16,
+            _ => Packet::Rays8,
+        }
+    }
 }
 
 /// Empty-space skipping of the SIMD path. Neither kind changes a pixel
