@@ -11,7 +11,9 @@
 #   scripts/compare_builds.sh /tmp/old/target/release/ivr target/release/ivr [ISA] [ROUNDS] [EXTRA]
 #
 # ISA: --isa for both (default avx2-loads); EXTRA: more flags for B only
-# (e.g. "--packet 16"). CLOCK=cpu ranks by the workers' CPU clocks
+# (e.g. "--packet 16"). Builds from 803db1d on run 16-ray packets by
+# default on AMD CPUs with AVX2 scalar loads, older ones 8: across that
+# commit give B "--packet 8" to compare the kernels alone. CLOCK=cpu ranks by the workers' CPU clocks
 # (`render_cpu_s`) instead of the wall clock: time the VM's host takes
 # from this one then falls on neither binary.
 set -eu

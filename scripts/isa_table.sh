@@ -4,7 +4,9 @@
 # chosen at run time) and `best` (what this CPU gets by default), on the
 # issue's scenes, shading on. Prints the median frame time of R frames,
 # Msamples/s and the cost per evaluated sample per core, in ns and in
-# cycles at the clock /proc/cpuinfo reports.
+# cycles at the clock /proc/cpuinfo reports. Each runs its built-in packet
+# width (`Packet::builtin`: 16 rays for AVX2 scalar loads on AMD, else 8),
+# which the "path run" column names.
 #
 #   scripts/isa_table.sh [R] [THREADS]      (default 5, all cores)
 set -eu
@@ -33,7 +35,7 @@ import json, sys
 s = json.load(open(sys.argv[1]))
 label, isa, t, mhz = sys.argv[2], sys.argv[3], int(sys.argv[4]), float(sys.argv[5])
 ns = s["render_s_max"] * t * 1e9 / max(s["samples_evaluated"], 1)
-print(f"{label},{isa},{s['gathers']},{s['render_s_max']:.3f},{s['msamples_per_s']:.1f},{ns:.2f},{ns * mhz / 1e3:.1f}")
+print(f"{label},{isa},{s['gathers']} ({s['packet']} rays),{s['render_s_max']:.3f},{s['msamples_per_s']:.1f},{ns:.2f},{ns * mhz / 1e3:.1f}")
 PY
   done
 done

@@ -55,14 +55,19 @@ pub fn spec(px: u32) -> CameraSpec {
 
 /// Kernel options for a path name: "simd" (skipping on, the best
 /// instruction set of this CPU, 8-ray packets), "simd16" (16-ray packets),
-/// "simd-portable" (`wide` as the build targets it), "simd-noskip" (the
-/// paper's setting), "scalar".
+/// "simd-portable" (`wide` as the build targets it, 8-ray packets),
+/// "simd-noskip" (the paper's setting, the CPU's built-in packet width),
+/// "scalar". The packet widths are set, not the CPU's built-in choice
+/// (`Packet::builtin`), so that "simd" and "simd16" differ everywhere.
 pub fn options(name: &str) -> KernelOptions {
     let mut o = KernelOptions::default();
     match name {
-        "simd" => {}
+        "simd" => o.packet = kernel::simd::Packet::Rays8,
         "simd16" => o.packet = kernel::simd::Packet::Rays16,
-        "simd-portable" => o.isa = kernel::simd::Isa::Portable,
+        "simd-portable" => {
+            o.isa = kernel::simd::Isa::Portable;
+            o.packet = kernel::simd::Packet::Rays8;
+        }
         "simd-noskip" => o.skip = false,
         "scalar" => o.path = KernelPath::Scalar,
         _ => panic!("unknown path {name}"),

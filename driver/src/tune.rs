@@ -9,7 +9,7 @@
 //! choice, where it is about as fast) is written to a
 //! plan file under this CPU's model name. Every instruction set × layout × gradient is timed
 //! (AVX-512 at 16 rays per packet, its register's width, the others at
-//! the CPU's built-in width, `kernel::simd::Packet::builtin`); the other packet width, huge pages, the mask and threads are then
+//! the width of the CPU's built-in choice, `kernel::simd::Packet::builtin`); the other packet width, huge pages, the mask and threads are then
 //! tried one at a time on the
 //! winner so far (a coordinate search: the full product would take 4× as
 //! long for choices that, measured, barely interact), and the fastest
@@ -21,8 +21,10 @@
 //! whatever its flags leave open, so under MPI every rank follows its own
 //! node's plan even when the nodes share the file (a shared home).
 //! Without an entry the built-in choice holds: `--isa best`
-//! (`kernel::simd::resolve`: vendor and features), linear layout, gradients
-//! on the fly, one thread per core.
+//! (`kernel::simd::resolve`: vendor and features), its packet width
+//! (`kernel::simd::Packet::builtin`: 16 rays on AMD's AVX2 scalar loads,
+//! else 8), linear layout, gradients on the fly, huge pages and the cell
+//! mask on, one thread per core.
 //!
 //! Not tuned (said so in `ivr tune`'s output): the tile shape (a
 //! compile-time constant of the tile loop).
@@ -326,12 +328,14 @@ pub fn run(job: &TuneJob) -> Result<()> {
         brick,
         gradient: if pre { "precomputed" } else { "on-the-fly" }.into(),
         // AVX-512 at its register's width (16 rays), the others at the
-        // CPU's built-in width (`Packet::builtin`, so the built-in choice
-        // is among them); the other width is tried on the winner below.
+        // width this CPU's built-in choice has (`Packet::builtin` of
+        // `--isa best`: the built-in choice is among them, and the other
+        // instruction sets and layouts are timed at its width); the other
+        // width is tried on the winner below.
         packet: if matches!(isa, Isa::Avx512Gathers | Isa::Avx512Loads) {
             16
         } else {
-            Packet::builtin(isa).lanes()
+            Packet::builtin(Isa::Best).lanes()
         },
         huge_pages: true,
         cells: true,
@@ -424,8 +428,9 @@ pub fn run(job: &TuneJob) -> Result<()> {
         variants.push(v);
         best = pick(&variants);
     }
-    // The first pass timed AVX-512 at 16 rays and AVX2 at its built-in
-    // width: where AVX-512 won, its AVX2 counterpart at 16 rays too.
+    // The first pass timed AVX-512 at 16 rays and AVX2 at the built-in
+    // width: where AVX-512 won, its AVX2 counterpart at 16 rays too (a
+    // variant timed twice where that width is 16; the playoff takes one).
     let counterpart = match best.isa.as_str() {
         "avx512-gathers" => Some(Isa::Avx2Gathers),
         "avx512-loads" => Some(Isa::Avx2Loads),

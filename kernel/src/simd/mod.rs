@@ -116,20 +116,26 @@ impl Packet {
 
     /// The built-in choice for `isa` on this CPU (what runs without
     /// `--packet` or a plan): 16 rays where `isa` resolves to AVX2 with
-    /// scalar loads on an AMD CPU, else 8. On the AMD EPYC of family 25
-    /// model 1 (Zen 3), 16-ray packets ran at 0.933, 0.939 and 0.926 of
-    /// the 8-ray frame on the skull, hipip and the shockwave (7 rounds in
-    /// turn, `scripts/compare_variants.py`, linear layout), and at 0.976,
-    /// 0.939 and 0.958 in a session before; on one of model 17 (Zen 4) at
-    /// 1.024 / 0.989 / 0.913 and 1.017 / 0.908 / 0.915 (two runs, before
-    /// the jumps over boxes of skipped blocks). The two halves' chains
-    /// (`lanes::Pair`) keep the core busy where one waits; the hardware
-    /// gathers Intel CPUs get were not measured at 16 rays against 8, and
-    /// the portable path's pair of `f32x8` is four SSE2 registers a value,
-    /// so both keep 8. `ivr tune` measures both widths on each machine.
+    /// scalar loads on an AMD CPU (what `Isa::Best` gives every AMD CPU
+    /// with AVX2), and with AVX-512 (its register's width, as `ivr tune`
+    /// times it; `Isa::Best` never picks it); else 8. On the AMD EPYC of
+    /// family 25 model 1 (Zen 3), AVX2 scalar loads with 16-ray packets ran
+    /// at 0.933, 0.939 and 0.926 of the 8-ray frame on the skull, hipip and
+    /// the shockwave (7 rounds in turn, `scripts/compare_variants.py`,
+    /// linear layout), and at 0.976, 0.939 and 0.958 in a session before;
+    /// on one of model 17 (Zen 4), before the jumps over boxes of skipped
+    /// blocks, at 1.024 / 0.989 / 0.913 (bricks of 16) and 1.017 / 0.908 /
+    /// 0.915 (linear), and its AVX-512 registers at 16 rays 0.95–0.99 of
+    /// 8 rays in AVX2 registers compiled for AVX-512 (README, "Builds").
+    /// The two halves' chains (`lanes::Pair`) keep the core busy where one
+    /// waits. The hardware gathers Intel CPUs get were not measured at 16
+    /// rays against 8, and the portable path's pair of `f32x8` is four
+    /// SSE2 registers a value (a loss measured), so both keep 8. `ivr tune`
+    /// measures both widths on each machine.
     pub fn builtin(isa: Isa) -> Packet {
         match resolve(isa) {
             Ok(Isa::Avx2Loads) if crate::isa::vendor() == "AuthenticAMD" => Packet::Rays16,
+            Ok(Isa::Avx512Gathers | Isa::Avx512Loads) => Packet::Rays16,
             _ => Packet::Rays8,
         }
     }
