@@ -13,9 +13,10 @@
 # ISA: --isa for both (default avx2-loads); EXTRA: more flags for B only
 # (e.g. "--packet 16"). Builds from 803db1d on run 16-ray packets by
 # default on AMD CPUs with AVX2 scalar loads, older ones 8: across that
-# commit give B "--packet 8" to compare the kernels alone. CLOCK=cpu ranks by the workers' CPU clocks
-# (`render_cpu_s`) instead of the wall clock: time the VM's host takes
-# from this one then falls on neither binary.
+# commit give B "--packet 8" to compare the kernels alone. CLOCK=cpu
+# ranks by the workers' CPU clocks (`render_cpu_s`) instead of the wall
+# clock: time the VM's host takes from this one then falls on neither
+# binary.
 set -eu
 A=$1; B=$2; ISA=${3:-avx2-loads}; N=${4:-5}; EXTRA=${5:-}
 KEY=render_s; [ "${CLOCK:-wall}" = cpu ] && KEY=render_cpu_s

@@ -456,7 +456,7 @@ pub struct RenderArgs {
     /// Rays per packet of the SIMD path: 8 or 16 (two sets of 8 lanes
     /// driven together, or one AVX-512 register with --isa avx512-*); the
     /// pixels are the same (default: the plan's, else 16 with AVX2 scalar
-    /// loads on AMD CPUs and 8 elsewhere).
+    /// loads on AMD CPUs and with AVX-512, 8 elsewhere).
     #[arg(long)]
     pub packet: Option<usize>,
     /// Ask for transparent huge pages for the sample buffers (madvise);

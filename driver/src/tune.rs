@@ -9,7 +9,8 @@
 //! choice, where it is about as fast) is written to a
 //! plan file under this CPU's model name. Every instruction set × layout × gradient is timed
 //! (AVX-512 at 16 rays per packet, its register's width, the others at
-//! the width of the CPU's built-in choice, `kernel::simd::Packet::builtin`); the other packet width, huge pages, the mask and threads are then
+//! the width of the CPU's built-in choice, `kernel::simd::Packet::builtin`);
+//! the other packet width, huge pages, the mask and threads are then
 //! tried one at a time on the
 //! winner so far (a coordinate search: the full product would take 4× as
 //! long for choices that, measured, barely interact), and the fastest
@@ -428,33 +429,7 @@ pub fn run(job: &TuneJob) -> Result<()> {
         variants.push(v);
         best = pick(&variants);
     }
-    // The first pass timed AVX-512 at 16 rays and AVX2 at the built-in
-    // width: where AVX-512 won, its AVX2 counterpart at 16 rays too (a
-    // variant timed twice where that width is 16; the playoff takes one).
-    let counterpart = match best.isa.as_str() {
-        "avx512-gathers" => Some(Isa::Avx2Gathers),
-        "avx512-loads" => Some(Isa::Avx2Loads),
-        _ => None,
-    };
-    if let Some(isa) = counterpart {
-        let v = measure(Variant {
-            isa: isa.name().into(),
-            packet: 16,
-            ..best.clone()
-        })?;
-        show(&v);
-        variants.push(v);
-        best = pick(&variants);
-    }
-    for t in 1..cores {
-        let v = measure(Variant {
-            threads: t,
-            ..best.clone()
-        })?;
-        show(&v);
-        variants.push(v);
-    }
-    // -- the playoff: the fastest distinct variants again, in turn.
+    // What a variant is, apart from its figures.
     let key = |v: &Variant| {
         (
             v.isa.clone(),
@@ -466,6 +441,37 @@ pub fn run(job: &TuneJob) -> Result<()> {
             v.threads,
         )
     };
+    // The first pass timed AVX-512 at 16 rays and AVX2 at the built-in
+    // width: where AVX-512 won, its AVX2 counterpart at 16 rays too,
+    // unless that very variant was timed already (the built-in width is
+    // 16 on AMD).
+    let counterpart = match best.isa.as_str() {
+        "avx512-gathers" => Some(Isa::Avx2Gathers),
+        "avx512-loads" => Some(Isa::Avx2Loads),
+        _ => None,
+    };
+    if let Some(isa) = counterpart {
+        let v = Variant {
+            isa: isa.name().into(),
+            packet: 16,
+            ..best.clone()
+        };
+        if !variants.iter().any(|m| key(m) == key(&v)) {
+            let v = measure(v)?;
+            show(&v);
+            variants.push(v);
+            best = pick(&variants);
+        }
+    }
+    for t in 1..cores {
+        let v = measure(Variant {
+            threads: t,
+            ..best.clone()
+        })?;
+        show(&v);
+        variants.push(v);
+    }
+    // -- the playoff: the fastest distinct variants again, in turn.
     let mut ranked = variants.clone();
     ranked.sort_by(|a, b| a.frame_s.total_cmp(&b.frame_s));
     let mut playoff: Vec<Variant> = Vec::new();
